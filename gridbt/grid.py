@@ -1,0 +1,416 @@
+"""Grid: named nodes with world positions (mm), directed weighted edges, blocked edges.
+
+Storage is array-based (numpy) so that grids of a million nodes load and plan quickly;
+the per-node helpers give a readable view for small grids and the behaviours.
+"""
+
+from __future__ import annotations
+
+import math
+import string
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from gridbt.errors import ConfigError
+from gridbt.schema import describe
+
+
+@dataclass(frozen=True)
+class Edge:
+    """A directed edge: weight is the planner's cost, length the tape length in mm."""
+
+    src: str
+    dst: str
+    weight: float
+    length_mm: float
+
+
+def layout_names(rows: int, cols: int) -> list[str]:
+    """Default node names: A, B, C… in reading order from the south-west, else r{row}c{col}."""
+    if rows * cols <= 26:
+        return list(string.ascii_uppercase[: rows * cols])
+    return [f"r{r}c{c}" for r in range(rows) for c in range(cols)]
+
+
+class Grid:
+    """Nodes, directed edges and a run-time set of blocked edges."""
+
+    def __init__(
+        self,
+        name: str,
+        names: list[str],
+        xy: np.ndarray,
+        src: np.ndarray,
+        dst: np.ndarray,
+        weight: np.ndarray,
+        length: np.ndarray | None = None,
+    ) -> None:
+        self.name = name
+        self.names = list(names)
+        self.index = {n: i for i, n in enumerate(self.names)}
+        self.xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        self.src = np.asarray(src, dtype=np.int64)
+        self.dst = np.asarray(dst, dtype=np.int64)
+        self.weight = np.asarray(weight, dtype=float)
+        if length is None:
+            length = np.hypot(*(self.xy[self.dst] - self.xy[self.src]).T)
+        self.length = np.asarray(length, dtype=float)
+        self._blocked: set[tuple[int, int]] = set()
+        self.version = 0  # bumps whenever the blocked set changes
+        self._sorted_keys: tuple[np.ndarray, np.ndarray] | None = None
+        self._cache: dict[str, Any] = {}
+
+    # ----- construction -------------------------------------------------------------
+    @classmethod
+    def from_layout(
+        cls,
+        rows: int,
+        cols: int,
+        spacing_mm: float = 1000.0,
+        weights: np.ndarray | None = None,
+        names: list[str] | None = None,
+        name: str = "grid",
+    ) -> Grid:
+        """A rows×cols lattice; without `weights` every neighbour edge goes both ways at length/1000."""
+        n = rows * cols
+        names = names or layout_names(rows, cols)
+        r, c = np.divmod(np.arange(n), cols)
+        xy = np.stack([c * spacing_mm, r * spacing_mm], axis=1).astype(float)
+        if weights is not None:
+            w = np.asarray(weights, dtype=float)
+            s, d = np.nonzero(w)
+            return cls(name, names, xy, s, d, w[s, d])
+        idx = np.arange(n).reshape(rows, cols)
+        pairs = [
+            (idx[:, :-1].ravel(), idx[:, 1:].ravel()),
+            (idx[:-1, :].ravel(), idx[1:, :].ravel()),
+        ]
+        s = np.concatenate([p[0] for p in pairs] + [p[1] for p in pairs])
+        d = np.concatenate([p[1] for p in pairs] + [p[0] for p in pairs])
+        grid = cls(name, names, xy, s, d, np.ones(len(s)))
+        grid.weight = grid.length / 1000.0
+        return grid
+
+    @classmethod
+    def from_data(cls, data: Any, source: str | None = None) -> Grid:
+        """Build a grid from its YAML mapping (layout form or nodes/edges form)."""
+        try:
+            return _parse_grid(data)
+        except ConfigError as exc:
+            raise exc.with_source(source) if source else exc from None
+
+    @classmethod
+    def load(cls, path: str | Path) -> Grid:
+        """Read a grid file; every problem is a ConfigError naming the file and key."""
+        path = Path(path)
+        data = read_yaml(path)
+        return cls.from_data(data, str(path))
+
+    # ----- lookups ------------------------------------------------------------------
+    def __contains__(self, node: object) -> bool:
+        return node in self.index
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def position(self, node: str) -> tuple[float, float]:
+        """World position of a node, mm."""
+        x, y = self.xy[self.index[node]]
+        return float(x), float(y)
+
+    def describe_nodes(self) -> str:
+        """'A..I' for a long list, else the names joined."""
+        if len(self.names) <= 4:
+            return ", ".join(self.names)
+        return f"{self.names[0]}..{self.names[-1]}"
+
+    def edge_id(self, s: int, d: int) -> int | None:
+        """Index into the edge arrays of the edge s→d (node indices), or None."""
+        if self._sorted_keys is None:
+            keys = self.src * len(self.names) + self.dst
+            order = np.argsort(keys, kind="stable")
+            self._sorted_keys = (keys[order], order)
+        keys, order = self._sorted_keys
+        key = s * len(self.names) + d
+        pos = int(np.searchsorted(keys, key))
+        if pos < len(keys) and keys[pos] == key:
+            return int(order[pos])
+        return None
+
+    def edge(self, a: str, b: str) -> Edge | None:
+        """The edge a→b, or None when there is none (blocked edges are still returned)."""
+        i = self.edge_id(self.index[a], self.index[b])
+        if i is None:
+            return None
+        return Edge(a, b, float(self.weight[i]), float(self.length[i]))
+
+    def edges(self) -> list[Edge]:
+        """Every edge (blocked ones included)."""
+        return [
+            Edge(self.names[s], self.names[d], float(w), float(ln))
+            for s, d, w, ln in zip(self.src, self.dst, self.weight, self.length)
+        ]
+
+    def out_edges(self, node: str) -> list[Edge]:
+        """Edges leaving `node` that are not blocked, in a fixed order."""
+        i = self.index[node]
+        adj = self.adjacency()
+        return [
+            Edge(node, self.names[j], w, float(self.length[e])) for j, w, e in adj[i]
+        ]
+
+    # ----- blocking -----------------------------------------------------------------
+    def block(self, a: str, b: str, both: bool = True) -> None:
+        """Block a→b (and b→a when `both`) for the rest of the mission."""
+        pairs = [(self.index[a], self.index[b])]
+        if both:
+            pairs.append((self.index[b], self.index[a]))
+        before = len(self._blocked)
+        self._blocked.update(pairs)
+        if len(self._blocked) != before:
+            self._changed()
+
+    def unblock(self, a: str, b: str, both: bool = True) -> None:
+        """Lift a block."""
+        self._blocked.discard((self.index[a], self.index[b]))
+        if both:
+            self._blocked.discard((self.index[b], self.index[a]))
+        self._changed()
+
+    def is_blocked(self, a: str, b: str) -> bool:
+        return (self.index[a], self.index[b]) in self._blocked
+
+    @property
+    def blocked(self) -> list[tuple[str, str]]:
+        """Blocked edges as (from, to) names, sorted."""
+        return sorted((self.names[s], self.names[d]) for s, d in self._blocked)
+
+    def _changed(self) -> None:
+        self.version += 1
+        self._cache.clear()
+
+    # ----- array views for planners -------------------------------------------------
+    def active_mask(self) -> np.ndarray:
+        """Boolean mask over the edge arrays: True where the edge is not blocked."""
+        if "mask" not in self._cache:
+            mask = np.ones(len(self.src), dtype=bool)
+            for s, d in self._blocked:
+                i = self.edge_id(s, d)
+                if i is not None:
+                    mask[i] = False
+            self._cache["mask"] = mask
+        return self._cache["mask"]
+
+    def adjacency(self) -> list[list[tuple[int, float, int]]]:
+        """Per node: (neighbour index, weight, edge id) of unblocked out-edges, sorted by neighbour."""
+        if "adj" not in self._cache:
+            mask = self.active_mask()
+            order = np.lexsort((self.dst, self.src))
+            order = order[mask[order]]
+            adj: list[list[tuple[int, float, int]]] = [[] for _ in self.names]
+            for e, s, d, w in zip(
+                order.tolist(),
+                self.src[order].tolist(),
+                self.dst[order].tolist(),
+                self.weight[order].tolist(),
+            ):
+                adj[s].append((d, w, e))
+            self._cache["adj"] = adj
+        return self._cache["adj"]
+
+    def csr(self, reverse: bool = False):
+        """Weights of unblocked edges as a scipy CSR matrix (row = from), or its transpose."""
+        key = "csr_rev" if reverse else "csr"
+        if key not in self._cache:
+            from scipy.sparse import csr_matrix
+
+            mask = self.active_mask()
+            s, d = self.src[mask], self.dst[mask]
+            if reverse:
+                s, d = d, s
+            n = len(self.names)
+            self._cache[key] = csr_matrix((self.weight[mask], (s, d)), shape=(n, n))
+        return self._cache[key]
+
+    def min_weight_per_mm(self) -> float:
+        """The smallest weight/length ratio over edges: scales distance into an admissible heuristic."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(self.length > 0, self.weight / self.length, np.inf)
+        return float(ratio.min()) if len(ratio) and np.isfinite(ratio.min()) else 0.0
+
+
+# ----- parsing ------------------------------------------------------------------------
+def read_yaml(path: Path) -> Any:
+    """Load a YAML file; unreadable files and syntax errors become one-line ConfigErrors."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError("", "file not found", str(path)) from None
+    except IsADirectoryError:
+        raise ConfigError("", "is a directory, expected a YAML file", str(path)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError("", f"cannot read: {exc}", str(path)) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError("", f"YAML syntax error at {where}{problem}", str(path)) from None
+
+
+def _number(value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(key, f"expected a number, got {describe(value)}")
+    return float(value)
+
+
+def _positive_int(value: Any, key: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(key, f"expected a whole number ≥ 1, got {describe(value)}")
+    return value
+
+
+def _parse_grid(data: Any) -> Grid:
+    if not isinstance(data, dict):
+        raise ConfigError("", f"a grid must be a mapping, got {describe(data)}")
+    name = data.get("name", "grid")
+    if not isinstance(name, str):
+        raise ConfigError("name", f"expected text, got {describe(name)}")
+    if "layout" in data:
+        return _parse_layout(data, name)
+    if "nodes" in data:
+        return _parse_nodes(data, name)
+    raise ConfigError("", "a grid needs either `layout` or `nodes`")
+
+
+def _parse_layout(data: dict, name: str) -> Grid:
+    known = {"name", "layout", "names", "weights"}
+    for k in data:
+        if k not in known:
+            raise ConfigError(str(k), f"unknown key (known: {', '.join(sorted(known))})")
+    layout = data["layout"]
+    if not isinstance(layout, dict):
+        raise ConfigError("layout", f"expected a mapping, got {describe(layout)}")
+    for k in layout:
+        if k not in ("rows", "cols", "spacing_mm"):
+            raise ConfigError(f"layout.{k}", "unknown key (known: rows, cols, spacing_mm)")
+    for k in ("rows", "cols"):
+        if k not in layout:
+            raise ConfigError(f"layout.{k}", "missing required key")
+    rows = _positive_int(layout["rows"], "layout.rows")
+    cols = _positive_int(layout["cols"], "layout.cols")
+    spacing = _number(layout.get("spacing_mm", 1000), "layout.spacing_mm")
+    if spacing <= 0:
+        raise ConfigError("layout.spacing_mm", f"must be greater than 0 (got {spacing:g})")
+    n = rows * cols
+    names = None
+    if "names" in data:
+        names = data["names"]
+        if not isinstance(names, list) or not all(isinstance(x, str) and x for x in names):
+            raise ConfigError("names", "expected a list of node names")
+        if len(names) != n:
+            raise ConfigError("names", f"expected {n} names for {rows}×{cols}, got {len(names)}")
+        if len(set(names)) != n:
+            dup = next(x for x in names if names.count(x) > 1)
+            raise ConfigError("names", f"duplicate node name {dup!r}")
+    weights = None
+    if data.get("weights") is not None:
+        weights = _parse_matrix(data["weights"], n)
+    return Grid.from_layout(rows, cols, spacing, weights=weights, names=names, name=name)
+
+
+def _parse_matrix(rows_data: Any, n: int) -> np.ndarray:
+    if not isinstance(rows_data, list):
+        raise ConfigError("weights", "expected a list of rows")
+    if len(rows_data) != n:
+        raise ConfigError("weights", f"matrix has {len(rows_data)} rows, the grid has {n} nodes")
+    out = np.zeros((n, n))
+    for i, row in enumerate(rows_data):
+        if not isinstance(row, list):
+            raise ConfigError(f"weights[{i}]", f"expected a list, got {describe(row)}")
+        if len(row) != n:
+            raise ConfigError(
+                f"weights[{i}]", f"row has {len(row)} entries, the matrix must be {n}×{n}"
+            )
+        for j, w in enumerate(row):
+            w = _number(w, f"weights[{i}][{j}]")
+            if w < 0:
+                raise ConfigError(f"weights[{i}][{j}]", f"weight must be positive, got {w:g}")
+            if i == j and w != 0:
+                raise ConfigError(f"weights[{i}][{j}]", "a node cannot have an edge to itself")
+            out[i, j] = w
+    return out
+
+
+def _parse_nodes(data: dict, name: str) -> Grid:
+    known = {"name", "nodes", "edges"}
+    for k in data:
+        if k not in known:
+            raise ConfigError(str(k), f"unknown key (known: {', '.join(sorted(known))})")
+    nodes = data["nodes"]
+    if not isinstance(nodes, dict) or not nodes:
+        raise ConfigError("nodes", "expected a mapping of name: [x_mm, y_mm]")
+    names, xy = [], []
+    for node, pos in nodes.items():
+        key = f"nodes.{node}"
+        if not isinstance(node, str):
+            raise ConfigError(key, "node names must be text")
+        if not isinstance(pos, list) or len(pos) != 2:
+            raise ConfigError(key, f"expected [x_mm, y_mm], got {describe(pos)}")
+        names.append(node)
+        xy.append((_number(pos[0], key + "[0]"), _number(pos[1], key + "[1]")))
+    index = {n: i for i, n in enumerate(names)}
+    edges = data.get("edges")
+    if not isinstance(edges, list):
+        raise ConfigError("edges", "expected a list of [from, to, weight] rows")
+    src, dst, weight, length = [], [], [], []
+    seen: set[tuple[int, int]] = set()
+    for k, row in enumerate(edges):
+        key = f"edges[{k}]"
+        opts: dict = {}
+        if isinstance(row, dict):
+            opts = dict(row)
+            row = [opts.pop("from", None), opts.pop("to", None), opts.pop("weight", None)]
+        elif isinstance(row, list) and len(row) == 4 and isinstance(row[3], dict):
+            opts = dict(row[3])
+            row = row[:3]
+        if not isinstance(row, list) or len(row) != 3:
+            raise ConfigError(key, f"expected [from, to, weight], got {describe(row)}")
+        for opt in opts:
+            if opt not in ("both", "length_mm"):
+                raise ConfigError(f"{key}.{opt}", "unknown key (known: both, length_mm)")
+        a, b, w = row
+        for end, label in ((a, "from"), (b, "to")):
+            if end not in index:
+                raise ConfigError(
+                    key, f"{label} {end!r} is not a node (nodes: {', '.join(names)})"
+                )
+        if a == b:
+            raise ConfigError(key, f"edge from {a!r} to itself")
+        w = _number(w, f"{key}.weight")
+        if w <= 0:
+            raise ConfigError(f"{key}.weight", f"weight must be positive, got {w:g}")
+        both = opts.get("both", False)
+        if not isinstance(both, bool):
+            raise ConfigError(f"{key}.both", f"expected true or false, got {describe(both)}")
+        ln = opts.get("length_mm")
+        pa, pb = xy[index[a]], xy[index[b]]
+        ln = math.dist(pa, pb) if ln is None else _number(ln, f"{key}.length_mm")
+        if ln <= 0:
+            raise ConfigError(f"{key}.length_mm", "edge length must be positive")
+        pairs = [(index[a], index[b])] + ([(index[b], index[a])] if both else [])
+        for s, d in pairs:
+            if (s, d) in seen:
+                raise ConfigError(key, f"duplicate edge {names[s]}→{names[d]}")
+            seen.add((s, d))
+            src.append(s)
+            dst.append(d)
+            weight.append(w)
+            length.append(ln)
+    return Grid(name, names, np.array(xy), np.array(src, dtype=np.int64),
+                np.array(dst, dtype=np.int64), np.array(weight), np.array(length))

@@ -1,0 +1,202 @@
+"""Mission files: schema, loading, `--set` overrides and one-line validation errors.
+
+A mission names a grid, a start pose, a goal, a planner and a robot; later sections
+(`control`, `guards`, `sim`, `hardware`, …) are dataclasses owned by the modules that use
+them and validated by `gridbt.schema`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from gridbt import schema
+from gridbt.control import ControlConfig
+from gridbt.errors import ConfigError
+from gridbt.grid import Grid, read_yaml
+
+HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
+PLANNERS = ("greedy", "dijkstra", "bfs", "dfs", "astar", "fastest")
+ROBOTS = ("sim", "robotino")
+
+
+def heading_name(deg: float) -> str:
+    """'N' for 90°, or the number of degrees when not a compass direction."""
+    deg = deg % 360.0
+    for name, value in HEADINGS.items():
+        if abs(deg - value) < 1e-9:
+            return name
+    return f"{deg:g}°"
+
+
+def parse_heading(value: Any, key: str) -> float:
+    """N, E, S, W (any case) or degrees counter-clockwise from east, normalised to [0, 360)."""
+    if isinstance(value, str) and value.strip().upper() in HEADINGS:
+        return HEADINGS[value.strip().upper()]
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value) % 360.0
+    raise ConfigError(key, f"{schema.describe(value)} is not a heading (N, E, S, W or degrees)")
+
+
+@dataclass(frozen=True)
+class Pose2:
+    """A node and an optional heading in degrees (world frame)."""
+
+    node: str
+    heading: float | None = None
+
+
+def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
+    if isinstance(data, str):
+        data = {"node": data}
+    if not isinstance(data, dict):
+        raise ConfigError(key, f"expected a mapping like {{node: A, heading: N}}, got "
+                          f"{schema.describe(data)}")
+    for k in data:
+        if k not in ("node", "heading"):
+            raise ConfigError(f"{key}.{k}", "unknown key (known: node, heading)")
+    if "node" not in data:
+        raise ConfigError(f"{key}.node", "missing required key")
+    node = data["node"]
+    if not isinstance(node, str):
+        node = str(node) if isinstance(node, int) and not isinstance(node, bool) else node
+    if not isinstance(node, str):
+        raise ConfigError(f"{key}.node", f"expected a node name, got {schema.describe(node)}")
+    if "heading" in data and data["heading"] is not None:
+        heading = parse_heading(data["heading"], f"{key}.heading")
+    elif need_heading:
+        raise ConfigError(f"{key}.heading", "missing required key (N, E, S, W or degrees)")
+    else:
+        heading = None
+    return Pose2(node, heading)
+
+
+@dataclass
+class Mission:
+    """A validated mission: everything the planner, the tree and the adapters need."""
+
+    name: str
+    grid: Grid
+    start: Pose2
+    goal: Pose2
+    planner: str = "dijkstra"
+    robot: str = "sim"
+    control: ControlConfig = field(default_factory=ControlConfig)
+    calibration: Path | None = None
+    source: Path | None = None
+    raw: dict = field(default_factory=dict)
+
+    @property
+    def base_dir(self) -> Path:
+        """Folder that relative paths in the mission are read from."""
+        return self.source.parent if self.source else Path.cwd()
+
+
+#: Sections held as typed dataclasses: key -> class. Modules add theirs here.
+SECTIONS: dict[str, type] = {
+    "control": ControlConfig,
+}
+
+_CORE = ("name", "grid", "start", "goal", "planner", "robot", "calibration")
+
+
+def apply_overrides(data: dict, overrides: list[str] | None) -> dict:
+    """Apply `KEY=VALUE` overrides (dotted key, YAML-typed value) to mission data."""
+    for item in overrides or []:
+        if "=" not in item:
+            raise ConfigError("--set", f"expected KEY=VALUE, got {item!r}")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        try:
+            value = yaml.safe_load(text) if text.strip() else ""
+        except yaml.YAMLError:
+            raise ConfigError(f"--set {key}", f"value {text!r} is not valid YAML") from None
+        schema.set_dotted(data, key, value)
+    return data
+
+
+def load_mission(path: str | Path, overrides: list[str] | None = None) -> Mission:
+    """Read, override and validate a mission file; raises ConfigError naming file and key."""
+    path = Path(path)
+    data = read_yaml(path)
+    try:
+        if not isinstance(data, dict):
+            raise ConfigError("", f"a mission must be a mapping at the top level, got "
+                              f"{schema.describe(data)}")
+        data = apply_overrides(data, overrides)
+        return mission_from_data(data, path)
+    except ConfigError as exc:
+        raise exc.with_source(str(path)) from None
+
+
+def mission_from_data(data: dict, source: Path | None = None) -> Mission:
+    """Validate mission data (already overridden); relative paths resolve against `source`."""
+    base = source.parent if source else Path.cwd()
+    known = _CORE + tuple(SECTIONS)
+    for k in data:
+        if k not in known:
+            raise ConfigError(str(k), f"unknown key (known: {', '.join(known)})")
+    for k in ("grid", "start", "goal"):
+        if k not in data:
+            raise ConfigError(k, "missing required key")
+    name = data.get("name", source.stem if source else "mission")
+    if not isinstance(name, str):
+        raise ConfigError("name", f"expected text, got {schema.describe(name)}")
+    grid = _load_grid(data["grid"], base)
+    start = _parse_pose(data["start"], "start", need_heading=True)
+    goal = _parse_pose(data["goal"], "goal", need_heading=False)
+    for key, pose in (("start", start), ("goal", goal)):
+        if pose.node not in grid:
+            raise ConfigError(
+                f"{key}.node",
+                f"{pose.node!r} is not a node of grid {grid.name} (nodes: {grid.describe_nodes()})",
+            )
+    planner = data.get("planner", "dijkstra")
+    if planner not in PLANNERS:
+        raise ConfigError("planner", f"{schema.describe(planner)} is not a planner "
+                          f"(planners: {', '.join(PLANNERS)})")
+    robot = data.get("robot", "sim")
+    if robot not in ROBOTS:
+        raise ConfigError("robot", f"{schema.describe(robot)} is not one of {', '.join(ROBOTS)}")
+    calibration = data.get("calibration")
+    if calibration is not None:
+        if not isinstance(calibration, str):
+            raise ConfigError("calibration", "expected a path to a calibration file")
+        calibration = (base / calibration).resolve()
+        if not calibration.is_file():
+            raise ConfigError("calibration", f"file not found: {calibration}")
+    sections = {k: schema.load(cls, data.get(k), k) for k, cls in SECTIONS.items()}
+    fields = {f.name for f in dataclasses.fields(Mission)}
+    extra = {k: v for k, v in sections.items() if k not in fields}
+    mission = Mission(
+        name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
+        calibration=calibration, source=source, raw=data,
+        **{k: v for k, v in sections.items() if k in fields},
+    )
+    for k, v in extra.items():
+        setattr(mission, k, v)
+    return mission
+
+
+def _load_grid(value: Any, base: Path) -> Grid:
+    if isinstance(value, str):
+        path = (base / value).resolve()
+        try:
+            data = read_yaml(path)
+        except ConfigError as exc:
+            raise ConfigError("grid", f"{value}: {exc.message}") from None
+        try:
+            return Grid.from_data(data)
+        except ConfigError as exc:
+            raise ConfigError(f"grid ({value}) {exc.key}".rstrip(), exc.message) from None
+    if isinstance(value, dict):
+        try:
+            return Grid.from_data(value)
+        except ConfigError as exc:
+            raise exc.under("grid") from None
+    raise ConfigError("grid", f"expected a grid file path or a grid mapping, got "
+                      f"{schema.describe(value)}")

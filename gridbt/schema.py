@@ -1,0 +1,174 @@
+"""Typed config sections: load plain YAML data into dataclasses with one-line errors.
+
+Each module that owns a mission section declares it as a dataclass with defaults; field
+metadata may carry bounds (`gt`, `ge`, `le`, `lt`) and a `doc` string. `load(cls, data)`
+checks types, bounds and unknown keys and raises ConfigError with the key path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+
+from gridbt.errors import ConfigError
+
+T = TypeVar("T")
+
+_NONE = type(None)
+
+
+def describe(value: Any) -> str:
+    """A short, quoted rendering of a value for error messages."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _check_bounds(value: float, meta: typing.Mapping[str, Any], key: str) -> None:
+    for name, ok, word in (
+        ("gt", lambda v, b: v > b, "greater than"),
+        ("ge", lambda v, b: v >= b, "at least"),
+        ("lt", lambda v, b: v < b, "less than"),
+        ("le", lambda v, b: v <= b, "at most"),
+    ):
+        if name in meta and not ok(value, meta[name]):
+            raise ConfigError(key, f"must be {word} {meta[name]} (got {describe(value)})")
+
+
+def convert(tp: Any, value: Any, key: str) -> Any:
+    """Convert `value` to type `tp`, or raise ConfigError naming `key`."""
+    origin = get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = get_args(tp)
+        if value is None and _NONE in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is _NONE:
+                continue
+            try:
+                return convert(arg, value, key)
+            except ConfigError as exc:
+                errors.append(exc)
+        raise errors[0] if len(errors) == 1 else ConfigError(
+            key, f"{describe(value)} is not valid here ({'; '.join(e.message for e in errors)})"
+        )
+    if origin is Literal:
+        choices = get_args(tp)
+        if value not in choices:
+            raise ConfigError(
+                key, f"{describe(value)} is not one of {', '.join(map(str, choices))}"
+            )
+        return value
+    if origin in (list, tuple):
+        if not isinstance(value, list | tuple):
+            raise ConfigError(key, f"expected a list, got {describe(value)}")
+        args = get_args(tp)
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(value) != len(args):
+                raise ConfigError(key, f"expected {len(args)} values, got {len(value)}")
+            return tuple(convert(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+        item = args[0] if args else Any
+        out = [convert(item, v, f"{key}[{i}]") for i, v in enumerate(value)]
+        return tuple(out) if origin is tuple else out
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(key, f"expected a mapping, got {describe(value)}")
+        kt, vt = get_args(tp) or (Any, Any)
+        return {convert(kt, k, key): convert(vt, v, f"{key}.{k}") for k, v in value.items()}
+    if dataclasses.is_dataclass(tp):
+        return load(tp, value, key)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(key, f"expected true or false, got {describe(value)}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(key, f"expected a whole number, got {describe(value)}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(key, f"expected a number, got {describe(value)}")
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ConfigError(key, f"expected a finite number, got {describe(value)}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(key, f"expected text, got {describe(value)}")
+        return value
+    if isinstance(tp, type):
+        if isinstance(value, tp):
+            return value
+        raise ConfigError(key, f"expected {tp.__name__}, got {describe(value)}")
+    return value
+
+
+def load(cls: type[T], data: Any, key: str = "") -> T:
+    """Build dataclass `cls` from a mapping; unknown keys, wrong types and bounds are errors."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(key, f"expected a mapping, got {describe(data)}")
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        k = unknown[0]
+        sub = f"{key}.{k}" if key else str(k)
+        raise ConfigError(sub, f"unknown key (known: {', '.join(fields)})")
+    kwargs = {}
+    for name, f in fields.items():
+        sub = f"{key}.{name}" if key else name
+        if name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(sub, "missing required key")
+            continue
+        value = convert(hints[name], data[name], sub)
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            _check_bounds(value, f.metadata, sub)
+        kwargs[name] = value
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:
+        raise exc.under(key) if key else exc from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(key, str(exc)) from None
+
+
+def dump(obj: Any) -> Any:
+    """Plain data (dicts, lists, scalars) from a dataclass tree, e.g. for traces."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: dump(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, list | tuple):
+        return [dump(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: dump(v) for k, v in obj.items()}
+    return obj
+
+
+def set_dotted(data: dict, dotted: str, value: Any) -> None:
+    """Apply `a.b.c = value` to nested mappings, creating intermediate mappings."""
+    parts = dotted.split(".")
+    if not all(parts):
+        raise ConfigError(dotted, "empty part in dotted key")
+    node = data
+    for i, part in enumerate(parts[:-1]):
+        nxt = node.get(part)
+        if nxt is None:
+            nxt = node[part] = {}
+        if not isinstance(nxt, dict):
+            raise ConfigError(".".join(parts[: i + 1]), "is not a mapping, cannot set a key below it")
+        node = nxt
+    node[parts[-1]] = value
+
+
+def doc(meta_doc: str, default: Any = dataclasses.MISSING, **bounds: Any) -> Any:
+    """A dataclass field with a default, a doc string and bounds, e.g. `doc("cruise", 200.0, gt=0)`."""
+    meta = {"doc": meta_doc, **bounds}
+    if isinstance(default, list | dict | set):
+        value = default
+        return dataclasses.field(default_factory=lambda: type(value)(value), metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
