@@ -15,6 +15,7 @@ from typing import Any
 import yaml
 
 from gridbt import schema
+from gridbt.behaviours.guards import GuardsConfig
 from gridbt.control import ControlConfig
 from gridbt.errors import ConfigError
 from gridbt.grid import Grid, read_yaml
@@ -75,6 +76,15 @@ def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
     return Pose2(node, heading)
 
 
+@dataclass(frozen=True)
+class ExecutiveConfig:
+    """Mission section `executive:`: how the tree is ticked."""
+
+    tick_hz: float = schema.doc("tree ticks per second", 20.0, gt=0, le=1000)
+    max_time_s: float = schema.doc("give up (FAILURE 'timeout') after this mission time", 600.0,
+                                   gt=0)
+
+
 @dataclass
 class Mission:
     """A validated mission: everything the planner, the tree and the adapters need."""
@@ -86,6 +96,8 @@ class Mission:
     planner: str = "dijkstra"
     robot: str = "sim"
     control: ControlConfig = field(default_factory=ControlConfig)
+    guards: GuardsConfig = field(default_factory=GuardsConfig)
+    executive: ExecutiveConfig = field(default_factory=ExecutiveConfig)
     calibration: Path | None = None
     source: Path | None = None
     raw: dict = field(default_factory=dict)
@@ -99,6 +111,8 @@ class Mission:
 #: Sections held as typed dataclasses: key -> class. Modules add theirs here.
 SECTIONS: dict[str, type] = {
     "control": ControlConfig,
+    "guards": GuardsConfig,
+    "executive": ExecutiveConfig,
 }
 
 _CORE = ("name", "grid", "start", "goal", "planner", "robot", "calibration")

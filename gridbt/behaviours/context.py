@@ -1,0 +1,112 @@
+"""What behaviours share besides the blackboard: the robot facade, the operator, key names.
+
+Behaviours receive a RobotContext through `setup(context=...)` (py_trees passes setup
+kwargs down the tree) and never touch an adapter directly.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+from gridbt.hw.interfaces import Base, Camera, Clock, Velocity
+
+#: Blackboard keys (all at the root namespace).
+SENSORS = "sensors"      # latest SensorFrame, written before every tick
+FRAME = "frame"          # latest camera Frame or None
+PLAN = "plan"            # PlanResult of the current route
+MOTIONS = "motions"      # list[Motion] of the current route
+NAV = "nav"              # NavState: where the robot is on the grid and how far along
+OUTCOME = "outcome"      # Outcome: why the mission ended
+
+
+@dataclass
+class NavState:
+    """Where the robot stands on the grid, and which motions of the route are done."""
+
+    node: str
+    heading: float
+    done: set[int] = field(default_factory=set)
+    edge: tuple[str, str] | None = None     # the edge being followed, if any
+    edge_travelled_mm: float = 0.0          # how far along it (kept across a pause)
+    last_node: str | None = None            # the node most recently left
+
+
+@dataclass
+class Outcome:
+    """The mission's end reason, set by whichever behaviour ended it first."""
+
+    reason: str | None = None
+    detail: str | None = None
+
+    def set(self, reason: str, detail: str | None = None) -> None:
+        if self.reason is None:
+            self.reason, self.detail = reason, detail
+
+
+class Operator:
+    """Pause / resume / quit commands from keys, signals or a script (thread-safe)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._paused = False
+        self._quit = False
+        self.history: list[str] = []
+
+    def pause(self) -> None:
+        with self._lock:
+            self._paused = True
+            self.history.append("pause")
+
+    def resume(self) -> None:
+        with self._lock:
+            self._paused = False
+            self.history.append("resume")
+
+    def toggle(self) -> None:
+        with self._lock:
+            self._paused = not self._paused
+            self.history.append("pause" if self._paused else "resume")
+
+    def quit(self) -> None:
+        with self._lock:
+            self._quit = True
+            self.history.append("quit")
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    @property
+    def quit_requested(self) -> bool:
+        return self._quit
+
+
+@dataclass
+class RobotContext:
+    """The robot as behaviours see it: base, camera, clock, the last set-point and events."""
+
+    base: Base
+    camera: Camera
+    clock: Clock
+    operator: Operator = field(default_factory=Operator)
+    setpoint: Velocity = field(default_factory=Velocity)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    stopped_this_tick: bool = False
+    observation: Any = None  # the last LineObservation a skill acted on (for trace and display)
+
+    def command(self, vx: float, vy: float, omega: float) -> None:
+        """Send a velocity set-point (mm/s, deg/s) and remember it for the trace."""
+        self.setpoint = Velocity(vx, vy, omega)
+        self.base.set_velocity(vx, vy, omega)
+
+    def stop(self) -> None:
+        """Zero velocity now."""
+        self.setpoint = Velocity()
+        self.stopped_this_tick = True
+        self.base.stop()
+
+    def event(self, kind: str, **data: Any) -> None:
+        """Record an event for this tick's trace record."""
+        self.events.append({"event": kind, "t": round(self.clock.now(), 4), **data})

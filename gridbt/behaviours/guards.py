@@ -1,0 +1,116 @@
+"""Guard conditions re-checked every tick above the route, and the mission section `guards`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import py_trees
+from py_trees.common import Access, Status
+
+from gridbt.behaviours.context import NAV, SENSORS, RobotContext
+from gridbt.schema import doc
+
+
+@dataclass(frozen=True)
+class GuardsConfig:
+    """Mission section `guards:`: thresholds of the guards and of line-loss recovery."""
+
+    battery_min_v: float = doc("battery low below this (Festo motor sleep 22.5 V)", 22.5, gt=0)
+    battery_debounce_s: float = doc("battery must stay low this long", 2.0, ge=0)
+    line_lost_s: float = doc("line unseen this long starts the recovery sweep", 0.6, gt=0)
+    recovery_s: float = doc("recovery sweep time before failing with 'line lost'", 4.0, gt=0)
+    recovery_sweep_deg: float = doc("half-width of the recovery sweep", 25.0, gt=0, le=90)
+    obstacle_m: float = doc("obstacle nearer than this on a forward sensor", 0.25, gt=0)
+    obstacle_wait_s: float = doc("wait this long for an obstacle to clear", 5.0, ge=0)
+    obstacle_debounce: int = doc("consecutive near readings before the guard trips", 3, ge=1)
+    on_collision: Literal["stop", "replan"] = "stop"
+
+
+class Condition(py_trees.behaviour.Behaviour):
+    """A question about the world: SUCCESS when true, FAILURE when false (never RUNNING)."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.context: RobotContext | None = None
+
+    def setup(self, **kwargs) -> None:
+        self.context = kwargs.get("context", self.context)
+
+    def update(self) -> Status:
+        return Status.SUCCESS if self.check() else Status.FAILURE
+
+    def check(self) -> bool:
+        raise NotImplementedError
+
+
+class SensorCondition(Condition):
+    """A condition on the latest SensorFrame from the blackboard."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.bb = self.attach_blackboard_client(name=name)
+        self.bb.register_key(SENSORS, access=Access.READ)
+
+
+class CollisionDetected(SensorCondition):
+    """Collision? — the bumper is pressed."""
+
+    def __init__(self, name: str = "Collision?") -> None:
+        super().__init__(name)
+
+    def check(self) -> bool:
+        return bool(self.bb.get(SENSORS).bumper)
+
+
+class BatteryLow(SensorCondition):
+    """Battery low? — below the threshold continuously for the debounce time."""
+
+    def __init__(self, min_v: float, debounce_s: float, name: str = "Battery low?") -> None:
+        super().__init__(name)
+        self.min_v = min_v
+        self.debounce_s = debounce_s
+        self._low_since: float | None = None
+
+    def check(self) -> bool:
+        frame = self.bb.get(SENSORS)
+        if frame.battery_v >= self.min_v:
+            self._low_since = None
+            return False
+        if self._low_since is None:
+            self._low_since = frame.stamp
+        return frame.stamp - self._low_since >= self.debounce_s
+
+
+class QuitRequested(Condition):
+    """Quit requested? — the operator (key, signal or script) asked to quit."""
+
+    def __init__(self, name: str = "Quit requested?") -> None:
+        super().__init__(name)
+
+    def check(self) -> bool:
+        return self.context.operator.quit_requested
+
+
+class Paused(Condition):
+    """Paused? — the operator asked to pause."""
+
+    def __init__(self, name: str = "Paused?") -> None:
+        super().__init__(name)
+
+    def check(self) -> bool:
+        return self.context.operator.paused
+
+
+class AtNode(Condition):
+    """At goal I? — the route has brought the robot to the goal node."""
+
+    def __init__(self, node: str, name: str | None = None) -> None:
+        super().__init__(name or f"At goal {node}?")
+        self.node = node
+        self.bb = self.attach_blackboard_client(name=self.name)
+        self.bb.register_key(NAV, access=Access.READ)
+
+    def check(self) -> bool:
+        nav = self.bb.get(NAV)
+        return nav.node == self.node and nav.edge is None

@@ -1,0 +1,52 @@
+"""Route planning inside the tree: plan from where the robot stands and install the route."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import py_trees
+from py_trees.common import Access, Status
+
+from gridbt.behaviours.context import MOTIONS, NAV, OUTCOME, PLAN, RobotContext
+
+#: plan(node, heading) -> (PlanResult, motions); raises or returns a failed result.
+Planner = Callable[[str, float], tuple[Any, list]]
+#: install(motions) puts a fresh route subtree into the running tree.
+Installer = Callable[[list], None]
+
+
+class PlanRoute(py_trees.behaviour.Behaviour):
+    """Plan route — run the mission's planner from the current node and heading.
+
+    Writes the plan and its motions to the blackboard and, when the tree's route differs,
+    installs a new route subtree. FAILURE with reason "no route" when the goal is unreachable.
+    """
+
+    def __init__(self, planner: Planner, install: Installer, name: str = "Plan route") -> None:
+        super().__init__(name)
+        self.planner = planner
+        self.install = install
+        self.context: RobotContext | None = None
+        self.bb = self.attach_blackboard_client(name=name)
+        for key in (PLAN, MOTIONS, OUTCOME):
+            self.bb.register_key(key, access=Access.WRITE)
+        self.bb.register_key(NAV, access=Access.READ)
+
+    def setup(self, **kwargs) -> None:
+        self.context = kwargs.get("context", self.context)
+
+    def update(self) -> Status:
+        nav = self.bb.get(NAV)
+        result, motions = self.planner(nav.node, nav.heading)
+        if not result.ok:
+            self.bb.get(OUTCOME).set("no route", result.reason)
+            self.context.event("no route", reason=result.reason)
+            self.feedback_message = result.reason or "no route"
+            return Status.FAILURE
+        self.bb.set(PLAN, result)
+        self.bb.set(MOTIONS, motions)
+        self.install(motions)
+        self.context.event("planned", route=list(result.route), cost=result.cost)
+        self.feedback_message = " ".join(result.route)
+        return Status.SUCCESS
