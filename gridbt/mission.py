@@ -19,6 +19,7 @@ from gridbt.behaviours.guards import GuardsConfig
 from gridbt.control import ControlConfig
 from gridbt.errors import ConfigError
 from gridbt.grid import Grid, read_yaml
+from gridbt.hw.config import HardwareConfig
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 PLANNERS = ("greedy", "dijkstra", "bfs", "dfs", "astar", "fastest")
@@ -98,6 +99,7 @@ class Mission:
     control: ControlConfig = field(default_factory=ControlConfig)
     guards: GuardsConfig = field(default_factory=GuardsConfig)
     executive: ExecutiveConfig = field(default_factory=ExecutiveConfig)
+    hardware: HardwareConfig = field(default_factory=HardwareConfig)
     calibration: Path | None = None
     source: Path | None = None
     raw: dict = field(default_factory=dict)
@@ -113,6 +115,7 @@ SECTIONS: dict[str, type] = {
     "control": ControlConfig,
     "guards": GuardsConfig,
     "executive": ExecutiveConfig,
+    "hardware": HardwareConfig,
 }
 
 _CORE = ("name", "grid", "start", "goal", "planner", "robot", "calibration")
