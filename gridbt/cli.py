@@ -37,10 +37,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
     planner = args.planner or mission.planner
     result = plan(mission, planner)
     motions = route_motions(mission.grid, result.route, mission.start.heading,
-                            mission.goal.heading).motions if result.ok else []
+                            mission.goal.heading,
+                            at=mission.start.node).motions if result.ok else []
     if args.json:
         emit_json({
-            "planner": planner, "route": result.route, "cost": result.cost,
+            "planner": planner, "route": result.route, "cost": result.cost if result.ok else None,
             "motions": motions, "ties": result.ties, "expanded": result.expanded,
             **({} if result.ok else {"error": result.reason}),
         })
@@ -50,6 +51,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(f"motions: {' '.join(motions) or '(none)'}")
         for tie in result.ties:
             print(f"tie:     {' '.join(tie)}  cost {result.cost:g}")
+        if result.ties_truncated:
+            print(f"(more ties exist; only the first {len(result.ties)} are listed)")
     else:
         print(f"{mission.name}: no route: {result.reason}", file=sys.stderr)
     return EXIT_OK if result.ok else EXIT_FAILED
@@ -64,8 +67,109 @@ def _add_plan(sub: Any) -> None:
     p.set_defaults(func=cmd_plan)
 
 
+# ----- gridbt run / gridbt dot --------------------------------------------------------
+def cmd_run(args: argparse.Namespace) -> int:
+    """Run a mission on the simulator or the robot; exit 0 on SUCCESS, 1 on FAILURE."""
+    from gridbt.mission import load_mission
+    from gridbt.runner import RunOptions, run_mission
+
+    mission = load_mission(args.mission, args.set)
+    options = RunOptions(trace=args.trace, plot=args.plot, realtime=args.realtime)
+    live = None
+    keys = None
+    if not args.json and sys.stdout.isatty() and not args.no_display:
+        from gridbt.behaviours.context import Operator
+        from gridbt.display import KeyReader, LiveDisplay
+
+        options.operator = Operator()
+        live = LiveDisplay()
+        keys = KeyReader(options.operator)
+        options.observers.append(live)
+    try:
+        if live is not None:
+            keys.start()
+            with live:
+                summary, _ = run_mission(mission, options)
+        else:
+            summary, _ = run_mission(mission, options)
+    finally:
+        if keys is not None:
+            keys.close()
+    if args.json:
+        emit_json(summary.to_json())
+    elif summary.status == "SUCCESS":
+        print(f"sequence finished, robot at destination {summary.final_node}: "
+              f"route {' '.join(summary.route)} ({' '.join(summary.motions)}) in "
+              f"{summary.time_s:.1f} s, {summary.distance_mm:.0f} mm"
+              + (f", cross-track rms {summary.cross_track_rms_mm:.1f} mm"
+                 f" max {summary.cross_track_max_mm:.1f} mm"
+                 if summary.cross_track_rms_mm is not None else ""))
+    else:
+        print(f"mission failed: {summary.reason} (after {summary.time_s:.1f} s, "
+              f"at {summary.final_node or 'an edge'})", file=sys.stderr)
+    return EXIT_OK if summary.status == "SUCCESS" else EXIT_FAILED
+
+
+def _add_run(sub: Any) -> None:
+    p = sub.add_parser("run", help="run a mission (simulator by default)")
+    p.add_argument("mission")
+    p.add_argument("--trace", metavar="FILE.jsonl", help="write one JSON record per tick")
+    p.add_argument("--plot", metavar="FILE.png", help="write a figure of the run")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    p.add_argument("--realtime", action="store_true", help="run the simulator in wall time")
+    p.add_argument("--no-display", action="store_true", help="no live display on a terminal")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
+    p.set_defaults(func=cmd_run)
+
+
+def cmd_dot(args: argparse.Namespace) -> int:
+    """Render the mission's tree, with the planned route expanded, as Graphviz dot."""
+    import shutil
+
+    import py_trees
+
+    from gridbt.mission import load_mission
+    from gridbt.planning import plan
+    from gridbt.tree import build_tree, planner_for
+
+    mission = load_mission(args.mission, args.set)
+    result = plan(mission, mission.planner)
+    motions = planner_for(mission)(mission.start.node, mission.start.heading)[1] \
+        if result.ok else []
+    graph = py_trees.display.dot_tree(build_tree(mission, motions).root)
+    if not args.output:
+        sys.stdout.write(graph.to_string())
+        return EXIT_OK
+    out = args.output
+    suffix = out.rsplit(".", 1)[-1].lower() if "." in out else "dot"
+    if suffix not in ("dot", "gv", "svg", "png", "pdf"):
+        raise InputError(f"-o {out}: unknown format .{suffix} (use .dot, .svg, .png or .pdf)")
+    try:
+        if suffix in ("dot", "gv"):
+            with open(out, "w", encoding="utf-8") as fh:
+                fh.write(graph.to_string())
+        else:
+            if shutil.which("dot") is None:
+                raise InputError(f"-o {out}: rendering .{suffix} needs Graphviz's `dot`, "
+                                 "which is not installed (apt-get install graphviz); "
+                                 "-o FILE.dot works without it")
+            graph.write(out, format=suffix)
+    except OSError as exc:
+        raise InputError(f"-o {out}: cannot write: {exc.strerror or exc}") from None
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+def _add_dot(sub: Any) -> None:
+    p = sub.add_parser("dot", help="render the mission tree as Graphviz dot")
+    p.add_argument("mission")
+    p.add_argument("-o", "--output", metavar="FILE", help=".dot (default stdout), .svg or .png")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
+    p.set_defaults(func=cmd_dot)
+
+
 #: Each entry adds one sub-command to the parser.
-COMMANDS: list[Callable[[Any], None]] = [_add_plan]
+COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_run, _add_dot]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -72,7 +72,7 @@ class MissionTree:
     def route(self) -> Sequence:
         return self.guarded.children[-1]
 
-    def install(self, motions: list) -> None:
+    def install(self, motions: list, route: list[str]) -> None:
         """Replace the Route subtree with one for `motions` (first plan or a re-plan)."""
         new = build_route(motions, self.mission)
         old = self.route
@@ -81,6 +81,7 @@ class MissionTree:
                 node.setup(context=self.context)
         self.guarded.replace_child(old, new)
         self.installs += 1
+        self.routes.append(route)
 
 
 def planner_for(mission: Mission):
@@ -92,8 +93,8 @@ def planner_for(mission: Mission):
                     goal_heading=mission.goal.heading, control=mission.control)
         if not result.ok:
             return result, []
-        steps = route_motions(mission.grid, result.route, heading, mission.goal.heading)
-        return result, steps.steps
+        steps = route_motions(mission.grid, result.route, heading, mission.goal.heading, at=node)
+        return result, steps.items
     return plan
 
 
@@ -112,7 +113,7 @@ def build_tree(mission: Mission, motions: list | None = None) -> MissionTree:
         build_route(motions or [], mission),
     ])
     holder: dict[str, MissionTree] = {}
-    plan = PlanRoute(planner_for(mission), lambda m: holder["tree"].install(m))
+    plan = PlanRoute(planner_for(mission), lambda m, r: holder["tree"].install(m, r))
     root = Sequence("Mission", memory=True,
                     children=[plan, guarded, AtNode(mission.goal.node)])
     tree = MissionTree(root=root, guarded=guarded, mission=mission)

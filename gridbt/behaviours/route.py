@@ -12,8 +12,8 @@ from gridbt.behaviours.context import MOTIONS, NAV, OUTCOME, PLAN, RobotContext
 
 #: plan(node, heading) -> (PlanResult, motions); raises or returns a failed result.
 Planner = Callable[[str, float], tuple[Any, list]]
-#: install(motions) puts a fresh route subtree into the running tree.
-Installer = Callable[[list], None]
+#: install(motions, route) puts a fresh route subtree into the running tree.
+Installer = Callable[[list, list], None]
 
 
 class PlanRoute(py_trees.behaviour.Behaviour):
@@ -46,7 +46,7 @@ class PlanRoute(py_trees.behaviour.Behaviour):
             return Status.FAILURE
         self.bb.set(PLAN, result)
         self.bb.set(MOTIONS, motions)
-        self.install(motions)
+        self.install(motions, list(result.route))
         self.context.event("planned", route=list(result.route), cost=result.cost)
         self.feedback_message = " ".join(result.route)
         return Status.SUCCESS

@@ -1,0 +1,311 @@
+"""The tick loop: sense, tick the tree, enforce the safe stop, trace, display, summarise.
+
+The safe-stop invariant lives here, in one place: whenever the tree leaves RUNNING, a
+guard fires or an exception escapes a tick, the base is commanded to zero in that tick.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import py_trees
+from py_trees.common import Status
+
+from gridbt.behaviours.context import (
+    FRAME,
+    MOTIONS,
+    NAV,
+    OUTCOME,
+    PLAN,
+    SENSORS,
+    NavState,
+    Outcome,
+    RobotContext,
+)
+from gridbt.errors import GridbtError
+from gridbt.hw.interfaces import Pose
+from gridbt.mission import Mission, heading_name
+from gridbt.tree import MissionTree
+
+#: A tick observer: called after every tick with the executive (live display, tests).
+Observer = Callable[["Executive"], None]
+
+
+@dataclass
+class Summary:
+    """What `gridbt run --json` prints."""
+
+    status: str
+    reason: str | None
+    route: list[str]
+    motions: list[str]
+    time_s: float
+    distance_mm: float
+    cross_track_rms_mm: float | None
+    cross_track_max_mm: float | None
+    replans: int
+    ticks: int
+    final_node: str | None
+    final_heading_deg: float | None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        out = {k: v for k, v in self.__dict__.items() if k != "extra"}
+        out.update(self.extra)
+        return out
+
+
+def point_line_distance(p: tuple[float, float], a: tuple[float, float],
+                        b: tuple[float, float]) -> float:
+    """Distance from p to the infinite line through a and b (mm)."""
+    (ax, ay), (bx, by), (px, py) = a, b, p
+    dx, dy = bx - ax, by - ay
+    norm = math.hypot(dx, dy)
+    if norm == 0:
+        return math.hypot(px - ax, py - ay)
+    return abs(dx * (py - ay) - dy * (px - ax)) / norm
+
+
+def _round(v: float, nd: int = 2) -> float:
+    return round(float(v), nd)
+
+
+class Executive:
+    """Runs a mission tree against a RobotContext until it leaves RUNNING."""
+
+    def __init__(
+        self,
+        mission: Mission,
+        tree: MissionTree,
+        context: RobotContext,
+        trace: IO[str] | None = None,
+        truth: Callable[[], Pose] | None = None,
+        observers: list[Observer] | None = None,
+    ) -> None:
+        self.mission = mission
+        self.mtree = tree
+        self.context = context
+        self.trace = trace
+        self.truth = truth
+        self.observers = list(observers or [])
+        self.tree = py_trees.trees.BehaviourTree(tree.root)
+        self.ticks = 0
+        self.status = Status.INVALID
+        self.outcome = Outcome()
+        self.nav = NavState(node=mission.start.node, heading=float(mission.start.heading))
+        self.error: str | None = None
+        self.cross_track: list[float] = []
+        self.path: list[tuple[float, float]] = []
+        self.times: list[float] = []
+        self.odom_path: list[tuple[float, float]] = []
+        self.event_log: list[dict[str, Any]] = []
+        self.start_time = 0.0
+        self.sensors = None
+        self.bb = py_trees.blackboard.Client(name="Executive")
+        for key in (SENSORS, FRAME, NAV, OUTCOME, PLAN, MOTIONS):
+            self.bb.register_key(key, access=py_trees.common.Access.WRITE)
+
+    # ----- set-up ----------------------------------------------------------------------
+    def setup(self) -> None:
+        """Initialise the blackboard and hand the context to every behaviour."""
+        self.bb.set(NAV, self.nav)
+        self.bb.set(OUTCOME, self.outcome)
+        self.bb.set(PLAN, None)
+        self.bb.set(MOTIONS, [])
+        self.bb.set(FRAME, None)
+        self.mtree.context = self.context
+        self.tree.setup(context=self.context)
+        self.start_time = self.context.clock.now()
+
+    # ----- the loop --------------------------------------------------------------------
+    def run(self) -> Summary:
+        """Tick at the mission's rate until the tree leaves RUNNING (or time runs out)."""
+        self.setup()
+        period = 1.0 / self.mission.executive.tick_hz
+        next_t = self.start_time
+        try:
+            while True:
+                self.step()
+                if self.status != Status.RUNNING:
+                    break
+                next_t += period
+                self.context.clock.sleep_until(next_t)
+        except KeyboardInterrupt:
+            self._fail("quit", "interrupted")
+            self._record()
+        finally:
+            self._safe_stop()
+        return self.summary()
+
+    def step(self) -> Status:
+        """One tick: sense, tick, enforce the safe stop, trace, notify observers."""
+        ctx = self.context
+        ctx.events = []
+        ctx.stopped_this_tick = False
+        try:
+            self._sense()
+            self.tree.tick()
+            self.status = self.tree.root.status
+            if self.outcome.reason is None and self.status == Status.RUNNING:
+                elapsed = ctx.clock.now() - self.start_time
+                if elapsed > self.mission.executive.max_time_s:
+                    self._fail("timeout", f"mission still running after {elapsed:.0f} s")
+        except GridbtError as exc:
+            self._fail(str(exc), type(exc).__name__)
+        except Exception as exc:  # noqa: BLE001 - any escape must stop the robot
+            self.error = "".join(traceback.format_exception(exc)).strip()
+            self._fail(f"error: {type(exc).__name__}: {exc}", self.error)
+        if self.status != Status.RUNNING or self.outcome.reason is not None:
+            self._safe_stop()
+        self.ticks += 1
+        self._measure()
+        self._record()
+        for observer in self.observers:
+            observer(self)
+        return self.status
+
+    def _sense(self) -> None:
+        self.sensors = self.context.base.read()
+        self.bb.set(SENSORS, self.sensors)
+        self.bb.set(FRAME, self.context.camera.grab())
+
+    def _fail(self, reason: str, detail: str | None = None) -> None:
+        self.outcome.set(reason, detail)
+        self.context.event("failure", reason=reason)
+        self.status = Status.FAILURE
+        if self.tree.root.status == Status.RUNNING:
+            self.tree.interrupt()
+
+    def _safe_stop(self) -> None:
+        """Zero velocity; a failing base must not hide the original reason."""
+        try:
+            self.context.stop()
+        except Exception as exc:  # noqa: BLE001
+            self.context.event("stop failed", error=str(exc))
+
+    # ----- measurements and trace ------------------------------------------------------
+    def position_at(self, t: float) -> tuple[float, float] | None:
+        """Where the robot was (truth in sim, else odometry) at clock time t."""
+        path = self.path if self.truth is not None else self.odom_path
+        if not path:
+            return None
+        import bisect
+
+        i = min(bisect.bisect_left(self.times, t), len(path) - 1)
+        return path[i]
+
+    def _measure(self) -> None:
+        self.times.append(self.context.clock.now())
+        if self.sensors is not None:
+            o = self.sensors.odometry
+            self.odom_path.append((o.x, o.y))
+        if self.truth is None:
+            return
+        pose = self.truth()
+        self.path.append((pose.x, pose.y))
+        edge = self.nav.edge
+        if edge is not None and self.status == Status.RUNNING:
+            grid = self.mission.grid
+            d = point_line_distance((pose.x, pose.y), grid.position(edge[0]),
+                                    grid.position(edge[1]))
+            self.cross_track.append(d)
+
+    def active_name(self) -> str | None:
+        tip = self.tree.root.tip()
+        return tip.name if tip is not None else None
+
+    def _record(self) -> None:
+        ctx = self.context
+        self.event_log.extend(ctx.events)
+        if self.trace is None:
+            return
+        rec: dict[str, Any] = {
+            "t": _round(ctx.clock.now() - self.start_time, 3),
+            "tick": self.ticks,
+            "status": self.status.name,
+            "active": self.active_name(),
+            "setpoint": [_round(ctx.setpoint.vx), _round(ctx.setpoint.vy),
+                         _round(ctx.setpoint.omega)],
+            "node": self.nav.node,
+            "edge": list(self.nav.edge) if self.nav.edge else None,
+        }
+        s = self.sensors
+        if s is not None:
+            rec["sensors"] = {
+                "odom": [_round(s.odometry.x), _round(s.odometry.y), _round(s.odometry.phi_deg)],
+                "vel": [_round(s.velocity.vx), _round(s.velocity.vy), _round(s.velocity.omega)],
+                "bumper": s.bumper,
+                "battery_v": _round(s.battery_v, 3),
+                "min_distance_m": _round(min(s.distances_m), 3) if s.distances_m else None,
+            }
+        if self.truth is not None and self.path:
+            rec["truth"] = [_round(self.path[-1][0]), _round(self.path[-1][1])]
+        obs = ctx.observation
+        if obs is not None:
+            rec["line"] = {
+                "lost": obs.lost,
+                "offset_mm": None if obs.offset_mm is None else _round(obs.offset_mm),
+                "heading_deg": None if obs.heading_deg is None else _round(obs.heading_deg),
+                "crossing": obs.crossing_seen,
+                "quality": _round(obs.quality, 3),
+            }
+        if ctx.events:
+            rec["events"] = ctx.events
+        if self.status != Status.RUNNING:
+            rec["reason"] = self.outcome.reason
+            if self.error:
+                rec["error"] = self.error
+        self.trace.write(json.dumps(rec) + "\n")
+        self.trace.flush()
+
+    # ----- summary ---------------------------------------------------------------------
+    def summary(self) -> Summary:
+        ok = self.status == Status.SUCCESS
+        plan = self.bb.get(PLAN)
+        motions = self.bb.get(MOTIONS) or []
+        path = self.path if self.truth is not None else self.odom_path
+        distance = sum(math.dist(a, b) for a, b in zip(path, path[1:]))
+        ct = self.cross_track
+        rms = math.sqrt(sum(d * d for d in ct) / len(ct)) if ct else None
+        heading = None
+        if self.truth is not None:
+            heading = self.truth().phi_deg % 360.0
+        elif self.sensors is not None:
+            heading = self.sensors.odometry.phi_deg % 360.0
+        return Summary(
+            status="SUCCESS" if ok else "FAILURE",
+            reason=None if ok else (self.outcome.reason or "failed"),
+            route=list(plan.route) if plan is not None else [],
+            motions=[m.kind for m in motions],
+            time_s=_round(self.context.clock.now() - self.start_time, 3),
+            distance_mm=_round(distance, 1),
+            cross_track_rms_mm=None if rms is None else _round(rms, 2),
+            cross_track_max_mm=None if not ct else _round(max(ct), 2),
+            replans=max(0, self.mtree.installs - 1),
+            ticks=self.ticks,
+            final_node=self.nav.node if self.nav.edge is None else None,
+            final_heading_deg=None if heading is None else _round(heading, 2),
+        )
+
+
+def describe_heading(deg: float) -> str:
+    """Compass name of a heading for the display."""
+    return heading_name(round(deg / 90.0) * 90.0) if abs(deg / 90.0 - round(deg / 90.0)) < 0.1 \
+        else f"{deg:.0f}°"
+
+
+def open_trace(path: str | Path | None) -> IO[str] | None:
+    """Open the JSONL trace for writing (line by line, flushed as it goes)."""
+    if path is None:
+        return None
+    try:
+        return open(path, "w", encoding="utf-8", buffering=1)
+    except OSError as exc:
+        from gridbt.errors import InputError
+        raise InputError(f"--trace {path}: cannot write: {exc.strerror}") from None
