@@ -1,0 +1,445 @@
+"""Planners by name: greedy, dijkstra, bfs, dfs, astar and the turn-aware `fastest`.
+
+Every planner honours the grid's blocked edges (it reads `grid.csr()` / the unblocked
+adjacency, which are rebuilt whenever the blocked set changes), so re-planning from the
+robot's current node and heading is just another call of `plan_from`.
+
+The optimal planners also report ties: every other route of the same optimal cost. They
+are found by walking back from the goal over "tight" in-edges (dist[u] + w == dist[v])
+of the planner's own distance labels, so they cost little beyond the search itself; at
+most MAX_TIES are listed (`ties_truncated` says when more exist).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gridbt.control import ControlConfig
+from gridbt.errors import InputError
+from gridbt.grid import Grid
+from gridbt.motions import compass_index, diagonal_error, edge_compass
+
+#: At most this many tie routes are reported per plan.
+MAX_TIES = 100
+#: Relative tolerance for "equal cost" (float sums along different routes).
+REL_EPS = 1e-9
+INF = math.inf
+
+
+@dataclass
+class PlanResult:
+    """Outcome of one planning call; `route` is [] when start == goal or on failure."""
+
+    ok: bool
+    route: list[str]
+    cost: float
+    expanded: int
+    ties: list[list[str]] = field(default_factory=list)
+    reason: str | None = None
+    planner: str = ""
+    ties_truncated: bool = False
+
+
+Planner = Callable[..., PlanResult]
+
+
+# ----- shared helpers -------------------------------------------------------------------
+def _lists(grid: Grid) -> tuple[list[int], list[int], list[float]]:
+    """Unblocked out-edges as Python lists (CSR indptr, neighbour, weight), cached on the grid."""
+    key = "planning.lists"
+    if key not in grid._cache:
+        m = grid.csr()
+        grid._cache[key] = (m.indptr.tolist(), m.indices.tolist(), m.data.tolist())
+    return grid._cache[key]
+
+
+def _tol(cost: float) -> float:
+    return REL_EPS * max(1.0, abs(cost))
+
+
+def _fail(planner: str, reason: str, expanded: int) -> PlanResult:
+    return PlanResult(False, [], INF, expanded, [], reason, planner)
+
+
+def _unreachable(grid: Grid, planner: str, s: int, t: int, expanded: int) -> PlanResult:
+    blocked = len(grid.blocked)
+    extra = f" with {blocked} blocked edge{'s' * (blocked != 1)}" if blocked else ""
+    return _fail(planner, f"{grid.names[t]} cannot be reached from {grid.names[s]}{extra}",
+                 expanded)
+
+
+def _walk_back(parent: dict[int, int] | np.ndarray, s: int, t: int) -> list[int]:
+    route = [t]
+    while route[-1] != s:
+        route.append(int(parent[route[-1]]))
+    route.reverse()
+    return route
+
+
+def _tie_paths(
+    targets: list[int],
+    source: int,
+    dist: Callable[[int], float],
+    preds: Callable[[int], list[tuple[int, float]]],
+    node_of: Callable[[int], int],
+    limit: int,
+) -> tuple[list[tuple[int, ...]], bool]:
+    """Distinct node routes of every optimal path, walking tight in-edges back from `targets`.
+
+    A predecessor u of v is tight when dist(u) + w == dist(v) (relative REL_EPS). Labels
+    must be real path costs and exact on optimal routes; then every walk ends at `source`.
+    Returns at most `limit` routes and whether more exist.
+    """
+    found: list[tuple[int, ...]] = []
+    seen: set[tuple[int, ...]] = set()
+    for target in targets:
+        stack: list[tuple[int, list[int]]] = [(target, [target])]
+        while stack:
+            v, path = stack.pop()
+            if v == source:
+                nodes: list[int] = []
+                for st in reversed(path):
+                    n = node_of(st)
+                    if not nodes or nodes[-1] != n:
+                        nodes.append(n)
+                key = tuple(nodes)
+                if key not in seen:
+                    if len(found) >= limit:
+                        return found, True
+                    seen.add(key)
+                    found.append(key)
+                continue
+            dv = dist(v)
+            tight = [u for u, w in preds(v) if abs(dist(u) + w - dv) <= _tol(dv)]
+            for u in reversed(sorted(tight)):
+                stack.append((u, path + [u]))
+    return found, False
+
+
+def _csr_preds(rev: Any) -> Callable[[int], list[tuple[int, float]]]:
+    """In-edges (source, cost) of a node from a reversed CSR matrix."""
+    indptr, indices, data = rev.indptr, rev.indices, rev.data
+
+    def preds(v: int) -> list[tuple[int, float]]:
+        a, b = indptr[v], indptr[v + 1]
+        return list(zip(indices[a:b].tolist(), data[a:b].tolist(), strict=True))
+
+    return preds
+
+
+def _finish(
+    grid: Grid,
+    planner: str,
+    s: int,
+    t: int,
+    route_idx: list[int],
+    cost: float,
+    expanded: int,
+    dist: Callable[[int], float],
+    with_ties: bool,
+) -> PlanResult:
+    """Assemble a successful optimal result, with ties from the planner's labels."""
+    ties: list[list[str]] = []
+    truncated = False
+    if with_ties:
+        paths, truncated = _tie_paths([t], s, dist, _csr_preds(grid.csr(reverse=True)), lambda v: v,
+                                      MAX_TIES + 1)
+        own = tuple(route_idx)
+        others = sorted(p for p in paths if p != own)
+        truncated = truncated or len(others) > MAX_TIES
+        ties = [[grid.names[i] for i in p] for p in others[:MAX_TIES]]
+    return PlanResult(True, [grid.names[i] for i in route_idx], float(cost), expanded, ties,
+                      None, planner, truncated)
+
+
+# ----- greedy ---------------------------------------------------------------------------
+def greedy(grid: Grid, start: str, goal: str, **_: Any) -> PlanResult:
+    """From each node take the cheapest unblocked edge to an unvisited node; a dead end fails."""
+    s, t = grid.index[start], grid.index[goal]
+    if s == t:
+        return PlanResult(True, [], 0.0, 0, planner="greedy")
+    indptr, indices, data = _lists(grid)
+    route, visited, cost = [s], {s}, 0.0
+    while route[-1] != t:
+        u = route[-1]
+        best = None
+        for j in range(indptr[u], indptr[u + 1]):
+            v, w = indices[j], data[j]
+            if v not in visited and (best is None or w < best[1]):
+                best = (v, w)
+        if best is None:
+            names = " ".join(grid.names[i] for i in route)
+            return _fail("greedy", f"dead end at {grid.names[u]}: no unblocked edge to an "
+                         f"unvisited node (route so far {names})", len(route))
+        route.append(best[0])
+        visited.add(best[0])
+        cost += best[1]
+    return PlanResult(True, [grid.names[i] for i in route], cost, len(route) - 1, [], None,
+                      "greedy")
+
+
+# ----- dijkstra -------------------------------------------------------------------------
+def dijkstra(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
+    """Cheapest route via scipy.sparse.csgraph.dijkstra (C speed); expanded = nodes settled."""
+    from scipy.sparse.csgraph import dijkstra as sp_dijkstra
+
+    s, t = grid.index[start], grid.index[goal]
+    if s == t:
+        return PlanResult(True, [], 0.0, 0, planner="dijkstra")
+    dist, pred = sp_dijkstra(grid.csr(), directed=True, indices=s, return_predecessors=True)
+    expanded = int(np.isfinite(dist).sum())
+    if not np.isfinite(dist[t]):
+        return _unreachable(grid, "dijkstra", s, t, expanded)
+    return _finish(grid, "dijkstra", s, t, _walk_back(pred, s, t), float(dist[t]), expanded,
+                   lambda v: float(dist[v]), ties)
+
+
+# ----- bfs ------------------------------------------------------------------------------
+def bfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
+    """Level by level from the start, keeping the cheapest arrival per node until none improves."""
+    s, t = grid.index[start], grid.index[goal]
+    if s == t:
+        return PlanResult(True, [], 0.0, 0, planner="bfs")
+    indptr, indices, data = _lists(grid)
+    dist = {s: 0.0}
+    parent: dict[int, int] = {}
+    frontier, expanded = [s], 0
+    while frontier:
+        nxt: list[int] = []
+        queued: set[int] = set()
+        for u in frontier:
+            expanded += 1
+            du = dist[u]
+            for j in range(indptr[u], indptr[u + 1]):
+                v, g = indices[j], du + data[j]
+                if g < dist.get(v, INF):
+                    dist[v] = g
+                    parent[v] = u
+                    if v not in queued:
+                        queued.add(v)
+                        nxt.append(v)
+        frontier = nxt
+    if t not in dist:
+        return _unreachable(grid, "bfs", s, t, expanded)
+    return _finish(grid, "bfs", s, t, _walk_back(parent, s, t), dist[t], expanded,
+                   lambda v: dist.get(v, INF), ties)
+
+
+# ----- dfs ------------------------------------------------------------------------------
+def dfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
+    """Depth first, cheapest edge first, pruning by best arrival and by bound + admissible h."""
+    s, t = grid.index[start], grid.index[goal]
+    if s == t:
+        return PlanResult(True, [], 0.0, 0, planner="dfs")
+    indptr, indices, data = _lists(grid)
+    h = _heuristic(grid, t)
+    order: dict[int, list[int]] = {}
+    best = {s: 0.0}
+    bound, best_route, expanded = INF, None, 1
+    path, gs, its = [s], [0.0], [0]
+    while path:
+        u, i = path[-1], its[-1]
+        slots = order.get(u)
+        if slots is None:
+            slots = order[u] = sorted(range(indptr[u], indptr[u + 1]),
+                                      key=lambda j: (data[j], indices[j]))
+        if u == t or i >= len(slots):
+            path.pop()
+            gs.pop()
+            its.pop()
+            continue
+        its[-1] = i + 1
+        j = slots[i]
+        v, g = indices[j], gs[-1] + data[j]
+        if g >= best.get(v, INF) or g + h[v] > bound + _tol(bound):
+            continue
+        best[v] = g
+        expanded += 1
+        if v == t:
+            if g < bound:
+                bound, best_route = g, path + [v]
+            continue
+        path.append(v)
+        gs.append(g)
+        its.append(0)
+    if best_route is None:
+        return _unreachable(grid, "dfs", s, t, expanded)
+    return _finish(grid, "dfs", s, t, best_route, bound, expanded,
+                   lambda v: best.get(v, INF), ties)
+
+
+# ----- astar ----------------------------------------------------------------------------
+def _heuristic(grid: Grid, t: int) -> list[float]:
+    """Straight-line distance to t × the smallest weight per mm of straight span: consistent."""
+    span = np.hypot(*(grid.xy[grid.dst] - grid.xy[grid.src]).T)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(span > 0, grid.weight / span, np.inf)
+    r = float(ratio.min()) if len(ratio) else 0.0
+    r = min(r, grid.min_weight_per_mm()) if np.isfinite(r) else 0.0
+    return (np.hypot(*(grid.xy - grid.xy[t]).T) * r).tolist()
+
+
+def astar(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
+    """A*: f = g + h with h = straight-line distance × grid min weight/mm (admissible)."""
+    s, t = grid.index[start], grid.index[goal]
+    if s == t:
+        return PlanResult(True, [], 0.0, 0, planner="astar")
+    indptr, indices, data = _lists(grid)
+    h = _heuristic(grid, t)
+    g = {s: 0.0}
+    parent: dict[int, int] = {}
+    closed: set[int] = set()
+    heap = [(h[s], 0.0, s)]
+    push, pop = heapq.heappush, heapq.heappop
+    found = INF
+    while heap:
+        f, gu, u = pop(heap)
+        if f > found + _tol(found):
+            break
+        if u in closed:
+            continue
+        closed.add(u)
+        if u == t:
+            found = gu
+            if not ties:
+                break
+            continue
+        for j in range(indptr[u], indptr[u + 1]):
+            v = indices[j]
+            gv = gu + data[j]
+            if gv < g.get(v, INF):
+                g[v] = gv
+                parent[v] = u
+                push(heap, (gv + h[v], gv, v))
+    if t not in closed:
+        return _unreachable(grid, "astar", s, t, len(closed))
+    return _finish(grid, "astar", s, t, _walk_back(parent, s, t), g[t], len(closed),
+                   lambda v: g.get(v, INF), ties)
+
+
+# ----- fastest (turn-aware) ---------------------------------------------------------------
+def _state_graph(grid: Grid, control: ControlConfig):
+    """CSR over (node, compass heading) states: drive along an edge, or turn 90° in place."""
+    key = ("planning.states", control.speed_mm_s, control.turn_speed_deg_s)
+    if key not in grid._cache:
+        from scipy.sparse import csr_matrix
+
+        mask = grid.active_mask()
+        ek = edge_compass(grid)
+        bad = np.flatnonzero(mask & (ek < 0))
+        if len(bad):
+            raise diagonal_error(grid, int(bad[0]))
+        n = len(grid)
+        src, dst, k = grid.src[mask], grid.dst[mask], ek[mask]
+        turn = 90.0 / control.turn_speed_deg_s
+        base = np.arange(n * 4)
+        node, hk = np.divmod(base, 4)
+        rows = np.concatenate([src * 4 + k, base, base])
+        cols = np.concatenate([dst * 4 + k, node * 4 + (hk + 1) % 4, node * 4 + (hk - 1) % 4])
+        cost = np.concatenate([grid.length[mask] / control.speed_mm_s,
+                               np.full(2 * n * 4, turn)])
+        fwd = csr_matrix((cost, (rows, cols)), shape=(4 * n, 4 * n))
+        grid._cache[key] = (fwd, fwd.T.tocsr(), turn)
+    return grid._cache[key]
+
+
+def fastest(
+    grid: Grid,
+    start: str,
+    goal: str,
+    *,
+    start_heading: float | None = None,
+    goal_heading: float | None = None,
+    control: ControlConfig | None = None,
+    ties: bool = True,
+    **_: Any,
+) -> PlanResult:
+    """Least time over (node, heading) states: length / speed + 90°/turn speed per quarter turn."""
+    from scipy.sparse.csgraph import dijkstra as sp_dijkstra
+
+    control = control or ControlConfig()
+    if start_heading is None:
+        raise InputError("fastest: the start heading is needed to plan turns")
+    s, t = grid.index[start], grid.index[goal]
+    k0 = compass_index(start_heading, "start heading")
+    kg = None if goal_heading is None else compass_index(goal_heading, "goal heading")
+    fwd, rev, turn = _state_graph(grid, control)
+
+    def final_turn(k: int) -> float:
+        return 0.0 if kg is None else min((kg - k) % 4, (k - kg) % 4) * turn
+
+    if s == t:
+        return PlanResult(True, [], final_turn(k0), 0, planner="fastest")
+    src_state = s * 4 + k0
+    dist, pred = sp_dijkstra(fwd, directed=True, indices=src_state, return_predecessors=True)
+    expanded = int(np.isfinite(dist).sum())
+    totals = [float(dist[t * 4 + k]) + final_turn(k) for k in range(4)]
+    best = min(totals)
+    if not math.isfinite(best):
+        return _unreachable(grid, "fastest", s, t, expanded)
+    k_best = totals.index(best)
+    states = _walk_back(pred, src_state, t * 4 + k_best)
+    route_idx = [states[0] // 4]
+    for st in states[1:]:
+        if st // 4 != route_idx[-1]:
+            route_idx.append(st // 4)
+    tie_list: list[list[str]] = []
+    truncated = False
+    if ties:
+        targets = [t * 4 + k for k in range(4) if abs(totals[k] - best) <= _tol(best)]
+        paths, truncated = _tie_paths(targets, src_state, lambda v: float(dist[v]), _csr_preds(rev),
+                                      lambda st: st // 4, MAX_TIES + 1)
+        others = sorted(p for p in paths if p != tuple(route_idx))
+        truncated = truncated or len(others) > MAX_TIES
+        tie_list = [[grid.names[i] for i in p] for p in others[:MAX_TIES]]
+    return PlanResult(True, [grid.names[i] for i in route_idx], best, expanded, tie_list,
+                      None, "fastest", truncated)
+
+
+#: Planner registry by mission name.
+PLANNERS: dict[str, Planner] = {
+    "greedy": greedy,
+    "dijkstra": dijkstra,
+    "bfs": bfs,
+    "dfs": dfs,
+    "astar": astar,
+    "fastest": fastest,
+}
+
+
+def plan_from(
+    grid: Grid,
+    planner: str,
+    start: str,
+    heading: float | None,
+    goal: str,
+    goal_heading: float | None = None,
+    control: ControlConfig | None = None,
+    *,
+    ties: bool = True,
+) -> PlanResult:
+    """Plan on `grid` (blocked edges honoured) from a node and heading; used for re-planning too."""
+    if planner not in PLANNERS:
+        raise InputError(f"{planner!r} is not a planner (planners: {', '.join(PLANNERS)})")
+    for what, node in (("start", start), ("goal", goal)):
+        if node not in grid:
+            raise InputError(f"{what} {node!r} is not a node of grid {grid.name} "
+                             f"(nodes: {grid.describe_nodes()})")
+    return PLANNERS[planner](grid, start, goal, start_heading=heading, goal_heading=goal_heading,
+                             control=control, ties=ties)
+
+
+def plan(mission: Any, planner_name: str | None = None) -> PlanResult:
+    """Plan the mission's route with `planner_name` (default: the mission's planner)."""
+    name = planner_name or mission.planner
+    if name not in PLANNERS:
+        raise InputError(f"--planner: {name!r} is not a planner (planners: "
+                         f"{', '.join(PLANNERS)})")
+    return plan_from(mission.grid, name, mission.start.node, mission.start.heading,
+                     mission.goal.node, mission.goal.heading, mission.control)

@@ -1,0 +1,151 @@
+"""Planners on the lab mission (SPEC §3 values), blocked edges, start == goal, failures."""
+
+from pathlib import Path
+
+import pytest
+
+from gridbt.control import ControlConfig
+from gridbt.errors import InputError
+from gridbt.grid import Grid
+from gridbt.mission import load_mission
+from gridbt.motions import route_motions
+from gridbt.planning import MAX_TIES, PLANNERS, plan, plan_from
+
+LAB = Path(__file__).resolve().parents[1] / "missions" / "lab_a_to_i.yaml"
+OPTIMAL = ("dijkstra", "bfs", "dfs", "astar")
+
+
+@pytest.fixture()
+def lab():
+    return load_mission(LAB)
+
+
+def test_greedy_lab_route(lab):
+    r = plan(lab, "greedy")
+    assert r.ok and r.route == list("ABEFI") and r.cost == 10
+    assert r.ties == []
+
+
+def test_dijkstra_lab_route(lab):
+    r = plan(lab, "dijkstra")
+    assert r.ok and r.route == list("ADGHI") and r.cost == 7
+    assert r.ties == []
+
+
+@pytest.mark.parametrize("name", OPTIMAL)
+def test_optimal_planners_cost_7(lab, name):
+    r = plan(lab, name)
+    assert r.ok and r.cost == 7 and r.route == list("ADGHI") and r.expanded > 0
+
+
+def test_mission_planner_is_the_default(lab):
+    assert plan(lab).planner == "dijkstra"
+
+
+def test_dijkstra_motions_from_a_facing_north(lab):
+    r = plan(lab, "dijkstra")
+    assert route_motions(lab.grid, r.route, lab.start.heading).motions == list("SSRSS")
+    south = load_mission(LAB, ["goal.heading=S"])
+    assert route_motions(south.grid, r.route, south.start.heading,
+                         south.goal.heading).motions == list("SSRSSR")
+
+
+def test_blocked_edge_changes_every_optimal_route(lab):
+    lab.grid.block("D", "G")
+    for name in OPTIMAL:
+        r = plan(lab, name)
+        assert r.ok, name
+        assert ("D", "G") not in zip(r.route, r.route[1:], strict=False)
+        assert r.cost == 9, name  # A B C F I: 2 + 5 + 1 + 1 and A D E F I: 3 + 2 + 3 + 1
+        assert sorted([r.route] + r.ties) == [list("ABCFI"), list("ADEFI")], name
+
+
+def test_blocked_edges_honoured_by_greedy(lab):
+    lab.grid.block("B", "E")
+    r = plan(lab, "greedy")
+    assert r.ok and r.route == list("ABCFI") and r.cost == 9
+
+
+@pytest.mark.parametrize("name", list(PLANNERS))
+def test_unreachable_is_a_failure_with_reason(lab, name):
+    lab.grid.block("A", "B")
+    lab.grid.block("A", "D")
+    r = plan(lab, name)
+    assert not r.ok and r.route == [] and r.reason
+    assert "A" in r.reason
+
+
+@pytest.mark.parametrize("name", list(PLANNERS))
+def test_start_equals_goal_is_empty_success(lab, name):
+    r = plan_from(lab.grid, name, "E", 90.0, "E")
+    assert r.ok and r.route == [] and r.cost == 0 and r.ties == []
+
+
+def test_start_equals_goal_with_final_turn():
+    g = Grid.from_layout(2, 2)
+    r = plan_from(g, "fastest", "A", 90.0, "A", 0.0, ControlConfig(turn_speed_deg_s=45))
+    assert r.ok and r.route == [] and r.cost == 2.0
+    assert route_motions(g, [], 90.0, 0.0, at="A").motions == ["R"]
+
+
+def test_greedy_dead_end():
+    g = Grid.from_data({"name": "t", "nodes": {"A": [0, 0], "B": [1000, 0], "C": [0, 1000]},
+                        "edges": [["A", "B", 1], ["A", "C", 2], ["C", "A", 1]]})
+    r = plan_from(g, "greedy", "A", 0.0, "C")
+    assert not r.ok and "dead end at B" in r.reason
+    assert plan_from(g, "dijkstra", "A", 0.0, "C").route == ["A", "C"]
+
+
+def test_replan_from_current_node_and_heading(lab):
+    lab.grid.block("G", "H")
+    r = plan_from(lab.grid, "dijkstra", "D", 90.0, "I")
+    assert r.ok and r.route[0] == "D" and r.route[-1] == "I"
+    assert r.route == list("DEFI") and r.cost == 2 + 3 + 1
+
+
+def test_ties_listed_in_a_fixed_order():
+    g = Grid.from_layout(3, 3)
+    r = plan_from(g, "dijkstra", "A", 90.0, "I")
+    assert r.cost == pytest.approx(4.0)
+    every = sorted([r.route] + r.ties)
+    assert len(every) == 6 and len(r.ties) == 5
+    assert r.ties == sorted(r.ties)
+    assert every == [list(x) for x in ("ABCFI", "ABEFI", "ABEHI", "ADEFI", "ADEHI", "ADGHI")]
+
+
+def test_ties_are_capped():
+    g = Grid.from_layout(6, 6)  # C(10, 5) = 252 monotone routes corner to corner
+    r = plan_from(g, "astar", "r0c0", 90.0, "r5c5")
+    assert len(r.ties) == MAX_TIES and r.ties_truncated
+    assert len({tuple(t) for t in r.ties}) == MAX_TIES
+
+
+def test_fastest_counts_turns():
+    g = Grid.from_layout(3, 3)
+    ctl = ControlConfig(speed_mm_s=200, turn_speed_deg_s=90)
+    r = plan_from(g, "fastest", "A", 90.0, "I", None, ctl)
+    assert r.route == list("ADGHI") and r.cost == pytest.approx(4000 / 200 + 1)
+    r = plan_from(g, "fastest", "A", 0.0, "I", 90.0, ctl)
+    assert r.route == list("ABCFI") and r.cost == pytest.approx(21)
+    r = plan_from(g, "fastest", "A", 270.0, "B", None, ctl)  # facing south: one left turn
+    assert r.route == ["A", "B"] and r.cost == pytest.approx(5 + 1)
+
+
+def test_fastest_prefers_fewer_turns_over_lab_weights(lab):
+    r = plan(lab, "fastest")
+    assert r.route == list("ADGHI") and r.cost == pytest.approx(21)
+    assert route_motions(lab.grid, r.route, 90.0).turn_quarters() == 1
+
+
+def test_unknown_planner_and_node_are_input_errors(lab):
+    with pytest.raises(InputError, match="--planner"):
+        plan(lab, "quickest")
+    with pytest.raises(InputError, match="'Z' is not a node"):
+        plan_from(lab.grid, "dijkstra", "Z", 90.0, "I")
+
+
+def test_fastest_rejects_diagonal_edges():
+    g = Grid.from_data({"name": "diag", "nodes": {"A": [0, 0], "B": [1000, 1000]},
+                        "edges": [["A", "B", 1]]})
+    with pytest.raises(InputError, match="diagonal"):
+        plan_from(g, "fastest", "A", 90.0, "B")
