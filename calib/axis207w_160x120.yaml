@@ -1,0 +1,1 @@
+../gridbt/data/calib/axis207w_160x120.yaml

@@ -1,0 +1,389 @@
+"""Floor renderer: what the robot's camera sees of a tiled, glossy floor with tape on it.
+
+Vectorised: the per-pixel rays of a camera are computed once (cached on the CameraModel)
+as floor points and mirrored ceiling points in the robot frame; each frame only moves
+them into the world by the robot pose and colours them. The floor pattern (tiles, grout,
+terrazzo speckle) comes from an integer hash of the world position, so it stays fixed in
+the world from frame to frame. Tape is anti-aliased along its edge by the pixel footprint.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from gridbt.camera import CameraModel
+from gridbt.hw.interfaces import Pose
+
+_F = np.float32
+
+
+@dataclass(frozen=True)
+class FloorSpec:
+    """The look of the floor, the tape and the room (colours are BGR 0-255)."""
+
+    tile_mm: float = 400.0
+    grout_mm: float = 2.5
+    tile_bgr: tuple[float, float, float] = (196.0, 200.0, 202.0)
+    tile_tone: float = 0.05          # per-tile brightness variation (fraction)
+    grout_bgr: tuple[float, float, float] = (150.0, 152.0, 155.0)
+    speckle_mm: float = 3.0          # terrazzo chip cell size
+    speckle_dark: float = 0.07       # fraction of cells with a black chip
+    speckle_grey: float = 0.15       # fraction of cells with a grey chip
+    dark_bgr: tuple[float, float, float] = (48.0, 48.0, 52.0)
+    grey_bgr: tuple[float, float, float] = (128.0, 130.0, 134.0)
+    tape_width_mm: float = 19.0
+    tape_bgr: tuple[float, float, float] = (40.0, 40.0, 200.0)
+    tape_edge_mm: float = 0.5        # softness of the tape edge on the floor
+    gloss: float = 0.30              # strength of the mirrored ceiling lamps (0 = matte)
+    ceiling_mm: float = 2800.0       # lamp height above the floor
+    lamp_spacing_mm: tuple[float, float] = (2400.0, 1800.0)
+    lamp_size_mm: tuple[float, float] = (1200.0, 300.0)
+    lamp_blur_mm: float = 250.0      # glossy (not mirror) reflections are soft
+    wall_bgr: tuple[float, float, float] = (120.0, 128.0, 132.0)
+    obstacle_bgr: tuple[float, float, float] = (70.0, 60.0, 40.0)
+    max_range_mm: float = 8000.0     # floor further away than this renders as wall
+    seed: int = 0                    # the floor's pattern (same seed = same floor)
+
+
+_M1, _M2, _M3 = np.uint32(0x9E3779B1), np.uint32(0x85EBCA77), np.uint32(0x2C1B3C6D)
+
+
+def _hash8(ix: np.ndarray, iy: np.ndarray, seed: int) -> np.ndarray:
+    """A well-mixed 8-bit hash (0-255, intp) of integer cells, for table look-ups."""
+    h = (ix.astype(np.int32).view(np.uint32) * _M1) ^ (iy.astype(np.int32).view(np.uint32) * _M2)
+    h ^= np.uint32(seed & 0xFFFFFFFF)
+    h ^= h >> np.uint32(15)
+    h *= _M3
+    h ^= h >> np.uint32(13)
+    h *= _M1
+    return (h >> np.uint32(24)).astype(np.intp)
+
+
+def _base_colour(floor: FloorSpec) -> np.ndarray:
+    """The mean floor colour (tile with its chips), the colour luminance 1 maps to."""
+    fd, fg = floor.speckle_dark, floor.speckle_grey
+    return (fd * np.asarray(floor.dark_bgr) + fg * np.asarray(floor.grey_bgr)
+            + (1 - fd - fg) * np.asarray(floor.tile_bgr)).astype(_F)
+
+
+def _grout_level(floor: FloorSpec) -> float:
+    """Grout luminance relative to the mean floor colour."""
+    return float(np.mean(floor.grout_bgr) / np.mean(_base_colour(floor)))
+
+
+def _chip_table(floor: FloorSpec) -> np.ndarray:
+    """256 luminance deviations (from the mean) for the hashed chip cells."""
+    mean = float(np.mean(_base_colour(floor)))
+    levels = np.linspace(0.5 / 256, 1 - 0.5 / 256, 256)
+    lum = np.where(levels < floor.speckle_dark, np.mean(floor.dark_bgr),
+                   np.where(levels < floor.speckle_dark + floor.speckle_grey,
+                            np.mean(floor.grey_bgr), np.mean(floor.tile_bgr)))
+    return (lum / mean - 1.0).astype(_F)
+
+
+def _fade(area: np.ndarray, speckle_mm: float) -> np.ndarray:
+    """Chip contrast left after a pixel averages over its footprint."""
+    return np.clip(_F(speckle_mm) / np.maximum(area, _F(1e-3)), 0.0, 1.0).astype(_F)
+
+
+def _gloss(pose: Pose, vc: _ViewCache, floor: FloorSpec) -> np.ndarray | None:
+    """Additive highlight of the ceiling lamps mirrored in the glossy floor (fixed lamps)."""
+    if floor.gloss <= 0:
+        return None
+    QX, QY = _to_world(pose, vc.qx, vc.qy)
+    lamp = (_periodic_box(QX, floor.lamp_spacing_mm[0], floor.lamp_size_mm[0],
+                          floor.lamp_blur_mm)
+            * _periodic_box(QY, floor.lamp_spacing_mm[1], floor.lamp_size_mm[1],
+                            floor.lamp_blur_mm))
+    return lamp * vc.fresnel * _F(255.0 * floor.gloss)
+
+
+@dataclass
+class _ViewCache:
+    """Per camera and supersampling: robot-frame samples that every frame reuses."""
+
+    shape: tuple[int, int]
+    valid: np.ndarray      # (N,) bool: sample sees the floor within range
+    fx: np.ndarray         # (M,) floor points of the valid samples, robot frame
+    fy: np.ndarray
+    du: np.ndarray         # (M,2) floor step per sample column, robot frame
+    dv: np.ndarray         # (M,2) floor step per sample row
+    area: np.ndarray       # (M,) footprint size, mm
+    reach: np.ndarray      # (M,) upper bound of the footprint in any direction, mm
+    qx: np.ndarray         # (M,) mirrored ceiling points (glossy reflections)
+    qy: np.ndarray
+    fresnel: np.ndarray    # (M,) reflection weight, stronger at grazing angles
+    soft_area: np.ndarray  # (M,) edge ramp width for grout lines, mm
+    fade: np.ndarray       # (M,) chip contrast for fade_mm chips
+    fade_mm: float
+    all_valid: bool
+    centre: np.ndarray     # bounding circle of the visible floor (robot frame)
+    radius: float
+
+
+def _view_cache(camera: CameraModel, supersample: int, floor: FloorSpec) -> _ViewCache:
+    key = ("render", supersample, floor.ceiling_mm, floor.max_range_mm)
+    cache = camera._cache
+    if key in cache:
+        return cache[key]
+    grid = camera.pixel_grid(supersample)
+    pts = np.asarray(grid["floor"], dtype=float)
+    h, w = pts.shape[:2]
+    cam = camera.position_mm
+    rng = np.hypot(pts[..., 0] - cam[0], pts[..., 1] - cam[1])
+    valid = np.isfinite(pts[..., 0]) & (rng <= floor.max_range_mm)
+    with np.errstate(invalid="ignore"):
+        dv, du = np.gradient(pts, axis=(0, 1))
+    area = np.sqrt(np.abs(du[..., 0] * dv[..., 1] - du[..., 1] * dv[..., 0]))
+    rays = np.asarray(grid["rays"], dtype=float)
+    dz = np.abs(rays[..., 2])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reach = (cam[2] + floor.ceiling_mm) / dz
+    q = cam[:2] + rays[..., :2] * reach[..., None]
+    fresnel = 0.25 + 0.75 * (1.0 - dz) ** 3
+    flat = valid.ravel()
+    fill = np.where(np.isfinite(du), du, 0.0), np.where(np.isfinite(dv), dv, 0.0)
+    vp = pts.reshape(-1, 2)[flat]
+    centre = 0.5 * (vp.min(axis=0) + vp.max(axis=0)) if len(vp) else np.zeros(2)
+    radius = float(np.max(np.hypot(*(vp - centre).T))) if len(vp) else 0.0
+    vc = _ViewCache(
+        shape=(h, w), valid=flat,
+        fx=vp[:, 0].astype(_F), fy=vp[:, 1].astype(_F),
+        du=fill[0].reshape(-1, 2)[flat].astype(_F), dv=fill[1].reshape(-1, 2)[flat].astype(_F),
+        area=np.nan_to_num(area.ravel()[flat], nan=1.0).astype(_F),
+        reach=(np.hypot(*fill[0].reshape(-1, 2)[flat].T)
+               + np.hypot(*fill[1].reshape(-1, 2)[flat].T)).astype(_F),
+        qx=q[..., 0].ravel()[flat].astype(_F), qy=q[..., 1].ravel()[flat].astype(_F),
+        fresnel=fresnel.ravel()[flat].astype(_F), centre=centre, radius=radius,
+        soft_area=np.zeros(0, _F), fade=np.zeros(0, _F), fade_mm=floor.speckle_mm,
+        all_valid=bool(flat.all()),
+    )
+    vc.soft_area = np.maximum(vc.area, _F(0.5))
+    vc.fade = _fade(vc.area, floor.speckle_mm)
+    cache[key] = vc
+    return vc
+
+
+def _to_world(pose: Pose, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    c, s = math.cos(math.radians(pose.phi_deg)), math.sin(math.radians(pose.phi_deg))
+    return (_F(pose.x) + _F(c) * x - _F(s) * y, _F(pose.y) + _F(s) * x + _F(c) * y)
+
+
+def _soft_inside(d: np.ndarray, half: float, soft: np.ndarray | float) -> np.ndarray:
+    """Coverage of a band |d| <= half, with a linear ramp `soft` wide at the edge."""
+    return np.clip((half - d) / soft + _F(0.5), 0.0, 1.0)
+
+
+def _periodic_box(q: np.ndarray, period: float, size: float, blur: float) -> np.ndarray:
+    """1 inside boxes of `size` repeating every `period` (centred at (k + ½)·period), soft."""
+    r = q * _F(1.0 / period)
+    m = np.abs(r - np.floor(r) - _F(0.5)) * _F(period)
+    return _soft_inside(m, size / 2, _F(blur))
+
+
+def _in_polygon(x: np.ndarray, y: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Even-odd point-in-polygon for many points (vectorised over points, loop over edges)."""
+    inside = np.zeros(x.shape, dtype=bool)
+    n = len(poly)
+    for i in range(n):
+        x0, y0 = poly[i]
+        x1, y1 = poly[(i + 1) % n]
+        if y0 == y1:
+            continue
+        crosses = (y0 > y) != (y1 > y)
+        xc = x0 + (y - y0) * ((x1 - x0) / (y1 - y0))
+        inside ^= crosses & (x < xc)
+    return inside
+
+
+def _segment_distance(x: np.ndarray, y: np.ndarray, segs: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance to the nearest segment and the offset vector (point − nearest point)."""
+    best = np.full(x.shape, np.inf, dtype=_F)
+    ex_best = np.zeros(x.shape, dtype=_F)
+    ey_best = np.zeros(x.shape, dtype=_F)
+    for (ax, ay), (bx, by) in segs:
+        dx, dy = bx - ax, by - ay
+        l2 = dx * dx + dy * dy
+        px, py = x - _F(ax), y - _F(ay)
+        if l2 > 0:
+            t = np.clip((px * _F(dx) + py * _F(dy)) * _F(1.0 / l2), 0.0, 1.0)
+            ex, ey = px - t * _F(dx), py - t * _F(dy)
+        else:
+            ex, ey = px, py
+        d2 = ex * ex + ey * ey
+        better = d2 < best
+        np.copyto(best, d2, where=better)
+        np.copyto(ex_best, ex, where=better)
+        np.copyto(ey_best, ey, where=better)
+    return np.sqrt(best), ex_best, ey_best
+
+
+def _glare_spots(glare: int | Sequence | None, w: int, h: int,
+                 rng: np.random.Generator) -> list[tuple[float, float, float, float]]:
+    if glare is None:
+        return []
+    if isinstance(glare, int | np.integer):
+        return [(float(rng.uniform(0, w)), float(rng.uniform(0, h)),
+                 float(rng.uniform(0.06, 0.2) * w), float(rng.uniform(0.4, 0.9)))
+                for _ in range(int(glare))]
+    return [tuple(float(v) for v in spot) for spot in glare]  # type: ignore[misc]
+
+
+def render_view(
+    camera: CameraModel,
+    pose: Pose,
+    floor: FloorSpec | None = None,
+    tape_segments: np.ndarray | Sequence | None = None,
+    *,
+    rng: np.random.Generator | None = None,
+    noise_std: float = 0.0,
+    blur_px: float = 0.0,
+    brightness: float = 1.0,
+    glare: int | Sequence[tuple[float, float, float, float]] | None = None,
+    covered: bool = False,
+    gaps: Sequence[np.ndarray | Sequence] | None = None,
+    obstacles: Sequence[tuple[float, float, float]] | None = None,
+    supersample: int = 1,
+    jpeg_quality: int | None = None,
+) -> np.ndarray:
+    """Render the camera's view (HxWx3 uint8 BGR) with the robot at `pose` (world mm, deg).
+
+    tape_segments: (K,2,2) world mm endpoints of tape centre lines. glare: a number of
+    random spots, or spots (u, v, radius_px, strength 0-1) in output pixels. gaps: world
+    regions without tape, each a polygon (M>=3 points) or a segment (2 points; tape within
+    one tape width of it is missing). obstacles: flat footprints (x, y, radius) world mm.
+    covered: the lens is covered (dark frame). rng drives noise and random glare
+    (default_rng(0) when None, so frames are reproducible). jpeg_quality: pass the frame
+    through JPEG like the real camera.
+    """
+    floor = floor or FloorSpec()
+    rng = rng if rng is not None else np.random.default_rng(0)
+    w_out, h_out = camera.width, camera.height
+    if covered:
+        img = np.full((h_out, w_out, 3), 10.0, dtype=_F)
+    else:
+        img = _render_floor(camera, pose, floor, tape_segments, gaps, obstacles,
+                            max(1, int(supersample)))
+        if brightness != 1.0:
+            img *= _F(brightness)
+    for u0, v0, radius, strength in _glare_spots(glare, w_out, h_out, rng):
+        vv, uu = np.ogrid[0:h_out, 0:w_out]
+        r2 = ((uu - u0) ** 2 + (vv - v0) ** 2).astype(_F)
+        img += (_F(255.0 * strength) * np.exp(r2 * _F(-0.5 / max(radius, 0.5) ** 2)))[..., None]
+    if blur_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), float(blur_px))
+    if noise_std > 0:
+        noise = np.empty_like(img)
+        cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
+        cv2.randn(noise, 0.0, float(noise_std))
+        img += noise
+    out = np.clip(img, 0, 255).astype(np.uint8) if img.dtype != np.uint8 else img
+    if jpeg_quality is not None:
+        ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
+        out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+    return out
+
+
+def _render_floor(camera: CameraModel, pose: Pose, floor: FloorSpec,
+                  tape_segments: np.ndarray | Sequence | None,
+                  gaps: Sequence | None, obstacles: Sequence | None, ss: int) -> np.ndarray:
+    """The noise-free floor image (float32 BGR) at output resolution."""
+    vc = _view_cache(camera, ss, floor)
+    h, w = vc.shape
+    X, Y = _to_world(pose, vc.fx, vc.fy)
+
+    # tiles: luminance from per-tile tone, terrazzo chips (faded out where a pixel covers
+    # many chips) and grout lines; one colour multiply at the end
+    t = _F(1.0 / floor.tile_mm)
+    ax, ay = X * t, Y * t
+    tone = _F(1.0) + _F(floor.tile_tone / 256.0) * (
+        _hash8(np.floor(ax), np.floor(ay), floor.seed ^ 0x5A5A).astype(_F) - _F(128.0))
+    cell = _F(1.0 / floor.speckle_mm)
+    table = _chip_table(floor)
+    chip = table[_hash8(np.floor(X * cell), np.floor(Y * cell), floor.seed)]
+    fade = vc.fade if vc.fade_mm == floor.speckle_mm else _fade(vc.area, floor.speckle_mm)
+    lum = (_F(1.0) + chip * fade) * tone
+    gx = np.abs(ax - np.rint(ax))
+    gy = np.abs(ay - np.rint(ay))
+    g = _soft_inside(np.minimum(gx, gy) * _F(floor.tile_mm), floor.grout_mm / 2, vc.soft_area)
+    lum += (_F(_grout_level(floor)) - lum) * g
+    gloss = _gloss(pose, vc, floor)
+    base = _base_colour(floor)
+    planes = [lum * base[k] for k in range(3)]          # B, G, R
+
+    # tape: coverage from the distance to the nearest centre line, edge ramp = footprint
+    segs = _visible_segments(tape_segments, pose, vc, floor.tape_width_mm)
+    if len(segs):
+        dist, ex, ey = _segment_distance(X, Y, segs)
+        near = dist < _F(floor.tape_width_mm / 2) + _F(0.5) * vc.reach
+        idx = np.flatnonzero(near)
+        if len(idx):
+            alpha = _tape_alpha(pose, vc, idx, dist[idx], ex[idx], ey[idx], floor)
+            for gap in gaps or ():
+                gp = np.asarray(gap, dtype=float).reshape(-1, 2)
+                if len(gp) == 2:
+                    gd, _, _ = _segment_distance(X[idx], Y[idx], gp[None])
+                    alpha[gd <= floor.tape_width_mm] = 0.0
+                elif len(gp) >= 3:
+                    alpha[_in_polygon(X[idx], Y[idx], gp)] = 0.0
+            for k, plane in enumerate(planes):
+                sub = plane[idx]
+                plane[idx] = sub + (_F(floor.tape_bgr[k]) - sub) * alpha
+
+    for ox, oy, orad in obstacles or ():
+        inside = (X - _F(ox)) ** 2 + (Y - _F(oy)) ** 2 <= _F(orad) ** 2
+        for k, plane in enumerate(planes):
+            plane[inside] = _F(floor.obstacle_bgr[k])
+    if gloss is not None:
+        for plane in planes:
+            plane += gloss
+
+    if vc.all_valid:
+        img = cv2.merge([p.reshape(h, w) for p in planes])
+    else:
+        full = np.empty((3, h * w), dtype=_F)
+        for k in range(3):
+            full[k] = _F(floor.wall_bgr[k])
+            full[k][vc.valid] = planes[k]
+        img = cv2.merge([p.reshape(h, w) for p in full])
+    if ss > 1:
+        img = cv2.resize(img, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
+    return img
+
+
+def _visible_segments(tape_segments: np.ndarray | Sequence | None, pose: Pose,
+                      vc: _ViewCache, width: float) -> np.ndarray:
+    """Segments that come within reach of the visible floor (bounding-circle cull)."""
+    if tape_segments is None:
+        return np.zeros((0, 2, 2))
+    segs = np.asarray(tape_segments, dtype=float).reshape(-1, 2, 2)
+    if not len(segs):
+        return segs
+    cx, cy = _to_world(pose, np.array([vc.centre[0]]), np.array([vc.centre[1]]))
+    c = np.array([float(cx[0]), float(cy[0])])
+    a, b = segs[:, 0], segs[:, 1]
+    d = b - a
+    l2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+    t = np.clip(np.einsum("ij,ij->i", c - a, d) / l2, 0.0, 1.0)
+    dist = np.hypot(*(a + t[:, None] * d - c).T)
+    return segs[dist <= vc.radius + width]
+
+
+def _tape_alpha(pose: Pose, vc: _ViewCache, idx: np.ndarray, dist: np.ndarray,
+                ex: np.ndarray, ey: np.ndarray, floor: FloorSpec) -> np.ndarray:
+    """Tape coverage of samples `idx`, ramped over the footprint across the tape edge."""
+    inv = _F(1.0) / np.maximum(dist, _F(1e-6))
+    nx, ny = ex * inv, ey * inv                  # world normal away from the centre line
+    c, s = math.cos(math.radians(pose.phi_deg)), math.sin(math.radians(pose.phi_deg))
+    rnx, rny = _F(c) * nx + _F(s) * ny, _F(-s) * nx + _F(c) * ny   # to robot frame
+    du, dv = vc.du[idx], vc.dv[idx]
+    across = np.sqrt((rnx * du[:, 0] + rny * du[:, 1]) ** 2
+                     + (rnx * dv[:, 0] + rny * dv[:, 1]) ** 2)
+    soft = np.maximum(across, _F(floor.tape_edge_mm))
+    return _soft_inside(dist, floor.tape_width_mm / 2, soft)
