@@ -180,7 +180,8 @@ class CameraModel:
         if K[0, 0] <= 0 or K[1, 1] <= 0:
             raise ConfigError("intrinsics.K", "focal lengths K[0][0] and K[1][1] must be positive")
         if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1:
-            raise ConfigError("intrinsics.K", "must look like [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
+            raise ConfigError("intrinsics.K",
+                              "must look like [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
         dist = np.asarray(f.intrinsics.dist, dtype=float)
         if dist.size not in (0, 4, 5, 8):
             raise ConfigError("intrinsics.dist", f"expected 4, 5 or 8 values, got {dist.size}")
@@ -298,7 +299,7 @@ class CameraModel:
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
     def unproject_many(self, uv: np.ndarray) -> np.ndarray:
-        """Pixels (N,2) -> floor points (N,2) robot frame, mm; NaN where the ray misses the floor."""
+        """Pixels (N,2) -> floor points (N,2), robot frame mm; NaN where a ray misses the floor."""
         uv = np.asarray(uv, dtype=float)
         single = uv.ndim == 1
         d = self.rays(uv.reshape(-1, 2))
@@ -311,7 +312,7 @@ class CameraModel:
         return out[0] if single else out
 
     def unproject(self, uv: Any) -> tuple[float, float] | None:
-        """One pixel (u, v) -> floor point (x, y) mm in the robot frame, or None (no floor point)."""
+        """One pixel (u, v) -> floor point (x, y) mm, robot frame, or None (no floor point)."""
         p = self.unproject_many(np.asarray(uv, dtype=float).reshape(1, 2))[0]
         return None if np.isnan(p[0]) else (float(p[0]), float(p[1]))
 
