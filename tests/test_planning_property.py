@@ -1,0 +1,145 @@
+"""Property tests: on random directed grids every optimal planner agrees with networkx.
+
+Costs must equal networkx's shortest path length, and route + ties must be exactly the set
+of simple paths of that cost (enumerated with networkx.all_simple_paths). The turn-aware
+planner is checked against networkx on an independently built (node, heading) graph.
+"""
+
+import math
+
+import networkx as nx
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from gridbt.control import ControlConfig
+from gridbt.grid import Grid
+from gridbt.motions import route_motions
+from gridbt.planning import PLANNERS, plan_from
+
+OPTIMAL = ("dijkstra", "bfs", "dfs", "astar")
+HEADINGS = (0.0, 90.0, 180.0, 270.0)
+
+
+@st.composite
+def grids(draw):
+    """A small lattice with a random subset of directed neighbour edges, small integer weights."""
+    rows, cols = draw(st.integers(2, 3)), draw(st.integers(2, 4))
+    base = Grid.from_layout(rows, cols, spacing_mm=draw(st.sampled_from([500.0, 1000.0])))
+    keep = np.array(draw(st.lists(st.booleans(), min_size=len(base.src),
+                                  max_size=len(base.src))))
+    if not keep.any():
+        keep[0] = True
+    weights = draw(st.lists(st.integers(1, 3), min_size=int(keep.sum()),
+                            max_size=int(keep.sum())))
+    grid = Grid("rand", base.names, base.xy, base.src[keep], base.dst[keep],
+                np.array(weights, dtype=float))
+    n = len(grid)
+    s = draw(st.integers(0, n - 1))
+    t = draw(st.integers(0, n - 1).filter(lambda x: x != s))
+    for e in draw(st.lists(st.integers(0, len(grid.src) - 1), max_size=3)):
+        grid.block(grid.names[grid.src[e]], grid.names[grid.dst[e]], both=False)
+    return grid, grid.names[s], grid.names[t]
+
+
+def to_nx(grid: Grid) -> nx.DiGraph:
+    g = nx.DiGraph()
+    g.add_nodes_from(grid.names)
+    for e in grid.edges():
+        if not grid.is_blocked(e.src, e.dst):
+            g.add_edge(e.src, e.dst, weight=e.weight, length=e.length_mm)
+    return g
+
+
+def path_cost(g: nx.DiGraph, path: list[str], key: str = "weight") -> float:
+    return sum(g[a][b][key] for a, b in zip(path[:-1], path[1:], strict=True))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grids())
+def test_optimal_planners_match_networkx_with_exact_ties(case):
+    grid, s, t = case
+    g = to_nx(grid)
+    reachable = nx.has_path(g, s, t)
+    if reachable:
+        best = nx.dijkstra_path_length(g, s, t)
+        optimal = {tuple(p) for p in nx.all_simple_paths(g, s, t)
+                   if math.isclose(path_cost(g, p), best)}
+    for name in OPTIMAL:
+        r = plan_from(grid, name, s, 90.0, t)
+        assert r.ok == reachable, name
+        if not reachable:
+            assert r.reason and r.route == []
+            continue
+        assert math.isclose(r.cost, best), name
+        assert math.isclose(path_cost(g, r.route), best), name
+        every = [tuple(r.route)] + [tuple(x) for x in r.ties]
+        assert len(every) == len(set(every)), name
+        assert set(every) == optimal, name
+        assert r.ties == sorted(r.ties)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grids(), st.sampled_from(HEADINGS), st.sampled_from((None,) + HEADINGS),
+       st.sampled_from([100.0, 200.0, 500.0]), st.sampled_from([45.0, 90.0, 180.0]))
+def test_greedy_never_revisits_and_follows_edges(case, h0, hg, speed, turn):
+    grid, s, t = case
+    r = plan_from(grid, "greedy", s, h0, t)
+    g = to_nx(grid)
+    if r.ok:
+        assert len(set(r.route)) == len(r.route) and r.route[0] == s and r.route[-1] == t
+        assert math.isclose(path_cost(g, r.route), r.cost)
+    else:
+        assert "dead end" in r.reason
+
+
+def state_graph(g: nx.DiGraph, grid: Grid, speed: float, turn_speed: float) -> nx.DiGraph:
+    """(node, heading) graph built straight from the definition: drive, or turn 90°."""
+    sg = nx.DiGraph()
+    tq = 90.0 / turn_speed
+    for n in g.nodes:
+        for k in range(4):
+            sg.add_edge((n, k), (n, (k + 1) % 4), weight=tq)
+            sg.add_edge((n, k), (n, (k - 1) % 4), weight=tq)
+    for a, b, data in g.edges(data=True):
+        (xa, ya), (xb, yb) = grid.position(a), grid.position(b)
+        k = int(round(math.degrees(math.atan2(yb - ya, xb - xa)) / 90.0)) % 4
+        sg.add_edge((a, k), (b, k), weight=data["length"] / speed)
+    return sg
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grids(), st.sampled_from(HEADINGS), st.sampled_from((None,) + HEADINGS),
+       st.sampled_from([100.0, 200.0, 500.0]), st.sampled_from([45.0, 90.0, 180.0]))
+def test_fastest_matches_networkx_state_graph(case, h0, hg, speed, turn):
+    grid, s, t = case
+    ctl = ControlConfig(speed_mm_s=speed, turn_speed_deg_s=turn)
+    g = to_nx(grid)
+    sg = state_graph(g, grid, speed, turn)
+    dist = nx.single_source_dijkstra_path_length(sg, (s, int(h0 // 90)))
+    kg = None if hg is None else int(hg // 90)
+    tq = 90.0 / turn
+
+    def final(k):
+        return 0.0 if kg is None else min((kg - k) % 4, (k - kg) % 4) * tq
+
+    best = min((dist[(t, k)] + final(k) for k in range(4) if (t, k) in dist), default=math.inf)
+    r = plan_from(grid, "fastest", s, h0, t, hg, ctl)
+    assert r.ok == math.isfinite(best)
+    if not r.ok:
+        return
+    assert math.isclose(r.cost, best)
+
+    def route_time(p):
+        m = route_motions(grid, list(p), h0, hg)
+        return path_cost(g, list(p), "length") / speed + m.turn_quarters() * tq
+
+    assert math.isclose(route_time(r.route), best)
+    optimal = {tuple(p) for p in nx.all_simple_paths(g, s, t) if math.isclose(route_time(p), best)}
+    every = [tuple(r.route)] + [tuple(x) for x in r.ties]
+    assert len(every) == len(set(every))
+    assert set(every) == optimal
+
+
+def test_every_planner_is_registered():
+    assert set(PLANNERS) == {"greedy", "dijkstra", "bfs", "dfs", "astar", "fastest"}
