@@ -200,6 +200,18 @@ class CameraModel:
                               "above the floor; the pattern's z axis must point up")
         return model
 
+    @classmethod
+    def from_mount(cls, resolution: tuple[int, int], K: Any, position_mm: Any,
+                   pitch_deg: float, yaw_deg: float = 0.0, dist: Any = ()) -> CameraModel:
+        """A camera at `position_mm` (robot frame) looking `pitch_deg` down, `yaw_deg` left."""
+        p, y = math.radians(pitch_deg), math.radians(yaw_deg)
+        fwd = np.array([math.cos(p) * math.cos(y), math.cos(p) * math.sin(y), -math.sin(p)])
+        right = np.array([math.sin(y), -math.cos(y), 0.0])
+        R = np.vstack([right, np.cross(fwd, right), fwd])
+        T = -R @ np.asarray(position_mm, dtype=float)
+        return cls((int(resolution[0]), int(resolution[1])), np.asarray(K, dtype=float),
+                   np.asarray(dist, dtype=float), R, T, "rep103", (0.0, 0.0), 0.0)
+
     def to_data(self) -> dict:
         """Plain data in the calibration file layout."""
         data: dict[str, Any] = {

@@ -281,7 +281,7 @@ def render_view(
     if noise_std > 0:
         noise = np.empty_like(img)
         cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-        cv2.randn(noise, 0.0, float(noise_std))
+        cv2.randn(noise, (0.0, 0.0, 0.0), (float(noise_std),) * 3)
         img += noise
     out = np.clip(img, 0, 255).astype(np.uint8) if img.dtype != np.uint8 else img
     if jpeg_quality is not None:
