@@ -12,7 +12,7 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import py_trees
 from py_trees.common import Status
@@ -31,7 +31,9 @@ from gridbt.behaviours.context import (
 from gridbt.errors import GridbtError
 from gridbt.hw.interfaces import Pose
 from gridbt.mission import Mission, heading_name
-from gridbt.tree import MissionTree
+
+if TYPE_CHECKING:
+    from gridbt.tree import MissionTree
 
 #: A tick observer: called after every tick with the executive (live display, tests).
 Observer = Callable[["Executive"], None]

@@ -47,7 +47,7 @@ def skill_for(index: int, motion: Any, mission: Mission) -> py_trees.behaviour.B
         return FollowLine(index, (a, b), edge.length_mm, mission.control, mission.guards,
                           mission.vision, name=f"Follow line {a}→{b}")
     return Turn(index, motion.kind, motion.node, motion.heading_after, mission.control,
-                name=f"{TURN_WORDS[motion.kind]} at {motion.node}")
+                mission.vision, name=f"{TURN_WORDS[motion.kind]} at {motion.node}")
 
 
 def build_route(motions: list, mission: Mission) -> Sequence:

@@ -95,6 +95,7 @@ class RobotContext:
     events: list[dict[str, Any]] = field(default_factory=list)
     stopped_this_tick: bool = False
     observation: Any = None  # the last LineObservation a skill acted on (for trace and display)
+    camera_model: Any = None  # CameraModel of the camera, for pixel -> floor points
 
     def command(self, vx: float, vy: float, omega: float) -> None:
         """Send a velocity set-point (mm/s, deg/s) and remember it for the trace."""

@@ -1,0 +1,135 @@
+"""FollowLine: follow the tape along one edge until it is done; bounded lost-line recovery."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from py_trees.common import Status
+
+from gridbt.behaviours.guards import GuardsConfig
+from gridbt.control import ControlConfig, EdgeProgress, LineFollower, OdometryHistory
+from gridbt.skills.base import Skill
+from gridbt.vision import detect_line
+
+
+class FollowLine(Skill):
+    """Follow line A→D — camera → detect_line → pure pursuit → set_velocity, until the edge is done.
+
+    A lost line first coasts on the last tracked line (latency-compensated), then stops and
+    sweeps slowly left and right to re-acquire the tape; still lost after
+    `guards.recovery_s` → FAILURE "line lost". After a pause the edge continues with what
+    remains (the progress is kept in this skill and on the blackboard).
+    """
+
+    def __init__(self, index: int, edge: tuple[str, str], length_mm: float,
+                 control: ControlConfig, guards: GuardsConfig, vision: Any = None,
+                 name: str | None = None) -> None:
+        super().__init__(name or f"Follow line {edge[0]}→{edge[1]}", index)
+        self.edge = edge
+        self.length_mm = length_mm
+        self.control = control
+        self.guards = guards
+        self.vision = vision
+        self.history: OdometryHistory | None = None
+        self.follower: LineFollower | None = None
+        self.progress: EdgeProgress | None = None
+        self._last_seq: int | None = None
+        self._lost_since: float | None = None
+        self._sweep_start: float | None = None
+        self._prev_u: float | None = None
+
+    def start(self) -> None:
+        odom = self.bb.get("sensors").odometry
+        now = self.context.clock.now()
+        if self.progress is None:
+            self.history = OdometryHistory(self.control.history_s)
+            self.follower = LineFollower(self.control, self.history)
+            self.progress = EdgeProgress(self.length_mm, self.control, self.history)
+            self.progress.start(odom)
+            self.context.event("edge started", edge=list(self.edge))
+        else:
+            self.progress.resume(odom)
+            self.context.event("edge resumed", edge=list(self.edge),
+                               remaining_mm=round(self.progress.remaining_mm, 1))
+        self.follower.reset(odom, now)
+        self._lost_since = None
+        self._sweep_start = None
+        nav = self.nav
+        nav.edge = self.edge
+        nav.last_node = self.edge[0]
+
+    def _observe(self) -> tuple[Any, float | None]:
+        """Run the vision on a new frame, if there is one."""
+        frame = self.bb.get("frame")
+        if frame is None or frame.seq == self._last_seq:
+            return None, None
+        self._last_seq = frame.seq
+        obs = detect_line(frame.image, self.context.camera_model, self.vision,
+                          prev_u=self._prev_u)
+        self.context.observation = obs
+        if not obs.lost:
+            self._prev_u = float(obs.points_px[0][0])
+        return obs, frame.stamp
+
+    def step(self) -> Status:
+        sensors = self.bb.get("sensors")
+        odom = sensors.odometry
+        now = self.context.clock.now()
+        obs, stamp = self._observe()
+        if obs is not None:
+            if obs.lost:
+                if self._lost_since is None:
+                    self._lost_since = now
+                    self.context.event("line lost", reason=obs.reason)
+            else:
+                self.follower.observe(obs, stamp)
+                if self._lost_since is not None:
+                    self.context.event("line found",
+                                       after_s=round(now - self._lost_since, 2))
+                    if self._sweep_start is not None:
+                        self.follower.reset(odom, now, keep_line=True)
+                self._lost_since = None
+                self._sweep_start = None
+        remaining, done = self.progress.update(odom, obs if obs is not None and not obs.lost
+                                               else None, stamp)
+        self.nav.edge_travelled_mm = self.progress.travelled_mm
+        if done:
+            self.context.stop()
+            return Status.SUCCESS
+        if self._lost_since is not None:
+            lost_for = now - self._lost_since
+            if lost_for >= self.guards.line_lost_s + self.guards.recovery_s:
+                return self.fail("line lost", f"no tape on {self.edge[0]}→{self.edge[1]} for "
+                                 f"{lost_for:.1f} s after a recovery sweep")
+            if lost_for >= self.guards.line_lost_s:
+                return self._sweep(now)
+        cmd = self.follower.command(odom, now, remaining)
+        self.context.command(cmd.vx, cmd.vy, cmd.omega)
+        return Status.RUNNING
+
+    def _sweep(self, now: float) -> Status:
+        """Recovery: stand still and turn slowly left and right of the heading at the loss."""
+        if self._sweep_start is None:
+            self._sweep_start = now
+            self.context.event("recovery sweep")
+        amp = self.guards.recovery_sweep_deg
+        rate = min(self.control.turn_speed_deg_s, 30.0)
+        period = 4.0 * amp / rate
+        phase = ((now - self._sweep_start) / period) % 1.0
+        # triangle: 0→+amp→0→−amp→0 as phase goes 0→1; omega is its derivative
+        omega = rate if phase < 0.25 or phase >= 0.75 else -rate
+        self.context.command(0.0, 0.0, omega)
+        return Status.RUNNING
+
+    def finish(self) -> None:
+        nav = self.nav
+        nav.node = self.edge[1]
+        nav.edge = None
+        nav.edge_travelled_mm = 0.0
+        self.context.event("edge done", edge=list(self.edge),
+                           relocalised=bool(self.progress and self.progress.crossings))
+
+    def interrupted(self, new_status: Status) -> None:
+        self.context.stop()
+        if self.progress is not None:
+            self.nav.edge_travelled_mm = self.progress.travelled_mm
