@@ -1,9 +1,34 @@
-"""Line-following and turn control: pure functions and small stateful controllers."""
+"""Line-following and turn control: pure functions and small stateful controllers.
+
+Conventions (robot frame, ROS REP 103): x forward, y left, mm; angles counter-clockwise,
+degrees at every interface, radians only inside formulas.
+
+- `heading_deg` of a line: the angle of the line's forward direction in the robot frame;
+  positive when the tape bends to the robot's left (the robot must turn left, ω > 0).
+- `offset_mm` of a line: the signed distance from the robot centre to the line, positive
+  when the line lies to the robot's left (the robot must move left, vy > 0).
+
+Pure pursuit in these terms (Ollero & Heredia's x is our offset, their heading error φ is
+minus our line heading): the goal point at distance L on the line has robot-frame lateral
+coordinate  g_y = e·cosθ + sqrt(L² − e²)·sinθ,  and the arc through it has curvature
+γ = 2·g_y / L² = 2/L²·(e·cosθ − sqrt(L² − e²)·sin(−θ)),  positive = turn left, ω = v·γ.
+
+The controllers are driven tick by tick by the behaviour-tree skills; they never talk to
+hardware. Latency compensation: a camera observation carries its capture stamp; its
+floor points are moved into the current pose with the odometry poses recorded since then
+(an `OdometryHistory`, shared between the controllers of one run).
+"""
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
+
+from gridbt.hw.interfaces import Pose, Velocity
 from gridbt.schema import doc
 
 
@@ -13,3 +38,622 @@ class ControlConfig:
 
     speed_mm_s: float = doc("cruise speed along an edge, mm/s", 200.0, gt=0, le=2000)
     turn_speed_deg_s: float = doc("turn rate in place, deg/s", 90.0, gt=0, le=720)
+    lookahead_mm: float = doc("pure-pursuit lookahead distance L, mm", 450.0, gt=0, le=5000)
+    accel_mm_s2: float = doc("forward/lateral acceleration limit, mm/s²", 500.0, gt=0)
+    decel_mm_s2: float = doc("braking used for the stop profile at the edge end, mm/s²",
+                             300.0, gt=0)
+    turn_accel_deg_s2: float = doc("angular acceleration limit (turns and steering), deg/s²",
+                                   240.0, gt=0)
+    max_omega_deg_s: float = doc("steering rate limit while following the line, deg/s",
+                                 90.0, gt=0)
+    min_speed_mm_s: float = doc("creep speed near the end of an edge, mm/s", 15.0, gt=0)
+    stop_margin_mm: float = doc("an edge is done this far before its (re-localised) end, mm",
+                                3.0, ge=0, le=200)
+    lateral_gain_per_s: float = doc("omni base: vy = gain·offset (0 turns it off), 1/s",
+                                    1.0, ge=0, le=20)
+    max_vy_mm_s: float = doc("limit of the lateral correction, mm/s", 60.0, ge=0)
+    heading_deadband_deg: float = doc("heading error below which speed is not reduced, deg",
+                                      4.0, ge=0)
+    heading_half_deg: float = doc("heading error beyond the deadband that halves speed, deg",
+                                  15.0, gt=0)
+    offset_deadband_mm: float = doc("offset below which speed is not reduced, mm", 15.0, ge=0)
+    offset_half_mm: float = doc("offset beyond the deadband that halves speed, mm", 60.0, gt=0)
+    latency_compensation: bool = doc("move observations into the current pose by odometry",
+                                     True)
+    history_s: float = doc("length of the odometry history used for compensation, s",
+                           3.0, gt=0)
+    max_obs_age_s: float = doc("older line observations are not used for steering, s",
+                               2.0, gt=0)
+    relocalise_window_mm: float = doc("a crossing is accepted within this of the expected end",
+                                      150.0, ge=0)
+    relocalise_from_mm: float = doc("crossings count only this close to the expected end, mm",
+                                    900.0, ge=0)
+    turn_tolerance_deg: float = doc("a rotation is complete within this of its target, deg",
+                                    0.3, gt=0)
+    min_turn_rate_deg_s: float = doc("creep rate at the end of a rotation, deg/s", 4.0, gt=0)
+    align_after_turn: bool = doc("after a turn, rotate onto the tape seen ahead", True)
+    align_tolerance_deg: float = doc("tape heading accepted as aligned after a turn, deg",
+                                     1.0, gt=0)
+    align_max_tries: int = doc("alignment corrections after a turn", 3, ge=0, le=20)
+    align_timeout_s: float = doc("give up aligning (keep the odometry turn) after, s",
+                                 2.5, gt=0)
+    settle_s: float = doc("stand still this long after a rotation before trusting frames, s",
+                          0.1, ge=0)
+
+
+# ----- geometry --------------------------------------------------------------------------
+def wrap_deg(a: float) -> float:
+    """An angle in degrees wrapped to (−180, 180]."""
+    a = math.fmod(a, 360.0)
+    if a <= -180.0:
+        a += 360.0
+    elif a > 180.0:
+        a -= 360.0
+    return a
+
+
+def line_geometry(p1: tuple[float, float], p2: tuple[float, float]) -> tuple[float, float]:
+    """Heading error (deg) and signed offset (mm) of the line through two robot-frame points.
+
+    The line A·x + B·y + C = 0 with A = y2 − y1, B = x1 − x2, C = x2·y1 − x1·y2 gives
+    offset = C / sqrt(A² + B²) (SPEC §7), positive = line to the left; the heading is the
+    angle of the direction p1 → p2, taken forward (|heading| ≤ 90°).
+    """
+    x1, y1 = float(p1[0]), float(p1[1])
+    x2, y2 = float(p2[0]), float(p2[1])
+    if x2 < x1 or (x2 == x1 and y2 < y1):
+        x1, y1, x2, y2 = x2, y2, x1, y1
+    a, b, c = y2 - y1, x1 - x2, x2 * y1 - x1 * y2
+    norm = math.hypot(a, b)
+    if norm == 0.0:
+        raise ValueError("line_geometry needs two distinct points")
+    return math.degrees(math.atan2(y2 - y1, x2 - x1)), c / norm
+
+
+def fit_line(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares line through N ≥ 2 points: (centroid, unit direction pointing +x)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(pts) < 2:
+        raise ValueError("fit_line needs at least two points")
+    c = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - c)
+    d = vt[0]
+    if d[0] < 0 or (d[0] == 0 and d[1] < 0):
+        d = -d
+    return c, d / np.linalg.norm(d)
+
+
+def line_params(point: np.ndarray, direction: np.ndarray) -> tuple[float, float]:
+    """Heading error (deg) and offset (mm) of a robot-frame line given as point + direction."""
+    d = np.asarray(direction, dtype=float)
+    if d[0] < 0:
+        d = -d
+    p = np.asarray(point, dtype=float)
+    return line_geometry((p[0], p[1]), (p[0] + 100.0 * d[0], p[1] + 100.0 * d[1]))
+
+
+def pure_pursuit_curvature(offset_mm: float, heading_deg: float, lookahead_mm: float) -> float:
+    """γ = 2/L²·(e·cosθ + sqrt(L² − e²)·sinθ) in 1/mm; positive turns left (see module doc).
+
+    When the line is farther than L (|e| > L) the goal point is the nearest point of the
+    line's circle of reach, i.e. e is clamped to ±L.
+    """
+    L = float(lookahead_mm)
+    e = max(-L, min(L, float(offset_mm)))
+    th = math.radians(heading_deg)
+    return 2.0 / (L * L) * (e * math.cos(th) + math.sqrt(L * L - e * e) * math.sin(th))
+
+
+def pose_to_world(pose: Pose, points: np.ndarray) -> np.ndarray:
+    """Robot-frame points (N,2) seen from `pose` → world (odometry) frame."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    a = math.radians(pose.phi_deg)
+    c, s = math.cos(a), math.sin(a)
+    return np.column_stack([pose.x + c * pts[:, 0] - s * pts[:, 1],
+                            pose.y + s * pts[:, 0] + c * pts[:, 1]])
+
+
+def world_to_pose(pose: Pose, points: np.ndarray) -> np.ndarray:
+    """World (odometry) points (N,2) → robot frame of `pose`."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2) - (pose.x, pose.y)
+    a = math.radians(pose.phi_deg)
+    c, s = math.cos(a), math.sin(a)
+    return np.column_stack([c * pts[:, 0] + s * pts[:, 1], -s * pts[:, 0] + c * pts[:, 1]])
+
+
+def to_current(points: np.ndarray, pose_then: Pose, pose_now: Pose) -> np.ndarray:
+    """Move robot-frame points seen at `pose_then` into the robot frame at `pose_now`."""
+    return world_to_pose(pose_now, pose_to_world(pose_then, points))
+
+
+def interpolate_pose(a: Pose, b: Pose, f: float) -> Pose:
+    """Pose a fraction f of the way from a to b (heading along the shorter arc)."""
+    dphi = wrap_deg(b.phi_deg - a.phi_deg)
+    return Pose(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), a.phi_deg + f * dphi)
+
+
+class OdometryHistory:
+    """Recent (time, odometry pose) samples for moving old observations into the present."""
+
+    def __init__(self, horizon_s: float = 3.0) -> None:
+        self.horizon_s = horizon_s
+        self._t: deque[float] = deque()
+        self._p: deque[Pose] = deque()
+
+    def add(self, t: float, pose: Pose) -> None:
+        """Record the odometry pose at time t (times must not go backwards)."""
+        if self._t and t < self._t[-1]:
+            raise ValueError(f"odometry history: time went backwards ({t} < {self._t[-1]})")
+        if self._t and t == self._t[-1]:
+            self._p[-1] = pose
+        else:
+            self._t.append(t)
+            self._p.append(pose)
+        while len(self._t) > 2 and self._t[1] < t - self.horizon_s:
+            self._t.popleft()
+            self._p.popleft()
+
+    def clear(self) -> None:
+        """Forget every sample (e.g. after the odometry was reset)."""
+        self._t.clear()
+        self._p.clear()
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    @property
+    def latest(self) -> tuple[float, Pose] | None:
+        """The newest sample, or None."""
+        return (self._t[-1], self._p[-1]) if self._t else None
+
+    def at(self, t: float) -> Pose | None:
+        """Odometry pose at time t, interpolated; clamped to the oldest/newest sample."""
+        if not self._t:
+            return None
+        ts = self._t
+        if t <= ts[0]:
+            return self._p[0]
+        if t >= ts[-1]:
+            return self._p[-1]
+        i = int(np.searchsorted(np.fromiter(ts, float, len(ts)), t))
+        t0, t1 = ts[i - 1], ts[i]
+        return interpolate_pose(self._p[i - 1], self._p[i], (t - t0) / (t1 - t0))
+
+
+# ----- observations ------------------------------------------------------------------------
+def observation_points(obs: Any) -> np.ndarray | None:
+    """The robot-frame tape points (N,2) of a line observation, or None when it has none."""
+    if obs is None or getattr(obs, "lost", False):
+        return None
+    pts = getattr(obs, "points_mm", None)
+    if pts is None:
+        return None
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    return pts if len(pts) >= 2 else None
+
+
+def observation_crossing_mm(obs: Any) -> float | None:
+    """Distance ahead (robot x, mm) of a crossing tape in the observation, or None."""
+    if obs is None:
+        return None
+    for name in ("crossing_mm", "crossing_x_mm", "crossing_distance_mm"):
+        value = getattr(obs, name, None)
+        if value is not None:
+            return float(value)
+    return None
+
+
+# ----- stability -----------------------------------------------------------------------------
+def _mikhailov_stable(V: float, L: float, T: float, tau: float) -> bool:
+    """All roots of s²(Ts+1) + (2V²/L²)(1 + L·s/V)·e^(−τs) in the left half plane?
+
+    Mikhailov's criterion for this retarded quasi-polynomial of degree n: stable iff the
+    argument of F(jω) grows by n·π/2 as ω runs from 0 to ∞.
+    """
+    n = 3 if T > 0 else 2
+    k0, k1 = 2.0 * V * V / (L * L), 2.0 * V / L
+    scale = max(k1, math.sqrt(k0), 1.0 / T if T > 0 else 0.0, 1e-9)
+    w_max = 400.0 * scale
+    step = min(0.02 / tau if tau > 0 else w_max, scale / 200.0)
+    w = np.linspace(0.0, w_max, int(min(2_000_000, max(20_000, w_max / step))))
+    s = 1j * w
+    f = s * s * (T * s + 1.0) + (k0 + k1 * s) * np.exp(-tau * s)
+    if np.min(np.abs(f)) < 1e-12 * max(1.0, k0):
+        return False
+    arg = np.unwrap(np.angle(f))
+    return abs((arg[-1] - arg[0]) - n * math.pi / 2.0) < math.pi / 4.0
+
+
+def min_stable_lookahead(v_mm_s: float, lag_s: float, delay_s: float) -> float:
+    """Smallest pure-pursuit lookahead (mm) with a stable linearised loop (Ollero & Heredia).
+
+    Model: lateral error y, heading φ: ẏ = V·φ, φ̇ = V·γ, first-order steering lag
+    T·γ̇ + γ = γ_cmd(t − τ), linearised pure pursuit γ_cmd = −2/L²·(y + L·φ). The closed
+    loop's characteristic function is s²(Ts + 1) + (2V²/L²)(1 + L·s/V)·e^(−τs); without delay
+    Routh gives L > V·T (the paper's L/(V·T) ≥ 1); with delay the limit is found numerically
+    (Mikhailov/Nyquist argument test, then bisection on L).
+    """
+    V, T, tau = float(v_mm_s), float(lag_s), float(delay_s)
+    if V <= 0 or T < 0 or tau < 0:
+        raise ValueError("min_stable_lookahead needs V > 0, T ≥ 0, τ ≥ 0")
+    if T == 0 and tau == 0:
+        return 0.0
+    hi = max(V * (T + tau), 1.0)
+    while not _mikhailov_stable(V, hi, T, tau):
+        hi *= 2.0
+        if hi > 1e9:
+            raise ValueError("no stable lookahead found")
+    lo = hi / 2.0
+    while lo > 1e-6 and _mikhailov_stable(V, lo, T, tau):
+        hi, lo = lo, lo / 2.0
+    while hi - lo > max(0.05, 1e-4 * hi):
+        mid = 0.5 * (lo + hi)
+        if _mikhailov_stable(V, mid, T, tau):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def effective_delay_s(config: ControlConfig, latency_s: float, tick_s: float) -> float:
+    """Loop delay the steering sees: the camera latency without compensation, else a tick."""
+    return latency_s + tick_s / 2.0 if not config.latency_compensation else tick_s / 2.0
+
+
+def lookahead_warning(
+    config: ControlConfig, lag_s: float, latency_s: float, tick_s: float = 0.05
+) -> str | None:
+    """A one-line warning when the mission's lookahead is below the minimum stable one."""
+    tau = effective_delay_s(config, latency_s, tick_s)
+    need = min_stable_lookahead(config.speed_mm_s, lag_s, tau)
+    if config.lookahead_mm >= need:
+        return None
+    return (f"control.lookahead_mm={config.lookahead_mm:g} is below the minimum stable "
+            f"lookahead {need:.0f} mm at {config.speed_mm_s:g} mm/s (velocity lag "
+            f"{lag_s * 1000:.0f} ms, loop delay {tau * 1000:.0f} ms)")
+
+
+# ----- rate limiting -----------------------------------------------------------------------
+def _toward(current: float, target: float, max_step: float) -> float:
+    """Move `current` toward `target` by at most `max_step`."""
+    if target > current + max_step:
+        return current + max_step
+    if target < current - max_step:
+        return current - max_step
+    return target
+
+
+def stop_speed(remaining_mm: float, decel_mm_s2: float, creep_mm_s: float) -> float:
+    """Highest speed that can still brake to rest in `remaining_mm` (creep until there)."""
+    if remaining_mm <= 0:
+        return 0.0
+    return max(creep_mm_s, math.sqrt(2.0 * decel_mm_s2 * remaining_mm))
+
+
+# ----- line following ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class LineState:
+    """What the line follower last used: for traces and the executive's guards."""
+
+    heading_deg: float | None = None
+    offset_mm: float | None = None
+    curvature_per_mm: float = 0.0
+    line_age_s: float | None = None
+    lost: bool = False
+
+
+class LineFollower:
+    """Pure pursuit on the latest tape observation, moved into the current odometry pose.
+
+    Use: `reset(odom_pose, now)` at the start of an edge (or on resume); on each new frame
+    `observe(obs, stamp)`; every tick `command(odom_pose, now, remaining_mm)` → Velocity.
+    """
+
+    def __init__(self, config: ControlConfig | None = None,
+                 history: OdometryHistory | None = None) -> None:
+        self.config = config or ControlConfig()
+        self.history = history if history is not None else OdometryHistory(self.config.history_s)
+        self.state = LineState()
+        self._line_world: tuple[np.ndarray, np.ndarray] | None = None
+        self._line_raw: tuple[np.ndarray, np.ndarray] | None = None
+        self._line_stamp: float | None = None
+        self._obs_lost = False
+        self._last_now: float | None = None
+        self._v = self._vy = self._w = 0.0
+
+    def reset(self, odom_pose: Pose | None = None, now: float | None = None,
+              keep_line: bool = False) -> None:
+        """Start (or resume) from rest: speeds ramp up again; optionally keep the last line."""
+        self._v = self._vy = self._w = 0.0
+        self._last_now = now
+        if not keep_line:
+            self._line_world = self._line_raw = None
+            self._line_stamp = None
+            self._obs_lost = False
+        if odom_pose is not None and now is not None:
+            self.history.add(now, odom_pose)
+        self.state = LineState()
+
+    def observe(self, obs: Any, stamp: float) -> bool:
+        """Take a new line observation captured at `stamp`; False when it has no line."""
+        pts = observation_points(obs)
+        if pts is None:
+            self._obs_lost = True
+            return False
+        c, d = fit_line(pts)
+        self._line_raw = (c, d)
+        then = self.history.at(stamp)
+        if then is not None:
+            world = pose_to_world(then, np.vstack([c, c + d]))
+            self._line_world = (world[0], world[1] - world[0])
+        self._line_stamp = stamp
+        self._obs_lost = False
+        return True
+
+    def current_line(self, odom_pose: Pose) -> tuple[float, float] | None:
+        """(heading_deg, offset_mm) of the tracked line in the robot frame now, or None."""
+        cfg = self.config
+        if cfg.latency_compensation and self._line_world is not None:
+            p, d = self._line_world
+            pts = world_to_pose(odom_pose, np.vstack([p, p + d]))
+            return line_params(pts[0], pts[1] - pts[0])
+        if self._line_raw is not None:
+            return line_params(*self._line_raw)
+        return None
+
+    def command(self, odom_pose: Pose, now: float, remaining_mm: float | None = None) -> Velocity:
+        """The velocity to send now: regulated speed, pure-pursuit ω, lateral vy."""
+        cfg = self.config
+        self.history.add(now, odom_pose)
+        dt = 0.0 if self._last_now is None else max(0.0, now - self._last_now)
+        self._last_now = now
+        age = None if self._line_stamp is None else now - self._line_stamp
+        line = self.current_line(odom_pose) if age is not None and age <= cfg.max_obs_age_s \
+            else None
+        if line is None:
+            v_t = vy_t = w_t = 0.0
+            gamma = 0.0
+            heading = offset = None
+        else:
+            heading, offset = line
+            if self._obs_lost and not cfg.latency_compensation:
+                heading = offset = 0.0  # stale raw geometry would keep steering: go straight
+            v_t = cfg.speed_mm_s * speed_factor(cfg, heading, offset)
+            if remaining_mm is not None:
+                v_t = min(v_t, stop_speed(remaining_mm - cfg.stop_margin_mm, cfg.decel_mm_s2,
+                                          cfg.min_speed_mm_s))
+            gamma = pure_pursuit_curvature(offset, heading, cfg.lookahead_mm)
+            w_t = math.degrees(v_t * gamma)
+            w_t = max(-cfg.max_omega_deg_s, min(cfg.max_omega_deg_s, w_t))
+            vy_t = max(-cfg.max_vy_mm_s, min(cfg.max_vy_mm_s, cfg.lateral_gain_per_s * offset))
+            if v_t == 0.0:
+                vy_t = w_t = 0.0
+        self._v = _toward(self._v, v_t, cfg.accel_mm_s2 * dt)
+        self._vy = _toward(self._vy, vy_t, cfg.accel_mm_s2 * dt)
+        self._w = _toward(self._w, w_t, cfg.turn_accel_deg_s2 * dt)
+        if line is not None and self._v > 0 and v_t > 0:
+            self._w = math.degrees(self._v * gamma)  # steer for the speed actually commanded
+            self._w = max(-cfg.max_omega_deg_s, min(cfg.max_omega_deg_s, self._w))
+        self.state = LineState(heading, offset, gamma, age, self._obs_lost)
+        return Velocity(self._v, self._vy, self._w)
+
+
+def speed_factor(config: ControlConfig, heading_deg: float, offset_mm: float) -> float:
+    """Cruise-speed fraction for the current heading error and offset (1 when on the line)."""
+    h = max(0.0, abs(heading_deg) - config.heading_deadband_deg) / config.heading_half_deg
+    e = max(0.0, abs(offset_mm) - config.offset_deadband_mm) / config.offset_half_mm
+    return 1.0 / (1.0 + h + e)
+
+
+# ----- edge progress -------------------------------------------------------------------------
+class EdgeProgress:
+    """Distance along an edge from odometry, re-localised by the crossing tape near its end.
+
+    The along-edge coordinate is the odometry displacement projected on the heading at the
+    start. A crossing seen d mm ahead in a frame captured at pose P puts the end node at
+    s(P) + d; accepted values (near the expected end) replace the nominal length (mean of
+    all accepted). `pause()`/`resume(pose)` keep the distance done so far.
+    """
+
+    def __init__(self, length_mm: float, config: ControlConfig | None = None,
+                 history: OdometryHistory | None = None) -> None:
+        if not length_mm > 0:
+            raise ValueError(f"edge length must be positive, got {length_mm}")
+        self.config = config or ControlConfig()
+        self.length_mm = float(length_mm)
+        self.history = history
+        self.end_mm = float(length_mm)
+        self.crossings: list[float] = []
+        self._anchor: Pose | None = None
+        self._done_before = 0.0
+        self.travelled_mm = 0.0
+
+    def start(self, odom_pose: Pose) -> None:
+        """Begin the edge here: nothing travelled yet."""
+        self._anchor = odom_pose
+        self._done_before = 0.0
+        self.travelled_mm = 0.0
+        self.end_mm = self.length_mm
+        self.crossings = []
+
+    def resume(self, odom_pose: Pose) -> None:
+        """Continue after a pause from `odom_pose`, keeping the distance already done."""
+        if self._anchor is None:
+            self.start(odom_pose)
+            return
+        self._done_before = self.travelled_mm
+        self._anchor = Pose(odom_pose.x, odom_pose.y, self._anchor.phi_deg)
+
+    def _s(self, pose: Pose) -> float:
+        a = self._anchor
+        assert a is not None
+        h = math.radians(a.phi_deg)
+        return self._done_before + (pose.x - a.x) * math.cos(h) + (pose.y - a.y) * math.sin(h)
+
+    @property
+    def remaining_mm(self) -> float:
+        """Distance left to the (re-localised) end node."""
+        return self.end_mm - self.travelled_mm
+
+    def update(self, odom_pose: Pose, obs: Any = None,
+               stamp: float | None = None) -> tuple[float, bool]:
+        """(remaining_mm, done) after this tick; `obs` may carry a crossing seen at `stamp`."""
+        if self._anchor is None:
+            self.start(odom_pose)
+        cfg = self.config
+        self.travelled_mm = self._s(odom_pose)
+        crossing = observation_crossing_mm(obs)
+        if crossing is not None:
+            then = odom_pose
+            if cfg.latency_compensation and stamp is not None and self.history is not None:
+                then = self.history.at(stamp) or odom_pose
+            node_s = self._s(then) + crossing
+            near = self.travelled_mm >= self.length_mm - cfg.relocalise_from_mm
+            if near and abs(node_s - self.length_mm) <= cfg.relocalise_window_mm:
+                self.crossings.append(node_s)
+                self.end_mm = float(np.mean(self.crossings))
+        remaining = self.remaining_mm
+        return remaining, remaining <= cfg.stop_margin_mm
+
+
+# ----- turns ---------------------------------------------------------------------------------
+class TurnController:
+    """Rotate in place by `angle_deg` on odometry (trapezoidal rate), then align to the tape.
+
+    Phases: rotate → settle → align (wait for a frame captured at rest, rotate by the
+    tape's heading error, repeat until within tolerance) → done. `resume(pose, now)` after a
+    pause continues with the angle that is left.
+    """
+
+    def __init__(self, angle_deg: float, config: ControlConfig | None = None,
+                 history: OdometryHistory | None = None) -> None:
+        self.config = config or ControlConfig()
+        self.angle_deg = float(angle_deg)
+        self.history = history if history is not None else OdometryHistory(self.config.history_s)
+        self.phase = "idle"
+        self.aligned: bool | None = None
+        self.align_error_deg: float | None = None
+        self.corrections: list[float] = []
+        self._start_phi = 0.0
+        self._target = 0.0
+        self._turned = 0.0
+        self._last_phi: float | None = None
+        self._last_now: float | None = None
+        self._w = 0.0
+        self._settle_until = 0.0
+        self._rest_since = 0.0
+        self._align_started = 0.0
+        self._pending: tuple[Any, float] | None = None
+
+    def start(self, odom_pose: Pose, now: float) -> None:
+        """Begin the turn from rest at this pose."""
+        self._target = self.angle_deg
+        self._turned = 0.0
+        self._last_phi = odom_pose.phi_deg
+        self._last_now = now
+        self._w = 0.0
+        self.phase = "rotate"
+        self.aligned = None
+        self.align_error_deg = None
+        self.corrections = []
+        self._pending = None
+        self.history.add(now, odom_pose)
+
+    def resume(self, odom_pose: Pose, now: float) -> None:
+        """Continue after a pause: the angle already turned counts."""
+        if self.phase == "idle":
+            self.start(odom_pose, now)
+            return
+        self._last_phi = odom_pose.phi_deg
+        self._last_now = now
+        self._w = 0.0
+        if self.phase in ("settle", "align"):
+            self._settle_until = now + self.config.settle_s
+            self._rest_since = self._settle_until
+        self.history.add(now, odom_pose)
+
+    @property
+    def remaining_deg(self) -> float:
+        """Angle left in the current rotation (odometry)."""
+        return self._target - self._turned
+
+    def observe(self, obs: Any, stamp: float) -> None:
+        """Offer a new line observation (used in the align phase only)."""
+        self._pending = (obs, stamp)
+
+    def _track(self, odom_pose: Pose, now: float) -> float:
+        self.history.add(now, odom_pose)
+        if self._last_phi is not None:
+            self._turned += wrap_deg(odom_pose.phi_deg - self._last_phi)
+        self._last_phi = odom_pose.phi_deg
+        dt = 0.0 if self._last_now is None else max(0.0, now - self._last_now)
+        self._last_now = now
+        return dt
+
+    def _rotate(self, dt: float) -> bool:
+        """One tick of the trapezoidal rotation; True when the target is reached."""
+        cfg = self.config
+        rem = self.remaining_deg
+        if abs(rem) <= cfg.turn_tolerance_deg:
+            self._w = 0.0
+            return True
+        peak = math.sqrt(2.0 * cfg.turn_accel_deg_s2 * abs(rem))
+        w_t = math.copysign(max(cfg.min_turn_rate_deg_s, min(cfg.turn_speed_deg_s, peak)), rem)
+        self._w = _toward(self._w, w_t, cfg.turn_accel_deg_s2 * dt)
+        if self._w * rem < 0:  # never turn away from the target
+            self._w = math.copysign(min(abs(self._w), cfg.min_turn_rate_deg_s), rem)
+        return False
+
+    def command(self, odom_pose: Pose, now: float) -> tuple[Velocity, bool]:
+        """The velocity for this tick and whether the turn (with alignment) is finished."""
+        cfg = self.config
+        if self.phase == "idle":
+            self.start(odom_pose, now)
+        dt = self._track(odom_pose, now)
+        if self.phase == "done":
+            return Velocity(), True
+        if self.phase in ("rotate", "correct"):
+            if self._rotate(dt):
+                if self.phase == "rotate":
+                    self._align_started = now
+                self.phase = "settle"
+                self._settle_until = now + cfg.settle_s
+                self._rest_since = self._settle_until
+            return Velocity(0.0, 0.0, self._w), False
+        if self.phase == "settle":
+            if now < self._settle_until:
+                return Velocity(), False
+            if not cfg.align_after_turn or len(self.corrections) >= cfg.align_max_tries + 1:
+                self.phase = "done"
+                return Velocity(), True
+            self.phase = "align"
+        # align: wait for a frame captured at rest after the last rotation
+        if now - self._align_started > cfg.align_timeout_s:
+            self.phase = "done"
+            if self.aligned is None:
+                self.aligned = False
+            return Velocity(), True
+        if self._pending is None:
+            return Velocity(), False
+        obs, stamp = self._pending
+        self._pending = None
+        if stamp < self._rest_since:
+            return Velocity(), False
+        pts = observation_points(obs)
+        if pts is None:
+            return Velocity(), False
+        c, d = fit_line(pts)
+        heading, _ = line_params(c, d)
+        if cfg.latency_compensation:
+            then = self.history.at(stamp) or odom_pose
+            heading -= wrap_deg(odom_pose.phi_deg - then.phi_deg)
+        self.align_error_deg = heading
+        self.corrections.append(heading)
+        if abs(heading) <= cfg.align_tolerance_deg or len(self.corrections) > cfg.align_max_tries:
+            self.aligned = abs(heading) <= cfg.align_tolerance_deg
+            self.phase = "done"
+            return Velocity(), True
+        self._target = self._turned + heading
+        self.phase = "correct"
+        return Velocity(), False

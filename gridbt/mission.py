@@ -20,6 +20,7 @@ from gridbt.control import ControlConfig
 from gridbt.errors import ConfigError
 from gridbt.grid import Grid, read_yaml
 from gridbt.hw.config import HardwareConfig
+from gridbt.hw.sim import SimConfig
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 PLANNERS = ("greedy", "dijkstra", "bfs", "dfs", "astar", "fastest")
@@ -100,6 +101,7 @@ class Mission:
     guards: GuardsConfig = field(default_factory=GuardsConfig)
     executive: ExecutiveConfig = field(default_factory=ExecutiveConfig)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
     calibration: Path | None = None
     source: Path | None = None
     raw: dict = field(default_factory=dict)
@@ -116,6 +118,7 @@ SECTIONS: dict[str, type] = {
     "guards": GuardsConfig,
     "executive": ExecutiveConfig,
     "hardware": HardwareConfig,
+    "sim": SimConfig,
 }
 
 _CORE = ("name", "grid", "start", "goal", "planner", "robot", "calibration")

@@ -1,0 +1,751 @@
+"""The built-in simulator: a taped floor, a Robotino-like body and a late, noisy camera.
+
+Everything runs on a virtual clock (`SimClock`): advancing it (`sleep_until`, `advance`)
+steps the physics, so missions run far faster than real time and are deterministic for a
+seed. The simulator implements the `Base` and `Camera` protocols; behaviours cannot tell
+it from hardware. Ground truth (true pose, cross-track) is exposed for metrics only.
+
+Camera timing: the simulated AXIS camera is pulled frame after frame: a capture at t_k
+arrives at r_k = t_k + latency_k (SPEC §5: typically 210–250 ms, spikes ~480 ms) and the
+next capture starts at r_k + gap. `grab()` never blocks: it returns the newest frame that
+has arrived by the virtual now (stamp = capture time, seq = frame index, so it grows on a
+new frame). The camera streams from before the start: frame 0 was captured at the start
+pose and is ready at the start time. Frames are rendered lazily, only when grabbed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from gridbt.errors import BaseError, ConfigError
+from gridbt.hw.interfaces import Frame, Pose, SensorFrame, Velocity
+from gridbt.kinematics import DEFAULT_GEOMETRY, Odometry, integrate_pose, robot_velocity, wheel_rpm
+from gridbt.render import FloorSpec
+from gridbt.schema import doc
+
+if TYPE_CHECKING:
+    from gridbt.camera import CameraModel
+    from gridbt.grid import Grid
+    from gridbt.mission import Mission
+
+# ----- IR distance sensors (SPEC §8) ------------------------------------------------------
+IR_CURVE_V = np.array([0.30, 0.39, 0.41, 0.50, 0.75, 0.80, 0.95, 1.05, 1.30, 1.40, 1.55, 1.80,
+                       2.35, 2.55])
+IR_CURVE_M = np.array([0.41, 0.35, 0.30, 0.25, 0.18, 0.16, 0.14, 0.12, 0.10, 0.09, 0.08, 0.07,
+                       0.05, 0.04])
+IR_COUNT = 9
+
+
+def ir_distance_m(voltage: float | np.ndarray) -> float | np.ndarray:
+    """Sensor voltage → distance (m) by SPEC §8's table, linear between, clamped at its ends."""
+    return np.interp(voltage, IR_CURVE_V, IR_CURVE_M)
+
+
+def ir_voltage(distance_m: float | np.ndarray) -> float | np.ndarray:
+    """Distance (m) → sensor voltage: the table inverted; beyond 0.41 m it fades as 1/d."""
+    d = np.asarray(distance_m, dtype=float)
+    v = np.interp(d, IR_CURVE_M[::-1], IR_CURVE_V[::-1])
+    far = d > IR_CURVE_M[0]
+    return np.where(far, IR_CURVE_V[0] * IR_CURVE_M[0] / np.maximum(d, 1e-9), v)
+
+
+# ----- configuration ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Obstacle:
+    """A box (axis-aligned, size_mm = (x, y)) or a cylinder (radius_mm) on the floor.
+
+    It exists from `appear_s` until `leave_s` (None = stays) on the simulation clock.
+    """
+
+    shape: Literal["box", "cylinder"] = doc("box or cylinder")
+    center_mm: tuple[float, float] = doc("centre, world mm")
+    size_mm: tuple[float, float] | None = doc("box extent along x and y, mm", None)
+    radius_mm: float | None = doc("cylinder radius, mm", None, gt=0)
+    appear_s: float = doc("time it appears, s", 0.0, ge=0)
+    leave_s: float | None = doc("time it goes away, s (None = never)", None)
+
+    def __post_init__(self) -> None:
+        if self.shape == "box" and (self.size_mm is None or min(self.size_mm) <= 0):
+            raise ConfigError("size_mm", "a box needs size_mm: [x, y] with positive values")
+        if self.shape == "cylinder" and self.radius_mm is None:
+            raise ConfigError("radius_mm", "a cylinder needs radius_mm")
+        if self.leave_s is not None and self.leave_s <= self.appear_s:
+            raise ConfigError("leave_s", f"must be after appear_s ({self.appear_s:g})")
+
+    def active(self, t: float) -> bool:
+        """Is it on the floor at time t?"""
+        return self.appear_s <= t and (self.leave_s is None or t < self.leave_s)
+
+    def distance_mm(self, x: float, y: float) -> float:
+        """Distance from a point to the obstacle's outline (negative inside)."""
+        cx, cy = self.center_mm
+        if self.shape == "cylinder":
+            assert self.radius_mm is not None
+            return math.hypot(x - cx, y - cy) - self.radius_mm
+        assert self.size_mm is not None
+        hx, hy = self.size_mm[0] / 2.0, self.size_mm[1] / 2.0
+        qx, qy = abs(x - cx) - hx, abs(y - cy) - hy
+        outside = math.hypot(max(qx, 0.0), max(qy, 0.0))
+        return outside + min(max(qx, qy), 0.0)
+
+    def ray_mm(self, ox: float, oy: float, dx: float, dy: float) -> float:
+        """Distance along the unit ray (ox, oy) + t·(dx, dy) to the outline (inf = no hit)."""
+        cx, cy = self.center_mm
+        if self.shape == "cylinder":
+            assert self.radius_mm is not None
+            px, py = ox - cx, oy - cy
+            b = px * dx + py * dy
+            c = px * px + py * py - self.radius_mm ** 2
+            disc = b * b - c
+            if disc < 0:
+                return math.inf
+            t = -b - math.sqrt(disc)
+            if t < 0:
+                t = -b + math.sqrt(disc)
+                return 0.0 if t >= 0 else math.inf
+            return t
+        assert self.size_mm is not None
+        lo = (cx - self.size_mm[0] / 2.0, cy - self.size_mm[1] / 2.0)
+        hi = (cx + self.size_mm[0] / 2.0, cy + self.size_mm[1] / 2.0)
+        tmin, tmax = -math.inf, math.inf
+        for o, d, a, b in ((ox, dx, lo[0], hi[0]), (oy, dy, lo[1], hi[1])):
+            if abs(d) < 1e-12:
+                if o < a or o > b:
+                    return math.inf
+                continue
+            t1, t2 = (a - o) / d, (b - o) / d
+            tmin, tmax = max(tmin, min(t1, t2)), min(tmax, max(t1, t2))
+        if tmax < max(tmin, 0.0):
+            return math.inf
+        return max(tmin, 0.0)
+
+
+@dataclass(frozen=True)
+class TapeGap:
+    """A stretch of an edge's tape that is missing (worn, lifted): from_mm..to_mm from `edge[0]`."""
+
+    edge: tuple[str, str] = doc("the edge, as two node names")
+    from_mm: float = doc("start of the gap, mm from the first node", ge=0)
+    to_mm: float = doc("end of the gap, mm from the first node", gt=0)
+
+    def __post_init__(self) -> None:
+        if self.to_mm <= self.from_mm:
+            raise ConfigError("to_mm", f"must be greater than from_mm ({self.from_mm:g})")
+
+
+@dataclass(frozen=True)
+class BodyConfig:
+    """The simulated base: velocity response, limits and odometry errors."""
+
+    tau_s: float = doc("velocity response time constant, s", 0.10, ge=0, le=5)
+    max_speed_mm_s: float = doc("translational speed limit, mm/s", 1000.0, gt=0)
+    max_omega_deg_s: float = doc("rotation rate limit, deg/s", 180.0, gt=0)
+    max_accel_mm_s2: float = doc("translational acceleration limit, mm/s²", 2000.0, gt=0)
+    max_alpha_deg_s2: float = doc("angular acceleration limit, deg/s²", 720.0, gt=0)
+    radius_mm: float = doc("body radius for contact (Ø370 mm), mm", 185.0, gt=0)
+    watchdog_s: float = doc("motors stop when set-points are older than this, s", 0.5, gt=0)
+    odo_scale_error: float = doc("odometry reads distances this fraction too long", 0.01,
+                                 ge=-0.5, le=0.5)
+    wheel_scale_sigma: float = doc("per-wheel random scale error (drawn once per run)", 0.003,
+                                   ge=0, le=0.2)
+    slip_sigma: float = doc("random wheel slip, fraction of wheel speed", 0.01, ge=0, le=0.5)
+    slip_period_s: float = doc("slip is redrawn every this long, s", 0.2, gt=0)
+    heading_drift_deg_per_m: float = doc("odometry heading drift per metre driven, deg", 0.3)
+    substep_s: float = doc("physics step, s", 0.005, gt=0, le=0.05)
+
+
+@dataclass(frozen=True)
+class SimCameraConfig:
+    """The simulated camera: timing and image disturbances (SPEC §5)."""
+
+    latency_ms: float = doc("typical capture latency, ms", 230.0, ge=0, le=10000)
+    jitter_ms: float = doc("latency varies uniformly by ± this, ms", 20.0, ge=0)
+    spike_prob: float = doc("probability of a latency spike per frame", 0.03, ge=0, le=1)
+    spike_ms: float = doc("latency of a spike, ms", 480.0, ge=0)
+    gap_ms: float = doc("pause between a frame's arrival and the next capture, ms", 0.0, ge=0)
+    drop_prob: float = doc("probability that a frame never arrives", 0.0, ge=0, lt=1)
+    noise_std: float = doc("pixel noise, grey levels (std)", 3.0, ge=0)
+    blur_px: float = doc("Gaussian blur, px", 0.0, ge=0)
+    brightness: float = doc("overall brightness factor", 1.0, gt=0)
+    brightness_jitter: float = doc("frame-to-frame brightness variation (std, fraction)", 0.03,
+                                   ge=0, le=1)
+    glare_prob: float = doc("probability of a glare spot in a frame", 0.0, ge=0, le=1)
+    jpeg_quality: int | None = doc("pass frames through JPEG at this quality (None = raw)", None,
+                                   ge=1, le=100)
+    show_obstacles: bool = doc("cylinders appear in the image as dark footprints", True)
+
+
+@dataclass(frozen=True)
+class BatteryConfig:
+    """Two 12 V lead batteries: voltage draining with use."""
+
+    full_v: float = doc("voltage at the start, V", 24.5, gt=0)
+    idle_drain_v_per_h: float = doc("drain while standing, V/h", 0.3, ge=0)
+    motion_drain_v_per_km: float = doc("extra drain per km driven, V", 1.0, ge=0)
+    noise_v: float = doc("reading noise (std), V", 0.02, ge=0)
+    drop_at_s: float | None = doc("scheduled drop at this time, s (None = none)", None, ge=0)
+    drop_to_v: float = doc("voltage after the scheduled drop, V", 17.5, ge=0)
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    """Bumper and IR distance sensors."""
+
+    ir_noise_v: float = doc("IR voltage noise (std), V", 0.01, ge=0)
+    ir_mount_radius_mm: float = doc("IR sensors sit this far from the centre, mm", 185.0, ge=0)
+    contact_mm: float = doc("the bumper closes within this of an obstacle, mm", 1.0, ge=0)
+
+
+@dataclass(frozen=True)
+class FaultsConfig:
+    """Scheduled trouble for tests and demos (times on the simulation clock, s)."""
+
+    camera_covered: list[tuple[float, float]] = doc("windows [from_s, to_s] with the lens "
+                                                   "covered", [])
+    camera_dim: list[tuple[float, float, float]] = doc("windows [from_s, to_s, factor] of "
+                                                      "changed brightness", [])
+    camera_glare: list[tuple[float, float]] = doc("windows [from_s, to_s] with glare spots", [])
+    tape_gaps: list[TapeGap] = doc("missing stretches of tape", [])
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Mission section `sim:`: every simulator parameter (`--set sim.camera.latency_ms=400`)."""
+
+    seed: int = doc("random seed: same seed, same run", 1)
+    body: BodyConfig = field(default_factory=BodyConfig, metadata={"doc": "the base"})
+    camera: SimCameraConfig = field(default_factory=SimCameraConfig,
+                                    metadata={"doc": "the camera"})
+    battery: BatteryConfig = field(default_factory=BatteryConfig,
+                                   metadata={"doc": "the battery"})
+    sensors: SensorsConfig = field(default_factory=SensorsConfig,
+                                   metadata={"doc": "bumper and IR sensors"})
+    faults: FaultsConfig = field(default_factory=FaultsConfig,
+                                 metadata={"doc": "scheduled faults"})
+    obstacles: list[Obstacle] = doc("obstacles on the floor", [])
+    node_jitter_mm: float = doc("true node positions differ from the grid by up to this, mm",
+                                0.0, ge=0, le=200)
+    start_error: tuple[float, float, float] = doc(
+        "true start pose minus nominal: forward mm, left mm, heading deg", (0.0, 0.0, 0.0))
+    floor: FloorSpec = field(default_factory=FloorSpec,
+                             metadata={"doc": "look of the floor, tape and lamps (gridbt.render)"})
+
+
+# ----- clock -----------------------------------------------------------------------------------
+class SimClock:
+    """Virtual monotonic time; advancing it steps whatever is attached (the simulator).
+
+    With `realtime=True`, `sleep_until` also waits on the wall clock, so the simulation
+    runs at the pace of real time (for watching a run).
+    """
+
+    def __init__(self, start: float = 0.0, realtime: bool = False) -> None:
+        self._t = float(start)
+        self.realtime = realtime
+        self._wall0: float | None = None
+        self._listeners: list[Any] = []
+
+    def attach(self, callback: Any) -> None:
+        """Call `callback(t)` to bring the world up to time t before the clock moves there."""
+        self._listeners.append(callback)
+
+    def now(self) -> float:
+        """The virtual time, s."""
+        return self._t
+
+    def advance_to(self, t: float) -> None:
+        """Move time forward to t (no-op when t is not in the future)."""
+        if t <= self._t:
+            return
+        for cb in self._listeners:
+            cb(t)
+        self._t = t
+
+    def advance(self, dt: float) -> None:
+        """Move time forward by dt seconds."""
+        self.advance_to(self._t + dt)
+
+    step = advance
+
+    def sleep_until(self, t: float) -> None:
+        """Advance to t (and, in real-time mode, wait on the wall clock until then)."""
+        if self.realtime:
+            if self._wall0 is None:
+                self._wall0 = time.monotonic() - self._t
+            delay = (self._wall0 + t) - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        self.advance_to(t)
+
+
+# ----- helpers ---------------------------------------------------------------------------------
+def tape_segments(grid: Grid, positions: np.ndarray | None = None,
+                  extend_mm: float = 9.5) -> np.ndarray:
+    """(K,2,2) world segments of tape, one per undirected edge, extended to close corners."""
+    xy = grid.xy if positions is None else positions
+    pairs = sorted({(min(s, d), max(s, d)) for s, d in zip(grid.src.tolist(), grid.dst.tolist())})
+    segs = np.zeros((len(pairs), 2, 2))
+    for k, (s, d) in enumerate(pairs):
+        a, b = xy[s], xy[d]
+        u = (b - a) / max(np.hypot(*(b - a)), 1e-9)
+        segs[k, 0], segs[k, 1] = a - u * extend_mm, b + u * extend_mm
+    return segs
+
+
+def cross_track_mm(pose: Pose | tuple[float, float], a: tuple[float, float],
+                   b: tuple[float, float]) -> float:
+    """Signed distance of a point from the line a→b (positive = left of it), mm."""
+    px, py = (pose.x, pose.y) if isinstance(pose, Pose) else pose
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    n = math.hypot(dx, dy)
+    if n == 0:
+        return math.hypot(px - a[0], py - a[1])
+    return (dx * (py - a[1]) - dy * (px - a[0])) / n
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth at one instant (for metrics and plots, never for control)."""
+
+    t: float
+    pose: Pose
+    velocity: Velocity
+    odometry: Pose
+    bumper: bool
+    battery_v: float
+
+
+# ----- the simulator ---------------------------------------------------------------------------
+class Simulator:
+    """The simulated world: body physics, sensors, battery, camera schedule, ground truth."""
+
+    def __init__(
+        self,
+        config: SimConfig | None = None,
+        grid: Grid | None = None,
+        start: Pose | None = None,
+        camera_model: CameraModel | None = None,
+        realtime: bool = False,
+        extra_obstacles: list[Obstacle] | None = None,
+    ) -> None:
+        self.config = cfg = config or SimConfig()
+        self.clock = SimClock(realtime=realtime)
+        self.grid = grid
+        seeds = np.random.SeedSequence(cfg.seed).spawn(6)
+        self._rng_layout, self._rng_body, self._rng_cam, self._rng_ir, self._rng_bat = (
+            np.random.default_rng(s) for s in seeds[:5])
+        self._frame_seed = int(seeds[5].generate_state(1)[0])
+        nominal = Pose() if start is None else start
+        if grid is not None:
+            jitter = self._rng_layout.uniform(-1, 1, grid.xy.shape) * cfg.node_jitter_mm
+            self.node_xy = grid.xy + jitter
+            self.tape = tape_segments(grid, self.node_xy, cfg.floor.tape_width_mm / 2.0)
+            true_xy = self._true_node_near(nominal)
+        else:
+            self.node_xy = np.zeros((0, 2))
+            self.tape = np.zeros((0, 2, 2))
+            true_xy = (nominal.x, nominal.y)
+        fx, fy, fphi = cfg.start_error
+        base = Pose(true_xy[0], true_xy[1], nominal.phi_deg)
+        self._pose = integrate_pose(Pose(base.x, base.y, base.phi_deg), fx, fy, 0.0)
+        self._pose = Pose(self._pose.x, self._pose.y, nominal.phi_deg + fphi)
+        self.start_pose = self._pose
+        self.obstacles = list(cfg.obstacles) + list(extra_obstacles or [])
+        self.gaps = self._gap_segments(cfg.faults.tape_gaps)
+        self.camera_model = camera_model
+        self._t = 0.0
+        self._vel = np.zeros(3)        # true robot-frame velocity (mm/s, mm/s, deg/s)
+        self._cmd = np.zeros(3)
+        self._cmd_t = -math.inf
+        self.odometry = Odometry(pose=nominal)
+        self._odo_vel = Velocity()
+        self._ticks = np.zeros(3)
+        self._wheel_err = self._rng_body.normal(0.0, cfg.body.wheel_scale_sigma, 3)
+        self._slip = np.zeros(3)
+        self._slip_next = 0.0
+        self._drained_v = 0.0
+        self._distance_mm = 0.0
+        self.bumper = False
+        self.collided = False
+        self.clock.attach(self._advance)
+        self.camera = SimCamera(self)
+        self.base = SimBase(self)
+
+    # ----- layout ------------------------------------------------------------------------
+    def _true_node_near(self, nominal: Pose) -> tuple[float, float]:
+        assert self.grid is not None
+        d = np.hypot(*(self.grid.xy - (nominal.x, nominal.y)).T)
+        i = int(np.argmin(d))
+        if d[i] < 1.0:
+            return float(self.node_xy[i, 0]), float(self.node_xy[i, 1])
+        return nominal.x, nominal.y
+
+    def _gap_segments(self, gaps: list[TapeGap]) -> list[np.ndarray]:
+        out = []
+        for gap in gaps:
+            if self.grid is None or any(n not in self.grid for n in gap.edge):
+                raise ConfigError("sim.faults.tape_gaps", f"edge {list(gap.edge)} is not on "
+                                  "the mission's grid")
+            a = self.node_xy[self.grid.index[gap.edge[0]]]
+            b = self.node_xy[self.grid.index[gap.edge[1]]]
+            u = (b - a) / max(np.hypot(*(b - a)), 1e-9)
+            out.append(np.array([a + u * gap.from_mm, a + u * gap.to_mm]))
+        return out
+
+    def node_position(self, node: str) -> tuple[float, float]:
+        """True position of a node on the floor (differs from the grid with node_jitter_mm)."""
+        assert self.grid is not None
+        x, y = self.node_xy[self.grid.index[node]]
+        return float(x), float(y)
+
+    def active_obstacles(self, t: float | None = None) -> list[Obstacle]:
+        """Obstacles on the floor at time t (default: now)."""
+        t = self._t if t is None else t
+        return [o for o in self.obstacles if o.active(t)]
+
+    # ----- physics -----------------------------------------------------------------------
+    def _advance(self, t_end: float) -> None:
+        step = self.config.body.substep_s
+        while self._t < t_end - 1e-12:
+            nxt = min(t_end, self._t + step)
+            cap = self.camera.next_capture_after(self._t)
+            if cap is not None and self._t < cap < nxt:
+                nxt = cap
+            self._integrate(nxt - self._t)
+            self._t = nxt
+            self.camera.on_time(self._t, self._pose)
+
+    def _contact(self, pose: Pose, t: float) -> float:
+        r = self.config.body.radius_mm
+        return min((o.distance_mm(pose.x, pose.y) - r for o in self.active_obstacles(t)),
+                   default=math.inf)
+
+    def _integrate(self, dt: float) -> None:
+        b = self.config.body
+        if self._t - self._cmd_t > b.watchdog_s:
+            target = np.zeros(3)
+        else:
+            target = self._cmd.copy()
+        sp = math.hypot(target[0], target[1])
+        if sp > b.max_speed_mm_s:
+            target[:2] *= b.max_speed_mm_s / sp
+        target[2] = max(-b.max_omega_deg_s, min(b.max_omega_deg_s, target[2]))
+        k = 1.0 if b.tau_s == 0 else 1.0 - math.exp(-dt / b.tau_s)
+        dv = (target - self._vel) * k
+        lin = math.hypot(dv[0], dv[1])
+        if lin > b.max_accel_mm_s2 * dt:
+            dv[:2] *= b.max_accel_mm_s2 * dt / lin
+        dv[2] = max(-b.max_alpha_deg_s2 * dt, min(b.max_alpha_deg_s2 * dt, dv[2]))
+        vel = self._vel + dv
+        mean = 0.5 * (self._vel + vel)
+        cand = integrate_pose(self._pose, float(mean[0] * dt), float(mean[1] * dt),
+                              float(mean[2] * dt))
+        gap = self._contact(cand, self._t + dt)
+        if gap < 0:  # the body would push into an obstacle: it stops against it
+            self.collided = True
+            vel = np.zeros(3)
+            mean = np.zeros(3)
+            cand = self._pose
+            gap = self._contact(cand, self._t + dt)
+        self.bumper = gap <= self.config.sensors.contact_mm
+        self._vel = vel
+        self._pose = cand
+        self._odometry_step(mean, dt)
+        speed = math.hypot(mean[0], mean[1])
+        self._distance_mm += speed * dt
+        bat = self.config.battery
+        self._drained_v += bat.idle_drain_v_per_h * dt / 3600.0
+        self._drained_v += bat.motion_drain_v_per_km * speed * dt / 1e6
+
+    def _odometry_step(self, mean: np.ndarray, dt: float) -> None:
+        b = self.config.body
+        if self._t >= self._slip_next:
+            self._slip = self._rng_body.normal(0.0, b.slip_sigma, 3)
+            self._slip_next = self._t + b.slip_period_s
+        rpm = np.array(wheel_rpm(float(mean[0]), float(mean[1]), float(mean[2])))
+        measured = rpm * (1.0 + b.odo_scale_error + self._wheel_err + self._slip)
+        self._ticks += measured / 60.0 * dt * DEFAULT_GEOMETRY.ticks_per_rev
+        vx, vy, w = robot_velocity(*measured)
+        w += b.heading_drift_deg_per_m * math.hypot(vx, vy) / 1000.0
+        self._odo_vel = Velocity(vx, vy, w)
+        self.odometry.update_velocity(vx, vy, w, dt)
+
+    # ----- sensors -----------------------------------------------------------------------
+    def battery_v(self) -> float:
+        """The battery voltage now (with reading noise)."""
+        bat = self.config.battery
+        v = bat.full_v - self._drained_v
+        if bat.drop_at_s is not None and self._t >= bat.drop_at_s:
+            v = min(v, bat.drop_to_v)
+        return float(v + self._rng_bat.normal(0.0, bat.noise_v)) if bat.noise_v else float(v)
+
+    def ir_voltages(self) -> np.ndarray:
+        """The 9 IR sensor voltages now (sensor n at 40°·n from forward), with noise."""
+        s = self.config.sensors
+        obstacles = self.active_obstacles()
+        dist = np.full(IR_COUNT, math.inf)
+        for n in range(IR_COUNT):
+            a = math.radians(self._pose.phi_deg + 40.0 * n)
+            dx, dy = math.cos(a), math.sin(a)
+            ox = self._pose.x + s.ir_mount_radius_mm * dx
+            oy = self._pose.y + s.ir_mount_radius_mm * dy
+            dist[n] = min((o.ray_mm(ox, oy, dx, dy) for o in obstacles), default=math.inf)
+        v = ir_voltage(np.minimum(dist, 1e6) / 1000.0)
+        if s.ir_noise_v:
+            v = v + self._rng_ir.normal(0.0, s.ir_noise_v, IR_COUNT)
+        return np.clip(v, 0.0, 2.55)
+
+    def read(self) -> SensorFrame:
+        """One SensorFrame at the current virtual time."""
+        volts = self.ir_voltages()
+        return SensorFrame(
+            stamp=self._t,
+            odometry=self.odometry.pose,
+            velocity=self._odo_vel,
+            bumper=self.bumper,
+            distances_m=tuple(float(d) for d in ir_distance_m(volts)),
+            battery_v=self.battery_v(),
+            extra={"ticks": tuple(int(round(v)) for v in self._ticks),
+                   "ir_voltage": tuple(float(v) for v in volts)},
+        )
+
+    def command(self, vx: float, vy: float, omega: float) -> None:
+        """Set the velocity set-point (robot frame, mm/s and deg/s)."""
+        values = (vx, vy, omega)
+        if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
+            raise BaseError(f"sim base: velocity set-point must be finite numbers, got {values}")
+        self._cmd = np.array(values, dtype=float)
+        self._cmd_t = self._t
+
+    # ----- ground truth ------------------------------------------------------------------
+    def true_pose(self) -> Pose:
+        """The robot's true pose (world mm, deg)."""
+        return self._pose
+
+    @property
+    def truth(self) -> Truth:
+        """Ground truth now."""
+        v = self._vel
+        return Truth(self._t, self._pose, Velocity(float(v[0]), float(v[1]), float(v[2])),
+                     self.odometry.pose, self.bumper, self.config.battery.full_v - self._drained_v)
+
+    @property
+    def distance_mm(self) -> float:
+        """Distance the body has really driven, mm."""
+        return self._distance_mm
+
+    def step(self, dt: float) -> None:
+        """Advance the simulation (and its clock) by dt seconds."""
+        self.clock.advance(dt)
+
+    def close(self) -> None:
+        """Stop the base; nothing else to release."""
+        self.base.stop()
+
+
+class SimBase:
+    """The `Base` protocol on the simulator."""
+
+    def __init__(self, sim: Simulator) -> None:
+        self._sim = sim
+        self.closed = False
+
+    def read(self) -> SensorFrame:
+        """Sensors now (stamp = virtual time)."""
+        return self._sim.read()
+
+    def set_velocity(self, vx: float, vy: float, omega: float) -> None:
+        """Velocity set-point; like the real firmware it lapses after `body.watchdog_s`."""
+        if self.closed:
+            raise BaseError("sim base: set_velocity after close")
+        self._sim.command(vx, vy, omega)
+
+    def stop(self) -> None:
+        """Zero velocity now."""
+        self._sim.command(0.0, 0.0, 0.0)
+
+    def close(self) -> None:
+        """Stop and refuse further set-points."""
+        self._sim.command(0.0, 0.0, 0.0)
+        self.closed = True
+
+
+@dataclass
+class _Shot:
+    """One scheduled camera frame."""
+
+    k: int
+    capture_t: float
+    ready_t: float
+    dropped: bool
+    pose: Pose | None = None
+
+
+class SimCamera:
+    """The `Camera` protocol on the simulator: late frames, never blocking (module doc)."""
+
+    def __init__(self, sim: Simulator) -> None:
+        self._sim = sim
+        self._cfg = sim.config.camera
+        self._shots: list[_Shot] = []
+        self._next_capture = 0          # index of the first shot whose pose is not taken
+        self._cache: tuple[int, Frame] | None = None
+        self.rendered = 0
+        self.closed = False
+        first = self._latency()
+        self._shots.append(_Shot(0, -first, 0.0, False, sim.start_pose))
+        self._next_capture = 1
+        self._extend()
+
+    def _latency(self) -> float:
+        c = self._cfg
+        rng = self._sim._rng_cam
+        spike = rng.random() < c.spike_prob
+        base = c.spike_ms if spike else c.latency_ms
+        return max(0.0, base + rng.uniform(-c.jitter_ms, c.jitter_ms)) / 1000.0
+
+    def _extend(self) -> None:
+        last = self._shots[-1]
+        cap = last.ready_t + self._cfg.gap_ms / 1000.0
+        lat = self._latency()
+        dropped = bool(self._sim._rng_cam.random() < self._cfg.drop_prob)
+        self._shots.append(_Shot(last.k + 1, cap, cap + max(lat, 1e-3), dropped))
+
+    def next_capture_after(self, t: float) -> float | None:
+        """The next capture time the physics must stop at (to take the pose there)."""
+        if self._next_capture >= len(self._shots):
+            self._extend()
+        return self._shots[self._next_capture].capture_t
+
+    def on_time(self, t: float, pose: Pose) -> None:
+        """Physics reached t: take the pose for captures at or before t."""
+        while True:
+            if self._next_capture >= len(self._shots):
+                self._extend()
+            shot = self._shots[self._next_capture]
+            if shot.capture_t > t + 1e-12:
+                break
+            shot.pose = pose
+            self._next_capture += 1
+        while len(self._shots) > 64 and self._shots[1].ready_t < t - 5.0:
+            self._shots.pop(0)
+            self._next_capture -= 1
+
+    def schedule(self) -> list[tuple[int, float, float, bool]]:
+        """(seq, capture_t, ready_t, dropped) of the frames known so far (for tests)."""
+        return [(s.k, s.capture_t, s.ready_t, s.dropped) for s in self._shots]
+
+    def _newest(self, now: float) -> _Shot:
+        best = None
+        for shot in self._shots:
+            if shot.ready_t <= now + 1e-12 and not shot.dropped and shot.pose is not None:
+                best = shot
+            elif shot.capture_t > now:
+                break
+        if best is None:  # only old, dropped shots are known: fall back to the oldest kept
+            best = self._shots[0]
+        return best
+
+    def grab(self) -> Frame:
+        """The newest frame that has arrived by now (stamp = its capture time)."""
+        from gridbt.errors import CameraError
+
+        if self.closed:
+            raise CameraError("sim camera: grab after close")
+        shot = self._newest(self._sim.clock.now())
+        if self._cache is not None and self._cache[0] == shot.k:
+            return self._cache[1]
+        frame = Frame(self._render(shot), shot.capture_t, shot.k)
+        self._cache = (shot.k, frame)
+        return frame
+
+    def _render(self, shot: _Shot) -> np.ndarray:
+        from gridbt.render import render_view
+
+        sim, c = self._sim, self._cfg
+        faults = sim.config.faults
+        t = shot.capture_t
+        rng = np.random.default_rng([sim._frame_seed, shot.k])
+        bright = c.brightness * (1.0 + c.brightness_jitter * float(rng.normal()))
+        for t1, t2, factor in faults.camera_dim:
+            if t1 <= t < t2:
+                bright *= factor
+        covered = any(t1 <= t < t2 for t1, t2 in faults.camera_covered)
+        glare = 1 if (rng.random() < c.glare_prob
+                      or any(t1 <= t < t2 for t1, t2 in faults.camera_glare)) else None
+        obstacles = None
+        if c.show_obstacles:
+            obstacles = [(o.center_mm[0], o.center_mm[1], o.radius_mm)
+                         for o in sim.obstacles if o.shape == "cylinder" and o.active(t)]
+        assert shot.pose is not None
+        self.rendered += 1
+        return render_view(
+            sim.camera_model or _default_camera(), shot.pose, sim.config.floor,
+            sim.tape, rng=rng, noise_std=c.noise_std, blur_px=c.blur_px,
+            brightness=max(bright, 0.01), glare=glare, covered=covered, gaps=sim.gaps or None,
+            obstacles=obstacles, jpeg_quality=c.jpeg_quality,
+        )
+
+    def close(self) -> None:
+        """No more frames."""
+        self.closed = True
+
+
+_DEFAULT_CAMERA: list[CameraModel] = []
+
+
+def _default_camera() -> CameraModel:
+    """The lab camera (package data), loaded once."""
+    if not _DEFAULT_CAMERA:
+        from gridbt.camera import load_default
+
+        _DEFAULT_CAMERA.append(load_default())
+    return _DEFAULT_CAMERA[0]
+
+
+def load_camera_model(path: Any = None) -> CameraModel:
+    """The mission's calibration file, or the lab default when `path` is None."""
+    if path is None:
+        return _default_camera()
+    from gridbt.camera import CameraModel
+
+    return CameraModel.load(path)
+
+
+def make_sim(mission: Mission, realtime: bool = False) -> Simulator:
+    """A simulator for a mission: its grid's tape, start pose, calibration and `sim:` section."""
+    cfg: SimConfig = getattr(mission, "sim", None) or SimConfig()
+    grid = mission.grid
+    x, y = grid.position(mission.start.node)
+    start = Pose(x, y, float(mission.start.heading or 0.0))
+    extra = [o for o in getattr(mission, "obstacles", None) or [] if isinstance(o, Obstacle)]
+    return Simulator(cfg, grid, start, load_camera_model(mission.calibration), realtime=realtime,
+                     extra_obstacles=extra)
+
+
+def sim_config_replace(config: SimConfig, **changes: Any) -> SimConfig:
+    """A copy of a SimConfig with top-level or dotted (`camera.latency_ms`) fields changed."""
+    top: dict[str, Any] = {}
+    nested: dict[str, dict[str, Any]] = {}
+    for key, value in changes.items():
+        if "__" in key:
+            section, name = key.split("__", 1)
+            nested.setdefault(section, {})[name] = value
+        else:
+            top[key] = value
+    for section, values in nested.items():
+        top[section] = dataclasses.replace(getattr(config, section), **values)
+    return dataclasses.replace(config, **top)
+
+
+__all__ = [
+    "BatteryConfig", "BodyConfig", "FaultsConfig", "Obstacle", "SensorsConfig", "SimCamera",
+    "SimCameraConfig", "SimClock", "SimConfig", "SimBase", "Simulator", "TapeGap", "Truth",
+    "cross_track_mm", "ir_distance_m", "ir_voltage", "make_sim", "tape_segments",
+]
