@@ -36,12 +36,15 @@ def open_robot(mission: Mission, operator: Operator | None = None, realtime: boo
         from gridbt.hw.sim import make_sim
 
         sim = make_sim(mission, realtime=realtime)
-        ctx = RobotContext(base=sim.base, camera=sim.camera, clock=sim.clock, operator=operator)
+        ctx = RobotContext(base=sim.base, camera=sim.camera, clock=sim.clock, operator=operator,
+                           camera_model=sim.camera_model)
         return Robot(ctx, truth=sim.true_pose, close=sim.close, sim=sim)
     from gridbt.hw.factory import open_hardware
+    from gridbt.hw.sim import load_camera_model
 
     hw = open_hardware(mission)
-    ctx = RobotContext(base=hw.base, camera=hw.camera, clock=hw.clock, operator=operator)
+    ctx = RobotContext(base=hw.base, camera=hw.camera, clock=hw.clock, operator=operator,
+                       camera_model=load_camera_model(mission.calibration))
     return Robot(ctx, close=hw.close)
 
 

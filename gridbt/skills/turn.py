@@ -45,7 +45,8 @@ class Turn(Skill):
         frame = self.bb.get("frame")
         if frame is not None and frame.seq != self._last_seq:
             self._last_seq = frame.seq
-            obs = detect_line(frame.image, self.context.camera_model, self.vision)
+            obs = detect_line(frame.image, self.context.camera_model, self.vision,
+                              stamp=frame.stamp)
             self.context.observation = obs
             self.turn.observe(obs, frame.stamp)
         cmd, done = self.turn.command(odom, now)
