@@ -76,6 +76,7 @@ class Ea09Emulator:
         self._lock = threading.Lock()
         self._requests: collections.deque[ea09.Request] = collections.deque(maxlen=history)
         self._request_times: collections.deque[float] = collections.deque(maxlen=history)
+        self._raw: collections.deque[bytes] = collections.deque(maxlen=history)
         self._parser = ea09.FrameParser(ea09.REQUEST_LEN)
         self._rpm = (0.0, 0.0, 0.0)
         self._speed = (0, 0, 0)
@@ -124,6 +125,12 @@ class Ea09Emulator:
         """Every decoded request received so far (oldest first, bounded history)."""
         with self._lock:
             return list(self._requests)
+
+    @property
+    def raw_requests(self) -> list[bytes]:
+        """The 47-byte frames received, as bytes (same order as `requests`)."""
+        with self._lock:
+            return list(self._raw)
 
     @property
     def request_times(self) -> list[float]:
@@ -191,7 +198,7 @@ class Ea09Emulator:
             except OSError:
                 return
             for frame in self._parser.feed(data):
-                self._handle(ea09.decode_request(frame))
+                self._handle(ea09.decode_request(frame), frame)
                 idle_zeroed = False
 
     def _integrate(self, now: float) -> None:
@@ -206,11 +213,12 @@ class Ea09Emulator:
             if elapsed >= self.firmware_timeout_s:
                 self._rpm, self._speed = (0.0, 0.0, 0.0), (0, 0, 0)
 
-    def _handle(self, req: ea09.Request) -> None:
+    def _handle(self, req: ea09.Request, frame: bytes) -> None:
         now = time.monotonic()
         self._integrate(now)
         with self._lock:
             self._requests.append(req)
+            self._raw.append(frame)
             self._request_times.append(now)
             self._rpm = req.rpm
             self._speed = tuple(int(round(r / ea09.RPM_PER_SPEED)) for r in req.rpm)

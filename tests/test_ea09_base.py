@@ -1,0 +1,192 @@
+"""EA09Base against the board emulator on a real pseudo-terminal."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import pytest
+
+from gridbt.errors import BaseError
+from gridbt.hw.ea09 import EA09Base
+from gridbt.hw.emulators import Ea09Emulator
+from gridbt.hw.interfaces import Pose
+
+ZERO_PID = bytes([0, 0, 0, 0, 0xFF, 0xFF, 0xFF])
+
+
+def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:
+    """Poll `cond` until it holds or `timeout` passes."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.005)
+    return cond()
+
+
+@pytest.fixture
+def emu() -> Iterator[Ea09Emulator]:
+    threads = set(threading.enumerate())
+    with Ea09Emulator(battery_v=24.0) as e:
+        yield e
+    assert wait_for(lambda: set(threading.enumerate()) <= threads, 2.0), "threads leaked"
+
+
+@pytest.fixture
+def base(emu: Ea09Emulator) -> Iterator[EA09Base]:
+    b = EA09Base(emu.port, cycle_ms=20)
+    yield b
+    b.close()
+
+
+def test_first_reading(base: EA09Base) -> None:
+    f = base.read()
+    assert f.extra["firmware"] == "1.2.3"
+    assert f.battery_v == pytest.approx(24.0, abs=1 / 36.1)
+    assert f.bumper is False
+    assert len(f.distances_m) == 9
+
+
+def test_exchange_runs_at_the_cycle(base: EA09Base, emu: Ea09Emulator) -> None:
+    time.sleep(0.5)
+    times = emu.request_times
+    gaps = [b - a for a, b in zip(times[-15:], times[-14:])]
+    assert 0.015 < sum(gaps) / len(gaps) < 0.03
+    assert base.bad_frames == 0
+
+
+def test_bumper_battery_and_distances_decode(base: EA09Base, emu: Ea09Emulator) -> None:
+    emu.bumper = True
+    emu.battery_v = 21.5
+    dist = [0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.41]
+    emu.set_distances_m(dist)
+    assert wait_for(lambda: base.read().bumper)
+    f = base.read()
+    assert f.battery_v == pytest.approx(21.5, abs=1 / 36.1)
+    assert f.distances_m == pytest.approx(dist, abs=0.005)
+    emu.bumper = False
+    assert wait_for(lambda: not base.read().bumper)
+
+
+def test_turn_request_bytes_on_the_wire(base: EA09Base, emu: Ea09Emulator) -> None:
+    # 90 deg/s in place: m = rb·ω·k = 0.132·(π/2)·3819.7 ≈ 792 rpm -> 29 units of 27 rpm
+    base.set_velocity(0.0, 0.0, 90.0)
+    turn = b"REC\x08" + (bytes([0x01, 0x02, 29]) + ZERO_PID) * 3 \
+        + bytes([0, 0, 0]) + ZERO_PID + b"rec"
+    assert wait_for(lambda: emu.raw_requests[-1] == turn)
+    base.stop()
+    stop = b"REC\x08" + (bytes([0x00, 0x02, 0]) + ZERO_PID) * 3 \
+        + bytes([0, 0, 0]) + ZERO_PID + b"rec"
+    assert wait_for(lambda: emu.raw_requests[-1] == stop, 0.1)
+
+
+def test_encoders_become_odometry(emu: Ea09Emulator) -> None:
+    with EA09Base(emu.port, start_pose=Pose(1000.0, 0.0, 90.0)) as base:
+        start = emu.positions
+        t_end = time.monotonic() + 0.6
+        while time.monotonic() < t_end:
+            base.set_velocity(150.0, 0.0, 0.0)  # forward = north
+            time.sleep(0.02)
+        base.stop()
+        time.sleep(0.15)
+        ticks = emu.positions
+        f = base.read()
+    # forward motion turns motor 2 positive and motor 0 negative, motor 1 not at all;
+    # the rim of wheel 2 moves (√3/2)·d, one tick is 2π·40 mm / (2000·16).
+    d2 = ticks[2] - start[2]
+    assert ticks[1] == start[1] and ticks[0] - start[0] == pytest.approx(-d2, abs=1)
+    distance = d2 * (2 * math.pi * 40.0) / (2000 * 16) / (math.sqrt(3) / 2)
+    assert distance > 60
+    assert f.odometry.y == pytest.approx(distance, abs=1.0)
+    assert f.odometry.x == pytest.approx(1000.0, abs=0.5)
+    assert f.odometry.phi_deg == pytest.approx(90.0, abs=0.1)
+
+
+def test_watchdog_zeroes_an_unrefreshed_set_point(base: EA09Base, emu: Ea09Emulator) -> None:
+    base.set_velocity(100.0, 0.0, 0.0)
+    t_set = time.monotonic()
+    assert wait_for(lambda: not emu.last_request.is_zero)
+    assert wait_for(lambda: emu.last_request.is_zero, 1.0)
+    times, reqs = emu.request_times, emu.requests
+    first_zero = next(t for t, r in zip(times, reqs) if t > t_set + 0.05 and r.is_zero)
+    assert 0.2 < first_zero - t_set < 0.35
+
+
+def test_refreshed_set_point_keeps_moving(base: EA09Base, emu: Ea09Emulator) -> None:
+    for _ in range(30):
+        base.set_velocity(100.0, 0.0, 0.0)
+        time.sleep(0.02)
+    assert not emu.last_request.is_zero
+
+
+def test_close_sends_zero(emu: Ea09Emulator) -> None:
+    base = EA09Base(emu.port)
+    base.set_velocity(0.0, 200.0, 0.0)
+    assert wait_for(lambda: not emu.last_request.is_zero)
+    n = len(emu.requests)
+    base.close()
+    assert wait_for(lambda: len(emu.requests) > n)
+    time.sleep(0.05)
+    assert emu.last_request.is_zero
+    base.close()  # idempotent
+
+
+def test_resync_after_garbage_and_dropped_bytes(base: EA09Base, emu: Ea09Emulator) -> None:
+    ok0 = base.frames_ok
+    emu.inject_garbage(b"\x00RECjunk\xffREC" + bytes(30))
+    emu.drop_bytes(7, replies=3)
+    batteries = set()
+    t_end = time.monotonic() + 0.4
+    while time.monotonic() < t_end:
+        batteries.add(round(base.read().battery_v, 3))
+        time.sleep(0.003)
+    assert base.bad_frames >= 3  # each shortened reply is dropped whole
+    assert base.frames_ok > ok0 + 5
+    assert batteries == {round(866 / 36.10, 3)}  # never a half-parsed value
+    base.read()  # still healthy
+
+
+def test_silent_board_raises_on_read_and_set_velocity(base: EA09Base, emu: Ea09Emulator) -> None:
+    base.set_velocity(100.0, 0.0, 0.0)
+    assert wait_for(lambda: not emu.last_request.is_zero)
+    emu.silent = True
+    t0 = time.monotonic()
+    with pytest.raises(BaseError) as info:
+        while time.monotonic() - t0 < 2.0:
+            base.set_velocity(100.0, 0.0, 0.0)
+            base.read()
+            time.sleep(0.01)
+    assert 0.45 < time.monotonic() - t0 < 0.7
+    assert f"I/O board not responding on {emu.port} for 500 ms" in str(info.value)
+    with pytest.raises(BaseError, match="not responding"):
+        base.read()
+    base.stop()  # never raises on the safe-stop path
+    time.sleep(0.1)
+    assert emu.last_request.is_zero  # after the error only zero set-points go out
+
+
+def test_opening_a_silent_board_fails_fast(emu: Ea09Emulator) -> None:
+    emu.silent = True
+    t0 = time.monotonic()
+    with pytest.raises(BaseError, match=f"not responding on {emu.port} for 300 ms"):
+        EA09Base(emu.port, silent_ms=300)
+    assert time.monotonic() - t0 < 1.5
+
+
+def test_missing_port() -> None:
+    with pytest.raises(BaseError, match="cannot open the I/O board port /dev/nonexistent-gridbt"):
+        EA09Base("/dev/nonexistent-gridbt")
+
+
+def test_port_vanishing_is_reported(emu: Ea09Emulator) -> None:
+    base = EA09Base(emu.port)
+    try:
+        base._serial.close()  # the cable is pulled: the next exchange fails
+        assert wait_for(lambda: base._error is not None)
+        with pytest.raises(BaseError, match=emu.port):
+            base.read()
+    finally:
+        base.close()
