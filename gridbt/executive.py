@@ -30,7 +30,7 @@ from gridbt.behaviours.context import (
 )
 from gridbt.errors import GridbtError
 from gridbt.hw.interfaces import Pose
-from gridbt.mission import Mission, heading_name
+from gridbt.mission import Mission
 
 if TYPE_CHECKING:
     from gridbt.tree import MissionTree
@@ -296,10 +296,24 @@ class Executive:
         )
 
 
-def describe_heading(deg: float) -> str:
-    """Compass name of a heading for the display."""
-    return heading_name(round(deg / 90.0) * 90.0) if abs(deg / 90.0 - round(deg / 90.0)) < 0.1 \
-        else f"{deg:.0f}°"
+class OperatorScript:
+    """Operator commands at given mission times, e.g. [(4.0, "pause"), (14.0, "resume")].
+
+    A tick observer: the scripted twin of the keys in the live display (used by tests and
+    demos). Commands: pause, resume, toggle, quit.
+    """
+
+    def __init__(self, steps: list[tuple[float, str]]) -> None:
+        for _, cmd in steps:
+            if cmd not in ("pause", "resume", "toggle", "quit"):
+                raise ValueError(f"unknown operator command {cmd!r}")
+        self.steps = sorted(steps)
+
+    def __call__(self, ex: Executive) -> None:
+        t = ex.context.clock.now() - ex.start_time
+        while self.steps and self.steps[0][0] <= t:
+            _, cmd = self.steps.pop(0)
+            getattr(ex.context.operator, cmd)()
 
 
 def open_trace(path: str | Path | None) -> IO[str] | None:
