@@ -337,6 +337,7 @@ class VapixEmulator:
         self._conns: set[socket.socket] = set()
         self.log: list[tuple[str, str, str]] = []  # (path with query, auth scheme used, status)
         self.frames_served = 0
+        self.connections = 0
         self._stopping = threading.Event()
         self._server = ThreadingHTTPServer(("127.0.0.1", 0), self._handler_class())
         self._server.daemon_threads = True
@@ -398,6 +399,11 @@ class VapixEmulator:
         """Answer the next `count` image requests with 200 and a `# Error` text body."""
         with self._lock:
             self._faults.extend([("error", 200)] * count)
+
+    def wrong_type_next(self, count: int = 1) -> None:
+        """Answer the next `count` image requests with 200 and an HTML page."""
+        with self._lock:
+            self._faults.extend([("html", 200)] * count)
 
     def corrupt_next(self, count: int = 1) -> None:
         """Truncate the next `count` image bodies."""
@@ -478,6 +484,7 @@ class VapixEmulator:
                 super().setup()
                 with emu._lock:
                     emu._conns.add(self.connection)
+                    emu.connections += 1
 
             def finish(self) -> None:
                 with emu._lock:
@@ -564,6 +571,9 @@ class VapixEmulator:
                     return
                 if fault and fault[0] == "error":
                     self._send(200, "text/plain", b"# Error: image not available\r\n")
+                    return
+                if fault and fault[0] == "html":
+                    self._send(200, "text/html", b"<html><body>Welcome</body></html>\n")
                     return
                 size = self._size(query)
                 if size is None:
