@@ -61,7 +61,8 @@ def plot_run(path: str | Path, grid: Grid, routes: list[list[str]],
     ax.set_ylabel("y north (mm)")
     ax.set_title(title)
     ax.grid(alpha=0.2)
-    ax.legend(loc="upper left", fontsize=8)
+    ax.margins(0.1)
+    ax.legend(loc="best", fontsize=8, framealpha=0.8)
     try:
         fig.savefig(path, bbox_inches="tight")
     except (OSError, ValueError) as exc:

@@ -3,9 +3,9 @@
 Mission (Sequence, memory)
 ├── Plan route
 ├── Guarded execution (Selector, no memory)
-│   ├── Collision guard: Collision? → Stop: collision
-│   ├── Battery guard:   Battery low? → Stop: battery low
-│   ├── Quit guard:      Quit requested? → Stop: quit
+│   ├── Collision guard: Collision? → Safe stop (collision)
+│   ├── Battery guard:   Battery low? → Safe stop (battery low)
+│   ├── Quit guard:      Quit requested? → Safe stop (quit)
 │   ├── Pause:           Paused? → Hold still
 │   └── Route (Sequence, memory): Follow line A→D, Turn right at G, …
 └── At goal I?

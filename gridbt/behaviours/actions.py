@@ -12,7 +12,7 @@ class SafeStop(py_trees.behaviour.Behaviour):
     """Send zero velocity, record why the mission ends, and report the guard as handled."""
 
     def __init__(self, reason: str, name: str | None = None) -> None:
-        super().__init__(name or f"Stop: {reason}")
+        super().__init__(name or f"Safe stop ({reason})")
         self.reason = reason
         self.context: RobotContext | None = None
         self.bb = self.attach_blackboard_client(name=self.name)

@@ -1,0 +1,88 @@
+"""`gridbt run` and `gridbt dot` through the real command line (subprocess)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+LAB = "missions/lab_a_to_i.yaml"
+KEYS = {"status", "reason", "route", "motions", "time_s", "distance_mm", "cross_track_rms_mm",
+        "cross_track_max_mm", "replans", "ticks", "final_node", "final_heading_deg"}
+
+
+def gridbt(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "gridbt", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_run_json_is_one_object_and_meets_the_goals(tmp_path):
+    plot = tmp_path / "run.png"
+    trace = tmp_path / "trace.jsonl"
+    p = gridbt("run", LAB, "--json", "--plot", str(plot), "--trace", str(trace))
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)  # exactly one JSON document, nothing else on stdout
+    assert KEYS <= set(out)
+    assert out["status"] == "SUCCESS" and out["reason"] is None
+    assert out["final_node"] == "I" and out["route"] == ["A", "D", "G", "H", "I"]
+    assert out["cross_track_rms_mm"] <= 10 and out["time_s"] <= 30
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    lines = trace.read_text().splitlines()
+    assert len(lines) == out["ticks"]
+    assert all(json.loads(line)["t"] >= 0 for line in lines)
+
+
+def test_run_failure_exits_1_with_the_reason(tmp_path):
+    p = gridbt("run", LAB, "--set", "sim.battery.drop_at_s=1", "--set", "sim.battery.drop_to_v=20")
+    assert p.returncode == 1
+    assert "battery low" in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["run", "missions/nope.yaml"], "file not found"),
+    (["run", LAB, "--set", "control.speed_mm_s=-5"], "control.speed_mm_s"),
+    (["run", LAB, "--set", "sim.camera.latency_ms=lots"], "sim.camera.latency_ms"),
+    (["run", LAB, "--set", "nonsense"], "KEY=VALUE"),
+    (["run", LAB, "--trace", "/nonexistent-dir/t.jsonl"], "--trace"),
+    (["dot", LAB, "-o", "/tmp/tree.doc"], "unknown format"),
+])
+def test_bad_input_exits_2_with_one_line(args, needle):
+    p = gridbt(*args)
+    assert p.returncode == 2, p.stderr
+    assert needle in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+
+
+def test_dot_names_every_skill_of_the_route_in_order(tmp_path):
+    p = gridbt("dot", LAB)
+    assert p.returncode == 0, p.stderr
+    skills = ["Follow line A→D", "Follow line D→G", "Turn right at G", "Follow line G→H",
+              "Follow line H→I"]
+    positions = [p.stdout.index(f'"{s}"') for s in skills]
+    assert positions == sorted(positions)
+    for name in ("Collision?", "Battery low?", "Quit requested?", "Paused?", "At goal I?"):
+        assert f'"{name}"' in p.stdout
+    out = tmp_path / "tree.dot"
+    assert gridbt("dot", LAB, "-o", str(out)).returncode == 0
+    assert out.read_text() == p.stdout
+
+
+@pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz is not installed")
+def test_dot_renders_svg_with_graphviz(tmp_path):
+    out = tmp_path / "tree.svg"
+    p = gridbt("dot", LAB, "-o", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "<svg" in out.read_text() and "Turn right at G" in out.read_text()
+
+
+def test_dot_without_graphviz_says_so(tmp_path, monkeypatch, capsys):
+    from gridbt import cli
+
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    assert cli.main(["dot", LAB, "-o", str(tmp_path / "t.svg")]) == 2
+    err = capsys.readouterr().err
+    assert "needs Graphviz" in err and "FILE.dot works without it" in err
+    assert not (tmp_path / "t.svg").exists()
