@@ -73,3 +73,41 @@ class FakeCamera:
 
     def close(self) -> None:
         pass
+
+
+class KinematicBase(FakeBase):
+    """A FakeBase whose pose follows the commanded velocity exactly as the clock advances."""
+
+    def advance(self, dt: float) -> None:
+        import math
+
+        from gridbt.kinematics import integrate_pose
+
+        _, vx, vy, w = self.commands[-1] if self.commands else (0, 0.0, 0.0, 0.0)
+        steps = max(1, int(dt / 0.005))
+        for _ in range(steps):
+            h = dt / steps
+            self.pose = integrate_pose(self.pose, vx * h, vy * h, w * h)
+        self.clock.t += dt
+        assert math.isfinite(self.pose.x)
+
+
+class RenderCamera:
+    """Renders the tape as seen from the base's current pose (no latency)."""
+
+    def __init__(self, base: FakeBase, camera_model, segments, covered: bool = False) -> None:
+        self.base = base
+        self.model = camera_model
+        self.segments = np.asarray(segments, dtype=float)
+        self.covered = covered
+        self.seq = 0
+
+    def grab(self) -> Frame:
+        from gridbt.render import render_view
+
+        self.seq += 1
+        image = render_view(self.model, self.base.pose, None, self.segments, covered=self.covered)
+        return Frame(image, self.base.clock.now(), self.seq)
+
+    def close(self) -> None:
+        pass
