@@ -12,7 +12,6 @@ most MAX_TIES are listed (`ties_truncated` says when more exist).
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -275,52 +274,85 @@ def dfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> Pl
 
 
 # ----- astar ----------------------------------------------------------------------------
-def _heuristic(grid: Grid, t: int) -> list[float]:
+def _heuristic_np(grid: Grid, t: int) -> np.ndarray:
     """Straight-line distance to t × the smallest weight per mm of straight span: consistent."""
-    span = np.hypot(*(grid.xy[grid.dst] - grid.xy[grid.src]).T)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(span > 0, grid.weight / span, np.inf)
-    r = float(ratio.min()) if len(ratio) else 0.0
-    r = min(r, grid.min_weight_per_mm()) if np.isfinite(r) else 0.0
-    return (np.hypot(*(grid.xy - grid.xy[t]).T) * r).tolist()
+    if "planning.ratio" not in grid._cache:
+        span = np.hypot(*(grid.xy[grid.dst] - grid.xy[grid.src]).T)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(span > 0, grid.weight / span, np.inf)
+        r = float(ratio.min()) if len(ratio) else 0.0
+        grid._cache["planning.ratio"] = min(r, grid.min_weight_per_mm()) if np.isfinite(r) else 0.0
+    return np.hypot(*(grid.xy - grid.xy[t]).T) * grid._cache["planning.ratio"]
+
+
+def _heuristic(grid: Grid, t: int) -> list[float]:
+    """The A* heuristic as a Python list (for the pure-Python searches)."""
+    return _heuristic_np(grid, t).tolist()
+
+
+def _csr_rows(grid: Grid) -> np.ndarray:
+    """Row (source node) of every stored entry of grid.csr(), cached with it."""
+    if "planning.rows" not in grid._cache:
+        m = grid.csr()
+        grid._cache["planning.rows"] = np.repeat(np.arange(len(grid)), np.diff(m.indptr))
+    return grid._cache["planning.rows"]
+
+
+def _route_cost(grid: Grid, route: list[int]) -> float:
+    """Sum of the edge weights along a node-index route, added in route order."""
+    m, n = grid.csr(), len(grid)
+    keys = _csr_rows(grid) * n + m.indices
+    u, v = np.asarray(route[:-1]), np.asarray(route[1:])
+    cost = 0.0
+    for w in m.data[np.searchsorted(keys, u * n + v)].tolist():
+        cost += w
+    return cost
 
 
 def astar(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
-    """A*: f = g + h with h = straight-line distance × grid min weight/mm (admissible)."""
+    """A* with h = straight-line distance × the grid's smallest weight/mm (consistent).
+
+    Run as Dijkstra on the reduced costs w - h(u) + h(v) ≥ 0 (scipy's C code), which settles
+    nodes in A*'s f = g + h order; a distance limit that grows by 4× per round stops the
+    search soon after the goal. `expanded` counts the nodes with f ≤ the optimal cost.
+    """
+    from scipy.sparse.csgraph import dijkstra as sp_dijkstra
+
     s, t = grid.index[start], grid.index[goal]
     if s == t:
         return PlanResult(True, [], 0.0, 0, planner="astar")
-    indptr, indices, data = _lists(grid)
-    h = _heuristic(grid, t)
-    g = {s: 0.0}
-    parent: dict[int, int] = {}
-    closed: set[int] = set()
-    heap = [(h[s], 0.0, s)]
-    push, pop = heapq.heappush, heapq.heappop
-    found = INF
-    while heap:
-        f, gu, u = pop(heap)
-        if f > found + _tol(found):
+    fwd = grid.csr()
+    rows = _csr_rows(grid)
+    h = _heuristic_np(grid, t)
+    red = fwd.copy()
+    red.data = np.maximum(fwd.data - h[rows] + h[fwd.indices], 0.0)
+    if red.nnz == 0:
+        return _unreachable(grid, "astar", s, t, 1)
+    limit = max(float(h[s]), float(red.data.mean())) / 16.0 or 1.0
+    settled_before = -1
+    while True:
+        d, pred = sp_dijkstra(red, directed=True, indices=s, limit=limit,
+                              return_predecessors=True)
+        settled = np.isfinite(d)
+        if settled[t]:
             break
-        if u in closed:
-            continue
-        closed.add(u)
-        if u == t:
-            found = gu
-            if not ties:
-                break
-            continue
-        for j in range(indptr[u], indptr[u + 1]):
-            v = indices[j]
-            gv = gu + data[j]
-            if gv < g.get(v, INF):
-                g[v] = gv
-                parent[v] = u
-                push(heap, (gv + h[v], gv, v))
-    if t not in closed:
-        return _unreachable(grid, "astar", s, t, len(closed))
-    return _finish(grid, "astar", s, t, _walk_back(parent, s, t), g[t], len(closed),
-                   lambda v: g.get(v, INF), ties)
+        count = int(settled.sum())
+        if count == settled_before:
+            out = settled[rows] & ~settled[fwd.indices]
+            if not out.any():
+                return _unreachable(grid, "astar", s, t, count)
+            limit = max(limit, float((d[rows[out]] + red.data[out]).min()))
+        settled_before = count
+        limit *= 4.0
+    dt = float(d[t])
+    if ties and limit < dt + _tol(dt):
+        d, pred = sp_dijkstra(red, directed=True, indices=s, limit=dt + 2 * _tol(dt),
+                              return_predecessors=True)
+    route = _walk_back(pred, s, t)
+    expanded = int((d <= dt + _tol(dt)).sum())
+    g = d + h[s] - h
+    return _finish(grid, "astar", s, t, route, _route_cost(grid, route), expanded,
+                   lambda v: float(g[v]), ties)
 
 
 # ----- fastest (turn-aware) ---------------------------------------------------------------
