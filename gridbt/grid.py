@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from gridbt.errors import ConfigError
+from gridbt.errors import ConfigError, InputError
 from gridbt.schema import describe
 
 
@@ -75,7 +75,7 @@ class Grid:
         names: list[str] | None = None,
         name: str = "grid",
     ) -> Grid:
-        """A rows×cols lattice; without `weights` every neighbour edge goes both ways at length/1000."""
+        """A rows×cols lattice; without `weights` neighbour edges run both ways at length/1000."""
         n = rows * cols
         names = names or layout_names(rows, cols)
         r, c = np.divmod(np.arange(n), cols)
@@ -164,9 +164,17 @@ class Grid:
         ]
 
     # ----- blocking -----------------------------------------------------------------
+    def node_index(self, node: str) -> int:
+        """Index of a node; an unknown name is an InputError naming the grid's nodes."""
+        try:
+            return self.index[node]
+        except (KeyError, TypeError):
+            raise InputError(f"{node!r} is not a node of grid {self.name} "
+                             f"(nodes: {self.describe_nodes()})") from None
+
     def block(self, a: str, b: str, both: bool = True) -> None:
         """Block a→b (and b→a when `both`) for the rest of the mission."""
-        pairs = [(self.index[a], self.index[b])]
+        pairs = [(self.node_index(a), self.node_index(b))]
         if both:
             pairs.append((self.index[b], self.index[a]))
         before = len(self._blocked)
@@ -176,7 +184,7 @@ class Grid:
 
     def unblock(self, a: str, b: str, both: bool = True) -> None:
         """Lift a block."""
-        self._blocked.discard((self.index[a], self.index[b]))
+        self._blocked.discard((self.node_index(a), self.node_index(b)))
         if both:
             self._blocked.discard((self.index[b], self.index[a]))
         self._changed()
@@ -206,7 +214,7 @@ class Grid:
         return self._cache["mask"]
 
     def adjacency(self) -> list[list[tuple[int, float, int]]]:
-        """Per node: (neighbour index, weight, edge id) of unblocked out-edges, sorted by neighbour."""
+        """Per node: (neighbour, weight, edge id) of unblocked out-edges, sorted by neighbour."""
         if "adj" not in self._cache:
             mask = self.active_mask()
             order = np.lexsort((self.dst, self.src))
@@ -239,7 +247,7 @@ class Grid:
         return self._cache[key]
 
     def min_weight_per_mm(self) -> float:
-        """The smallest weight/length ratio over edges: scales distance into an admissible heuristic."""
+        """The smallest weight/length ratio over edges: scales distance into an admissible bound."""
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(self.length > 0, self.weight / self.length, np.inf)
         return float(ratio.min()) if len(ratio) and np.isfinite(ratio.min()) else 0.0

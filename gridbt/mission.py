@@ -8,6 +8,7 @@ them and validated by `gridbt.schema`.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,7 +41,7 @@ def parse_heading(value: Any, key: str) -> float:
     """N, E, S, W (any case) or degrees counter-clockwise from east, normalised to [0, 360)."""
     if isinstance(value, str) and value.strip().upper() in HEADINGS:
         return HEADINGS[value.strip().upper()]
-    if isinstance(value, int | float) and not isinstance(value, bool):
+    if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
         return float(value) % 360.0
     raise ConfigError(key, f"{schema.describe(value)} is not a heading (N, E, S, W or degrees)")
 

@@ -57,6 +57,8 @@ class Motions:
 
 def compass_index(deg: float, what: str = "heading") -> int:
     """Index into COMPASS of a heading within AXIS_TOL_DEG of a compass direction."""
+    if not math.isfinite(deg):
+        raise InputError(f"{what} {deg} is not a number of degrees")
     q = (deg % 360.0) / 90.0
     k = int(round(q)) % 4
     off = abs(q - round(q)) * 90.0
