@@ -4,7 +4,9 @@ camera on a loopback HTTP server.
 Both speak the same bytes as the hardware (SPEC §8-9), so the real adapters (ea09.py,
 vapix.py) run unchanged against them. Coupling to a simulator is by callbacks: the board
 emulator reports commanded wheel speeds through `on_wheels(rpm0, rpm1, rpm2)` and reads
-`sensors()` for bumper/distances/battery; the camera emulator serves `frame_source()`.
+`sensors()` for bumper/distances/battery/encoder positions; the camera emulator serves
+`frame_source()`. `SimBridge` supplies all three from gridbt's simulator, run in step
+with the wall clock.
 Faults can be injected for tests: dropped bytes, garbage, a silent board; latency, HTTP
 errors, error bodies and corrupt images.
 """
@@ -236,6 +238,9 @@ class Ea09Emulator:
             if "distances_m" in extra:
                 dist_v = [ea09.distance_to_voltage(m) for m in extra["distances_m"]]
             battery = float(extra.get("battery_v", battery))
+            if "positions" in extra:
+                with self._lock:
+                    self._pos = np.array(extra["positions"], dtype=float)
         with self._lock:
             reply = ea09.Reply(
                 firmware=self.firmware,
@@ -564,21 +569,22 @@ class VapixEmulator:
                 self._send(200, "text/plain", body.encode())
 
             def _image(self, path: str, query: Mapping[str, str]) -> None:
-                emu._delay()
                 fault = emu._take_fault()
-                if fault and fault[0] == "status":
-                    self._send(fault[1], "text/html", f"<html>{fault[1]} Error</html>\n".encode())
-                    return
-                if fault and fault[0] == "error":
-                    self._send(200, "text/plain", b"# Error: image not available\r\n")
-                    return
-                if fault and fault[0] == "html":
-                    self._send(200, "text/html", b"<html><body>Welcome</body></html>\n")
+                if fault and fault[0] in ("status", "error", "html"):
+                    emu._delay()
+                    status, ctype, body = {
+                        "status": (fault[1], "text/html",
+                                   f"<html>{fault[1]} Error</html>\n".encode()),
+                        "error": (200, "text/plain", b"# Error: image not available\r\n"),
+                        "html": (200, "text/html", b"<html><body>Welcome</body></html>\n"),
+                    }[fault[0]]
+                    self._send(status, ctype, body)
                     return
                 size = self._size(query)
                 if size is None:
                     return
-                img = emu.frame(*size)
+                img = emu.frame(*size)  # captured now, delivered after the latency
+                emu._delay()
                 if path.endswith(".bmp"):
                     body, ctype = encode_bmp(img, emu.bmp_top_down), "image/bitmap"
                 else:
@@ -599,9 +605,10 @@ class VapixEmulator:
                 self.end_headers()
                 self.close_connection = True
                 while not emu._stopping.is_set():
+                    img = emu.frame(*size)
                     emu._delay()
                     fault = emu._take_fault()
-                    data = _jpeg(emu.frame(*size), query.get("compression"))
+                    data = _jpeg(img, query.get("compression"))
                     if fault and fault[0] == "corrupt":
                         data = data[: len(data) // 2]
                     head = f"--{emu.boundary}\r\nContent-Type: image/jpeg\r\n"
@@ -649,3 +656,67 @@ def _parse_auth_params(text: str) -> dict[str, str]:
             out[key] = text[i:end].strip()
             i = end
     return out
+
+
+# ----- coupling to the simulator -----------------------------------------------------------
+class SimBridge:
+    """gridbt's simulator run in step with the wall clock, feeding both emulators:
+    `on_wheels` drives the simulated body, `sensors` reads its bumper, IR sensors, battery
+    and wheel encoders, `frame` renders what its camera sees now, `latency_s` draws a
+    capture latency from the mission's `sim.camera` figures."""
+
+    def __init__(self, mission: Any) -> None:
+        from gridbt.hw.sim import make_sim
+
+        self.sim = make_sim(mission)
+        self._lock = threading.Lock()
+        self._wall0 = time.monotonic()
+        self._rng = np.random.default_rng(self.sim.config.seed)
+        self.commands = 0
+
+    def sync(self) -> float:
+        """Advance the simulation to the wall-clock time since start; returns it."""
+        with self._lock:
+            t = time.monotonic() - self._wall0
+            self.sim.clock.advance_to(t)
+            return t
+
+    def on_wheels(self, rpm0: float, rpm1: float, rpm2: float) -> None:
+        """The board was asked for these motor speeds: command the simulated body."""
+        from gridbt.kinematics import robot_velocity
+
+        vx, vy, w = robot_velocity(rpm0, rpm1, rpm2)
+        self.sync()
+        with self._lock:
+            self.sim.command(vx, vy, w)
+            self.commands += 1
+
+    def sensors(self) -> dict[str, Any]:
+        """Bumper, IR distances, battery and encoder ticks of the simulated robot now."""
+        self.sync()
+        with self._lock:
+            f = self.sim.read()
+        return {"bumper": f.bumper, "distances_m": f.distances_m, "battery_v": f.battery_v,
+                "positions": f.extra["ticks"]}
+
+    def frame(self) -> np.ndarray:
+        """The simulated camera's view from the robot's true pose now."""
+        from gridbt.render import render_view
+
+        self.sync()
+        with self._lock:
+            pose = self.sim.true_pose()
+            seed = int(self._rng.integers(1 << 31))
+        sim, cfg = self.sim, self.sim.config.camera
+        return render_view(sim.camera_model, pose, sim.config.floor, sim.tape,
+                           rng=np.random.default_rng(seed), noise_std=cfg.noise_std,
+                           blur_px=cfg.blur_px, brightness=cfg.brightness,
+                           gaps=sim.gaps or None)
+
+    def latency_s(self) -> float:
+        """A capture latency like the simulated camera's (typical ± jitter, rare spikes)."""
+        c = self.sim.config.camera
+        with self._lock:
+            spike = self._rng.random() < c.spike_prob
+            jitter = self._rng.uniform(-c.jitter_ms, c.jitter_ms)
+        return max(0.0, (c.spike_ms if spike else c.latency_ms) + jitter) / 1000.0
