@@ -33,8 +33,8 @@ def grid_sketch(grid: Grid, route: list[str], done_nodes: set[str],
     x0, y0 = float(xs.min()), float(ys.min())
     span = max(float(xs.max() - x0), float(ys.max() - y0), 1.0)
     step = span / max(1, round(span / 1000.0)) if span >= 1000 else span
-    cols = int(round((xs.max() - x0) / step)) * cell[0] + 2
-    rows = int(round((ys.max() - y0) / step)) * cell[1] + 1
+    cols = int(round((xs.max() - x0) / step)) * cell[0] + 1
+    rows = int(round((ys.max() - y0) / step)) * cell[1]
     if cols > 120 or rows > 60:
         return Text(f"grid {grid.name}: {len(grid)} nodes (too large to sketch)")
     canvas = [[" "] * (cols + 1) for _ in range(rows + 1)]

@@ -89,12 +89,14 @@ class Executive:
         trace: IO[str] | None = None,
         truth: Callable[[], Pose] | None = None,
         observers: list[Observer] | None = None,
+        tape_node: Callable[[str], tuple[float, float]] | None = None,
     ) -> None:
         self.mission = mission
         self.mtree = tree
         self.context = context
         self.trace = trace
         self.truth = truth
+        self.tape_node = tape_node or mission.grid.position  # where the tape really is
         self.observers = list(observers or [])
         self.tree = py_trees.trees.BehaviourTree(tree.root)
         self.ticks = 0
@@ -213,9 +215,8 @@ class Executive:
         self.path.append((pose.x, pose.y))
         edge = self.nav.edge
         if edge is not None and self.status == Status.RUNNING:
-            grid = self.mission.grid
-            d = point_line_distance((pose.x, pose.y), grid.position(edge[0]),
-                                    grid.position(edge[1]))
+            d = point_line_distance((pose.x, pose.y), self.tape_node(edge[0]),
+                                    self.tape_node(edge[1]))
             self.cross_track.append(d)
 
     def active_name(self) -> str | None:

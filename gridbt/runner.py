@@ -25,6 +25,7 @@ class Robot:
 
     context: RobotContext
     truth: Callable[[], Pose] | None = None
+    tape_node: Callable[[str], tuple[float, float]] | None = None
     close: Callable[[], None] = lambda: None
     sim: Any = None
 
@@ -38,7 +39,8 @@ def open_robot(mission: Mission, operator: Operator | None = None, realtime: boo
         sim = make_sim(mission, realtime=realtime)
         ctx = RobotContext(base=sim.base, camera=sim.camera, clock=sim.clock, operator=operator,
                            camera_model=sim.camera_model)
-        return Robot(ctx, truth=sim.true_pose, close=sim.close, sim=sim)
+        return Robot(ctx, truth=sim.true_pose, tape_node=sim.node_position, close=sim.close,
+                     sim=sim)
     from gridbt.hw.factory import open_hardware
     from gridbt.hw.sim import load_camera_model
 
@@ -92,7 +94,7 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
     try:
         tree = build_tree(mission)
         ex = Executive(mission, tree, robot.context, trace=trace, truth=robot.truth,
-                       observers=options.observers)
+                       tape_node=robot.tape_node, observers=options.observers)
         with sigint_quits(operator):
             summary = ex.run()
     finally:

@@ -1,0 +1,103 @@
+"""The mission tree's shape (DESIGN.md), its names, and the live display's rendering."""
+
+from __future__ import annotations
+
+import io
+
+import py_trees
+from py_trees.composites import Selector, Sequence
+from rich.console import Console
+
+from gridbt.behaviours.context import Operator
+from gridbt.display import KeyReader, LiveDisplay, grid_sketch
+from gridbt.mission import load_mission
+from gridbt.runner import RunOptions, run_mission
+from gridbt.tree import build_tree, planner_for, tape_continues
+
+
+def lab_tree():
+    py_trees.blackboard.Blackboard.clear()
+    mission = load_mission("missions/lab_a_to_i.yaml")
+    _, motions = planner_for(mission)("A", 90.0)
+    return mission, build_tree(mission, motions)
+
+
+def test_tree_shape_follows_the_design():
+    mission, tree = lab_tree()
+    root = tree.root
+    assert isinstance(root, Sequence) and root.memory and root.name == "Mission"
+    assert [c.name for c in root.children] == ["Plan route", "Guarded execution", "At goal I?"]
+    guarded = root.children[1]
+    assert isinstance(guarded, Selector) and not guarded.memory
+    assert [c.name for c in guarded.children] == [
+        "Collision guard", "Battery guard", "Quit guard", "Pause", "Route"]
+    for guard, (question, action) in zip(guarded.children[:4], [
+            ("Collision?", "Safe stop (collision)"), ("Battery low?", "Safe stop (battery low)"),
+            ("Quit requested?", "Safe stop (quit)"), ("Paused?", "Hold still")]):
+        assert [c.name for c in guard.children] == [question, action]
+    route = guarded.children[-1]
+    assert route.memory
+    assert [c.name for c in route.children] == [
+        "Follow line A→D", "Follow line D→G", "Turn right at G", "Follow line G→H",
+        "Follow line H→I"]
+
+
+def test_install_replaces_the_route_subtree():
+    mission, tree = lab_tree()
+    old = tree.route
+    result, motions = planner_for(mission)("E", 90.0)
+    assert result.route == ["E", "F", "I"]
+    tree.install(motions, result.route)
+    assert tree.route is not old and tree.guarded.children[-1] is tree.route
+    assert [c.name for c in tree.route.children] == [
+        "Turn right at E", "Follow line E→F", "Turn left at F", "Follow line F→I"]
+    assert tree.routes[-1] == result.route
+
+
+def test_tape_continues_only_where_the_grid_goes_on():
+    mission, _ = lab_tree()
+    g = mission.grid
+    assert tape_continues(g, "A", "D") and not tape_continues(g, "D", "G")
+    assert tape_continues(g, "G", "H") and not tape_continues(g, "H", "I")
+
+
+def test_grid_sketch_marks_route_and_robot():
+    mission, _ = lab_tree()
+    text = grid_sketch(mission.grid, ["A", "D", "G", "H", "I"], {"A"}, (0.0, 500.0)).plain
+    lines = text.splitlines()
+    assert lines[0].startswith("G") and "H" in lines[0] and "I" in lines[0]
+    assert lines[-1].startswith("A") and "●" in text
+
+
+def test_live_display_renders_the_screen():
+    py_trees.blackboard.Blackboard.clear()
+    mission = load_mission("missions/lab_a_to_i.yaml")
+    shots = []
+    display = LiveDisplay(fps=1000.0)
+    display._live = None
+
+    def grab(ex):
+        if ex.ticks % 100 == 1:
+            console = Console(file=io.StringIO(), width=120, force_terminal=False)
+            console.print(display.render(ex))
+            shots.append(console.file.getvalue())
+
+    summary, _ = run_mission(mission, RunOptions(observers=[grab]))
+    assert summary.status == "SUCCESS"
+    screen = shots[-1]
+    for needle in ("battery", "odometry", "set-point", "measured", "Follow line", "Route",
+                   "24."):
+        assert needle in screen, needle
+
+
+def test_keys_drive_the_operator():
+    op = Operator()
+    keys = KeyReader(op, stream=io.StringIO())
+    keys.handle(" ")
+    assert op.paused
+    keys.handle("p")
+    assert not op.paused
+    keys.handle("q")
+    assert op.quit_requested
+    keys.start()  # not a terminal: no thread, nothing to restore
+    keys.close()
