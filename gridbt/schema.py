@@ -160,13 +160,14 @@ def set_dotted(data: dict, dotted: str, value: Any) -> None:
         if nxt is None:
             nxt = node[part] = {}
         if not isinstance(nxt, dict):
-            raise ConfigError(".".join(parts[: i + 1]), "is not a mapping, cannot set a key below it")
+            raise ConfigError(".".join(parts[: i + 1]),
+                              "is not a mapping, cannot set a key below it")
         node = nxt
     node[parts[-1]] = value
 
 
 def doc(meta_doc: str, default: Any = dataclasses.MISSING, **bounds: Any) -> Any:
-    """A dataclass field with a default, a doc string and bounds, e.g. `doc("cruise", 200.0, gt=0)`."""
+    """A dataclass field with a default, a doc string and bounds: `doc("cruise", 200.0, gt=0)`."""
     meta = {"doc": meta_doc, **bounds}
     if isinstance(default, list | dict | set):
         value = default
