@@ -50,8 +50,8 @@ class ControlConfig:
     stop_margin_mm: float = doc("an edge is done this far before its (re-localised) end, mm",
                                 3.0, ge=0, le=200)
     lateral_gain_per_s: float = doc("omni base: vy = gain·offset (0 turns it off), 1/s",
-                                    1.0, ge=0, le=20)
-    max_vy_mm_s: float = doc("limit of the lateral correction, mm/s", 60.0, ge=0)
+                                    2.0, ge=0, le=20)
+    max_vy_mm_s: float = doc("limit of the lateral correction, mm/s", 80.0, ge=0)
     heading_deadband_deg: float = doc("heading error below which speed is not reduced, deg",
                                       4.0, ge=0)
     heading_half_deg: float = doc("heading error beyond the deadband that halves speed, deg",
@@ -64,6 +64,13 @@ class ControlConfig:
                            3.0, gt=0)
     max_obs_age_s: float = doc("older line observations are not used for steering, s",
                                2.0, gt=0)
+    raw_hold_s: float = doc("without compensation, an un-refreshed line steers this long, "
+                            "then the robot drives straight, s", 0.6, gt=0)
+    end_keep_margin_mm: float = doc("tape points closer than this to the end node (or past it, "
+                                    "the next edge's tape) are not used for steering, mm",
+                                    40.0, ge=0)
+    look_ahead_mm: float = doc("how far ahead the camera's far look-ahead row sees, mm "
+                               "(the end zone starts here)", 560.0, gt=0)
     relocalise_window_mm: float = doc("a crossing is accepted within this of the expected end",
                                       150.0, ge=0)
     relocalise_from_mm: float = doc("crossings count only this close to the expected end, mm",
@@ -77,8 +84,12 @@ class ControlConfig:
     align_max_tries: int = doc("alignment corrections after a turn", 3, ge=0, le=20)
     align_timeout_s: float = doc("give up aligning (keep the odometry turn) after, s",
                                  2.5, gt=0)
-    settle_s: float = doc("stand still this long after a rotation before trusting frames, s",
-                          0.1, ge=0)
+    settle_s: float = doc("without compensation: stand still this long after a rotation "
+                          "before trusting frames, s", 0.15, ge=0)
+    response_s: float = doc("the base's velocity response time, used to end rotations early "
+                            "by the rate still to come, s", 0.15, ge=0, le=2)
+    relocalise_last: int = doc("the end node is the mean of this many latest crossings", 3,
+                               ge=1, le=50)
 
 
 # ----- geometry --------------------------------------------------------------------------
@@ -341,6 +352,7 @@ class LineState:
     curvature_per_mm: float = 0.0
     line_age_s: float | None = None
     lost: bool = False
+    end_zone: bool = False   # the camera looks past the end node: no line need be seen
 
 
 class LineFollower:
@@ -360,6 +372,7 @@ class LineFollower:
         self._line_stamp: float | None = None
         self._obs_lost = False
         self._last_now: float | None = None
+        self._remaining: float | None = None
         self._v = self._vy = self._w = 0.0
 
     def reset(self, odom_pose: Pose | None = None, now: float | None = None,
@@ -368,6 +381,7 @@ class LineFollower:
         self._v = self._vy = self._w = 0.0
         self._last_now = now
         if not keep_line:
+            self._remaining = None
             self._line_world = self._line_raw = None
             self._line_stamp = None
             self._obs_lost = False
@@ -375,20 +389,49 @@ class LineFollower:
             self.history.add(now, odom_pose)
         self.state = LineState()
 
+    @property
+    def in_end_zone(self) -> bool:
+        """The camera's look-ahead rows reach past the end node (a lost line is expected)."""
+        return self._remaining is not None and self._remaining < self.config.look_ahead_mm
+
     def observe(self, obs: Any, stamp: float) -> bool:
-        """Take a new line observation captured at `stamp`; False when it has no line."""
+        """Take a new line observation captured at `stamp`; False when it has no line.
+
+        Near the end of the edge, points at or beyond the end node belong to the next
+        edge's tape (which may run at another angle) and are dropped: with one point left
+        only the offset is updated, with none the line is held (on odometry).
+        """
         pts = observation_points(obs)
         if pts is None:
             self._obs_lost = True
             return False
-        c, d = fit_line(pts)
-        self._line_raw = (c, d)
         then = self.history.at(stamp)
+        if self._remaining is not None:
+            rem = self._remaining
+            latest = self.history.latest
+            if then is not None and latest is not None:
+                rem += math.hypot(latest[1].x - then.x, latest[1].y - then.y)
+            pts = pts[pts[:, 0] < rem - self.config.end_keep_margin_mm]
+        self._obs_lost = False
+        if len(pts) == 0:
+            return True
+        if len(pts) >= 2:
+            c, d = fit_line(pts)
+        elif self._line_raw is not None:
+            c, d = pts[0], self._line_raw[1]
+            if then is not None and self._line_world is not None:
+                dw = self._line_world[1]
+                a = math.radians(then.phi_deg)
+                d = np.array([math.cos(a) * dw[0] + math.sin(a) * dw[1],
+                              -math.sin(a) * dw[0] + math.cos(a) * dw[1]])
+                d = d / max(np.linalg.norm(d), 1e-12)
+        else:
+            return True
+        self._line_raw = (c, d)
         if then is not None:
             world = pose_to_world(then, np.vstack([c, c + d]))
             self._line_world = (world[0], world[1] - world[0])
         self._line_stamp = stamp
-        self._obs_lost = False
         return True
 
     def current_line(self, odom_pose: Pose) -> tuple[float, float] | None:
@@ -411,19 +454,20 @@ class LineFollower:
         """
         cfg = self.config
         self.history.add(now, odom_pose)
+        self._remaining = remaining_mm
         dt = 0.0 if self._last_now is None else max(0.0, now - self._last_now)
         self._last_now = now
         age = None if self._line_stamp is None else now - self._line_stamp
-        line = self.current_line(odom_pose) if age is not None and (
-            coast or age <= cfg.max_obs_age_s) \
-            else None
+        usable = age is not None and (coast or self.in_end_zone or age <= cfg.max_obs_age_s)
+        line = self.current_line(odom_pose) if usable else None
         if line is None:
             v_t = vy_t = w_t = 0.0
             gamma = 0.0
             heading = offset = None
         else:
             heading, offset = line
-            if self._obs_lost and not cfg.latency_compensation:
+            stale = self._obs_lost or (age is not None and age > cfg.raw_hold_s)
+            if stale and not cfg.latency_compensation:
                 heading = offset = 0.0  # stale raw geometry would keep steering: go straight
             v_t = cfg.speed_mm_s * speed_factor(cfg, heading, offset)
             if remaining_mm is not None:
@@ -441,7 +485,7 @@ class LineFollower:
         if line is not None and self._v > 0 and v_t > 0:
             self._w = math.degrees(self._v * gamma)  # steer for the speed actually commanded
             self._w = max(-cfg.max_omega_deg_s, min(cfg.max_omega_deg_s, self._w))
-        self.state = LineState(heading, offset, gamma, age, self._obs_lost)
+        self.state = LineState(heading, offset, gamma, age, self._obs_lost, self.in_end_zone)
         return Velocity(self._v, self._vy, self._w)
 
 
@@ -518,7 +562,7 @@ class EdgeProgress:
             near = self.travelled_mm >= self.length_mm - cfg.relocalise_from_mm
             if near and abs(node_s - self.length_mm) <= cfg.relocalise_window_mm:
                 self.crossings.append(node_s)
-                self.end_mm = float(np.mean(self.crossings))
+                self.end_mm = float(np.mean(self.crossings[-cfg.relocalise_last:]))
         remaining = self.remaining_mm
         return remaining, remaining <= cfg.stop_margin_mm
 
@@ -547,6 +591,7 @@ class TurnController:
         self._last_phi: float | None = None
         self._last_now: float | None = None
         self._w = 0.0
+        self._rate = 0.0
         self._settle_until = 0.0
         self._rest_since = 0.0
         self._align_started = 0.0
@@ -592,23 +637,25 @@ class TurnController:
         self.history.add(now, odom_pose)
         if self._last_phi is not None:
             self._turned += wrap_deg(odom_pose.phi_deg - self._last_phi)
-        self._last_phi = odom_pose.phi_deg
         dt = 0.0 if self._last_now is None else max(0.0, now - self._last_now)
+        if self._last_phi is not None and dt > 0:
+            self._rate = wrap_deg(odom_pose.phi_deg - self._last_phi) / dt
+        self._last_phi = odom_pose.phi_deg
         self._last_now = now
         return dt
 
     def _rotate(self, dt: float) -> bool:
         """One tick of the trapezoidal rotation; True when the target is reached."""
         cfg = self.config
-        rem = self.remaining_deg
-        if abs(rem) <= cfg.turn_tolerance_deg:
+        # the base keeps turning for about response_s after a new set-point: aim at where
+        # the rotation will end, not where it is now
+        pred = self.remaining_deg - self._rate * cfg.response_s
+        if abs(pred) <= cfg.turn_tolerance_deg:
             self._w = 0.0
             return True
-        peak = math.sqrt(2.0 * cfg.turn_accel_deg_s2 * abs(rem))
-        w_t = math.copysign(max(cfg.min_turn_rate_deg_s, min(cfg.turn_speed_deg_s, peak)), rem)
+        peak = math.sqrt(2.0 * cfg.turn_accel_deg_s2 * abs(pred))
+        w_t = math.copysign(max(cfg.min_turn_rate_deg_s, min(cfg.turn_speed_deg_s, peak)), pred)
         self._w = _toward(self._w, w_t, cfg.turn_accel_deg_s2 * dt)
-        if self._w * rem < 0:  # never turn away from the target
-            self._w = math.copysign(min(abs(self._w), cfg.min_turn_rate_deg_s), rem)
         return False
 
     def command(self, odom_pose: Pose, now: float) -> tuple[Velocity, bool]:
@@ -624,8 +671,9 @@ class TurnController:
                 if self.phase == "rotate":
                     self._align_started = now
                 self.phase = "settle"
-                self._settle_until = now + cfg.settle_s
-                self._rest_since = self._settle_until
+                settle = cfg.response_s if cfg.latency_compensation else cfg.settle_s
+                self._settle_until = now + settle
+                self._rest_since = now if cfg.latency_compensation else self._settle_until
             return Velocity(0.0, 0.0, self._w), False
         if self.phase == "settle":
             if now < self._settle_until:

@@ -157,6 +157,14 @@ class BodyConfig:
     slip_sigma: float = doc("random wheel slip, fraction of wheel speed", 0.01, ge=0, le=0.5)
     slip_period_s: float = doc("slip is redrawn every this long, s", 0.2, gt=0)
     heading_drift_deg_per_m: float = doc("odometry heading drift per metre driven, deg", 0.3)
+    curve_noise_deg_per_m: float = doc("true path: random curving while driving (std), deg/m",
+                                       3.0, ge=0)
+    side_slip: float = doc("true path: random sideways slip, fraction of speed (std)", 0.01,
+                           ge=0, le=0.5)
+    turn_slip: float = doc("true path: rotation differs from the wheels' by this (std)", 0.01,
+                           ge=0, le=0.5)
+    disturbance_length_mm: float = doc("distance over which the path disturbances change, mm",
+                                       400.0, gt=0)
     substep_s: float = doc("physics step, s", 0.005, gt=0, le=0.05)
 
 
@@ -230,7 +238,7 @@ class SimConfig:
                                  metadata={"doc": "scheduled faults"})
     obstacles: list[Obstacle] = doc("obstacles on the floor", [])
     node_jitter_mm: float = doc("true node positions differ from the grid by up to this, mm",
-                                0.0, ge=0, le=200)
+                                15.0, ge=0, le=200)
     start_error: tuple[float, float, float] = doc(
         "true start pose minus nominal: forward mm, left mm, heading deg", (0.0, 0.0, 0.0))
     floor: FloorSpec = field(default_factory=FloorSpec,
@@ -358,7 +366,7 @@ class Simulator:
         self.start_pose = self._pose
         self.obstacles = list(cfg.obstacles) + list(extra_obstacles or [])
         self.gaps = self._gap_segments(cfg.faults.tape_gaps)
-        self.camera_model = camera_model
+        self.camera_model = camera_model if camera_model is not None else _default_camera()
         self._t = 0.0
         self._vel = np.zeros(3)        # true robot-frame velocity (mm/s, mm/s, deg/s)
         self._cmd = np.zeros(3)
@@ -369,6 +377,7 @@ class Simulator:
         self._wheel_err = self._rng_body.normal(0.0, cfg.body.wheel_scale_sigma, 3)
         self._slip = np.zeros(3)
         self._slip_next = 0.0
+        self._disturb = np.zeros(3)   # curve (deg/m), side slip, turn slip: slowly varying
         self._drained_v = 0.0
         self._distance_mm = 0.0
         self.bumper = False
@@ -443,25 +452,43 @@ class Simulator:
             dv[:2] *= b.max_accel_mm_s2 * dt / lin
         dv[2] = max(-b.max_alpha_deg_s2 * dt, min(b.max_alpha_deg_s2 * dt, dv[2]))
         vel = self._vel + dv
-        mean = 0.5 * (self._vel + vel)
-        cand = integrate_pose(self._pose, float(mean[0] * dt), float(mean[1] * dt),
-                              float(mean[2] * dt))
+        mean = 0.5 * (self._vel + vel)        # the wheels' motion (what odometry sees)
+        real = self._disturbed(mean, dt)       # the body's motion over the floor
+        cand = integrate_pose(self._pose, float(real[0] * dt), float(real[1] * dt),
+                              float(real[2] * dt))
         gap = self._contact(cand, self._t + dt)
         if gap < 0:  # the body would push into an obstacle: it stops against it
             self.collided = True
             vel = np.zeros(3)
             mean = np.zeros(3)
+            real = mean
             cand = self._pose
             gap = self._contact(cand, self._t + dt)
         self.bumper = gap <= self.config.sensors.contact_mm
         self._vel = vel
         self._pose = cand
         self._odometry_step(mean, dt)
-        speed = math.hypot(mean[0], mean[1])
+        speed = math.hypot(real[0], real[1])
         self._distance_mm += speed * dt
         bat = self.config.battery
         self._drained_v += bat.idle_drain_v_per_h * dt / 3600.0
         self._drained_v += bat.motion_drain_v_per_km * speed * dt / 1e6
+
+    def _disturbed(self, mean: np.ndarray, dt: float) -> np.ndarray:
+        """The body's real motion: the wheels' motion plus slowly varying curving and slip."""
+        b = self.config.body
+        speed = math.hypot(mean[0], mean[1])
+        moved = (speed + abs(math.radians(mean[2])) * DEFAULT_GEOMETRY.base_radius_mm) * dt
+        if moved > 0:
+            # Ornstein-Uhlenbeck in distance: correlation length disturbance_length_mm
+            a = math.exp(-moved / b.disturbance_length_mm)
+            sig = np.array([b.curve_noise_deg_per_m, b.side_slip, b.turn_slip])
+            self._disturb = a * self._disturb + math.sqrt(1 - a * a) * sig * \
+                self._rng_body.normal(0.0, 1.0, 3)
+        out = mean.copy()
+        out[1] += self._disturb[1] * mean[0]
+        out[2] = mean[2] * (1.0 + self._disturb[2]) + self._disturb[0] * speed / 1000.0
+        return out
 
     def _odometry_step(self, mean: np.ndarray, dt: float) -> None:
         b = self.config.body
@@ -686,7 +713,7 @@ class SimCamera:
         assert shot.pose is not None
         self.rendered += 1
         return render_view(
-            sim.camera_model or _default_camera(), shot.pose, sim.config.floor,
+            sim.camera_model, shot.pose, sim.config.floor,
             sim.tape, rng=rng, noise_std=c.noise_std, blur_px=c.blur_px,
             brightness=max(bright, 0.01), glare=glare, covered=covered, gaps=sim.gaps or None,
             obstacles=obstacles, jpeg_quality=c.jpeg_quality,
@@ -744,8 +771,209 @@ def sim_config_replace(config: SimConfig, **changes: Any) -> SimConfig:
     return dataclasses.replace(config, **top)
 
 
+
+# ----- closed-loop driver (tests and bench; the mission tree has its own skills) -----------
+@dataclass
+class LegResult:
+    """One driven edge or turn, measured against the simulator's ground truth."""
+
+    kind: str
+    name: str
+    ok: bool
+    reason: str | None
+    t_start: float
+    t_end: float
+    cross_track_mm: list[float] = field(default_factory=list)
+    stop_error_mm: float | None = None      # along the edge at the end, + = past the node
+    end_lateral_mm: float | None = None
+    heading_error_deg: float | None = None  # true heading at the end minus the intended one
+    relocalised: int = 0
+    frames: int = 0
+    aligned: bool | None = None
+
+    @property
+    def duration_s(self) -> float:
+        """How long the leg took (virtual s)."""
+        return self.t_end - self.t_start
+
+    @property
+    def rms_mm(self) -> float | None:
+        """Cross-track RMS over the leg's ticks, mm."""
+        ct = np.asarray(self.cross_track_mm)
+        return float(np.sqrt(np.mean(ct * ct))) if len(ct) else None
+
+    @property
+    def max_mm(self) -> float | None:
+        """Largest |cross-track| over the leg's ticks, mm."""
+        return float(np.max(np.abs(self.cross_track_mm))) if self.cross_track_mm else None
+
+
+class SimDriver:
+    """Drives edges and turns with the control layer through the Base/Camera interfaces.
+
+    Every tick: read the base, grab the camera, run `detect_line` on a new frame, feed
+    the controllers, send the command, advance the clock by `tick_s`. Ground truth is
+    used only to score the legs (and for `trace`).
+    """
+
+    def __init__(self, sim: Simulator, control: Any = None, vision: Any = None,
+                 tick_s: float = 0.05) -> None:
+        from gridbt.control import ControlConfig, OdometryHistory
+
+        self.sim = sim
+        self.control = control or ControlConfig()
+        self.vision = vision
+        self.tick_s = tick_s
+        self.history = OdometryHistory(self.control.history_s)
+        self.trace: list[tuple[float, ...]] = []
+        self.observations = 0
+        self._last_seq: int | None = None
+        self._prev_u: float | None = None
+
+    def _sense(self) -> tuple[SensorFrame, Any, float | None]:
+        """Sensors, and a LineObservation of a new frame (or None) with its stamp."""
+        from gridbt.vision import detect_line
+
+        sensors = self.sim.base.read()
+        frame = self.sim.camera.grab()
+        if frame.seq == self._last_seq:
+            return sensors, None, None
+        self._last_seq = frame.seq
+        obs = detect_line(frame.image, self.sim.camera_model, self.vision, prev_u=self._prev_u)
+        self.observations += 1
+        if not obs.lost and obs.points_px:
+            self._prev_u = float(obs.points_px[0][0])
+        return sensors, obs, frame.stamp
+
+    def _send(self, cmd: Velocity) -> None:
+        self.sim.base.set_velocity(cmd.vx, cmd.vy, cmd.omega)
+        t = self.sim.clock.now()
+        p, o = self.sim.true_pose(), self.sim.odometry.pose
+        self.trace.append((t, p.x, p.y, p.phi_deg, o.x, o.y, o.phi_deg,
+                           cmd.vx, cmd.vy, cmd.omega))
+        self.sim.clock.sleep_until(t + self.tick_s)
+
+    def follow_edge(self, a: str, b: str, length_mm: float | None = None,
+                    timeout_s: float | None = None, lost_s: float = 3.0) -> LegResult:
+        """Follow the tape from node a to node b (nominal length from the grid)."""
+        from gridbt.control import EdgeProgress, LineFollower
+
+        sim, cfg = self.sim, self.control
+        assert sim.grid is not None
+        if length_mm is None:
+            edge = sim.grid.edge(a, b)
+            length_mm = edge.length_mm if edge else math.dist(sim.grid.position(a),
+                                                              sim.grid.position(b))
+        timeout_s = timeout_s or 30.0 + 3.0 * length_mm / cfg.speed_mm_s
+        pa, pb = sim.node_position(a), sim.node_position(b)
+        follower = LineFollower(cfg, self.history)
+        progress = EdgeProgress(length_mm, cfg, self.history)
+        t0 = sim.clock.now()
+        sensors = sim.base.read()
+        progress.start(sensors.odometry)
+        follower.reset(sensors.odometry, t0)
+        leg = LegResult("edge", f"{a}->{b}", False, None, t0, t0)
+        lost_since: float | None = None
+        while True:
+            sensors, obs, stamp = self._sense()
+            now = sim.clock.now()
+            odom = sensors.odometry
+            if obs is not None:
+                leg.frames += 1
+                if follower.observe(obs, stamp):
+                    lost_since = None
+                elif lost_since is None:
+                    lost_since = now
+            remaining, done = progress.update(odom, obs if obs is not None and not obs.lost
+                                              else None, stamp)
+            leg.cross_track_mm.append(cross_track_mm(sim.true_pose(), pa, pb))
+            if done:
+                leg.ok = True
+                break
+            if sensors.bumper:
+                leg.reason = "collision"
+                break
+            if lost_since is not None and now - lost_since > lost_s:
+                leg.reason = "line lost"
+                break
+            if now - t0 > timeout_s:
+                leg.reason = "timeout"
+                break
+            self._send(follower.command(odom, now, remaining))
+        sim.base.stop()
+        leg.t_end = sim.clock.now()
+        p = sim.true_pose()
+        u = np.subtract(pb, pa) / max(math.dist(pa, pb), 1e-9)
+        leg.stop_error_mm = float(np.dot(np.subtract((p.x, p.y), pb), u))
+        leg.end_lateral_mm = cross_track_mm(p, pa, pb)
+        leg.relocalised = len(progress.crossings)
+        return leg
+
+    def turn(self, angle_deg: float, heading_after: float | None = None,
+             timeout_s: float = 20.0) -> LegResult:
+        """Rotate in place by angle_deg (then align); scored against `heading_after`."""
+        from gridbt.control import TurnController
+
+        sim = self.sim
+        t0 = sim.clock.now()
+        target = (sim.true_pose().phi_deg + angle_deg) if heading_after is None else heading_after
+        ctl = TurnController(angle_deg, self.control, self.history)
+        sensors = sim.base.read()
+        ctl.start(sensors.odometry, t0)
+        leg = LegResult("turn", f"turn {angle_deg:+g}", False, None, t0, t0)
+        while True:
+            sensors, obs, stamp = self._sense()
+            now = sim.clock.now()
+            if obs is not None:
+                leg.frames += 1
+                ctl.observe(obs, stamp)
+            cmd, done = ctl.command(sensors.odometry, now)
+            if done:
+                leg.ok = True
+                break
+            if sensors.bumper:
+                leg.reason = "collision"
+                break
+            if now - t0 > timeout_s:
+                leg.reason = "timeout"
+                break
+            self._send(cmd)
+        sim.base.stop()
+        self._settle()
+        leg.t_end = sim.clock.now()
+        leg.aligned = ctl.aligned
+        leg.heading_error_deg = _wrap180(sim.true_pose().phi_deg - target)
+        return leg
+
+    def _settle(self) -> None:
+        """Let the body come to rest after a stop (a few ticks at zero)."""
+        for _ in range(3):
+            self._send(Velocity())
+
+    def run_motions(self, motions: list[Any], stop_on_failure: bool = True) -> list[LegResult]:
+        """Drive a route's Motion items (gridbt.motions): S = edge, L/R/U = turn."""
+        angles = {"L": 90.0, "R": -90.0, "U": 180.0}
+        legs = []
+        for m in motions:
+            if m.kind == "S":
+                assert m.edge is not None
+                leg = self.follow_edge(m.edge[0], m.edge[1])
+            else:
+                leg = self.turn(angles[m.kind], heading_after=m.heading_after)
+            legs.append(leg)
+            if stop_on_failure and not leg.ok:
+                break
+        return legs
+
+
+def _wrap180(a: float) -> float:
+    """Degrees wrapped to (−180, 180]."""
+    a = math.fmod(a, 360.0)
+    return a - 360.0 if a > 180.0 else a + 360.0 if a <= -180.0 else a
+
 __all__ = [
-    "BatteryConfig", "BodyConfig", "FaultsConfig", "Obstacle", "SensorsConfig", "SimCamera",
-    "SimCameraConfig", "SimClock", "SimConfig", "SimBase", "Simulator", "TapeGap", "Truth",
-    "cross_track_mm", "ir_distance_m", "ir_voltage", "make_sim", "tape_segments",
+    "BatteryConfig", "BodyConfig", "FaultsConfig", "LegResult", "Obstacle", "SensorsConfig",
+    "SimBase", "SimCamera", "SimCameraConfig", "SimClock", "SimConfig", "SimDriver", "Simulator",
+    "TapeGap", "Truth", "cross_track_mm", "ir_distance_m", "ir_voltage", "make_sim",
+    "tape_segments",
 ]
