@@ -168,8 +168,119 @@ def _add_dot(sub: Any) -> None:
     p.set_defaults(func=cmd_dot)
 
 
+# ----- gridbt hw ------------------------------------------------------------------------
+def cmd_hw_check(args: argparse.Namespace) -> int:
+    """Open the mission's I/O board and camera, print what they report, save one frame."""
+    from gridbt.hw.check import check_hardware
+    from gridbt.mission import load_mission
+
+    mission = load_mission(args.mission, args.set)
+    result = check_hardware(mission, port=args.port, camera_url=args.camera_url, user=args.user,
+                            password_env=args.password_env, frames=args.frames, save=args.save)
+    if args.json:
+        emit_json(result.to_json())
+        return EXIT_OK if result.ok else EXIT_FAILED
+    b, c = result.base, result.camera
+    if "error" in b and "firmware" not in b:
+        print(f"I/O board  {b['port']}  FAILED: {b['error']}")
+    else:
+        print(f"I/O board  {b['port']}  firmware {b['firmware']}  battery {b['battery_v']:.2f} V"
+              f"  current {b['current_a']:.2f} A  bumper {'PRESSED' if b['bumper'] else 'open'}"
+              f"  ({b['frames_ok']} replies, {b['frames_bad']} bad)")
+        print("distances  " + " ".join(f"{d:.3f}" for d in b["distances_m"]) + " m"
+              "  (sensors 0-8, 40° apart from forward)")
+        if "error" in b:
+            print(f"I/O board  FAILED: {b['error']}")
+    if "frames" in c:
+        print(f"camera     {c['url']}  {c['resolution']} {c['mode']} ({c['auth']} auth)  "
+              f"{c['frames']} frames: latency median {c['latency_median_ms']:.0f} ms, "
+              f"max {c['latency_max_ms']:.0f} ms")
+    if "saved" in c:
+        print(f"saved      {c['saved']}")
+    if "error" in c:
+        print(f"camera     {c['url']}  FAILED: {c['error']}")
+    if result.ok:
+        print("hw check: the I/O board and the camera answered")
+        return EXIT_OK
+    print(f"gridbt hw check: failed: {', '.join(result.failed)}", file=sys.stderr)
+    return EXIT_FAILED
+
+
+def cmd_hw_emulate(args: argparse.Namespace) -> int:
+    """Run the EA09 and VAPIX emulators coupled to the simulator until Ctrl-C (or --duration)."""
+    import os
+    import time
+
+    from gridbt.hw.emulators import EmulatedRobot
+    from gridbt.mission import load_mission
+
+    mission = load_mission(args.mission, args.set)
+    env = args.password_env or mission.hardware.camera.password_env
+    password = os.environ.get(env)
+    latency = None if args.latency_ms is None else args.latency_ms / 1000.0
+    with EmulatedRobot(mission, user=args.user, password=password, auth=args.auth,
+                       latency_s=latency) as robot:
+        auth = (f"{args.auth.title()} auth, user {args.user}, password from ${env}"
+                if password is not None else f"no auth (set ${env} to require a password)")
+        sets = " ".join(f"--set {s}" for s in robot.overrides())
+        print(f"EA09 board  {robot.port}")
+        print(f"camera      {robot.url}  ({auth})")
+        print(f"try:        gridbt run {args.mission} {sets}")
+        print("            gridbt hw check " + args.mission
+              + f" --port {robot.port} --camera-url {robot.url}")
+        print("Ctrl-C stops the emulators." if args.duration is None
+              else f"stopping after {args.duration:g} s.", flush=True)
+        end = None if args.duration is None else time.monotonic() + args.duration
+        try:
+            while end is None or time.monotonic() < end:
+                time.sleep(0.05 if end is None else max(0.0, min(0.05, end - time.monotonic())))
+        except KeyboardInterrupt:
+            pass
+        pose = robot.bridge.sim.true_pose()
+        print(f"served {len(robot.board.requests)} board requests and "
+              f"{robot.camera.frames_served} camera frames; robot at "
+              f"({pose.x:.0f}, {pose.y:.0f}) mm heading {pose.phi_deg % 360:.1f}°", flush=True)
+    return EXIT_OK
+
+
+def _positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number of at least 1, got {text!r}")
+    return int(text)
+
+
+def _add_hw(sub: Any) -> None:
+    p = sub.add_parser("hw", help="check the real robot, or emulate it on this machine")
+    hw = p.add_subparsers(dest="hw_command", required=True, parser_class=_Parser)
+    c = hw.add_parser("check", help="read the I/O board and time the camera")
+    c.add_argument("mission")
+    c.add_argument("--port", help="I/O board serial port (overrides hardware.base.port)")
+    c.add_argument("--camera-url", help="camera URL (overrides hardware.camera.url)")
+    c.add_argument("--user", help="camera user (overrides hardware.camera.user)")
+    c.add_argument("--password-env", metavar="NAME",
+                   help="environment variable with the camera password")
+    c.add_argument("--frames", type=_positive_int, default=10, help="frames to time (10)")
+    c.add_argument("--save", metavar="FILE.png", default="hw_check.png",
+                   help="where to save one frame (hw_check.png)")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
+    c.set_defaults(func=cmd_hw_check)
+    e = hw.add_parser("emulate", help="EA09 board and AXIS camera emulators on the simulator")
+    e.add_argument("mission")
+    e.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    e.add_argument("--auth", choices=("digest", "basic"), default="digest",
+                   help="camera auth when a password is set (digest)")
+    e.add_argument("--user", default="root", help="camera user (root)")
+    e.add_argument("--password-env", metavar="NAME",
+                   help="environment variable with the password the camera will require")
+    e.add_argument("--latency-ms", type=float, metavar="MS",
+                   help="fixed capture latency (default: the mission's sim.camera figures)")
+    e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
+    e.set_defaults(func=cmd_hw_emulate)
+
+
 #: Each entry adds one sub-command to the parser.
-COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_run, _add_dot]
+COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_run, _add_dot, _add_hw]
 
 
 def build_parser() -> argparse.ArgumentParser:

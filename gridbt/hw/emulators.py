@@ -720,3 +720,61 @@ class SimBridge:
             spike = self._rng.random() < c.spike_prob
             jitter = self._rng.uniform(-c.jitter_ms, c.jitter_ms)
         return max(0.0, (c.spike_ms if spike else c.latency_ms) + jitter) / 1000.0
+
+
+class EmulatedRobot:
+    """Both emulators coupled to a simulator of the mission: what `gridbt hw emulate` runs.
+
+    The camera asks for Digest credentials when a password is given, none otherwise.
+    """
+
+    def __init__(self, mission: Any, *, user: str = "root", password: str | None = None,
+                 auth: str = "digest", latency_s: float | None = None) -> None:
+        self.bridge = SimBridge(mission)
+        w, h = self.bridge.sim.camera_model.resolution
+        sizes = ("640x480", "480x360", "320x240", "240x180", "160x120")
+        self.board = Ea09Emulator(on_wheels=self.bridge.on_wheels, sensors=self.bridge.sensors)
+        try:
+            self.camera = VapixEmulator(
+                user=user, password=password, auth=auth if password is not None else "none",
+                resolutions=tuple(dict.fromkeys((f"{w}x{h}", *sizes))),
+                frame_source=self.bridge.frame,
+                latency_s=self.bridge.latency_s if latency_s is None else latency_s,
+            )
+        except BaseException:
+            self.board.close()
+            raise
+
+    @property
+    def port(self) -> str:
+        """The pty to give `hardware.base.port`."""
+        return self.board.port
+
+    @property
+    def url(self) -> str:
+        """The URL to give `hardware.camera.url`."""
+        return self.camera.url
+
+    def overrides(self) -> list[str]:
+        """`--set` values that point a mission at these emulators."""
+        return ["robot=robotino", f"hardware.base.port={self.port}",
+                f"hardware.camera.url={self.url}"]
+
+    def start(self) -> EmulatedRobot:
+        """Start both emulators."""
+        self.board.start()
+        self.camera.start()
+        return self
+
+    def close(self) -> None:
+        """Stop both emulators."""
+        try:
+            self.camera.close()
+        finally:
+            self.board.close()
+
+    def __enter__(self) -> EmulatedRobot:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

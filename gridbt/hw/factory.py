@@ -75,7 +75,8 @@ def check_calibration(mission: Any, camera: CameraConfig) -> None:
         src = getattr(mission, "calibration", None) or "the built-in lab calibration"
         raise ConfigError("hardware.camera.resolution",
                           f"{camera.resolution} does not match the calibration ({src} is for "
-                          f"{w}x{h}); calibrate at {camera.resolution} or ask for {w}x{h}")
+                          f"{w}x{h}); calibrate at {camera.resolution} or ask for {w}x{h}",
+                          str(mission.source) if getattr(mission, "source", None) else None)
 
 
 def open_base(cfg: BaseConfig, pose: Pose | None = None, clock: Clock | None = None) -> EA09Base:
