@@ -155,6 +155,9 @@ class CameraModel:
             "_d8": d, "_R_rc": R_rc, "_t_rc": t_rc, "_R_cr": R_inv, "_centre": centre,
             "_K_inv": np.linalg.inv(K), "_has_dist": bool(np.any(d != 0)),
         }
+        # pixel -> robot-frame ray as plain floats: the fast path for single pixels
+        derived["_M_py"] = tuple(map(tuple, (R_inv @ derived["_K_inv"]).tolist()))
+        derived["_c_py"] = tuple(centre.tolist())
         for k, v in derived.items():
             object.__setattr__(self, k, v)
 
@@ -325,8 +328,19 @@ class CameraModel:
 
     def unproject(self, uv: Any) -> tuple[float, float] | None:
         """One pixel (u, v) -> floor point (x, y) mm, robot frame, or None (no floor point)."""
-        p = self.unproject_many(np.asarray(uv, dtype=float).reshape(1, 2))[0]
-        return None if np.isnan(p[0]) else (float(p[0]), float(p[1]))
+        if self._has_dist:
+            p = self.unproject_many(np.asarray(uv, dtype=float).reshape(1, 2))[0]
+            return None if np.isnan(p[0]) else (float(p[0]), float(p[1]))
+        u, v = float(uv[0]), float(uv[1])
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = self._M_py
+        dz = c0 * u + c1 * v + c2
+        cx, cy, cz = self._c_py
+        if not dz < -1e-12 * math.sqrt(dz * dz + 1.0):
+            return None
+        lam = -cz / dz
+        if not (lam > 0 and math.isfinite(lam)):
+            return None
+        return (cx + lam * (a0 * u + a1 * v + a2), cy + lam * (b0 * u + b1 * v + b2))
 
     def pixel_grid(self, supersample: int = 1) -> dict[str, np.ndarray]:
         """Cached per-pixel rays and floor points at (H·s, W·s) sample positions (render, vision).

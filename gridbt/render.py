@@ -230,7 +230,7 @@ def _glare_spots(glare: int | Sequence | None, w: int, h: int,
         return []
     if isinstance(glare, int | np.integer):
         return [(float(rng.uniform(0, w)), float(rng.uniform(0, h)),
-                 float(rng.uniform(0.06, 0.2) * w), float(rng.uniform(0.4, 0.9)))
+                 float(rng.uniform(0.06, 0.2) * w), float(rng.uniform(0.3, 0.7)))
                 for _ in range(int(glare))]
     return [tuple(float(v) for v in spot) for spot in glare]  # type: ignore[misc]
 

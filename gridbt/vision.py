@@ -1,0 +1,357 @@
+"""Tape detection: BGR frame -> LineObservation (line points, heading, offset, crossing).
+
+Pipeline (SPEC §5, improved): Cr layer of YCrCb (the tape is red) -> threshold (fixed, or
+`auto` = Otsu with a floor) -> opening with a vertical structuring element (keeps the
+followed tape, removes tape running across the image) -> the crossing is what the opening
+removed -> in a band of rows around each look-ahead row pick the run nearest the previous
+estimate (not the first from the left, which jumps to the wrong tape at crossings), edges
+refined to sub-pixel on the Cr profile. With a CameraModel the points go to the floor
+(robot frame, x forward, y left, mm) and give the tape's heading and lateral offset.
+numpy/OpenCV only; no per-pixel Python loops.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+
+from gridbt.camera import CameraModel
+from gridbt.errors import InputError
+from gridbt.schema import doc
+
+#: Rows, widths and kernel sizes in VisionConfig are given for this resolution and scaled.
+REF_W, REF_H = 160, 120
+
+
+@dataclass(frozen=True)
+class VisionConfig:
+    """Mission section `vision:`; pixel sizes are at 160x120 and scaled with the image."""
+
+    rows: tuple[float, float] = doc("look-ahead rows (far, near) at 160x120, 0-based", (35, 55))
+    row_band: int = doc("rows either side of each look-ahead row that are averaged", 1,
+                        ge=0, le=10)
+    threshold: float | Literal["auto"] = doc(
+        "Cr >= threshold is tape (OpenCV 0-255 YCrCb); `auto` = Otsu", 174.0)
+    auto_min: float = doc("lowest threshold `auto` may choose (a frame without tape)", 150.0,
+                          ge=128, le=255)
+    open_height: int = doc("vertical opening height, px: taller than a crossing tape looks",
+                           7, ge=1, le=60)
+    min_run_px: float = doc("narrowest run that counts as tape, px", 2.0, gt=0)
+    crossing_min_width: float = doc(
+        "a removed blob at least this fraction of the image wide is a crossing tape", 0.2,
+        gt=0, le=1)
+    start_u: float = doc("where to look first without a previous estimate (fraction of width)",
+                         0.5, ge=0, le=1)
+    tape_width_mm: float = doc("tape width, for the quality figure", 19.0, gt=0)
+
+
+@dataclass(frozen=True)
+class LineObservation:
+    """What one frame says about the tape. Robot frame: x forward, y left, mm.
+
+    `points_px`/`points_mm`: line centres at the far and near look-ahead rows (fewer when
+    lost). `heading_deg`: tape direction relative to robot forward, counter-clockwise
+    positive. `offset_mm`: signed perpendicular distance from the robot centre to the tape
+    line, positive = tape to the left. `crossing_distance_mm`: how far ahead (robot x)
+    the crossing tape meets the followed line. `stamp`: the frame's capture time, copied
+    from `detect_line(..., stamp=frame.stamp)`.
+    """
+
+    points_px: tuple[tuple[float, float], ...]
+    points_mm: tuple[tuple[float, float], ...] | None
+    heading_deg: float | None
+    offset_mm: float | None
+    crossing_seen: bool
+    crossing_distance_mm: float | None
+    quality: float
+    lost: bool
+    reason: str | None
+    threshold: float = 0.0
+    crossing_px: tuple[float, float] | None = None
+    runs_px: tuple[tuple[float, float, float], ...] = ()   # (v, u_left, u_right) per row
+    stamp: float | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The `gridbt vision --json` object."""
+        return {
+            "lost": self.lost, "reason": self.reason,
+            "points_px": [[round(u, 3), round(v, 3)] for u, v in self.points_px],
+            "points_mm": None if self.points_mm is None
+            else [[round(x, 2), round(y, 2)] for x, y in self.points_mm],
+            "heading_deg": None if self.heading_deg is None else round(self.heading_deg, 3),
+            "offset_mm": None if self.offset_mm is None else round(self.offset_mm, 2),
+            "crossing": {"seen": self.crossing_seen,
+                         "distance_mm": None if self.crossing_distance_mm is None
+                         else round(self.crossing_distance_mm, 1)},
+            "quality": round(self.quality, 3),
+        }
+
+
+def check_image(image: Any) -> np.ndarray:
+    """The image as HxWx3 uint8, or InputError saying what is wrong with it."""
+    if not isinstance(image, np.ndarray):
+        raise InputError(f"expected an image array, got {type(image).__name__}")
+    if image.ndim != 3 or image.shape[2] != 3:
+        channels = 1 if image.ndim == 2 else (image.shape[2] if image.ndim == 3 else "?")
+        raise InputError(f"expected a colour image with 3 channels (BGR), got shape "
+                         f"{list(image.shape)} ({channels} channel(s))")
+    if image.dtype != np.uint8:
+        raise InputError(f"expected 8-bit pixels, got {image.dtype}")
+    h, w = image.shape[:2]
+    if h < 16 or w < 16:
+        raise InputError(f"image too small for tape detection: {w}x{h} (at least 16x16)")
+    return image
+
+
+@dataclass(frozen=True)
+class _Band:
+    """One look-ahead band of rows [lo, hi), its mean row and the row it is named by."""
+
+    lo: int
+    hi: int
+    v: float
+    name: int
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Per image size and config: the bands to scan and the kernel sizes."""
+
+    bands: tuple[_Band, ...]
+    kernel: np.ndarray
+    min_run: float
+    min_cross_w: int
+
+
+_PLANS: dict[tuple[int, int, VisionConfig], _Plan] = {}
+
+
+def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
+    key = (w, h, cfg)
+    plan = _PLANS.get(key)
+    if plan is None:
+        sy = h / REF_H
+        half = int(round(cfg.row_band * sy))
+        bands = []
+        for r in cfg.rows:
+            centre = int(round((r + 0.5) * sy - 0.5))
+            lo, hi = max(0, centre - half), min(h, centre + half + 1)
+            if lo >= hi:
+                raise InputError(f"vision row {r:g} is outside a {w}x{h} image")
+            bands.append(_Band(lo, hi, 0.5 * (lo + hi - 1), centre))
+        k = max(1, int(round(cfg.open_height * sy)))
+        plan = _Plan(tuple(bands), np.ones((k, 1), np.uint8), cfg.min_run_px * w / REF_W,
+                     max(2, int(round(cfg.crossing_min_width * w))))
+        if len(_PLANS) > 64:
+            _PLANS.clear()
+        _PLANS[key] = plan
+    return plan
+
+
+def detect_line(image: np.ndarray, camera: CameraModel | None = None,
+                config: VisionConfig | None = None, *,
+                prev_u: float | tuple[float, float] | None = None,
+                stamp: float | None = None) -> LineObservation:
+    """Find the followed tape (and a crossing tape) in a BGR frame of any resolution.
+
+    `prev_u`: the previous line centres (far, near) in pixels, or one column for both;
+    each row picks the run nearest to it (default: `config.start_u` of the width).
+    `stamp` is copied into the observation (pass `frame.stamp`).
+    """
+    cfg = config or VisionConfig()
+    img = check_image(image)
+    h, w = img.shape[:2]
+    plan = _plan(w, h, cfg)
+    ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
+    cr = cv2.extractChannel(ycc, 1)
+    if cfg.threshold == "auto":
+        t, _ = cv2.threshold(cr, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+        thr = max(float(t) + 1.0, cfg.auto_min)
+    else:
+        thr = float(cfg.threshold)
+    # Cr >= thr  <=>  Cr > ceil(thr) - 1 on integers
+    _, mask = cv2.threshold(cr, math.ceil(thr) - 1, 255, cv2.THRESH_BINARY)
+    opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel)
+    cam = camera.scaled_to((w, h)) if camera is not None else None
+    if prev_u is None:
+        prev = (cfg.start_u * (w - 1),) * 2
+    elif isinstance(prev_u, int | float):
+        prev = (float(prev_u),) * 2
+    else:
+        prev = (float(prev_u[0]), float(prev_u[1]))
+    crossing = _crossing(mask, opened, cam, plan)
+    arms = crossing[3] if crossing is not None else None
+    found = [_scan_band(opened, arms, cr, ycc, thr, plan, band, p)
+             for band, p in zip(plan.bands, prev, strict=False)]
+    return _observe(found, crossing, cam, cfg, plan, thr, stamp)
+
+
+def _scan_band(opened: np.ndarray, arms: np.ndarray | None, cr: np.ndarray, ycc: np.ndarray,
+               thr: float, plan: _Plan, band: _Band, prev: float) -> tuple[float, ...] | None:
+    """The tape in one band: (u, v, width, contrast, coverage, left, right, luma at the left
+    and right edge inside the tape), or None.
+
+    The band's rows are averaged into one Cr profile (a straight tape stays centred on the
+    band's middle row); runs are where that profile reaches the threshold outside the
+    crossing's arms, and count when the opened mask supports them (tall enough to be the
+    followed tape, not noise); the run nearest `prev` wins and its edges are refined to
+    sub-pixel where the profile crosses half-way between the floor and the tape plateau.
+    """
+    sub = opened[band.lo:band.hi]
+    gate = sub.max(axis=0)
+    prof = cr[band.lo:band.hi].sum(axis=0, dtype=np.float32)
+    prof *= np.float32(1.0 / (band.hi - band.lo))
+    w = prof.shape[0]
+    block = arms[band.lo:band.hi].max(axis=0) if arms is not None else np.zeros(w, np.uint8)
+    on = np.zeros(w + 2, np.bool_)
+    on[1:-1] = (prof >= thr) & (block == 0)
+    edges = np.flatnonzero(on[1:] != on[:-1])
+    if not len(edges):
+        return None
+    starts, ends = edges[0::2], edges[1::2]
+    support = np.concatenate([[0], np.cumsum(gate > 0)])
+    wide = ((ends - starts) >= plan.min_run) & (support[ends] > support[starts])
+    if not wide.all():
+        starts, ends = starts[wide], ends[wide]
+        if not len(starts):
+            return None
+    k = int(np.argmin(np.abs((starts + ends - 1) * 0.5 - prev))) if len(starts) > 1 else 0
+    s0, e0 = int(starts[k]), int(ends[k])
+    row = prof.tolist()
+    inner = row[s0 + 1:e0 - 1] if e0 - s0 > 2 else row[s0:e0]
+    plateau = sum(inner) / len(inner)
+    outside = row[max(0, s0 - 3):max(0, s0 - 1)] + row[e0 + 1:e0 + 3]
+    floor = min(sum(outside) / len(outside), thr) if outside else thr
+    level = 0.5 * (plateau + floor)
+    g = block.tolist()
+    left, right = _edge(row, g, s0, -1, level, thr), _edge(row, g, e0 - 1, +1, level, thr)
+    coverage = float(np.count_nonzero(sub[:, s0:e0].max(axis=1))) / (band.hi - band.lo)
+    y_l = float(ycc[band.lo:band.hi, s0:min(s0 + 2, e0), 0].mean())
+    y_r = float(ycc[band.lo:band.hi, max(s0, e0 - 2):e0, 0].mean())
+    return (0.5 * (left + right), band.v, right - left, plateau - thr, coverage, left, right,
+            y_l, y_r)
+
+
+def _edge(prof: list[float], block: list[int], i: int, step: int, level: float,
+          thr: float) -> float:
+    """Sub-pixel position where `prof` falls below `level`, walking from pixel i by `step`.
+
+    Stops at the pixel boundary where a crossing arm joins the followed tape.
+    """
+    n = len(prof)
+    for _ in range(3):
+        j = i + step
+        if j < 0 or j >= n:
+            return i + 0.5 * step
+        a, c = prof[i], prof[j]
+        if c < level:
+            f = (a - level) / (a - c) if a > c else 0.5
+            return i + step * min(max(f, 0.0), 1.0)
+        if c >= thr and block[j]:
+            return i + 0.5 * step
+        i = j
+    return i + 0.5 * step
+
+
+def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
+              plan: _Plan) -> tuple[float, float, np.ndarray | None, np.ndarray] | None:
+    """The crossing tape: what the opening removed, if a blob of it spans the image.
+
+    Returns (u, v, floor points of its pixels or None, mask of its pixels)."""
+    removed = cv2.subtract(mask, opened)
+    if cv2.countNonZero(removed) < plan.min_cross_w:
+        return None
+    _, labels, stats, cents = cv2.connectedComponentsWithStats(removed, connectivity=8)
+    wide = np.flatnonzero(stats[1:, cv2.CC_STAT_WIDTH] >= plan.min_cross_w) + 1
+    if not len(wide):
+        return None
+    # the arms either side of the followed tape belong to one crossing: take the arm with
+    # the most pixels and every arm whose rows overlap it
+    big = wide[np.argmax(stats[wide, cv2.CC_STAT_AREA])]
+    top, hgt = stats[big, cv2.CC_STAT_TOP], stats[big, cv2.CC_STAT_HEIGHT]
+    tops, hs = stats[wide, cv2.CC_STAT_TOP], stats[wide, cv2.CC_STAT_HEIGHT]
+    arms = wide[(tops < top + hgt + 2) & (tops + hs > top - 2)]
+    area = stats[arms, cv2.CC_STAT_AREA].astype(float)
+    u, v = (cents[arms] * area[:, None]).sum(axis=0) / area.sum()
+    pts = None
+    arm_mask = np.isin(labels, arms).view(np.uint8)
+    if cam is not None:
+        ys, xs = np.nonzero(arm_mask)
+        pts = cam.pixel_grid()["floor"][ys, xs]
+        pts = pts[np.isfinite(pts[:, 0])]
+    return float(u), float(v), pts, arm_mask
+
+
+def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: VisionConfig,
+             plan: _Plan, thr: float, stamp: float | None) -> LineObservation:
+    """Assemble the observation: floor points, heading, offset, crossing distance, quality."""
+    hits = [f for f in found if f is not None]
+    points_px = tuple((f[0], f[1]) for f in hits)
+    runs = tuple((f[1], f[5], f[6]) for f in hits)
+    missing = [b.name for b, f in zip(plan.bands, found, strict=True) if f is None]
+    lost = bool(missing)
+    reason = None
+    if missing:
+        reason = ("no tape in row " if len(missing) == 1 else "no tape in rows ") + \
+            " and ".join(str(r) for r in missing)
+    scores = [f[4] * min(1.0, max(0.0, f[3] / 20.0)) for f in hits]
+    points_mm = heading = offset = cross_mm = None
+    if cam is not None and hits:
+        pts = [_floor_points(cam, f, cfg.tape_width_mm) for f in hits]
+        if any(p is None for trio in pts for p in trio):
+            lost, reason = True, reason or "a look-ahead row does not see the floor"
+        else:
+            points_mm = tuple(trio[0] for trio in pts)
+            for i, (_, a, z) in enumerate(pts):
+                ratio = max(math.hypot(z[0] - a[0], z[1] - a[1]), 1e-6) / cfg.tape_width_mm
+                scores[i] *= max(0.0, 1.0 - abs(math.log(ratio)) / math.log(3.0))
+        if not lost:
+            (xf, yf), (xn, yn) = sorted(points_mm, key=lambda p: -p[0])[:2]
+            hd = math.atan2(yf - yn, xf - xn)
+            heading = math.degrees(hd)
+            offset = -math.sin(hd) * xn + math.cos(hd) * yn
+    quality = 0.0 if lost else float(min(scores))
+    cross_px = None
+    if crossing is not None:
+        cross_px = (crossing[0], crossing[1])
+        if crossing[2] is not None and len(crossing[2]) >= 3:
+            cross_mm = _crossing_distance(crossing[2], None if lost else points_mm)
+    return LineObservation(points_px, points_mm, heading, offset, crossing is not None,
+                           cross_mm, quality, lost, reason, thr, cross_px, runs, stamp)
+
+
+def _floor_points(cam: CameraModel, f: tuple[float, ...], tape_mm: float) -> tuple:
+    """(centre, left edge, right edge) on the floor for one band's run.
+
+    A run much narrower than the tape has one edge washed out (glare makes the tape pale
+    on that side): the centre is then put half a tape width from the other, darker edge.
+    """
+    u, v, left, right, y_l, y_r = f[0], f[1], f[5], f[6], f[7], f[8]
+    a, z = cam.unproject((left, v)), cam.unproject((right, v))
+    if a is None or z is None:
+        return None, a, z
+    width = math.hypot(z[0] - a[0], z[1] - a[1])
+    if 0 < width < 0.8 * tape_mm and abs(y_l - y_r) > 8.0:
+        half_px = 0.5 * tape_mm * (right - left) / width
+        u = right - half_px if y_l > y_r else left + half_px
+    return cam.unproject((u, v)), a, z
+
+
+def _crossing_distance(pts: np.ndarray, line: tuple | None) -> float:
+    """Forward distance where the crossing's centre line meets the followed line."""
+    c = pts.mean(axis=0)
+    if line is None:
+        return float(c[0])
+    evals, evecs = np.linalg.eigh(np.cov((pts - c).T))
+    d = evecs[:, np.argmax(evals)]                     # crossing direction
+    p0, p1 = np.array(line[0]), np.array(line[1])
+    e = p1 - p0                                        # followed line direction
+    den = e[0] * d[1] - e[1] * d[0]
+    if abs(den) < 1e-6 * np.linalg.norm(e):
+        return float(c[0])
+    t = ((c[0] - p0[0]) * d[1] - (c[1] - p0[1]) * d[0]) / den
+    return float(p0[0] + t * e[0])
