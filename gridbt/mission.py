@@ -22,6 +22,7 @@ from gridbt.errors import ConfigError
 from gridbt.grid import Grid, read_yaml
 from gridbt.hw.config import HardwareConfig
 from gridbt.hw.sim import SimConfig
+from gridbt.vision import VisionConfig
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 PLANNERS = ("greedy", "dijkstra", "bfs", "dfs", "astar", "fastest")
@@ -103,6 +104,7 @@ class Mission:
     executive: ExecutiveConfig = field(default_factory=ExecutiveConfig)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    vision: VisionConfig = field(default_factory=VisionConfig)
     calibration: Path | None = None
     source: Path | None = None
     raw: dict = field(default_factory=dict)
@@ -120,6 +122,7 @@ SECTIONS: dict[str, type] = {
     "executive": ExecutiveConfig,
     "hardware": HardwareConfig,
     "sim": SimConfig,
+    "vision": VisionConfig,
 }
 
 _CORE = ("name", "grid", "start", "goal", "planner", "robot", "calibration")
