@@ -47,6 +47,7 @@ class VisionConfig:
     start_u: float = doc("where to look first without a previous estimate (fraction of width)",
                          0.5, ge=0, le=1)
     tape_width_mm: float = doc("tape width, for the quality figure", 19.0, gt=0)
+    min_quality: float = doc("below this quality the line counts as lost", 0.15, ge=0, le=1)
 
 
 @dataclass(frozen=True)
@@ -309,11 +310,15 @@ def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: 
             for i, (_, a, z) in enumerate(pts):
                 ratio = max(math.hypot(z[0] - a[0], z[1] - a[1]), 1e-6) / cfg.tape_width_mm
                 scores[i] *= max(0.0, 1.0 - abs(math.log(ratio)) / math.log(3.0))
-        if not lost:
-            (xf, yf), (xn, yn) = sorted(points_mm, key=lambda p: -p[0])[:2]
-            hd = math.atan2(yf - yn, xf - xn)
-            heading = math.degrees(hd)
-            offset = -math.sin(hd) * xn + math.cos(hd) * yn
+    if not lost and min(scores) < cfg.min_quality:
+        worst = int(np.argmin(scores))
+        lost, reason = True, (f"tape too faint or too narrow in row {plan.bands[worst].name} "
+                              f"(quality {scores[worst]:.2f})")
+    if cam is not None and not lost and points_mm is not None:
+        (xf, yf), (xn, yn) = sorted(points_mm, key=lambda p: -p[0])[:2]
+        hd = math.atan2(yf - yn, xf - xn)
+        heading = math.degrees(hd)
+        offset = -math.sin(hd) * xn + math.cos(hd) * yn
     quality = 0.0 if lost else float(min(scores))
     cross_px = None
     if crossing is not None:
@@ -327,17 +332,22 @@ def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: 
 def _floor_points(cam: CameraModel, f: tuple[float, ...], tape_mm: float) -> tuple:
     """(centre, left edge, right edge) on the floor for one band's run.
 
-    A run much narrower than the tape has one edge washed out (glare makes the tape pale
-    on that side): the centre is then put half a tape width from the other, darker edge.
+    A run much narrower than the tape has lost one edge: cut by the image border, or
+    washed out by glare (the tape is paler and brighter on that side). The centre is then
+    put half a tape width from the other edge.
     """
     u, v, left, right, y_l, y_r = f[0], f[1], f[5], f[6], f[7], f[8]
     a, z = cam.unproject((left, v)), cam.unproject((right, v))
     if a is None or z is None:
         return None, a, z
     width = math.hypot(z[0] - a[0], z[1] - a[1])
-    if 0 < width < 0.8 * tape_mm and abs(y_l - y_r) > 8.0:
+    if 0 < width < tape_mm:
         half_px = 0.5 * tape_mm * (right - left) / width
-        u = right - half_px if y_l > y_r else left + half_px
+        cut_l, cut_r = left <= -0.49, right >= cam.width - 0.51
+        if cut_l != cut_r:
+            u = right - half_px if cut_l else left + half_px
+        elif width < 0.8 * tape_mm and abs(y_l - y_r) > 8.0:
+            u = right - half_px if y_l > y_r else left + half_px
     return cam.unproject((u, v)), a, z
 
 

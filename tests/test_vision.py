@@ -1,0 +1,249 @@
+"""Tape detection on rendered frames with known ground truth (offset, heading, crossing)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gridbt import schema
+from gridbt.camera import load_default
+from gridbt.errors import ConfigError, InputError
+from gridbt.hw.interfaces import Pose
+from gridbt.render import FloorSpec, render_view
+from gridbt.vision import LineObservation, VisionConfig, detect_line
+
+CAM = load_default()
+NORTH = np.array([[[0.0, -4000.0], [0.0, 4000.0]]])   # the followed tape: world x = 0
+
+
+def place(offset: float, heading: float, along: float = 0.0) -> Pose:
+    """Robot pose that sees the tape (world x = 0, running north) at `offset` (left +) and
+    `heading` (tape direction relative to robot forward, CCW +)."""
+    return Pose(offset, along, 90.0 - heading)
+
+
+def in_view(offset: float, heading: float, margin: float = 8.0) -> bool:
+    """Both look-ahead rows see the whole tape (the test only asks for what is visible)."""
+    h = math.radians(heading)
+    for v in (35, 55):
+        x, _ = CAM.unproject((80, v))
+        u, _ = CAM.project((x, offset / math.cos(h) + x * math.tan(h)))
+        if not margin <= u <= CAM.width - 1 - margin:
+            return False
+    return True
+
+
+def frame(pose: Pose, rng: np.random.Generator, segs=NORTH, **kw) -> np.ndarray:
+    return render_view(CAM, pose, FloorSpec(seed=int(rng.integers(0, 1000))), segs, rng=rng,
+                       **kw)
+
+
+@pytest.mark.parametrize("offset,heading", [(-100, 0), (100, 0), (0, -20), (0, 20), (0, 0),
+                                            (-100, 20), (100, -20), (60, 12), (-60, -12)])
+def test_offset_and_heading_at_the_extremes(offset, heading):
+    rng = np.random.default_rng(abs(offset) + abs(heading))
+    assert in_view(offset, heading, margin=2)
+    obs = detect_line(frame(place(offset, heading), rng, noise_std=3, blur_px=0.6), CAM)
+    assert not obs.lost, obs.reason
+    assert abs(obs.offset_mm - offset) <= 5.0
+    assert abs(obs.heading_deg - heading) <= 2.0
+    assert obs.quality > 0.5
+    assert len(obs.points_px) == 2 and len(obs.points_mm) == 2
+    assert obs.points_mm[0][0] > obs.points_mm[1][0]          # far row first
+
+
+def test_random_frames_with_noise_blur_glare_and_brightness():
+    rng = np.random.default_rng(2026)
+    errors, lost, n = [], 0, 0
+    while n < 150:
+        offset, heading = rng.uniform(-100, 100), rng.uniform(-20, 20)
+        if not in_view(offset, heading):
+            continue
+        n += 1
+        glare = [(rng.uniform(0, 160), rng.uniform(0, 120), rng.uniform(6, 30),
+                  rng.uniform(0.1, 0.6)) for _ in range(int(rng.integers(0, 3)))]
+        img = frame(place(offset, heading, rng.uniform(-1000, 1000)), rng,
+                    noise_std=rng.uniform(0, 6), blur_px=rng.uniform(0, 1.2),
+                    brightness=rng.uniform(0.7, 1.4), glare=glare)
+        obs = detect_line(img, CAM)
+        if obs.lost:
+            lost += 1
+            continue
+        errors.append((abs(obs.offset_mm - offset), abs(obs.heading_deg - heading)))
+    err = np.array(errors)
+    assert lost <= 5, f"{lost} of {n} frames lost"
+    assert err[:, 0].max() <= 5.0, f"worst offset error {err[:, 0].max():.2f} mm"
+    assert err[:, 1].max() <= 2.0, f"worst heading error {err[:, 1].max():.2f} deg"
+
+
+def test_strong_glare_loses_the_line_rather_than_misplacing_it():
+    rng = np.random.default_rng(7)
+    lost = 0
+    for _ in range(120):
+        offset, heading = rng.uniform(-80, 80), rng.uniform(-12, 12)
+        if not in_view(offset, heading):
+            continue
+        glare = [(rng.uniform(20, 140), rng.uniform(25, 65), rng.uniform(8, 25),
+                  rng.uniform(0.6, 1.0))]
+        obs = detect_line(frame(place(offset, heading), rng, noise_std=3, glare=glare), CAM)
+        if obs.lost:
+            lost += 1
+            assert obs.reason
+        else:
+            assert abs(obs.offset_mm - offset) <= 5.0
+            assert abs(obs.heading_deg - heading) <= 2.0
+    assert lost > 0                    # the glare does wash the tape out sometimes
+
+
+@pytest.mark.parametrize("ahead", [300, 400, 500, 600])
+@pytest.mark.parametrize("heading", [-12, 0, 12])
+def test_crossing_300_to_600_mm_ahead_is_reported(ahead, heading):
+    rng = np.random.default_rng(ahead + heading)
+    pose = place(20.0, heading)
+    # a crossing tape along world y = Y whose junction with the followed tape is `ahead`
+    # in front of the robot (robot x)
+    h = math.radians(pose.phi_deg)
+    c, s = math.cos(h), math.sin(h)
+    # junction (0, Y): robot x = c * (0 - x0) + s * (Y - y0)  =>  Y = y0 + (ahead + c x0) / s
+    y_world = pose.y + (ahead + c * pose.x) / s
+    segs = np.concatenate([NORTH, [[[-3000.0, y_world], [3000.0, y_world]]]])
+    obs = detect_line(frame(pose, rng, segs, noise_std=3, blur_px=0.6), CAM)
+    assert obs.crossing_seen
+    assert abs(obs.crossing_distance_mm - ahead) <= 15.0
+    assert not obs.lost
+    assert abs(obs.offset_mm - 20.0) <= 5.0 and abs(obs.heading_deg - heading) <= 2.0
+
+
+def test_t_junction_does_not_pull_the_line():
+    rng = np.random.default_rng(4)
+    pose = place(0.0, 0.0)
+    arm = [[[0.0, 540.0], [3000.0, 540.0]]]                    # crossing only to the right
+    obs = detect_line(frame(pose, rng, np.concatenate([NORTH, arm]), noise_std=2), CAM)
+    assert obs.crossing_seen and not obs.lost
+    assert abs(obs.offset_mm) <= 5.0 and abs(obs.heading_deg) <= 2.0
+
+
+def test_no_crossing_no_report():
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        offset, heading = rng.uniform(-90, 90), rng.uniform(-18, 18)
+        obs = detect_line(frame(place(offset, heading), rng, noise_std=rng.uniform(0, 6),
+                                blur_px=rng.uniform(0, 1), glare=int(rng.integers(0, 2))), CAM)
+        assert not obs.crossing_seen
+        assert obs.crossing_distance_mm is None
+
+
+@pytest.mark.parametrize("threshold", [174.0, "auto"])
+def test_frames_without_tape_are_lost(threshold):
+    rng = np.random.default_rng(6)
+    cfg = VisionConfig(threshold=threshold)
+    for k in range(30):
+        img = frame(Pose(rng.uniform(-3000, 3000), rng.uniform(-3000, 3000), rng.uniform(0, 360)),
+                    rng, None, noise_std=rng.uniform(0, 8), blur_px=rng.uniform(0, 1),
+                    brightness=rng.uniform(0.5, 1.5), glare=k % 3)
+        obs = detect_line(img, CAM, cfg)
+        assert obs.lost and obs.reason.startswith("no tape in row")
+        assert obs.heading_deg is None and obs.offset_mm is None and obs.quality == 0.0
+    covered = render_view(CAM, Pose(), FloorSpec(), NORTH, covered=True, noise_std=4)
+    assert detect_line(covered, CAM, cfg).lost
+
+
+def test_tape_leaving_one_row_is_lost_with_the_row_named():
+    rng = np.random.default_rng(8)
+    obs = detect_line(frame(place(100.0, 20.0), rng), CAM)   # far row sees beyond the tape
+    assert obs.lost and "35" in obs.reason
+    assert obs.heading_deg is None
+
+
+def test_auto_threshold_copes_with_a_dark_scene():
+    rng = np.random.default_rng(9)
+    img = frame(place(30.0, 5.0), rng, noise_std=2, brightness=0.45)
+    assert detect_line(img, CAM).lost                            # 174 is tuned for one light
+    obs = detect_line(img, CAM, VisionConfig(threshold="auto"))
+    assert not obs.lost and abs(obs.offset_mm - 30.0) <= 5.0
+    assert 150.0 <= obs.threshold < 174.0
+
+
+def test_nearest_run_not_the_first_from_the_left():
+    rng = np.random.default_rng(10)
+    # two parallel tapes: the robot (facing north) is 10 mm right of the tape at x = 0;
+    # another tape runs 130 mm to its right, at x = 140
+    segs = np.array([[[0.0, -4000.0], [0.0, 4000.0]], [[140.0, -4000.0], [140.0, 4000.0]]])
+    pose = Pose(10.0, 0.0, 90.0)
+    img = frame(pose, rng, segs, noise_std=2)
+    obs = detect_line(img, CAM)
+    assert not obs.lost and abs(obs.offset_mm - 10.0) <= 5.0
+    # following the other tape: the previous estimate keeps the choice
+    other = CAM.project((540.0, -130.0))[0], CAM.project((390.0, -130.0))[0]
+    obs2 = detect_line(img, CAM, prev_u=other)
+    assert abs(obs2.offset_mm + 130.0) <= 5.0
+    obs3 = detect_line(img, CAM, prev_u=float(other[1]))
+    assert abs(obs3.offset_mm + 130.0) <= 5.0
+    # with the robot left of both tapes the right one is nearer the centre, and is chosen,
+    # where the first run from the left would be the other tape
+    img = frame(Pose(100.0, 0.0, 90.0), rng, segs, noise_std=2)
+    assert abs(detect_line(img, CAM).offset_mm + 40.0) <= 5.0
+
+
+@pytest.mark.parametrize("size", [(320, 240), (640, 480)])
+def test_any_resolution_with_the_camera_scaled(size):
+    rng = np.random.default_rng(11)
+    cam = CAM.scaled_to(size)
+    img = render_view(cam, place(-40.0, 8.0), FloorSpec(), NORTH, rng=rng, noise_std=3)
+    obs = detect_line(img, CAM)                      # the 160x120 model, scaled inside
+    assert not obs.lost
+    assert abs(obs.offset_mm + 40.0) <= 5.0 and abs(obs.heading_deg - 8.0) <= 2.0
+    assert abs(obs.points_px[0][1] - ((35 + 0.5) * size[1] / 120 - 0.5)) <= 1.0
+
+
+def test_without_camera_pixels_only():
+    rng = np.random.default_rng(12)
+    obs = detect_line(frame(place(0.0, 0.0), rng), None, stamp=12.5)
+    assert not obs.lost and obs.points_mm is None and obs.heading_deg is None
+    assert obs.offset_mm is None and obs.stamp == 12.5
+    assert [round(v) for _, v in obs.points_px] == [35, 55]
+    data = obs.to_json()
+    assert set(data) == {"lost", "reason", "points_px", "points_mm", "heading_deg",
+                         "offset_mm", "crossing", "quality"}
+    assert set(data["crossing"]) == {"seen", "distance_mm"}
+
+
+def test_json_shape_with_camera():
+    rng = np.random.default_rng(13)
+    data = detect_line(frame(place(10.0, 3.0), rng), CAM).to_json()
+    assert len(data["points_px"]) == 2 and len(data["points_mm"]) == 2
+    assert isinstance(data["heading_deg"], float) and data["reason"] is None
+
+
+def test_bad_images_are_input_errors():
+    with pytest.raises(InputError, match="3 channels"):
+        detect_line(np.zeros((120, 160), np.uint8))
+    with pytest.raises(InputError, match="3 channels"):
+        detect_line(np.zeros((120, 160, 4), np.uint8))
+    with pytest.raises(InputError, match="8-bit"):
+        detect_line(np.zeros((120, 160, 3), np.float32))
+    with pytest.raises(InputError, match="too small"):
+        detect_line(np.zeros((8, 8, 3), np.uint8))
+    with pytest.raises(InputError):
+        detect_line("not an image")   # type: ignore[arg-type]
+
+
+def test_config_section_validation():
+    cfg = schema.load(VisionConfig, {"threshold": "auto", "rows": [30, 60]}, "vision")
+    assert cfg.threshold == "auto" and cfg.rows == (30.0, 60.0)
+    assert schema.load(VisionConfig, {"threshold": 180}, "vision").threshold == 180.0
+    with pytest.raises(ConfigError, match="vision.threshold"):
+        schema.load(VisionConfig, {"threshold": "otsu"}, "vision")
+    with pytest.raises(ConfigError, match="vision.open_height"):
+        schema.load(VisionConfig, {"open_height": 0}, "vision")
+    with pytest.raises(ConfigError, match="vision.colour"):
+        schema.load(VisionConfig, {"colour": "red"}, "vision")
+
+
+def test_observation_is_frozen():
+    obs = detect_line(np.zeros((120, 160, 3), np.uint8))
+    assert isinstance(obs, LineObservation) and obs.lost
+    with pytest.raises(AttributeError):
+        obs.lost = False  # type: ignore[misc]
