@@ -84,10 +84,14 @@ class ControlConfig:
     align_max_tries: int = doc("alignment corrections after a turn", 3, ge=0, le=20)
     align_timeout_s: float = doc("give up aligning (keep the odometry turn) after, s",
                                  2.5, gt=0)
-    settle_s: float = doc("without compensation: stand still this long after a rotation "
-                          "before trusting frames, s", 0.15, ge=0)
-    response_s: float = doc("the base's velocity response time, used to end rotations early "
-                            "by the rate still to come, s", 0.15, ge=0, le=2)
+    settle_s: float = doc("after a rotation, wait at least this long for the body to stop, s",
+                          0.15, ge=0)
+    settle_timeout_s: float = doc("…and at most this much longer for odometry to be at rest, s",
+                                  1.0, ge=0)
+    rest_rate_deg_s: float = doc("odometry rate below which the body counts as at rest, deg/s",
+                                 1.0, gt=0)
+    odometry_fixes: int = doc("small rotations to correct what odometry says was turned", 2,
+                              ge=0, le=10)
     relocalise_last: int = doc("the end node is the mean of this many latest crossings", 3,
                                ge=1, le=50)
 
@@ -298,7 +302,7 @@ def min_stable_lookahead(v_mm_s: float, lag_s: float, delay_s: float) -> float:
     lo = hi / 2.0
     while lo > 1e-6 and _mikhailov_stable(V, lo, T, tau):
         hi, lo = lo, lo / 2.0
-    while hi - lo > max(0.05, 1e-4 * hi):
+    while hi - lo > max(1e-3, 1e-4 * hi):
         mid = 0.5 * (lo + hi)
         if _mikhailov_stable(V, mid, T, tau):
             hi = mid
@@ -569,11 +573,16 @@ class EdgeProgress:
 
 # ----- turns ---------------------------------------------------------------------------------
 class TurnController:
-    """Rotate in place by `angle_deg` on odometry (trapezoidal rate), then align to the tape.
+    """Rotate in place by `angle_deg` (trapezoidal rate), check on odometry, align to the tape.
 
-    Phases: rotate → settle → align (wait for a frame captured at rest, rotate by the
-    tape's heading error, repeat until within tolerance) → done. `resume(pose, now)` after a
-    pause continues with the angle that is left.
+    The rotation is an open-loop trapezoid on the commanded angle (the integral of the
+    rates sent): a first-order velocity lag delays the body but does not change that
+    integral, so the body ends where the command ends. Once it is at rest, odometry
+    measures what was really turned and small corrections follow; then (align phase) a
+    frame captured at rest gives the tape's heading error and the robot rotates onto it,
+    until within `align_tolerance_deg`. Phases: rotate → settle → (rotate …) → align →
+    correct → settle → align … → done. `resume(pose, now)` after a pause continues with
+    what is left.
     """
 
     def __init__(self, angle_deg: float, config: ControlConfig | None = None,
@@ -585,77 +594,103 @@ class TurnController:
         self.aligned: bool | None = None
         self.align_error_deg: float | None = None
         self.corrections: list[float] = []
-        self._start_phi = 0.0
-        self._target = 0.0
-        self._turned = 0.0
+        self._turned = 0.0            # odometry angle turned since start
         self._last_phi: float | None = None
         self._last_now: float | None = None
-        self._w = 0.0
+        self._last_dt = 0.05
         self._rate = 0.0
-        self._settle_until = 0.0
+        self._w = 0.0
+        self._seg_target = 0.0        # the current rotation segment, deg
+        self._seg_cmd = 0.0           # angle commanded so far in it
+        self._seg_kind = "rotate"
+        self._odo_fixes = 0
+        self._settle_from = 0.0
         self._rest_since = 0.0
-        self._align_started = 0.0
+        self._align_started: float | None = None
         self._pending: tuple[Any, float] | None = None
 
+    # ----- life cycle -----------------------------------------------------------------
     def start(self, odom_pose: Pose, now: float) -> None:
         """Begin the turn from rest at this pose."""
-        self._target = self.angle_deg
         self._turned = 0.0
         self._last_phi = odom_pose.phi_deg
         self._last_now = now
         self._w = 0.0
-        self.phase = "rotate"
+        self._rate = 0.0
         self.aligned = None
         self.align_error_deg = None
         self.corrections = []
+        self._odo_fixes = 0
+        self._align_started = None
         self._pending = None
+        self._segment(self.angle_deg, "rotate")
         self.history.add(now, odom_pose)
 
     def resume(self, odom_pose: Pose, now: float) -> None:
-        """Continue after a pause: the angle already turned counts."""
+        """Continue after a pause (the base was stopped): the angle already turned counts."""
         if self.phase == "idle":
             self.start(odom_pose, now)
             return
         self._last_phi = odom_pose.phi_deg
         self._last_now = now
         self._w = 0.0
-        if self.phase in ("settle", "align"):
-            self._settle_until = now + self.config.settle_s
-            self._rest_since = self._settle_until
+        self._pending = None
+        if self.phase == "done":
+            return
+        if self._align_started is None:
+            self._segment(self.remaining_deg, "rotate")
+        else:
+            self.phase = "align"
+            self._rest_since = now
+            self._align_started = now
         self.history.add(now, odom_pose)
+
+    def _segment(self, angle: float, kind: str) -> None:
+        self._seg_target = angle
+        self._seg_cmd = 0.0
+        self._seg_kind = kind
+        self.phase = kind
 
     @property
     def remaining_deg(self) -> float:
-        """Angle left in the current rotation (odometry)."""
-        return self._target - self._turned
+        """Angle left to the turn's target, by odometry."""
+        return self.angle_deg - self._turned
 
     def observe(self, obs: Any, stamp: float) -> None:
         """Offer a new line observation (used in the align phase only)."""
         self._pending = (obs, stamp)
 
+    # ----- ticks ----------------------------------------------------------------------
     def _track(self, odom_pose: Pose, now: float) -> float:
         self.history.add(now, odom_pose)
-        if self._last_phi is not None:
-            self._turned += wrap_deg(odom_pose.phi_deg - self._last_phi)
         dt = 0.0 if self._last_now is None else max(0.0, now - self._last_now)
-        if self._last_phi is not None and dt > 0:
-            self._rate = wrap_deg(odom_pose.phi_deg - self._last_phi) / dt
+        if self._last_phi is not None:
+            d = wrap_deg(odom_pose.phi_deg - self._last_phi)
+            self._turned += d
+            if dt > 0:
+                self._rate = d / dt
         self._last_phi = odom_pose.phi_deg
         self._last_now = now
+        if dt > 0:
+            self._last_dt = dt
         return dt
 
     def _rotate(self, dt: float) -> bool:
-        """One tick of the trapezoidal rotation; True when the target is reached."""
+        """One tick of the segment's trapezoid; True when its commanded angle is complete."""
         cfg = self.config
-        # the base keeps turning for about response_s after a new set-point: aim at where
-        # the rotation will end, not where it is now
-        pred = self.remaining_deg - self._rate * cfg.response_s
-        if abs(pred) <= cfg.turn_tolerance_deg:
+        self._seg_cmd += self._w * dt          # the rate sent last tick was held for dt
+        rem = self._seg_target - self._seg_cmd
+        if abs(rem) < 1e-6 or rem * self._seg_target < 0:
             self._w = 0.0
             return True
-        peak = math.sqrt(2.0 * cfg.turn_accel_deg_s2 * abs(pred))
-        w_t = math.copysign(max(cfg.min_turn_rate_deg_s, min(cfg.turn_speed_deg_s, peak)), pred)
-        self._w = _toward(self._w, w_t, cfg.turn_accel_deg_s2 * dt)
+        a, h = cfg.turn_accel_deg_s2, self._last_dt
+        # the rate that still stops within rem when braking a·h per tick of h seconds
+        peak = a * (math.sqrt(h * h / 4.0 + 2.0 * abs(rem) / a) - h / 2.0)
+        w_t = math.copysign(max(cfg.min_turn_rate_deg_s, min(cfg.turn_speed_deg_s, peak)), rem)
+        w = _toward(self._w, w_t, a * max(dt, h))
+        if abs(w) * self._last_dt > abs(rem):  # last partial step ends exactly on the target
+            w = rem / self._last_dt
+        self._w = w
         return False
 
     def command(self, odom_pose: Pose, now: float) -> tuple[Velocity, bool]:
@@ -667,22 +702,39 @@ class TurnController:
         if self.phase == "done":
             return Velocity(), True
         if self.phase in ("rotate", "correct"):
-            if self._rotate(dt):
-                if self.phase == "rotate":
-                    self._align_started = now
-                self.phase = "settle"
-                settle = cfg.response_s if cfg.latency_compensation else cfg.settle_s
-                self._settle_until = now + settle
-                self._rest_since = now if cfg.latency_compensation else self._settle_until
-            return Velocity(0.0, 0.0, self._w), False
+            if not self._rotate(dt):
+                return Velocity(0.0, 0.0, self._w), False
+            self.phase = "settle"
+            self._settle_from = now
         if self.phase == "settle":
-            if now < self._settle_until:
+            waited = now - self._settle_from
+            at_rest = abs(self._rate) <= cfg.rest_rate_deg_s and waited >= cfg.settle_s
+            if not at_rest and waited < cfg.settle_s + cfg.settle_timeout_s:
                 return Velocity(), False
-            if not cfg.align_after_turn or len(self.corrections) >= cfg.align_max_tries + 1:
+            return self._after_settle(now)
+        return self._align(odom_pose, now)
+
+    def _after_settle(self, now: float) -> tuple[Velocity, bool]:
+        cfg = self.config
+        if self._seg_kind == "rotate":
+            err = self.remaining_deg
+            if abs(err) > cfg.turn_tolerance_deg and self._odo_fixes < cfg.odometry_fixes:
+                self._odo_fixes += 1
+                self._segment(err, "rotate")
+                return Velocity(0.0, 0.0, 0.0), False
+            if not cfg.align_after_turn:
                 self.phase = "done"
                 return Velocity(), True
-            self.phase = "align"
-        # align: wait for a frame captured at rest after the last rotation
+            if self._align_started is None:
+                self._align_started = now
+        self.phase = "align"
+        self._rest_since = self._settle_from if cfg.latency_compensation else now
+        return Velocity(), False
+
+    def _align(self, odom_pose: Pose, now: float) -> tuple[Velocity, bool]:
+        """Wait for a frame captured at rest; rotate by the tape's heading error."""
+        cfg = self.config
+        assert self._align_started is not None
         if now - self._align_started > cfg.align_timeout_s:
             self.phase = "done"
             if self.aligned is None:
@@ -692,10 +744,8 @@ class TurnController:
             return Velocity(), False
         obs, stamp = self._pending
         self._pending = None
-        if stamp < self._rest_since:
-            return Velocity(), False
         pts = observation_points(obs)
-        if pts is None:
+        if stamp < self._rest_since or pts is None:
             return Velocity(), False
         c, d = fit_line(pts)
         heading, _ = line_params(c, d)
@@ -708,6 +758,5 @@ class TurnController:
             self.aligned = abs(heading) <= cfg.align_tolerance_deg
             self.phase = "done"
             return Velocity(), True
-        self._target = self._turned + heading
-        self.phase = "correct"
+        self._segment(heading, "correct")
         return Velocity(), False

@@ -910,13 +910,23 @@ class SimDriver:
         return leg
 
     def turn(self, angle_deg: float, heading_after: float | None = None,
-             timeout_s: float = 20.0) -> LegResult:
-        """Rotate in place by angle_deg (then align); scored against `heading_after`."""
+             next_edge: tuple[str, str] | None = None, timeout_s: float = 20.0) -> LegResult:
+        """Rotate in place by angle_deg (then align).
+
+        Scored against the true tape of `next_edge` when given, else `heading_after`
+        (world degrees), else the start heading plus the angle.
+        """
         from gridbt.control import TurnController
 
         sim = self.sim
         t0 = sim.clock.now()
-        target = (sim.true_pose().phi_deg + angle_deg) if heading_after is None else heading_after
+        if next_edge is not None:
+            (ax, ay), (bx, by) = (sim.node_position(n) for n in next_edge)
+            target = math.degrees(math.atan2(by - ay, bx - ax))
+        elif heading_after is not None:
+            target = heading_after
+        else:
+            target = sim.true_pose().phi_deg + angle_deg
         ctl = TurnController(angle_deg, self.control, self.history)
         sensors = sim.base.read()
         ctl.start(sensors.odometry, t0)
@@ -954,12 +964,13 @@ class SimDriver:
         """Drive a route's Motion items (gridbt.motions): S = edge, L/R/U = turn."""
         angles = {"L": 90.0, "R": -90.0, "U": 180.0}
         legs = []
-        for m in motions:
+        for i, m in enumerate(motions):
             if m.kind == "S":
                 assert m.edge is not None
                 leg = self.follow_edge(m.edge[0], m.edge[1])
             else:
-                leg = self.turn(angles[m.kind], heading_after=m.heading_after)
+                nxt = motions[i + 1].edge if i + 1 < len(motions) else None
+                leg = self.turn(angles[m.kind], heading_after=m.heading_after, next_edge=nxt)
             legs.append(leg)
             if stop_on_failure and not leg.ok:
                 break
