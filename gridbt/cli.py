@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -89,9 +90,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         if live is not None:
             keys.start()
             with live:
-                summary, _ = run_mission(mission, options)
+                summary, ex = run_mission(mission, options)
         else:
-            summary, _ = run_mission(mission, options)
+            summary, ex = run_mission(mission, options)
     finally:
         if keys is not None:
             keys.close()
@@ -105,8 +106,12 @@ def cmd_run(args: argparse.Namespace) -> int:
                  f" max {summary.cross_track_max_mm:.1f} mm"
                  if summary.cross_track_rms_mm is not None else ""))
     else:
-        print(f"mission failed: {summary.reason} (after {summary.time_s:.1f} s, "
+        detail = summary.extra.get("detail")
+        detail = f": {detail.splitlines()[-1]}" if detail else ""
+        print(f"mission failed: {summary.reason}{detail} (after {summary.time_s:.1f} s, "
               f"at {summary.final_node or 'an edge'})", file=sys.stderr)
+    if args.dot:
+        _write_dot(ex.tree.root, args.dot)
     return EXIT_OK if summary.status == "SUCCESS" else EXIT_FAILED
 
 
@@ -118,29 +123,35 @@ def _add_run(sub: Any) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
     p.add_argument("--realtime", action="store_true", help="run the simulator in wall time")
     p.add_argument("--no-display", action="store_true", help="no live display on a terminal")
+    p.add_argument("--dot", metavar="FILE", help="write the final tree (after re-plans) as dot")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     p.set_defaults(func=cmd_run)
 
 
 def cmd_dot(args: argparse.Namespace) -> int:
     """Render the mission's tree, with the planned route expanded, as Graphviz dot."""
+    import py_trees
+
+    from gridbt.mission import load_mission
+    from gridbt.tree import build_tree, planner_for
+
+    mission = load_mission(args.mission, args.set)
+    _, motions = planner_for(mission)(mission.start.node, mission.start.heading)
+    root = build_tree(mission, motions).root
+    if not args.output:
+        sys.stdout.write(py_trees.display.dot_tree(root).to_string())
+        return EXIT_OK
+    _write_dot(root, args.output)
+    return EXIT_OK
+
+
+def _write_dot(root: Any, out: str) -> None:
+    """Write a tree as .dot (pydot), or .svg/.png/.pdf through Graphviz's `dot`."""
     import shutil
 
     import py_trees
 
-    from gridbt.mission import load_mission
-    from gridbt.planning import plan
-    from gridbt.tree import build_tree, planner_for
-
-    mission = load_mission(args.mission, args.set)
-    result = plan(mission, mission.planner)
-    motions = planner_for(mission)(mission.start.node, mission.start.heading)[1] \
-        if result.ok else []
-    graph = py_trees.display.dot_tree(build_tree(mission, motions).root)
-    if not args.output:
-        sys.stdout.write(graph.to_string())
-        return EXIT_OK
-    out = args.output
+    graph = py_trees.display.dot_tree(root)
     suffix = out.rsplit(".", 1)[-1].lower() if "." in out else "dot"
     if suffix not in ("dot", "gv", "svg", "png", "pdf"):
         raise InputError(f"-o {out}: unknown format .{suffix} (use .dot, .svg, .png or .pdf)")
@@ -156,8 +167,7 @@ def cmd_dot(args: argparse.Namespace) -> int:
             graph.write(out, format=suffix)
     except OSError as exc:
         raise InputError(f"-o {out}: cannot write: {exc.strerror or exc}") from None
-    print(f"wrote {out}")
-    return EXIT_OK
+    print(f"wrote {out}", file=sys.stderr)
 
 
 def _add_dot(sub: Any) -> None:
@@ -279,8 +289,159 @@ def _add_hw(sub: Any) -> None:
     e.set_defaults(func=cmd_hw_emulate)
 
 
+# ----- gridbt calib / gridbt vision -----------------------------------------------------
+def cmd_calib_project(args: argparse.Namespace) -> int:
+    """Robot-frame floor point (mm) -> pixel."""
+    from gridbt.camera import CameraModel
+
+    uv = CameraModel.load(args.calib).project((args.x, args.y))
+    if uv is None:
+        return _calib_error(args, f"({args.x:g}, {args.y:g}) mm is behind the camera")
+    if args.json:
+        emit_json({"u": uv[0], "v": uv[1]})
+    else:
+        print(f"u {uv[0]:.3f}  v {uv[1]:.3f}")
+    return EXIT_OK
+
+
+def cmd_calib_unproject(args: argparse.Namespace) -> int:
+    """Pixel -> robot-frame floor point (mm)."""
+    from gridbt.camera import CameraModel
+
+    p = CameraModel.load(args.calib).unproject((args.u, args.v))
+    if p is None:
+        return _calib_error(args, f"pixel ({args.u:g}, {args.v:g}) has no floor point "
+                                  "(its ray does not meet the floor in front of the camera)")
+    if args.json:
+        emit_json({"x_mm": p[0], "y_mm": p[1]})
+    else:
+        print(f"x {p[0]:.1f} mm  y {p[1]:.1f} mm")
+    return EXIT_OK
+
+
+def _calib_error(args: argparse.Namespace, message: str) -> int:
+    if args.json:
+        emit_json({"error": message})
+    else:
+        print(f"gridbt: {message}", file=sys.stderr)
+    return EXIT_FAILED
+
+
+def cmd_calib_fit(args: argparse.Namespace) -> int:
+    """Checkerboard images -> calibration file."""
+    from gridbt.calibrate import fit, parse_board, read_image
+    from gridbt.camera import CameraModel
+
+    board = parse_board(args.board)
+    paths = list(args.images)
+    if args.extrinsic and args.extrinsic not in paths:
+        paths.append(args.extrinsic)
+    ext = paths.index(args.extrinsic) if args.extrinsic else len(paths) - 1
+    intrinsics = CameraModel.load(args.intrinsics) if args.intrinsics else None
+    model, report = fit([read_image(p) for p in paths], board, args.square, names=paths,
+                        intrinsics=intrinsics, extrinsic=ext, origin_mm=tuple(args.origin_mm),
+                        rotation_deg=args.rotation_deg, frame=args.frame)
+    try:
+        model.save(args.output)
+    except OSError as exc:
+        raise InputError(f"{args.output}: cannot write ({exc.strerror or exc})") from None
+    for w in report.warnings:
+        print(f"gridbt: warning: {w}", file=sys.stderr)
+    if args.json:
+        emit_json({"rms_px": report.rms_px, "extrinsic_rms_px": report.extrinsic_rms_px,
+                   "views": report.views, "origin_px": list(report.origin_px),
+                   "warnings": report.warnings, "output": args.output})
+    else:
+        print(f"RMS reprojection error {report.rms_px:.3f} px over {report.views} view(s); "
+              f"floor view {report.extrinsic_rms_px:.3f} px")
+        print(f"board origin (first corner) at pixel ({report.origin_px[0]:.1f}, "
+              f"{report.origin_px[1]:.1f}) in {paths[ext]}")
+        print(f"wrote {args.output}")
+    return EXIT_OK
+
+
+def _add_calib(sub: Any) -> None:
+    p = sub.add_parser("calib", help="camera calibration: project, unproject, fit")
+    cs = p.add_subparsers(dest="calib_command", required=True, parser_class=_Parser)
+    pr = cs.add_parser("project", help="robot-frame floor point (mm) -> pixel")
+    pr.add_argument("calib")
+    pr.add_argument("x", type=float, help="mm forward")
+    pr.add_argument("y", type=float, help="mm left")
+    pr.add_argument("--json", action="store_true", help="print one JSON object")
+    pr.set_defaults(func=cmd_calib_project)
+    un = cs.add_parser("unproject", help="pixel -> robot-frame floor point (mm)")
+    un.add_argument("calib")
+    un.add_argument("u", type=float, help="pixel column (0 = left)")
+    un.add_argument("v", type=float, help="pixel row (0 = top)")
+    un.add_argument("--json", action="store_true", help="print one JSON object")
+    un.set_defaults(func=cmd_calib_unproject)
+    fi = cs.add_parser("fit", help="fit a calibration file from checkerboard images")
+    fi.add_argument("images", nargs="+", metavar="IMAGE")
+    fi.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
+    fi.add_argument("--square", required=True, type=float, metavar="MM", help="square size, mm")
+    fi.add_argument("--origin-mm", nargs=2, type=float, default=(0.0, 0.0), metavar=("X", "Y"),
+                    help="board origin (first corner) seen from the robot centre, mm")
+    fi.add_argument("--rotation-deg", type=float, default=0.0, metavar="A",
+                    help="board axes turned by A about z: P_board = Rz(A)·(P_robot − origin)")
+    fi.add_argument("--frame", choices=("right_forward", "rep103"), default="rep103",
+                    help="robot frame of --origin-mm/--rotation-deg (rep103: x fwd, y left)")
+    fi.add_argument("--intrinsics", metavar="FILE", help="reuse the intrinsics of this file")
+    fi.add_argument("--extrinsic", metavar="IMAGE",
+                    help="the view with the board on the floor (default: the last image)")
+    fi.add_argument("-o", "--output", required=True, metavar="CALIB", help="file to write")
+    fi.add_argument("--json", action="store_true", help="print one JSON object")
+    fi.set_defaults(func=cmd_calib_fit)
+
+
+def cmd_vision(args: argparse.Namespace) -> int:
+    """Tape detection on one image file."""
+    from gridbt.camera import CameraModel
+    from gridbt.vision import detect_line, draw_overlay, load_image
+
+    image = load_image(args.image)
+    camera = CameraModel.load(args.calib) if args.calib else None
+    obs = detect_line(image, camera)
+    if args.output and not _imwrite(args.output, draw_overlay(image, obs)):
+        raise InputError(f"{args.output}: cannot write the overlay (use .png, .jpg or .bmp)")
+    if args.json:
+        emit_json(obs.to_json())
+    elif obs.lost:
+        print(f"lost: {obs.reason}")
+    else:
+        pts = "  ".join(f"({u:.1f}, {v:.1f})" for u, v in obs.points_px)
+        print(f"line at {pts} px  quality {obs.quality:.2f}")
+        if obs.points_mm is not None:
+            mm = "  ".join(f"({x:.0f}, {y:.0f})" for x, y in obs.points_mm)
+            print(f"floor {mm} mm  heading {obs.heading_deg:+.1f} deg  "
+                  f"offset {obs.offset_mm:+.1f} mm")
+    if not args.json and obs.crossing_seen:
+        d = obs.crossing_distance_mm
+        far = "" if d is None else f" {d:.0f} mm ahead"
+        print(f"crossing seen{far}")
+    return EXIT_OK
+
+
+def _imwrite(path: str, image: Any) -> bool:
+    import cv2
+
+    try:
+        return bool(cv2.imwrite(path, image))
+    except cv2.error:
+        return False
+
+
+def _add_vision(sub: Any) -> None:
+    p = sub.add_parser("vision", help="detect the tape in an image file (BMP, JPEG, PNG)")
+    p.add_argument("image")
+    p.add_argument("--calib", metavar="CALIB", help="calibration file: floor points in mm")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("-o", "--output", metavar="OVERLAY.png", help="write an overlay image")
+    p.set_defaults(func=cmd_vision)
+
+
 #: Each entry adds one sub-command to the parser.
-COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_run, _add_dot, _add_hw]
+COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_run, _add_dot, _add_hw,
+                                         _add_calib, _add_vision]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -307,4 +468,10 @@ def main(argv: list[str] | None = None) -> int:
         print("gridbt: interrupted", file=sys.stderr)
         return EXIT_FAILED
     except BrokenPipeError:
+        return EXIT_FAILED
+    except Exception as exc:  # noqa: BLE001 - a bug must still end in one clear line
+        if os.environ.get("GRIDBT_DEBUG"):
+            raise
+        print(f"gridbt: internal error: {type(exc).__name__}: {exc} "
+              "(set GRIDBT_DEBUG=1 for the traceback)", file=sys.stderr)
         return EXIT_FAILED

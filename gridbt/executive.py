@@ -21,6 +21,7 @@ from gridbt.behaviours.context import (
     FRAME,
     MOTIONS,
     NAV,
+    OBSTACLE,
     OUTCOME,
     PLAN,
     SENSORS,
@@ -111,8 +112,10 @@ class Executive:
         self.event_log: list[dict[str, Any]] = []
         self.start_time = 0.0
         self.sensors = None
+        self.contacts = 0
+        self._bumper = False
         self.bb = py_trees.blackboard.Client(name="Executive")
-        for key in (SENSORS, FRAME, NAV, OUTCOME, PLAN, MOTIONS):
+        for key in (SENSORS, FRAME, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE):
             self.bb.register_key(key, access=py_trees.common.Access.WRITE)
 
     # ----- set-up ----------------------------------------------------------------------
@@ -123,6 +126,7 @@ class Executive:
         self.bb.set(PLAN, None)
         self.bb.set(MOTIONS, [])
         self.bb.set(FRAME, None)
+        self.bb.set(OBSTACLE, None)
         self.mtree.context = self.context
         self.tree.setup(context=self.context)
         self.start_time = self.context.clock.now()
@@ -176,6 +180,9 @@ class Executive:
 
     def _sense(self) -> None:
         self.sensors = self.context.base.read()
+        if self.sensors.bumper and not self._bumper:
+            self.contacts += 1
+        self._bumper = self.sensors.bumper
         self.bb.set(SENSORS, self.sensors)
         self.bb.set(FRAME, self.context.camera.grab())
 
@@ -294,6 +301,9 @@ class Executive:
             ticks=self.ticks,
             final_node=self.nav.node if self.nav.edge is None else None,
             final_heading_deg=None if heading is None else _round(heading, 2),
+            extra={"detail": None if ok else self.outcome.detail,
+                   "blocked_edges": [list(e) for e in self.mission.grid.blocked],
+                   "contacts": self.contacts},
         )
 
 

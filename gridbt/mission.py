@@ -17,11 +17,12 @@ import yaml
 
 from gridbt import schema
 from gridbt.behaviours.guards import GuardsConfig
+from gridbt.behaviours.obstacles import ReplanConfig
 from gridbt.control import ControlConfig
 from gridbt.errors import ConfigError
 from gridbt.grid import Grid, read_yaml
 from gridbt.hw.config import HardwareConfig
-from gridbt.hw.sim import SimConfig
+from gridbt.hw.sim import Obstacle, SimConfig
 from gridbt.vision import VisionConfig
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
@@ -105,6 +106,8 @@ class Mission:
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     vision: VisionConfig = field(default_factory=VisionConfig)
+    replan: ReplanConfig = field(default_factory=ReplanConfig)
+    obstacles: list[Obstacle] = field(default_factory=list)
     calibration: Path | None = None
     source: Path | None = None
     raw: dict = field(default_factory=dict)
@@ -123,9 +126,10 @@ SECTIONS: dict[str, type] = {
     "hardware": HardwareConfig,
     "sim": SimConfig,
     "vision": VisionConfig,
+    "replan": ReplanConfig,
 }
 
-_CORE = ("name", "grid", "start", "goal", "planner", "robot", "calibration")
+_CORE = ("name", "grid", "start", "goal", "planner", "robot", "calibration", "obstacles")
 
 
 def apply_overrides(data: dict, overrides: list[str] | None) -> dict:
@@ -194,6 +198,8 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
         if not calibration.is_file():
             raise ConfigError("calibration", f"file not found: {calibration}")
     sections = {k: schema.load(cls, data.get(k), k) for k, cls in SECTIONS.items()}
+    sections["obstacles"] = schema.convert(list[Obstacle], data.get("obstacles") or [],
+                                           "obstacles")
     fields = {f.name for f in dataclasses.fields(Mission)}
     extra = {k: v for k, v in sections.items() if k not in fields}
     mission = Mission(

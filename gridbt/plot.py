@@ -46,16 +46,19 @@ def plot_run(path: str | Path, grid: Grid, routes: list[list[str]],
         last = i == len(routes) - 1
         ax.plot(xs, ys, color="tab:blue" if last else "tab:orange", lw=6 if last else 4,
                 alpha=0.3, ls="-" if last else "--", zorder=2,
-                label="planned route" if last else "abandoned route")
+                label="planned route" if last else ("abandoned route" if i == 0 else None))
     if driven:
         xs, ys = zip(*driven)
         ax.plot(xs, ys, color="black", lw=1.2, zorder=4, label=driven_label)
+    stacked: dict[tuple[int, int], int] = {}
     for ev, xy in zip(events, event_xy):
         if xy is None:
             continue
+        spot = (round(xy[0] / 100), round(xy[1] / 100))
+        k = stacked[spot] = stacked.get(spot, -1) + 1  # labels at one spot stack downwards
         ax.plot(*xy, marker="X", color="crimson", ms=9, zorder=5)
         ax.annotate(ev.get("reason") or ev["event"], xy, textcoords="offset points",
-                    xytext=(8, -12), fontsize=8, color="crimson")
+                    xytext=(8, -12 - 10 * k), fontsize=8, color="crimson")
     ax.set_aspect("equal")
     ax.set_xlabel("x east (mm)")
     ax.set_ylabel("y north (mm)")

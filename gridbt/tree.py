@@ -7,6 +7,7 @@ Mission (Sequence, memory)
 │   ├── Battery guard:   Battery low? → Safe stop (battery low)
 │   ├── Quit guard:      Quit requested? → Safe stop (quit)
 │   ├── Pause:           Paused? → Hold still
+│   ├── Obstacle guard:  Obstacle ahead? → Avoid obstacle (wait, block, back off, re-plan)
 │   └── Route (Sequence, memory): Follow line A→D, Turn right at G, …
 └── At goal I?
 """
@@ -30,6 +31,7 @@ from gridbt.behaviours.guards import (
     Paused,
     QuitRequested,
 )
+from gridbt.behaviours.obstacles import AvoidObstacle, BumperContact, ObstacleAhead
 from gridbt.behaviours.route import PlanRoute
 from gridbt.grid import Grid
 from gridbt.mission import Mission
@@ -117,19 +119,38 @@ def planner_for(mission: Mission):
 def build_tree(mission: Mission, motions: list | None = None) -> MissionTree:
     """The mission tree; with `motions` the route subtree is expanded already (for `dot`)."""
     guards: GuardsConfig = mission.guards
+    holder: dict[str, MissionTree] = {}
+    planner = planner_for(mission)
+
+    def install(m: list, r: list[str]) -> None:
+        holder["tree"].install(m, r)
+
+    def avoid(name: str, wait_s: float) -> AvoidObstacle:
+        return AvoidObstacle(mission.grid, planner, install,
+                             lambda: holder["tree"].installs - 1, mission.replan, wait_s,
+                             guards.obstacle_m, mission.control.stop_margin_mm, name=name)
+
+    if guards.on_collision == "replan":
+        collision = Sequence("Collision guard", memory=False,
+                             children=[BumperContact(), avoid("Back off and re-plan", 0.0)])
+    else:
+        collision = Sequence("Collision guard", memory=False,
+                             children=[CollisionDetected(), SafeStop("collision")])
     guarded = Selector("Guarded execution", memory=False)
     guarded.add_children([
-        Sequence("Collision guard", memory=False,
-                 children=[CollisionDetected(), SafeStop("collision")]),
+        collision,
         Sequence("Battery guard", memory=False,
                  children=[BatteryLow(guards.battery_min_v, guards.battery_debounce_s),
                            SafeStop("battery low")]),
         Sequence("Quit guard", memory=False, children=[QuitRequested(), SafeStop("quit")]),
         Sequence("Pause", memory=False, children=[Paused(), HoldStill()]),
+        Sequence("Obstacle guard", memory=False, children=[
+            ObstacleAhead(mission.grid, guards.obstacle_m, guards.obstacle_debounce,
+                          guards.sensor_radius_mm),
+            avoid("Avoid obstacle", guards.obstacle_wait_s)]),
         build_route(motions or [], mission),
     ])
-    holder: dict[str, MissionTree] = {}
-    plan = PlanRoute(planner_for(mission), lambda m, r: holder["tree"].install(m, r))
+    plan = PlanRoute(planner, install)
     root = Sequence("Mission", memory=True,
                     children=[plan, guarded, AtNode(mission.goal.node)])
     tree = MissionTree(root=root, guarded=guarded, mission=mission)

@@ -30,10 +30,11 @@ def test_tree_shape_follows_the_design():
     guarded = root.children[1]
     assert isinstance(guarded, Selector) and not guarded.memory
     assert [c.name for c in guarded.children] == [
-        "Collision guard", "Battery guard", "Quit guard", "Pause", "Route"]
-    for guard, (question, action) in zip(guarded.children[:4], [
+        "Collision guard", "Battery guard", "Quit guard", "Pause", "Obstacle guard", "Route"]
+    for guard, (question, action) in zip(guarded.children[:5], [
             ("Collision?", "Safe stop (collision)"), ("Battery low?", "Safe stop (battery low)"),
-            ("Quit requested?", "Safe stop (quit)"), ("Paused?", "Hold still")]):
+            ("Quit requested?", "Safe stop (quit)"), ("Paused?", "Hold still"),
+            ("Obstacle ahead?", "Avoid obstacle")]):
         assert [c.name for c in guard.children] == [question, action]
     route = guarded.children[-1]
     assert route.memory

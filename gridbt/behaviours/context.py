@@ -19,6 +19,7 @@ PLAN = "plan"            # PlanResult of the current route
 MOTIONS = "motions"      # list[Motion] of the current route
 NAV = "nav"              # NavState: where the robot is on the grid and how far along
 OUTCOME = "outcome"      # Outcome: why the mission ended
+OBSTACLE = "obstacle"    # ObstacleState while an obstacle is being handled, else None
 
 
 @dataclass

@@ -24,6 +24,8 @@ class GuardsConfig:
     obstacle_m: float = doc("obstacle nearer than this on a forward sensor", 0.25, gt=0)
     obstacle_wait_s: float = doc("wait this long for an obstacle to clear", 5.0, ge=0)
     obstacle_debounce: int = doc("consecutive near readings before the guard trips", 3, ge=1)
+    sensor_radius_mm: float = doc("the IR sensors sit this far from the robot centre, mm", 185.0,
+                                  ge=0)
     on_collision: Literal["stop", "replan"] = "stop"
 
 

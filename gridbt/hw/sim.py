@@ -457,7 +457,8 @@ class Simulator:
         cand = integrate_pose(self._pose, float(real[0] * dt), float(real[1] * dt),
                               float(real[2] * dt))
         gap = self._contact(cand, self._t + dt)
-        if gap < 0:  # the body would push into an obstacle: it stops against it
+        # the body stops against an obstacle; moving away from one it touches is allowed
+        if gap < 0 and gap < self._contact(self._pose, self._t + dt):
             self.collided = True
             vel = np.zeros(3)
             mean = np.zeros(3)
