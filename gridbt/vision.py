@@ -167,16 +167,7 @@ def detect_line(image: np.ndarray, camera: CameraModel | None = None,
     img = check_image(image)
     h, w = img.shape[:2]
     plan = _plan(w, h, cfg)
-    ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
-    cr = cv2.extractChannel(ycc, 1)
-    if cfg.threshold == "auto":
-        t, _ = cv2.threshold(cr, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
-        thr = max(float(t) + 1.0, cfg.auto_min)
-    else:
-        thr = float(cfg.threshold)
-    # Cr >= thr  <=>  Cr > ceil(thr) - 1 on integers
-    _, mask = cv2.threshold(cr, math.ceil(thr) - 1, 255, cv2.THRESH_BINARY)
-    opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel)
+    ycc, cr, mask, opened, thr = _binarise(img, cfg, plan)
     cam = camera.scaled_to((w, h)) if camera is not None else None
     if prev_u is None:
         prev = (cfg.start_u * (w - 1),) * 2
@@ -189,6 +180,21 @@ def detect_line(image: np.ndarray, camera: CameraModel | None = None,
     found = [_scan_band(opened, arms, cr, ycc, thr, plan, band, p)
              for band, p in zip(plan.bands, prev, strict=False)]
     return _observe(found, crossing, cam, cfg, plan, thr, stamp)
+
+
+def _binarise(img: np.ndarray, cfg: VisionConfig, plan: _Plan
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """YCrCb, its Cr layer, the tape mask (Cr >= threshold), the opened mask, the threshold."""
+    ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
+    cr = cv2.extractChannel(ycc, 1)
+    if cfg.threshold == "auto":
+        t, _ = cv2.threshold(cr, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+        thr = max(float(t) + 1.0, cfg.auto_min)
+    else:
+        thr = float(cfg.threshold)
+    # Cr >= thr  <=>  Cr > ceil(thr) - 1 on integers
+    _, mask = cv2.threshold(cr, math.ceil(thr) - 1, 255, cv2.THRESH_BINARY)
+    return ycc, cr, mask, cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel), thr
 
 
 def _scan_band(opened: np.ndarray, arms: np.ndarray | None, cr: np.ndarray, ycc: np.ndarray,
@@ -365,3 +371,137 @@ def _crossing_distance(pts: np.ndarray, line: tuple | None) -> float:
         return float(c[0])
     t = ((c[0] - p0[0]) * d[1] - (c[1] - p0[1]) * d[0]) / den
     return float(p0[0] + t * e[0])
+
+
+# ----- files and overlays (the `gridbt vision` command) -----------------------------------
+def _truncation(data: bytes) -> str | None:
+    """Why an encoded BMP/JPEG/PNG is incomplete, or None when it looks whole."""
+    if data[:2] == b"BM":
+        if len(data) < 54:
+            return "BMP header is truncated"
+        offset = int.from_bytes(data[10:14], "little")
+        width = int.from_bytes(data[18:22], "little", signed=True)
+        height = int.from_bytes(data[22:26], "little", signed=True)
+        bits = int.from_bytes(data[28:30], "little")
+        compression = int.from_bytes(data[30:34], "little")
+        if compression == 0 and width > 0 and bits in (1, 4, 8, 16, 24, 32):
+            stride = ((width * bits + 31) // 32) * 4
+            need = offset + stride * abs(height)
+            if len(data) < need:
+                return f"BMP pixel data is truncated ({len(data)} of {need} bytes)"
+    elif data[:2] == b"\xff\xd8":
+        if b"\xff\xd9" not in data[-64:]:
+            return "JPEG data is truncated (no end-of-image marker)"
+    elif data[:8] == b"\x89PNG\r\n\x1a\n":
+        if b"IEND" not in data[-16:]:
+            return "PNG data is truncated (no IEND chunk)"
+    else:
+        return "not a BMP, JPEG or PNG file"
+    return None
+
+
+def _decode_quietly(data: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """cv2.imdecode with the C library's warnings on fd 2 captured instead of printed."""
+    import os
+    import tempfile
+
+    with tempfile.TemporaryFile() as tmp:
+        saved = os.dup(2)
+        try:
+            os.dup2(tmp.fileno(), 2)
+            img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        noise = tmp.read().decode("utf-8", "replace").strip()
+    return img, noise
+
+
+def load_image(path: str) -> np.ndarray:
+    """Read a BMP/JPEG/PNG frame as HxWx3 uint8 BGR; anything else is a one-line InputError."""
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{p}: file not found") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    if not data:
+        raise InputError(f"{p}: empty file")
+    why = _truncation(data)
+    if why:
+        raise InputError(f"{p}: {why}")
+    img, noise = _decode_quietly(np.frombuffer(data, np.uint8))
+    if img is None:
+        raise InputError(f"{p}: cannot decode the image (corrupt data)")
+    if "corrupt" in noise.lower() or "premature" in noise.lower():
+        raise InputError(f"{p}: corrupt image data ({noise.splitlines()[0]})")
+    if img.ndim == 2 or (img.ndim == 3 and img.shape[2] != 3):
+        n = 1 if img.ndim == 2 else img.shape[2]
+        raise InputError(f"{p}: has {n} channel(s); expected a colour image with 3 (BGR)")
+    if img.dtype != np.uint8:
+        raise InputError(f"{p}: {img.dtype} pixels; expected 8 bits per channel")
+    try:
+        return check_image(img)
+    except InputError as exc:
+        raise InputError(f"{p}: {exc}") from None
+
+
+def masks(image: np.ndarray, config: VisionConfig | None = None
+          ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The thresholded and opened masks detect_line works on, and the threshold used."""
+    cfg = config or VisionConfig()
+    img = check_image(image)
+    _, _, mask, opened, thr = _binarise(img, cfg, _plan(img.shape[1], img.shape[0], cfg))
+    return mask, opened, thr
+
+
+ORANGE = (0, 140, 255)
+
+
+def _label(img: np.ndarray, text: str, at: tuple[int, int], colour: tuple[int, int, int]) -> None:
+    """Text with a dark outline, readable on the bright floor."""
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    cv2.putText(img, text, at, font, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, at, font, 0.45, colour, 1, cv2.LINE_AA)
+
+
+def draw_overlay(image: np.ndarray, obs: LineObservation,
+                 config: VisionConfig | None = None) -> np.ndarray:
+    """A picture of the detection: tape mask, runs in orange, crossing, floor points in mm."""
+    mask, opened, _ = masks(image, config)
+    h, w = image.shape[:2]
+    s = max(1, int(round(640 / w)))
+    big = cv2.resize(image, (w * s, h * s), interpolation=cv2.INTER_NEAREST)
+    up = cv2.resize(opened, (w * s, h * s), interpolation=cv2.INTER_NEAREST) > 0
+    removed = cv2.resize(cv2.subtract(mask, opened), (w * s, h * s),
+                         interpolation=cv2.INTER_NEAREST) > 0
+    out = big.astype(np.float32)
+    out[up] = 0.45 * out[up] + 0.55 * np.array([255.0, 255.0, 255.0])
+    out[removed] = 0.45 * out[removed] + 0.55 * np.array([255.0, 0.0, 255.0])
+    out = out.astype(np.uint8)
+    for v, left, right in obs.runs_px:
+        y = int(round((v + 0.5) * s))
+        cv2.line(out, (int(round((left + 0.5) * s)), y), (int(round((right + 0.5) * s)), y),
+                 ORANGE, max(1, s // 2))
+    for i, (u, v) in enumerate(obs.points_px):
+        c = (int(round((u + 0.5) * s)), int(round((v + 0.5) * s)))
+        cv2.circle(out, c, 2 * s, (0, 255, 0), 1, cv2.LINE_AA)
+        if obs.points_mm is not None and i < len(obs.points_mm):
+            x, y = obs.points_mm[i]
+            _label(out, f"{x:.0f}, {y:.0f} mm", (c[0] + 3 * s, c[1] + s), (0, 255, 0))
+    if obs.crossing_px is not None:
+        c = (int(round((obs.crossing_px[0] + 0.5) * s)), int(round((obs.crossing_px[1] + 0.5) * s)))
+        cv2.drawMarker(out, c, (255, 255, 0), cv2.MARKER_CROSS, 6 * s, 2)
+        label = "crossing" if obs.crossing_distance_mm is None \
+            else f"crossing {obs.crossing_distance_mm:.0f} mm"
+        _label(out, label, (c[0] + 3 * s, c[1] - 2 * s), (255, 255, 0))
+    status = f"LOST: {obs.reason}" if obs.lost else (
+        f"quality {obs.quality:.2f}" + ("" if obs.heading_deg is None else
+                                        f"  heading {obs.heading_deg:+.1f} deg"
+                                        f"  offset {obs.offset_mm:+.1f} mm"))
+    _label(out, status, (6, h * s - 8), (0, 0, 255) if obs.lost else (0, 255, 0))
+    return out

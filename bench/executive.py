@@ -1,0 +1,115 @@
+"""Executive benchmark: the cost of one behaviour-tree tick, with and without vision.
+
+Runs the lab mission A→I on the simulator and times every `tree.tick()` (the simulator's
+physics and rendering happen outside the tick and are not counted). Ticks in which a new
+camera frame arrived include detect_line and the controller; the others are the tree
+alone. Baselines measured in the same run: a py_trees tree of the same shape built from
+trivial behaviours (the library's own overhead), and detect_line alone on the same frames.
+Run: `.venv/bin/python bench/executive.py`.
+
+Targets (issue 5): tick without vision ≤ 0.5 ms median; tick + vision + control ≤ 2 ms.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import py_trees
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from gridbt.mission import load_mission  # noqa: E402
+from gridbt.runner import RunOptions, run_mission  # noqa: E402
+from gridbt.vision import detect_line  # noqa: E402
+
+LAB = Path(__file__).resolve().parents[1] / "missions" / "lab_a_to_i.yaml"
+
+
+def bare_tree_tick_ms(shape: py_trees.behaviour.Behaviour, n: int = 2000) -> float:
+    """Median tick of a tree with the same shape made of trivial py_trees behaviours."""
+    def clone(node):
+        if isinstance(node, py_trees.composites.Composite):
+            copy = type(node)(node.name, memory=getattr(node, "memory", False))
+            copy.add_children([clone(c) for c in node.children])
+            return copy
+        return py_trees.behaviours.Running(node.name) if node.name.startswith(("Follow", "Turn")) \
+            else py_trees.behaviours.Failure(node.name)
+
+    root = clone(shape)
+    tree = py_trees.trees.BehaviourTree(root)
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        tree.tick()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1000.0
+
+
+def main() -> int:
+    py_trees.blackboard.Blackboard.clear()
+    mission = load_mission(LAB)
+    plain: list[float] = []
+    vision: list[float] = []
+    frames = []
+    state = {"obs": None}
+
+    def instrument(ex) -> None:
+        if getattr(ex.tree, "_timed", False):
+            return
+        tick = ex.tree.tick
+
+        def timed_tick(*a, **k):
+            t0 = time.perf_counter()
+            tick(*a, **k)
+            dt = time.perf_counter() - t0
+            obs = ex.context.observation
+            if obs is not state["obs"]:
+                vision.append(dt)
+                frame = ex.bb.get("frame")
+                if frame is not None and len(frames) < 400:
+                    frames.append(frame.image)
+            else:
+                plain.append(dt)
+            state["obs"] = obs
+
+        ex.tree.tick = timed_tick
+        ex.tree._timed = True
+
+    summary, ex = run_mission(mission, RunOptions(observers=[instrument]))
+    if summary.status != "SUCCESS":
+        print(f"mission failed: {summary.reason}")
+        return 1
+    cam = ex.context.camera_model
+    vis_only = []
+    for img in frames * 3:
+        t0 = time.perf_counter()
+        detect_line(img, cam, mission.vision)
+        vis_only.append(time.perf_counter() - t0)
+    bare = bare_tree_tick_ms(ex.tree.root)
+    med_plain = statistics.median(plain) * 1000.0
+    med_vis = statistics.median(vision) * 1000.0
+    med_det = statistics.median(vis_only) * 1000.0
+    rows = [
+        ("tick without vision", med_plain, f"{med_plain / bare:5.1f}× bare py_trees tree",
+         med_plain <= 0.5),
+        ("tick + vision + control", med_vis, f"{med_vis / med_det:5.1f}× detect_line alone",
+         med_vis <= 2.0),
+        ("bare py_trees tree (same shape)", bare, "baseline", True),
+        ("detect_line alone (same frames)", med_det, "baseline", True),
+    ]
+    print(f"lab mission: {summary.ticks} ticks ({len(plain)} without a new frame, "
+          f"{len(vision)} with one), {summary.time_s:.1f} s simulated")
+    print(f"{'what':34} {'median ms':>10}  ratio")
+    for name, ms, ratio, ok in rows:
+        print(f"{name:34} {ms:10.3f}  {ratio}{'' if ok else '   ABOVE TARGET'}")
+    print(f"p95 tick + vision: {sorted(vision)[int(0.95 * len(vision))] * 1000:.3f} ms; "
+          f"tick budget at {mission.executive.tick_hz:g} Hz: "
+          f"{1000.0 / mission.executive.tick_hz:.0f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
