@@ -63,7 +63,7 @@ def same(a: float, b: float) -> bool:
     return math.isclose(a, b, rel_tol=1e-9)
 
 
-def bench_size(n: int, rows: list[tuple], quick: bool) -> None:
+def bench_size(n: int, rows: list[tuple], targets: list[tuple], quick: bool) -> None:
     """Time every planner task on an n×n grid and append table rows."""
     big = n >= 1000
     reps, peer_reps = (1, 1) if big else (5, 3)
@@ -83,6 +83,10 @@ def bench_size(n: int, rows: list[tuple], quick: bool) -> None:
         g = to_nx(grid)
         nx_t, (nx_d, _) = timed(lambda: nx.single_source_dijkstra(g, s, t), peer_reps)
         assert same(nx_d, res.cost)
+    if big:
+        targets.append(("1000×1000 dijkstra ≤ 1.0 s (first call)", cold <= 1.0))
+        targets.append(("1000×1000 dijkstra ≥ 5× networkx (first call)", nx_t / cold >= 5.0
+                        if g is not None else None))
     rows.append((n, "dijkstra (first call: CSR + ties)", cold, nx_t, sp_t))
     rows.append((n, "dijkstra (warm, with ties)", warm, nx_t, sp_t))
     rows.append((n, "dijkstra (warm, no ties)", warm_nt, nx_t, sp_t))
@@ -98,9 +102,35 @@ def bench_size(n: int, rows: list[tuple], quick: bool) -> None:
         assert same(nx.path_weight(g, path, "weight"), res.cost)
     rows.append((n, f"astar (first call, {a_res.expanded} expanded)", a_cold, nx_a, sp_t))
     rows.append((n, "astar (warm, with ties)", a_warm, nx_a, sp_t))
+    targets.append((f"{n}×{n} astar ≥ 2× networkx astar_path", nx_a / a_warm >= 2.0
+                    if g is not None else None))
 
-    f_warm, f_res = timed(lambda: plan_from(grid, "fastest", start, 90.0, goal, None, CONTROL),
+    # weights 1..1.2 per metre, west to east along the middle row: an informative heuristic
+    tight = make_grid(n, SEED + 2)
+    mid = n // 2
+    west, east, ws, et = f"r{mid}c0", f"r{mid}c{n - 1}", mid * n, mid * n + n - 1
+    tight.weight = np.random.default_rng(SEED + 2).uniform(1.0, 1.2, len(tight.src))
+    plan_from(tight, "astar", west, 90.0, east)
+    t_warm, t_res = timed(lambda: plan_from(tight, "astar", west, 90.0, east), reps)
+    tcsr = tight.csr()
+    sp_tt, sp_td = timed(lambda: sp_dijkstra(tcsr, indices=ws), peer_reps)
+    assert same(float(sp_td[et]), t_res.cost)
+    nx_tt = math.nan
+    if g is not None:
+        del g
+        gt = to_nx(tight)
+        ht = _heuristic(tight, et)
+        nx_tt, path = timed(lambda: nx.astar_path(gt, ws, et, heuristic=lambda u, v: ht[u]),
+                            peer_reps)
+        assert same(nx.path_weight(gt, path, "weight"), t_res.cost)
+        del gt
+        targets.append((f"{n}×{n} astar ≥ 2× networkx astar_path (informative h)",
+                        nx_tt / t_warm >= 2.0))
+    rows.append((n, f"astar W→E, weights 1..1.2 ({t_res.expanded} exp.)", t_warm, nx_tt, sp_tt))
+
+    f_cold, f_res = timed(lambda: plan_from(grid, "fastest", start, 90.0, goal, None, CONTROL),
                           1)
+    rows.append((n, "fastest (first call: builds the state graph)", f_cold, math.nan, math.nan))
     f_warm, f_res = timed(lambda: plan_from(grid, "fastest", start, 90.0, goal, None, CONTROL),
                           reps)
     fwd = _state_graph(grid, CONTROL)[0]
@@ -118,24 +148,29 @@ def bench_size(n: int, rows: list[tuple], quick: bool) -> None:
     rows.append((n, "fastest (warm; peers on the state graph)", f_warm, nx_f, sp_f))
 
     if not big:
-        replans = replan_times(n)
-        rows.append((n, f"re-plan after a block (median of {len(replans)})",
-                     statistics.median(replans), math.nan, math.nan))
-        rows.append((n, "re-plan after a block (worst)", max(replans), math.nan, math.nan))
+        for planner in ("dijkstra", "astar", "fastest"):
+            replans = replan_times(n, planner)
+            rows.append((n, f"{planner} re-plan after a block (median of {len(replans)})",
+                         statistics.median(replans), math.nan, math.nan))
+            rows.append((n, f"{planner} re-plan after a block (worst)", max(replans),
+                         math.nan, math.nan))
+            if planner == "dijkstra":
+                targets.append((f"{n}×{n} re-plan ≤ 10 ms (worst of {len(replans)})",
+                                max(replans) <= 0.010))
 
 
-def replan_times(n: int, count: int = 20) -> list[float]:
+def replan_times(n: int, planner: str, count: int = 20) -> list[float]:
     """Drive along the route; every few nodes block the next edge and re-plan from there."""
     grid = make_grid(n, SEED + 1)
     goal = f"r{n - 1}c{n - 1}"
-    route = plan_from(grid, "dijkstra", "r0c0", 90.0, goal).route
+    route = plan_from(grid, planner, "r0c0", 90.0, goal, None, CONTROL).route
     times, here = [], 0
     for _ in range(count):
         here = min(here + 5, len(route) - 2)
         a, b = route[here], route[here + 1]
         grid.block(a, b)
         t0 = time.perf_counter()
-        res = plan_from(grid, "dijkstra", a, 90.0, goal)
+        res = plan_from(grid, planner, a, 90.0, goal, None, CONTROL)
         times.append(time.perf_counter() - t0)
         assert res.ok and (a, b) not in zip(res.route, res.route[1:], strict=False)
         route, here = res.route, 0
@@ -158,8 +193,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000])
     args = ap.parse_args(argv)
     rows: list[tuple] = []
+    targets: list[tuple] = []
     for n in args.sizes:
-        bench_size(n, rows, args.quick)
+        bench_size(n, rows, targets, args.quick)
     print(f"seed {SEED}, weights uniform(1, 10), corner to corner; ratio = peer time / gridbt")
     head = f"{'grid':>9}  {'task':<44} {'gridbt':>12} {'networkx':>12} {'scipy':>12} " \
            f"{'nx ratio':>9} {'scipy ratio':>11}"
@@ -168,7 +204,11 @@ def main(argv: list[str] | None = None) -> int:
     for n, task, ours, nxt, spt in rows:
         print(f"{n:>4}×{n:<4}  {task:<44} {fmt(ours):>12} {fmt(nxt):>12} {fmt(spt):>12} "
               f"{ratio(nxt, ours):>9} {ratio(spt, ours):>11}")
-    return 0
+    print("networkx and scipy times exclude building their graphs; gridbt's first calls include"
+          " its CSR/state-graph build.")
+    for text, ok in targets:
+        print(f"target {text}: {'—' if ok is None else 'met' if ok else 'MISSED'}")
+    return 0 if all(ok is not False for _, ok in targets) else 1
 
 
 if __name__ == "__main__":

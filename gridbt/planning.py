@@ -12,6 +12,7 @@ most MAX_TIES are listed (`ties_truncated` says when more exist).
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -29,6 +30,8 @@ MAX_TIES = 100
 #: Relative tolerance for "equal cost" (float sums along different routes).
 REL_EPS = 1e-9
 INF = math.inf
+#: Depth-first branch and bound stops (and fails) after this many node expansions.
+DFS_MAX_EXPANSIONS = 2_000_000
 
 
 @dataclass
@@ -232,7 +235,11 @@ def bfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> Pl
 
 # ----- dfs ------------------------------------------------------------------------------
 def dfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
-    """Depth first, cheapest edge first, pruning by best arrival and by bound + admissible h."""
+    """Depth first, cheapest edge first, pruning by best arrival and by bound + admissible h.
+
+    Optimal when it finishes; exponential in the worst case, so it gives up (a failure with
+    a reason) after DFS_MAX_EXPANSIONS expansions: a 30×30 random grid takes ~0.4 M.
+    """
     s, t = grid.index[start], grid.index[goal]
     if s == t:
         return PlanResult(True, [], 0.0, 0, planner="dfs")
@@ -260,6 +267,11 @@ def dfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> Pl
             continue
         best[v] = g
         expanded += 1
+        if expanded > DFS_MAX_EXPANSIONS:
+            found = f"best cost so far {bound:g}" if best_route else "no route found yet"
+            return _fail("dfs", f"dfs gave up after {DFS_MAX_EXPANSIONS:,} expansions ({found}); "
+                         f"branch and bound is exponential on big grids, use dijkstra or astar",
+                         expanded)
         if v == t:
             if g < bound:
                 bound, best_route = g, path + [v]
@@ -312,23 +324,90 @@ def _route_cost(grid: Grid, route: list[int]) -> float:
 def astar(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
     """A* with h = straight-line distance × the grid's smallest weight/mm (consistent).
 
-    Run as Dijkstra on the reduced costs w - h(u) + h(v) ≥ 0 (scipy's C code), which settles
-    nodes in A*'s f = g + h order; a distance limit that grows by 4× per round stops the
-    search soon after the goal. `expanded` counts the nodes with f ≤ the optimal cost.
+    A heapq best-first search first (cheap when few nodes need expanding); past its budget
+    the search is redone in scipy's C code as Dijkstra on the reduced costs
+    w - h(u) + h(v) ≥ 0, which settles nodes in the same f = g + h order.
     """
-    from scipy.sparse.csgraph import dijkstra as sp_dijkstra
-
     s, t = grid.index[start], grid.index[goal]
     if s == t:
         return PlanResult(True, [], 0.0, 0, planner="astar")
+    budget = min(ASTAR_HEAP_BUDGET_MAX, len(grid) // ASTAR_HEAP_BUDGET_DIV)
+    out = _astar_heap(grid, s, t, ties, budget)
+    if out is None:
+        out = _astar_reduced(grid, s, t, ties)
+    route, cost, expanded, label = out
+    if route is None:
+        return _unreachable(grid, "astar", s, t, expanded)
+    return _finish(grid, "astar", s, t, route, cost, expanded, label, ties)
+
+
+#: The heapq A* hands over to the scipy one after min(MAX, nodes // DIV) expansions: small
+#: searches on big grids stay O(expanded), big ones get C speed (measured in bench/planners.py).
+ASTAR_HEAP_BUDGET_MAX = 5000
+ASTAR_HEAP_BUDGET_DIV = 16
+
+_AStarOut = tuple[list[int] | None, float, int, Callable[[int], float]]
+
+
+def _xy_lists(grid: Grid) -> tuple[list[float], list[float]]:
+    if "planning.xy" not in grid._cache:
+        grid._cache["planning.xy"] = (grid.xy[:, 0].tolist(), grid.xy[:, 1].tolist())
+    return grid._cache["planning.xy"]
+
+
+def _astar_heap(grid: Grid, s: int, t: int, ties: bool, budget: int) -> _AStarOut | None:
+    """Textbook A* over the cached CSR lists, labels in dicts; None when over `budget`."""
+    indptr, indices, data = _lists(grid)
+    xs, ys = _xy_lists(grid)
+    _heuristic_np(grid, t)  # fills the ratio cache
+    r, xt, yt, hypot = grid._cache["planning.ratio"], xs[t], ys[t], math.hypot
+    hs: dict[int, float] = {}
+    g = {s: 0.0}
+    parent: dict[int, int] = {}
+    closed: set[int] = set()
+    heap = [(hypot(xs[s] - xt, ys[s] - yt) * r, s)]
+    push, pop = heapq.heappush, heapq.heappop
+    found, limit = INF, INF
+    while heap:
+        f, u = pop(heap)
+        if f > limit:
+            break
+        if u in closed:
+            continue
+        closed.add(u)
+        if len(closed) > budget:
+            return None
+        gu = g[u]
+        if u == t:
+            found, limit = gu, gu + _tol(gu)
+            if not ties:
+                break
+            continue
+        for j in range(indptr[u], indptr[u + 1]):
+            v = indices[j]
+            gv = gu + data[j]
+            if gv < g.get(v, INF):
+                g[v] = gv
+                parent[v] = u
+                hv = hs.get(v)
+                if hv is None:
+                    hv = hs[v] = hypot(xs[v] - xt, ys[v] - yt) * r
+                push(heap, (gv + hv, v))
+    if t not in closed:
+        return None, INF, len(closed), g.get
+    return _walk_back(parent, s, t), found, len(closed), lambda v: g.get(v, INF)
+
+
+def _astar_reduced(grid: Grid, s: int, t: int, ties: bool) -> _AStarOut:
+    """A* as scipy Dijkstra on w - h(u) + h(v) ≥ 0 with a limit growing 4× per round."""
+    from scipy.sparse.csgraph import dijkstra as sp_dijkstra
+
     fwd = grid.csr()
     rows = _csr_rows(grid)
     h = _heuristic_np(grid, t)
     red = fwd.copy()
     red.data = np.maximum(fwd.data - h[rows] + h[fwd.indices], 0.0)
-    if red.nnz == 0:
-        return _unreachable(grid, "astar", s, t, 1)
-    limit = max(float(h[s]), float(red.data.mean())) / 16.0 or 1.0
+    limit = max(float(h[s]), float(red.data.mean()) if red.nnz else 0.0) / 16.0 or 1.0
     settled_before = -1
     while True:
         d, pred = sp_dijkstra(red, directed=True, indices=s, limit=limit,
@@ -340,7 +419,7 @@ def astar(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> 
         if count == settled_before:
             out = settled[rows] & ~settled[fwd.indices]
             if not out.any():
-                return _unreachable(grid, "astar", s, t, count)
+                return None, INF, count, lambda v: INF
             limit = max(limit, float((d[rows[out]] + red.data[out]).min()))
         settled_before = count
         limit *= 4.0
@@ -349,10 +428,9 @@ def astar(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> 
         d, pred = sp_dijkstra(red, directed=True, indices=s, limit=dt + 2 * _tol(dt),
                               return_predecessors=True)
     route = _walk_back(pred, s, t)
-    expanded = int((d <= dt + _tol(dt)).sum())
     g = d + h[s] - h
-    return _finish(grid, "astar", s, t, route, _route_cost(grid, route), expanded,
-                   lambda v: float(g[v]), ties)
+    return (route, _route_cost(grid, route), int((d <= dt + _tol(dt)).sum()),
+            lambda v: float(g[v]))
 
 
 # ----- fastest (turn-aware) ---------------------------------------------------------------

@@ -149,3 +149,11 @@ def test_fastest_rejects_diagonal_edges():
                         "edges": [["A", "B", 1]]})
     with pytest.raises(InputError, match="diagonal"):
         plan_from(g, "fastest", "A", 90.0, "B")
+
+
+def test_dfs_gives_up_on_huge_searches(monkeypatch):
+    import gridbt.planning as planning
+
+    monkeypatch.setattr(planning, "DFS_MAX_EXPANSIONS", 50)
+    r = plan_from(Grid.from_layout(8, 8), "dfs", "r0c0", 90.0, "r7c7")
+    assert not r.ok and "gave up after 50 expansions" in r.reason

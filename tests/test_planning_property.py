@@ -12,6 +12,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from gridbt import planning
 from gridbt.control import ControlConfig
 from gridbt.grid import Grid
 from gridbt.motions import route_motions
@@ -91,6 +92,23 @@ def test_greedy_never_revisits_and_follows_edges(case, h0, hg, speed, turn):
         assert math.isclose(path_cost(g, r.route), r.cost)
     else:
         assert "dead end" in r.reason
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grids(), st.booleans())
+def test_astar_heap_and_reduced_cost_searches_agree(case, heap):
+    grid, s, t = case
+    saved = planning.ASTAR_HEAP_BUDGET_MAX, planning.ASTAR_HEAP_BUDGET_DIV
+    planning.ASTAR_HEAP_BUDGET_MAX, planning.ASTAR_HEAP_BUDGET_DIV = (10**9, 1) if heap else (0, 1)
+    try:
+        r = plan_from(grid, "astar", s, 90.0, t)
+    finally:
+        planning.ASTAR_HEAP_BUDGET_MAX, planning.ASTAR_HEAP_BUDGET_DIV = saved
+    d = plan_from(grid, "dijkstra", s, 90.0, t)
+    assert r.ok == d.ok
+    if r.ok:
+        assert math.isclose(r.cost, d.cost) and 0 < r.expanded <= len(grid)
+        assert sorted([r.route] + r.ties) == sorted([d.route] + d.ties)
 
 
 def state_graph(g: nx.DiGraph, grid: Grid, speed: float, turn_speed: float) -> nx.DiGraph:
