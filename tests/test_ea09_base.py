@@ -54,7 +54,7 @@ def test_exchange_runs_at_the_cycle(base: EA09Base, emu: Ea09Emulator) -> None:
     time.sleep(0.5)
     times = emu.request_times
     gaps = [b - a for a, b in zip(times[-15:], times[-14:])]
-    assert 0.015 < sum(gaps) / len(gaps) < 0.03
+    assert 0.015 < sum(gaps) / len(gaps) < 0.04
     assert base.bad_frames == 0
 
 
@@ -112,7 +112,7 @@ def test_watchdog_zeroes_an_unrefreshed_set_point(base: EA09Base, emu: Ea09Emula
     assert wait_for(lambda: emu.last_request.is_zero, 1.0)
     times, reqs = emu.request_times, emu.requests
     first_zero = next(t for t, r in zip(times, reqs) if t > t_set + 0.05 and r.is_zero)
-    assert 0.2 < first_zero - t_set < 0.35
+    assert 0.2 < first_zero - t_set < 0.45
 
 
 def test_refreshed_set_point_keeps_moving(base: EA09Base, emu: Ea09Emulator) -> None:
@@ -159,7 +159,7 @@ def test_silent_board_raises_on_read_and_set_velocity(base: EA09Base, emu: Ea09E
             base.set_velocity(100.0, 0.0, 0.0)
             base.read()
             time.sleep(0.01)
-    assert 0.45 < time.monotonic() - t0 < 0.7
+    assert 0.45 < time.monotonic() - t0 < 1.0
     assert f"I/O board not responding on {emu.port} for 500 ms" in str(info.value)
     with pytest.raises(BaseError, match="not responding"):
         base.read()

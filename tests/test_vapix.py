@@ -246,7 +246,7 @@ def test_password_never_appears(caplog: pytest.LogCaptureFixture,
     for auth in ("basic", "digest"):
         with emulator(auth=auth) as emu:
             cam = camera(emu, password_env="CAM_PW")
-            texts += [repr(cam), str(vars(cam).get("user"))]
+            texts += [repr(cam), repr(vars(cam)), str(vars(cam))]
             cam.grab()
             cam.close()
             try:
@@ -272,7 +272,7 @@ def test_latest_frame_does_not_block() -> None:
                 latest.grab()
                 times.append(time.monotonic() - t0)
                 time.sleep(0.01)
-            assert max(times) < 0.01
+            assert max(times) < 0.05  # vs 150 ms per capture
             assert latest.grab().seq > first.seq  # it kept grabbing meanwhile
         finally:
             latest.close()

@@ -39,6 +39,24 @@ _WIDTH = re.compile(rb"width\s*=\s*(\d+)", re.IGNORECASE)
 _HEIGHT = re.compile(rb"height\s*=\s*(\d+)", re.IGNORECASE)
 
 
+class Secret:
+    """Holds a password; its repr and str are '***' so dumps, traces and logs cannot leak it."""
+
+    __slots__ = ("_value",)
+
+    def __init__(self, value: str) -> None:
+        self._value = value
+
+    def reveal(self) -> str:
+        """The password itself, for the auth handler only."""
+        return self._value
+
+    def __repr__(self) -> str:
+        return "***"
+
+    __str__ = __repr__
+
+
 class _Retry(Exception):
     """A failure worth another attempt (timeout, connection, 5xx, corrupt image)."""
 
@@ -108,7 +126,7 @@ class VapixCamera:
         self.base_url = url.rstrip("/")
         self.host = parts.netloc
         self.user = user
-        self.__password = password
+        self._password = Secret(password) if password is not None else None
         self.password_env = password_env
         self.resolution = resolution
         self.size = (int(m.group(1)), int(m.group(2)))
@@ -159,13 +177,13 @@ class VapixCamera:
         if scheme not in ("basic", "digest"):
             raise CameraError(f"camera at {self.host} asks for an unsupported authentication "
                               f"({challenge.split(' ', 1)[0] or 'no WWW-Authenticate header'})")
-        if not self.user or self.__password is None:
+        if not self.user or self._password is None:
             where = f"the environment variable {self.password_env}" if self.password_env \
                 else "a password"
             raise CameraError(f"camera at {self.host} asks for credentials ({scheme.title()}); "
                               f"set hardware.camera.user and {where}")
         cls = HTTPDigestAuth if scheme == "digest" else HTTPBasicAuth
-        self._auth = cls(self.user, self.__password)
+        self._auth = cls(self.user, self._password.reveal())
         self.auth_scheme = scheme
 
     def get(self, path: str, params: Mapping[str, object] | None = None,
