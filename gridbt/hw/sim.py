@@ -881,8 +881,8 @@ class SimDriver:
             odom = sensors.odometry
             if obs is not None:
                 leg.frames += 1
-                if follower.observe(obs, stamp):
-                    lost_since = None
+                if follower.observe(obs, stamp) or follower.in_end_zone:
+                    lost_since = None     # past the end node there may be no tape at all
                 elif lost_since is None:
                     lost_since = now
             remaining, done = progress.update(odom, obs if obs is not None and not obs.lost
