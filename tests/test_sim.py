@@ -302,3 +302,11 @@ def test_tape_segments_and_cross_track():
     assert segs.shape == (12, 2, 2)
     assert cross_track_mm(Pose(-5.0, 400.0, 90), (0, 0), (0, 1000)) == pytest.approx(5.0)
     assert cross_track_mm((5.0, 400.0), (0, 0), (0, 1000)) == pytest.approx(-5.0)
+
+
+def test_lookahead_warning_for_the_mission():
+    ok = make_sim(load_mission(MISSION))
+    assert ok.warnings == []
+    bad = sim_with("control.latency_compensation=false", "control.speed_mm_s=400",
+                   "control.lookahead_mm=200")
+    assert len(bad.warnings) == 1 and "minimum stable lookahead" in bad.warnings[0]

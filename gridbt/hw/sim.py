@@ -382,6 +382,7 @@ class Simulator:
         self._distance_mm = 0.0
         self.bumper = False
         self.collided = False
+        self.warnings: list[str] = []
         self.clock.attach(self._advance)
         self.camera = SimCamera(self)
         self.base = SimBase(self)
@@ -753,8 +754,25 @@ def make_sim(mission: Mission, realtime: bool = False) -> Simulator:
     x, y = grid.position(mission.start.node)
     start = Pose(x, y, float(mission.start.heading or 0.0))
     extra = [o for o in getattr(mission, "obstacles", None) or [] if isinstance(o, Obstacle)]
-    return Simulator(cfg, grid, start, load_camera_model(mission.calibration), realtime=realtime,
-                     extra_obstacles=extra)
+    sim = Simulator(cfg, grid, start, load_camera_model(mission.calibration), realtime=realtime,
+                    extra_obstacles=extra)
+    sim.warnings = mission_warnings(mission, cfg)
+    return sim
+
+
+def mission_warnings(mission: Mission, cfg: SimConfig | None = None) -> list[str]:
+    """Warnings about a mission on this simulator: a lookahead below the stable minimum."""
+    from gridbt.control import ControlConfig, lookahead_warning
+
+    cfg = cfg or getattr(mission, "sim", None) or SimConfig()
+    control = getattr(mission, "control", None) or ControlConfig()
+    executive = getattr(mission, "executive", None)
+    tick = 1.0 / executive.tick_hz if executive is not None else 0.05
+    latency = cfg.camera.latency_ms / 1000.0
+    # without compensation the line is also held for a frame period (≈ the latency)
+    latency_eff = latency * 1.5 if not control.latency_compensation else latency
+    msg = lookahead_warning(control, cfg.body.tau_s, latency_eff, tick)
+    return [msg] if msg else []
 
 
 def sim_config_replace(config: SimConfig, **changes: Any) -> SimConfig:
