@@ -157,7 +157,7 @@ class LiveDisplay:
         info.add_row("mission", f"{ex.mission.name}  [{ex.status.name}]"
                      + (f"  reason: {ex.outcome.reason}" if ex.outcome.reason else ""))
         info.add_row("time", f"{ctx.clock.now() - ex.start_time:6.1f} s   tick {ex.ticks}")
-        info.add_row("operator", "PAUSED" if ctx.operator.paused else "running"
+        info.add_row("operator", ("PAUSED" if ctx.operator.paused else "running")
                      + "   (space/p pause, q quit)")
         info.add_row("node", f"{ex.nav.node}" + (f"  on {ex.nav.edge[0]}→{ex.nav.edge[1]}"
                                                  if ex.nav.edge else ""))
@@ -183,4 +183,4 @@ class LiveDisplay:
         sketch = grid_sketch(ex.mission.grid, route, set(route[: route.index(ex.nav.node) + 1])
                              if ex.nav.node in route else set(), robot)
         return Group(Panel(info, title="gridbt"), Panel(sketch, title="route"),
-                     Panel(Text(tree), title="tree"))
+                     Panel(Text.from_ansi(tree), title="tree"))
