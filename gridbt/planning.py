@@ -100,11 +100,20 @@ def _tie_paths(
     """
     found: list[tuple[int, ...]] = []
     seen: set[tuple[int, ...]] = set()
+
+    memo: dict[int, list[int]] = {}
+
+    def tight(v: int) -> list[int]:
+        if v not in memo:
+            dv = dist(v)
+            tol = _tol(dv)
+            memo[v] = sorted(u for u, w in preds(v) if abs(dist(u) + w - dv) <= tol)
+        return list(memo[v])
+
     for target in targets:
-        stack: list[tuple[int, list[int]]] = [(target, [target])]
-        while stack:
-            v, path = stack.pop()
-            if v == source:
+        path, options = [target], [tight(target)]
+        while path:
+            if path[-1] == source:
                 nodes: list[int] = []
                 for st in reversed(path):
                     n = node_of(st)
@@ -116,11 +125,16 @@ def _tie_paths(
                         return found, True
                     seen.add(key)
                     found.append(key)
+                path.pop()
+                options.pop()
                 continue
-            dv = dist(v)
-            tight = [u for u, w in preds(v) if abs(dist(u) + w - dv) <= _tol(dv)]
-            for u in reversed(sorted(tight)):
-                stack.append((u, path + [u]))
+            if not options[-1]:
+                path.pop()
+                options.pop()
+                continue
+            u = options[-1].pop(0)
+            path.append(u)
+            options.append([] if u == source else tight(u))
     return found, False
 
 
@@ -150,8 +164,8 @@ def _finish(
     ties: list[list[str]] = []
     truncated = False
     if with_ties:
-        paths, truncated = _tie_paths([t], s, dist, _csr_preds(grid.csr(reverse=True)), lambda v: v,
-                                      MAX_TIES + 1)
+        preds = _csr_preds(grid.csr(reverse=True))
+        paths, truncated = _tie_paths([t], s, dist, preds, lambda v: v, MAX_TIES + 1)
         own = tuple(route_idx)
         others = sorted(p for p in paths if p != own)
         truncated = truncated or len(others) > MAX_TIES
@@ -286,15 +300,20 @@ def dfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> Pl
 
 
 # ----- astar ----------------------------------------------------------------------------
-def _heuristic_np(grid: Grid, t: int) -> np.ndarray:
-    """Straight-line distance to t × the smallest weight per mm of straight span: consistent."""
+def _ratio(grid: Grid) -> float:
+    """Smallest weight per mm of straight-line span (and of tape length): keeps h consistent."""
     if "planning.ratio" not in grid._cache:
         span = np.hypot(*(grid.xy[grid.dst] - grid.xy[grid.src]).T)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(span > 0, grid.weight / span, np.inf)
         r = float(ratio.min()) if len(ratio) else 0.0
         grid._cache["planning.ratio"] = min(r, grid.min_weight_per_mm()) if np.isfinite(r) else 0.0
-    return np.hypot(*(grid.xy - grid.xy[t]).T) * grid._cache["planning.ratio"]
+    return grid._cache["planning.ratio"]
+
+
+def _heuristic_np(grid: Grid, t: int) -> np.ndarray:
+    """Straight-line distance to t × the smallest weight per mm of straight span: consistent."""
+    return np.hypot(*(grid.xy - grid.xy[t]).T) * _ratio(grid)
 
 
 def _heuristic(grid: Grid, t: int) -> list[float]:
@@ -349,23 +368,20 @@ ASTAR_HEAP_BUDGET_DIV = 16
 _AStarOut = tuple[list[int] | None, float, int, Callable[[int], float]]
 
 
-def _xy_lists(grid: Grid) -> tuple[list[float], list[float]]:
-    if "planning.xy" not in grid._cache:
-        grid._cache["planning.xy"] = (grid.xy[:, 0].tolist(), grid.xy[:, 1].tolist())
-    return grid._cache["planning.xy"]
-
-
 def _astar_heap(grid: Grid, s: int, t: int, ties: bool, budget: int) -> _AStarOut | None:
-    """Textbook A* over the cached CSR lists, labels in dicts; None when over `budget`."""
-    indptr, indices, data = _lists(grid)
-    xs, ys = _xy_lists(grid)
-    _heuristic_np(grid, t)  # fills the ratio cache
-    r, xt, yt, hypot = grid._cache["planning.ratio"], xs[t], ys[t], math.hypot
+    """Textbook A* with labels in dicts, reading CSR rows as needed; None when over `budget`.
+
+    Nothing here is O(nodes), so a short search on a huge grid stays short.
+    """
+    m = grid.csr()
+    indptr, indices, data = m.indptr, m.indices, m.data
+    xs, ys = grid.xy[:, 0], grid.xy[:, 1]
+    r, xt, yt, hypot = _ratio(grid), float(xs[t]), float(ys[t]), math.hypot
     hs: dict[int, float] = {}
     g = {s: 0.0}
     parent: dict[int, int] = {}
     closed: set[int] = set()
-    heap = [(hypot(xs[s] - xt, ys[s] - yt) * r, s)]
+    heap = [(hypot(float(xs[s]) - xt, float(ys[s]) - yt) * r, s)]
     push, pop = heapq.heappush, heapq.heappop
     found, limit = INF, INF
     while heap:
@@ -383,15 +399,15 @@ def _astar_heap(grid: Grid, s: int, t: int, ties: bool, budget: int) -> _AStarOu
             if not ties:
                 break
             continue
-        for j in range(indptr[u], indptr[u + 1]):
-            v = indices[j]
-            gv = gu + data[j]
+        a, b = indptr[u], indptr[u + 1]
+        for v, w in zip(indices[a:b].tolist(), data[a:b].tolist(), strict=True):
+            gv = gu + w
             if gv < g.get(v, INF):
                 g[v] = gv
                 parent[v] = u
                 hv = hs.get(v)
                 if hv is None:
-                    hv = hs[v] = hypot(xs[v] - xt, ys[v] - yt) * r
+                    hv = hs[v] = hypot(float(xs[v]) - xt, float(ys[v]) - yt) * r
                 push(heap, (gv + hv, v))
     if t not in closed:
         return None, INF, len(closed), g.get
