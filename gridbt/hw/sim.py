@@ -165,7 +165,7 @@ class BodyConfig:
                            ge=0, le=0.5)
     disturbance_length_mm: float = doc("distance over which the path disturbances change, mm",
                                        400.0, gt=0)
-    substep_s: float = doc("physics step, s", 0.005, gt=0, le=0.05)
+    substep_s: float = doc("physics step, s", 0.01, gt=0, le=0.05)
 
 
 @dataclass(frozen=True)
