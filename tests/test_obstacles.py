@@ -95,10 +95,11 @@ def test_ten_by_ten_grid_with_fastest_replans_around_obstacles(tmp_path):
 
 
 def test_bumper_policy_replan_backs_off_and_replans(tmp_path):
-    # An obstacle appears just in front of the robot (the IR guard is desensitised): hit.
+    # A box appears just in front of the robot; the IR threshold is below the sensors'
+    # 40 mm minimum, so only the bumper can tell.
     box = "{shape: box, center_mm: [0, 800], size_mm: [300, 300], appear_s: 2.5}"
     summary, ex, records, events = run("missions/lab_a_to_i.yaml", tmp_path, [
-        f"obstacles=[{box}]", "guards.on_collision=replan", "guards.obstacle_m=0.05"])
+        f"obstacles=[{box}]", "guards.on_collision=replan", "guards.obstacle_m=0.01"])
     assert summary.status == "SUCCESS", summary.reason
     j = summary.to_json()
     assert j["contacts"] >= 1 and summary.replans == 1
@@ -110,7 +111,7 @@ def test_bumper_policy_replan_backs_off_and_replans(tmp_path):
 def test_bumper_policy_stop_is_the_default(tmp_path):
     box = "{shape: box, center_mm: [0, 800], size_mm: [300, 300], appear_s: 2.5}"
     summary, ex, records, events = run("missions/lab_a_to_i.yaml", tmp_path, [
-        f"obstacles=[{box}]", "guards.obstacle_m=0.05"])
+        f"obstacles=[{box}]", "guards.obstacle_m=0.01"])
     assert summary.status == "FAILURE" and summary.reason == "collision"
 
 

@@ -2,24 +2,20 @@
 
 from __future__ import annotations
 
-import py_trees
 from py_trees.common import Access, Status
 
-from gridbt.behaviours.context import OUTCOME, RobotContext
+from gridbt.behaviours.context import OUTCOME, RobotBehaviour
 
 
-class SafeStop(py_trees.behaviour.Behaviour):
+class SafeStop(RobotBehaviour):
     """Send zero velocity, record why the mission ends, and report the guard as handled."""
 
     def __init__(self, reason: str, name: str | None = None) -> None:
         super().__init__(name or f"Safe stop ({reason})")
         self.reason = reason
-        self.context: RobotContext | None = None
         self.bb = self.attach_blackboard_client(name=self.name)
         self.bb.register_key(OUTCOME, access=Access.WRITE)
 
-    def setup(self, **kwargs) -> None:
-        self.context = kwargs.get("context", self.context)
 
     def update(self) -> Status:
         self.context.stop()
@@ -30,15 +26,12 @@ class SafeStop(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
 
-class HoldStill(py_trees.behaviour.Behaviour):
+class HoldStill(RobotBehaviour):
     """Hold still while paused: zero velocity every tick, RUNNING until resumed."""
 
     def __init__(self, name: str = "Hold still") -> None:
         super().__init__(name)
-        self.context: RobotContext | None = None
 
-    def setup(self, **kwargs) -> None:
-        self.context = kwargs.get("context", self.context)
 
     def initialise(self) -> None:
         self.context.event("paused")

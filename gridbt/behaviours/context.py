@@ -10,6 +10,8 @@ import threading
 from dataclasses import dataclass, field
 from typing import Any
 
+import py_trees
+
 from gridbt.hw.interfaces import Base, Camera, Clock, Velocity
 
 #: Blackboard keys (all at the root namespace).
@@ -112,3 +114,14 @@ class RobotContext:
     def event(self, kind: str, **data: Any) -> None:
         """Record an event for this tick's trace record."""
         self.events.append({"event": kind, "t": round(self.clock.now(), 4), **data})
+
+
+class RobotBehaviour(py_trees.behaviour.Behaviour):
+    """A behaviour that acts through the RobotContext handed down by `setup(context=...)`."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.context: RobotContext | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        self.context = kwargs.get("context", self.context)

@@ -5,10 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-import py_trees
 from py_trees.common import Access, Status
 
-from gridbt.behaviours.context import NAV, SENSORS, RobotContext
+from gridbt.behaviours.context import NAV, SENSORS, RobotBehaviour
 from gridbt.schema import doc
 
 
@@ -29,15 +28,12 @@ class GuardsConfig:
     on_collision: Literal["stop", "replan"] = "stop"
 
 
-class Condition(py_trees.behaviour.Behaviour):
+class Condition(RobotBehaviour):
     """A question about the world: SUCCESS when true, FAILURE when false (never RUNNING)."""
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
-        self.context: RobotContext | None = None
 
-    def setup(self, **kwargs) -> None:
-        self.context = kwargs.get("context", self.context)
 
     def update(self) -> Status:
         return Status.SUCCESS if self.check() else Status.FAILURE

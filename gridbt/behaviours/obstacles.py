@@ -13,7 +13,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import py_trees
 from py_trees.common import Access, Status
 
 from gridbt.behaviours.context import (
@@ -23,7 +22,7 @@ from gridbt.behaviours.context import (
     OUTCOME,
     PLAN,
     SENSORS,
-    RobotContext,
+    RobotBehaviour,
 )
 from gridbt.behaviours.route import Installer, Planner
 from gridbt.grid import Grid
@@ -51,7 +50,7 @@ class ObstacleState:
     distance_mm: float | None = None
 
 
-class ObstacleAhead(py_trees.behaviour.Behaviour):
+class ObstacleAhead(RobotBehaviour):
     """Obstacle ahead? — a forward IR sensor (median of 3, debounced) sees something nearer
     than `guards.obstacle_m` on the edge being followed; stays true while it is handled."""
 
@@ -62,7 +61,6 @@ class ObstacleAhead(py_trees.behaviour.Behaviour):
         self.obstacle_m = obstacle_m
         self.debounce = debounce
         self.sensor_radius_mm = sensor_radius_mm
-        self.context: RobotContext | None = None
         self._window: deque[tuple[float, ...]] = deque(maxlen=3)
         self._near = 0
         self.bb = self.attach_blackboard_client(name=name)
@@ -70,8 +68,6 @@ class ObstacleAhead(py_trees.behaviour.Behaviour):
         self.bb.register_key(NAV, access=Access.READ)
         self.bb.register_key(OBSTACLE, access=Access.WRITE)
 
-    def setup(self, **kwargs) -> None:
-        self.context = kwargs.get("context", self.context)
 
     def nearest_m(self) -> float:
         """Median-filtered distance of the nearest forward reading, m."""
@@ -107,19 +103,16 @@ class ObstacleAhead(py_trees.behaviour.Behaviour):
 
 
 
-class BumperContact(py_trees.behaviour.Behaviour):
+class BumperContact(RobotBehaviour):
     """Collision? — the bumper is pressed (latched while the contact is handled by re-planning)."""
 
     def __init__(self, name: str = "Collision?") -> None:
         super().__init__(name)
-        self.context: RobotContext | None = None
         self.bb = self.attach_blackboard_client(name=name)
         self.bb.register_key(SENSORS, access=Access.READ)
         self.bb.register_key(NAV, access=Access.READ)
         self.bb.register_key(OBSTACLE, access=Access.WRITE)
 
-    def setup(self, **kwargs) -> None:
-        self.context = kwargs.get("context", self.context)
 
     def update(self) -> Status:
         state = self.bb.get(OBSTACLE)
@@ -139,7 +132,7 @@ class BumperContact(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
 
-class AvoidObstacle(py_trees.behaviour.Behaviour):
+class AvoidObstacle(RobotBehaviour):
     """Avoid obstacle — stop, wait for the way to clear, else block the edge, back off to the
     node just left along the tape and re-plan from there with the current heading.
 
@@ -160,7 +153,6 @@ class AvoidObstacle(py_trees.behaviour.Behaviour):
         self.wait_s = wait_s
         self.clear_m = clear_m
         self.stop_margin_mm = stop_margin_mm
-        self.context: RobotContext | None = None
         self._state: ObstacleState | None = None
         self.bb = self.attach_blackboard_client(name=name)
         for key in (NAV, OBSTACLE, OUTCOME, PLAN, MOTIONS):
@@ -169,8 +161,6 @@ class AvoidObstacle(py_trees.behaviour.Behaviour):
         self._phase = "wait"
         self._back: dict[str, Any] = {}
 
-    def setup(self, **kwargs) -> None:
-        self.context = kwargs.get("context", self.context)
 
     def initialise(self) -> None:
         state = self.bb.get(OBSTACLE)

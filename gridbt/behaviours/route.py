@@ -5,10 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import py_trees
 from py_trees.common import Access, Status
 
-from gridbt.behaviours.context import MOTIONS, NAV, OUTCOME, PLAN, RobotContext
+from gridbt.behaviours.context import MOTIONS, NAV, OUTCOME, PLAN, RobotBehaviour
 
 #: plan(node, heading) -> (PlanResult, motions); raises or returns a failed result.
 Planner = Callable[[str, float], tuple[Any, list]]
@@ -16,7 +15,7 @@ Planner = Callable[[str, float], tuple[Any, list]]
 Installer = Callable[[list, list], None]
 
 
-class PlanRoute(py_trees.behaviour.Behaviour):
+class PlanRoute(RobotBehaviour):
     """Plan route — run the mission's planner from the current node and heading.
 
     Writes the plan and its motions to the blackboard and, when the tree's route differs,
@@ -27,14 +26,11 @@ class PlanRoute(py_trees.behaviour.Behaviour):
         super().__init__(name)
         self.planner = planner
         self.install = install
-        self.context: RobotContext | None = None
         self.bb = self.attach_blackboard_client(name=name)
         for key in (PLAN, MOTIONS, OUTCOME):
             self.bb.register_key(key, access=Access.WRITE)
         self.bb.register_key(NAV, access=Access.READ)
 
-    def setup(self, **kwargs) -> None:
-        self.context = kwargs.get("context", self.context)
 
     def update(self) -> Status:
         nav = self.bb.get(NAV)

@@ -7,19 +7,17 @@ whose motion is already done succeeds at once, so the route continues where it s
 
 from __future__ import annotations
 
-import py_trees
 from py_trees.common import Access, Status
 
-from gridbt.behaviours.context import FRAME, NAV, OUTCOME, SENSORS, NavState, RobotContext
+from gridbt.behaviours.context import FRAME, NAV, OUTCOME, SENSORS, NavState, RobotBehaviour
 
 
-class Skill(py_trees.behaviour.Behaviour):
+class Skill(RobotBehaviour):
     """A long-running motion of the route with index `index` in its motion list."""
 
     def __init__(self, name: str, index: int) -> None:
         super().__init__(name)
         self.index = index
-        self.context: RobotContext | None = None
         self.bb = self.attach_blackboard_client(name=name)
         self.bb.register_key(SENSORS, access=Access.READ)
         self.bb.register_key(FRAME, access=Access.READ)
@@ -27,8 +25,6 @@ class Skill(py_trees.behaviour.Behaviour):
         self.bb.register_key(OUTCOME, access=Access.WRITE)
         self._skip = False
 
-    def setup(self, **kwargs) -> None:
-        self.context = kwargs.get("context", self.context)
 
     @property
     def nav(self) -> NavState:
