@@ -86,3 +86,24 @@ def test_dot_without_graphviz_says_so(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "needs Graphviz" in err and "FILE.dot works without it" in err
     assert not (tmp_path / "t.svg").exists()
+
+
+def test_ctrl_c_quits_with_a_safe_stop(tmp_path):
+    import signal
+    import time
+
+    trace = tmp_path / "trace.jsonl"
+    p = subprocess.Popen([sys.executable, "-m", "gridbt", "run", LAB, "--realtime", "--json",
+                          "--trace", str(trace)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and (not trace.exists() or trace.stat().st_size < 2000):
+        time.sleep(0.1)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 1, err
+    summary = json.loads(out)
+    assert summary["status"] == "FAILURE" and summary["reason"] == "quit"
+    last = json.loads(trace.read_text().splitlines()[-1])
+    assert last["setpoint"] == [0.0, 0.0, 0.0] and last["reason"] == "quit"
+    assert "Traceback" not in err
