@@ -126,9 +126,11 @@ class _Plan:
     kernel: np.ndarray
     min_run: float
     min_cross_w: int
+    cross_f: int           # reduction factor for the crossing search
 
 
 _PLANS: dict[tuple[int, int, VisionConfig], _Plan] = {}
+_H3 = np.ones((1, 3), np.uint8)
 
 
 def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
@@ -146,7 +148,7 @@ def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
             bands.append(_Band(lo, hi, 0.5 * (lo + hi - 1), centre))
         k = max(1, int(round(cfg.open_height * sy)))
         plan = _Plan(tuple(bands), np.ones((k, 1), np.uint8), cfg.min_run_px * w / REF_W,
-                     max(2, int(round(cfg.crossing_min_width * w))))
+                     max(2, int(round(cfg.crossing_min_width * w))), max(1, w // REF_W))
         if len(_PLANS) > 64:
             _PLANS.clear()
         _PLANS[key] = plan
@@ -176,9 +178,9 @@ def detect_line(image: np.ndarray, camera: CameraModel | None = None,
     else:
         prev = (float(prev_u[0]), float(prev_u[1]))
     crossing = _crossing(mask, opened, cam, plan)
-    arms = crossing[3] if crossing is not None else None
-    found = [_scan_band(opened, arms, cr, ycc, thr, plan, band, p)
-             for band, p in zip(plan.bands, prev, strict=False)]
+    blocks = crossing[3] if crossing is not None else [None] * len(plan.bands)
+    found = [_scan_band(opened, block, cr, ycc, thr, plan, band, p)
+             for band, p, block in zip(plan.bands, prev, blocks, strict=False)]
     return _observe(found, crossing, cam, cfg, plan, thr, stamp)
 
 
@@ -197,7 +199,7 @@ def _binarise(img: np.ndarray, cfg: VisionConfig, plan: _Plan
     return ycc, cr, mask, cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel), thr
 
 
-def _scan_band(opened: np.ndarray, arms: np.ndarray | None, cr: np.ndarray, ycc: np.ndarray,
+def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, ycc: np.ndarray,
                thr: float, plan: _Plan, band: _Band, prev: float) -> tuple[float, ...] | None:
     """The tape in one band: (u, v, width, contrast, coverage, left, right, luma at the left
     and right edge inside the tape), or None.
@@ -213,7 +215,8 @@ def _scan_band(opened: np.ndarray, arms: np.ndarray | None, cr: np.ndarray, ycc:
     prof = cr[band.lo:band.hi].sum(axis=0, dtype=np.float32)
     prof *= np.float32(1.0 / (band.hi - band.lo))
     w = prof.shape[0]
-    block = arms[band.lo:band.hi].max(axis=0) if arms is not None else np.zeros(w, np.uint8)
+    if block is None:
+        block = np.zeros(w, np.uint8)
     on = np.zeros(w + 2, np.bool_)
     on[1:-1] = (prof >= thr) & (block == 0)
     edges = np.flatnonzero(on[1:] != on[:-1])
@@ -265,32 +268,62 @@ def _edge(prof: list[float], block: list[int], i: int, step: int, level: float,
 
 
 def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
-              plan: _Plan) -> tuple[float, float, np.ndarray | None, np.ndarray] | None:
+              plan: _Plan) -> tuple[float, float, np.ndarray | None, list[np.ndarray]] | None:
     """The crossing tape: what the opening removed, if a blob of it spans the image.
 
-    Returns (u, v, floor points of its pixels or None, mask of its pixels)."""
+    Works at most 160 pixels wide (large frames are reduced first: the blob is big).
+    Returns (u, v, floor points of its pixels or None, per band the columns it covers).
+    """
     removed = cv2.subtract(mask, opened)
     if cv2.countNonZero(removed) < plan.min_cross_w:
         return None
-    _, labels, stats, cents = cv2.connectedComponentsWithStats(removed, connectivity=8)
-    wide = np.flatnonzero(stats[1:, cv2.CC_STAT_WIDTH] >= plan.min_cross_w) + 1
+    h, w = removed.shape
+    f = plan.cross_f
+    small = removed if f == 1 else cv2.resize(removed, (w // f, h // f),
+                                              interpolation=cv2.INTER_AREA)
+    hs, ws = small.shape
+    min_w = max(2, plan.min_cross_w // f)
+    # a reduced pixel counts when half of its block was removed: a crossing fills its
+    # blocks, scattered specks do not; a horizontal opening then drops the thin slivers
+    # the vertical opening trims off a slanted tape's edges (a crossing is wide)
+    keep = cv2.morphologyEx((small > (0 if f == 1 else 127)).view(np.uint8), cv2.MORPH_OPEN,
+                            _H3)
+    _, labels, stats, cents = cv2.connectedComponentsWithStats(keep, connectivity=8)
+    wide = np.flatnonzero(stats[1:, cv2.CC_STAT_WIDTH] >= min_w) + 1
     if not len(wide):
         return None
-    # the arms either side of the followed tape belong to one crossing: take the arm with
-    # the most pixels and every arm whose rows overlap it
+    # the arms either side of the followed tape belong to one crossing: take the widest
+    # arm and every other blob (4 px wide or more) whose rows overlap it
     big = wide[np.argmax(stats[wide, cv2.CC_STAT_AREA])]
     top, hgt = stats[big, cv2.CC_STAT_TOP], stats[big, cv2.CC_STAT_HEIGHT]
-    tops, hs = stats[wide, cv2.CC_STAT_TOP], stats[wide, cv2.CC_STAT_HEIGHT]
-    arms = wide[(tops < top + hgt + 2) & (tops + hs > top - 2)]
+    tops, hts = stats[1:, cv2.CC_STAT_TOP], stats[1:, cv2.CC_STAT_HEIGHT]
+    arms = np.flatnonzero((tops < top + hgt + 2) & (tops + hts > top - 2)
+                          & (stats[1:, cv2.CC_STAT_WIDTH] >= 4)) + 1
     area = stats[arms, cv2.CC_STAT_AREA].astype(float)
-    u, v = (cents[arms] * area[:, None]).sum(axis=0) / area.sum()
+    us, vs = (cents[arms] * area[:, None]).sum(axis=0) / area.sum()
+    sx, sy = w / ws, h / hs
+    y0 = int(stats[arms, cv2.CC_STAT_TOP].min())
+    y1 = int((stats[arms, cv2.CC_STAT_TOP] + stats[arms, cv2.CC_STAT_HEIGHT]).max())
+    x0 = int(stats[arms, cv2.CC_STAT_LEFT].min())
+    x1 = int((stats[arms, cv2.CC_STAT_LEFT] + stats[arms, cv2.CC_STAT_WIDTH]).max())
+    arm = np.isin(labels[y0:y1, x0:x1], arms)
+    blocks = []
+    for band in plan.bands:
+        r0, r1 = max(band.lo // f, y0), min((band.hi - 1) // f + 1, y1)
+        col = np.zeros(ws, np.uint8)
+        if r1 > r0:
+            col[x0:x1] = arm[r0 - y0:r1 - y0].any(axis=0)
+        blocks.append(np.repeat(col, f)[:w] if f > 1 else col)
+        if len(blocks[-1]) < w:
+            blocks[-1] = np.pad(blocks[-1], (0, w - len(blocks[-1])), mode="edge")
     pts = None
-    arm_mask = np.isin(labels, arms).view(np.uint8)
     if cam is not None:
-        ys, xs = np.nonzero(arm_mask)
-        pts = cam.pixel_grid()["floor"][ys, xs]
+        ys, xs = np.nonzero(arm)
+        step = max(1, len(ys) // 400)
+        grid = cam.scaled_to((ws, hs)).pixel_grid()["floor"]
+        pts = grid[ys[::step] + y0, xs[::step] + x0]
         pts = pts[np.isfinite(pts[:, 0])]
-    return float(u), float(v), pts, arm_mask
+    return float((us + 0.5) * sx - 0.5), float((vs + 0.5) * sy - 0.5), pts, blocks
 
 
 def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: VisionConfig,
