@@ -485,10 +485,10 @@ class LineFollower:
                 vy_t = w_t = 0.0
         self._v = _toward(self._v, v_t, cfg.accel_mm_s2 * dt)
         self._vy = _toward(self._vy, vy_t, cfg.accel_mm_s2 * dt)
-        self._w = _toward(self._w, w_t, cfg.turn_accel_deg_s2 * dt)
         if line is not None and self._v > 0 and v_t > 0:
-            self._w = math.degrees(self._v * gamma)  # steer for the speed actually commanded
-            self._w = max(-cfg.max_omega_deg_s, min(cfg.max_omega_deg_s, self._w))
+            w_t = math.degrees(self._v * gamma)  # steer for the speed actually commanded
+            w_t = max(-cfg.max_omega_deg_s, min(cfg.max_omega_deg_s, w_t))
+        self._w = _toward(self._w, w_t, cfg.turn_accel_deg_s2 * dt)
         self.state = LineState(heading, offset, gamma, age, self._obs_lost, self.in_end_zone)
         return Velocity(self._v, self._vy, self._w)
 

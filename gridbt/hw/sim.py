@@ -15,7 +15,6 @@ pose and is ready at the start time. Frames are rendered lazily, only when grabb
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -773,21 +772,6 @@ def mission_warnings(mission: Mission, cfg: SimConfig | None = None) -> list[str
     latency_eff = latency * 1.5 if not control.latency_compensation else latency
     msg = lookahead_warning(control, cfg.body.tau_s, latency_eff, tick)
     return [msg] if msg else []
-
-
-def sim_config_replace(config: SimConfig, **changes: Any) -> SimConfig:
-    """A copy of a SimConfig with top-level or dotted (`camera.latency_ms`) fields changed."""
-    top: dict[str, Any] = {}
-    nested: dict[str, dict[str, Any]] = {}
-    for key, value in changes.items():
-        if "__" in key:
-            section, name = key.split("__", 1)
-            nested.setdefault(section, {})[name] = value
-        else:
-            top[key] = value
-    for section, values in nested.items():
-        top[section] = dataclasses.replace(getattr(config, section), **values)
-    return dataclasses.replace(config, **top)
 
 
 
