@@ -205,7 +205,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{n:>4}×{n:<4}  {task:<44} {fmt(ours):>12} {fmt(nxt):>12} {fmt(spt):>12} "
               f"{ratio(nxt, ours):>9} {ratio(spt, ours):>11}")
     print("networkx and scipy times exclude building their graphs; gridbt's first calls include"
-          " its CSR/state-graph build.")
+          " its CSR/state-graph build;\nwarm astar reuses the reduced-cost graph of the same goal"
+          " (as a re-plan without a new block would).")
     for text, ok in targets:
         print(f"target {text}: {'—' if ok is None else 'met' if ok else 'MISSED'}")
     return 0 if all(ok is not False for _, ok in targets) else 1

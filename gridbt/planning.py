@@ -332,7 +332,9 @@ def _csr_rows(grid: Grid) -> np.ndarray:
 def _route_cost(grid: Grid, route: list[int]) -> float:
     """Sum of the edge weights along a node-index route, added in route order."""
     m, n = grid.csr(), len(grid)
-    keys = _csr_rows(grid) * n + m.indices
+    if "planning.keys" not in grid._cache:
+        grid._cache["planning.keys"] = _csr_rows(grid) * n + m.indices
+    keys = grid._cache["planning.keys"]
     u, v = np.asarray(route[:-1]), np.asarray(route[1:])
     cost = 0.0
     for w in m.data[np.searchsorted(keys, u * n + v)].tolist():
@@ -416,13 +418,19 @@ def _astar_heap(grid: Grid, s: int, t: int, ties: bool, budget: int) -> _AStarOu
 
 def _astar_reduced(grid: Grid, s: int, t: int, ties: bool) -> _AStarOut:
     """A* as scipy Dijkstra on w - h(u) + h(v) ≥ 0 with a limit growing 4× per round."""
+    from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra as sp_dijkstra
 
     fwd = grid.csr()
     rows = _csr_rows(grid)
-    h = _heuristic_np(grid, t)
-    red = fwd.copy()
-    red.data = np.maximum(fwd.data - h[rows] + h[fwd.indices], 0.0)
+    cached = grid._cache.get("planning.reduced")
+    if cached is not None and cached[0] == t:
+        h, red = cached[1], cached[2]
+    else:  # kept for the last goal: re-plans towards the same goal reuse it until a block
+        h = _heuristic_np(grid, t)
+        red = csr_matrix((np.maximum(fwd.data - h[rows] + h[fwd.indices], 0.0), fwd.indices,
+                          fwd.indptr), shape=fwd.shape, copy=False)
+        grid._cache["planning.reduced"] = (t, h, red)
     limit = max(float(h[s]), float(red.data.mean()) if red.nnz else 0.0) / 16.0 or 1.0
     settled_before = -1
     while True:
