@@ -94,3 +94,14 @@ def test_lab_route_a_to_i():
     end = d.sim.true_pose()
     ix, iy = d.sim.node_position("I")
     assert abs(end.x - ix) < 20.0 and abs(end.y - iy) < 20.0
+
+
+def test_pause_and_resume_mid_edge():
+    d = driver(300.0, True)
+    leg = d.follow_edge("A", "D", pause_at_mm=400.0, pause_s=3.0)
+    assert leg.ok, leg.reason
+    assert leg.duration_s > 3.0 + 3.5
+    assert abs(leg.stop_error_mm) <= 20.0 and leg.max_mm <= 25.0
+    # it really stood still during the pause
+    still = [row for row in d.trace if row[7] == row[8] == row[9] == 0.0]
+    assert len(still) >= 3.0 / d.tick_s - 2

@@ -857,8 +857,13 @@ class SimDriver:
         self.sim.clock.sleep_until(t + self.tick_s)
 
     def follow_edge(self, a: str, b: str, length_mm: float | None = None,
-                    timeout_s: float | None = None, lost_s: float = 3.0) -> LegResult:
-        """Follow the tape from node a to node b (nominal length from the grid)."""
+                    timeout_s: float | None = None, lost_s: float = 3.0,
+                    pause_at_mm: float | None = None, pause_s: float = 2.0) -> LegResult:
+        """Follow the tape from node a to node b (nominal length from the grid).
+
+        `pause_at_mm`: stand still for `pause_s` once that far along, then resume the
+        edge with what remains (as the operator's pause does in a mission).
+        """
         from gridbt.control import EdgeProgress, LineFollower
 
         sim, cfg = self.sim, self.control
@@ -887,9 +892,19 @@ class SimDriver:
                     lost_since = None     # past the end node there may be no tape at all
                 elif lost_since is None:
                     lost_since = now
-            remaining, done = progress.update(odom, obs if obs is not None and not obs.lost
-                                              else None, stamp)
+            remaining, done = progress.update(odom, obs, stamp)
             leg.cross_track_mm.append(cross_track_mm(sim.true_pose(), pa, pb))
+            if pause_at_mm is not None and progress.travelled_mm >= pause_at_mm:
+                pause_at_mm = None
+                sim.base.stop()
+                for _ in range(max(1, round(pause_s / self.tick_s))):
+                    self._send(Velocity())
+                self._sense()
+                odom = sim.base.read().odometry
+                progress.resume(odom)
+                follower.reset(odom, sim.clock.now(), keep_line=True)
+                t0 += pause_s
+                continue
             if done:
                 leg.ok = True
                 break
