@@ -36,7 +36,12 @@ DFS_MAX_EXPANSIONS = 2_000_000
 
 @dataclass
 class PlanResult:
-    """Outcome of one planning call; `route` is [] when start == goal or on failure."""
+    """Outcome of one planning call; `route` is [] when start == goal or on failure.
+
+    `cost` is in weight units (seconds for `fastest`; inf on failure). `expanded` counts
+    the nodes a planner expanded (states for `fastest`; every settled node for the scipy
+    based ones). `ties` are the other routes of the same optimal cost, sorted.
+    """
 
     ok: bool
     route: list[str]
@@ -177,7 +182,7 @@ def _finish(
 # ----- greedy ---------------------------------------------------------------------------
 def greedy(grid: Grid, start: str, goal: str, **_: Any) -> PlanResult:
     """From each node take the cheapest unblocked edge to an unvisited node; a dead end fails."""
-    s, t = grid.index[start], grid.index[goal]
+    s, t = grid.node_index(start), grid.node_index(goal)
     if s == t:
         return PlanResult(True, [], 0.0, 0, planner="greedy")
     indptr, indices, data = _lists(grid)
@@ -205,7 +210,7 @@ def dijkstra(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) 
     """Cheapest route via scipy.sparse.csgraph.dijkstra (C speed); expanded = nodes settled."""
     from scipy.sparse.csgraph import dijkstra as sp_dijkstra
 
-    s, t = grid.index[start], grid.index[goal]
+    s, t = grid.node_index(start), grid.node_index(goal)
     if s == t:
         return PlanResult(True, [], 0.0, 0, planner="dijkstra")
     dist, pred = sp_dijkstra(grid.csr(), directed=True, indices=s, return_predecessors=True)
@@ -219,7 +224,7 @@ def dijkstra(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) 
 # ----- bfs ------------------------------------------------------------------------------
 def bfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
     """Level by level from the start, keeping the cheapest arrival per node until none improves."""
-    s, t = grid.index[start], grid.index[goal]
+    s, t = grid.node_index(start), grid.node_index(goal)
     if s == t:
         return PlanResult(True, [], 0.0, 0, planner="bfs")
     indptr, indices, data = _lists(grid)
@@ -254,7 +259,7 @@ def dfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> Pl
     Optimal when it finishes; exponential in the worst case, so it gives up (a failure with
     a reason) after DFS_MAX_EXPANSIONS expansions: a 30×30 random grid takes ~0.4 M.
     """
-    s, t = grid.index[start], grid.index[goal]
+    s, t = grid.node_index(start), grid.node_index(goal)
     if s == t:
         return PlanResult(True, [], 0.0, 0, planner="dfs")
     indptr, indices, data = _lists(grid)
@@ -349,7 +354,7 @@ def astar(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> 
     the search is redone in scipy's C code as Dijkstra on the reduced costs
     w - h(u) + h(v) ≥ 0, which settles nodes in the same f = g + h order.
     """
-    s, t = grid.index[start], grid.index[goal]
+    s, t = grid.node_index(start), grid.node_index(goal)
     if s == t:
         return PlanResult(True, [], 0.0, 0, planner="astar")
     budget = min(ASTAR_HEAP_BUDGET_MAX, len(grid) // ASTAR_HEAP_BUDGET_DIV)
@@ -500,7 +505,7 @@ def fastest(
     control = control or ControlConfig()
     if start_heading is None:
         raise InputError("fastest: the start heading is needed to plan turns")
-    s, t = grid.index[start], grid.index[goal]
+    s, t = grid.node_index(start), grid.node_index(goal)
     k0 = compass_index(start_heading, "start heading")
     kg = None if goal_heading is None else compass_index(goal_heading, "goal heading")
     fwd, rev, turn = _state_graph(grid, control)
