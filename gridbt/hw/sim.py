@@ -11,6 +11,14 @@ next capture starts at r_k + gap. `grab()` never blocks: it returns the newest f
 has arrived by the virtual now (stamp = capture time, seq = frame index, so it grows on a
 new frame). The camera streams from before the start: frame 0 was captured at the start
 pose and is ready at the start time. Frames are rendered lazily, only when grabbed.
+
+Body: the set-point (refreshed within `body.watchdog_s`, else the motors stop) is followed
+with a first-order lag and acceleration/speed limits; the body's real motion adds slowly
+varying curving and slip that the wheels do not see, and odometry integrates the wheel
+speeds with a scale error, per-wheel errors, slip noise and heading drift.
+
+`make_sim(mission)` builds one for a mission; `SimDriver` drives edges and turns with the
+control layer through the Base/Camera interfaces (tests and bench/tracking.py).
 """
 
 from __future__ import annotations
@@ -330,7 +338,13 @@ class Truth:
 
 # ----- the simulator ---------------------------------------------------------------------------
 class Simulator:
-    """The simulated world: body physics, sensors, battery, camera schedule, ground truth."""
+    """The simulated world: body physics, sensors, battery, camera schedule, ground truth.
+
+    Public: `clock` (SimClock), `base` (SimBase), `camera` (SimCamera), `camera_model`,
+    `truth` / `true_pose()` (ground truth), `odometry`, `node_position(name)` (true node
+    positions), `tape` (K,2,2 world segments), `collided`, `distance_mm`, `warnings`,
+    `step(dt)`, `close()`.
+    """
 
     def __init__(
         self,
