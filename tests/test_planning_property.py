@@ -81,17 +81,24 @@ def test_optimal_planners_match_networkx_with_exact_ties(case):
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(grids(), st.sampled_from(HEADINGS), st.sampled_from((None,) + HEADINGS),
-       st.sampled_from([100.0, 200.0, 500.0]), st.sampled_from([45.0, 90.0, 180.0]))
-def test_greedy_never_revisits_and_follows_edges(case, h0, hg, speed, turn):
+@given(grids(), st.sampled_from(HEADINGS))
+def test_greedy_matches_a_reference_walk(case, h0):
     grid, s, t = case
     r = plan_from(grid, "greedy", s, h0, t)
     g = to_nx(grid)
+    route = [s]
+    while route[-1] != t:
+        options = [(d["weight"], grid.index[v], v) for v, d in g[route[-1]].items()
+                   if v not in route]
+        if not options:
+            break
+        route.append(min(options)[2])
+    assert r.ok == (route[-1] == t)
     if r.ok:
-        assert len(set(r.route)) == len(r.route) and r.route[0] == s and r.route[-1] == t
+        assert r.route == route
         assert math.isclose(path_cost(g, r.route), r.cost)
     else:
-        assert "dead end" in r.reason
+        assert f"dead end at {route[-1]}" in r.reason
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
