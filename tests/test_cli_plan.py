@@ -178,3 +178,12 @@ def test_subprocess_bad_input_has_no_traceback(tmp_path):
     assert p.returncode == 2 and p.stdout == ""
     assert p.stderr.count("\n") == 1 and "start.heading" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_many_ties_are_capped_and_said(capsys, tmp_path):
+    grid = "name: big\nlayout: {rows: 6, cols: 6}\n"
+    path = write(tmp_path, MISSION.replace("{node: A,", "{node: r0c0,")
+                 .replace("{node: D}", "{node: r5c5}"), grid)
+    code, out, _ = run(capsys, path)
+    assert code == 0 and out.count("tie:") == 100
+    assert "more ties exist; only the first 100 are listed" in out
