@@ -127,10 +127,10 @@ class _Plan:
     min_run: float
     min_cross_w: int
     cross_f: int           # reduction factor for the crossing search
+    margin: np.ndarray     # horizontal kernel: the kept tape's neighbourhood
 
 
 _PLANS: dict[tuple[int, int, VisionConfig], _Plan] = {}
-_H3 = np.ones((1, 3), np.uint8)
 
 
 def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
@@ -148,7 +148,8 @@ def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
             bands.append(_Band(lo, hi, 0.5 * (lo + hi - 1), centre))
         k = max(1, int(round(cfg.open_height * sy)))
         plan = _Plan(tuple(bands), np.ones((k, 1), np.uint8), cfg.min_run_px * w / REF_W,
-                     max(2, int(round(cfg.crossing_min_width * w))), max(1, w // REF_W))
+                     max(2, int(round(cfg.crossing_min_width * w))), max(1, w // REF_W),
+                     np.ones((1, 4 * max(1, w // REF_W) + 1), np.uint8))
         if len(_PLANS) > 64:
             _PLANS.clear()
         _PLANS[key] = plan
@@ -274,21 +275,28 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     Works at most 160 pixels wide (large frames are reduced first: the blob is big).
     Returns (u, v, floor points of its pixels or None, per band the columns it covers).
     """
-    removed = cv2.subtract(mask, opened)
+    # what the opening removed, less a margin beside the kept tape: that drops the thin
+    # slivers the opening trims off a slanted tape's jagged edges (a crossing is wide)
+    f = plan.cross_f
+    removed = cv2.subtract(mask, cv2.dilate(opened, plan.margin))
     if cv2.countNonZero(removed) < plan.min_cross_w:
         return None
     h, w = removed.shape
-    f = plan.cross_f
     small = removed if f == 1 else cv2.resize(removed, (w // f, h // f),
                                               interpolation=cv2.INTER_AREA)
     hs, ws = small.shape
     min_w = max(2, plan.min_cross_w // f)
     # a reduced pixel counts when half of its block was removed: a crossing fills its
-    # blocks, scattered specks do not; a horizontal opening then drops the thin slivers
-    # the vertical opening trims off a slanted tape's edges (a crossing is wide)
-    keep = cv2.morphologyEx((small > (0 if f == 1 else 127)).view(np.uint8), cv2.MORPH_OPEN,
-                            _H3)
-    _, labels, stats, cents = cv2.connectedComponentsWithStats(keep, connectivity=8)
+    # blocks, scattered specks do not
+    keep = (small > (0 if f == 1 else 127)).view(np.uint8)
+    rows = np.flatnonzero(cv2.reduce(keep, 1, cv2.REDUCE_MAX).ravel())
+    if not len(rows):
+        return None
+    c0 = int(rows[0])                          # labelling only the rows in use is cheaper
+    _, labels, stats, cents = cv2.connectedComponentsWithStats(keep[c0:rows[-1] + 1],
+                                                               connectivity=8)
+    stats[:, cv2.CC_STAT_TOP] += c0
+    cents[:, 1] += c0
     wide = np.flatnonzero(stats[1:, cv2.CC_STAT_WIDTH] >= min_w) + 1
     if not len(wide):
         return None
@@ -306,16 +314,18 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     y1 = int((stats[arms, cv2.CC_STAT_TOP] + stats[arms, cv2.CC_STAT_HEIGHT]).max())
     x0 = int(stats[arms, cv2.CC_STAT_LEFT].min())
     x1 = int((stats[arms, cv2.CC_STAT_LEFT] + stats[arms, cv2.CC_STAT_WIDTH]).max())
-    arm = np.isin(labels[y0:y1, x0:x1], arms)
+    arm = np.isin(labels[y0 - c0:y1 - c0, x0:x1], arms)
     blocks = []
     for band in plan.bands:
         r0, r1 = max(band.lo // f, y0), min((band.hi - 1) // f + 1, y1)
         col = np.zeros(ws, np.uint8)
         if r1 > r0:
             col[x0:x1] = arm[r0 - y0:r1 - y0].any(axis=0)
-        blocks.append(np.repeat(col, f)[:w] if f > 1 else col)
-        if len(blocks[-1]) < w:
-            blocks[-1] = np.pad(blocks[-1], (0, w - len(blocks[-1])), mode="edge")
+        full = np.repeat(col, f)[:w] if f > 1 else col
+        if len(full) < w:
+            full = np.pad(full, (0, w - len(full)), mode="edge")
+        # grow back over the margin left out beside the kept tape
+        blocks.append(cv2.dilate(full[None, :], plan.margin).ravel())
     pts = None
     if cam is not None:
         ys, xs = np.nonzero(arm)
