@@ -180,9 +180,9 @@ def detect_line(image: np.ndarray, camera: CameraModel | None = None,
         prev = (float(prev_u[0]), float(prev_u[1]))
     crossing = _crossing(mask, opened, cam, plan)
     blocks = crossing[3] if crossing is not None else [None] * len(plan.bands)
-    found = [_scan_band(opened, block, cr, ycc, thr, plan, band, p)
+    found = [_scan_band(opened, block, cr, thr, plan, band, p)
              for band, p, block in zip(plan.bands, prev, blocks, strict=False)]
-    return _observe(found, crossing, cam, cfg, plan, thr, stamp)
+    return _observe(found, crossing, cam, cfg, plan, thr, stamp, ycc)
 
 
 def _binarise(img: np.ndarray, cfg: VisionConfig, plan: _Plan
@@ -200,51 +200,58 @@ def _binarise(img: np.ndarray, cfg: VisionConfig, plan: _Plan
     return ycc, cr, mask, cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel), thr
 
 
-def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, ycc: np.ndarray,
-               thr: float, plan: _Plan, band: _Band, prev: float) -> tuple[float, ...] | None:
-    """The tape in one band: (u, v, width, contrast, coverage, left, right, luma at the left
-    and right edge inside the tape), or None.
+def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr: float,
+               plan: _Plan, band: _Band, prev: float) -> tuple[float, ...] | None:
+    """The tape in one band: (u, v, width, contrast, coverage, left, right, start, end), or
+    None. `start`/`end` is the integer run, [start, end) columns.
 
-    The band's rows are averaged into one Cr profile (a straight tape stays centred on the
+    The band's rows are summed into one Cr profile (a straight tape stays centred on the
     band's middle row); runs are where that profile reaches the threshold outside the
     crossing's arms, and count when the opened mask supports them (tall enough to be the
     followed tape, not noise); the run nearest `prev` wins and its edges are refined to
     sub-pixel where the profile crosses half-way between the floor and the tape plateau.
     """
-    sub = opened[band.lo:band.hi]
-    gate = sub.max(axis=0)
-    prof = cr[band.lo:band.hi].sum(axis=0, dtype=np.float32)
-    prof *= np.float32(1.0 / (band.hi - band.lo))
-    w = prof.shape[0]
-    if block is None:
-        block = np.zeros(w, np.uint8)
-    on = np.zeros(w + 2, np.bool_)
-    on[1:-1] = (prof >= thr) & (block == 0)
-    edges = np.flatnonzero(on[1:] != on[:-1])
-    if not len(edges):
+    lo, hi = band.lo, band.hi
+    n = hi - lo
+    prof = cr[lo:hi].sum(axis=0, dtype=np.float32)
+    thr_n = thr * n
+    above = prof >= thr_n
+    if block is not None:
+        above &= block == 0
+    idx = np.flatnonzero(above).tolist()
+    if not idx:
         return None
-    starts, ends = edges[0::2], edges[1::2]
-    support = np.concatenate([[0], np.cumsum(gate > 0)])
-    wide = ((ends - starts) >= plan.min_run) & (support[ends] > support[starts])
-    if not wide.all():
-        starts, ends = starts[wide], ends[wide]
-        if not len(starts):
-            return None
-    k = int(np.argmin(np.abs((starts + ends - 1) * 0.5 - prev))) if len(starts) > 1 else 0
-    s0, e0 = int(starts[k]), int(ends[k])
-    row = prof.tolist()
-    inner = row[s0 + 1:e0 - 1] if e0 - s0 > 2 else row[s0:e0]
+    runs = []
+    start = prev_i = idx[0]
+    for i in idx[1:]:
+        if i != prev_i + 1:
+            runs.append((start, prev_i + 1))
+            start = i
+        prev_i = i
+    runs.append((start, prev_i + 1))
+    runs = [r for r in runs if r[1] - r[0] >= plan.min_run]
+    runs.sort(key=lambda r: abs(0.5 * (r[0] + r[1] - 1) - prev))
+    sub = opened[lo:hi]
+    for s0, e0 in runs:
+        if sub[:, s0:e0].any():
+            break
+    else:
+        return None
+    w = prof.shape[0]
+    a0, a1 = max(0, s0 - 4), min(w, e0 + 4)
+    row = prof[a0:a1].tolist()
+    blk = block[a0:a1].tolist() if block is not None else [0] * (a1 - a0)
+    i0, i1 = s0 - a0, e0 - a0
+    inner = row[i0 + 1:i1 - 1] if i1 - i0 > 2 else row[i0:i1]
     plateau = sum(inner) / len(inner)
-    outside = row[max(0, s0 - 3):max(0, s0 - 1)] + row[e0 + 1:e0 + 3]
-    floor = min(sum(outside) / len(outside), thr) if outside else thr
+    outside = row[max(0, i0 - 3):max(0, i0 - 1)] + row[i1 + 1:i1 + 3]
+    floor = min(sum(outside) / len(outside), thr_n) if outside else thr_n
     level = 0.5 * (plateau + floor)
-    g = block.tolist()
-    left, right = _edge(row, g, s0, -1, level, thr), _edge(row, g, e0 - 1, +1, level, thr)
-    coverage = float(np.count_nonzero(sub[:, s0:e0].max(axis=1))) / (band.hi - band.lo)
-    y_l = float(ycc[band.lo:band.hi, s0:min(s0 + 2, e0), 0].mean())
-    y_r = float(ycc[band.lo:band.hi, max(s0, e0 - 2):e0, 0].mean())
-    return (0.5 * (left + right), band.v, right - left, plateau - thr, coverage, left, right,
-            y_l, y_r)
+    left = _edge(row, blk, i0, -1, level, thr_n) + a0
+    right = _edge(row, blk, i1 - 1, +1, level, thr_n) + a0
+    coverage = float(np.count_nonzero(sub[:, s0:e0].any(axis=1))) / n
+    return (0.5 * (left + right), band.v, right - left, (plateau - thr_n) / n, coverage,
+            left, right, s0, e0)
 
 
 def _edge(prof: list[float], block: list[int], i: int, step: int, level: float,
@@ -337,7 +344,7 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
 
 
 def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: VisionConfig,
-             plan: _Plan, thr: float, stamp: float | None) -> LineObservation:
+             plan: _Plan, thr: float, stamp: float | None, ycc: np.ndarray) -> LineObservation:
     """Assemble the observation: floor points, heading, offset, crossing distance, quality."""
     hits = [f for f in found if f is not None]
     points_px = tuple((f[0], f[1]) for f in hits)
@@ -351,7 +358,8 @@ def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: 
     scores = [f[4] * min(1.0, max(0.0, f[3] / 20.0)) for f in hits]
     points_mm = heading = offset = cross_mm = None
     if cam is not None and hits:
-        pts = [_floor_points(cam, f, cfg.tape_width_mm) for f in hits]
+        pts = [_floor_points(cam, f, band, ycc, cfg.tape_width_mm)
+               for f, band in zip(found, plan.bands, strict=True) if f is not None]
         if any(p is None for trio in pts for p in trio):
             lost, reason = True, reason or "a look-ahead row does not see the floor"
         else:
@@ -378,14 +386,15 @@ def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: 
                            cross_mm, quality, lost, reason, thr, cross_px, runs, stamp)
 
 
-def _floor_points(cam: CameraModel, f: tuple[float, ...], tape_mm: float) -> tuple:
+def _floor_points(cam: CameraModel, f: tuple[float, ...], band: _Band, ycc: np.ndarray,
+                  tape_mm: float) -> tuple:
     """(centre, left edge, right edge) on the floor for one band's run.
 
     A run much narrower than the tape has lost one edge: cut by the image border, or
     washed out by glare (the tape is paler and brighter on that side). The centre is then
     put half a tape width from the other edge.
     """
-    u, v, left, right, y_l, y_r = f[0], f[1], f[5], f[6], f[7], f[8]
+    u, v, left, right, s0, e0 = f[0], f[1], f[5], f[6], f[7], f[8]
     a, z = cam.unproject((left, v)), cam.unproject((right, v))
     if a is None or z is None:
         return None, a, z
@@ -395,8 +404,11 @@ def _floor_points(cam: CameraModel, f: tuple[float, ...], tape_mm: float) -> tup
         cut_l, cut_r = left <= -0.49, right >= cam.width - 0.51
         if cut_l != cut_r:
             u = right - half_px if cut_l else left + half_px
-        elif width < 0.8 * tape_mm and abs(y_l - y_r) > 8.0:
-            u = right - half_px if y_l > y_r else left + half_px
+        elif width < 0.8 * tape_mm:
+            y_l = float(ycc[band.lo:band.hi, s0:min(s0 + 2, e0), 0].mean())
+            y_r = float(ycc[band.lo:band.hi, max(s0, e0 - 2):e0, 0].mean())
+            if abs(y_l - y_r) > 8.0:
+                u = right - half_px if y_l > y_r else left + half_px
     return cam.unproject((u, v)), a, z
 
 
