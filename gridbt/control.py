@@ -94,6 +94,12 @@ class ControlConfig:
                               ge=0, le=10)
     relocalise_last: int = doc("the end node is the mean of this many latest crossings", 3,
                                ge=1, le=50)
+    relocalise_fit_min: int = doc("with this many crossings, fit the odometry scale too", 4,
+                                  ge=3, le=100)
+    relocalise_fit_max: int = doc("…over at most this many latest crossings", 200, ge=3,
+                                  le=5000)
+    relocalise_fit_span_mm: float = doc("…spread over at least this much distance, mm", 150.0,
+                                        ge=0)
 
 
 # ----- geometry --------------------------------------------------------------------------
@@ -519,6 +525,8 @@ class EdgeProgress:
         self.history = history
         self.end_mm = float(length_mm)
         self.crossings: list[float] = []
+        self.sightings: list[tuple[float, float]] = []   # (s at capture, crossing distance)
+        self.odometry_scale: float | None = None
         self._anchor: Pose | None = None
         self._done_before = 0.0
         self.travelled_mm = 0.0
@@ -530,6 +538,8 @@ class EdgeProgress:
         self.travelled_mm = 0.0
         self.end_mm = self.length_mm
         self.crossings = []
+        self.sightings = []
+        self.odometry_scale = None
 
     def resume(self, odom_pose: Pose) -> None:
         """Continue after a pause from `odom_pose`, keeping the distance already done."""
@@ -544,6 +554,33 @@ class EdgeProgress:
         assert a is not None
         h = math.radians(a.phi_deg)
         return self._done_before + (pose.x - a.x) * math.cos(h) + (pose.y - a.y) * math.sin(h)
+
+    def _estimate_end(self) -> float:
+        """Where the end node is on the odometry's along-edge axis.
+
+        With enough sightings spread out in distance, fit s_i + k·d_i = N (k: odometry
+        mm per true mm, as the vision measures true mm): the intercept N is the odometry
+        reading at the node, free of the odometry's scale error. The camera's range error
+        grows with the square of the distance (a pixel row covers x²/(h·f) mm of floor), so
+        rows are weighted by 1/d². Otherwise the mean of the latest s_i + d_i.
+        """
+        cfg = self.config
+        pts = np.array(self.sightings[-cfg.relocalise_fit_max:])
+        if len(pts) >= cfg.relocalise_fit_min and np.ptp(pts[:, 1]) >= cfg.relocalise_fit_span_mm:
+            s, d = pts[:, 0], pts[:, 1]
+            for _ in range(2):  # one refit without the worst outliers
+                w = 1.0 / np.maximum(d, 100.0) ** 2
+                a = np.column_stack([np.ones_like(d), -d]) * w[:, None]
+                (n, k), *_ = np.linalg.lstsq(a, s * w, rcond=None)
+                res = np.abs(s - (n - k * d)) * w / w.max()
+                keep = res <= max(3.0 * float(np.median(res)), 1.0)
+                if keep.all() or keep.sum() < cfg.relocalise_fit_min:
+                    break
+                s, d = s[keep], d[keep]
+            if 0.9 <= k <= 1.1:
+                self.odometry_scale = float(k)
+                return float(n)
+        return float(np.mean(self.crossings[-cfg.relocalise_last:]))
 
     @property
     def remaining_mm(self) -> float:
@@ -566,7 +603,8 @@ class EdgeProgress:
             near = self.travelled_mm >= self.length_mm - cfg.relocalise_from_mm
             if near and abs(node_s - self.length_mm) <= cfg.relocalise_window_mm:
                 self.crossings.append(node_s)
-                self.end_mm = float(np.mean(self.crossings[-cfg.relocalise_last:]))
+                self.sightings.append((self._s(then), crossing))
+                self.end_mm = self._estimate_end()
         remaining = self.remaining_mm
         return remaining, remaining <= cfg.stop_margin_mm
 

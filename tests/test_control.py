@@ -296,6 +296,21 @@ def test_edge_progress_relocalises_on_crossing():
     assert p.end_mm == pytest.approx(1030.0)
 
 
+def test_edge_progress_fits_odometry_scale():
+    # odometry reads 3 % long; the node is really 1020 mm away; vision measures true mm
+    p = EdgeProgress(1000.0, ControlConfig())
+    p.start(Pose(0, 0, 90))
+    rng = np.random.default_rng(0)
+    for true_s in range(400, 760, 40):
+        odo = 1.03 * true_s
+        seen = 1020.0 - true_s + rng.normal(0.0, 1.0)
+        p.update(Pose(0, odo, 90), obs(None, crossing=seen))
+    assert p.odometry_scale == pytest.approx(1.03, abs=0.01)
+    assert p.end_mm == pytest.approx(1.03 * 1020.0, abs=3.0)
+    # the plain mean of s + d would be short by the scale error over the last distance
+    assert abs(np.mean(p.crossings[-3:]) - 1.03 * 1020.0) > 6.0
+
+
 def test_edge_progress_uses_capture_pose_when_compensating():
     h = OdometryHistory()
     h.add(0.0, Pose(0, 600, 90))
