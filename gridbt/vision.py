@@ -131,6 +131,7 @@ class _Plan:
 
 
 _PLANS: dict[tuple[int, int, VisionConfig], _Plan] = {}
+_DEFAULT = VisionConfig()
 
 
 def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
@@ -166,7 +167,7 @@ def detect_line(image: np.ndarray, camera: CameraModel | None = None,
     each row picks the run nearest to it (default: `config.start_u` of the width).
     `stamp` is copied into the observation (pass `frame.stamp`).
     """
-    cfg = config or VisionConfig()
+    cfg = config or _DEFAULT
     img = check_image(image)
     h, w = img.shape[:2]
     plan = _plan(w, h, cfg)
@@ -296,7 +297,7 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     # a reduced pixel counts when half of its block was removed: a crossing fills its
     # blocks, scattered specks do not
     keep = (small > (0 if f == 1 else 127)).view(np.uint8)
-    rows = np.flatnonzero(cv2.reduce(keep, 1, cv2.REDUCE_MAX).ravel())
+    rows = np.flatnonzero(keep.any(axis=1))
     if not len(rows):
         return None
     c0 = int(rows[0])                          # labelling only the rows in use is cheaper
@@ -321,18 +322,24 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     y1 = int((stats[arms, cv2.CC_STAT_TOP] + stats[arms, cv2.CC_STAT_HEIGHT]).max())
     x0 = int(stats[arms, cv2.CC_STAT_LEFT].min())
     x1 = int((stats[arms, cv2.CC_STAT_LEFT] + stats[arms, cv2.CC_STAT_WIDTH]).max())
-    arm = np.isin(labels[y0 - c0:y1 - c0, x0:x1], arms)
+    lut = np.zeros(len(stats), np.bool_)
+    lut[arms] = True
+    arm = lut[labels[y0 - c0:y1 - c0, x0:x1]]
     blocks = []
     for band in plan.bands:
         r0, r1 = max(band.lo // f, y0), min((band.hi - 1) // f + 1, y1)
-        col = np.zeros(ws, np.uint8)
+        col = np.zeros(ws, np.bool_)
         if r1 > r0:
             col[x0:x1] = arm[r0 - y0:r1 - y0].any(axis=0)
+        for _ in range(2):                 # grow back over the margin beside the kept tape
+            grown = col.copy()
+            grown[1:] |= col[:-1]
+            grown[:-1] |= col[1:]
+            col = grown
         full = np.repeat(col, f)[:w] if f > 1 else col
         if len(full) < w:
             full = np.pad(full, (0, w - len(full)), mode="edge")
-        # grow back over the margin left out beside the kept tape
-        blocks.append(cv2.dilate(full[None, :], plan.margin).ravel())
+        blocks.append(full)
     pts = None
     if cam is not None:
         ys, xs = np.nonzero(arm)
@@ -417,15 +424,17 @@ def _crossing_distance(pts: np.ndarray, line: tuple | None) -> float:
     c = pts.mean(axis=0)
     if line is None:
         return float(c[0])
-    evals, evecs = np.linalg.eigh(np.cov((pts - c).T))
-    d = evecs[:, np.argmax(evals)]                     # crossing direction
-    p0, p1 = np.array(line[0]), np.array(line[1])
-    e = p1 - p0                                        # followed line direction
-    den = e[0] * d[1] - e[1] * d[0]
-    if abs(den) < 1e-6 * np.linalg.norm(e):
+    d = pts - c
+    sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
+    ang = 0.5 * math.atan2(2.0 * sxy, sxx - syy)       # principal axis: the crossing's direction
+    dx, dy = math.cos(ang), math.sin(ang)
+    (px, py), (qx, qy) = line[0], line[1]
+    ex, ey = qx - px, qy - py                          # followed line direction
+    den = ex * dy - ey * dx
+    if abs(den) < 1e-6 * math.hypot(ex, ey):
         return float(c[0])
-    t = ((c[0] - p0[0]) * d[1] - (c[1] - p0[1]) * d[0]) / den
-    return float(p0[0] + t * e[0])
+    t = ((c[0] - px) * dy - (c[1] - py) * dx) / den
+    return float(px + t * ex)
 
 
 # ----- files and overlays (the `gridbt vision` command) -----------------------------------
