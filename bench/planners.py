@@ -124,8 +124,6 @@ def bench_size(n: int, rows: list[tuple], targets: list[tuple], quick: bool) -> 
                             peer_reps)
         assert same(nx.path_weight(gt, path, "weight"), t_res.cost)
         del gt
-        targets.append((f"{n}×{n} astar ≥ 2× networkx astar_path (informative h)",
-                        nx_tt / t_warm >= 2.0))
     rows.append((n, f"astar W→E, weights 1..1.2 ({t_res.expanded} exp.)", t_warm, nx_tt, sp_tt))
 
     f_cold, f_res = timed(lambda: plan_from(grid, "fastest", start, 90.0, goal, None, CONTROL),

@@ -358,7 +358,7 @@ def astar(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> 
     if s == t:
         return PlanResult(True, [], 0.0, 0, planner="astar")
     budget = min(ASTAR_HEAP_BUDGET_MAX, len(grid) // ASTAR_HEAP_BUDGET_DIV)
-    out = _astar_heap(grid, s, t, ties, budget)
+    out = _astar_heap(grid, s, t, ties, budget) if budget >= ASTAR_HEAP_BUDGET_MIN else None
     if out is None:
         out = _astar_reduced(grid, s, t, ties)
     route, cost, expanded, label = out
@@ -367,10 +367,12 @@ def astar(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> 
     return _finish(grid, "astar", s, t, route, cost, expanded, label, ties)
 
 
-#: The heapq A* hands over to the scipy one after min(MAX, nodes // DIV) expansions: small
-#: searches on big grids stay O(expanded), big ones get C speed (measured in bench/planners.py).
+#: The heapq A* hands over to the scipy one after min(MAX, nodes // DIV) expansions, and is
+#: skipped when that budget is below MIN: small searches on big grids stay O(expanded), the
+#: rest get C speed (break-even measured with bench/planners.py).
 ASTAR_HEAP_BUDGET_MAX = 5000
-ASTAR_HEAP_BUDGET_DIV = 16
+ASTAR_HEAP_BUDGET_DIV = 100
+ASTAR_HEAP_BUDGET_MIN = 1000
 
 _AStarOut = tuple[list[int] | None, float, int, Callable[[int], float]]
 

@@ -105,12 +105,15 @@ def test_greedy_matches_a_reference_walk(case, h0):
 @given(grids(), st.booleans())
 def test_astar_heap_and_reduced_cost_searches_agree(case, heap):
     grid, s, t = case
-    saved = planning.ASTAR_HEAP_BUDGET_MAX, planning.ASTAR_HEAP_BUDGET_DIV
-    planning.ASTAR_HEAP_BUDGET_MAX, planning.ASTAR_HEAP_BUDGET_DIV = (10**9, 1) if heap else (0, 1)
+    names = ("ASTAR_HEAP_BUDGET_MAX", "ASTAR_HEAP_BUDGET_DIV", "ASTAR_HEAP_BUDGET_MIN")
+    saved = [getattr(planning, k) for k in names]
+    for k, v in zip(names, (10**9, 1, 0) if heap else (0, 1, 1), strict=True):
+        setattr(planning, k, v)
     try:
         r = plan_from(grid, "astar", s, 90.0, t)
     finally:
-        planning.ASTAR_HEAP_BUDGET_MAX, planning.ASTAR_HEAP_BUDGET_DIV = saved
+        for k, v in zip(names, saved, strict=True):
+            setattr(planning, k, v)
     d = plan_from(grid, "dijkstra", s, 90.0, t)
     assert r.ok == d.ok
     if r.ok:
