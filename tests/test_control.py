@@ -8,6 +8,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from gridbt import schema
 from gridbt.control import (
@@ -426,3 +428,20 @@ def test_control_config_defaults_and_bounds():
         schema.load(ControlConfig, {"lookahed_mm": 300}, "control")
     for f in dataclasses.fields(ControlConfig):
         assert f.metadata.get("doc"), f.name
+
+
+# ----- properties ----------------------------------------------------------------------------
+@given(st.floats(-300, 300), st.floats(-60, 60), st.floats(100, 2000))
+def test_pure_pursuit_mirror_symmetry(e, th, L):
+    assert pure_pursuit_curvature(-e, -th, L) == pytest.approx(-pure_pursuit_curvature(e, th, L),
+                                                               abs=1e-15)
+    assert abs(pure_pursuit_curvature(e, th, L)) <= 2.0 / L + 1e-12
+
+
+@given(st.floats(-500, 500), st.floats(-500, 500), st.floats(-180, 180),
+       st.floats(-200, 200), st.floats(-200, 200), st.floats(-180, 180))
+def test_to_current_inverts(x, y, phi, dx, dy, dphi):
+    pts = np.array([[400.0, 10.0], [550.0, -20.0]])
+    a, b = Pose(x, y, phi), Pose(x + dx, y + dy, phi + dphi)
+    back = to_current(to_current(pts, a, b), b, a)
+    assert back == pytest.approx(pts, abs=1e-6)
