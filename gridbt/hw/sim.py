@@ -372,10 +372,9 @@ class Simulator:
             self.node_xy = np.zeros((0, 2))
             self.tape = np.zeros((0, 2, 2))
             true_xy = (nominal.x, nominal.y)
-        fx, fy, fphi = cfg.start_error
-        base = Pose(true_xy[0], true_xy[1], nominal.phi_deg)
-        self._pose = integrate_pose(Pose(base.x, base.y, base.phi_deg), fx, fy, 0.0)
-        self._pose = Pose(self._pose.x, self._pose.y, nominal.phi_deg + fphi)
+        fx, fy, fphi = cfg.start_error   # placed by hand: a little off the node and edge
+        p = integrate_pose(Pose(true_xy[0], true_xy[1], nominal.phi_deg), fx, fy, 0.0)
+        self._pose = Pose(p.x, p.y, nominal.phi_deg + fphi)
         self.start_pose = self._pose
         self.obstacles = list(cfg.obstacles) + list(extra_obstacles or [])
         self.gaps = self._gap_segments(cfg.faults.tape_gaps)
