@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -465,28 +466,62 @@ def _astar_reduced(grid: Grid, s: int, t: int, ties: bool) -> _AStarOut:
 
 
 # ----- fastest (turn-aware) ---------------------------------------------------------------
-def _state_graph(grid: Grid, control: ControlConfig):
-    """CSR over (node, compass heading) states: drive along an edge, or turn 90° in place."""
-    key = ("planning.states", control.speed_mm_s, control.turn_speed_deg_s)
-    if key not in grid._cache:
-        from scipy.sparse import csr_matrix
+_STATIC: weakref.WeakKeyDictionary[Grid, dict] = weakref.WeakKeyDictionary()
 
-        mask = grid.active_mask()
+
+def _csr_with_positions(rows: np.ndarray, cols: np.ndarray, cost: np.ndarray, n: int):
+    """CSR (rows sorted, columns sorted within a row) and where each input entry landed."""
+    from scipy.sparse import csr_matrix
+
+    order = np.lexsort((cols, rows))
+    where = np.empty_like(order)
+    where[order] = np.arange(len(order))
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    m = csr_matrix((cost[order], cols[order], indptr), shape=(n, n))
+    return m, where
+
+
+def _state_graph(grid: Grid, control: ControlConfig):
+    """CSR over (node, compass heading) states: drive along an edge, or turn 90° in place.
+
+    The structure is built once per grid and speeds (positions and lengths do not change);
+    blocked edges only set their drive entries to inf, so a re-plan after a block is cheap.
+    """
+    key = ("planning.states", control.speed_mm_s, control.turn_speed_deg_s)
+    if key in grid._cache:
+        return grid._cache[key]
+    static = _STATIC.setdefault(grid, {})
+    if key not in static:
         ek = edge_compass(grid)
-        bad = np.flatnonzero(mask & (ek < 0))
-        if len(bad):
-            raise diagonal_error(grid, int(bad[0]))
+        straight = np.flatnonzero(ek >= 0)
         n = len(grid)
-        src, dst, k = grid.src[mask], grid.dst[mask], ek[mask]
+        src, dst, k = grid.src[straight], grid.dst[straight], ek[straight]
         turn = 90.0 / control.turn_speed_deg_s
         base = np.arange(n * 4)
         node, hk = np.divmod(base, 4)
         rows = np.concatenate([src * 4 + k, base, base])
         cols = np.concatenate([dst * 4 + k, node * 4 + (hk + 1) % 4, node * 4 + (hk - 1) % 4])
-        cost = np.concatenate([grid.length[mask] / control.speed_mm_s,
+        cost = np.concatenate([grid.length[straight] / control.speed_mm_s,
                                np.full(2 * n * 4, turn)])
-        fwd = csr_matrix((cost, (rows, cols)), shape=(4 * n, 4 * n))
-        grid._cache[key] = (fwd, fwd.T.tocsr(), turn)
+        fwd, fpos = _csr_with_positions(rows, cols, cost, 4 * n)
+        rev, rpos = _csr_with_positions(cols, rows, cost, 4 * n)
+        static[key] = (ek, straight, fwd, rev, fpos[:len(straight)], rpos[:len(straight)], turn)
+    ek, straight, fwd, rev, fpos, rpos, turn = static[key]
+    mask = grid.active_mask()
+    bad = np.flatnonzero(mask & (ek < 0))
+    if len(bad):
+        raise diagonal_error(grid, int(bad[0]))
+    off = ~mask[straight]
+    if off.any():
+        from scipy.sparse import csr_matrix
+
+        fdata, rdata = fwd.data.copy(), rev.data.copy()
+        fdata[fpos[off]] = INF
+        rdata[rpos[off]] = INF
+        fwd = csr_matrix((fdata, fwd.indices, fwd.indptr), shape=fwd.shape, copy=False)
+        rev = csr_matrix((rdata, rev.indices, rev.indptr), shape=rev.shape, copy=False)
+    grid._cache[key] = (fwd, rev, turn)
     return grid._cache[key]
 
 

@@ -157,3 +157,22 @@ def test_dfs_gives_up_on_huge_searches(monkeypatch):
     monkeypatch.setattr(planning, "DFS_MAX_EXPANSIONS", 50)
     r = plan_from(Grid.from_layout(8, 8), "dfs", "r0c0", 90.0, "r7c7")
     assert not r.ok and "gave up after 50 expansions" in r.reason
+
+
+@pytest.mark.parametrize("name", ["fastest", "astar", "dijkstra"])
+def test_replans_after_block_and_unblock_match_a_fresh_grid(name):
+    g = Grid.from_layout(4, 4)
+    ctl = ControlConfig()
+    first = plan_from(g, name, "A", 90.0, "P", None, ctl)
+    for a, b in zip(first.route[:-1], first.route[1:], strict=True):
+        g.block(a, b)
+        fresh = Grid.from_layout(4, 4)
+        for x, y in g.blocked:
+            fresh.block(x, y, both=False)
+        again, ref = plan_from(g, name, "A", 90.0, "P", None, ctl), plan_from(
+            fresh, name, "A", 90.0, "P", None, ctl)
+        assert (again.route, again.cost, again.ties) == (ref.route, ref.cost, ref.ties)
+        assert (a, b) not in zip(again.route, again.route[1:], strict=False)
+        g.unblock(a, b)
+    back = plan_from(g, name, "A", 90.0, "P", None, ctl)
+    assert (back.route, back.cost, back.ties) == (first.route, first.cost, first.ties)
