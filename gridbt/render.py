@@ -9,6 +9,7 @@ the world from frame to frame. Tape is anti-aliased along its edge by the pixel 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -64,6 +65,7 @@ def _hash8(ix: np.ndarray, iy: np.ndarray, seed: int) -> np.ndarray:
     return (h >> np.uint32(24)).astype(np.intp)
 
 
+@functools.lru_cache(maxsize=32)
 def _base_colour(floor: FloorSpec) -> np.ndarray:
     """The mean floor colour (tile with its chips), the colour luminance 1 maps to."""
     fd, fg = floor.speckle_dark, floor.speckle_grey
@@ -71,11 +73,13 @@ def _base_colour(floor: FloorSpec) -> np.ndarray:
             + (1 - fd - fg) * np.asarray(floor.tile_bgr)).astype(_F)
 
 
+@functools.lru_cache(maxsize=32)
 def _grout_level(floor: FloorSpec) -> float:
     """Grout luminance relative to the mean floor colour."""
     return float(np.mean(floor.grout_bgr) / np.mean(_base_colour(floor)))
 
 
+@functools.lru_cache(maxsize=32)
 def _chip_table(floor: FloorSpec) -> np.ndarray:
     """256 luminance deviations (from the mean) for the hashed chip cells."""
     mean = float(np.mean(_base_colour(floor)))
@@ -320,11 +324,23 @@ def _render_floor(camera: CameraModel, pose: Pose, floor: FloorSpec,
     # tape: coverage from the distance to the nearest centre line, edge ramp = footprint
     segs = _visible_segments(tape_segments, pose, vc, floor.tape_width_mm)
     if len(segs):
-        dist, ex, ey = _segment_distance(X, Y, segs)
-        near = dist < _F(floor.tape_width_mm / 2) + _F(0.5) * vc.reach
-        idx = np.flatnonzero(near)
+        # cheap pass: distance to each segment's infinite line picks the candidates; the
+        # exact distance to the segments is then only computed for those
+        reach = _F(floor.tape_width_mm / 2) + _F(0.5) * vc.reach
+        cand = np.zeros(X.shape, np.bool_)
+        for (ax, ay), (bx, by) in segs:
+            length = math.hypot(bx - ax, by - ay)
+            if length == 0:
+                continue
+            nx, ny = -(by - ay) / length, (bx - ax) / length
+            cand |= np.abs(X * _F(nx) + Y * _F(ny) - _F(nx * ax + ny * ay)) < reach
+        idx = np.flatnonzero(cand)
         if len(idx):
-            alpha = _tape_alpha(pose, vc, idx, dist[idx], ex[idx], ey[idx], floor)
+            dist, ex, ey = _segment_distance(X[idx], Y[idx], segs)
+            keep = dist < reach[idx]
+            idx, dist, ex, ey = idx[keep], dist[keep], ex[keep], ey[keep]
+        if len(idx):
+            alpha = _tape_alpha(pose, vc, idx, dist, ex, ey, floor)
             for gap in gaps or ():
                 gp = np.asarray(gap, dtype=float).reshape(-1, 2)
                 if len(gp) == 2:
