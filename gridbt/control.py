@@ -66,6 +66,9 @@ class ControlConfig:
                                2.0, gt=0)
     raw_hold_s: float = doc("without compensation, an un-refreshed line steers this long, "
                             "then the robot drives straight, s", 0.6, gt=0)
+    continuation_max_deg: float = doc("tape past the end node within this angle of the line "
+                                      "counts as its straight continuation, deg", 15.0, ge=0,
+                                      le=45)
     end_keep_margin_mm: float = doc("tape points closer than this to the end node (or past it, "
                                     "the next edge's tape) are not used for steering, mm",
                                     40.0, ge=0)
@@ -94,12 +97,6 @@ class ControlConfig:
                               ge=0, le=10)
     relocalise_last: int = doc("the end node is the mean of this many latest crossings", 3,
                                ge=1, le=50)
-    relocalise_fit_min: int = doc("with this many crossings, fit the odometry scale too", 4,
-                                  ge=3, le=100)
-    relocalise_fit_max: int = doc("…over at most this many latest crossings", 200, ge=3,
-                                  le=5000)
-    relocalise_fit_span_mm: float = doc("…spread over at least this much distance, mm", 150.0,
-                                        ge=0)
 
 
 # ----- geometry --------------------------------------------------------------------------
@@ -408,33 +405,40 @@ class LineFollower:
         """Take a new line observation captured at `stamp`; False when it has no line.
 
         Near the end of the edge, points at or beyond the end node belong to the next
-        edge's tape (which may run at another angle) and are dropped: with one point left
-        only the offset is updated, with none the line is held (on odometry).
+        edge's tape (which may run at another angle) and are not used as the line: with one
+        point left only the offset is updated; with none, a straight continuation seen past
+        the node (it starts at the node) gives the node's lateral position; else the line
+        is held (on odometry).
         """
         pts = observation_points(obs)
         if pts is None:
             self._obs_lost = True
             return False
         then = self.history.at(stamp)
+        cfg = self.config
         if self._remaining is not None:
             rem = self._remaining
             latest = self.history.latest
             if then is not None and latest is not None:
                 rem += math.hypot(latest[1].x - then.x, latest[1].y - then.y)
-            pts = pts[pts[:, 0] < rem - self.config.end_keep_margin_mm]
+            near = pts[:, 0] < rem - cfg.end_keep_margin_mm
+            beyond = pts[pts[:, 0] > rem + cfg.end_keep_margin_mm]
+            pts = pts[near]
+            if len(pts) == 0 and len(beyond) >= 2 and self._line_raw is not None:
+                c2, d2 = fit_line(beyond)
+                held = self._held_direction(then)
+                if abs(math.degrees(math.atan2(held[0] * d2[1] - held[1] * d2[0],
+                                               held @ d2))) <= cfg.continuation_max_deg:
+                    x = max(rem, 0.0)
+                    y = c2[1] + (x - c2[0]) * d2[1] / max(d2[0], 1e-9)
+                    pts = np.array([[x, y]])
         self._obs_lost = False
         if len(pts) == 0:
             return True
         if len(pts) >= 2:
             c, d = fit_line(pts)
         elif self._line_raw is not None:
-            c, d = pts[0], self._line_raw[1]
-            if then is not None and self._line_world is not None:
-                dw = self._line_world[1]
-                a = math.radians(then.phi_deg)
-                d = np.array([math.cos(a) * dw[0] + math.sin(a) * dw[1],
-                              -math.sin(a) * dw[0] + math.cos(a) * dw[1]])
-                d = d / max(np.linalg.norm(d), 1e-12)
+            c, d = pts[0], self._held_direction(then)
         else:
             return True
         self._line_raw = (c, d)
@@ -443,6 +447,18 @@ class LineFollower:
             self._line_world = (world[0], world[1] - world[0])
         self._line_stamp = stamp
         return True
+
+    def _held_direction(self, then: Pose | None) -> np.ndarray:
+        """The tracked line's direction in the robot frame at pose `then` (unit vector)."""
+        assert self._line_raw is not None
+        d = self._line_raw[1]
+        if then is not None and self._line_world is not None and \
+                self.config.latency_compensation:
+            dw = self._line_world[1]
+            a = math.radians(then.phi_deg)
+            d = np.array([math.cos(a) * dw[0] + math.sin(a) * dw[1],
+                          -math.sin(a) * dw[0] + math.cos(a) * dw[1]])
+        return d / max(float(np.linalg.norm(d)), 1e-12)
 
     def current_line(self, odom_pose: Pose) -> tuple[float, float] | None:
         """(heading_deg, offset_mm) of the tracked line in the robot frame now, or None."""
@@ -525,8 +541,6 @@ class EdgeProgress:
         self.history = history
         self.end_mm = float(length_mm)
         self.crossings: list[float] = []
-        self.sightings: list[tuple[float, float]] = []   # (s at capture, crossing distance)
-        self.odometry_scale: float | None = None
         self._anchor: Pose | None = None
         self._done_before = 0.0
         self.travelled_mm = 0.0
@@ -538,8 +552,6 @@ class EdgeProgress:
         self.travelled_mm = 0.0
         self.end_mm = self.length_mm
         self.crossings = []
-        self.sightings = []
-        self.odometry_scale = None
 
     def resume(self, odom_pose: Pose) -> None:
         """Continue after a pause from `odom_pose`, keeping the distance already done."""
@@ -554,33 +566,6 @@ class EdgeProgress:
         assert a is not None
         h = math.radians(a.phi_deg)
         return self._done_before + (pose.x - a.x) * math.cos(h) + (pose.y - a.y) * math.sin(h)
-
-    def _estimate_end(self) -> float:
-        """Where the end node is on the odometry's along-edge axis.
-
-        With enough sightings spread out in distance, fit s_i + k·d_i = N (k: odometry
-        mm per true mm, as the vision measures true mm): the intercept N is the odometry
-        reading at the node, free of the odometry's scale error. The camera's range error
-        grows with the square of the distance (a pixel row covers x²/(h·f) mm of floor), so
-        rows are weighted by 1/d². Otherwise the mean of the latest s_i + d_i.
-        """
-        cfg = self.config
-        pts = np.array(self.sightings[-cfg.relocalise_fit_max:])
-        if len(pts) >= cfg.relocalise_fit_min and np.ptp(pts[:, 1]) >= cfg.relocalise_fit_span_mm:
-            s, d = pts[:, 0], pts[:, 1]
-            for _ in range(2):  # one refit without the worst outliers
-                w = 1.0 / np.maximum(d, 100.0) ** 2
-                a = np.column_stack([np.ones_like(d), -d]) * w[:, None]
-                (n, k), *_ = np.linalg.lstsq(a, s * w, rcond=None)
-                res = np.abs(s - (n - k * d)) * w / w.max()
-                keep = res <= max(3.0 * float(np.median(res)), 1.0)
-                if keep.all() or keep.sum() < cfg.relocalise_fit_min:
-                    break
-                s, d = s[keep], d[keep]
-            if 0.9 <= k <= 1.1:
-                self.odometry_scale = float(k)
-                return float(n)
-        return float(np.mean(self.crossings[-cfg.relocalise_last:]))
 
     @property
     def remaining_mm(self) -> float:
@@ -603,8 +588,10 @@ class EdgeProgress:
             near = self.travelled_mm >= self.length_mm - cfg.relocalise_from_mm
             if near and abs(node_s - self.length_mm) <= cfg.relocalise_window_mm:
                 self.crossings.append(node_s)
-                self.sightings.append((self._s(then), crossing))
-                self.end_mm = self._estimate_end()
+                # the latest (nearest) sightings: the camera's range error grows with the
+                # square of the distance, and the odometry's scale error only acts on the
+                # distance still to go after them
+                self.end_mm = float(np.mean(self.crossings[-cfg.relocalise_last:]))
         remaining = self.remaining_mm
         return remaining, remaining <= cfg.stop_margin_mm
 

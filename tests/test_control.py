@@ -298,19 +298,15 @@ def test_edge_progress_relocalises_on_crossing():
     assert p.end_mm == pytest.approx(1030.0)
 
 
-def test_edge_progress_fits_odometry_scale():
-    # odometry reads 3 % long; the node is really 1020 mm away; vision measures true mm
-    p = EdgeProgress(1000.0, ControlConfig())
+def test_edge_progress_uses_latest_crossings():
+    cfg = ControlConfig(relocalise_last=3)
+    p = EdgeProgress(1000.0, cfg)
     p.start(Pose(0, 0, 90))
-    rng = np.random.default_rng(0)
-    for true_s in range(400, 760, 40):
-        odo = 1.03 * true_s
-        seen = 1020.0 - true_s + rng.normal(0.0, 1.0)
-        p.update(Pose(0, odo, 90), obs(None, crossing=seen))
-    assert p.odometry_scale == pytest.approx(1.03, abs=0.01)
-    assert p.end_mm == pytest.approx(1.03 * 1020.0, abs=3.0)
-    # the plain mean of s + d would be short by the scale error over the last distance
-    assert abs(np.mean(p.crossings[-3:]) - 1.03 * 1020.0) > 6.0
+    seen = [(400, 640.0), (450, 575.0), (500, 530.0), (550, 478.0), (600, 431.0)]
+    for y, d in seen:
+        p.update(Pose(0, y, 90), obs(None, crossing=d))
+    assert len(p.crossings) == 5
+    assert p.end_mm == pytest.approx(np.mean([500 + 530, 550 + 478, 600 + 431]))
 
 
 def test_edge_progress_uses_capture_pose_when_compensating():
