@@ -23,7 +23,8 @@ class OmniGeometry:
     base_radius_mm: float = doc("robot centre to wheel, mm", 132.0, gt=0)
     gear: float = doc("motor revolutions per wheel revolution", 16.0, gt=0)
     ticks_per_rev: float = doc("encoder ticks per motor revolution", 2000.0, gt=0)
-    wheel_angles_deg: tuple[float, float, float] = (60.0, 180.0, 300.0)
+    wheel_angles_deg: tuple[float, float, float] = doc(
+        "wheel positions around the base, deg from forward", (60.0, 180.0, 300.0))
 
     @property
     def rpm_per_m_s(self) -> float:
