@@ -47,7 +47,7 @@ class VisionConfig:
     start_u: float = doc("where to look first without a previous estimate (fraction of width)",
                          0.5, ge=0, le=1)
     tape_width_mm: float = doc("tape width, for the quality figure", 19.0, gt=0)
-    min_quality: float = doc("below this quality the line counts as lost", 0.15, ge=0, le=1)
+    min_quality: float = doc("below this quality the line counts as lost", 0.3, ge=0, le=1)
 
 
 @dataclass(frozen=True)
@@ -58,8 +58,10 @@ class LineObservation:
     lost). `heading_deg`: tape direction relative to robot forward, counter-clockwise
     positive. `offset_mm`: signed perpendicular distance from the robot centre to the tape
     line, positive = tape to the left. `crossing_distance_mm`: how far ahead (robot x)
-    the crossing tape meets the followed line. `stamp`: the frame's capture time, copied
-    from `detect_line(..., stamp=frame.stamp)`.
+    the crossing tape meets the followed line. `quality` in [0, 1]: the worse look-ahead
+    row's product of row coverage in its band, Cr contrast above the threshold (full at
+    20) and, with a camera, how well the run's width matches the tape's. `stamp`: the
+    frame's capture time, copied from `detect_line(..., stamp=frame.stamp)`.
     """
 
     points_px: tuple[tuple[float, float], ...]
@@ -412,11 +414,35 @@ def _floor_points(cam: CameraModel, f: tuple[float, ...], band: _Band, ycc: np.n
         if cut_l != cut_r:
             u = right - half_px if cut_l else left + half_px
         elif width < 0.8 * tape_mm:
-            y_l = float(ycc[band.lo:band.hi, s0:min(s0 + 2, e0), 0].mean())
-            y_r = float(ycc[band.lo:band.hi, max(s0, e0 - 2):e0, 0].mean())
-            if abs(y_l - y_r) > 8.0:
-                u = right - half_px if y_l > y_r else left + half_px
+            side = _glared_side(ycc[band.lo:band.hi], s0, e0)
+            if side:
+                u = right - half_px if side < 0 else left + half_px
     return cam.unproject((u, v)), a, z
+
+
+def _glared_side(rows: np.ndarray, s0: int, e0: int) -> int:
+    """-1 or +1 when glare washed out the tape's left or right edge, else 0.
+
+    Glare makes that side brighter and paler (lower Cr), and its edge soft: the Cr step
+    there is much smaller than at the other edge.
+    """
+    w = rows.shape[1]
+    a, z = max(s0 - 1, 0), min(e0 + 1, w)
+    ycr = rows[:, a:z, :2].mean(axis=0)                  # per column: Y, Cr
+    i0, i1 = s0 - a, e0 - 1 - a
+    y_l, c_l = ycr[i0:i0 + 2].mean(axis=0).tolist()
+    y_r, c_r = ycr[max(i0, i1 - 1):i1 + 1].mean(axis=0).tolist()
+    if abs(y_l - y_r) >= 12.0 and abs(c_l - c_r) >= 8.0 and (y_l - y_r) * (c_r - c_l) > 0:
+        return -1 if y_l > y_r else 1
+    if s0 == 0 or e0 >= w:
+        return 0
+    step_l = float(ycr[i0, 1] - ycr[i0 - 1, 1])
+    step_r = float(ycr[i1, 1] - ycr[i1 + 1, 1])
+    if step_r < 0.4 * step_l and y_r >= y_l + 5.0:
+        return 1
+    if step_l < 0.4 * step_r and y_l >= y_r + 5.0:
+        return -1
+    return 0
 
 
 def _crossing_distance(pts: np.ndarray, line: tuple | None) -> float:

@@ -169,3 +169,27 @@ def test_missing_and_garbage_files(tmp_path):
     p.write_text("resolution: [160, 120\n")
     with pytest.raises(ConfigError, match="YAML"):
         CameraModel.load(p)
+
+
+try:
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+except ImportError:  # pragma: no cover - hypothesis is a test extra
+    given = None
+
+if given is not None:
+    @settings(max_examples=60, deadline=None)
+    @given(height=st.floats(60, 600), pitch=st.floats(10, 80), yaw=st.floats(-30, 30),
+           k1=st.floats(-0.3, 0.1), k2=st.floats(-0.05, 0.1), p=st.floats(-0.002, 0.002),
+           u=st.floats(0, 159), v=st.floats(0, 119))
+    def test_round_trip_property(height, pitch, yaw, k1, k2, p, u, v):
+        cam = CameraModel.from_mount((160, 120), K160, (40.0, -10.0, height), pitch, yaw,
+                                     dist=(k1, k2, p, -p, 0.0))
+        floor = cam.unproject((u, v))
+        if floor is None:
+            return
+        if np.hypot(floor[0] - 40.0, floor[1] + 10.0) > 50 * height:
+            return                      # near the horizon: a pixel spans metres of floor
+        uv = cam.project(floor)
+        assert uv is not None and np.hypot(uv[0] - u, uv[1] - v) < 1e-6
+        assert np.allclose(cam.unproject(uv), floor, atol=0.1)

@@ -78,6 +78,16 @@ def test_random_frames_with_noise_blur_glare_and_brightness():
     assert err[:, 1].max() <= 2.0, f"worst heading error {err[:, 1].max():.2f} deg"
 
 
+def test_jpeg_frames_like_the_camera_sends():
+    rng = np.random.default_rng(21)
+    for q in (50, 70, 90):
+        for offset, heading in ((-70.0, 6.0), (0.0, -15.0), (80.0, 0.0)):
+            img = frame(place(offset, heading), rng, noise_std=3, blur_px=0.5, jpeg_quality=q)
+            obs = detect_line(img, CAM)
+            assert not obs.lost, (q, obs.reason)
+            assert abs(obs.offset_mm - offset) <= 5.0 and abs(obs.heading_deg - heading) <= 2.0
+
+
 def test_strong_glare_loses_the_line_rather_than_misplacing_it():
     rng = np.random.default_rng(7)
     lost = 0
