@@ -310,3 +310,13 @@ def test_lookahead_warning_for_the_mission():
     bad = sim_with("control.latency_compensation=false", "control.speed_mm_s=400",
                    "control.lookahead_mm=200")
     assert len(bad.warnings) == 1 and "minimum stable lookahead" in bad.warnings[0]
+
+
+def test_realtime_clock_paces_to_the_wall():
+    import time
+
+    c = SimClock(realtime=True)
+    t = time.monotonic()
+    c.sleep_until(0.2)
+    c.sleep_until(0.3)
+    assert time.monotonic() - t >= 0.29 and c.now() == pytest.approx(0.3)
