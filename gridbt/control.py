@@ -471,12 +471,11 @@ class LineFollower:
             return line_params(*self._line_raw)
         return None
 
-    def command(self, odom_pose: Pose, now: float, remaining_mm: float | None = None,
-                coast: bool = False) -> Velocity:
+    def command(self, odom_pose: Pose, now: float, remaining_mm: float | None = None) -> Velocity:
         """The velocity to send now: regulated speed, pure-pursuit ω, lateral vy.
 
-        `coast`: keep steering on the last line however old (the blind end of an edge at the
-        grid's border, where the tape ends before the look-ahead rows).
+        In the end zone the last line is used however old: the look-ahead rows see past the
+        end node, where a border edge's tape ends.
         """
         cfg = self.config
         self.history.add(now, odom_pose)
@@ -484,7 +483,7 @@ class LineFollower:
         dt = 0.0 if self._last_now is None else max(0.0, now - self._last_now)
         self._last_now = now
         age = None if self._line_stamp is None else now - self._line_stamp
-        usable = age is not None and (coast or self.in_end_zone or age <= cfg.max_obs_age_s)
+        usable = age is not None and (self.in_end_zone or age <= cfg.max_obs_age_s)
         line = self.current_line(odom_pose) if usable else None
         if line is None:
             v_t = vy_t = w_t = 0.0

@@ -91,6 +91,8 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
     operator = options.operator or Operator()
     trace = open_trace(options.trace)
     robot = open_robot(mission, operator, realtime=options.realtime)
+    for warning in getattr(robot.sim, "warnings", None) or []:
+        print(f"gridbt: warning: {warning}", file=sys.stderr)
     try:
         tree = build_tree(mission)
         ex = Executive(mission, tree, robot.context, trace=trace, truth=robot.truth,

@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
 import py_trees
 from py_trees.composites import Selector, Sequence
 
@@ -33,7 +32,6 @@ from gridbt.behaviours.guards import (
 )
 from gridbt.behaviours.obstacles import AvoidObstacle, BumperContact, ObstacleAhead
 from gridbt.behaviours.route import PlanRoute
-from gridbt.grid import Grid
 from gridbt.mission import Mission
 from gridbt.motions import route_motions
 from gridbt.planning import PLANNERS, PlanResult
@@ -49,23 +47,9 @@ def skill_for(index: int, motion: Any, mission: Mission) -> py_trees.behaviour.B
         a, b = motion.edge
         edge = mission.grid.edge(a, b)
         return FollowLine(index, (a, b), edge.length_mm, mission.control, mission.guards,
-                          getattr(mission, "vision", None),
-                          tape_continues=tape_continues(mission.grid, a, b),
-                          name=f"Follow line {a}→{b}")
+                          mission.vision, name=f"Follow line {a}→{b}")
     return Turn(index, motion.kind, motion.node, motion.heading_after, mission.control,
-                getattr(mission, "vision", None),
-                name=f"{TURN_WORDS[motion.kind]} at {motion.node}")
-
-
-def tape_continues(grid: Grid, a: str, b: str) -> bool:
-    """Whether tape goes on straight beyond b (else the edge ends at the grid's border)."""
-    ia, ib = grid.index[a], grid.index[b]
-    d = grid.xy[ib] - grid.xy[ia]
-    touching = (grid.src == ib) | (grid.dst == ib)
-    others = np.where(grid.src[touching] == ib, grid.dst[touching], grid.src[touching])
-    c = grid.xy[others] - grid.xy[ib]
-    cos = (c @ d) / (np.linalg.norm(c, axis=1) * np.linalg.norm(d) + 1e-9)
-    return bool(np.any(cos > 0.99))
+                mission.vision, name=f"{TURN_WORDS[motion.kind]} at {motion.node}")
 
 
 def build_route(motions: list, mission: Mission) -> Sequence:

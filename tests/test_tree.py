@@ -12,7 +12,7 @@ from gridbt.behaviours.context import Operator
 from gridbt.display import KeyReader, LiveDisplay, grid_sketch
 from gridbt.mission import load_mission
 from gridbt.runner import RunOptions, run_mission
-from gridbt.tree import build_tree, planner_for, tape_continues
+from gridbt.tree import build_tree, planner_for
 
 
 def lab_tree():
@@ -53,13 +53,6 @@ def test_install_replaces_the_route_subtree():
     assert [c.name for c in tree.route.children] == [
         "Turn right at E", "Follow line E→F", "Turn left at F", "Follow line F→I"]
     assert tree.routes[-1] == result.route
-
-
-def test_tape_continues_only_where_the_grid_goes_on():
-    mission, _ = lab_tree()
-    g = mission.grid
-    assert tape_continues(g, "A", "D") and not tape_continues(g, "D", "G")
-    assert tape_continues(g, "G", "H") and not tape_continues(g, "H", "I")
 
 
 def test_grid_sketch_marks_route_and_robot():

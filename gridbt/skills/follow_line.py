@@ -9,16 +9,7 @@ from py_trees.common import Status
 from gridbt.behaviours.guards import GuardsConfig
 from gridbt.control import ControlConfig, EdgeProgress, LineFollower, OdometryHistory
 from gridbt.skills.base import Skill
-from gridbt.vision import VisionConfig, detect_line
-
-
-def far_row_distance_mm(camera: Any, vision: VisionConfig | None) -> float:
-    """How far ahead the far look-ahead row sees the floor at the image centre, mm."""
-    rows = (vision or VisionConfig()).rows
-    if camera is None:
-        return 600.0
-    point = camera.unproject((camera.width / 2.0, rows[0] * camera.height / 120.0))
-    return 600.0 if point is None else float(point[0])
+from gridbt.vision import detect_line
 
 
 class FollowLine(Skill):
@@ -32,11 +23,9 @@ class FollowLine(Skill):
 
     def __init__(self, index: int, edge: tuple[str, str], length_mm: float,
                  control: ControlConfig, guards: GuardsConfig, vision: Any = None,
-                 tape_continues: bool = True, name: str | None = None) -> None:
+                 name: str | None = None) -> None:
         super().__init__(name or f"Follow line {edge[0]}→{edge[1]}", index)
         self.edge = edge
-        self.tape_continues = tape_continues
-        self.blind_end_mm = 0.0
         self.length_mm = length_mm
         self.control = control
         self.guards = guards
@@ -48,11 +37,6 @@ class FollowLine(Skill):
         self._lost_since: float | None = None
         self._sweep_start: float | None = None
         self._prev_u: tuple[float, float] | None = None
-
-    def setup(self, **kwargs) -> None:
-        super().setup(**kwargs)
-        if not self.tape_continues and self.context is not None:
-            self.blind_end_mm = far_row_distance_mm(self.context.camera_model, self.vision) + 50.0
 
     def start(self) -> None:
         odom = self.bb.get("sensors").odometry
@@ -92,13 +76,10 @@ class FollowLine(Skill):
         odom = sensors.odometry
         now = self.context.clock.now()
         obs, stamp = self._observe()
-        # Where the tape ends at the grid's border, the look-ahead rows run off its end
-        # before the node: the last stretch is driven blind on the last (odometry-moved) line.
-        blind = self.progress.remaining_mm <= self.blind_end_mm
-        if obs is not None:
-            if obs.lost and blind:
-                pass
-            elif obs.lost:
+        # Once the look-ahead rows reach past the end node (a border edge's tape ends there)
+        # a lost line is expected: the follower holds the last line on odometry.
+        if obs is not None and not (obs.lost and self.follower.in_end_zone):
+            if obs.lost:
                 if self._lost_since is None:
                     self._lost_since = now
                     self.context.event("line lost", reason=obs.reason)
@@ -111,8 +92,8 @@ class FollowLine(Skill):
                         self.follower.reset(odom, now, keep_line=True)
                 self._lost_since = None
                 self._sweep_start = None
-        remaining, done = self.progress.update(odom, obs if obs is not None and not obs.lost
-                                               else None, stamp)
+        # a frame without the followed line may still show the crossing tape at the node
+        remaining, done = self.progress.update(odom, obs, stamp)
         self.nav.edge_travelled_mm = self.progress.travelled_mm
         if done:
             self.context.stop()
@@ -124,7 +105,7 @@ class FollowLine(Skill):
                                  f"{lost_for:.1f} s after a recovery sweep")
             if lost_for >= self.guards.line_lost_s:
                 return self._sweep(now)
-        cmd = self.follower.command(odom, now, remaining, coast=blind)
+        cmd = self.follower.command(odom, now, remaining)
         self.context.command(cmd.vx, cmd.vy, cmd.omega)
         return Status.RUNNING
 
