@@ -316,6 +316,10 @@ class VapixCamera:
         img = decode_image(body, kind)
         if img is None:
             raise _Retry(f"corrupt {kind.upper()} image ({len(body)} bytes) from {path}")
+        return self._check_size(img)
+
+    def _check_size(self, img: np.ndarray) -> np.ndarray:
+        """The image, or CameraError when it is not the configured resolution."""
         h, w = img.shape[:2]
         if (w, h) != self.size:
             raise CameraError(f"camera at {self.host} sent a {w}x{h} image, expected "
@@ -363,11 +367,7 @@ class VapixCamera:
         img = decode_image(body, "jpeg")
         if img is None:
             raise _Retry(f"corrupt JPEG part ({len(body)} bytes)")
-        h, w = img.shape[:2]
-        if (w, h) != self.size:
-            raise CameraError(f"camera at {self.host} sent a {w}x{h} image, expected "
-                              f"{self.resolution}")
-        return img
+        return self._check_size(img)
 
     def _close_stream(self) -> None:
         if self._stream is not None:
