@@ -316,9 +316,9 @@ class VapixCamera:
         img = decode_image(body, kind)
         if img is None:
             raise _Retry(f"corrupt {kind.upper()} image ({len(body)} bytes) from {path}")
-        return self._check_size(img)
+        return self._image_of_size(img)
 
-    def _check_size(self, img: np.ndarray) -> np.ndarray:
+    def _image_of_size(self, img: np.ndarray) -> np.ndarray:
         """The image, or CameraError when it is not the configured resolution."""
         h, w = img.shape[:2]
         if (w, h) != self.size:
@@ -367,7 +367,7 @@ class VapixCamera:
         img = decode_image(body, "jpeg")
         if img is None:
             raise _Retry(f"corrupt JPEG part ({len(body)} bytes)")
-        return self._check_size(img)
+        return self._image_of_size(img)
 
     def _close_stream(self) -> None:
         if self._stream is not None:
