@@ -191,7 +191,10 @@ class Executive:
         self.context.event("failure", reason=reason)
         self.status = Status.FAILURE
         if self.tree.root.status == Status.RUNNING:
-            self.tree.interrupt()
+            try:
+                self.tree.interrupt()
+            except Exception as exc:  # noqa: BLE001 - a broken terminate must not hide why
+                self.context.event("interrupt failed", error=f"{type(exc).__name__}: {exc}")
 
     def _safe_stop(self) -> None:
         """Zero velocity; a failing base must not hide the original reason."""

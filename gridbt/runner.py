@@ -16,7 +16,7 @@ from gridbt.behaviours.context import Operator, RobotContext
 from gridbt.executive import Executive, Observer, Summary, open_trace
 from gridbt.hw.interfaces import Pose
 from gridbt.mission import Mission
-from gridbt.tree import build_tree
+from gridbt.tree import build_tree, planner_for
 
 
 @dataclass
@@ -89,6 +89,9 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
     """Run a mission to its end; the robot is closed (and stopped) whatever happens."""
     options = options or RunOptions()
     operator = options.operator or Operator()
+    # bad input in the route (a diagonal edge, a heading off the compass) is exit 2 before
+    # anything moves; an unreachable goal is the tree's to report
+    planner_for(mission)(mission.start.node, mission.start.heading)
     trace = open_trace(options.trace)
     robot = open_robot(mission, operator, realtime=options.realtime)
     for warning in getattr(robot.sim, "warnings", None) or []:

@@ -48,6 +48,8 @@ def test_run_failure_exits_1_with_the_reason(tmp_path):
     (["run", LAB, "--set", "nonsense"], "KEY=VALUE"),
     (["run", LAB, "--trace", "/nonexistent-dir/t.jsonl"], "--trace"),
     (["dot", LAB, "-o", "/tmp/tree.doc"], "unknown format"),
+    (["run", LAB, "--set", "grid={nodes: {A: [0, 0], I: [1000, 1000]}, edges: [[A, I, 1]]}"],
+     "diagonal"),
 ])
 def test_bad_input_exits_2_with_one_line(args, needle):
     p = gridbt(*args)
