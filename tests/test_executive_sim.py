@@ -134,3 +134,16 @@ def test_unreachable_goal_fails_with_no_route(tmp_path):
                                           "grid={nodes: {A: [0,0], D: [0,1000], I: [2000, 2000]},"
                                           " edges: [[A, D, 1]]}"])
     assert_stopped_cleanly(summary, records, "no route")
+
+
+def test_same_seed_same_trace_other_seed_other_noise(tmp_path):
+    def trace_of(seed: int) -> str:
+        path = tmp_path / f"t{seed}.jsonl"
+        py_trees.blackboard.Blackboard.clear()
+        mission = load_mission(LAB, [f"sim.seed={seed}"])
+        run_mission(mission, RunOptions(trace=str(path)))
+        return path.read_text()
+
+    first, again, other = trace_of(7), trace_of(7), trace_of(8)
+    assert first == again
+    assert first != other
