@@ -194,8 +194,9 @@ class Grid:
 
     @property
     def blocked(self) -> list[tuple[str, str]]:
-        """Blocked edges as (from, to) names, sorted."""
-        return sorted((self.names[s], self.names[d]) for s, d in self._blocked)
+        """Blocked edges that exist, as (from, to) names, sorted."""
+        return sorted((self.names[s], self.names[d]) for s, d in self._blocked
+                      if self.edge_id(s, d) is not None)
 
     def _changed(self) -> None:
         self.version += 1

@@ -76,7 +76,7 @@ def _fail(planner: str, reason: str, expanded: int) -> PlanResult:
 
 
 def _unreachable(grid: Grid, planner: str, s: int, t: int, expanded: int) -> PlanResult:
-    blocked = len(grid.blocked)
+    blocked = int((~grid.active_mask()).sum())  # edges that exist and are blocked
     extra = f" with {blocked} blocked edge{'s' * (blocked != 1)}" if blocked else ""
     return _fail(planner, f"{grid.names[t]} cannot be reached from {grid.names[s]}{extra}",
                  expanded)
