@@ -672,6 +672,7 @@ class SimBridge:
         self._lock = threading.Lock()
         self._wall0 = time.monotonic()
         self._rng = np.random.default_rng(self.sim.config.seed)
+        self._frames = 0
         self.commands = 0
 
     def sync(self) -> float:
@@ -700,18 +701,13 @@ class SimBridge:
                 "positions": f.extra["ticks"]}
 
     def frame(self) -> np.ndarray:
-        """The simulated camera's view from the robot's true pose now."""
-        from gridbt.render import render_view
-
+        """The simulated camera's view from the robot's true pose now (with the sim's faults)."""
         self.sync()
         with self._lock:
-            pose = self.sim.true_pose()
-            seed = int(self._rng.integers(1 << 31))
-        sim, cfg = self.sim, self.sim.config.camera
-        return render_view(sim.camera_model, pose, sim.config.floor, sim.tape,
-                           rng=np.random.default_rng(seed), noise_std=cfg.noise_std,
-                           blur_px=cfg.blur_px, brightness=cfg.brightness,
-                           gaps=sim.gaps or None)
+            t, pose = self.sim.clock.now(), self.sim.true_pose()
+            self._frames += 1
+            k = self._frames
+        return self.sim.camera.render_at(t, pose, k)
 
     def latency_s(self) -> float:
         """A capture latency like the simulated camera's (typical ± jitter, rare spikes)."""

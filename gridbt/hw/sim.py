@@ -707,12 +707,17 @@ class SimCamera:
         return frame
 
     def _render(self, shot: _Shot) -> np.ndarray:
+        assert shot.pose is not None
+        self.rendered += 1
+        return self.render_at(shot.capture_t, shot.pose, shot.k)
+
+    def render_at(self, t: float, pose: Pose, k: int) -> np.ndarray:
+        """Frame number k seen from `pose` at time t, with the noise and faults of that time."""
         from gridbt.render import render_view
 
         sim, c = self._sim, self._cfg
         faults = sim.config.faults
-        t = shot.capture_t
-        rng = np.random.default_rng([sim._frame_seed, shot.k])
+        rng = np.random.default_rng([sim._frame_seed, k])
         bright = c.brightness * (1.0 + c.brightness_jitter * float(rng.normal()))
         for t1, t2, factor in faults.camera_dim:
             if t1 <= t < t2:
@@ -724,10 +729,8 @@ class SimCamera:
         if c.show_obstacles:
             obstacles = [(o.center_mm[0], o.center_mm[1], o.radius_mm)
                          for o in sim.obstacles if o.shape == "cylinder" and o.active(t)]
-        assert shot.pose is not None
-        self.rendered += 1
         return render_view(
-            sim.camera_model, shot.pose, sim.config.floor,
+            sim.camera_model, pose, sim.config.floor,
             sim.tape, rng=rng, noise_std=c.noise_std, blur_px=c.blur_px,
             brightness=max(bright, 0.01), glare=glare, covered=covered, gaps=sim.gaps or None,
             obstacles=obstacles, jpeg_quality=c.jpeg_quality,
