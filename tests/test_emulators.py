@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import select
-import threading
 import time
 from collections.abc import Iterator
 
@@ -22,14 +21,7 @@ LAB = os.path.join(ROOT, "missions", "lab_a_to_i.yaml")
 PID = bytes([0, 0, 0, 0, 0xFF, 0xFF, 0xFF])
 
 
-@pytest.fixture(autouse=True)
-def no_leaked_threads() -> Iterator[None]:
-    before = set(threading.enumerate())
-    yield
-    end = time.monotonic() + 3.0
-    while time.monotonic() < end and not set(threading.enumerate()) <= before:
-        time.sleep(0.02)
-    assert set(threading.enumerate()) <= before, "threads leaked"
+pytestmark = pytest.mark.usefixtures("no_leaked_threads")
 
 
 class Wire:

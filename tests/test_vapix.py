@@ -6,9 +6,7 @@ import base64
 import io
 import logging
 import secrets
-import threading
 import time
-from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -30,14 +28,7 @@ def pattern(w: int = 160, h: int = 120) -> np.ndarray:
     return img
 
 
-@pytest.fixture(autouse=True)
-def no_leaked_threads() -> Iterator[None]:
-    before = set(threading.enumerate())
-    yield
-    end = time.monotonic() + 3.0
-    while time.monotonic() < end and not set(threading.enumerate()) <= before:
-        time.sleep(0.02)
-    assert set(threading.enumerate()) <= before, "threads leaked"
+pytestmark = pytest.mark.usefixtures("no_leaked_threads")
 
 
 def emulator(**kw: object) -> VapixEmulator:
