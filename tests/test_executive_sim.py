@@ -147,3 +147,9 @@ def test_same_seed_same_trace_other_seed_other_noise(tmp_path):
     first, again, other = trace_of(7), trace_of(7), trace_of(8)
     assert first == again
     assert first != other
+
+
+def test_quit_while_paused_ends_with_quit(tmp_path):
+    summary, ex, records = run(tmp_path, script=[(2.0, "pause"), (4.0, "quit")])
+    assert_stopped_cleanly(summary, records, "quit")
+    assert 4.0 <= summary.time_s <= 4.2
