@@ -155,7 +155,6 @@ class Executive:
         """One tick: sense, tick, enforce the safe stop, trace, notify observers."""
         ctx = self.context
         ctx.events = []
-        ctx.stopped_this_tick = False
         try:
             self._sense()
             self.tree.tick()

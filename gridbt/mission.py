@@ -110,7 +110,6 @@ class Mission:
     obstacles: list[Obstacle] = field(default_factory=list)
     calibration: Path | None = None
     source: Path | None = None
-    raw: dict = field(default_factory=dict)
 
     @property
     def base_dir(self) -> Path:
@@ -204,7 +203,7 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     extra = {k: v for k, v in sections.items() if k not in fields}
     mission = Mission(
         name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
-        calibration=calibration, source=source, raw=data,
+        calibration=calibration, source=source,
         **{k: v for k, v in sections.items() if k in fields},
     )
     for k, v in extra.items():

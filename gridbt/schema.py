@@ -138,17 +138,6 @@ def load(cls: type[T], data: Any, key: str = "") -> T:
         raise ConfigError(key, str(exc)) from None
 
 
-def dump(obj: Any) -> Any:
-    """Plain data (dicts, lists, scalars) from a dataclass tree, e.g. for traces."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: dump(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, list | tuple):
-        return [dump(v) for v in obj]
-    if isinstance(obj, dict):
-        return {k: dump(v) for k, v in obj.items()}
-    return obj
-
-
 def set_dotted(data: dict, dotted: str, value: Any) -> None:
     """Apply `a.b.c = value` to nested mappings, creating intermediate mappings."""
     parts = dotted.split(".")

@@ -19,7 +19,7 @@ from tests.fakes import FakeBase, FakeCamera, FakeClock
 class Scripted(py_trees.behaviour.Behaviour):
     """Commands a velocity, then ends with `final` after `n` ticks (or raises)."""
 
-    def __init__(self, ctx_holder, n: int, final: Status | Exception) -> None:
+    def __init__(self, n: int, final: Status | Exception) -> None:
         super().__init__("Scripted")
         self.n, self.final, self.count, self.ctx = n, final, 0, None
 
@@ -57,7 +57,7 @@ def run(mission, final, n=5, base_kw=None):
     base = FakeBase(clock, **(base_kw or {}))
     ctx = RobotContext(base=base, camera=FakeCamera(clock), clock=clock, operator=Operator())
     trace = io.StringIO()
-    ex = Executive(mission, FakeTree(Scripted(None, n, final)), ctx, trace=trace)
+    ex = Executive(mission, FakeTree(Scripted(n, final)), ctx, trace=trace)
     summary = ex.run()
     records = [json.loads(line) for line in trace.getvalue().splitlines()]
     return summary, base, records, clock
@@ -88,7 +88,7 @@ def test_hardware_error_reading_sensors_fails_with_its_message(mission):
     clock = FakeClock()
     base = FakeBase(clock, fail_read=BaseError("I/O board not responding on /dev/pts/9 for 500 ms"))
     ctx = RobotContext(base=base, camera=FakeCamera(clock), clock=clock)
-    ex = Executive(mission, FakeTree(Scripted(None, 5, Status.SUCCESS)), ctx)
+    ex = Executive(mission, FakeTree(Scripted(5, Status.SUCCESS)), ctx)
     summary = ex.run()
     assert summary.status == "FAILURE"
     assert summary.reason.startswith("I/O board not responding")

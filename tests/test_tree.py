@@ -68,7 +68,6 @@ def test_live_display_renders_the_screen():
     mission = load_mission("missions/lab_a_to_i.yaml")
     shots = []
     display = LiveDisplay(fps=1000.0)
-    display._live = None
 
     def grab(ex):
         if ex.ticks % 100 == 1:

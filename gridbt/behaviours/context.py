@@ -96,7 +96,6 @@ class RobotContext:
     operator: Operator = field(default_factory=Operator)
     setpoint: Velocity = field(default_factory=Velocity)
     events: list[dict[str, Any]] = field(default_factory=list)
-    stopped_this_tick: bool = False
     observation: Any = None  # the last LineObservation a skill acted on (for trace and display)
     camera_model: Any = None  # CameraModel of the camera, for pixel -> floor points
 
@@ -108,7 +107,6 @@ class RobotContext:
     def stop(self) -> None:
         """Zero velocity now."""
         self.setpoint = Velocity()
-        self.stopped_this_tick = True
         self.base.stop()
 
     def event(self, kind: str, **data: Any) -> None:
