@@ -21,6 +21,8 @@ ROOT = Path(__file__).resolve().parent.parent
 LAB = str(ROOT / "missions" / "lab_a_to_i.yaml")
 ENV = "GRIDBT_TEST_HIL_PASSWORD"
 
+pytestmark = pytest.mark.hil
+
 
 @pytest.fixture
 def robot(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[EmulatedRobot, str]]:
