@@ -32,6 +32,7 @@ from gridbt.behaviours.context import (
 from gridbt.errors import GridbtError
 from gridbt.hw.interfaces import Pose
 from gridbt.mission import Mission
+from gridbt.tracing import TreeTrace, map_info
 
 if TYPE_CHECKING:
     from gridbt.tree import MissionTree
@@ -114,6 +115,11 @@ class Executive:
         self.sensors = None
         self.contacts = 0
         self._bumper = False
+        self.truth_phi_deg: float | None = None
+        self.tree_trace = TreeTrace()
+        #: this tick's trace record (built whether or not a trace is written; recorders
+        #: such as the MCAP writer read it from a tick observer)
+        self.record: dict[str, Any] | None = None
         self.bb = py_trees.blackboard.Client(name="Executive")
         for key in (SENSORS, FRAME, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE):
             self.bb.register_key(key, access=py_trees.common.Access.WRITE)
@@ -222,6 +228,7 @@ class Executive:
             return
         pose = self.truth()
         self.path.append((pose.x, pose.y))
+        self.truth_phi_deg = pose.phi_deg
         edge = self.nav.edge
         if edge is not None and self.status == Status.RUNNING:
             d = point_line_distance((pose.x, pose.y), self.tape_node(edge[0]),
@@ -235,8 +242,6 @@ class Executive:
     def _record(self) -> None:
         ctx = self.context
         self.event_log.extend(ctx.events)
-        if self.trace is None:
-            return
         rec: dict[str, Any] = {
             "t": _round(ctx.clock.now() - self.start_time, 3),
             "tick": self.ticks,
@@ -258,6 +263,8 @@ class Executive:
             }
         if self.truth is not None and self.path:
             rec["truth"] = [_round(self.path[-1][0]), _round(self.path[-1][1])]
+            if self.truth_phi_deg is not None:
+                rec["truth_phi_deg"] = _round(self.truth_phi_deg)
         obs = ctx.observation
         if obs is not None:
             rec["line"] = {
@@ -266,6 +273,8 @@ class Executive:
                 "heading_deg": None if obs.heading_deg is None else _round(obs.heading_deg),
                 "crossing": obs.crossing_seen,
                 "quality": _round(obs.quality, 3),
+                "points_px": [[_round(u), _round(v)] for u, v in obs.points_px],
+                "stamp": None if obs.stamp is None else _round(obs.stamp - self.start_time, 4),
             }
         if ctx.events:
             rec["events"] = ctx.events
@@ -273,6 +282,12 @@ class Executive:
             rec["reason"] = self.outcome.reason
             if self.error:
                 rec["error"] = self.error
+        rec.update(self.tree_trace.keys(self.tree.root))
+        if self.record is None:
+            rec["map"] = map_info(self.mission, "truth" if self.truth is not None else "odometry")
+        self.record = rec
+        if self.trace is None:
+            return
         self.trace.write(json.dumps(rec) + "\n")
         self.trace.flush()
 
