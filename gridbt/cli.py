@@ -72,10 +72,14 @@ def _add_plan(sub: Any) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     """Run a mission on the simulator or the robot; exit 0 on SUCCESS, 1 on FAILURE."""
     from gridbt.mission import load_mission
+    from gridbt.recording import open_recorder
     from gridbt.runner import RunOptions, run_mission
 
     mission = load_mission(args.mission, args.set)
     options = RunOptions(trace=args.trace, plot=args.plot, realtime=args.realtime)
+    recorder = open_recorder(args.mcap, args.foxglove)  # checked before anything moves
+    if recorder is not None:
+        options.observers.append(recorder)
     live = None
     keys = None
     if not args.json and sys.stdout.isatty() and not args.no_display:
@@ -96,6 +100,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         if keys is not None:
             keys.close()
+        if recorder is not None:
+            recorder.close()
     if args.json:
         emit_json(summary.to_json())
     elif summary.status == "SUCCESS":
@@ -124,8 +130,63 @@ def _add_run(sub: Any) -> None:
     p.add_argument("--realtime", action="store_true", help="run the simulator in wall time")
     p.add_argument("--no-display", action="store_true", help="no live display on a terminal")
     p.add_argument("--dot", metavar="FILE", help="write the final tree (after re-plans) as dot")
+    p.add_argument("--mcap", metavar="FILE.mcap", help="record the run for Foxglove (MCAP)")
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="serve the run live to Foxglove (WebSocket; host 127.0.0.1 by default)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     p.set_defaults(func=cmd_run)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """A recorded trace as an HTML page, an animated GIF and/or an MCAP file."""
+    from pathlib import Path
+
+    from gridbt.replay.run import load_trace
+
+    if not args.output and not args.mcap:
+        raise InputError("replay: nothing to write (give -o RUN.html, -o RUN.gif or --mcap "
+                         "RUN.mcap)")
+    for out in [*(args.output or []), *([args.mcap] if args.mcap else [])]:
+        suffix = Path(out).suffix.lower()
+        if out != args.mcap and suffix not in (".html", ".htm", ".gif"):
+            raise InputError(f"-o {out}: unknown format {suffix or '(none)'} "
+                             "(use .html or .gif; --mcap for MCAP)")
+        if not Path(out).resolve().parent.is_dir():
+            raise InputError(f"{out}: cannot write: no such directory")
+    mission = None
+    if args.mission:
+        from gridbt.mission import load_mission
+
+        mission = load_mission(args.mission)
+    run = load_trace(args.trace, mission)
+    for out in args.output or []:
+        if Path(out).suffix.lower() == ".gif":
+            from gridbt.replay.gif import write_gif
+
+            frames = write_gif(run, out)
+            print(f"wrote {out} ({frames} frames)", file=sys.stderr)
+        else:
+            from gridbt.replay.page import write_page
+
+            write_page(run, out)
+            print(f"wrote {out} ({len(run.ticks)} ticks)", file=sys.stderr)
+    if args.mcap:
+        from gridbt.recording import trace_to_mcap
+
+        ticks = trace_to_mcap(run, args.mcap)
+        print(f"wrote {args.mcap} ({ticks} ticks)", file=sys.stderr)
+    return EXIT_OK
+
+
+def _add_replay(sub: Any) -> None:
+    p = sub.add_parser("replay", help="a recorded trace as an HTML page, a GIF or MCAP")
+    p.add_argument("trace", metavar="TRACE.jsonl")
+    p.add_argument("-o", "--output", action="append", metavar="RUN.html|RUN.gif",
+                   help="write a self-contained page (.html) or an animation (.gif)")
+    p.add_argument("--mcap", metavar="RUN.mcap", help="write the trace as MCAP for Foxglove")
+    p.add_argument("--mission", metavar="MISSION",
+                   help="the mission, for the map of a trace from an older gridbt")
+    p.set_defaults(func=cmd_replay)
 
 
 def cmd_dot(args: argparse.Namespace) -> int:
@@ -440,7 +501,7 @@ def _add_vision(sub: Any) -> None:
 
 
 #: Each entry adds one sub-command to the parser.
-COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_run, _add_dot, _add_hw,
+COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_run, _add_replay, _add_dot, _add_hw,
                                          _add_calib, _add_vision]
 
 

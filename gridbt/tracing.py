@@ -193,6 +193,8 @@ def map_info(mission: Any, pose: str) -> dict[str, Any]:
                  "heading_deg": None if mission.goal.heading is None
                  else float(mission.goal.heading)},
         "tick_hz": float(mission.executive.tick_hz),
+        "robot_radius_mm": float(getattr(getattr(getattr(mission, "sim", None), "body", None),
+                                         "radius_mm", 200.0)),
         "pose": pose,
     }
 
