@@ -46,7 +46,6 @@ def advertised(ws, topics: set[str], timeout_s: float = 10.0) -> dict[str, dict]
     return channels
 
 
-@pytest.mark.slow
 def test_loopback_client_receives_poses_from_a_realtime_run():
     proc = subprocess.Popen(
         [sys.executable, "-m", "gridbt", "run", LAB, "--realtime", "--json", "--no-display",
