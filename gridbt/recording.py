@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
-from gridbt.errors import InputError
+from gridbt.errors import GridbtError, InputError
 from gridbt.replay.run import event_level, event_text
 from gridbt.tracing import TreeState
 
@@ -122,7 +122,11 @@ class Sinks:
 
     def __init__(self, mcap: str | Path | None = None, listen: tuple[str, int] | None = None,
                  flag: str = "--mcap") -> None:
-        import foxglove
+        try:
+            import foxglove
+        except ImportError:
+            raise GridbtError("recording for Foxglove needs the foxglove-sdk package "
+                              "(pip install foxglove-sdk)") from None
 
         self.context = foxglove.Context()
         self.path = None if mcap is None else Path(mcap)
