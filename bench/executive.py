@@ -8,12 +8,18 @@ trivial behaviours (the library's own overhead), and detect_line alone on the sa
 Run: `.venv/bin/python bench/executive.py`.
 
 Targets (issue 5): tick without vision ≤ 0.5 ms median; tick + vision + control ≤ 2 ms.
+
+Recording (issue 19): the lab obstacle mission run again with `--mcap` (every Foxglove
+channel, camera frames JPEG-encoded); each executive step is timed (sense, tick, safe
+stop, trace record) apart from the recorder, and the recorder alone. Target: recording
+costs at most 20 % of a tick's time (totals over the run).
 """
 
 from __future__ import annotations
 
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -26,6 +32,7 @@ from gridbt.runner import RunOptions, run_mission  # noqa: E402
 from gridbt.vision import detect_line  # noqa: E402
 
 LAB = Path(__file__).resolve().parents[1] / "missions" / "lab_a_to_i.yaml"
+DG = LAB.with_name("lab_obstacle_dg.yaml")
 
 
 def bare_tree_tick_ms(shape: py_trees.behaviour.Behaviour, n: int = 2000) -> float:
@@ -108,7 +115,59 @@ def main() -> int:
     print(f"p95 tick + vision: {sorted(vision)[int(0.95 * len(vision))] * 1000:.3f} ms; "
           f"tick budget at {mission.executive.tick_hz:g} Hz: "
           f"{1000.0 / mission.executive.tick_hz:.0f} ms")
+    ticks, step_ms, record_ms, rec_ms = recording_cost()
+    share = rec_ms / step_ms
+    print(f"recording, obstacle mission ({ticks} ticks): tick without recording "
+          f"{step_ms / ticks:.3f} ms mean (of it, the trace record with tree keys "
+          f"{record_ms / ticks:.3f} ms); MCAP recorder {rec_ms / ticks:.3f} ms mean = "
+          f"{share:.1%} of a tick (target ≤ 20 %){'' if share <= 0.2 else '   ABOVE TARGET'}")
     return 0
+
+
+def recording_cost() -> tuple[int, float, float, float]:
+    """(ticks, step ms, record-building ms, recorder ms), totals over the DG mission."""
+    from gridbt.recording import RunRecorder, Sinks
+
+    py_trees.blackboard.Blackboard.clear()
+    mission = load_mission(DG)
+    steps: list[float] = []
+    records: list[float] = []
+    recorder_times: list[float] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        recorder = RunRecorder(Sinks(Path(tmp) / "bench.mcap"))
+
+        def timed_recorder(ex) -> None:
+            t0 = time.perf_counter()
+            recorder(ex)
+            recorder_times.append(time.perf_counter() - t0)
+
+        def instrument(ex) -> None:
+            if getattr(ex, "_timed", False):
+                return
+            step, record = ex.step, ex._record
+
+            def timed_step():
+                n = len(recorder_times)
+                t0 = time.perf_counter()
+                status = step()
+                dt = time.perf_counter() - t0
+                steps.append(dt - sum(recorder_times[n:]))  # the tick without recording
+                return status
+
+            def timed_record():
+                t0 = time.perf_counter()
+                record()
+                records.append(time.perf_counter() - t0)
+
+            ex.step, ex._record, ex._timed = timed_step, timed_record, True
+
+        try:
+            summary, _ = run_mission(mission, RunOptions(observers=[instrument, timed_recorder]))
+        finally:
+            recorder.close()
+    n = len(steps)
+    rec_ms = sum(recorder_times[-n:]) * 1000.0
+    return summary.ticks, sum(steps) * 1000.0, sum(records[-n:]) * 1000.0, rec_ms
 
 
 if __name__ == "__main__":

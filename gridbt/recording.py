@@ -15,7 +15,8 @@ seconds since the run began; log time and header stamps alike), lengths in metre
   blocked edges and the obstacles on the floor; whenever one of them changes.
 - ``/camera/image`` (foxglove.CompressedImage): each frame the line detector saw (JPEG).
 - ``/camera/line`` (foxglove.ImageAnnotations): the detected line points on that frame.
-- ``/tree`` (gridbt.Tree, JSON): every node's status and the active behaviour; per tick.
+- ``/tree`` (gridbt.Tree, JSON): every node's status and the active behaviour; whenever a
+  status or the tree changes (the latest message holds until the next).
 - ``/events`` (foxglove.Log): the run's events (planned, obstacle, blocked, replanned, …).
 """
 
@@ -30,6 +31,42 @@ from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
+
+try:
+    import foxglove
+    from foxglove.channels import (
+        CompressedImageChannel,
+        ImageAnnotationsChannel,
+        LogChannel,
+        PoseInFrameChannel,
+        SceneUpdateChannel,
+    )
+    from foxglove.messages import (
+        CircleAnnotation,
+        Color,
+        CompressedImage,
+        CubePrimitive,
+        CylinderPrimitive,
+        ImageAnnotations,
+        LinePrimitive,
+        LinePrimitiveLineType,
+        Log,
+        LogLevel,
+        Point2,
+        Point3,
+        PointsAnnotation,
+        PointsAnnotationType,
+        Pose,
+        PoseInFrame,
+        Quaternion,
+        SceneEntity,
+        SceneUpdate,
+        TextPrimitive,
+        Timestamp,
+        Vector3,
+    )
+except ImportError:  # no foxglove-sdk wheel for this platform: runs work, recording says why
+    foxglove = None
 
 from gridbt.errors import GridbtError, InputError
 from gridbt.replay.run import event_level, event_text
@@ -97,22 +134,16 @@ def _ns(t: float) -> int:
 
 
 def _stamp(t: float) -> Any:
-    from foxglove.messages import Timestamp
-
     ns = _ns(t)
     return Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
 
 
 def _quat(phi_deg: float) -> Any:
-    from foxglove.messages import Quaternion
-
     half = math.radians(phi_deg) / 2.0
     return Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
 
 
 def _pose(x_mm: float, y_mm: float, phi_deg: float, z_m: float = 0.0) -> Any:
-    from foxglove.messages import Pose, Vector3
-
     return Pose(position=Vector3(x=x_mm / 1000.0, y=y_mm / 1000.0, z=z_m),
                 orientation=_quat(phi_deg))
 
@@ -122,9 +153,7 @@ class Sinks:
 
     def __init__(self, mcap: str | Path | None = None, listen: tuple[str, int] | None = None,
                  flag: str = "--mcap") -> None:
-        try:
-            import foxglove
-        except ImportError:
+        if foxglove is None:
             raise GridbtError("recording for Foxglove needs the foxglove-sdk package "
                               "(pip install foxglove-sdk)") from None
 
@@ -177,15 +206,6 @@ class Recorder:
     """Trace records (and camera frames) in, messages on the run's channels out."""
 
     def __init__(self, context: Any) -> None:
-        import foxglove
-        from foxglove.channels import (
-            CompressedImageChannel,
-            ImageAnnotationsChannel,
-            LogChannel,
-            PoseInFrameChannel,
-            SceneUpdateChannel,
-        )
-
         self.pose = PoseInFrameChannel("/robot/pose", context=context)
         self.odometry = PoseInFrameChannel("/robot/odometry", context=context)
         self.grid = SceneUpdateChannel("/grid", context=context)
@@ -213,6 +233,7 @@ class Recorder:
             self.map = rec["map"]
             self.blocked = [list(e) for e in self.map.get("blocked") or []]
         self.state.apply(rec)
+        tree_changed = any(k in rec for k in ("tree", "tree_added", "tree_removed", "changes"))
         for ev in rec.get("events") or []:
             if ev.get("event") in ("planned", "replanned") and ev.get("route"):
                 self.routes.append([str(n) for n in ev["route"]])
@@ -221,14 +242,14 @@ class Recorder:
         self._log_grid(t)
         self._log_poses(rec, t)
         self._log_camera(rec, image)
-        self.tree.log({"tick": rec["tick"], "t": t, "status": rec.get("status"),
-                       "active": rec.get("active"), "nodes": self.state.snapshot()},
-                      log_time=log_time)
+        if tree_changed or self.records == 0:  # the latest message holds until the next
+            self.tree.log({"tick": rec["tick"], "t": t, "status": rec.get("status"),
+                           "active": rec.get("active"), "nodes": self.state.snapshot()},
+                          log_time=log_time)
         self._log_events(rec, t)
         self.records += 1
 
     def _log_poses(self, rec: dict[str, Any], t: float) -> None:
-        from foxglove.messages import PoseInFrame
 
         odom = (rec.get("sensors") or {}).get("odom")
         truth = rec.get("truth")
@@ -247,16 +268,6 @@ class Recorder:
                               log_time=_ns(t))
 
     def _log_camera(self, rec: dict[str, Any], image: np.ndarray | None) -> None:
-        from foxglove.messages import (
-            CircleAnnotation,
-            Color,
-            CompressedImage,
-            ImageAnnotations,
-            Point2,
-            PointsAnnotation,
-            PointsAnnotationType,
-        )
-
         line = rec.get("line")
         t = float(rec["t"])
         if line is None or (line.get("stamp") == self._line_stamp and image is None):
@@ -283,7 +294,6 @@ class Recorder:
             log_time=_ns(t))
 
     def _log_events(self, rec: dict[str, Any], t: float) -> None:
-        from foxglove.messages import Log, LogLevel
 
         levels = {"info": LogLevel.Info, "warning": LogLevel.Warning, "error": LogLevel.Error}
         for ev in rec.get("events") or []:
@@ -310,19 +320,6 @@ class Recorder:
 def scene(m: dict[str, Any], routes: list[list[str]], blocked: list[list[str]],
           active: tuple[int, ...], t: float) -> Any:
     """The /grid SceneUpdate: tape, nodes, routes, blocked edges, the obstacles on the floor."""
-    from foxglove.messages import (
-        Color,
-        CubePrimitive,
-        CylinderPrimitive,
-        LinePrimitive,
-        LinePrimitiveLineType,
-        Point3,
-        SceneEntity,
-        SceneUpdate,
-        TextPrimitive,
-        Vector3,
-    )
-
     nodes = m["nodes"]
 
     def p3(name: str, z: float = 0.0) -> Any:

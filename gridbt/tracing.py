@@ -110,6 +110,7 @@ class TreeState:
         self.children: dict[int | None, list[int]] = {None: []}
         self.status: dict[int, str] = {}
         self.version = 0  # bumps whenever the structure changes
+        self._order: tuple[int, list[tuple[TreeNode, int]]] = (-1, [])
 
     def apply(self, rec: dict[str, Any]) -> bool:
         """Take one record's tree keys in; True when the structure changed."""
@@ -155,12 +156,15 @@ class TreeState:
 
     def order(self) -> list[tuple[TreeNode, int]]:
         """Every node with its depth, parents first, children in order."""
+        if self._order[0] == self.version:
+            return self._order[1]
         out: list[tuple[TreeNode, int]] = []
         stack = [(nid, 0) for nid in reversed(self.children.get(None, []))]
         while stack:
             nid, depth = stack.pop()
             out.append((self.nodes[nid], depth))
             stack.extend((c, depth + 1) for c in reversed(self.children.get(nid, [])))
+        self._order = (self.version, out)
         return out
 
     def snapshot(self) -> list[dict[str, Any]]:

@@ -13,6 +13,7 @@ from mcap.reader import make_reader
 
 from gridbt import cli
 from gridbt.recording import TOPICS, parse_listen
+from gridbt.tracing import TreeState
 from tests import foxglove_wire as wire
 
 DG = "missions/lab_obstacle_dg.yaml"
@@ -62,7 +63,11 @@ def test_run_mcap_has_every_channel_one_pose_per_tick_and_monotonic_times(dg_run
     assert order == sorted(order)  # the file as a whole is in time order
     ticks = summary["ticks"]
     assert len(topics["/robot/pose"]) == len(topics["/robot/odometry"]) == ticks
-    assert len(topics["/tree"]) == ticks == len(records)
+    assert ticks == len(records)
+    # /tree when a status or the tree changed: the latest message holds until the next
+    changed = [r for r in records if {"tree", "tree_added", "tree_removed", "changes"} & set(r)]
+    assert [m[2] for m in topics["/tree"]] == [round(r["t"] * 1e9) for r in changed]
+    assert [json.loads(m[3])["tick"] for m in topics["/tree"]] == [r["tick"] for r in changed]
     # field numbers the decoder below uses are the ones in the file's own schema
     assert wire.descriptor_fields(schemas["foxglove.PoseInFrame"].data, "PoseInFrame") == {
         "timestamp": 1, "frame_id": 2, "pose": 3}
@@ -94,6 +99,13 @@ def test_events_carry_the_replan_and_the_tree_its_statuses(dg_run):
     assert any(e["message"].startswith("blocked") for e in logs)
     trace_events = [e for r in records for e in r.get("events", [])]
     assert len(logs) == len(trace_events)
+    state, by_tick = TreeState(), {}
+    for r in records:
+        state.apply(r)
+        by_tick[r["tick"]] = state.snapshot()
+    for m in topics["/tree"]:
+        msg = json.loads(m[3])
+        assert msg["nodes"] == by_tick[msg["tick"]]
     last = json.loads(topics["/tree"][-1][3])
     assert last["status"] == "SUCCESS" and last["tick"] == records[-1]["tick"]
     names = {n["name"]: n["status"] for n in last["nodes"]}
