@@ -66,7 +66,7 @@ try:
         Vector3,
     )
 except ImportError:  # no foxglove-sdk wheel for this platform: runs work, recording says why
-    foxglove = None
+    foxglove = None  # type: ignore[assignment]
 
 from gridbt.errors import GridbtError, InputError
 from gridbt.replay.run import event_level, event_text

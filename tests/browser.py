@@ -66,15 +66,21 @@ def script_errors(driver: Any) -> list[str]:
 
 
 def screenshot(page: Path, out: Path, tick_fraction: float = 0.45) -> None:
-    """Open the page, move the timeline to a fraction of the run, save a PNG."""
+    """Open the page, move the timeline to a fraction of the run, save a small PNG."""
     from selenium.webdriver.common.by import By
-    with chromium(1200, 760) as driver:
+    with chromium(1200, 880) as driver:
         driver.get(page.resolve().as_uri())
         slider = driver.find_element(By.ID, "timeline")
         k = round(int(slider.get_attribute("max")) * tick_fraction)
         driver.execute_script("arguments[0].value = arguments[1];"
                               "arguments[0].dispatchEvent(new Event('input'));", slider, k)
-        driver.save_screenshot(str(out))
+        png = driver.get_screenshot_as_png()
+    from io import BytesIO
+
+    from PIL import Image
+
+    # 128 colours: the page is flat colours and text, and the README's copy stays small
+    Image.open(BytesIO(png)).convert("RGB").quantize(colors=128).save(out, optimize=True)
 
 
 def main(argv: list[str]) -> int:

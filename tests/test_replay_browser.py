@@ -15,7 +15,8 @@ from tests import browser
 pytestmark = [
     pytest.mark.slow,
     pytest.mark.skipif(not browser.available(),
-                       reason="needs selenium, chromium and chromium-driver (.ci/run installs them)"),
+                       reason="needs selenium, chromium and chromium-driver (.ci/run installs"
+                              " them)"),
 ]
 
 LAB = "missions/lab_a_to_i.yaml"

@@ -24,7 +24,7 @@ def frame_indices(run: ReplayRun, max_frames: int) -> list[int]:
     return sorted({round(k * step) for k in range(max_frames)})
 
 
-def write_gif(run: ReplayRun, path: str | Path, max_frames: int = 90, fps: float = 8.0,
+def write_gif(run: ReplayRun, path: str | Path, max_frames: int = 90, fps: int = 8,
               size_in: float = 4.6, dpi: int = 80) -> int:
     """Write the animation; returns the number of frames."""
     import matplotlib
@@ -72,7 +72,7 @@ def write_gif(run: ReplayRun, path: str | Path, max_frames: int = 90, fps: float
     title = ax.set_title("", fontsize=9, loc="left")
     indices = frame_indices(run, max_frames)
     poses = [t.pose for t in run.ticks]
-    drawn = {"routes": -1, "blocked": None}
+    drawn: dict[str, Any] = {"routes": -1, "blocked": None}
 
     def draw(i: int) -> list[Any]:
         tick = run.ticks[i]
