@@ -72,13 +72,15 @@ def _add_plan(sub: Any) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     """Run a mission on the simulator or the robot; exit 0 on SUCCESS, 1 on FAILURE."""
     from gridbt.mission import load_mission
-    from gridbt.recording import open_recorder
     from gridbt.runner import RunOptions, run_mission
 
     mission = load_mission(args.mission, args.set)
     options = RunOptions(trace=args.trace, plot=args.plot, realtime=args.realtime)
-    recorder = open_recorder(args.mcap, args.foxglove)  # checked before anything moves
-    if recorder is not None:
+    recorder = None
+    if args.mcap or args.foxglove:
+        from gridbt.recording import open_recorder
+
+        recorder = open_recorder(args.mcap, args.foxglove)  # checked before anything moves
         options.observers.append(recorder)
     live = None
     keys = None

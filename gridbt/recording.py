@@ -402,10 +402,8 @@ class RunRecorder:
         self.sinks.close(keep=self.recorder.records > 0)
 
 
-def open_recorder(mcap: str | None, listen: str | None) -> RunRecorder | None:
-    """The recorder `gridbt run --mcap/--foxglove` asked for, or None; says where it serves."""
-    if mcap is None and listen is None:
-        return None
+def open_recorder(mcap: str | None, listen: str | None) -> RunRecorder:
+    """The recorder `gridbt run --mcap/--foxglove` asked for; says where it serves."""
     where = None if listen is None else parse_listen(listen)
     sinks = Sinks(mcap, where)
     if where is not None:
