@@ -7,7 +7,6 @@ from collections import defaultdict
 
 import cv2
 import numpy as np
-import py_trees
 import pytest
 from mcap.reader import make_reader
 
@@ -33,22 +32,10 @@ def read_mcap(path):
     return out, order, schemas
 
 
-@pytest.fixture(scope="module")
-def dg_run(tmp_path_factory):
-    """The lab obstacle mission run once with --mcap and --trace."""
-    py_trees.blackboard.Blackboard.clear()
-    d = tmp_path_factory.mktemp("mcap")
-    mcap, trace = d / "run.mcap", d / "run.jsonl"
-    import contextlib
-    import io
-
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        rc = cli.main(["run", DG, "--mcap", str(mcap), "--trace", str(trace), "--json"])
-    assert rc == 0
-    summary = json.loads(out.getvalue())
-    records = [json.loads(line) for line in trace.read_text().splitlines()]
-    return summary, records, mcap, trace
+@pytest.fixture
+def dg_run(dg_cli_run):
+    """The lab obstacle mission run once with --mcap and --trace (conftest)."""
+    return dg_cli_run
 
 
 def test_run_mcap_has_every_channel_one_pose_per_tick_and_monotonic_times(dg_run):

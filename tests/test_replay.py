@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 from html.parser import HTMLParser
 
-import py_trees
 import pytest
 from PIL import Image, ImageChops
 
@@ -19,13 +16,10 @@ from gridbt.replay.run import event_text, load_trace
 DG = "missions/lab_obstacle_dg.yaml"
 
 
-@pytest.fixture(scope="module")
-def dg_trace(tmp_path_factory):
-    py_trees.blackboard.Blackboard.clear()
-    trace = tmp_path_factory.mktemp("replay") / "dg.jsonl"
-    with contextlib.redirect_stdout(io.StringIO()):
-        assert cli.main(["run", DG, "--trace", str(trace), "--json"]) == 0
-    return trace
+@pytest.fixture
+def dg_trace(dg_cli_run):
+    """The trace of the lab obstacle mission (run once for the session, conftest)."""
+    return dg_cli_run[3]
 
 
 class References(HTMLParser):
