@@ -141,3 +141,13 @@ def test_event_text_reads_like_a_log_line():
                        "blocked": [["D", "G"], ["G", "D"]]}) == \
         "blocked: edge D→G, blocked D→G, G→D"
     assert event_text({"event": "paused", "t": 2.0}) == "paused"
+
+
+@pytest.mark.slow
+def test_cli_writes_a_readme_sized_gif(dg_trace, tmp_path, capsys):
+    out = tmp_path / "run.gif"
+    assert cli.main(["replay", str(dg_trace), "-o", str(out)]) == 0
+    assert "frames)" in capsys.readouterr().err
+    with Image.open(out) as im:
+        assert im.format == "GIF" and 60 <= im.n_frames <= 90
+        assert max(im.size) <= 400 and out.stat().st_size < 1_000_000

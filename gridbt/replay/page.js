@@ -44,8 +44,8 @@
       el("circle", { class: "node-dot", cx: xy[0], cy: -xy[1], r: span / 220 }, labels);
       if (big && name !== map.start.node && name !== map.goal.node) continue;
       const t = el("text", { class: "node-label" + (name === map.goal.node ? " goal" : ""),
-                             x: xy[0] + span / 110, y: -xy[1] - span / 110,
-                             "font-size": span / (big ? 40 : 28) }, labels);
+                             x: xy[0] + span / 110, y: -xy[1] - span / 110 }, labels);
+      t.style.fontSize = span / (big ? 40 : 26) + "px";
       t.textContent = name;
     }
     const obs = $("obstacles");

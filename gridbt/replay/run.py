@@ -7,7 +7,6 @@ needs the mission for its map (`load_trace(path, mission=...)`).
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -160,10 +159,3 @@ def load_trace(path: str | Path, mission: Any = None) -> ReplayRun:
                 run.blocked.append((i, [list(e) for e in ev["blocked"]]))
     return run
 
-
-def heading_vector(phi_deg: float | None) -> tuple[float, float]:
-    """Unit vector of a heading (world frame, counter-clockwise from east)."""
-    if phi_deg is None:
-        return 0.0, 0.0
-    a = math.radians(phi_deg)
-    return math.cos(a), math.sin(a)
