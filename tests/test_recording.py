@@ -176,3 +176,22 @@ def test_a_run_that_never_starts_leaves_no_mcap(tmp_path, capsys):
     rc = cli.main(["run", "missions/lab_a_to_i.yaml", "--mcap", str(out),
                    "--trace", "/nonexistent-dir/t.jsonl"])
     assert rc == 2 and not out.exists()
+
+
+def test_on_the_robot_the_pose_is_odometry(dg_run, tmp_path):
+    _, records, _, _ = dg_run
+    robot = tmp_path / "robot.jsonl"
+    out = []
+    for k, rec in enumerate(records):
+        rec = {key: v for key, v in rec.items() if key not in ("truth", "truth_phi_deg")}
+        if k == 0:
+            rec["map"] = {**rec["map"], "pose": "odometry"}
+        out.append(json.dumps(rec) + "\n")
+    robot.write_text("".join(out))
+    mcap = tmp_path / "robot.mcap"
+    assert cli.main(["replay", str(robot), "--mcap", str(mcap)]) == 0
+    topics, _, _ = read_mcap(mcap)
+    poses = [m[3] for m in topics["/robot/pose"]]
+    assert poses == [m[3] for m in topics["/robot/odometry"]] and len(poses) == len(records)
+    p = wire.pose_in_frame(poses[-1])
+    assert p["x"] * 1000 == pytest.approx(records[-1]["sensors"]["odom"][0], abs=0.01)

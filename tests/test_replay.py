@@ -151,3 +151,21 @@ def test_cli_writes_a_readme_sized_gif(dg_trace, tmp_path, capsys):
     with Image.open(out) as im:
         assert im.format == "GIF" and 60 <= im.n_frames <= 90
         assert max(im.size) <= 400 and out.stat().st_size < 1_000_000
+
+
+def test_a_robot_trace_shows_odometry(dg_trace, tmp_path):
+    """On the robot there is no ground truth: the page puts the robot where odometry says."""
+    robot = tmp_path / "robot.jsonl"
+    lines = []
+    for k, line in enumerate(dg_trace.read_text().splitlines()):
+        rec = {key: v for key, v in json.loads(line).items()
+               if key not in ("truth", "truth_phi_deg")}
+        if k == 0:
+            rec["map"] = {**rec["map"], "pose": "odometry"}
+        lines.append(json.dumps(rec) + "\n")
+    robot.write_text("".join(lines))
+    data = page_data(load_trace(robot))
+    assert data["map"]["pose"] == "odometry"
+    for tick in data["ticks"]:
+        assert tick["p"] == tick["o"]
+    assert data["ticks"][-1]["p"][:2] != data["ticks"][0]["p"][:2]
