@@ -190,15 +190,13 @@ def map_info(mission: Any, pose: str) -> dict[str, Any]:
         "nodes": {n: [round(float(v), 1) for v in grid.position(n)] for n in grid.names},
         "edges": [list(p) for p in sorted(pairs)],
         "blocked": [list(e) for e in grid.blocked],
-        "obstacles": [_jsonable(dataclasses.asdict(o)) for o in getattr(mission, "obstacles",
-                                                                         None) or []],
+        "obstacles": [_jsonable(dataclasses.asdict(o)) for o in mission.obstacles],
         "start": {"node": mission.start.node, "heading_deg": float(mission.start.heading)},
         "goal": {"node": mission.goal.node,
                  "heading_deg": None if mission.goal.heading is None
                  else float(mission.goal.heading)},
         "tick_hz": float(mission.executive.tick_hz),
-        "robot_radius_mm": float(getattr(getattr(getattr(mission, "sim", None), "body", None),
-                                         "radius_mm", 200.0)),
+        "robot_radius_mm": float(mission.sim.body.radius_mm),
         "pose": pose,
     }
 
