@@ -44,9 +44,13 @@ def open_robot(mission: Mission, operator: Operator | None = None, realtime: boo
     from gridbt.hw.factory import open_hardware
     from gridbt.hw.sim import load_camera_model
 
-    hw = open_hardware(mission)
+    model = load_camera_model(mission.calibration)
+    x, y = mission.grid.position(mission.start.node)
+    hw = open_hardware(mission.hardware, start_pose=Pose(x, y, float(mission.start.heading or 0.0)),
+                       camera_resolution=tuple(model.resolution),
+                       calibration_name=str(mission.calibration or "the built-in lab calibration"))
     ctx = RobotContext(base=hw.base, camera=hw.camera, clock=hw.clock, operator=operator,
-                       camera_model=load_camera_model(mission.calibration))
+                       camera_model=model)
     return Robot(ctx, close=hw.close)
 
 

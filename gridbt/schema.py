@@ -45,6 +45,9 @@ def convert(tp: Any, value: Any, key: str) -> Any:
         args = get_args(tp)
         if value is None and _NONE in args:
             return None
+        tagged = _tagged(args)
+        if tagged:
+            return _convert_tagged(tagged, value, key)
         errors = []
         for arg in args:
             if arg is _NONE:
@@ -104,6 +107,34 @@ def convert(tp: Any, value: Any, key: str) -> Any:
             return value
         raise ConfigError(key, f"expected {tp.__name__}, got {describe(value)}")
     return value
+
+
+def _tagged(args: tuple[Any, ...]) -> dict[str, type] | None:
+    """A union of dataclasses told apart by a `driver` literal: {driver value: class}."""
+    classes = [a for a in args if a is not _NONE]
+    if len(classes) < 2 or not all(dataclasses.is_dataclass(a) for a in classes):
+        return None
+    out: dict[str, type] = {}
+    for cls in classes:
+        tp = get_type_hints(cls).get("driver")
+        if get_origin(tp) is not Literal:
+            return None
+        for choice in get_args(tp):
+            out[str(choice)] = cls
+    return out
+
+
+def _convert_tagged(classes: dict[str, type], value: Any, key: str) -> Any:
+    """Load the dataclass that `value['driver']` names."""
+    if not isinstance(value, dict):
+        raise ConfigError(key, f"expected a mapping with a driver, got {describe(value)}")
+    sub = f"{key}.driver" if key else "driver"
+    if "driver" not in value:
+        raise ConfigError(sub, f"missing required key (one of {', '.join(classes)})")
+    driver = value["driver"]
+    if not isinstance(driver, str) or driver not in classes:
+        raise ConfigError(sub, f"{describe(driver)} is not one of {', '.join(classes)}")
+    return load(classes[driver], value, key)
 
 
 def load(cls: type[T], data: Any, key: str = "") -> T:

@@ -1,7 +1,9 @@
-"""The Robotino I/O board (EA05/EA09) over RS-232: protocol codec and a threaded `Base`.
+"""The Robotino I/O board (EA05/EA09): the request/reply codec.
 
-SPEC §8 fixes the frame sizes, the motor blocks and most byte positions; where it is
-silent this module decides, and the emulator (gridbt/hw/emulators.py) uses the same codec.
+The PC is master: it sends a 47-byte request, the board answers every complete request at
+once with a 101-byte reply (RS-232, 115200 8N1, no flow control). The same frames travel
+inside OpenRobotinoAPI 1 messages (gridbt/hw/api1.py); the serial `Base` is in
+gridbt/hw/ea09_serial.py. All multi-byte values are little-endian.
 
 Request, 47 bytes::
 
@@ -14,46 +16,43 @@ Request, 47 bytes::
                                      position (0); +7..+9 KP KI KD (255 = firmware default)
     44-46  'r' 'e' 'c'
 
-Choices: digital output n (0-7) is bit 1+n%4 of block n//4; relay r (0-1) is bit5 of
-block r; the brake is released on all three motors while any of them has a non-zero
-speed (a held wheel would fight the others) and applied otherwise; a zero speed carries
-direction 1; the power-output block carries its PWM value in +2 and no brake bit.
-
 Reply, 101 bytes::
 
-    0-2    'R' 'E' 'C'
-    3      system current, high 8 bits      4  its 2 low bits (bits 0-1)
-    5      battery voltage, high 8 bits     6  its 2 low bits (bits 0-1)
-    7-9    firmware version (major, minor, patch)
-    10     digital inputs (bit n = input n)  11-13 reserved (0)
-    14, 35, 56, 77   blocks 0-3, 21 bytes each:
-        +0      low bits of the analogue channels +1..+4 (channel +1+k in bits 2k, 2k+1)
-        +1..+8  8 analogue channels, high 8 bits
-        +9      low bits of the analogue channels +5..+8 (channel +5+k in bits 2k, 2k+1)
-        +10     bit0 velocity sign (1 = negative)
-        +11     |speed| uint8, same unit as the request (rpm = speed·27)
-        +12..+15 encoder position, int32 little endian (2000 ticks per motor revolution)
-        +16     status; in block 0 bit4 = bumper
-        +17..+20 uint32 LE milliseconds timer (read from block 0)
-    98-100 'r' 'e' 'c'
+    0-2      'R' 'E' 'C'
+    3-13     master block (11 bytes): ADC ch0-7 (ch0 battery current A = v/61.44, ch1
+             battery-1 voltage v/71.02, ch2 battery voltage V = v/36.10, ch3-7 spare)
+    14, 35, 56, 77   slave blocks 0-3, 21 bytes each (slaves 0-2 = motors 0-2, slave 3 =
+             power output and encoder input):
+        +0..+9   ADC ch0-7 (ch0 = motor or power-output current, A = v/156; slaves 0 and 1
+                 ch3-6 = analogue inputs AIN0-3 / AIN4-7, V = v·10/1024)
+        +10      misc in: bit0 set = velocity positive; slave 0 bits 4-7 = firmware code,
+                 bit-reversed (bit 4 = code bit 3 … bit 7 = code bit 0)
+        +11      |velocity| uint8, ticks per 1/900 s (rpm = 27·value)
+        +12..+15 int32 encoder position, opposite sign to the velocity (a wheel turning
+                 positive counts down)
+        +16      digital in: bits 0-3 = DI0-3 (slave 0) or DI4-7 (slave 1); slave 0 bit 4
+                 = bumper
+        +17..+20 uint32 board time
+    98-100   'r' 'e' 'c'
 
-A 10-bit analogue value is (high << 2) | low bits. Distance sensors sit on the analogue
-channels of SPEC §8 (0 at 58, 1 at 57, 2 at 42, 3 at 37, 4 at 36, 5 at 15, 6 at 16, 7 at 21,
-8 at 63); channel +8 of motor block i is motor i's current (A = raw/61.44, the system
-current's scale); channels +1..+8 of block 3 are the board's analogue inputs AIN0-7.
+A 10-bit ADC channel n of a block has its high 8 bits at block byte +n and its low 2 bits
+in +8 (channels 0-3: bits 0-1 = ch0, 2-3 = ch1, …) or +9 (channels 4-7): value =
+(high << 2) | low. Firmware codes: 0 → 411, 1 → 670, 2 → 1000 (the EA09 board).
+Distance sensors 0-8 (V = v·2.55/1024) sit on slave 2 ch2, slave 2 ch1, slave 1 ch7,
+slave 1 ch2, slave 1 ch1, slave 0 ch1, slave 0 ch2, slave 0 ch7, slave 2 ch7.
+
+Choices where the layout is silent: digital output n (0-7) is bit 1+n%4 of block n//4;
+relay r (0-1) is bit5 of block r; the brake is released on all three motors while any of
+them has a non-zero speed (a held wheel would fight the others) and applied otherwise; a
+zero speed carries direction 1; the power-output block carries its PWM value in +2.
 """
 
 from __future__ import annotations
 
 import struct
-import threading
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from gridbt.errors import BaseError
-from gridbt.hw.interfaces import Clock, Pose, SensorFrame, Velocity, WallClock
-from gridbt.kinematics import DEFAULT_GEOMETRY, Odometry, OmniGeometry, robot_velocity, wheel_rpm
 
 REQUEST_LEN = 47
 REPLY_LEN = 101
@@ -61,15 +60,19 @@ HEAD, TAIL = b"REC", b"rec"
 RPM_PER_SPEED = 27.0
 MASTER_PID = 0x08
 MASTER_SHUTDOWN = 0x02
+MASTER_BLOCK = 3
+SLAVE_BLOCKS = (14, 35, 56, 77)
 BATTERY_SCALE = 36.10
+BATTERY1_SCALE = 71.02
 CURRENT_SCALE = 61.44
+MOTOR_CURRENT_SCALE = 156.0
+AIN_VOLT_PER_RAW = 10.0 / 1024.0
 VOLT_PER_RAW = 2.55 / 1024.0
-BLOCKS = (14, 35, 56, 77)
-BLOCK_LEN = 21
+FIRMWARE = {0: 411, 1: 670, 2: 1000}
 
-#: Absolute reply byte of each distance sensor's high bits (SPEC §8), sensor 0..8.
-DISTANCE_BYTES = (58, 57, 42, 37, 36, 15, 16, 21, 63)
-#: IR sensor curve (V, m) from SPEC §8; linear in between, clamped outside.
+#: (slave, ADC channel) of each distance sensor 0..8.
+DISTANCE_CHANNELS = ((2, 2), (2, 1), (1, 7), (1, 2), (1, 1), (0, 1), (0, 2), (0, 7), (2, 7))
+#: IR sensor curve (V, m); linear in between, clamped outside.
 IR_CURVE = (
     (0.30, 0.41), (0.39, 0.35), (0.41, 0.30), (0.50, 0.25), (0.75, 0.18), (0.80, 0.16),
     (0.95, 0.14), (1.05, 0.12), (1.30, 0.10), (1.40, 0.09), (1.55, 0.08), (1.80, 0.07),
@@ -80,7 +83,7 @@ _CURVE_M = np.array([p[1] for p in IR_CURVE])
 
 
 def voltage_to_distance(volts: float) -> float:
-    """IR sensor voltage → distance in metres (SPEC §8 curve, clamped to its ends)."""
+    """IR sensor voltage → distance in metres (the sensor curve, clamped to its ends)."""
     return float(np.interp(volts, _CURVE_V, _CURVE_M))
 
 
@@ -95,25 +98,9 @@ def speed_byte(rpm: float) -> tuple[int, bool]:
     return speed, speed == 0 or rpm > 0
 
 
-def _analog_slot(absolute: int) -> tuple[int, int, int]:
-    """(high byte, low-bits byte, bit shift) of the analogue channel at reply byte `absolute`."""
-    for start in BLOCKS:
-        ch = absolute - start
-        if 1 <= ch <= 4:
-            return absolute, start, 2 * (ch - 1)
-        if 5 <= ch <= 8:
-            return absolute, start + 9, 2 * (ch - 5)
-    raise ValueError(f"reply byte {absolute} is not an analogue channel")
-
-
-def _get10(buf: bytes, high: int, low: int, shift: int) -> int:
-    return (buf[high] << 2) | ((buf[low] >> shift) & 0x3)
-
-
-def _put10(buf: bytearray, high: int, low: int, shift: int, raw: int) -> None:
-    raw = max(0, min(1023, int(raw)))
-    buf[high] = raw >> 2
-    buf[low] = (buf[low] & ~(0x3 << shift) & 0xFF) | ((raw & 0x3) << shift)
+def firmware_name(code: int) -> str:
+    """'670' for code 1; 'unknown (code N)' for a code the layout does not list."""
+    return str(FIRMWARE[code]) if code in FIRMWARE else f"unknown (code {code})"
 
 
 # ----- request ---------------------------------------------------------------------------
@@ -202,21 +189,55 @@ def decode_request(frame: bytes) -> Request:
 
 
 # ----- reply -----------------------------------------------------------------------------
+def adc(frame: bytes, block: int, ch: int) -> int:
+    """10-bit ADC channel `ch` (0-7) of the block starting at reply byte `block`."""
+    low = (frame[block + 8 + ch // 4] >> (2 * (ch % 4))) & 0x3
+    return (frame[block + ch] << 2) | low
+
+
 @dataclass(frozen=True)
 class Reply:
-    """A decoded 101-byte reply: raw values plus the physical quantities derived from them."""
+    """A decoded 101-byte reply: raw values plus the physical quantities derived from them.
 
-    firmware: tuple[int, int, int] = (1, 2, 3)
-    battery_raw: int = 0
-    current_raw: int = 0
-    digital_inputs: int = 0
-    speed: tuple[int, int, int] = (0, 0, 0)  # signed, units of 27 rpm
-    position: tuple[int, int, int] = (0, 0, 0)  # encoder ticks
-    motor_current_raw: tuple[int, int, int] = (0, 0, 0)
-    bumper: bool = False
-    timer_ms: int = 0
-    distance_raw: tuple[int, ...] = (0,) * 9
-    analog_raw: tuple[int, ...] = (0,) * 8
+    `speed` is signed (positive when misc-in bit 0 is set); `position` is the encoder count
+    as sent (opposite sign to the velocity); `motor_ticks` is it turned into the velocity's
+    sense, which is what odometry integrates.
+    """
+
+    firmware_code: int
+    master_adc: tuple[int, ...]             # 8 raw values
+    slave_adc: tuple[tuple[int, ...], ...]  # 4 slaves × 8 raw values
+    misc_in: tuple[int, int, int, int]
+    speed: tuple[int, int, int]             # signed, units of 27 rpm
+    position: tuple[int, int, int]          # encoder counts as sent
+    digital_inputs: int                     # DI0-7
+    bumper: bool
+    time: int                               # slave 0 board time
+
+    @property
+    def firmware(self) -> int | None:
+        """411, 670 or 1000; None for a code the layout does not list."""
+        return FIRMWARE.get(self.firmware_code)
+
+    @property
+    def firmware_text(self) -> str:
+        """'1000' or 'unknown (code N)'."""
+        return firmware_name(self.firmware_code)
+
+    @property
+    def current_raw(self) -> int:
+        """Master ADC ch0."""
+        return self.master_adc[0]
+
+    @property
+    def battery_raw(self) -> int:
+        """Master ADC ch2."""
+        return self.master_adc[2]
+
+    @property
+    def current_a(self) -> float:
+        """Battery current (A = raw/61.44)."""
+        return self.current_raw / CURRENT_SCALE
 
     @property
     def battery_v(self) -> float:
@@ -224,19 +245,45 @@ class Reply:
         return self.battery_raw / BATTERY_SCALE
 
     @property
-    def current_a(self) -> float:
-        """System current (A = raw/61.44)."""
-        return self.current_raw / CURRENT_SCALE
-
-    @property
-    def motor_current_a(self) -> tuple[float, ...]:
-        """Motor currents (A), same scale as the system current."""
-        return tuple(r / CURRENT_SCALE for r in self.motor_current_raw)
+    def battery1_v(self) -> float:
+        """Battery-1 voltage (master ch1 /71.02; unused by gridbt)."""
+        return self.master_adc[1] / BATTERY1_SCALE
 
     @property
     def rpm(self) -> tuple[float, float, float]:
-        """Measured motor speeds (rpm)."""
+        """Measured motor speeds (rpm), positive in the request's positive direction."""
         return tuple(s * RPM_PER_SPEED for s in self.speed)  # type: ignore[return-value]
+
+    @property
+    def motor_ticks(self) -> tuple[int, int, int]:
+        """Encoder positions in the velocity's sense (the sent counts negated)."""
+        return tuple(-p for p in self.position)  # type: ignore[return-value]
+
+    @property
+    def motor_current_a(self) -> tuple[float, float, float]:
+        """Motor currents (A = slave ch0 /156)."""
+        return tuple(self.slave_adc[i][0] / MOTOR_CURRENT_SCALE
+                     for i in range(3))  # type: ignore[return-value]
+
+    @property
+    def power_output_current_a(self) -> float:
+        """Power-output current (A = slave 3 ch0 /156)."""
+        return self.slave_adc[3][0] / MOTOR_CURRENT_SCALE
+
+    @property
+    def analog_raw(self) -> tuple[int, ...]:
+        """AIN0-7: slave 0 ch3-6, then slave 1 ch3-6."""
+        return self.slave_adc[0][3:7] + self.slave_adc[1][3:7]
+
+    @property
+    def analog_v(self) -> tuple[float, ...]:
+        """AIN0-7 in volts (raw·10/1024)."""
+        return tuple(r * AIN_VOLT_PER_RAW for r in self.analog_raw)
+
+    @property
+    def distance_raw(self) -> tuple[int, ...]:
+        """The 9 IR sensors' raw ADC values, sensor 0 first."""
+        return tuple(self.slave_adc[s][c] for s, c in DISTANCE_CHANNELS)
 
     @property
     def distances_v(self) -> tuple[float, ...]:
@@ -245,65 +292,97 @@ class Reply:
 
     @property
     def distances_m(self) -> tuple[float, ...]:
-        """The 9 IR distances in metres via the SPEC curve."""
+        """The 9 IR distances in metres via the sensor curve."""
         return tuple(voltage_to_distance(v) for v in self.distances_v)
 
-    @property
-    def firmware_text(self) -> str:
-        """Firmware version as 'major.minor.patch'."""
-        return ".".join(str(v) for v in self.firmware)
 
-
-def encode_reply(reply: Reply) -> bytes:
-    """Reply → the 101-byte frame the board sends (used by the emulator and tests)."""
-    buf = bytearray(REPLY_LEN)
-    buf[0:3] = HEAD
-    _put10(buf, 3, 4, 0, reply.current_raw)
-    _put10(buf, 5, 6, 0, reply.battery_raw)
-    buf[7:10] = bytes(v & 0xFF for v in reply.firmware)
-    buf[10] = reply.digital_inputs & 0xFF
-    for i, start in enumerate(BLOCKS):
-        struct.pack_into("<I", buf, start + 17, reply.timer_ms & 0xFFFFFFFF)
-        if i < 3:
-            s = max(-255, min(255, int(reply.speed[i])))
-            buf[start + 10] = 0x01 if s < 0 else 0
-            buf[start + 11] = abs(s)
-            struct.pack_into("<i", buf, start + 12, int(reply.position[i]))
-            _put10(buf, *_analog_slot(start + 8), reply.motor_current_raw[i])
-        else:
-            for k, raw in enumerate(reply.analog_raw):
-                _put10(buf, *_analog_slot(start + 1 + k), raw)
-    if reply.bumper:
-        buf[BLOCKS[0] + 16] |= 0x10
-    for n, byte in enumerate(DISTANCE_BYTES):
-        _put10(buf, *_analog_slot(byte), reply.distance_raw[n])
-    buf[98:101] = TAIL
-    return bytes(buf)
+def _firmware_code(misc: int) -> int:
+    """Bits 4-7 of slave 0's misc-in carry the code bit-reversed (bit 4 = code bit 3)."""
+    return sum(1 << (3 - k) for k in range(4) if misc & (1 << (4 + k)))
 
 
 def decode_reply(frame: bytes) -> Reply:
     """A 101-byte reply frame → Reply; ValueError when the framing is wrong."""
     if len(frame) != REPLY_LEN or frame[:3] != HEAD or frame[98:101] != TAIL:
         raise ValueError(f"not a {REPLY_LEN}-byte REC…rec reply")
-    speed, pos, mcur = [], [], []
-    for start in BLOCKS[:3]:
-        s = frame[start + 11]
-        speed.append(-s if frame[start + 10] & 0x01 else s)
-        pos.append(struct.unpack_from("<i", frame, start + 12)[0])
-        mcur.append(_get10(frame, *_analog_slot(start + 8)))
+    frame = bytes(frame)
+    slaves = tuple(tuple(adc(frame, s, ch) for ch in range(8)) for s in SLAVE_BLOCKS)
+    misc = tuple(frame[s + 10] for s in SLAVE_BLOCKS)
+    speed = tuple(frame[s + 11] if frame[s + 10] & 0x01 else -frame[s + 11]
+                  for s in SLAVE_BLOCKS[:3])
+    position = tuple(struct.unpack_from("<i", frame, s + 12)[0] for s in SLAVE_BLOCKS[:3])
+    s0, s1 = SLAVE_BLOCKS[0], SLAVE_BLOCKS[1]
     return Reply(
-        firmware=(frame[7], frame[8], frame[9]),
-        battery_raw=_get10(frame, 5, 6, 0),
-        current_raw=_get10(frame, 3, 4, 0),
-        digital_inputs=frame[10],
-        speed=tuple(speed),
-        position=tuple(pos),
-        motor_current_raw=tuple(mcur),
-        bumper=bool(frame[BLOCKS[0] + 16] & 0x10),
-        timer_ms=struct.unpack_from("<I", frame, BLOCKS[0] + 17)[0],
-        distance_raw=tuple(_get10(frame, *_analog_slot(b)) for b in DISTANCE_BYTES),
-        analog_raw=tuple(_get10(frame, *_analog_slot(BLOCKS[3] + 1 + k)) for k in range(8)),
+        firmware_code=_firmware_code(frame[s0 + 10]),
+        master_adc=tuple(adc(frame, MASTER_BLOCK, ch) for ch in range(8)),
+        slave_adc=slaves,
+        misc_in=misc,  # type: ignore[arg-type]
+        speed=speed,  # type: ignore[arg-type]
+        position=position,  # type: ignore[arg-type]
+        digital_inputs=(frame[s0 + 16] & 0x0F) | ((frame[s1 + 16] & 0x0F) << 4),
+        bumper=bool(frame[s0 + 16] & 0x10),
+        time=struct.unpack_from("<I", frame, s0 + 17)[0],
     )
+
+
+def describe_reply(frame: bytes) -> list[tuple[int, str, str, str]]:
+    """Every field of a reply beside its offset: (offset, bytes as hex, field, value).
+
+    What `gridbt hw check --raw` prints, so a person can hold a capture against the layout.
+    """
+    r = decode_reply(frame)
+    rows: list[tuple[int, str, str, str]] = []
+
+    def row(offset: int, length: int, name: str, value: str) -> None:
+        rows.append((offset, frame[offset:offset + length].hex(" "), name, value))
+
+    row(0, 3, "head", repr(bytes(frame[0:3]).decode("latin-1")))
+    master_names = {0: f"battery current {r.current_a:.3f} A",
+                    1: f"battery-1 voltage {r.battery1_v:.2f} V (unused)",
+                    2: f"battery voltage {r.battery_v:.2f} V"}
+    for ch in range(8):
+        row(MASTER_BLOCK + ch, 1, f"master ADC ch{ch}",
+            f"{r.master_adc[ch]}" + (f"  {master_names[ch]}" if ch in master_names else ""))
+    row(MASTER_BLOCK + 8, 2, "master ADC low bits", "ch0-3 | ch4-7")
+    row(MASTER_BLOCK + 10, 1, "master misc", str(frame[MASTER_BLOCK + 10]))
+    sensors = {sc: n for n, sc in enumerate(DISTANCE_CHANNELS)}
+    for i, s in enumerate(SLAVE_BLOCKS):
+        who = f"motor {i}" if i < 3 else "power output"
+        for ch in range(8):
+            raw = r.slave_adc[i][ch]
+            if ch == 0:
+                what = f"  {who} current {raw / MOTOR_CURRENT_SCALE:.3f} A"
+            elif (i, ch) in sensors:
+                n = sensors[(i, ch)]
+                what = (f"  distance {n}: {r.distances_v[n]:.3f} V "
+                        f"= {r.distances_m[n]:.3f} m")
+            elif i < 2 and 3 <= ch <= 6:
+                what = f"  AIN{4 * i + ch - 3}: {raw * AIN_VOLT_PER_RAW:.3f} V"
+            else:
+                what = ""
+            row(s + ch, 1, f"slave {i} ADC ch{ch}", f"{raw}{what}")
+        row(s + 8, 2, f"slave {i} ADC low bits", "ch0-3 | ch4-7")
+        misc = frame[s + 10]
+        text = f"0x{misc:02x}  velocity {'positive' if misc & 1 else 'negative'}"
+        if i == 0:
+            text += f", firmware code {r.firmware_code} = {r.firmware_text}"
+        row(s + 10, 1, f"slave {i} misc in", text)
+        row(s + 11, 1, f"slave {i} |velocity|",
+            f"{frame[s + 11]} (= {frame[s + 11] * RPM_PER_SPEED:.0f} rpm)")
+        pos = struct.unpack_from("<i", frame, s + 12)[0]
+        row(s + 12, 4, f"slave {i} position", f"{pos}" + (
+            f" (velocity sense {-pos})" if i < 3 else ""))
+        din = frame[s + 16]
+        text = f"0x{din:02x}"
+        if i < 2:
+            text += f"  DI{4 * i}-{4 * i + 3} = " + "".join(
+                str((din >> k) & 1) for k in range(4))
+        if i == 0:
+            text += f", bumper {'pressed' if din & 0x10 else 'open'}"
+        row(s + 16, 1, f"slave {i} digital in", text)
+        row(s + 17, 4, f"slave {i} time", str(struct.unpack_from("<I", frame, s + 17)[0]))
+    row(98, 3, "tail", repr(bytes(frame[98:101]).decode("latin-1")))
+    return rows
 
 
 # ----- framing ---------------------------------------------------------------------------
@@ -347,202 +426,3 @@ class FrameParser:
     def pending(self) -> int:
         """Bytes held back waiting for the rest of a frame."""
         return len(self._buf)
-
-
-# ----- the Base adapter ------------------------------------------------------------------
-class EA09Base:
-    """A `Base` on the Robotino I/O board: a background thread exchanges one frame per cycle.
-
-    `read()` returns the newest SensorFrame at once; `set_velocity` must be refreshed within
-    `watchdog_ms` or the motors get zero. A port error or no valid reply for `silent_ms`
-    latches a BaseError raised by the next `read()`/`set_velocity()`; from then on only zero
-    set-points are sent. `stop()` and `close()` never raise.
-    """
-
-    def __init__(
-        self,
-        port: str,
-        cycle_ms: float = 20.0,
-        clock: Clock | None = None,
-        *,
-        baudrate: int = 115200,
-        watchdog_ms: float = 250.0,
-        silent_ms: float = 500.0,
-        geometry: OmniGeometry = DEFAULT_GEOMETRY,
-        start_pose: Pose | None = None,
-        digital_outputs: int = 0,
-    ) -> None:
-        import serial
-
-        self.port = port
-        self.cycle_s = cycle_ms / 1000.0
-        self.clock: Clock = clock or WallClock()
-        self.watchdog_s = watchdog_ms / 1000.0
-        self.silent_s = silent_ms / 1000.0
-        self.geometry = geometry
-        self.digital_outputs = digital_outputs
-        self._lock = threading.Lock()
-        self._wake = threading.Event()
-        self._stop = threading.Event()
-        self._odom = Odometry(geometry)
-        self._odom.reset(start_pose or Pose())
-        self._set = (0.0, 0.0, 0.0)
-        self._set_at = -1e9
-        self._error: BaseError | None = None
-        self._frame: SensorFrame | None = None
-        self._first = threading.Event()
-        self._parser = FrameParser(REPLY_LEN)
-        self._frames_ok = 0
-        self._bytes_in = 0
-        self._last_ticks: tuple[int, int, int] | None = None
-        self._last_timer: int | None = None
-        self._closed = False
-        try:
-            self._serial = serial.Serial(
-                port, baudrate=baudrate, bytesize=8, parity="N", stopbits=1, timeout=0.002,
-                write_timeout=0.5, xonxoff=False, rtscts=False, dsrdtr=False,
-            )
-        except (serial.SerialException, OSError, ValueError) as exc:
-            raise BaseError(f"cannot open the I/O board port {port}: {exc}") from None
-        self._serial_errors = (serial.SerialException, OSError)
-        self._last_ok = self.clock.now()
-        self._thread = threading.Thread(target=self._run, name=f"ea09 {port}", daemon=True)
-        self._thread.start()
-        if not self._first.wait(self.silent_s + 10 * self.cycle_s + 0.5) or self._frame is None:
-            err = self._error
-            self.close()
-            raise err or BaseError(self._silent_message())
-
-    # -- Base protocol --
-    def read(self) -> SensorFrame:
-        """The newest sensor frame (never blocks); raises the latched BaseError."""
-        with self._lock:
-            if self._error is not None:
-                raise self._error
-            assert self._frame is not None
-            return self._frame
-
-    def set_velocity(self, vx: float, vy: float, omega: float) -> None:
-        """Command a robot velocity (mm/s, deg/s); must be refreshed within the watchdog."""
-        with self._lock:
-            if self._error is not None:
-                raise self._error
-            self._set = (float(vx), float(vy), float(omega))
-            self._set_at = self.clock.now()
-
-    def stop(self) -> None:
-        """Zero velocity now: the next request (sent at once) asks for zero speed."""
-        with self._lock:
-            self._set = (0.0, 0.0, 0.0)
-            self._set_at = -1e9
-        self._wake.set()
-
-    def close(self) -> None:
-        """Stop the exchange thread, send a zero request, close the port (idempotent)."""
-        if self._closed:
-            return
-        self._closed = True
-        self.stop()
-        self._stop.set()
-        self._wake.set()
-        if self._thread.is_alive() and threading.current_thread() is not self._thread:
-            self._thread.join(timeout=2.0)
-        try:
-            self._serial.write(encode_request((0.0, 0.0, 0.0), self.digital_outputs))
-            self._serial.flush()
-        except self._serial_errors:
-            pass
-        try:
-            self._serial.close()
-        except self._serial_errors:
-            pass
-
-    def __enter__(self) -> EA09Base:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    # -- diagnostics --
-    @property
-    def bad_frames(self) -> int:
-        """Replies dropped because their framing was wrong."""
-        return self._parser.bad_frames
-
-    @property
-    def frames_ok(self) -> int:
-        """Valid replies received."""
-        return self._frames_ok
-
-    # -- the exchange thread --
-    def _command_rpm(self, now: float) -> tuple[float, float, float]:
-        with self._lock:
-            if self._error is not None or now - self._set_at > self.watchdog_s:
-                return (0.0, 0.0, 0.0)
-            vx, vy, w = self._set
-        return wheel_rpm(vx, vy, w, self.geometry)
-
-    def _silent_message(self) -> str:
-        return (f"I/O board not responding on {self.port} for {self.silent_s * 1000:.0f} ms "
-                f"(expected {REPLY_LEN}-byte REC…rec replies; got {self._frames_ok} valid, "
-                f"{self._parser.bad_frames} bad frames, {self._bytes_in} bytes in all)")
-
-    def _run(self) -> None:
-        next_t = self.clock.now()
-        while not self._stop.is_set():
-            now = self.clock.now()
-            try:
-                self._serial.write(encode_request(self._command_rpm(now), self.digital_outputs))
-                deadline = now + self.cycle_s
-                got = False
-                while not got and self.clock.now() < deadline and not self._stop.is_set():
-                    data = self._serial.read(max(1, self._serial.in_waiting))
-                    if data:
-                        self._bytes_in += len(data)
-                        frames = self._parser.feed(data)
-                        for frame in frames:
-                            self._accept(decode_reply(frame))
-                        got = bool(frames)
-            except self._serial_errors as exc:
-                with self._lock:
-                    if self._error is None:
-                        self._error = BaseError(f"I/O board port {self.port} failed: {exc}")
-                self._first.set()
-                return
-            if self.clock.now() - self._last_ok > self.silent_s:
-                with self._lock:
-                    if self._error is None:
-                        self._error = BaseError(self._silent_message())
-                self._first.set()
-            next_t = max(next_t + self.cycle_s, self.clock.now())
-            remaining = next_t - self.clock.now()
-            if remaining > 0 and self._wake.wait(remaining):
-                self._wake.clear()
-                next_t = self.clock.now()
-
-    def _accept(self, reply: Reply) -> None:
-        now = self.clock.now()
-        rpm = reply.rpm
-        if (self._last_ticks is not None and self._last_timer is not None
-                and reply.timer_ms > self._last_timer):
-            dt_min = (reply.timer_ms - self._last_timer) / 60000.0
-            d = np.subtract(reply.position, self._last_ticks) / self.geometry.ticks_per_rev
-            rpm = tuple(float(v) for v in d / dt_min)
-        self._last_ticks, self._last_timer = reply.position, reply.timer_ms
-        vx, vy, w = robot_velocity(*rpm, geom=self.geometry)
-        with self._lock:
-            pose = self._odom.update_ticks(reply.position)
-            self._frames_ok += 1
-            self._last_ok = now
-            self._frame = SensorFrame(
-                stamp=now, odometry=pose, velocity=Velocity(vx, vy, w), bumper=reply.bumper,
-                distances_m=reply.distances_m, battery_v=reply.battery_v,
-                extra={
-                    "firmware": reply.firmware_text, "current_a": reply.current_a,
-                    "motor_current_a": reply.motor_current_a, "motor_rpm": reply.rpm,
-                    "encoders": reply.position, "timer_ms": reply.timer_ms,
-                    "distances_v": reply.distances_v, "frames_ok": self._frames_ok,
-                    "frames_bad": self._parser.bad_frames,
-                },
-            )
-        self._first.set()

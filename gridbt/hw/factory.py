@@ -1,18 +1,33 @@
-"""Open the real robot a mission's `hardware:` section names: EA09 base and VAPIX camera."""
+"""Open the robot a `hardware:` section names: one of three bases and one of two cameras.
+
+Takes the section and plain values (start pose, the calibrated image size), never a
+mission. Everything that can be checked without touching the robot is checked first
+(missing sections, placeholders, a camera resolution that differs from the calibration),
+so a bad file is exit 2 before anything is opened.
+"""
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 from gridbt.errors import ConfigError
-from gridbt.hw.config import BaseConfig, CameraConfig, HardwareConfig
-from gridbt.hw.ea09 import EA09Base
-from gridbt.hw.interfaces import Camera, Clock, Pose, WallClock
-from gridbt.hw.vapix import LatestFrameCamera, VapixCamera
+from gridbt.hw.config import (
+    Api1Config,
+    BaseConfig,
+    CameraConfig,
+    Ea09Config,
+    HardwareConfig,
+    RestCameraConfig,
+    RestConfig,
+    VapixConfig,
+    camera_url,
+    check_placeholders,
+    require,
+)
+from gridbt.hw.interfaces import Base, Camera, Clock, Pose, WallClock
 from gridbt.kinematics import OmniGeometry
 
 
@@ -20,7 +35,7 @@ from gridbt.kinematics import OmniGeometry
 class Hardware:
     """An opened robot: base, camera and the wall clock they stamp with."""
 
-    base: EA09Base
+    base: Base
     camera: Camera
     clock: Clock
 
@@ -32,91 +47,97 @@ class Hardware:
             self.camera.close()
 
     def __iter__(self) -> Iterator[Any]:
-        """`base, camera = open_hardware(mission)` also works."""
+        """`base, camera = open_hardware(...)` also works."""
         return iter((self.base, self.camera))
 
 
-def hardware_config(
-    mission: Any,
-    port: str | None = None,
-    camera_url: str | None = None,
-    user: str | None = None,
-    password_env: str | None = None,
-) -> HardwareConfig:
-    """The mission's hardware section with command-line overrides applied and re-validated."""
-    hw: HardwareConfig = getattr(mission, "hardware", None) or HardwareConfig()
-    base_changes = {"port": port} if port else {}
-    cam_changes = {k: v for k, v in (("url", camera_url), ("user", user),
-                                     ("password_env", password_env)) if v}
-    try:
-        base = dataclasses.replace(hw.base, **base_changes)
-    except ConfigError as exc:
-        raise exc.under("hardware.base") from None
-    try:
-        camera = dataclasses.replace(hw.camera, **cam_changes)
-    except ConfigError as exc:
-        raise exc.under("hardware.camera") from None
-    return HardwareConfig(base=base, camera=camera)
-
-
-def start_pose(mission: Any) -> Pose:
-    """The mission's start node and heading as a world pose (odometry starts there)."""
-    x, y = mission.grid.position(mission.start.node)
-    return Pose(x, y, float(mission.start.heading or 0.0))
-
-
-def check_calibration(mission: Any, camera: CameraConfig) -> None:
-    """Refuse a camera resolution that differs from the calibration file's."""
-    from gridbt.hw.sim import load_camera_model
-
-    model = load_camera_model(getattr(mission, "calibration", None))
-    if tuple(model.resolution) != camera.size:
-        w, h = model.resolution
-        src = getattr(mission, "calibration", None) or "the built-in lab calibration"
+def check_config(cfg: HardwareConfig, camera_resolution: tuple[int, int],
+                 calibration_name: str = "the calibration") -> tuple[BaseConfig, CameraConfig]:
+    """Both sections present, no placeholder left, the camera asked for the calibrated size."""
+    base, camera = require(cfg)
+    check_placeholders(cfg)
+    camera_url(camera, base)  # a rest camera without a URL of its own needs a rest base
+    if isinstance(camera, VapixConfig) and camera.size != tuple(camera_resolution):
+        w, h = camera_resolution
         raise ConfigError("hardware.camera.resolution",
-                          f"{camera.resolution} does not match the calibration ({src} is for "
-                          f"{w}x{h}); calibrate at {camera.resolution} or ask for {w}x{h}",
-                          str(mission.source) if getattr(mission, "source", None) else None)
+                          f"{camera.resolution} does not match the calibration "
+                          f"({calibration_name} is for {w}x{h}); calibrate at "
+                          f"{camera.resolution} or ask for {w}x{h}")
+    return base, camera
 
 
-def open_base(cfg: BaseConfig, pose: Pose | None = None, clock: Clock | None = None) -> EA09Base:
-    """The EA09 base on cfg.port."""
-    return EA09Base(cfg.port, cfg.cycle_ms, clock, baudrate=cfg.baudrate,
-                    watchdog_ms=cfg.watchdog_ms, silent_ms=cfg.silent_ms,
-                    geometry=OmniGeometry(base_radius_mm=cfg.base_radius_mm), start_pose=pose,
-                    digital_outputs=cfg.digital_outputs)
+def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
+              clock: Clock | None = None) -> Any:
+    """The base for `cfg.driver`, exchanging in its background thread once this returns."""
+    if isinstance(cfg, Ea09Config):
+        from gridbt.hw.ea09_serial import EA09Base
+
+        return EA09Base(cfg.port, cfg.cycle_ms, clock, baudrate=cfg.baudrate,
+                        watchdog_ms=cfg.watchdog_ms, silent_ms=cfg.silent_ms,
+                        geometry=OmniGeometry(base_radius_mm=cfg.base_radius_mm),
+                        start_pose=start_pose, digital_outputs=cfg.digital_outputs)
+    if isinstance(cfg, Api1Config):
+        from gridbt.hw.api1 import Api1Base
+
+        return Api1Base(cfg.host, cfg.port, cfg.cycle_ms, clock, watchdog_ms=cfg.watchdog_ms,
+                        silent_ms=cfg.silent_ms, connect_timeout_ms=cfg.connect_timeout_ms,
+                        geometry=OmniGeometry(base_radius_mm=cfg.base_radius_mm),
+                        start_pose=start_pose, digital_outputs=cfg.digital_outputs)
+    if isinstance(cfg, RestConfig):
+        from gridbt.hw.rest import RestBase
+
+        return RestBase(cfg.url, cycle_ms=cfg.cycle_ms, power_period_ms=cfg.power_period_ms,
+                        timeout_ms=cfg.timeout_ms, watchdog_ms=cfg.watchdog_ms,
+                        silent_ms=cfg.silent_ms, ir_units=cfg.ir_units, sid=cfg.sid,
+                        clock=clock, start_pose=start_pose)
+    raise ConfigError("hardware.base.driver", f"unknown driver {cfg!r}")
 
 
-def open_camera(cfg: CameraConfig, clock: Clock | None = None) -> VapixCamera:
-    """The VAPIX camera; the password comes from the environment variable cfg.password_env."""
-    return VapixCamera(
-        cfg.url, user=cfg.user, password=os.environ.get(cfg.password_env),
-        password_env=cfg.password_env, resolution=cfg.resolution, mode=cfg.mode,
-        compression=cfg.compression, fps=cfg.fps, connect_timeout_s=cfg.connect_timeout_s,
-        read_timeout_s=cfg.read_timeout_s, retries=cfg.retries, backoff_s=cfg.backoff_s,
-        clock=clock,
-    )
+def open_camera(cfg: CameraConfig, *, base: BaseConfig | None, size: tuple[int, int],
+                calibration_name: str = "the calibration", clock: Clock | None = None) -> Any:
+    """The camera for `cfg.driver` (blocking `grab()`); a VAPIX password comes from the
+    environment variable `cfg.password_env`."""
+    if isinstance(cfg, VapixConfig):
+        from gridbt.hw.vapix import VapixCamera
+
+        return VapixCamera(
+            cfg.url, user=cfg.user, password=os.environ.get(cfg.password_env),
+            password_env=cfg.password_env, resolution=cfg.resolution, mode=cfg.mode,
+            compression=cfg.compression, fps=cfg.fps, connect_timeout_s=cfg.connect_timeout_s,
+            read_timeout_s=cfg.read_timeout_s, retries=cfg.retries, backoff_s=cfg.backoff_s,
+            clock=clock,
+        )
+    if isinstance(cfg, RestCameraConfig):
+        from gridbt.hw.rest import RestCamera
+
+        sid = base.sid if isinstance(base, RestConfig) else "gridbt"
+        return RestCamera(camera_url(cfg, base), size=size, timeout_s=cfg.timeout_s,
+                          retries=cfg.retries, backoff_s=cfg.backoff_s, sid=sid, clock=clock,
+                          calibration_name=calibration_name)
+    raise ConfigError("hardware.camera.driver", f"unknown driver {cfg!r}")
 
 
 def open_hardware(
-    mission: Any,
+    cfg: HardwareConfig,
     *,
-    port: str | None = None,
-    camera_url: str | None = None,
-    user: str | None = None,
-    password_env: str | None = None,
+    start_pose: Pose,
+    camera_resolution: tuple[int, int],
+    calibration_name: str = "the calibration",
     clock: Clock | None = None,
     latest: bool = True,
 ) -> Hardware:
-    """Open base and camera for a mission; the camera grabs in the background (`latest`)."""
-    cfg = hardware_config(mission, port, camera_url, user, password_env)
-    check_calibration(mission, cfg.camera)
+    """Open base and camera; the camera grabs in the background (`latest`) so `grab()`
+    returns the newest frame without blocking the tick."""
+    from gridbt.hw.vapix import LatestFrameCamera
+
+    base_cfg, cam_cfg = check_config(cfg, camera_resolution, calibration_name)
     clock = clock or WallClock()
-    base = open_base(cfg.base, start_pose(mission), clock)
+    base = open_base(base_cfg, start_pose, clock)
     try:
-        camera: Camera = open_camera(cfg.camera, clock)
+        camera: Camera = open_camera(cam_cfg, base=base_cfg, size=tuple(camera_resolution),
+                                     calibration_name=calibration_name, clock=clock)
         if latest:
-            camera = LatestFrameCamera(camera, cfg.camera.first_frame_timeout_s)
+            camera = LatestFrameCamera(camera, cam_cfg.first_frame_timeout_s)
     except BaseException:
         base.close()
         raise

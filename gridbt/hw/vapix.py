@@ -61,7 +61,7 @@ class _Retry(Exception):
     """A failure worth another attempt (timeout, connection, 5xx, corrupt image)."""
 
 
-def _short(exc: BaseException) -> str:
+def short_reason(exc: BaseException) -> str:
     """The gist of a requests/urllib3 error, without the long connection-pool text."""
     text = str(exc)
     for needle, gist in (("refused", "connection refused"), ("timed out", "timed out"),
@@ -215,9 +215,9 @@ class VapixCamera:
                 last = (f"no answer within {self.timeout[0]:g} s (connect) / "
                         f"{self.timeout[1]:g} s (read)")
             except requests.ConnectionError as exc:
-                last = f"cannot connect ({_short(exc)})"
+                last = f"cannot connect ({short_reason(exc)})"
             except requests.RequestException as exc:
-                last = f"request failed ({_short(exc)})"
+                last = f"request failed ({short_reason(exc)})"
             except _Retry as exc:
                 last = str(exc)
             attempts += 1
@@ -343,7 +343,7 @@ class VapixCamera:
                     EOFError) as exc:
                 self._close_stream()
                 attempts += 1
-                reason = str(exc) if isinstance(exc, _Retry | EOFError) else _short(exc)
+                reason = str(exc) if isinstance(exc, _Retry | EOFError) else short_reason(exc)
                 if attempts > self.retries:
                     raise CameraError(f"camera at {self.host}: MJPEG stream failed after "
                                       f"{attempts} attempts: {reason}") from None

@@ -1,0 +1,197 @@
+"""The old Robotino's OpenRobotinoAPI 1 server on 127.0.0.1, with the board model behind it.
+
+Written from the protocol's description: every message is `[id u8][length u16 LE]
+[payload]`; the client sends IOControl (id 0, 76 bytes, the 47-byte request frame at +9);
+the robot sends Info (id 6, 2000 bytes of NUL-padded text and a passive-mode byte) once,
+then answers every IOControl with one IOStatus (id 1, 141 bytes: u16 link rate, the
+101-byte reply frame at +2, the passive-mode byte at +121). Motors stop ~0.2 s after the
+last IOControl; ~2 s after it the robot closes the connection. The first client is in
+control; others are served in passive mode (their IOControl ignored, their IOStatus a
+copy). Faults: `silent`, `latency_s`, `busy` (ConnectionBusy, id 5, for new clients),
+`inject_garbage(bytes)`, `drop_connections()`, and `close()` (the robot gone).
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+import struct
+import threading
+import time
+
+from gridbt.hw.emulators.board import BoardModel
+
+_HEAD = struct.Struct("<BH")
+
+
+def _message(msg_id: int, payload: bytes) -> bytes:
+    return _HEAD.pack(msg_id, len(payload)) + payload
+
+
+class Api1Emulator:
+    """An OpenRobotinoAPI 1 robot on 127.0.0.1 (`port` is the listening port)."""
+
+    def __init__(self, model: BoardModel | None = None, *, info_text: str = "firmware: 670",
+                 link_rate_hz: int = 55, close_after_s: float = 2.0) -> None:
+        self.model = model or BoardModel()
+        self.info_text = info_text
+        self.link_rate_hz = link_rate_hz
+        self.close_after_s = close_after_s
+        self.silent = False
+        self.latency_s = 0.0
+        self.busy = False
+        self._garbage = b""
+        self._lock = threading.Lock()
+        self._server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._server.bind(("127.0.0.1", 0))
+        self._server.listen(8)
+        self.port = self._server.getsockname()[1]
+        self.host = "127.0.0.1"
+        self._stop = threading.Event()
+        self._clients: dict[int, socket.socket] = {}
+        self._active: int | None = None
+        self._threads: list[threading.Thread] = []
+        self._accept_thread: threading.Thread | None = None
+        self.connections = 0
+        self.passive_clients = 0
+        self.iostatus_sent = 0
+        self.closed_idle = 0
+
+    # -- life cycle --
+    def start(self) -> Api1Emulator:
+        """Accept clients in a background thread."""
+        if self._accept_thread is None:
+            self._accept_thread = threading.Thread(target=self._accept, name="api1-emulator",
+                                                   daemon=True)
+            self._accept_thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stop serving: every connection and the listening socket close (idempotent)."""
+        self._stop.set()
+        self.drop_connections()
+        try:
+            self._server.close()
+        except OSError:
+            pass
+        for t in [self._accept_thread, *self._threads]:
+            if t is not None and t is not threading.current_thread():
+                t.join(timeout=2.0)
+
+    def __enter__(self) -> Api1Emulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- faults --
+    def inject_garbage(self, data: bytes) -> None:
+        """Send these bytes to the controlling client before its next IOStatus."""
+        with self._lock:
+            self._garbage += data
+
+    def drop_connections(self) -> None:
+        """Reset every client connection now (the Wi-Fi dropped)."""
+        with self._lock:
+            socks = list(self._clients.values())
+        for s in socks:
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+
+    # -- serving --
+    def _accept(self) -> None:
+        n = 0
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([self._server], [], [], 0.02)
+            except (OSError, ValueError):
+                return
+            self.model.idle()
+            if not ready:
+                continue
+            try:
+                conn, _ = self._server.accept()
+            except OSError:
+                return
+            n += 1
+            self.connections += 1
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            if self.busy:
+                try:
+                    conn.sendall(_message(5, b""))
+                finally:
+                    conn.close()
+                continue
+            with self._lock:
+                self._clients[n] = conn
+                if self._active is None:
+                    self._active = n
+                else:
+                    self.passive_clients += 1
+            t = threading.Thread(target=self._serve, args=(n, conn), name=f"api1-client-{n}",
+                                 daemon=True)
+            self._threads.append(t)
+            t.start()
+
+    def _serve(self, n: int, conn: socket.socket) -> None:
+        buf = bytearray()
+        info_sent = False
+        last_control = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                ready, _, _ = select.select([conn], [], [], 0.02)
+                if time.monotonic() - last_control > self.close_after_s:
+                    self.closed_idle += 1
+                    return
+                if not ready:
+                    continue
+                data = conn.recv(65536)
+                if not data:
+                    return
+                buf += data
+                while len(buf) >= 3:
+                    msg_id, length = _HEAD.unpack_from(buf, 0)
+                    if length > 32000:
+                        return  # not a client this robot understands
+                    if len(buf) < 3 + length:
+                        break
+                    payload = bytes(buf[3:3 + length])
+                    del buf[:3 + length]
+                    if msg_id != 0 or length != 76:
+                        continue
+                    last_control = time.monotonic()
+                    with self._lock:
+                        passive = self._active != n
+                    if passive:
+                        reply = self.model.reply()
+                    else:
+                        reply = self.model.handle(payload[9:56])
+                    if self.silent:
+                        continue
+                    if not info_sent:
+                        text = self.info_text.encode("latin-1")[:2000].ljust(2000, b"\0")
+                        conn.sendall(_message(6, text + bytes([1 if passive else 0])))
+                        info_sent = True
+                    if self.latency_s:
+                        self._stop.wait(self.latency_s)
+                    status = (struct.pack("<H", self.link_rate_hz) + reply + bytes(18)
+                              + bytes([1 if passive else 0]) + bytes(19))
+                    with self._lock:
+                        garbage, self._garbage = (self._garbage, b"") if not passive \
+                            else (b"", self._garbage)
+                    conn.sendall(garbage + _message(1, status))
+                    self.iostatus_sent += 1
+        except OSError:
+            return
+        finally:
+            with self._lock:
+                self._clients.pop(n, None)
+                if self._active == n:
+                    self._active = None
+            try:
+                conn.close()
+            except OSError:
+                pass

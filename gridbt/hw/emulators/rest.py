@@ -1,0 +1,331 @@
+"""A Robotino 4's REST API on 127.0.0.1 (JSON over HTTP/1.1, kept alive).
+
+Written from the API's description: `POST|PUT /data/omnidrive` with `[vx, vy, omega]`
+(m/s, m/s, rad/s), which must come again within 200 ms or the robot stops;
+`GET /data/bumper` → `{"value": bool}`, `/data/distancesensorarray` → 9 numbers,
+`/data/powermanagement` → `{"voltage", "current", "batteryLow", …}`, `/data/odometry` →
+`[x, y, rot, vx, vy, omega, seq]` (m, rad, m/s, rad/s; from where the robot was switched
+on), `/cam0` → `image/jpeg`, `/data/controllerinfo`, `/data/imageversion`,
+`/data/servicestatus/NAME`. `?sid=` is accepted and ignored.
+
+The robot is `StandaloneRobot` (integrates the commanded velocity) unless a `RestRobot`
+is given (the simulator bridge). Faults: `latency_s`, `silent` (requests held unanswered),
+`fail_next(status)`, `garbage_next()` (malformed JSON), `drop_next()` (the connection
+closed without an answer), and `close()` (the robot gone).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import threading
+import time
+from collections.abc import Callable, Mapping
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any, Protocol
+from urllib.parse import urlsplit
+
+import cv2
+import numpy as np
+
+from gridbt.hw.emulators.board import ir_volts
+from gridbt.hw.emulators.vapix import synthetic_floor
+
+WATCHDOG_S = 0.2
+
+
+class RestRobot(Protocol):
+    """What the REST emulator needs from the robot behind it (SI units, robot frame)."""
+
+    def command(self, vx: float, vy: float, omega: float) -> None: ...
+
+    def sensors(self) -> Mapping[str, Any]: ...
+
+    def frame(self) -> np.ndarray: ...
+
+
+class StandaloneRobot:
+    """A robot without a world: it moves as commanded; bumper, distances and battery are
+    whatever the test sets."""
+
+    def __init__(self, size: tuple[int, int] = (160, 120)) -> None:
+        self.bumper = False
+        self.distances_m = [0.41] * 9
+        self.battery_v = 24.0
+        self.size = size
+        self._lock = threading.Lock()
+        self._cmd = (0.0, 0.0, 0.0)
+        self._pose = np.zeros(3)
+        self._t = time.monotonic()
+
+    def _advance(self) -> None:
+        now = time.monotonic()
+        dt, self._t = now - self._t, now
+        vx, vy, w = self._cmd
+        phi = self._pose[2]
+        self._pose += (dt * (vx * math.cos(phi) - vy * math.sin(phi)),
+                       dt * (vx * math.sin(phi) + vy * math.cos(phi)), dt * w)
+
+    def command(self, vx: float, vy: float, omega: float) -> None:
+        """Set the velocity (m/s, m/s, rad/s)."""
+        with self._lock:
+            self._advance()
+            self._cmd = (vx, vy, omega)
+
+    def sensors(self) -> dict[str, Any]:
+        """Bumper, IR voltages, battery, odometry [x, y, rot, vx, vy, omega]."""
+        with self._lock:
+            self._advance()
+            odo = [*map(float, self._pose), *self._cmd]
+        return {"bumper": self.bumper, "ir_voltage": [ir_volts(m) for m in self.distances_m],
+                "distances_m": list(self.distances_m), "battery_v": self.battery_v,
+                "odometry": odo}
+
+    def frame(self) -> np.ndarray:
+        """A synthetic floor picture."""
+        return synthetic_floor(*self.size)
+
+
+class RestEmulator:
+    """The REST server; `url` is what `hardware.base.url` should say."""
+
+    def __init__(self, robot: RestRobot | None = None, *, ir_units: str = "volts",
+                 controller_version: str = "gridbt emulator 1.0") -> None:
+        if ir_units not in ("volts", "metres"):
+            raise ValueError("ir_units must be volts or metres")
+        self.robot: RestRobot = robot or StandaloneRobot()
+        self.ir_units = ir_units
+        self.controller_version = controller_version
+        self.latency_s: float | Callable[[], float] = 0.0
+        self.silent = False
+        self._lock = threading.Lock()
+        self._faults: list[tuple[str, int]] = []
+        self._conns: set[socket.socket] = set()
+        self._last_drive = -1e9
+        self._moving = False
+        self._seq = 0
+        self.drives: list[tuple[float, tuple[float, float, float]]] = []
+        self.log: list[tuple[str, str, int]] = []
+        self.frames_served = 0
+        self.watchdog_stops = 0
+        self._stopping = threading.Event()
+        self._server = ThreadingHTTPServer(("127.0.0.1", 0), self._handler_class())
+        self._server.daemon_threads = True
+        self._threads: list[threading.Thread] = []
+
+    @property
+    def url(self) -> str:
+        """http://127.0.0.1:PORT"""
+        return f"http://127.0.0.1:{self._server.server_address[1]}"
+
+    # -- life cycle --
+    def start(self) -> RestEmulator:
+        """Serve and run the omnidrive watchdog in background threads."""
+        if not self._threads:
+            for target, name in ((self._serve, "rest-emulator"), (self._watchdog, "rest-wd")):
+                t = threading.Thread(target=target, name=name, daemon=True)
+                t.start()
+                self._threads.append(t)
+        return self
+
+    def _serve(self) -> None:
+        self._server.serve_forever(poll_interval=0.05)
+
+    def close(self) -> None:
+        """Stop serving and drop every connection (idempotent)."""
+        if self._stopping.is_set():
+            return
+        self._stopping.set()
+        if self._threads:
+            self._server.shutdown()
+        with self._lock:
+            conns = list(self._conns)
+        for conn in conns:
+            try:
+                conn.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+        self._server.server_close()
+        for t in self._threads:
+            t.join(timeout=2.0)
+
+    def __enter__(self) -> RestEmulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- faults --
+    def fail_next(self, status: int = 500, count: int = 1) -> None:
+        """Answer the next `count` requests with this HTTP status."""
+        with self._lock:
+            self._faults.extend([("status", status)] * count)
+
+    def garbage_next(self, count: int = 1) -> None:
+        """Answer the next `count` JSON requests with a body that is not JSON."""
+        with self._lock:
+            self._faults.extend([("garbage", 200)] * count)
+
+    def drop_next(self, count: int = 1) -> None:
+        """Close the connection instead of answering the next `count` requests."""
+        with self._lock:
+            self._faults.extend([("drop", 0)] * count)
+
+    def _take_fault(self) -> tuple[str, int] | None:
+        with self._lock:
+            return self._faults.pop(0) if self._faults else None
+
+    # -- the robot's side --
+    def _watchdog(self) -> None:
+        while not self._stopping.wait(0.01):
+            with self._lock:
+                stale = self._moving and time.monotonic() - self._last_drive > WATCHDOG_S
+                if stale:
+                    self._moving = False
+                    self.watchdog_stops += 1
+            if stale:
+                self.robot.command(0.0, 0.0, 0.0)
+
+    def _drive(self, body: bytes) -> int:
+        try:
+            v = json.loads(body)
+        except ValueError:
+            return 400
+        if (not isinstance(v, list) or len(v) != 3
+                or not all(isinstance(x, int | float) and not isinstance(x, bool)
+                           and math.isfinite(x) for x in v)):
+            return 400
+        cmd = (float(v[0]), float(v[1]), float(v[2]))
+        with self._lock:
+            self._last_drive = time.monotonic()
+            self._moving = any(cmd)
+            self.drives.append((self._last_drive, cmd))
+        self.robot.command(*cmd)
+        return 200
+
+    def _data(self, path: str) -> Any:
+        s = self.robot.sensors()
+        if path == "/data/bumper":
+            return {"value": bool(s["bumper"])}
+        if path == "/data/distancesensorarray":
+            key = "ir_voltage" if self.ir_units == "volts" else "distances_m"
+            return [round(float(v), 4) for v in s[key]]
+        if path == "/data/odometry":
+            with self._lock:
+                self._seq += 1
+                seq = self._seq
+            return [round(float(v), 6) for v in s["odometry"][:6]] + [seq]
+        if path == "/data/powermanagement":
+            volts = float(s["battery_v"])
+            return {"voltage": round(volts, 3), "current": 1.2, "batteryLow": volts < 22.5,
+                    "batteryLowShutdownCounter": 0, "ext_power": False}
+        if path == "/data/controllerinfo":
+            return {"version": self.controller_version}
+        if path == "/data/imageversion":
+            return {"version": "4.0.0-emulated"}
+        if path.startswith("/data/servicestatus/"):
+            return {"name": path.rsplit("/", 1)[-1], "running": True}
+        return None
+
+    def _handler_class(self) -> type[BaseHTTPRequestHandler]:
+        emu = self
+
+        class Handler(BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"
+            timeout = 5.0
+            disable_nagle_algorithm = True
+
+            def setup(self) -> None:
+                super().setup()
+                with emu._lock:
+                    emu._conns.add(self.connection)
+
+            def finish(self) -> None:
+                with emu._lock:
+                    emu._conns.discard(self.connection)
+                try:
+                    super().finish()
+                except OSError:
+                    pass
+
+            def log_message(self, format: str, *args: Any) -> None:  # noqa: A002
+                """Silent: tests read `emu.log`."""
+
+            def _send(self, status: int, ctype: str, body: bytes) -> None:
+                self.send_response(status)
+                self.send_header("Content-Type", ctype)
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
+
+            def _prelude(self) -> tuple[str, str | None]:
+                """The path, or a fault that has been served (None: nothing else to do)."""
+                path = urlsplit(self.path).path
+                if emu.silent:
+                    emu._stopping.wait(30.0)
+                    self.close_connection = True
+                    return path, None
+                lat = emu.latency_s() if callable(emu.latency_s) else emu.latency_s
+                if lat > 0:
+                    emu._stopping.wait(lat)
+                fault = emu._take_fault()
+                if fault and fault[0] == "drop":
+                    self.close_connection = True
+                    emu.log.append((self.command, path, 0))
+                    return path, None
+                if fault and fault[0] == "status":
+                    self._send(fault[1], "text/html", f"<html>{fault[1]}</html>".encode())
+                    emu.log.append((self.command, path, fault[1]))
+                    return path, None
+                return path, (fault[0] if fault else "")
+
+            def _drive(self) -> None:
+                path, fault = self._prelude()
+                n = int(self.headers.get("Content-Length") or 0)
+                body = self.rfile.read(n) if n else b""
+                if fault is None:
+                    return
+                if path != "/data/omnidrive":
+                    self._send(404, "text/plain", b"not found")
+                    emu.log.append((self.command, path, 404))
+                    return
+                status = emu._drive(body)
+                self._send(status, "application/json", b"{}" if status == 200 else b"")
+                emu.log.append((self.command, path, status))
+
+            do_POST = _drive  # noqa: N815
+            do_PUT = _drive  # noqa: N815
+
+            def do_GET(self) -> None:  # noqa: N802
+                try:
+                    self._get()
+                except (BrokenPipeError, ConnectionResetError):
+                    self.close_connection = True
+
+            def _get(self) -> None:
+                path, fault = self._prelude()
+                if fault is None:
+                    return
+                if path == "/cam0":
+                    ok, buf = cv2.imencode(".jpg", emu.robot.frame(),
+                                           [cv2.IMWRITE_JPEG_QUALITY, 90])
+                    body = buf.tobytes()
+                    if fault == "garbage":
+                        body = body[: len(body) // 2]
+                    emu.frames_served += 1
+                    self._send(200, "image/jpeg", body)
+                    emu.log.append(("GET", path, 200))
+                    return
+                data = emu._data(path)
+                if data is None:
+                    self._send(404, "text/plain", b"not found")
+                    emu.log.append(("GET", path, 404))
+                    return
+                body = json.dumps(data).encode()
+                if fault == "garbage":
+                    body = b'{"value": tru' if path == "/data/bumper" else body[:-1] + b",]"
+                self._send(200, "application/json", body)
+                emu.log.append(("GET", path, 200))
+
+        return Handler
