@@ -1,6 +1,9 @@
-"""EA09 codec: request/reply bytes written by hand from SPEC §8's layout, and the framer."""
+"""I/O-board codec: request and reply bytes written by hand from the published layout (byte
+offsets spelled out here, never produced by gridbt's encoder), and the framer."""
 
 from __future__ import annotations
+
+import struct
 
 import pytest
 
@@ -10,7 +13,7 @@ ZERO_PID = bytes([0, 0, 0, 0, 0xFF, 0xFF, 0xFF])  # +3..+6 target position 0, +7
 
 
 def block(flags: int, dirbits: int, speed: int) -> bytes:
-    """One 10-byte request block, written straight from SPEC §8."""
+    """One 10-byte request block: +0 flags, +1 direction bits, +2 |speed|, PID defaults."""
     return bytes([flags, dirbits, speed]) + ZERO_PID
 
 
@@ -65,61 +68,147 @@ def test_decode_request_reads_hand_written_bytes() -> None:
     assert braked.is_zero  # brake on forces speed 0 whatever the speed byte says
 
 
-def hand_reply() -> bytearray:
-    """A 101-byte reply laid out by hand from SPEC §8 and the module's documented choices."""
+def blank_reply() -> bytearray:
+    """101 bytes: 'REC' at 0-2, 'rec' at 98-100, everything else zero."""
     buf = bytearray(101)
-    buf[0:3], buf[98:101] = b"REC", b"rec"
-    buf[3], buf[4] = 0x10, 0x01  # system current raw (0x10 << 2) | 1 = 65
-    buf[5], buf[6] = 0xD8, 0x02  # battery raw (0xD8 << 2) | 2 = 866
-    buf[7:10] = bytes([1, 2, 3])  # firmware 1.2.3
-    buf[24], buf[25] = 0x01, 10  # motor 0: sign bit set, |speed| 10 -> -270 rpm
-    buf[26:30] = (-2000).to_bytes(4, "little", signed=True)  # motor 0 encoder
-    buf[45], buf[46] = 0x00, 5  # motor 1 (block at 35): +10, +11
-    buf[47:51] = (4096).to_bytes(4, "little", signed=True)
-    buf[30] = 0x10  # bumper: byte 30 bit4
-    buf[31:35] = bytes([0x78, 0x56, 0x34, 0x12])  # timer 0x12345678 ms
-    buf[58], buf[56] = 0x40, 0b0000_1100  # sensor 0: high at 58, low bits 2-3 of block 2 +0
-    buf[21], buf[23] = 0xFF, 0b0011_0000  # sensor 7: high at 21, low bits 4-5 of block 0 +9
-    buf[36], buf[35] = 0x80, 0b0000_0001  # sensor 4: high at 36 (block 1 +1), low bits 0-1
+    buf[0:3] = b"REC"
+    buf[98:101] = b"rec"
     return buf
 
 
-def test_reply_fields_from_hand_written_bytes() -> None:
-    r = ea09.decode_reply(bytes(hand_reply()))
-    assert r.battery_raw == 866 and r.battery_v == pytest.approx(866 / 36.10)
+def idle_capture() -> bytes:
+    """The published capture of an idle robot (firmware 670): battery ADC value 1020,
+    unconnected digital inputs reading 1, encoder positions 820 / 1527 / -736."""
+    buf = blank_reply()
+    buf[5] = 1020 >> 2          # master ch2 (battery) high 8 bits at reply byte 3 + 2
+    buf[11] = (1020 & 3) << 4   # its low 2 bits: master +8, bits 4-5 (= 0 here)
+    buf[24] = 0x80              # slave 0 (at 14) +10 misc in: bit 7 = code bit 0 -> code 1
+    buf[26:30] = struct.pack("<i", 820)    # slave 0 +12..+15 position
+    buf[47:51] = struct.pack("<i", 1527)   # slave 1 (at 35) +12..+15
+    buf[68:72] = struct.pack("<i", -736)   # slave 2 (at 56) +12..+15
+    buf[30] = 0x0F              # slave 0 +16: DI0-3 read 1, bumper (bit 4) open
+    buf[51] = 0x0F              # slave 1 +16: DI4-7 read 1
+    return bytes(buf)
+
+
+def test_idle_capture_decodes_to_the_published_figures() -> None:
+    r = ea09.decode_reply(idle_capture())
+    assert r.firmware == 670 and r.firmware_text == "670"
+    assert r.battery_raw == 1020
+    assert r.battery_v == pytest.approx(1020 / 36.10) and round(r.battery_v, 1) == 28.3
+    assert r.digital_inputs == 0xFF
+    assert r.bumper is False
+    assert r.position == (820, 1527, -736)
+    assert r.motor_ticks == (-820, -1527, 736)  # the velocity's sense
+    assert r.speed == (0, 0, 0)
+
+
+def every_field() -> bytes:
+    """A reply with every field set to something distinct, offsets from the layout."""
+    buf = blank_reply()
+    # master block at 3: ADC ch0-7 high bits at 3..10, low bits of ch0-3 at 11, ch4-7 at 12
+    buf[3] = 65 >> 2            # ch0 battery current 65 -> 65/61.44 A
+    buf[4] = 869 >> 2           # ch1 battery-1 voltage 869 -> /71.02
+    buf[5] = 866 >> 2           # ch2 battery voltage 866 -> /36.10
+    buf[11] = (65 & 3) | (869 & 3) << 2 | (866 & 3) << 4
+    buf[7] = 0x33               # ch4 (not a firmware version)
+    buf[12] = 0b10              # ch4 low bits -> (0x33 << 2) | 2
+    # slave 0 at 14 (motor 0)
+    buf[14] = 312 >> 2          # ch0 motor current 312 -> 312/156 = 2.0 A
+    buf[15] = 400 >> 2          # ch1 = distance sensor 5
+    buf[16] = 512 >> 2          # ch2 = distance sensor 6
+    buf[17] = 1023 >> 2         # ch3 = AIN0
+    buf[18] = 100 >> 2          # ch4 = AIN1
+    buf[21] = 700 >> 2          # ch7 = distance sensor 7
+    buf[22] = (312 & 3) | (400 & 3) << 2 | (512 & 3) << 4 | (1023 & 3) << 6  # ch0-3 low
+    buf[23] = (100 & 3) | (700 & 3) << 6                                  # ch4, ch7 low
+    buf[24] = 0x40 | 0x01       # misc in: bit 6 = code bit 1 -> code 2 (EA09); bit 0 positive
+    buf[25] = 10                # |velocity| 10 -> 270 rpm
+    buf[26:30] = struct.pack("<i", -2000)  # turning positive, so it counted down
+    buf[30] = 0x10 | 0b0101     # bumper pressed, DI0 and DI2
+    buf[31:35] = struct.pack("<I", 0x12345678)  # time
+    # slave 1 at 35 (motor 1)
+    buf[35] = 156 >> 2          # ch0 motor current 156 -> 1.0 A
+    buf[36] = 300 >> 2          # ch1 = distance sensor 4
+    buf[37] = 200 >> 2          # ch2 = distance sensor 3
+    buf[41] = 512 >> 2          # ch6 = AIN7
+    buf[42] = 900 >> 2          # ch7 = distance sensor 2
+    buf[43] = (156 & 3) | (300 & 3) << 2 | (200 & 3) << 4
+    buf[44] = (512 & 3) << 4 | (900 & 3) << 6
+    buf[45] = 0x00              # misc in: bit 0 clear -> velocity negative
+    buf[46] = 5                 # |velocity| 5 -> -135 rpm
+    buf[47:51] = struct.pack("<i", 1350)   # turning negative, so it counted up
+    buf[51] = 0b1010            # DI5 and DI7
+    # slave 2 at 56 (motor 2)
+    buf[57] = 1000 >> 2         # ch1 = distance sensor 1
+    buf[58] = 259 >> 2          # ch2 = distance sensor 0
+    buf[63] = 77 >> 2           # ch7 = distance sensor 8
+    buf[64] = (1000 & 3) << 2 | (259 & 3) << 4
+    buf[65] = (77 & 3) << 6
+    buf[66] = 0x01              # velocity positive
+    buf[67] = 255
+    buf[68:72] = struct.pack("<i", -7)
+    # slave 3 at 77 (power output)
+    buf[77] = 78 >> 2           # ch0 power-output current 78 -> 0.5 A
+    buf[85] = 78 & 3
+    return bytes(buf)
+
+
+def test_every_field_of_a_hand_built_reply() -> None:
+    r = ea09.decode_reply(every_field())
     assert r.current_raw == 65 and r.current_a == pytest.approx(65 / 61.44)
-    assert r.firmware_text == "1.2.3"
-    assert r.speed == (-10, 5, 0) and r.rpm == (-270.0, 135.0, 0.0)
-    assert r.position == (-2000, 4096, 0)
+    assert r.master_adc[1] == 869 and r.battery1_v == pytest.approx(869 / 71.02)
+    assert r.battery_raw == 866 and r.battery_v == pytest.approx(866 / 36.10)
+    assert r.master_adc[4] == (0x33 << 2) | 2
+    assert r.firmware_code == 2 and r.firmware == 1000 and r.firmware_text == "1000"
+    assert r.speed == (10, -5, 255)            # bit 0 set = positive
+    assert r.rpm == (270.0, -135.0, 255 * 27.0)
+    assert r.position == (-2000, 1350, -7)
+    assert r.motor_ticks == (2000, -1350, 7)   # same sign as each velocity
+    assert r.motor_current_a == pytest.approx((2.0, 1.0, 0.0))
+    assert r.power_output_current_a == pytest.approx(0.5)
     assert r.bumper is True
-    assert r.timer_ms == 0x12345678
-    assert r.distance_raw[0] == 259
-    assert r.distance_raw[7] == 1023
-    assert r.distance_raw[4] == 513
-    assert r.distances_v[0] == pytest.approx(259 * 2.55 / 1024)
-    # 0.6449 V lies between (0.50, 0.25) and (0.75, 0.18)
-    v0 = 259 * 2.55 / 1024
+    assert r.digital_inputs == 0b1010_0101     # DI0, DI2 (slave 0), DI5, DI7 (slave 1)
+    assert r.time == 0x12345678
+    assert r.analog_raw == (1023, 100, 0, 0, 0, 0, 0, 512)
+    assert r.analog_v == pytest.approx((1023 * 10 / 1024, 100 * 10 / 1024, 0, 0, 0, 0, 0,
+                                        512 * 10 / 1024))
+    assert r.distance_raw == (259, 1000, 900, 200, 300, 400, 512, 700, 77)
+    assert r.distances_v == pytest.approx(tuple(v * 2.55 / 1024 for v in r.distance_raw))
+    v0 = 259 * 2.55 / 1024     # 0.6449 V lies between (0.50, 0.25) and (0.75, 0.18)
     assert r.distances_m[0] == pytest.approx(0.25 + (v0 - 0.50) / 0.25 * (0.18 - 0.25))
-    v7 = 1023 * 2.55 / 1024
-    assert r.distances_m[7] == pytest.approx(0.05 + (v7 - 2.35) / 0.20 * (0.04 - 0.05))
-    assert r.distances_m[1] == pytest.approx(0.41)  # 0 V clamps to the far end of the curve
+    assert r.distances_m[8] == pytest.approx(0.41)  # 0.19 V: beyond the far end
 
 
-def test_bumper_is_bit4_only() -> None:
-    buf = hand_reply()
+@pytest.mark.parametrize("misc,code,firmware", [
+    (0x00, 0, "411"), (0x80, 1, "670"), (0x40, 2, "1000"), (0xC0, 3, "unknown (code 3)"),
+    (0x10, 8, "unknown (code 8)"), (0xF0 | 0x01, 15, "unknown (code 15)"),
+])
+def test_firmware_code_is_bit_reversed(misc: int, code: int, firmware: str) -> None:
+    buf = bytearray(idle_capture())
+    buf[24] = misc
+    r = ea09.decode_reply(bytes(buf))
+    assert r.firmware_code == code and r.firmware_text == firmware
+
+
+def test_bumper_is_bit4_of_slave0_only() -> None:
+    buf = bytearray(idle_capture())
     buf[30] = 0xEF
+    buf[51] = 0x10          # bit 4 of slave 1 is not the bumper
     assert ea09.decode_reply(bytes(buf)).bumper is False
 
 
-def test_encoder_writes_the_same_bytes_as_the_hand_layout() -> None:
-    reply = ea09.Reply(firmware=(1, 2, 3), battery_raw=866, current_raw=65, speed=(-10, 5, 0),
-                       position=(-2000, 4096, 0), bumper=True, timer_ms=0x12345678,
-                       distance_raw=(259, 0, 0, 0, 513, 0, 0, 1023, 0))
-    out = bytearray(ea09.encode_reply(reply))
-    expected = hand_reply()
-    for start in (35, 56, 77):  # the encoder repeats the timer in every block
-        expected[start + 17:start + 21] = bytes([0x78, 0x56, 0x34, 0x12])
-    assert out == expected
+def test_describe_reply_lists_every_field_at_its_offset() -> None:
+    rows = {(off, name): value for off, _, name, value in ea09.describe_reply(every_field())}
+    assert "battery voltage 23.99 V" in rows[(5, "master ADC ch2")]
+    assert "firmware code 2 = 1000" in rows[(24, "slave 0 misc in")]
+    assert "velocity positive" in rows[(24, "slave 0 misc in")]
+    assert rows[(26, "slave 0 position")] == "-2000 (velocity sense 2000)"
+    assert "bumper pressed" in rows[(30, "slave 0 digital in")]
+    assert "distance 0" in rows[(58, "slave 2 ADC ch2")]
+    assert rows[(31, "slave 0 time")] == str(0x12345678)
+    offsets = sorted(off for off, _ in rows)
+    assert offsets[0] == 0 and offsets[-1] == 98
 
 
 @pytest.mark.parametrize("volts,metres", [
@@ -142,7 +231,7 @@ def test_bad_lengths_are_refused() -> None:
 
 
 # ----- framing -----
-FRAME = ea09.encode_reply(ea09.Reply(battery_raw=866))
+FRAME = idle_capture()
 
 
 def test_two_frames_back_to_back() -> None:

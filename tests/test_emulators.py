@@ -1,9 +1,11 @@
-"""The emulators on their own: the board over raw pty bytes, the camera over raw HTTP."""
+"""The emulators on their own: the board over raw pty bytes (reply fields read at their
+published offsets, not through gridbt's codec), the camera over raw HTTP."""
 
 from __future__ import annotations
 
 import os
 import select
+import struct
 import time
 from collections.abc import Iterator
 
@@ -12,8 +14,8 @@ import pytest
 import requests
 from requests.auth import HTTPBasicAuth, HTTPDigestAuth
 
-from gridbt.hw import ea09
 from gridbt.hw.emulators import Ea09Emulator, SimBridge, VapixEmulator
+from gridbt.hw.sim import make_sim
 from gridbt.mission import load_mission
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -51,17 +53,38 @@ class Wire:
 
 @pytest.fixture
 def board() -> Iterator[tuple[Ea09Emulator, Wire]]:
-    with Ea09Emulator(firmware=(2, 0, 7), battery_v=23.5) as emu:
+    with Ea09Emulator(firmware=1000, battery_v=23.5) as emu:
         wire = Wire(emu.port)
         yield emu, wire
         wire.close()
 
 
 def request(speed: int, positive: bool = True) -> bytes:
-    """A request with the same speed on all three motors, written from SPEC §8."""
+    """A request with the same speed on all three motors: +0 brake off, +1 bit1 direction."""
     flags = 0x01 if speed else 0x00
     blk = bytes([flags, 0x02 if positive else 0x00, speed]) + PID
     return b"REC\x08" + blk * 3 + bytes([0, 0, 0]) + PID + b"rec"
+
+
+def adc(reply: bytes, block: int, ch: int) -> int:
+    """ADC channel ch of the block at `block`: high bits at +ch, low 2 bits in +8/+9."""
+    return (reply[block + ch] << 2) | ((reply[block + 8 + ch // 4] >> (2 * (ch % 4))) & 3)
+
+
+def velocity(reply: bytes, motor: int) -> int:
+    """Signed speed of motor 0-2: +11 magnitude, +10 bit 0 set = positive."""
+    block = 14 + 21 * motor
+    return reply[block + 11] if reply[block + 10] & 1 else -reply[block + 11]
+
+
+def position(reply: bytes, motor: int) -> int:
+    """+12..+15 int32 LE of motor 0-2's slave block."""
+    return struct.unpack_from("<i", reply, 14 + 21 * motor + 12)[0]
+
+
+def board_time(reply: bytes) -> int:
+    """Slave 0 +17..+20 uint32 LE."""
+    return struct.unpack_from("<I", reply, 14 + 17)[0]
 
 
 def test_board_answers_each_request_at_once(board: tuple[Ea09Emulator, Wire]) -> None:
@@ -71,8 +94,9 @@ def test_board_answers_each_request_at_once(board: tuple[Ea09Emulator, Wire]) ->
     reply = wire.read(101)
     assert time.monotonic() - t0 < 0.1
     assert len(reply) == 101 and reply[:3] == b"REC" and reply[98:] == b"rec"
-    assert reply[7:10] == bytes([2, 0, 7])
-    assert ((reply[5] << 2) | (reply[6] & 3)) == round(23.5 * 36.10)
+    assert reply[14 + 10] & 0xF0 == 0x40        # firmware 1000 = code 2, bit-reversed
+    assert adc(reply, 3, 2) == round(23.5 * 36.10)  # master ch2 = battery
+    assert reply[30] & 0x0F == 0x0F and reply[51] & 0x0F == 0x0F  # open inputs read 1
     assert emu.requests[-1].is_zero and emu.raw_requests[-1] == request(0)
 
 
@@ -80,26 +104,30 @@ def test_board_integrates_encoders_and_stops_without_refresh(
         board: tuple[Ea09Emulator, Wire]) -> None:
     emu, wire = board
     wire.send(request(10))  # 270 rpm = 9000 ticks/s
-    first = ea09.decode_reply(wire.read(101))
+    first = wire.read(101)
     time.sleep(0.1)
     wire.send(request(10))
-    second = ea09.decode_reply(wire.read(101))
-    dt = (second.timer_ms - first.timer_ms) / 1000.0
-    assert second.speed == (10, 10, 10)
-    assert second.position[0] - first.position[0] == pytest.approx(9000 * dt, rel=0.1, abs=30)
+    second = wire.read(101)
+    dt = (board_time(second) - board_time(first)) / 1000.0
+    assert [velocity(second, m) for m in range(3)] == [10, 10, 10]
+    # turning positive, the encoder counts down
+    assert position(first, 0) - position(second, 0) == pytest.approx(9000 * dt, rel=0.1, abs=30)
     time.sleep(0.5)  # no refresh: the firmware stops the motors after 200 ms
     wire.send(request(0))
-    third = ea09.decode_reply(wire.read(101))
-    moved = third.position[0] - second.position[0]
+    third = wire.read(101)
+    moved = position(second, 0) - position(third, 0)
     assert moved == pytest.approx(9000 * 0.2, rel=0.15)
 
 
 def test_board_negative_direction(board: tuple[Ea09Emulator, Wire]) -> None:
     emu, wire = board
     wire.send(request(5, positive=False))
-    r = ea09.decode_reply(wire.read(101))
-    assert r.speed == (-5, -5, -5)
+    first = wire.read(101)
+    assert [velocity(first, m) for m in range(3)] == [-5, -5, -5]
     assert emu.last_request.rpm == (-135.0, -135.0, -135.0)
+    time.sleep(0.05)
+    wire.send(request(5, positive=False))
+    assert position(wire.read(101), 1) > position(first, 1)  # negative turning counts up
 
 
 def test_board_faults(board: tuple[Ea09Emulator, Wire]) -> None:
@@ -125,16 +153,15 @@ def test_board_resyncs_on_request_garbage(board: tuple[Ea09Emulator, Wire]) -> N
 
 def test_board_sensors_from_the_test(board: tuple[Ea09Emulator, Wire]) -> None:
     emu, wire = board
-    emu.bumper = True
-    emu.set_distances_m([0.1, 0.2, 0.3, 0.4, 0.05, 0.1, 0.2, 0.3, 0.4])
+    emu.state.bumper = True
+    emu.set_distances_v([0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3])
     wire.send(request(0))
-    r = ea09.decode_reply(wire.read(101))
-    assert r.bumper
-    assert r.distances_m == pytest.approx([0.1, 0.2, 0.3, 0.4, 0.05, 0.1, 0.2, 0.3, 0.4],
-                                          abs=0.005)
-    emu.set_distances_v([1.3] * 9)
-    wire.send(request(0))
-    assert ea09.decode_reply(wire.read(101)).distances_m == pytest.approx([0.1] * 9, abs=0.003)
+    r = wire.read(101)
+    assert r[30] & 0x10  # slave 0 +16 bit 4
+    # sensors 0-8 on (slave, channel) (2,2) (2,1) (1,7) (1,2) (1,1) (0,1) (0,2) (0,7) (2,7)
+    where = [(56, 2), (56, 1), (35, 7), (35, 2), (35, 1), (14, 1), (14, 2), (14, 7), (56, 7)]
+    volts = [adc(r, b, c) * 2.55 / 1024 for b, c in where]
+    assert volts == pytest.approx([0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3], abs=0.003)
 
 
 def test_board_callbacks() -> None:
@@ -145,11 +172,12 @@ def test_board_callbacks() -> None:
         wire = Wire(emu.port)
         try:
             wire.send(request(4))
-            r = ea09.decode_reply(wire.read(101))
+            r = wire.read(101)
         finally:
             wire.close()
     assert seen[0] == (108.0, 108.0, 108.0)
-    assert r.bumper and r.battery_v == pytest.approx(20.0, abs=0.03) and r.position == (5, -6, 7)
+    assert r[30] & 0x10 and adc(r, 3, 2) == round(20.0 * 36.10)
+    assert [position(r, m) for m in range(3)] == [-5, 6, -7]  # sent with the opposite sign
 
 
 # ----- camera emulator over plain requests -----
@@ -217,7 +245,7 @@ def test_camera_latency_and_error_injection() -> None:
 
 # ----- coupling -----
 def test_sim_bridge_moves_the_simulated_robot() -> None:
-    bridge = SimBridge(load_mission(LAB))
+    bridge = SimBridge(make_sim(load_mission(LAB)))
     start = bridge.sim.true_pose()
     ticks0 = bridge.sensors()["positions"]
     from gridbt.kinematics import wheel_rpm

@@ -1,10 +1,13 @@
-"""Hardware in the loop on one machine: `gridbt run` on the real adapters (EA09 over a pty,
-VAPIX over loopback HTTP) against emulators coupled to the simulator. Runs in wall time."""
+"""Hardware in the loop on one machine: `gridbt run` on the real adapters against emulators
+coupled to the simulator, for each robot link: the I/O board on a pty (ea09), OpenRobotinoAPI
+1 on loopback TCP (api1) and a Robotino 4's REST API on loopback HTTP (rest); the camera is
+VAPIX beside ea09/api1 and the REST robot's /cam0 beside rest. Runs in wall time."""
 
 from __future__ import annotations
 
 import json
 import logging
+import re
 import secrets
 import threading
 import time
@@ -15,21 +18,27 @@ import pytest
 
 from gridbt import cli
 from gridbt.hw.emulators import EmulatedRobot
+from gridbt.hw.sim import make_sim
 from gridbt.mission import load_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 LAB = str(ROOT / "missions" / "lab_a_to_i.yaml")
 ENV = "GRIDBT_TEST_HIL_PASSWORD"
+#: the adapters' figures in these runs (the mission sets them; defaults of the config)
+SILENT_S, TICK_S = 0.5, 0.05
+CYCLE_S = {"ea09": 0.02, "api1": 0.03, "rest": 0.05}
 
 pytestmark = pytest.mark.hil
 
 
-@pytest.fixture
-def robot(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[EmulatedRobot, str]]:
+@pytest.fixture(params=["ea09", "api1", "rest"])
+def robot(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
+          ) -> Iterator[tuple[EmulatedRobot, str]]:
     password = "hil-" + secrets.token_hex(8)
     monkeypatch.setenv(ENV, password)
     before = set(threading.enumerate())
-    with EmulatedRobot(load_mission(LAB), password=password) as rob:
+    with EmulatedRobot(make_sim(load_mission(LAB)), base=request.param,
+                       password=password) as rob:
         yield rob, password
     end = time.monotonic() + 3.0
     while time.monotonic() < end and not set(threading.enumerate()) <= before:
@@ -39,11 +48,20 @@ def robot(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[EmulatedRobot, str]
 
 def run_args(rob: EmulatedRobot, *extra: str) -> list[str]:
     sets = [a for s in rob.overrides() for a in ("--set", s)]
-    return ["run", LAB, "--no-display", *sets, "--set", f"hardware.camera.password_env={ENV}",
-            *extra]
+    if rob.camera is not None:
+        sets += ["--set", f"hardware.camera.password_env={ENV}"]
+    return ["run", LAB, "--no-display", *sets, *extra]
 
 
-def test_lab_mission_reaches_i_through_both_emulators(
+def drive_requests(rob: EmulatedRobot) -> list[tuple[float, bool]]:
+    """(time, is zero) of every drive command the emulated robot received."""
+    if rob.model is not None:
+        return [(t, r.is_zero) for t, r in zip(rob.model.request_times, rob.model.requests)]
+    assert rob.rest is not None
+    return [(t, not any(v)) for t, v in rob.rest.drives]
+
+
+def test_lab_mission_reaches_i_through_each_driver(
         robot: tuple[EmulatedRobot, str], tmp_path: Path, capsys: pytest.CaptureFixture[str],
         caplog: pytest.LogCaptureFixture) -> None:
     rob, password = robot
@@ -56,48 +74,71 @@ def test_lab_mission_reaches_i_through_both_emulators(
     assert summary["status"] == "SUCCESS" and summary["final_node"] == "I"
     assert summary["route"] == ["A", "D", "G", "H", "I"]
     pose = rob.bridge.sim.true_pose()
-    assert abs(pose.x - 2000) < 150 and abs(pose.y - 2000) < 150  # the real robot is at I
-    assert len(rob.board.requests) > 500  # the adapter exchanged at its 20 ms cycle
-    assert rob.camera.frames_served > 50
-    assert rob.board.last_request.is_zero
-    assert any(scheme == "digest" for _, scheme, _ in rob.camera.log)
+    assert abs(pose.x - 2000) < 150 and abs(pose.y - 2000) < 150  # the robot really is at I
+    drives = drive_requests(rob)
+    assert len(drives) > 15 / CYCLE_S[rob.kind] * 0.8  # the adapter drove at its cycle
+    assert drives[-1][1]  # the last command on the link was zero
+    frames = rob.camera.frames_served if rob.camera else rob.rest.frames_served
+    assert frames > 50
+    if rob.camera is not None:
+        assert any(scheme == "digest" for _, scheme, _ in rob.camera.log)
     text = trace.read_text() + out.out + out.err + caplog.text
     assert password not in text
 
 
-def test_silent_board_mid_edge_fails_the_run(robot: tuple[EmulatedRobot, str],
-                                             capsys: pytest.CaptureFixture[str]) -> None:
-    rob, _ = robot
-    went_silent: list[float] = []
-    n_before: list[int] = []
-    stop = threading.Event()
+def last_t(trace: Path) -> float:
+    lines = trace.read_text().strip().splitlines()
+    return json.loads(lines[-1])["t"] if lines else 0.0
 
-    def silence_mid_edge() -> None:
+
+@pytest.mark.parametrize("fault", ["killed", "silent"])
+def test_losing_the_robot_mid_edge_ends_the_mission(
+        robot: tuple[EmulatedRobot, str], fault: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    rob, _ = robot
+    trace = tmp_path / "trace.jsonl"
+    at: list[float] = []       # trace time of the fault
+    when: list[float] = []     # wall time of the fault
+    stop = threading.Event()
+    link = {"ea09": rob.board, "api1": rob.api1, "rest": rob.rest}[rob.kind]
+
+    def fault_mid_edge() -> None:
         start_y = rob.bridge.sim.true_pose().y
         while not stop.is_set():
             if rob.bridge.sim.true_pose().y - start_y > 300:  # driving A -> D
-                n_before.append(len(rob.board.requests))
-                went_silent.append(time.monotonic())
-                rob.board.silent = True
+                at.append(last_t(trace))
+                when.append(time.monotonic())
+                if fault == "silent":
+                    link.silent = True
+                else:
+                    link.close()
                 return
-            time.sleep(0.01)
+            time.sleep(0.005)
 
-    watcher = threading.Thread(target=silence_mid_edge)
+    watcher = threading.Thread(target=fault_mid_edge)
     watcher.start()
     try:
-        t0 = time.monotonic()
-        rc = cli.main(run_args(rob))
-        elapsed = time.monotonic() - t0
+        rc = cli.main(run_args(rob, "--trace", str(trace)))
     finally:
         stop.set()
         watcher.join()
     err = capsys.readouterr().err
-    assert went_silent, "the robot never got 300 mm along the first edge"
+    assert at, "the robot never got 300 mm along the first edge"
     assert rc == 1
-    assert "I/O board not responding" in err and rob.port in err
-    assert elapsed < went_silent[0] - t0 + 3.0  # the mission stopped promptly
-    after = rob.board.requests[n_before[0]:]
-    assert not after or after[-1].is_zero
-    times = rob.board.request_times[n_before[0]:]
-    late = [r for r, t in zip(after, times) if t > went_silent[0] + 0.6]
-    assert all(r.is_zero for r in late)  # once the error latched, only zero set-points
+    # the reason names the link: the board's port, the robot's host:port, the robot's URL
+    # (on a Robotino 4 the camera is the robot's own, so whichever notices first names it)
+    name = {"ea09": f"I/O board.*{getattr(link, 'port', '')}",
+            "api1": f"robot at 127.0.0.1:{getattr(link, 'port', '')}",
+            "rest": f"(robot|camera) at {getattr(link, 'url', '')}"}[rob.kind]
+    assert re.search(f"mission failed: {name}", err), err
+    records = [json.loads(line) for line in trace.read_text().splitlines()]
+    end = records[-1]
+    assert end["status"] == "FAILURE" and re.match(name, end["reason"])
+    assert end["setpoint"] == [0.0, 0.0, 0.0]
+    # within silent_ms and a cycle of the link (plus the tick that reads it and the tick of
+    # slack in knowing when the fault came)
+    print(f"{rob.kind} {fault}: mission ended {end['t'] - at[0]:.3f} s after the fault")
+    assert end["t"] - at[0] <= SILENT_S + CYCLE_S[rob.kind] + 2 * TICK_S + 0.05, \
+        (end["t"] - at[0], end["reason"])
+    late = [zero for t, zero in drive_requests(rob) if t > when[0] + SILENT_S + 0.1]
+    assert all(late)  # once the error latched, only zero set-points went out

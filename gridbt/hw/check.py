@@ -200,8 +200,8 @@ class WheelResult:
 
 
 def check_wheels(cfg: BaseConfig, start_pose: Pose | None = None, *, rpm: float = 300.0,
-                 seconds: float = 1.0, should_stop: Callable[[], bool] = lambda: False
-                 ) -> list[WheelResult]:
+                 seconds: float = 1.0, settle_s: float = 0.3,
+                 should_stop: Callable[[], bool] = lambda: False) -> list[WheelResult]:
     """Turn each wheel alone at `rpm` for `seconds` (the bumper or `should_stop()` ends it),
     then report per wheel the sign of the speed and of the encoder change. Always stops."""
     base = open_base(cfg, start_pose)
@@ -229,7 +229,7 @@ def check_wheels(cfg: BaseConfig, start_pose: Pose | None = None, *, rpm: float 
                                        for j in range(3) if j != i))
                 time.sleep(0.02)
             base.stop()
-            time.sleep(0.3)  # let the wheel come to rest before reading where it got to
+            time.sleep(settle_s)  # let the wheel come to rest before reading where it got to
             after = base.read().extra["motor_ticks"][i]
             half = speeds[len(speeds) // 2:] or [0.0]
             results.append(WheelResult(i, rpm, float(statistics.median(half)),

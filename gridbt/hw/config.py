@@ -129,7 +129,7 @@ class RestConfig:
     """`hardware.base` with `driver: rest`: a Robotino 4 over its REST API (JSON over HTTP)."""
 
     driver: Literal["rest"] = doc("the robot link: ea09, api1 or rest")
-    url: str = doc("the robot's base URL, e.g. http://192.0.2.10 (no default)")
+    url: str = doc("the robot's base URL, http://ADDRESS (no default)")
     cycle_ms: float = doc("omnidrive and sensor poll period, ms (the robot stops after 200 ms "
                           "without omnidrive)", 50.0, gt=0, le=100)
     power_period_ms: float = doc("power-management poll period, ms (1-2 Hz)", 700.0, ge=500,
@@ -167,8 +167,8 @@ class VapixConfig:
     """`hardware.camera` with `driver: vapix`: an AXIS camera over VAPIX HTTP."""
 
     driver: Literal["vapix"] = doc("the camera: vapix or rest")
-    url: str = doc("camera base URL, e.g. http://192.0.2.20 (no default, no credentials)")
-    user: str | None = doc("user name for Basic/Digest auth (none: no credentials)", None)
+    url: str = doc("camera base URL, http://ADDRESS (no default, no credentials)")
+    user: str | None = doc("user name for Basic/Digest auth (null: no credentials)", "root")
     password_env: str = doc("environment variable holding the camera password",
                             "GRIDBT_CAMERA_PASSWORD")
     resolution: str = doc("image size asked for; must match the calibration", "160x120")

@@ -180,11 +180,13 @@ def decode_request(frame: bytes) -> Request:
             brake.append(off)
             reset.append(bool(frame[o + 1] & 0x08))
             rpm.append((s * RPM_PER_SPEED if pos else -s * RPM_PER_SPEED) if off else 0.0)
-    pid = tuple(tuple(frame[4 + 10 * b + 7:4 + 10 * b + 10]) for b in range(4))
+    pid = tuple((frame[o + 7], frame[o + 8], frame[o + 9]) for o in (4, 14, 24, 34))
     return Request(
-        rpm=tuple(rpm), speed=tuple(speed), positive=tuple(positive), brake_off=tuple(brake),
-        reset_position=tuple(reset), digital_outputs=dout & 0xFF, relays=relays,
-        power_output=frame[34 + 2], shutdown=bool(frame[3] & MASTER_SHUTDOWN), pid=pid,
+        rpm=(rpm[0], rpm[1], rpm[2]), speed=(speed[0], speed[1], speed[2]),
+        positive=(positive[0], positive[1], positive[2]),
+        brake_off=(brake[0], brake[1], brake[2]), reset_position=(reset[0], reset[1], reset[2]),
+        digital_outputs=dout & 0xFF, relays=relays, power_output=frame[34 + 2],
+        shutdown=bool(frame[3] & MASTER_SHUTDOWN), pid=pid,
     )
 
 
@@ -402,7 +404,7 @@ class FrameParser:
     def feed(self, data: bytes) -> list[bytes]:
         """Add received bytes; return the complete, well-framed frames found so far."""
         self._buf += data
-        frames = []
+        frames: list[bytes] = []
         while True:
             i = self._buf.find(HEAD)
             if i < 0:

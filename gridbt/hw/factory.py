@@ -134,7 +134,8 @@ def open_hardware(
     clock = clock or WallClock()
     base = open_base(base_cfg, start_pose, clock)
     try:
-        camera: Camera = open_camera(cam_cfg, base=base_cfg, size=tuple(camera_resolution),
+        size = (int(camera_resolution[0]), int(camera_resolution[1]))
+        camera: Camera = open_camera(cam_cfg, base=base_cfg, size=size,
                                      calibration_name=calibration_name, clock=clock)
         if latest:
             camera = LatestFrameCamera(camera, cam_cfg.first_frame_timeout_s)

@@ -126,6 +126,7 @@ class RestBase:
         self.raw: dict[str, str] = {}
         self.versions: dict[str, str] = {}
         self._closed = False
+        self._thread: threading.Thread | None = None
         self._read_versions()
         self._last_ok = self.clock.now()
         self._thread = threading.Thread(target=self._run, name=f"rest {self.url}", daemon=True)
@@ -152,12 +153,16 @@ class RestBase:
 
     # -- HTTP --
     def _request(self, method: str, path: str, body: Any = None) -> requests.Response:
+        # never wait past the moment the link counts as silent: the error is due then
+        timeout = self.timeout_s
+        if self._thread is not None and not self._stopping.is_set():
+            timeout = min(timeout, max(0.02, self._last_ok + self.silent_s - self.clock.now()))
         try:
             resp = self._session.request(method, f"{self.url}{path}", params={"sid": self.sid},
-                                         json=body, timeout=self.timeout_s)
+                                         json=body, timeout=timeout)
         except requests.Timeout:
             raise _Transient(f"{method} {path}: no answer within "
-                             f"{self.timeout_s * 1000:.0f} ms") from None
+                             f"{timeout * 1000:.0f} ms") from None
         except requests.RequestException as exc:
             raise _Transient(f"{method} {path}: {short_reason(exc)}") from None
         if resp.status_code >= 500:
@@ -220,7 +225,8 @@ class RestBase:
         self.stop()
         self._stopping.set()
         self._wake.set()
-        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+        if (self._thread is not None and self._thread.is_alive()
+                and threading.current_thread() is not self._thread):
             self._thread.join(timeout=2.0 + 6 * self.timeout_s)
         try:
             self._post_velocity((0.0, 0.0, 0.0))

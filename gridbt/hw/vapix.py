@@ -1,4 +1,4 @@
-"""The AXIS camera over VAPIX HTTP (SPEC §9): snapshots (BMP, JPEG) or an MJPEG stream.
+"""The AXIS camera over VAPIX HTTP: snapshots (BMP, JPEG) or an MJPEG stream.
 
 Auth is negotiated from the first 401 (Basic or Digest); the password is handed in by the
 caller (read from the environment variable the mission names) and never printed, logged
@@ -17,6 +17,7 @@ import struct
 import threading
 import time
 from collections.abc import Mapping
+from typing import Any
 from urllib.parse import urlsplit
 
 import cv2
@@ -186,7 +187,7 @@ class VapixCamera:
         self._auth = cls(self.user, self._password.reveal())
         self.auth_scheme = scheme
 
-    def get(self, path: str, params: Mapping[str, object] | None = None,
+    def get(self, path: str, params: Mapping[str, Any] | None = None,
             stream: bool = False) -> requests.Response:
         """GET with auth negotiation and bounded retries; returns a 200 response."""
         attempts, last = 0, ""

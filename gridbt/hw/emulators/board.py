@@ -73,7 +73,11 @@ def read_request(frame: bytes) -> BoardRequest | None:
     """The board's reading of a 47-byte request; None when it is not one."""
     if len(frame) != 47 or frame[0:3] != b"REC" or frame[44:47] != b"rec":
         return None
-    rpm, speed, positive, brake_off, reset = [], [], [], [], []
+    rpm: list[float] = []
+    speed: list[int] = []
+    positive: list[bool] = []
+    brake_off: list[bool] = []
+    reset: list[bool] = []
     for motor in range(3):
         block = 4 + 10 * motor
         released = bool(frame[block] & 0b1)
@@ -84,8 +88,10 @@ def read_request(frame: bytes) -> BoardRequest | None:
         speed.append(magnitude)
         reset.append(bool(frame[block + 1] & 0b1000))
         rpm.append(0.0 if not released else (27.0 if forward else -27.0) * magnitude)
-    return BoardRequest(tuple(rpm), tuple(speed), tuple(positive), tuple(brake_off),
-                        tuple(reset), bool(frame[3] & 0b10))  # type: ignore[arg-type]
+    return BoardRequest((rpm[0], rpm[1], rpm[2]), (speed[0], speed[1], speed[2]),
+                        (positive[0], positive[1], positive[2]),
+                        (brake_off[0], brake_off[1], brake_off[2]), (reset[0], reset[1], reset[2]),
+                        bool(frame[3] & 0b10))
 
 
 def _adc(buf: bytearray, block: int, channel: int, value: float) -> None:

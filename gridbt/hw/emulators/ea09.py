@@ -33,7 +33,7 @@ class _RequestSplitter:
 
     def feed(self, data: bytes) -> list[bytes]:
         self.buf += data
-        out = []
+        out: list[bytes] = []
         while True:
             start = self.buf.find(b"REC")
             if start < 0:
