@@ -1,4 +1,4 @@
-"""The AXIS camera over VAPIX HTTP (SPEC §9): snapshots (BMP, JPEG) or an MJPEG stream.
+"""The AXIS camera over VAPIX HTTP: snapshots (BMP, JPEG) or an MJPEG stream.
 
 Auth is negotiated from the first 401 (Basic or Digest); the password is handed in by the
 caller (read from the environment variable the mission names) and never printed, logged
@@ -17,6 +17,7 @@ import struct
 import threading
 import time
 from collections.abc import Mapping
+from typing import Any
 from urllib.parse import urlsplit
 
 import cv2
@@ -61,7 +62,7 @@ class _Retry(Exception):
     """A failure worth another attempt (timeout, connection, 5xx, corrupt image)."""
 
 
-def _short(exc: BaseException) -> str:
+def short_reason(exc: BaseException) -> str:
     """The gist of a requests/urllib3 error, without the long connection-pool text."""
     text = str(exc)
     for needle, gist in (("refused", "connection refused"), ("timed out", "timed out"),
@@ -186,7 +187,7 @@ class VapixCamera:
         self._auth = cls(self.user, self._password.reveal())
         self.auth_scheme = scheme
 
-    def get(self, path: str, params: Mapping[str, object] | None = None,
+    def get(self, path: str, params: Mapping[str, Any] | None = None,
             stream: bool = False) -> requests.Response:
         """GET with auth negotiation and bounded retries; returns a 200 response."""
         attempts, last = 0, ""
@@ -215,9 +216,9 @@ class VapixCamera:
                 last = (f"no answer within {self.timeout[0]:g} s (connect) / "
                         f"{self.timeout[1]:g} s (read)")
             except requests.ConnectionError as exc:
-                last = f"cannot connect ({_short(exc)})"
+                last = f"cannot connect ({short_reason(exc)})"
             except requests.RequestException as exc:
-                last = f"request failed ({_short(exc)})"
+                last = f"request failed ({short_reason(exc)})"
             except _Retry as exc:
                 last = str(exc)
             attempts += 1
@@ -343,7 +344,7 @@ class VapixCamera:
                     EOFError) as exc:
                 self._close_stream()
                 attempts += 1
-                reason = str(exc) if isinstance(exc, _Retry | EOFError) else _short(exc)
+                reason = str(exc) if isinstance(exc, _Retry | EOFError) else short_reason(exc)
                 if attempts > self.retries:
                     raise CameraError(f"camera at {self.host}: MJPEG stream failed after "
                                       f"{attempts} attempts: {reason}") from None
