@@ -8,6 +8,13 @@ The optimal planners also report ties: every other route of the same optimal cos
 are found by walking back from the goal over "tight" in-edges (dist[u] + w == dist[v])
 of the planner's own distance labels, so they cost little beyond the search itself; at
 most MAX_TIES are listed (`ties_truncated` says when more exist).
+
+Among routes of equal cost every planner takes the one with the fewest turns (quarter
+turns, a U-turn counts two, including the turn from the start heading and the final turn
+to the goal heading), then the first in the order ties are listed: on an open grid a
+staircase and an L-shaped route cost the same, but on a robot every turn costs seconds.
+The choice is a small dynamic programme over the same tight edges, run only when a tie
+exists.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ import numpy as np
 from gridbt.control import ControlConfig
 from gridbt.errors import InputError
 from gridbt.grid import Grid
-from gridbt.motions import compass_index, diagonal_error, edge_compass
+from gridbt.motions import AXIS_TOL_DEG, compass_index, diagonal_error, edge_compass
 
 #: At most this many tie routes are reported per plan.
 MAX_TIES = 100
@@ -155,6 +162,92 @@ def _csr_preds(rev: Any) -> Callable[[int], list[tuple[int, float]]]:
     return preds
 
 
+# ----- tie-break: fewest turns among equal-cost routes ------------------------------------
+def _heading_of(grid: Grid) -> Callable[[int, int], float]:
+    """Heading (deg, CCW from east) of the segment u→v: the compass direction within tolerance."""
+    static = _STATIC.setdefault(grid, {})
+    if "xy" not in static:
+        static["xy"] = grid.xy.tolist()
+    xy = static["xy"]
+
+    def heading(u: int, v: int) -> float:
+        (xa, ya), (xb, yb) = xy[u], xy[v]
+        deg = math.degrees(math.atan2(yb - ya, xb - xa)) % 360.0
+        k = round(deg / 90.0)
+        return (k % 4) * 90.0 if abs(deg - k * 90.0) <= AXIS_TOL_DEG else deg
+
+    return heading
+
+
+def _quarters(a_deg: float | None, b_deg: float) -> float:
+    """Turn from heading a to heading b in quarter turns (0..2; no turn when a is None)."""
+    if a_deg is None:
+        return 0.0
+    return abs((b_deg - a_deg + 180.0) % 360.0 - 180.0) / 90.0
+
+
+def _fewest_turns(
+    grid: Grid,
+    s: int,
+    t: int,
+    dist: Callable[[int], float],
+    preds: Callable[[int], list[tuple[int, float]]],
+    start_heading: float | None,
+    goal_heading: float | None,
+) -> list[int] | None:
+    """The optimal route with the fewest quarter turns, lowest node indices first on a tie.
+
+    Works on the tight in-edges (dist[u] + w == dist[v]) that lead back from t: exactly the
+    edges of optimal routes. A backward pass gives, per tight edge, the fewest quarter turns
+    from arriving over it to the goal; a forward walk then takes, at each node, the lowest
+    next node that keeps that minimum. None when the labels do not form such a graph.
+    Pure Python, O(nodes on optimal routes): ~30 µs a node, so 0.3 s for an open 100×100
+    grid corner to corner; with random weights optimal routes are nearly unique.
+    """
+    h = _heading_of(grid)
+    into: dict[int, list[int]] = {}
+    stack, queued = [t], {t}
+    while stack:
+        v = stack.pop()
+        dv = dist(v)
+        tol = _tol(dv)
+        ins = sorted(u for u, w in preds(v) if abs(dist(u) + w - dv) <= tol)
+        into[v] = ins
+        fresh = [u for u in ins if u not in queued]
+        queued.update(fresh)
+        stack.extend(fresh)
+    if s not in into:
+        return None
+    out: dict[int, list[int]] = {v: [] for v in into}
+    for v, ins in into.items():
+        for u in ins:
+            out[u].append(v)
+    for v in out:
+        out[v].sort()
+    togo: dict[tuple[int, int], float] = {}
+    for v in sorted(into, key=dist, reverse=True):  # the goal side first
+        for u in into[v]:
+            hin = h(u, v)
+            if v == t:
+                togo[u, v] = 0.0 if goal_heading is None else _quarters(hin, goal_heading)
+                continue
+            nxt = [_quarters(hin, h(v, w)) + togo[v, w] for w in out[v] if (v, w) in togo]
+            if not nxt:
+                return None
+            togo[u, v] = min(nxt)
+    route, hin = [s], start_heading
+    while route[-1] != t:
+        v = route[-1]
+        options = [(_quarters(hin, h(v, w)) + togo[v, w], w) for w in out[v] if (v, w) in togo]
+        if not options or len(route) > len(into):
+            return None
+        least = min(c for c, _ in options)
+        w = min(w for c, w in options if c <= least + 1e-9)
+        hin = h(v, w)
+        route.append(w)
+    return route
+
+
 def _finish(
     grid: Grid,
     planner: str,
@@ -165,49 +258,72 @@ def _finish(
     expanded: int,
     dist: Callable[[int], float],
     with_ties: bool,
+    start_heading: float | None = None,
+    goal_heading: float | None = None,
 ) -> PlanResult:
-    """Assemble a successful optimal result, with ties from the planner's labels."""
+    """Assemble a successful optimal result: fewest turns among ties, ties from the labels."""
+    preds = _csr_preds(grid.csr(reverse=True))
+    limit = MAX_TIES + 2 if with_ties else 2
+    paths, truncated = _tie_paths([t], s, dist, preds, lambda v: v, limit)
+    if len(paths) > 1:
+        better = _fewest_turns(grid, s, t, dist, preds, start_heading, goal_heading)
+        if better is not None:
+            route_idx = better
     ties: list[list[str]] = []
-    truncated = False
     if with_ties:
-        preds = _csr_preds(grid.csr(reverse=True))
-        paths, truncated = _tie_paths([t], s, dist, preds, lambda v: v, MAX_TIES + 1)
         own = tuple(route_idx)
         others = sorted(p for p in paths if p != own)
         truncated = truncated or len(others) > MAX_TIES
         ties = [[grid.names[i] for i in p] for p in others[:MAX_TIES]]
+    else:
+        truncated = False
     return PlanResult(True, [grid.names[i] for i in route_idx], float(cost), expanded, ties,
                       None, planner, truncated)
 
 
 # ----- greedy ---------------------------------------------------------------------------
-def greedy(grid: Grid, start: str, goal: str, **_: Any) -> PlanResult:
-    """From each node take the cheapest unblocked edge to an unvisited node; a dead end fails."""
+def greedy(grid: Grid, start: str, goal: str, *, start_heading: float | None = None,
+           **_: Any) -> PlanResult:
+    """From each node take the cheapest unblocked edge to an unvisited node; a dead end fails.
+
+    Between edges of equal weight it keeps the heading (fewest quarter turns), then takes
+    the lowest node index.
+    """
     s, t = grid.node_index(start), grid.node_index(goal)
     if s == t:
         return PlanResult(True, [], 0.0, 0, planner="greedy")
     indptr, indices, data = _lists(grid)
+    heading = _heading_of(grid)
     route, visited, cost = [s], {s}, 0.0
+    hin = start_heading
     while route[-1] != t:
         u = route[-1]
-        best = None
+        best: tuple[float, float, int] | None = None  # (weight, quarter turns, node)
         for j in range(indptr[u], indptr[u + 1]):
             v, w = indices[j], data[j]
-            if v not in visited and (best is None or w < best[1]):
-                best = (v, w)
+            if v in visited:
+                continue
+            q = _quarters(hin, heading(u, v))
+            if best is None or w < best[0] - _tol(w) or (abs(w - best[0]) <= _tol(w)
+                                                        and q < best[1] - 1e-9):
+                best = (w, q, v)
         if best is None:
             names = " ".join(grid.names[i] for i in route)
             return _fail("greedy", f"dead end at {grid.names[u]}: no unblocked edge to an "
                          f"unvisited node (route so far {names})", len(route))
-        route.append(best[0])
-        visited.add(best[0])
-        cost += best[1]
+        w, _, v = best
+        hin = heading(u, v)
+        route.append(v)
+        visited.add(v)
+        cost += w
     return PlanResult(True, [grid.names[i] for i in route], cost, len(route) - 1, [], None,
                       "greedy")
 
 
 # ----- dijkstra -------------------------------------------------------------------------
-def dijkstra(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
+def dijkstra(grid: Grid, start: str, goal: str, *, ties: bool = True,
+            start_heading: float | None = None, goal_heading: float | None = None,
+            **_: Any) -> PlanResult:
     """Cheapest route via scipy.sparse.csgraph.dijkstra (C speed); expanded = nodes settled."""
     from scipy.sparse.csgraph import dijkstra as sp_dijkstra
 
@@ -219,11 +335,13 @@ def dijkstra(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) 
     if not np.isfinite(dist[t]):
         return _unreachable(grid, "dijkstra", s, t, expanded)
     return _finish(grid, "dijkstra", s, t, _walk_back(pred, s, t), float(dist[t]), expanded,
-                   lambda v: float(dist[v]), ties)
+                   lambda v: float(dist[v]), ties, start_heading, goal_heading)
 
 
 # ----- bfs ------------------------------------------------------------------------------
-def bfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
+def bfs(grid: Grid, start: str, goal: str, *, ties: bool = True,
+       start_heading: float | None = None, goal_heading: float | None = None,
+       **_: Any) -> PlanResult:
     """Level by level from the start, keeping the cheapest arrival per node until none improves."""
     s, t = grid.node_index(start), grid.node_index(goal)
     if s == t:
@@ -250,11 +368,13 @@ def bfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> Pl
     if t not in dist:
         return _unreachable(grid, "bfs", s, t, expanded)
     return _finish(grid, "bfs", s, t, _walk_back(parent, s, t), dist[t], expanded,
-                   lambda v: dist.get(v, INF), ties)
+                   lambda v: dist.get(v, INF), ties, start_heading, goal_heading)
 
 
 # ----- dfs ------------------------------------------------------------------------------
-def dfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
+def dfs(grid: Grid, start: str, goal: str, *, ties: bool = True,
+       start_heading: float | None = None, goal_heading: float | None = None,
+       **_: Any) -> PlanResult:
     """Depth first, cheapest edge first, pruning by best arrival and by bound + admissible h.
 
     Optimal when it finishes; exponential in the worst case, so it gives up (a failure with
@@ -302,7 +422,7 @@ def dfs(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> Pl
     if best_route is None:
         return _unreachable(grid, "dfs", s, t, expanded)
     return _finish(grid, "dfs", s, t, best_route, bound, expanded,
-                   lambda v: best.get(v, INF), ties)
+                   lambda v: best.get(v, INF), ties, start_heading, goal_heading)
 
 
 # ----- astar ----------------------------------------------------------------------------
@@ -348,7 +468,9 @@ def _route_cost(grid: Grid, route: list[int]) -> float:
     return cost
 
 
-def astar(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> PlanResult:
+def astar(grid: Grid, start: str, goal: str, *, ties: bool = True,
+         start_heading: float | None = None, goal_heading: float | None = None,
+         **_: Any) -> PlanResult:
     """A* with h = straight-line distance × the grid's smallest weight/mm (consistent).
 
     A heapq best-first search first (cheap when few nodes need expanding); past its budget
@@ -365,7 +487,8 @@ def astar(grid: Grid, start: str, goal: str, *, ties: bool = True, **_: Any) -> 
     route, cost, expanded, label = out
     if route is None:
         return _unreachable(grid, "astar", s, t, expanded)
-    return _finish(grid, "astar", s, t, route, cost, expanded, label, ties)
+    return _finish(grid, "astar", s, t, route, cost, expanded, label, ties, start_heading,
+                   goal_heading)
 
 
 #: The heapq A* hands over to the scipy one after min(MAX, nodes // DIV) expansions, and is
@@ -525,6 +648,71 @@ def _state_graph(grid: Grid, control: ControlConfig):
     return grid._cache[key]
 
 
+def _fewest_turns_states(
+    src: int,
+    targets: dict[int, float],
+    dist: Callable[[int], float],
+    preds: Callable[[int], list[tuple[int, float]]],
+) -> list[int] | None:
+    """`fastest`'s tie-break over (node, heading) states (state = node·4 + compass index).
+
+    Like `_fewest_turns`, on the tight state edges that lead back to the goal states
+    (`targets`: goal state -> quarter turns of its final turn): a change of state at the
+    same node is one quarter turn. Returns the node route with the fewest quarter turns,
+    the lowest next node first on a tie; None when the labels do not form such a graph.
+    """
+    into: dict[int, list[int]] = {}
+    stack, queued = list(targets), set(targets)
+    while stack:
+        v = stack.pop()
+        dv = dist(v)
+        tol = _tol(dv)
+        ins = sorted(u for u, w in preds(v) if abs(dist(u) + w - dv) <= tol)
+        into[v] = ins
+        fresh = [u for u in ins if u not in queued]
+        queued.update(fresh)
+        stack.extend(fresh)
+    if src not in into:
+        return None
+    out: dict[int, list[int]] = {v: [] for v in into}
+    for v, ins in into.items():
+        for u in ins:
+            out[u].append(v)
+    togo: dict[int, float] = {}
+    for v in sorted(into, key=dist, reverse=True):
+        options = [float(u // 4 == v // 4) + togo[u] for u in out[v] if u in togo]
+        if v in targets:
+            options.append(targets[v])
+        if not options:
+            return None
+        togo[v] = min(options)
+    route, state = [src // 4], src
+    while not (state in targets and togo[state] >= targets[state] - 1e-9):
+        # every state at this node reachable by turns that keep the minimum, then a drive
+        here, frontier, drives = {state}, [state], []
+        while frontier:
+            x = frontier.pop()
+            for y in out[x]:
+                step = float(y // 4 == x // 4)
+                if y not in togo or abs(step + togo[y] - togo[x]) > 1e-9:
+                    continue
+                if y // 4 == x // 4:
+                    if y not in here:
+                        here.add(y)
+                        frontier.append(y)
+                else:
+                    drives.append((y // 4, y))
+            if x in targets and abs(targets[x] - togo[x]) <= 1e-9 and x != state:
+                drives.append((-1, x))  # turning here finishes the route at the goal
+        if not drives or len(route) > len(into):
+            return None
+        node, state = min(drives)
+        if node < 0:
+            break
+        route.append(node)
+    return route
+
+
 def fastest(
     grid: Grid,
     start: str,
@@ -565,15 +753,21 @@ def fastest(
     for st in states[1:]:
         if st // 4 != route_idx[-1]:
             route_idx.append(st // 4)
+    targets = {t * 4 + k: final_turn(k) / turn for k in range(4)
+               if abs(totals[k] - best) <= _tol(best)}
+    preds = _csr_preds(rev)
+    paths, truncated = _tie_paths(list(targets), src_state, lambda v: float(dist[v]), preds,
+                                  lambda st: st // 4, MAX_TIES + 2 if ties else 2)
+    if len(paths) > 1:
+        better = _fewest_turns_states(src_state, targets, lambda v: float(dist[v]), preds)
+        route_idx = better if better is not None else route_idx
     tie_list: list[list[str]] = []
-    truncated = False
     if ties:
-        targets = [t * 4 + k for k in range(4) if abs(totals[k] - best) <= _tol(best)]
-        paths, truncated = _tie_paths(targets, src_state, lambda v: float(dist[v]), _csr_preds(rev),
-                                      lambda st: st // 4, MAX_TIES + 1)
         others = sorted(p for p in paths if p != tuple(route_idx))
         truncated = truncated or len(others) > MAX_TIES
         tie_list = [[grid.names[i] for i in p] for p in others[:MAX_TIES]]
+    else:
+        truncated = False
     return PlanResult(True, [grid.names[i] for i in route_idx], best, expanded, tie_list,
                       None, "fastest", truncated)
 

@@ -80,19 +80,33 @@ def test_optimal_planners_match_networkx_with_exact_ties(case):
         assert r.ties == sorted(r.ties)
 
 
+def direction(grid: Grid, a: str, b: str) -> float:
+    """Heading of the edge a→b, degrees CCW from east."""
+    (xa, ya), (xb, yb) = grid.position(a), grid.position(b)
+    return math.degrees(math.atan2(yb - ya, xb - xa)) % 360.0
+
+
+def quarter_turns(a: float, b: float) -> int:
+    """Quarter turns from heading a to heading b (a U-turn counts two)."""
+    return round(abs((b - a + 180.0) % 360.0 - 180.0) / 90.0)
+
+
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grids(), st.sampled_from(HEADINGS))
 def test_greedy_matches_a_reference_walk(case, h0):
     grid, s, t = case
     r = plan_from(grid, "greedy", s, h0, t)
     g = to_nx(grid)
-    route = [s]
+    route, heading = [s], h0
     while route[-1] != t:
-        options = [(d["weight"], grid.index[v], v) for v, d in g[route[-1]].items()
-                   if v not in route]
+        u = route[-1]
+        options = [(d["weight"], quarter_turns(heading, direction(grid, u, v)), grid.index[v], v)
+                   for v, d in g[u].items() if v not in route]
         if not options:
             break
-        route.append(min(options)[2])
+        v = min(options)[3]
+        heading = direction(grid, u, v)
+        route.append(v)
     assert r.ok == (route[-1] == t)
     if r.ok:
         assert r.route == route
@@ -167,6 +181,49 @@ def test_fastest_matches_networkx_state_graph(case, h0, hg, speed, turn):
     every = [tuple(r.route)] + [tuple(x) for x in r.ties]
     assert len(every) == len(set(every))
     assert set(every) == optimal
+
+
+def turns_along(grid: Grid, route: tuple[str, ...], h0: float, hg: float | None) -> int:
+    """Quarter turns a robot makes along a route: from h0, at every corner, to hg at the end."""
+    heading, total = h0, 0
+    for a, b in zip(route[:-1], route[1:], strict=True):
+        d = direction(grid, a, b)
+        total += quarter_turns(heading, d)
+        heading = d
+    return total + (0 if hg is None else quarter_turns(heading, hg))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grids(), st.sampled_from(HEADINGS), st.sampled_from((None,) + HEADINGS))
+def test_ties_break_by_fewest_turns_then_listing_order(case, h0, hg):
+    grid, s, t = case
+    g = to_nx(grid)
+    if not nx.has_path(g, s, t):
+        return
+    for name in OPTIMAL + ("fastest",):
+        r = plan_from(grid, name, s, h0, t, hg)
+        every = [tuple(r.route)] + [tuple(x) for x in r.ties]
+        fewest = min(turns_along(grid, p, h0, hg) for p in every)
+        order = [tuple(grid.index[n] for n in p) for p in every if
+                 turns_along(grid, p, h0, hg) == fewest]
+        assert turns_along(grid, tuple(r.route), h0, hg) == fewest, name
+        assert tuple(grid.index[n] for n in r.route) == min(order), name
+        quick = plan_from(grid, name, s, h0, t, hg, ties=False)
+        assert quick.route == r.route and quick.ties == [], name
+
+
+def test_open_grid_corner_to_corner_takes_one_turn():
+    grid = Grid.from_layout(10, 10, name="open10")
+    for name in PLANNERS:
+        for h0 in HEADINGS:
+            r = plan_from(grid, name, "r0c0", h0, "r9c9")
+            assert r.ok and len(r.route) == 19, name
+            motions = route_motions(grid, r.route, h0).motions
+            corners = turns_along(grid, tuple(r.route), h0, None) - turns_along(
+                grid, tuple(r.route[:2]), h0, None)
+            assert corners <= 1, (name, h0, motions)
+            if name not in ("greedy", "fastest"):
+                assert len(r.ties) == planning.MAX_TIES and r.ties_truncated
 
 
 def test_every_planner_is_registered():
