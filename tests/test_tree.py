@@ -1,17 +1,11 @@
-"""The mission tree's shape (DESIGN.md), its names, and the live display's rendering."""
+"""The mission tree's shape, its names, and re-planning's route swap (display: test_display)."""
 
 from __future__ import annotations
 
-import io
-
 import py_trees
 from py_trees.composites import Selector, Sequence
-from rich.console import Console
 
-from gridbt.behaviours.context import Operator
-from gridbt.display import KeyReader, LiveDisplay, grid_sketch
 from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
 from gridbt.tree import build_tree, planner_for
 
 
@@ -53,44 +47,3 @@ def test_install_replaces_the_route_subtree():
     assert [c.name for c in tree.route.children] == [
         "Turn right at E", "Follow line E→F", "Turn left at F", "Follow line F→I"]
     assert tree.routes[-1] == result.route
-
-
-def test_grid_sketch_marks_route_and_robot():
-    mission, _ = lab_tree()
-    text = grid_sketch(mission.grid, ["A", "D", "G", "H", "I"], {"A"}, (0.0, 500.0)).plain
-    lines = text.splitlines()
-    assert lines[0].startswith("G") and "H" in lines[0] and "I" in lines[0]
-    assert lines[-1].startswith("A") and "●" in text
-
-
-def test_live_display_renders_the_screen():
-    py_trees.blackboard.Blackboard.clear()
-    mission = load_mission("missions/lab_a_to_i.yaml")
-    shots = []
-    display = LiveDisplay(fps=1000.0)
-
-    def grab(ex):
-        if ex.ticks % 100 == 1:
-            console = Console(file=io.StringIO(), width=120, force_terminal=False)
-            console.print(display.render(ex))
-            shots.append(console.file.getvalue())
-
-    summary, _ = run_mission(mission, RunOptions(observers=[grab]))
-    assert summary.status == "SUCCESS"
-    screen = shots[-1]
-    for needle in ("battery", "odometry", "set-point", "measured", "Follow line", "Route",
-                   "24."):
-        assert needle in screen, needle
-
-
-def test_keys_drive_the_operator():
-    op = Operator()
-    keys = KeyReader(op, stream=io.StringIO())
-    keys.handle(" ")
-    assert op.paused
-    keys.handle("p")
-    assert not op.paused
-    keys.handle("q")
-    assert op.quit_requested
-    keys.start()  # not a terminal: no thread, nothing to restore
-    keys.close()
