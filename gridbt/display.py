@@ -123,12 +123,12 @@ def grid_sketch(grid: Grid, route: list[str], done_nodes: set[str],
                     canvas[r][c1], style[r][c1] = ("╎" if blocked else "│"), mark
     layout_names = all(_LAYOUT_NAME.match(n) for n in grid.names)
     names_fit = not layout_names and all(len(n) < cw or len(n) == 1 for n in grid.names)
-    on_route = set(route)
+    route_nodes = set(route)
     for name in grid.names:
         c, r = at(*grid.position(name))
         label = name if names_fit else "o"
         look = ("bold green" if name in done_nodes else
-                "bold yellow" if name in on_route else "")
+                "bold yellow" if name in route_nodes else "")
         for k, chr_ in enumerate(label):
             if c + k < width:
                 canvas[r][c + k], style[r][c + k] = chr_, look
@@ -478,10 +478,10 @@ def render_screen(ex: Executive, width: int, height: int,
     tree = tree_lines(ex.tree.root, memory, width, body_h, notes)
     lines.extend(tree)
     spare = height - len(lines) - 1
-    cell = fit_cell(grid, width, spare) if spare > 2 else None
-    if cell is not None:
+    below = fit_cell(grid, width, spare) if spare > 2 else None
+    if below is not None:
         lines.append(rule)
-        lines.extend(grid_sketch(grid, route, done, robot, cell).split("\n"))
+        lines.extend(grid_sketch(grid, route, done, robot, below).split("\n"))
     return Text("\n").join(lines[:height])
 
 

@@ -227,15 +227,16 @@ def _fewest_turns(
     togo: dict[tuple[int, int], float] = {}
     for v in sorted(into, key=dist, reverse=True):  # the goal side first
         for u in into[v]:
-            hin = h(u, v)
+            h_uv = h(u, v)
             if v == t:
-                togo[u, v] = 0.0 if goal_heading is None else _quarters(hin, goal_heading)
+                togo[u, v] = 0.0 if goal_heading is None else _quarters(h_uv, goal_heading)
                 continue
-            nxt = [_quarters(hin, h(v, w)) + togo[v, w] for w in out[v] if (v, w) in togo]
+            nxt = [_quarters(h_uv, h(v, w)) + togo[v, w] for w in out[v] if (v, w) in togo]
             if not nxt:
                 return None
             togo[u, v] = min(nxt)
-    route, hin = [s], start_heading
+    route: list[int] = [s]
+    hin: float | None = start_heading
     while route[-1] != t:
         v = route[-1]
         options = [(_quarters(hin, h(v, w)) + togo[v, w], w) for w in out[v] if (v, w) in togo]
@@ -311,11 +312,11 @@ def greedy(grid: Grid, start: str, goal: str, *, start_heading: float | None = N
             names = " ".join(grid.names[i] for i in route)
             return _fail("greedy", f"dead end at {grid.names[u]}: no unblocked edge to an "
                          f"unvisited node (route so far {names})", len(route))
-        w, _, v = best
+        weight, _turns, v = best
         hin = heading(u, v)
         route.append(v)
         visited.add(v)
-        cost += w
+        cost += weight
     return PlanResult(True, [grid.names[i] for i in route], cost, len(route) - 1, [], None,
                       "greedy")
 
