@@ -11,6 +11,7 @@ axes are turned.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,20 +22,42 @@ import numpy as np
 from gridbt.camera import CameraModel
 from gridbt.errors import InputError
 
-#: Reprojection error above which a calibration is suspect (SPEC §6).
+#: Reprojection error above which a calibration is suspect.
 GOOD_RMS_PX = 1.0
 _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
 
 
+#: Marks a file fitted without the board's place on the floor (`calib fit --origin-unknown`).
+UNPLACED = ("board position on the floor not measured (calib fit --origin-unknown): floor "
+            "points are relative to the board's first corner, not the robot")
+
+
 @dataclass(frozen=True)
 class FitReport:
-    """How a fit went: errors in pixels, the views used, warnings for the operator."""
+    """How a fit went: errors in pixels, the views used, warnings for the operator.
+
+    `checks` are (u, v, x_mm, y_mm): floor points of the check pixels, robot frame
+    (x forward, y left), or NaN where a pixel's ray misses the floor.
+    """
 
     rms_px: float                    # calibrateCamera RMS over all views (or the PnP view)
     extrinsic_rms_px: float          # reprojection RMS of the floor view with the result
     views: int
     origin_px: tuple[float, float]   # where the board origin is in the extrinsic image
     warnings: list[str] = field(default_factory=list)
+    row_end_px: tuple[float, float] = (math.nan, math.nan)  # last corner of the first row
+    checks: list[tuple[float, float, float, float]] = field(default_factory=list)
+
+
+def check_pixels(resolution: tuple[int, int]) -> list[tuple[float, float]]:
+    """Three pixels to check a calibration with a tape measure: the tape detector's near row
+    (55 of 120) at a quarter and three quarters of the width, its far row (35) in the middle."""
+    from gridbt.vision import VisionConfig
+
+    w, h = resolution
+    far, near = (r * h / 120.0 for r in VisionConfig().rows)
+    return [(round(w / 4), round(near)), (round(w / 2), round(far)),
+            (round(3 * w / 4), round(near))]
 
 
 def parse_board(text: str) -> tuple[int, int]:
@@ -75,7 +98,13 @@ def find_corners(gray: np.ndarray, board: tuple[int, int]) -> np.ndarray | None:
     ok, corners = cv2.findChessboardCorners(gray, board, flags=flags)
     if not ok:
         return None
-    corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), _SUBPIX)
+    rough = corners.reshape(board[1], board[0], 2)
+    gaps = np.concatenate([np.hypot(*np.diff(rough, axis=1).reshape(-1, 2).T),
+                           np.hypot(*np.diff(rough, axis=0).reshape(-1, 2).T)])
+    # the search window must stay inside the squares next to a corner: on a 160x120 image
+    # squares are ~10 px, and a fixed 11x11 window pulls corners towards their neighbours
+    half = int(max(2, min(5, 0.4 * float(gaps.min()))))
+    corners = cv2.cornerSubPix(gray, corners, (half, half), (-1, -1), _SUBPIX)
     return corners.reshape(-1, 2).astype(np.float64)
 
 
@@ -87,9 +116,15 @@ def _rms(obj: np.ndarray, img: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
 
 def fit(images: Sequence[np.ndarray], board: tuple[int, int], square_mm: float, *,
         names: Sequence[str] | None = None, intrinsics: CameraModel | None = None,
-        extrinsic: int = -1, origin_mm: tuple[float, float] = (0.0, 0.0),
-        rotation_deg: float = 0.0, frame: str = "rep103") -> tuple[CameraModel, FitReport]:
-    """Calibrate from grey board images; `extrinsic` indexes the view lying on the floor."""
+        extrinsic: int = -1, origin_mm: tuple[float, float] | None = (0.0, 0.0),
+        rotation_deg: float | None = 0.0,
+        frame: str = "rep103") -> tuple[CameraModel, FitReport]:
+    """Calibrate from grey board images; `extrinsic` indexes the view lying on the floor.
+
+    `origin_mm`/`rotation_deg` None: the board's place was not measured; the model is
+    marked uncalibrated (floor points relative to the board's first corner).
+    """
+    placed = origin_mm is not None and rotation_deg is not None
     if square_mm <= 0:
         raise InputError(f"--square must be positive, got {square_mm:g}")
     if not images:
@@ -143,10 +178,18 @@ def fit(images: Sequence[np.ndarray], board: tuple[int, int], square_mm: float, 
     info = {"rms_px": round(float(rms), 4), "extrinsic_rms_px": round(ext_rms, 4),
             "views": views, "board": f"{board[0]}x{board[1]}", "square_mm": float(square_mm),
             "extrinsic_image": names[ext]}
+    origin = (float(origin_mm[0]), float(origin_mm[1])) if placed else (0.0, 0.0)
     model = CameraModel((w, h), K, dist, R, tvec.ravel(), frame,  # type: ignore[arg-type]
-                        (float(origin_mm[0]), float(origin_mm[1])), float(rotation_deg), info)
+                        origin, float(rotation_deg) if placed else 0.0, info,
+                        uncalibrated=None if placed else UNPLACED)
     if model.position_mm[2] <= 0:
         raise InputError("the fitted camera is not above the floor; check --origin-mm, "
                          "--rotation-deg and --frame")
     origin_px = (float(img_pts[0, 0]), float(img_pts[0, 1]))
-    return model, FitReport(float(rms), ext_rms, views, origin_px, warnings)
+    row_end = img_pts[board[0] - 1]
+    checks = []
+    for u, v in check_pixels((w, h)):
+        p = model.unproject((u, v))
+        checks.append((float(u), float(v), *(p if p is not None else (math.nan, math.nan))))
+    return model, FitReport(float(rms), ext_rms, views, origin_px, warnings,
+                            (float(row_end[0]), float(row_end[1])), checks)

@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from gridbt import schema
-from gridbt.errors import ConfigError
+from gridbt.errors import ConfigError, InputError
 from gridbt.grid import read_yaml
 from gridbt.schema import doc
 
@@ -79,6 +79,9 @@ class _CalibFile:
     pattern_in_robot: _Pattern = doc("where the pattern lies, seen from the robot")
     fit: dict | None = doc("how the file was made (free form, written by `gridbt calib fit`)",
                            None)
+    uncalibrated: str | None = doc(
+        "set by `gridbt calib fit --origin-unknown`: why the file is not a calibration (the "
+        "board's place on the floor was not measured); missions refuse such a file", None)
 
 
 def _matrix(rows: Any, shape: tuple[int, ...], key: str) -> np.ndarray:
@@ -131,6 +134,7 @@ class CameraModel:
     pattern_rotation_deg: float = 0.0
     fit: dict | None = None
     source: str | None = None
+    uncalibrated: str | None = None
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -197,7 +201,8 @@ class CameraModel:
                               f"det = {np.linalg.det(R):.4g}; tolerance {_ORTHO_TOL})")
         T = _matrix(f.extrinsics.T, (3,), "extrinsics.T")
         p = f.pattern_in_robot
-        model = cls((w, h), K, dist, R, T, p.frame, p.origin_mm, p.rotation_deg, f.fit, source)
+        model = cls((w, h), K, dist, R, T, p.frame, p.origin_mm, p.rotation_deg, f.fit, source,
+                    f.uncalibrated)
         if model.position_mm[2] <= 0:
             raise ConfigError("extrinsics", f"puts the camera {model.position_mm[2]:.1f} mm "
                               "above the floor; the pattern's z axis must point up")
@@ -231,6 +236,8 @@ class CameraModel:
             data["intrinsics"]["dist"] = self.dist.tolist()
         if self.fit is not None:
             data["fit"] = self.fit
+        if self.uncalibrated is not None:
+            data["uncalibrated"] = self.uncalibrated
         return data
 
     def save(self, path: str | Path) -> None:
@@ -247,6 +254,19 @@ class CameraModel:
     def height(self) -> int:
         """Image height, px."""
         return int(self.resolution[1])
+
+    @property
+    def placed(self) -> bool:
+        """True unless the file is marked uncalibrated (board place on the floor unknown)."""
+        return self.uncalibrated is None
+
+    def check_pixel(self, u: float, v: float) -> None:
+        """InputError unless (u, v) lies in the image (pixel centres 0..w-1, edges ±0.5)."""
+        w, h = self.resolution
+        if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
+            where = f" of {self.source}" if self.source else ""
+            raise InputError(f"pixel ({u:g}, {v:g}) is outside the {w}x{h} image{where} "
+                             f"(u from -0.5 to {w - 0.5:g}, v from -0.5 to {h - 0.5:g})")
 
     @property
     def position_mm(self) -> np.ndarray:
@@ -276,7 +296,8 @@ class CameraModel:
             K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
             self._cache[key] = CameraModel(
                 (w, h), K, self.dist, self.R, self.T, self.pattern_frame,
-                self.pattern_origin_mm, self.pattern_rotation_deg, self.fit, self.source)
+                self.pattern_origin_mm, self.pattern_rotation_deg, self.fit, self.source,
+                self.uncalibrated)
         return self._cache[key]
 
     def project_many(self, points: np.ndarray) -> np.ndarray:

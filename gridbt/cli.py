@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from gridbt import __version__
-from gridbt.errors import GridbtError, InputError
+from gridbt.errors import ConfigError, GridbtError, InputError
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
 
@@ -19,12 +21,70 @@ class _Parser(argparse.ArgumentParser):
     """argparse that reports usage errors as exit 2 with one line, like every other bad input."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise InputError(f"{self.prog}: {message}")
+        sub = self.prog.removeprefix("gridbt").strip()
+        raise InputError(f"{sub + ': ' if sub else ''}{message} (see {self.prog} --help)")
+
+
+_emitted = False
 
 
 def emit_json(obj: Any) -> None:
     """Print exactly one JSON object on stdout."""
+    global _emitted
+    _emitted = True
     print(json.dumps(obj, ensure_ascii=False))
+
+
+def _number(lo: float, hi: float, unit: str = "", integer: bool = False,
+            lo_open: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number within [lo, hi] (or (lo, hi] when lo_open)."""
+    low = "above" if lo_open else "from"
+
+    def parse(text: str) -> float:
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected {'a whole number' if integer else 'a number'}, got {text!r}") from None
+        if not (math.isfinite(value) and (value > lo if lo_open else value >= lo)
+                and value <= hi):
+            raise argparse.ArgumentTypeError(
+                f"expected {low} {lo:g} to {hi:g}{unit and ' ' + unit}, got {text}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+@contextlib.contextmanager
+def _about(mission: Any) -> Iterator[None]:
+    """Errors found while planning a loaded mission name its file (and key, when known)."""
+    try:
+        yield
+    except ConfigError as exc:
+        if not mission.source:
+            raise
+        raise exc.with_source(str(mission.source)) from None
+    except InputError as exc:
+        text = str(exc)
+        if not mission.source or text.startswith("-"):  # about an option, not the file
+            raise
+        raise InputError(f"{mission.source}: {text}") from None
+
+
+def check_output(flag: str, path: str, suffixes: tuple[str, ...]) -> None:
+    """Refuse an output path whose folder is missing or whose type is not written."""
+    import os.path
+
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise InputError(f"{flag} {path}: folder {os.path.dirname(path) or '.'} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"{flag} {path}: folder {os.path.dirname(path) or '.'} is not writable")
+    suffix = path.rsplit(".", 1)[-1].lower() if "." in os.path.basename(path) else ""
+    if suffix not in suffixes:
+        what = f"cannot write .{suffix} files" if suffix else "no file type suffix"
+        raise InputError(f"{flag} {path}: {what} (use {', '.join('.' + s for s in suffixes)})")
 
 
 # ----- gridbt plan ----------------------------------------------------------------------
@@ -36,10 +96,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     mission = load_mission(args.mission, args.set)
     planner = args.planner or mission.planner
-    result = plan(mission, planner)
-    motions = route_motions(mission.grid, result.route, mission.start.heading,
-                            mission.goal.heading,
-                            at=mission.start.node).motions if result.ok else []
+    with _about(mission):
+        result = plan(mission, planner)
+        motions = route_motions(mission.grid, result.route, mission.start.heading,
+                                mission.goal.heading,
+                                at=mission.start.node).motions if result.ok else []
     if args.json:
         emit_json({
             "planner": planner, "route": result.route, "cost": result.cost if result.ok else None,
@@ -55,14 +116,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if result.ties_truncated:
             print(f"(more ties exist; only the first {len(result.ties)} are listed)")
     else:
-        print(f"{mission.name}: no route: {result.reason}", file=sys.stderr)
+        print(f"gridbt: error: {mission.source}: no route: {result.reason}", file=sys.stderr)
     return EXIT_OK if result.ok else EXIT_FAILED
 
 
 def _add_plan(sub: Any) -> None:
     p = sub.add_parser("plan", help="plan a route and print it")
     p.add_argument("mission")
-    p.add_argument("--planner", help="override the mission's planner")
+    from gridbt.planning import PLANNERS
+
+    p.add_argument("--planner", choices=list(PLANNERS),
+                   help="override the mission's planner: " + ", ".join(PLANNERS))
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     p.set_defaults(func=cmd_plan)
@@ -74,6 +138,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     from gridbt.mission import load_mission
     from gridbt.runner import RunOptions, run_mission
 
+    for flag, path, suffixes in (("--trace", args.trace, ("jsonl", "json", "txt")),
+                                 ("--plot", args.plot, PLOT_SUFFIXES),
+                                 ("--dot", args.dot, DOT_SUFFIXES)):
+        if path:
+            check_output(flag, path, suffixes)
+    if args.dot:
+        _check_graphviz("--dot", args.dot)
     mission = load_mission(args.mission, args.set)
     options = RunOptions(trace=args.trace, plot=args.plot, realtime=args.realtime)
     live = None
@@ -87,15 +158,18 @@ def cmd_run(args: argparse.Namespace) -> int:
         keys = KeyReader(options.operator)
         options.observers.append(live)
     try:
-        if live is not None:
-            keys.start()
-            with live:
+        with _about(mission):
+            if live is not None and keys is not None:
+                keys.start()
+                with live:
+                    summary, ex = run_mission(mission, options)
+            else:
                 summary, ex = run_mission(mission, options)
-        else:
-            summary, ex = run_mission(mission, options)
     finally:
         if keys is not None:
             keys.close()
+    if args.dot:
+        _write_dot(ex.tree.root, args.dot, statuses=True)
     if args.json:
         emit_json(summary.to_json())
     elif summary.status == "SUCCESS":
@@ -108,10 +182,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         detail = summary.extra.get("detail")
         detail = f": {detail.splitlines()[-1]}" if detail else ""
-        print(f"mission failed: {summary.reason}{detail} (after {summary.time_s:.1f} s, "
+        print(f"gridbt: mission failed: {summary.reason}{detail} (after {summary.time_s:.1f} s, "
               f"at {summary.final_node or 'an edge'})", file=sys.stderr)
-    if args.dot:
-        _write_dot(ex.tree.root, args.dot)
     return EXIT_OK if summary.status == "SUCCESS" else EXIT_FAILED
 
 
@@ -130,43 +202,58 @@ def _add_run(sub: Any) -> None:
 
 def cmd_dot(args: argparse.Namespace) -> int:
     """Render the mission's tree, with the planned route expanded, as Graphviz dot."""
-    import py_trees
-
     from gridbt.mission import load_mission
     from gridbt.tree import build_tree, planner_for
 
+    if args.output:
+        check_output("-o", args.output, DOT_SUFFIXES)
+        _check_graphviz("-o", args.output)
     mission = load_mission(args.mission, args.set)
-    _, motions = planner_for(mission)(mission.start.node, mission.start.heading)
+    with _about(mission):
+        _, motions = planner_for(mission)(mission.start.node, mission.start.heading)
     root = build_tree(mission, motions).root
     if not args.output:
-        sys.stdout.write(py_trees.display.dot_tree(root).to_string())
+        sys.stdout.write(tree_dot(root).to_string())
         return EXIT_OK
     _write_dot(root, args.output)
     return EXIT_OK
 
 
-def _write_dot(root: Any, out: str) -> None:
-    """Write a tree as .dot (pydot), or .svg/.png/.pdf through Graphviz's `dot`."""
+#: Output types of `--plot` (matplotlib) and of `dot -o` / `run --dot` (pydot, Graphviz).
+PLOT_SUFFIXES = ("png", "svg", "pdf", "jpg", "jpeg")
+DOT_SUFFIXES = ("dot", "gv", "svg", "png", "pdf")
+
+
+def _check_graphviz(flag: str, out: str) -> None:
+    """.svg/.png/.pdf need Graphviz's `dot` program: say so before anything runs."""
     import shutil
 
-    import py_trees
+    suffix = out.rsplit(".", 1)[-1].lower()
+    if suffix not in ("dot", "gv") and shutil.which("dot") is None:
+        raise InputError(f"{flag} {out}: rendering .{suffix} needs Graphviz's `dot`, "
+                         "which is not installed (apt-get install graphviz); "
+                         f"{flag} FILE.dot works without it")
 
-    graph = py_trees.display.dot_tree(root)
-    suffix = out.rsplit(".", 1)[-1].lower() if "." in out else "dot"
-    if suffix not in ("dot", "gv", "svg", "png", "pdf"):
-        raise InputError(f"-o {out}: unknown format .{suffix} (use .dot, .svg, .png or .pdf)")
+
+def tree_dot(root: Any, statuses: bool = False) -> Any:
+    """The tree as a pydot graph (see gridbt.treedot)."""
+    from gridbt.treedot import tree_dot as build
+
+    return build(root, statuses=statuses)
+
+
+def _write_dot(root: Any, out: str, statuses: bool = False) -> None:
+    """Write a tree as .dot (pydot), or .svg/.png/.pdf through Graphviz's `dot`."""
+    graph = tree_dot(root, statuses)
+    suffix = out.rsplit(".", 1)[-1].lower()
     try:
         if suffix in ("dot", "gv"):
             with open(out, "w", encoding="utf-8") as fh:
                 fh.write(graph.to_string())
         else:
-            if shutil.which("dot") is None:
-                raise InputError(f"-o {out}: rendering .{suffix} needs Graphviz's `dot`, "
-                                 "which is not installed (apt-get install graphviz); "
-                                 "-o FILE.dot works without it")
             graph.write(out, format=suffix)
     except OSError as exc:
-        raise InputError(f"-o {out}: cannot write: {exc.strerror or exc}") from None
+        raise InputError(f"{out}: cannot write: {exc.strerror or exc}") from None
     print(f"wrote {out}", file=sys.stderr)
 
 
@@ -212,7 +299,7 @@ def cmd_hw_check(args: argparse.Namespace) -> int:
     if result.ok:
         print("hw check: the I/O board and the camera answered")
         return EXIT_OK
-    print(f"gridbt hw check: failed: {', '.join(result.failed)}", file=sys.stderr)
+    print(f"gridbt: error: hw check failed: {', '.join(result.failed)}", file=sys.stderr)
     return EXIT_FAILED
 
 
@@ -294,7 +381,9 @@ def cmd_calib_project(args: argparse.Namespace) -> int:
     """Robot-frame floor point (mm) -> pixel."""
     from gridbt.camera import CameraModel
 
-    uv = CameraModel.load(args.calib).project((args.x, args.y))
+    model = CameraModel.load(args.calib)
+    _warn_unplaced(model)
+    uv = model.project((args.x, args.y))
     if uv is None:
         return _calib_error(args, f"({args.x:g}, {args.y:g}) mm is behind the camera")
     if args.json:
@@ -308,7 +397,10 @@ def cmd_calib_unproject(args: argparse.Namespace) -> int:
     """Pixel -> robot-frame floor point (mm)."""
     from gridbt.camera import CameraModel
 
-    p = CameraModel.load(args.calib).unproject((args.u, args.v))
+    model = CameraModel.load(args.calib)
+    model.check_pixel(args.u, args.v)
+    _warn_unplaced(model)
+    p = model.unproject((args.u, args.v))
     if p is None:
         return _calib_error(args, f"pixel ({args.u:g}, {args.v:g}) has no floor point "
                                   "(its ray does not meet the floor in front of the camera)")
@@ -320,11 +412,17 @@ def cmd_calib_unproject(args: argparse.Namespace) -> int:
 
 
 def _calib_error(args: argparse.Namespace, message: str) -> int:
+    print(f"gridbt: error: {message}", file=sys.stderr)
     if args.json:
         emit_json({"error": message})
-    else:
-        print(f"gridbt: {message}", file=sys.stderr)
     return EXIT_FAILED
+
+
+def _warn_unplaced(model: Any) -> None:
+    if not model.placed:
+        print(f"gridbt: warning: {model.source}: the board's place on the floor was not "
+              "measured (calib fit --origin-unknown): floor points are relative to the "
+              "board's first corner, not the robot", file=sys.stderr)
 
 
 def cmd_calib_fit(args: argparse.Namespace) -> int:
@@ -332,14 +430,28 @@ def cmd_calib_fit(args: argparse.Namespace) -> int:
     from gridbt.calibrate import fit, parse_board, read_image
     from gridbt.camera import CameraModel
 
+    if args.origin_unknown and (args.origin_mm is not None or args.rotation_deg is not None):
+        raise InputError("calib fit: --origin-unknown cannot be combined with --origin-mm or "
+                         "--rotation-deg")
+    if not args.origin_unknown:
+        for flag, value, what in (
+                ("--origin-mm X Y", args.origin_mm, "where the board's first corner lies, "
+                 "seen from the robot centre (mm, x forward, y left)"),
+                ("--rotation-deg A", args.rotation_deg, "how the board is turned on the floor")):
+            if value is None:
+                raise InputError(f"calib fit: {flag} is required: {what}; measure it as in "
+                                 "docs/calibration.md, or pass --origin-unknown to write a file "
+                                 "marked uncalibrated")
     board = parse_board(args.board)
+    check_output("-o", args.output, ("yaml", "yml"))
     paths = list(args.images)
     if args.extrinsic and args.extrinsic not in paths:
         paths.append(args.extrinsic)
     ext = paths.index(args.extrinsic) if args.extrinsic else len(paths) - 1
     intrinsics = CameraModel.load(args.intrinsics) if args.intrinsics else None
+    origin = None if args.origin_unknown else tuple(args.origin_mm)
     model, report = fit([read_image(p) for p in paths], board, args.square, names=paths,
-                        intrinsics=intrinsics, extrinsic=ext, origin_mm=tuple(args.origin_mm),
+                        intrinsics=intrinsics, extrinsic=ext, origin_mm=origin,
                         rotation_deg=args.rotation_deg, frame=args.frame)
     try:
         model.save(args.output)
@@ -347,42 +459,103 @@ def cmd_calib_fit(args: argparse.Namespace) -> int:
         raise InputError(f"{args.output}: cannot write ({exc.strerror or exc})") from None
     for w in report.warnings:
         print(f"gridbt: warning: {w}", file=sys.stderr)
+    if not model.placed:
+        print(f"gridbt: warning: {args.output} is marked uncalibrated (--origin-unknown): "
+              "missions refuse it; floor points below are relative to the board's first "
+              "corner", file=sys.stderr)
+    checks = [{"u": u, "v": v, "x_mm": _finite(x), "y_mm": _finite(y)}
+              for u, v, x, y in report.checks]
     if args.json:
         emit_json({"rms_px": report.rms_px, "extrinsic_rms_px": report.extrinsic_rms_px,
                    "views": report.views, "origin_px": list(report.origin_px),
-                   "warnings": report.warnings, "output": args.output})
-    else:
-        print(f"RMS reprojection error {report.rms_px:.3f} px over {report.views} view(s); "
-              f"floor view {report.extrinsic_rms_px:.3f} px")
-        print(f"board origin (first corner) at pixel ({report.origin_px[0]:.1f}, "
-              f"{report.origin_px[1]:.1f}) in {paths[ext]}")
-        print(f"wrote {args.output}")
+                   "row_end_px": list(report.row_end_px), "checks": checks,
+                   "uncalibrated": not model.placed, "warnings": report.warnings,
+                   "output": args.output})
+        return EXIT_OK
+    (u0, v0), (u1, v1) = report.origin_px, report.row_end_px
+    print(f"board in {paths[ext]}: first corner at pixel ({u0:.1f}, {v0:.1f}), the first row "
+          f"ends at pixel ({u1:.1f}, {v1:.1f}) (corner {board[0]})")
+    print(f"RMS reprojection error {report.rms_px:.3f} px over {report.views} view(s); "
+          f"floor view {report.extrinsic_rms_px:.3f} px")
+    frame = "board frame" if not model.placed else "x forward, y left of the robot centre"
+    print(f"check pixels (floor point, mm, {frame}):")
+    for c in checks:
+        where = ("no floor point" if c["x_mm"] is None else
+                 f"x {c['x_mm']:7.1f}  y {c['y_mm']:7.1f}")
+        print(f"  pixel ({c['u']:g}, {c['v']:g})".ljust(22) + where)
+    print(f"wrote {args.output}")
     return EXIT_OK
 
 
+def _finite(x: float) -> float | None:
+    return round(float(x), 1) if math.isfinite(x) else None
+
+
+def cmd_calib_synth(args: argparse.Namespace) -> int:
+    """Render the images of a calibration session through a calibration file's camera."""
+    from gridbt.board import synth_session
+    from gridbt.calibrate import parse_board
+    from gridbt.camera import CameraModel
+
+    cols, rows = parse_board(args.board)
+    out = os.path.abspath(args.output)
+    if not os.path.isdir(os.path.dirname(out)):
+        raise InputError(f"-o {args.output}: folder {os.path.dirname(args.output) or '.'} "
+                         "does not exist")
+    model = CameraModel.load(args.calib)
+    placement = None if args.origin_mm is None else (tuple(args.origin_mm), args.rotation_deg)
+    if (args.origin_mm is None) != (args.rotation_deg is None):
+        raise InputError("calib synth: give --origin-mm and --rotation-deg together (or "
+                         "neither, for a board centred in the view)")
+    session = synth_session(model, cols, rows, args.square, args.views, args.output,
+                            placement=placement, seed=args.seed)
+    if args.json:
+        emit_json(session.to_json())
+        return EXIT_OK
+    print(f"wrote {len(session.views)} hand-held views and {session.floor} "
+          f"({model.width}x{model.height}, board {cols}x{rows}, {args.square:g} mm squares)")
+    print("the board on the floor, as a tape measure gives it (mm from the robot centre, "
+          "x forward, y left):")
+    for (u, v), (x, y) in zip(session.corner_px, session.corner_mm, strict=True):
+        print(f"  corner at pixel ({u:.1f}, {v:.1f})".ljust(32) + f"x {x:7.1f}  y {y:7.1f}")
+    return EXIT_OK
+
+
+#: Floor coordinates and board placements on the command line are within ±FLOOR_MM.
+FLOOR_MM = 100_000.0
+
+
 def _add_calib(sub: Any) -> None:
-    p = sub.add_parser("calib", help="camera calibration: project, unproject, fit")
+    p = sub.add_parser("calib", help="camera calibration: project, unproject, fit, synth")
     cs = p.add_subparsers(dest="calib_command", required=True, parser_class=_Parser)
     pr = cs.add_parser("project", help="robot-frame floor point (mm) -> pixel")
     pr.add_argument("calib")
-    pr.add_argument("x", type=float, help="mm forward")
-    pr.add_argument("y", type=float, help="mm left")
+    pr.add_argument("x", type=_number(-FLOOR_MM, FLOOR_MM, "mm"), help="mm forward")
+    pr.add_argument("y", type=_number(-FLOOR_MM, FLOOR_MM, "mm"), help="mm left")
     pr.add_argument("--json", action="store_true", help="print one JSON object")
     pr.set_defaults(func=cmd_calib_project)
     un = cs.add_parser("unproject", help="pixel -> robot-frame floor point (mm)")
     un.add_argument("calib")
-    un.add_argument("u", type=float, help="pixel column (0 = left)")
-    un.add_argument("v", type=float, help="pixel row (0 = top)")
+    un.add_argument("u", type=_number(-1e5, 1e5, "px"),
+                    help="pixel column (0 = left), inside the calibration's image")
+    un.add_argument("v", type=_number(-1e5, 1e5, "px"),
+                    help="pixel row (0 = top), inside the calibration's image")
     un.add_argument("--json", action="store_true", help="print one JSON object")
     un.set_defaults(func=cmd_calib_unproject)
     fi = cs.add_parser("fit", help="fit a calibration file from checkerboard images")
     fi.add_argument("images", nargs="+", metavar="IMAGE")
     fi.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
-    fi.add_argument("--square", required=True, type=float, metavar="MM", help="square size, mm")
-    fi.add_argument("--origin-mm", nargs=2, type=float, default=(0.0, 0.0), metavar=("X", "Y"),
-                    help="board origin (first corner) seen from the robot centre, mm")
-    fi.add_argument("--rotation-deg", type=float, default=0.0, metavar="A",
-                    help="board axes turned by A about z: P_board = Rz(A)·(P_robot − origin)")
+    fi.add_argument("--square", required=True, type=_number(0, 1000, "mm", lo_open=True),
+                    metavar="MM", help="square size, mm")
+    fi.add_argument("--origin-mm", nargs=2, type=_number(-FLOOR_MM, FLOOR_MM, "mm"),
+                    metavar=("X", "Y"), help="required: where the board's first corner lies, "
+                    "seen from the robot centre, mm")
+    fi.add_argument("--rotation-deg", type=_number(-360, 360, "deg"), metavar="A",
+                    help="required: the board's turn, P_board = Rz(A)·(P_robot − origin); "
+                    "A = −(direction of the first row, CCW from forward)")
+    fi.add_argument("--origin-unknown", action="store_true",
+                    help="the board's place was not measured: write a file marked "
+                    "uncalibrated (missions refuse it)")
     fi.add_argument("--frame", choices=("right_forward", "rep103"), default="rep103",
                     help="robot frame of --origin-mm/--rotation-deg (rep103: x fwd, y left)")
     fi.add_argument("--intrinsics", metavar="FILE", help="reuse the intrinsics of this file")
@@ -391,6 +564,24 @@ def _add_calib(sub: Any) -> None:
     fi.add_argument("-o", "--output", required=True, metavar="CALIB", help="file to write")
     fi.add_argument("--json", action="store_true", help="print one JSON object")
     fi.set_defaults(func=cmd_calib_fit)
+    sy = cs.add_parser("synth", help="render a calibration session's images (to rehearse)")
+    sy.add_argument("calib", help="the camera to render through (a calibration file)")
+    sy.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
+    sy.add_argument("--board", default="6x4", metavar="COLSxROWS",
+                    help="inner corners (6x4: 7x5 squares)")
+    sy.add_argument("--square", type=_number(0, 1000, "mm", lo_open=True), default=30.0,
+                    metavar="MM", help="square size, mm (30)")
+    sy.add_argument("--views", type=_number(3, 100, integer=True), default=12, metavar="N",
+                    help="hand-held views (12)")
+    sy.add_argument("--origin-mm", nargs=2, type=_number(-FLOOR_MM, FLOOR_MM, "mm"),
+                    metavar=("X", "Y"), help="where the floor board's corner (0, 0) lies "
+                    "(default: the board centred in the view)")
+    sy.add_argument("--rotation-deg", type=_number(-360, 360, "deg"), metavar="A",
+                    help="the floor board's turn, as for calib fit")
+    sy.add_argument("--seed", type=_number(0, 2**31 - 1, integer=True), default=0,
+                    help="random poses and noise (0)")
+    sy.add_argument("--json", action="store_true", help="print one JSON object")
+    sy.set_defaults(func=cmd_calib_synth)
 
 
 def cmd_vision(args: argparse.Namespace) -> int:
@@ -398,11 +589,13 @@ def cmd_vision(args: argparse.Namespace) -> int:
     from gridbt.camera import CameraModel
     from gridbt.vision import detect_line, draw_overlay, load_image
 
+    if args.output:
+        check_output("-o", args.output, ("png", "jpg", "jpeg", "bmp"))
     image = load_image(args.image)
     camera = CameraModel.load(args.calib) if args.calib else None
     obs = detect_line(image, camera)
     if args.output and not _imwrite(args.output, draw_overlay(image, obs)):
-        raise InputError(f"{args.output}: cannot write the overlay (use .png, .jpg or .bmp)")
+        raise InputError(f"-o {args.output}: cannot write the overlay")
     if args.json:
         emit_json(obs.to_json())
     elif obs.lost:
@@ -454,24 +647,35 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: every gridbt error becomes one line on stderr and an exit code."""
+    """Entry point: every gridbt error becomes one line on stderr and an exit code.
+
+    With --json the error is also printed as one object `{"error": "..."}` on stdout
+    (unless the command already printed its object).
+    """
+    global _emitted
+    _emitted = False
+    argv = sys.argv[1:] if argv is None else list(argv)
+    wants_json = "--json" in argv
+
+    def fail(message: str, code: int) -> int:
+        print(f"gridbt: error: {message}", file=sys.stderr)
+        if wants_json and not _emitted:
+            emit_json({"error": message})
+        return code
+
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args))
     except InputError as exc:
-        print(f"gridbt: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
+        return fail(str(exc), EXIT_INPUT)
     except GridbtError as exc:
-        print(f"gridbt: {exc}", file=sys.stderr)
-        return EXIT_FAILED
+        return fail(str(exc), EXIT_FAILED)
     except KeyboardInterrupt:
-        print("gridbt: interrupted", file=sys.stderr)
-        return EXIT_FAILED
+        return fail("interrupted", EXIT_FAILED)
     except BrokenPipeError:
         return EXIT_FAILED
     except Exception as exc:  # noqa: BLE001 - a bug must still end in one clear line
         if os.environ.get("GRIDBT_DEBUG"):
             raise
-        print(f"gridbt: internal error: {type(exc).__name__}: {exc} "
-              "(set GRIDBT_DEBUG=1 for the traceback)", file=sys.stderr)
-        return EXIT_FAILED
+        return fail(f"internal error: {type(exc).__name__}: {exc} "
+                    "(set GRIDBT_DEBUG=1 for the traceback)", EXIT_FAILED)

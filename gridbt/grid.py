@@ -63,6 +63,7 @@ class Grid:
         self.version = 0  # bumps whenever the blocked set changes
         self._sorted_keys: tuple[np.ndarray, np.ndarray] | None = None
         self._cache: dict[str, Any] = {}
+        self.source: str | None = None  # the grid file, for error messages
 
     # ----- construction -------------------------------------------------------------
     @classmethod
@@ -99,9 +100,11 @@ class Grid:
     def from_data(cls, data: Any, source: str | None = None) -> Grid:
         """Build a grid from its YAML mapping (layout form or nodes/edges form)."""
         try:
-            return _parse_grid(data)
+            grid = _parse_grid(data)
         except ConfigError as exc:
             raise exc.with_source(source) if source else exc from None
+        grid.source = source
+        return grid
 
     @classmethod
     def load(cls, path: str | Path) -> Grid:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -196,6 +197,7 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
         calibration = (base / calibration).resolve()
         if not calibration.is_file():
             raise ConfigError("calibration", f"file not found: {calibration}")
+        _check_calibration(calibration)
     sections = {k: schema.load(cls, data.get(k), k) for k, cls in SECTIONS.items()}
     sections["obstacles"] = schema.convert(list[Obstacle], data.get("obstacles") or [],
                                            "obstacles")
@@ -211,6 +213,17 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     return mission
 
 
+def _check_calibration(path: Path) -> None:
+    """A calibration a mission can drive by: well formed and not marked uncalibrated."""
+    from gridbt.camera import CameraModel
+
+    model = CameraModel.load(path)
+    if not model.placed:
+        raise ConfigError("calibration", f"{os.path.relpath(path)} is marked uncalibrated "
+                          f"({model.uncalibrated}); fit it again with --origin-mm and "
+                          "--rotation-deg measured (docs/calibration.md)")
+
+
 def _load_grid(value: Any, base: Path) -> Grid:
     if isinstance(value, str):
         path = (base / value).resolve()
@@ -219,7 +232,7 @@ def _load_grid(value: Any, base: Path) -> Grid:
         except ConfigError as exc:
             raise ConfigError("grid", f"{value}: {exc.message}") from None
         try:
-            return Grid.from_data(data)
+            return Grid.from_data(data, os.path.relpath(path))
         except ConfigError as exc:
             raise ConfigError(f"grid ({value}) {exc.key}".rstrip(), exc.message) from None
     if isinstance(value, dict):

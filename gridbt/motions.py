@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gridbt.errors import InputError, PlanningError
+from gridbt.errors import ConfigError, InputError, PlanningError
 from gridbt.grid import Grid
 
 #: Largest deviation from a compass direction still taken as that direction, degrees.
@@ -79,13 +79,20 @@ def edge_compass(grid: Grid) -> np.ndarray:
     return k
 
 
-def diagonal_error(grid: Grid, e: int) -> InputError:
-    """The one-line error for a non-axis-aligned edge (by edge id)."""
+def diagonal_error(grid: Grid, e: int) -> ConfigError:
+    """The one-line error for a non-axis-aligned edge (by edge id), naming the grid file.
+
+    Key `edges` of the grid file when the grid came from one, else `grid.edges` of the
+    mission (the caller adds the mission file).
+    """
     a, b = grid.names[grid.src[e]], grid.names[grid.dst[e]]
     (xa, ya), (xb, yb) = grid.position(a), grid.position(b)
     deg = math.degrees(math.atan2(yb - ya, xb - xa)) % 360.0
-    return InputError(f"grid {grid.name}: edge {a}→{b} runs at {deg:g}°, not along a compass "
-                      f"direction; diagonal edges are not supported yet")
+    source = getattr(grid, "source", None)
+    return ConfigError("edges" if source else "grid.edges",
+                       f"edge {a}→{b} runs at {deg:g}°, not along a compass direction (within "
+                       f"{AXIS_TOL_DEG:g}°); diagonal edges cannot be driven: tape runs "
+                       "north–south or east–west (see docs/grids.md)", source)
 
 
 def quarters(from_k: int, to_k: int) -> int:

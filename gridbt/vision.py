@@ -552,11 +552,43 @@ def masks(image: np.ndarray, config: VisionConfig | None = None
 ORANGE = (0, 140, 255)
 
 
-def _label(img: np.ndarray, text: str, at: tuple[int, int], colour: tuple[int, int, int]) -> None:
-    """Text with a dark outline, readable on the bright floor."""
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    cv2.putText(img, text, at, font, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(img, text, at, font, 0.45, colour, 1, cv2.LINE_AA)
+_FONT, _SCALE = cv2.FONT_HERSHEY_SIMPLEX, 0.45
+
+
+def _label(img: np.ndarray, text: str, at: tuple[int, int], colour: tuple[int, int, int],
+           taken: list[tuple[int, int, int, int]]) -> None:
+    """Text on a dark box beside the point `at`: right of it, else left, above or below,
+    kept inside the image and off the boxes already drawn (`taken`, updated)."""
+    (tw, th), base = cv2.getTextSize(text, _FONT, _SCALE, 1)
+    bw, bh = tw + 6, th + base + 4
+    h, w = img.shape[:2]
+    x, y = at
+    options = [(x + 8, y - bh // 2), (x - 8 - bw, y - bh // 2), (x - bw // 2, y - 10 - bh),
+               (x - bw // 2, y + 10), (x + 8, y - bh - 6), (x + 8, y + 6)]
+    box = None
+    for ox, oy in options:
+        ox, oy = min(max(0, ox), w - bw), min(max(0, oy), h - bh)
+        cand = (ox, oy, ox + bw, oy + bh)
+        if not any(cand[0] < t[2] and t[0] < cand[2] and cand[1] < t[3] and t[1] < cand[3]
+                   for t in taken):
+            box = cand
+            break
+    if box is None:  # everything taken: first choice, clamped
+        ox, oy = min(max(0, options[0][0]), w - bw), min(max(0, options[0][1]), h - bh)
+        box = (ox, oy, ox + bw, oy + bh)
+    taken.append(box)
+    cv2.rectangle(img, box[:2], (box[2] - 1, box[3] - 1), (0, 0, 0), cv2.FILLED)
+    cv2.putText(img, text, (box[0] + 3, box[3] - base - 2), _FONT, _SCALE, colour, 1,
+                cv2.LINE_AA)
+
+
+def _status_bar(img: np.ndarray, text: str, colour: tuple[int, int, int]) -> None:
+    """One line of text on a black band across the bottom of the image."""
+    (_, th), base = cv2.getTextSize(text, _FONT, _SCALE, 1)
+    h = img.shape[0]
+    top = h - th - base - 8
+    cv2.rectangle(img, (0, top), (img.shape[1] - 1, h - 1), (0, 0, 0), cv2.FILLED)
+    cv2.putText(img, text, (6, h - base - 4), _FONT, _SCALE, colour, 1, cv2.LINE_AA)
 
 
 def draw_overlay(image: np.ndarray, obs: LineObservation,
@@ -577,21 +609,28 @@ def draw_overlay(image: np.ndarray, obs: LineObservation,
         y = int(round((v + 0.5) * s))
         cv2.line(out, (int(round((left + 0.5) * s)), y), (int(round((right + 0.5) * s)), y),
                  ORANGE, max(1, s // 2))
-    for i, (u, v) in enumerate(obs.points_px):
-        c = (int(round((u + 0.5) * s)), int(round((v + 0.5) * s)))
-        cv2.circle(out, c, 2 * s, (0, 255, 0), 1, cv2.LINE_AA)
-        if obs.points_mm is not None and i < len(obs.points_mm):
-            x, y = obs.points_mm[i]
-            _label(out, f"{x:.0f}, {y:.0f} mm", (c[0] + 3 * s, c[1] + s), (0, 255, 0))
-    if obs.crossing_px is not None:
-        c = (int(round((obs.crossing_px[0] + 0.5) * s)), int(round((obs.crossing_px[1] + 0.5) * s)))
-        cv2.drawMarker(out, c, (255, 255, 0), cv2.MARKER_CROSS, 6 * s, 2)
-        label = "crossing" if obs.crossing_distance_mm is None \
-            else f"crossing {obs.crossing_distance_mm:.0f} mm"
-        _label(out, label, (c[0] + 3 * s, c[1] - 2 * s), (255, 255, 0))
     status = f"LOST: {obs.reason}" if obs.lost else (
         f"quality {obs.quality:.2f}" + ("" if obs.heading_deg is None else
                                         f"  heading {obs.heading_deg:+.1f} deg"
                                         f"  offset {obs.offset_mm:+.1f} mm"))
-    _label(out, status, (6, h * s - 8), (0, 0, 255) if obs.lost else (0, 255, 0))
+    _status_bar(out, status, (80, 80, 255) if obs.lost else (0, 255, 0))
+    (_, th), base = cv2.getTextSize(status, _FONT, _SCALE, 1)
+    taken = [(0, h * s - th - base - 8, w * s, h * s)]       # labels stay off the bar
+    marks = []
+    for i, (u, v) in enumerate(obs.points_px):
+        c = (int(round((u + 0.5) * s)), int(round((v + 0.5) * s)))
+        cv2.circle(out, c, 2 * s, (0, 255, 0), 1, cv2.LINE_AA)
+        taken.append((c[0] - 2 * s, c[1] - 2 * s, c[0] + 2 * s, c[1] + 2 * s))
+        if obs.points_mm is not None and i < len(obs.points_mm):
+            x, y = obs.points_mm[i]
+            marks.append((f"{x:.0f}, {y:.0f} mm", c, (0, 255, 0)))
+    if obs.crossing_px is not None:
+        c = (int(round((obs.crossing_px[0] + 0.5) * s)), int(round((obs.crossing_px[1] + 0.5) * s)))
+        cv2.drawMarker(out, c, (255, 255, 0), cv2.MARKER_CROSS, 6 * s, 2)
+        taken.append((c[0] - 3 * s, c[1] - 3 * s, c[0] + 3 * s, c[1] + 3 * s))
+        label = "crossing" if obs.crossing_distance_mm is None \
+            else f"crossing {obs.crossing_distance_mm:.0f} mm"
+        marks.append((label, c, (255, 255, 0)))
+    for text, c, colour in marks:
+        _label(out, text, c, colour, taken)
     return out

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from gridbt.camera import CameraModel
 from gridbt.cli import main
 
 CALIB = str(Path(__file__).resolve().parents[1] / "calib" / "axis207w_160x120.yaml")
@@ -36,11 +37,28 @@ def test_project_round_trip(capsys):
     assert abs(p["x_mm"] - 450) < 0.1 and abs(p["y_mm"] - 25) < 0.1
 
 
-def test_no_floor_point_is_an_error_object(capsys):
-    code, out, _ = run(capsys, "calib", "unproject", CALIB, "80", "-400", "--json")
-    assert code == 1 and "error" in json.loads(out)
-    code, _, err = run(capsys, "calib", "unproject", CALIB, "80", "-400")
-    assert code == 1 and "no floor point" in err
+def test_no_floor_point_is_an_error_object(capsys, tmp_path):
+    level = tmp_path / "level.yaml"  # looking 5° down: the top rows see above the horizon
+    CameraModel.from_mount((160, 120), [[176, 0, 79.5], [0, 173, 59.5], [0, 0, 1]],
+                           (50, 0, 136), 5.0).save(level)
+    code, out, _ = run(capsys, "calib", "unproject", str(level), "80", "5", "--json")
+    assert code == 1 and "no floor point" in json.loads(out)["error"]
+    code, _, err = run(capsys, "calib", "unproject", str(level), "80", "5")
+    assert code == 1 and "no floor point" in err and err.startswith("gridbt: error: ")
+    code, out, _ = run(capsys, "calib", "unproject", str(level), "80", "119", "--json")
+    assert code == 0 and json.loads(out)["x_mm"] > 0
+
+
+def test_unproject_refuses_pixels_outside_the_image(capsys):
+    for u, v in (("80", "-400"), ("160", "60"), ("-0.6", "60"), ("80", "119.6")):
+        code, out, err = run(capsys, "calib", "unproject", CALIB, u, v, "--json")
+        assert code == 2 and "outside the 160x120 image" in json.loads(out)["error"], (u, v)
+        assert err.count("\n") == 1
+    for u, v in (("-0.5", "-0.5"), ("159.5", "119.5"), ("0", "0")):
+        code, _, _ = run(capsys, "calib", "unproject", CALIB, u, v, "--json")
+        assert code == 0, (u, v)
+    code, _, err = run(capsys, "calib", "unproject", CALIB, "nan", "3")
+    assert code == 2 and "expected from" in err
     code, out, _ = run(capsys, "calib", "project", CALIB, "-500", "0", "--json")
     assert code == 1 and "behind the camera" in json.loads(out)["error"]
 

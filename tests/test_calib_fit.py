@@ -196,12 +196,15 @@ def test_calib_fit_command(scene, tmp_path, capsys):
     intr = tmp_path / "intr.yaml"
     cam.save(intr)
     code = main(["calib", "fit", paths[-1], "--board", "8x5", "--square", "20",
-                 "--intrinsics", str(intr), "-o", str(tmp_path / "b.yaml"), "--json"])
+                 "--intrinsics", str(intr), "-o", str(tmp_path / "b.yaml"), "--json",
+                 "--origin-unknown"])
     assert code == 0 and '"views": 1' in capsys.readouterr().out
-    assert main(["calib", "fit", paths[0], "--board", "8x5", "--square", "20",
+    assert CameraModel.load(tmp_path / "b.yaml").uncalibrated
+    place = ["--origin-mm", "0", "0", "--rotation-deg", "0"]
+    assert main(["calib", "fit", paths[0], "--board", "8x5", "--square", "20", *place,
                  "-o", str(tmp_path / "c.yaml")]) == 2
     assert "at least 3 views" in capsys.readouterr().err
     assert main(["calib", "fit", str(tmp_path / "none.png"), "--board", "8x5", "--square",
-                 "20", "-o", str(tmp_path / "c.yaml")]) == 2
-    assert main(["calib", "fit", paths[0], "--board", "eight", "--square", "20",
+                 "20", *place, "-o", str(tmp_path / "c.yaml")]) == 2
+    assert main(["calib", "fit", paths[0], "--board", "eight", "--square", "20", *place,
                  "-o", str(tmp_path / "c.yaml")]) == 2

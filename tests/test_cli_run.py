@@ -47,7 +47,10 @@ def test_run_failure_exits_1_with_the_reason(tmp_path):
     (["run", LAB, "--set", "sim.camera.latency_ms=lots"], "sim.camera.latency_ms"),
     (["run", LAB, "--set", "nonsense"], "KEY=VALUE"),
     (["run", LAB, "--trace", "/nonexistent-dir/t.jsonl"], "--trace"),
-    (["dot", LAB, "-o", "/tmp/tree.doc"], "unknown format"),
+    (["dot", LAB, "-o", "/tmp/tree.doc"], "cannot write .doc files"),
+    (["run", LAB, "--plot", "/nonexistent-dir/p.png"], "folder /nonexistent-dir does not exist"),
+    (["run", LAB, "--plot", "/tmp/p.txt"], "--plot /tmp/p.txt: cannot write .txt"),
+    (["run", LAB, "--dot", "/nonexistent-dir/t.dot"], "--dot"),
     (["run", LAB, "--set", "grid={nodes: {A: [0, 0], I: [1000, 1000]}, edges: [[A, I, 1]]}"],
      "diagonal"),
 ])

@@ -73,7 +73,9 @@ def test_overlay(frame, tmp_path, capsys):
     orange = np.all(np.abs(img.astype(int) - (0, 140, 255)) < 30, axis=2)
     assert orange.sum() > 20                           # the detected runs, marked orange
     code, _, err = run(capsys, "vision", str(src), "-o", str(tmp_path / "ov.nope"))
-    assert code == 2 and "cannot write" in err
+    assert code == 2 and "cannot write .nope files" in err
+    code, _, err = run(capsys, "vision", str(src), "-o", str(tmp_path / "no" / "ov.png"))
+    assert code == 2 and "does not exist" in err and "suffix" not in err
 
 
 def _bad_files(frame: np.ndarray, d: Path) -> dict[str, bytes]:
@@ -103,7 +105,7 @@ def test_bad_files_exit_2_with_one_line(frame, tmp_path, capsys):
         path.write_bytes(data)
         code, out, err = run(capsys, "vision", str(path), "--json")
         assert code == 2, name
-        assert out == "", name
+        assert name in json.loads(out)["error"], name   # --json: the error as one object
         assert err.count("\n") == 1 and name in err, (name, err)
     code, _, err = run(capsys, "vision", str(tmp_path / "missing.png"))
     assert code == 2 and "not found" in err

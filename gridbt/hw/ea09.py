@@ -403,7 +403,7 @@ class EA09Base:
                 write_timeout=0.5, xonxoff=False, rtscts=False, dsrdtr=False,
             )
         except (serial.SerialException, OSError, ValueError) as exc:
-            raise BaseError(f"cannot open the I/O board port {port}: {exc}") from None
+            raise BaseError(f"cannot open the I/O board port {port}: {_reason(exc)}") from None
         self._serial_errors = (serial.SerialException, OSError)
         self._last_ok = self.clock.now()
         self._thread = threading.Thread(target=self._run, name=f"ea09 {port}", daemon=True)
@@ -546,3 +546,13 @@ class EA09Base:
                 },
             )
         self._first.set()
+
+
+def _reason(exc: BaseException) -> str:
+    """Why a port did not open, once: pyserial wraps the OSError and repeats `[Errno N]`."""
+    errno = getattr(exc, "errno", None)
+    if isinstance(errno, int) and errno > 0:
+        import os
+
+        return os.strerror(errno)
+    return str(exc)
