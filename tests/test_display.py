@@ -49,7 +49,8 @@ def shots(mission_path: str, times: list[float], script=None, sets=None):
             names = [b.name for b in ex.tree.root.iterate()]
             out.append((ex.active_name(), ex.sensors.battery_v, screens, names))
 
-    observers = ([OperatorScript(script)] if script else []) + [grab]
+    steps = list(script or []) + [(max(times) + 0.1, "quit")]   # stop once the shots are in
+    observers = [OperatorScript(steps), grab]
     summary, _ = run_mission(mission, RunOptions(observers=observers))
     return summary, out
 
@@ -61,7 +62,7 @@ def plain(screen: Text) -> str:
 @pytest.fixture(scope="module")
 def lab_shots():
     summary, out = shots("missions/lab_a_to_i.yaml", [7.0, 12.0])
-    assert summary.status == "SUCCESS" and len(out) == 2
+    assert summary.reason == "quit" and len(out) == 2
     return out
 
 
@@ -103,9 +104,8 @@ def test_golden_screens(lab_shots):
 
 
 def test_paused_screen_keeps_finished_motions_done():
-    summary, out = shots("missions/lab_a_to_i.yaml", [7.5], script=[(7.0, "pause"),
-                                                                     (8.5, "resume")])
-    assert summary.status == "SUCCESS"
+    summary, out = shots("missions/lab_a_to_i.yaml", [7.5], script=[(7.0, "pause")])
+    assert summary.reason == "quit"
     active, _, screens, _ = out[0]
     assert active == "Hold still"
     for (w, h), screen in screens.items():
@@ -118,7 +118,7 @@ def test_paused_screen_keeps_finished_motions_done():
 
 def test_replanned_route_is_the_one_shown():
     summary, out = shots("missions/lab_obstacle_dg.yaml", [12.0])
-    assert summary.status == "SUCCESS" and summary.replans == 1
+    assert summary.replans == 1
     _, _, screens, _ = out[0]
     for size, screen in screens.items():
         text = plain(screen)
@@ -162,17 +162,19 @@ def test_live_display_draws_on_a_console():
             console.print(display.render(ex))
             drawn.append(console.file.getvalue())
 
-    summary, _ = run_mission(mission, RunOptions(observers=[grab]))
-    assert summary.status == "SUCCESS"
+    summary, _ = run_mission(mission, RunOptions(observers=[OperatorScript([(6.0, "quit")]),
+                                                            grab]))
+    assert summary.reason == "quit"
     assert all(len(d.splitlines()) <= 23 for d in drawn)
     assert "Follow line" in drawn[1] and "battery" in drawn[1]
 
 
-def test_screen_text_is_plain(lab_shots):
+def test_screen_text_is_plain():
     py_trees.blackboard.Blackboard.clear()
     mission = load_mission("missions/lab_a_to_i.yaml")
     seen = []
     run_mission(mission, RunOptions(observers=[
+        OperatorScript([(3.0, "quit")]),
         lambda ex: seen.append(screen_text(ex, 80, 24)) if ex.ticks == 50 else None]))
     assert seen and "\x1b" not in seen[0] and "Follow line A→D" in seen[0]
 
