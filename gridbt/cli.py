@@ -38,7 +38,6 @@ def emit_json(obj: Any) -> None:
 def _number(lo: float, hi: float, unit: str = "", integer: bool = False,
             lo_open: bool = False) -> Callable[[str], float]:
     """An argparse type: a finite number within [lo, hi] (or (lo, hi] when lo_open)."""
-    low = "above" if lo_open else "from"
 
     def parse(text: str) -> float:
         try:
@@ -48,8 +47,9 @@ def _number(lo: float, hi: float, unit: str = "", integer: bool = False,
                 f"expected {'a whole number' if integer else 'a number'}, got {text!r}") from None
         if not (math.isfinite(value) and (value > lo if lo_open else value >= lo)
                 and value <= hi):
-            raise argparse.ArgumentTypeError(
-                f"expected {low} {lo:g} to {hi:g}{unit and ' ' + unit}, got {text}")
+            span = (f"more than {lo:g} and at most {hi:g}" if lo_open
+                    else f"from {lo:g} to {hi:g}")
+            raise argparse.ArgumentTypeError(f"expected {span}{unit and ' ' + unit}, got {text}")
         return value
 
     parse.__name__ = "number"
@@ -340,12 +340,6 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _positive_int(text: str) -> int:
-    if not text.isdigit() or int(text) < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number of at least 1, got {text!r}")
-    return int(text)
-
-
 def _add_hw(sub: Any) -> None:
     p = sub.add_parser("hw", help="check the real robot, or emulate it on this machine")
     hw = p.add_subparsers(dest="hw_command", required=True, parser_class=_Parser)
@@ -356,7 +350,8 @@ def _add_hw(sub: Any) -> None:
     c.add_argument("--user", help="camera user (overrides hardware.camera.user)")
     c.add_argument("--password-env", metavar="NAME",
                    help="environment variable with the camera password")
-    c.add_argument("--frames", type=_positive_int, default=10, help="frames to time (10)")
+    c.add_argument("--frames", type=_number(1, 1000, integer=True), default=10,
+                   help="frames to time, 1-1000 (10)")
     c.add_argument("--save", metavar="FILE.png", default="hw_check.png",
                    help="where to save one frame (hw_check.png)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
@@ -364,14 +359,16 @@ def _add_hw(sub: Any) -> None:
     c.set_defaults(func=cmd_hw_check)
     e = hw.add_parser("emulate", help="EA09 board and AXIS camera emulators on the simulator")
     e.add_argument("mission")
-    e.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    e.add_argument("--duration", type=_number(0, 86400, "s", lo_open=True), metavar="S",
+                   help="stop after S seconds (up to a day)")
     e.add_argument("--auth", choices=("digest", "basic"), default="digest",
                    help="camera auth when a password is set (digest)")
     e.add_argument("--user", default="root", help="camera user (root)")
     e.add_argument("--password-env", metavar="NAME",
                    help="environment variable with the password the camera will require")
-    e.add_argument("--latency-ms", type=float, metavar="MS",
-                   help="fixed capture latency (default: the mission's sim.camera figures)")
+    e.add_argument("--latency-ms", type=_number(0, 10000, "ms"), metavar="MS",
+                   help="fixed capture latency, 0-10000 (default: the mission's sim.camera "
+                   "figures)")
     e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     e.set_defaults(func=cmd_hw_emulate)
 
