@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -194,10 +193,11 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     if calibration is not None:
         if not isinstance(calibration, str):
             raise ConfigError("calibration", "expected a path to a calibration file")
+        written = calibration
         calibration = (base / calibration).resolve()
         if not calibration.is_file():
             raise ConfigError("calibration", f"file not found: {calibration}")
-        _check_calibration(calibration)
+        _check_calibration(calibration, written)
     sections = {k: schema.load(cls, data.get(k), k) for k, cls in SECTIONS.items()}
     sections["obstacles"] = schema.convert(list[Obstacle], data.get("obstacles") or [],
                                            "obstacles")
@@ -213,13 +213,13 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     return mission
 
 
-def _check_calibration(path: Path) -> None:
+def _check_calibration(path: Path, written: str) -> None:
     """A calibration a mission can drive by: well formed and not marked uncalibrated."""
     from gridbt.camera import CameraModel
 
     model = CameraModel.load(path)
     if not model.placed:
-        raise ConfigError("calibration", f"{os.path.relpath(path)} is marked uncalibrated "
+        raise ConfigError("calibration", f"{written} is marked uncalibrated "
                           f"({model.uncalibrated}); fit it again with --origin-mm and "
                           "--rotation-deg measured (docs/calibration.md)")
 
@@ -232,7 +232,7 @@ def _load_grid(value: Any, base: Path) -> Grid:
         except ConfigError as exc:
             raise ConfigError("grid", f"{value}: {exc.message}") from None
         try:
-            return Grid.from_data(data, os.path.relpath(path))
+            return Grid.from_data(data, str(base / value))
         except ConfigError as exc:
             raise ConfigError(f"grid ({value}) {exc.key}".rstrip(), exc.message) from None
     if isinstance(value, dict):
