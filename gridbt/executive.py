@@ -108,6 +108,13 @@ class Executive:
         self.cross_track: list[float] = []
         self.path: list[tuple[float, float]] = []
         self.times: list[float] = []
+        # per tick, aligned with `times` (the plot's time panel): measured and commanded
+        # speed (mm/s), cross-track to the tape (truth, mm; NaN off an edge) and the
+        # camera's line offset (mm; NaN when there is none)
+        self.speed_mm_s: list[float] = []
+        self.setpoint_mm_s: list[float] = []
+        self.cross_track_at: list[float] = []
+        self.line_offset_mm: list[float] = []
         self.odom_path: list[tuple[float, float]] = []
         self.event_log: list[dict[str, Any]] = []
         self.start_time = 0.0
@@ -214,19 +221,29 @@ class Executive:
         return path[i]
 
     def _measure(self) -> None:
-        self.times.append(self.context.clock.now())
+        ctx = self.context
+        self.times.append(ctx.clock.now())
+        v = self.sensors.velocity if self.sensors is not None else None
+        self.speed_mm_s.append(math.hypot(v.vx, v.vy) if v is not None else math.nan)
+        self.setpoint_mm_s.append(math.hypot(ctx.setpoint.vx, ctx.setpoint.vy))
+        obs = ctx.observation
+        self.line_offset_mm.append(obs.offset_mm if obs is not None and not obs.lost
+                                   and obs.offset_mm is not None else math.nan)
         if self.sensors is not None:
             o = self.sensors.odometry
             self.odom_path.append((o.x, o.y))
         if self.truth is None:
+            self.cross_track_at.append(math.nan)
             return
         pose = self.truth()
         self.path.append((pose.x, pose.y))
         edge = self.nav.edge
+        d = math.nan
         if edge is not None and self.status == Status.RUNNING:
             d = point_line_distance((pose.x, pose.y), self.tape_node(edge[0]),
                                     self.tape_node(edge[1]))
             self.cross_track.append(d)
+        self.cross_track_at.append(d)
 
     def active_name(self) -> str | None:
         tip = self.tree.root.tip()

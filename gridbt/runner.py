@@ -116,15 +116,27 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
 
 
 def write_plot(path: str, mission: Mission, ex: Executive, truth: bool) -> None:
-    """The run's figure: routes planned (and abandoned), the path driven, events."""
+    """The run's figure: routes planned (and abandoned), the path driven, events, timeline."""
     from gridbt.plot import plot_run
 
-    events = [e for e in ex.event_log if e["event"] in ("guard", "failure", "obstacle",
-                                                         "replanned", "paused")]
-    xy = [ex.position_at(e["t"]) for e in events]
+    plot_run(path, run_picture(mission, ex, truth))
+
+
+def run_picture(mission: Mission, ex: Executive, truth: bool) -> Any:
+    """What the plot shows of a finished run, as plain values (a gridbt.plot.RunPicture)."""
+    from gridbt.plot import RunPicture, Timeline
+
+    xy = [ex.position_at(e["t"]) for e in ex.event_log]
     routes = [list(r) for r in ex.mtree.routes] or [ex.summary().route]
-    plot_run(path, mission.grid, routes, ex.path if truth else ex.odom_path, events, xy,
-             title=f"{mission.name}: {ex.status.name}"
-             + (f" ({ex.outcome.reason})" if ex.outcome.reason else ""),
-             driven_label="driven (ground truth)" if truth else "driven (odometry)",
-             obstacles=getattr(mission, "obstacles", None))
+    t0 = ex.start_time
+    timeline = Timeline([t - t0 for t in ex.times], ex.speed_mm_s, ex.setpoint_mm_s,
+                        ex.cross_track_at if truth else ex.line_offset_mm,
+                        "cross-track (ground truth)" if truth else "line offset (camera)")
+    return RunPicture(
+        mission.grid, routes, ex.path if truth else ex.odom_path, ex.event_log, xy,
+        title=f"{mission.name}: {ex.status.name}"
+        + (f" ({ex.outcome.reason})" if ex.outcome.reason else ""),
+        driven_label="driven (ground truth)" if truth else "driven (odometry)",
+        obstacles=list(getattr(mission, "obstacles", None) or []),
+        last_abandoned=ex.outcome.reason == "no route", start=mission.start.node,
+        goal=mission.goal.node, timeline=timeline, start_time=t0)
