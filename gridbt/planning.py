@@ -249,6 +249,27 @@ def _fewest_turns(
     return route
 
 
+def _has_ties(grid: Grid, route: list[int], dist: Callable[[int], float],
+              dist_array: np.ndarray | None) -> bool:
+    """Whether another route of the same cost exists: some node of `route` has two tight
+    in-edges (if none has, walking tight in-edges back from the goal only finds `route`)."""
+    rev = grid.csr(reverse=True)
+    nodes = np.asarray(route[1:], dtype=np.int64)
+    lo, hi = rev.indptr[nodes], rev.indptr[nodes + 1]
+    counts = hi - lo
+    owner = np.repeat(nodes, counts)
+    idx = np.repeat(hi - counts.cumsum(), counts) + np.arange(int(counts.sum()))
+    src, w = rev.indices[idx], rev.data[idx]
+    if dist_array is not None:
+        du, dv = dist_array[src], dist_array[owner]
+    else:
+        du = np.array([dist(int(u)) for u in src])
+        dv = np.array([dist(int(v)) for v in owner])
+    tight = np.abs(du + w - dv) <= REL_EPS * np.maximum(1.0, np.abs(dv))
+    group = np.repeat(np.arange(len(nodes)), counts)
+    return bool(np.any(np.bincount(group[tight], minlength=len(nodes)) > 1))
+
+
 def _finish(
     grid: Grid,
     planner: str,
@@ -261,12 +282,17 @@ def _finish(
     with_ties: bool,
     start_heading: float | None = None,
     goal_heading: float | None = None,
+    dist_array: np.ndarray | None = None,
 ) -> PlanResult:
     """Assemble a successful optimal result: fewest turns among ties, ties from the labels."""
     preds = _csr_preds(grid.csr(reverse=True))
-    limit = MAX_TIES + 2 if with_ties else 2
-    paths, truncated = _tie_paths([t], s, dist, preds, lambda v: v, limit)
-    if len(paths) > 1:
+    if with_ties:
+        paths, truncated = _tie_paths([t], s, dist, preds, lambda v: v, MAX_TIES + 2)
+        tied = len(paths) > 1
+    else:
+        paths, truncated = [], False
+        tied = _has_ties(grid, route_idx, dist, dist_array)
+    if tied:
         better = _fewest_turns(grid, s, t, dist, preds, start_heading, goal_heading)
         if better is not None:
             route_idx = better
@@ -336,7 +362,7 @@ def dijkstra(grid: Grid, start: str, goal: str, *, ties: bool = True,
     if not np.isfinite(dist[t]):
         return _unreachable(grid, "dijkstra", s, t, expanded)
     return _finish(grid, "dijkstra", s, t, _walk_back(pred, s, t), float(dist[t]), expanded,
-                   lambda v: float(dist[v]), ties, start_heading, goal_heading)
+                   lambda v: float(dist[v]), ties, start_heading, goal_heading, dist)
 
 
 # ----- bfs ------------------------------------------------------------------------------
