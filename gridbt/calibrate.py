@@ -160,6 +160,7 @@ def fit(images: Sequence[np.ndarray], board: tuple[int, int], square_mm: float, 
         dist = dist.ravel()
         views = len(found)
     img_pts = corners[ext]
+    assert img_pts is not None  # checked above: the extrinsic view has the board
     ok, rvec, tvec = cv2.solvePnP(obj, img_pts, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
     if not ok:
         raise InputError(f"{names[ext]}: solvePnP found no board pose")
@@ -178,10 +179,11 @@ def fit(images: Sequence[np.ndarray], board: tuple[int, int], square_mm: float, 
     info = {"rms_px": round(float(rms), 4), "extrinsic_rms_px": round(ext_rms, 4),
             "views": views, "board": f"{board[0]}x{board[1]}", "square_mm": float(square_mm),
             "extrinsic_image": names[ext]}
-    origin = (float(origin_mm[0]), float(origin_mm[1])) if placed else (0.0, 0.0)
+    origin, turn = (0.0, 0.0), 0.0
+    if origin_mm is not None and rotation_deg is not None:
+        origin, turn = (float(origin_mm[0]), float(origin_mm[1])), float(rotation_deg)
     model = CameraModel((w, h), K, dist, R, tvec.ravel(), frame,  # type: ignore[arg-type]
-                        origin, float(rotation_deg) if placed else 0.0, info,
-                        uncalibrated=None if placed else UNPLACED)
+                        origin, turn, info, uncalibrated=None if placed else UNPLACED)
     if model.position_mm[2] <= 0:
         raise InputError("the fitted camera is not above the floor; check --origin-mm, "
                          "--rotation-deg and --frame")

@@ -148,7 +148,7 @@ def figure_run(pic: RunPicture) -> Any:
         tx = None
     handles: list[Any] = []
     blocked = set(grid.blocked)
-    tape = dict(color="#d62728", lw=2.5, alpha=0.35)
+    tape: dict[str, Any] = dict(color="#d62728", lw=2.5, alpha=0.35)
     for e in grid.edges():
         (x1, y1), (x2, y2) = grid.position(e.src), grid.position(e.dst)
         ax.plot([x1, x2], [y1, y2], zorder=1, **tape)
@@ -168,8 +168,8 @@ def figure_run(pic: RunPicture) -> Any:
                                 zorder=3))
     if pic.obstacles:
         handles.append(Patch(color="grey", alpha=0.6, label="obstacle"))
-    kept = dict(color="tab:blue", lw=6, alpha=0.3, ls="-")
-    dropped = dict(color="tab:orange", lw=4, alpha=0.45, ls="--")
+    kept: dict[str, Any] = dict(color="tab:blue", lw=6, alpha=0.3, ls="-")
+    dropped: dict[str, Any] = dict(color="tab:orange", lw=4, alpha=0.45, ls="--")
     n_dropped = 0
     for i, route in enumerate(pic.routes):
         if len(route) < 2:

@@ -622,8 +622,8 @@ def draw_overlay(image: np.ndarray, obs: LineObservation,
         cv2.circle(out, c, 2 * s, (0, 255, 0), 1, cv2.LINE_AA)
         taken.append((c[0] - 2 * s, c[1] - 2 * s, c[0] + 2 * s, c[1] + 2 * s))
         if obs.points_mm is not None and i < len(obs.points_mm):
-            x, y = obs.points_mm[i]
-            marks.append((f"{x:.0f}, {y:.0f} mm", c, (0, 255, 0)))
+            x_mm, y_mm = obs.points_mm[i]
+            marks.append((f"{x_mm:.0f}, {y_mm:.0f} mm", c, (0, 255, 0)))
     if obs.crossing_px is not None:
         c = (int(round((obs.crossing_px[0] + 0.5) * s)), int(round((obs.crossing_px[1] + 0.5) * s)))
         cv2.drawMarker(out, c, (255, 255, 0), cv2.MARKER_CROSS, 6 * s, 2)

@@ -111,3 +111,27 @@ def test_bad_files_exit_2_with_one_line(frame, tmp_path, capsys):
     assert code == 2 and "not found" in err
     code, _, err = run(capsys, "vision", str(tmp_path))
     assert code == 2
+
+
+def test_overlay_labels_stay_inside_and_apart():
+    from gridbt.vision import _label
+
+    img = np.zeros((480, 640, 3), np.uint8)
+    taken: list = []
+    for at in ((636, 240), (636, 244), (3, 3), (320, 478)):
+        _label(img, "crossing 450 mm", at, (255, 255, 0), taken)
+    for x0, y0, x1, y1 in taken:
+        assert 0 <= x0 < x1 <= 640 and 0 <= y0 < y1 <= 480
+    for i, a in enumerate(taken):
+        for b in taken[i + 1:]:
+            assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3])
+
+
+def test_overlay_status_line_is_on_a_band(frame, tmp_path, capsys):
+    src, ov = tmp_path / "f.png", tmp_path / "ov.png"
+    cv2.imwrite(str(src), frame)
+    assert run(capsys, "vision", str(src), "--calib", CALIB, "-o", str(ov))[0] == 0
+    band = cv2.imread(str(ov))[-20:]
+    dark = np.all(band == 0, axis=2).mean()
+    green = np.all(np.abs(band.astype(int) - (0, 255, 0)) < 60, axis=2).sum()
+    assert dark > 0.8 and green > 50                 # black band, green text on it
