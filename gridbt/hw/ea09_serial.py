@@ -43,7 +43,7 @@ class EA09Base(BoardBase):
                 write_timeout=0.5, xonxoff=False, rtscts=False, dsrdtr=False,
             )
         except (serial.SerialException, OSError, ValueError) as exc:
-            raise BaseError(f"cannot open the I/O board port {port}: {exc}") from None
+            raise BaseError(f"cannot open the I/O board port {port}: {_reason(exc)}") from None
         self._serial_errors = (serial.SerialException, OSError)
         self._start(f"ea09 {port}")
 
@@ -88,3 +88,13 @@ class EA09Base(BoardBase):
             self._serial.close()
         except self._serial_errors:
             pass
+
+
+def _reason(exc: BaseException) -> str:
+    """Why a port did not open, once: pyserial wraps the OSError and repeats `[Errno N]`."""
+    errno = getattr(exc, "errno", None)
+    if isinstance(errno, int) and errno > 0:
+        import os
+
+        return os.strerror(errno)
+    return str(exc)
