@@ -65,7 +65,7 @@ def main() -> int:
             t0 = time.perf_counter()
             tick(*a, **k)
             dt = time.perf_counter() - t0
-            obs = ex.context.observation
+            obs = ex.line
             if obs is not state["obs"]:
                 vision.append(dt)
                 frame = ex.bb.get("frame")

@@ -33,6 +33,7 @@ _TO_FRAME = {
     "rep103": np.eye(3),
 }
 _ORTHO_TOL = 1e-3
+_DEFAULT: list[CameraModel] = []
 _UNDISTORT_ITERS = 40
 
 
@@ -42,8 +43,15 @@ def default_calibration_path() -> Path:
 
 
 def load_default() -> CameraModel:
-    """The lab camera (AXIS 207W at 160x120) as a CameraModel."""
-    return CameraModel.load(default_calibration_path())
+    """The lab camera (AXIS 207W at 160x120) as a CameraModel, read once per process."""
+    if not _DEFAULT:
+        _DEFAULT.append(CameraModel.load(default_calibration_path()))
+    return _DEFAULT[0]
+
+
+def load_camera_model(path: str | Path | None = None) -> CameraModel:
+    """A mission's calibration file, or the lab camera when `path` is None."""
+    return load_default() if path is None else CameraModel.load(path)
 
 
 def rot_z(deg: float) -> np.ndarray:

@@ -31,15 +31,16 @@ def emit_json(obj: Any) -> None:
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan a route for a mission and print route, cost, motions and ties."""
     from gridbt.mission import load_mission
-    from gridbt.motions import route_motions
-    from gridbt.planning import plan
+    from gridbt.planning import planner_named
+    from gridbt.routing import plan_route
 
+    if args.planner is not None:
+        planner_named(args.planner, "--planner")
     mission = load_mission(args.mission, args.set)
     planner = args.planner or mission.planner
-    result = plan(mission, planner)
-    motions = route_motions(mission.grid, result.route, mission.start.heading,
-                            mission.goal.heading,
-                            at=mission.start.node).motions if result.ok else []
+    result, items = plan_route(mission, mission.start.node, mission.start.heading,
+                               planner=planner)
+    motions = [m.kind for m in items]
     if args.json:
         emit_json({
             "planner": planner, "route": result.route, "cost": result.cost if result.ok else None,
@@ -133,10 +134,11 @@ def cmd_dot(args: argparse.Namespace) -> int:
     import py_trees
 
     from gridbt.mission import load_mission
-    from gridbt.tree import build_tree, planner_for
+    from gridbt.routing import plan_route
+    from gridbt.tree import build_tree
 
     mission = load_mission(args.mission, args.set)
-    _, motions = planner_for(mission)(mission.start.node, mission.start.heading)
+    _, motions = plan_route(mission, mission.start.node, mission.start.heading, ties=False)
     root = build_tree(mission, motions).root
     if not args.output:
         sys.stdout.write(py_trees.display.dot_tree(root).to_string())
@@ -221,6 +223,7 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     import os
     import time
 
+    from gridbt.compose import make_simulator
     from gridbt.hw.emulators import EmulatedRobot
     from gridbt.mission import load_mission
 
@@ -228,8 +231,8 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     env = args.password_env or mission.hardware.camera.password_env
     password = os.environ.get(env)
     latency = None if args.latency_ms is None else args.latency_ms / 1000.0
-    with EmulatedRobot(mission, user=args.user, password=password, auth=args.auth,
-                       latency_s=latency) as robot:
+    with EmulatedRobot(make_simulator(mission), user=args.user, password=password,
+                       auth=args.auth, latency_s=latency) as robot:
         auth = (f"{args.auth.title()} auth, user {args.user}, password from ${env}"
                 if password is not None else f"no auth (set ${env} to require a password)")
         sets = " ".join(f"--set {s}" for s in robot.overrides())

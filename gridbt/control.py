@@ -24,11 +24,11 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from gridbt.hw.interfaces import Pose, Velocity
+from gridbt.observation import LineObservation
 from gridbt.schema import doc
 
 
@@ -114,7 +114,7 @@ def line_geometry(p1: tuple[float, float], p2: tuple[float, float]) -> tuple[flo
     """Heading error (deg) and signed offset (mm) of the line through two robot-frame points.
 
     The line A·x + B·y + C = 0 with A = y2 − y1, B = x1 − x2, C = x2·y1 − x1·y2 gives
-    offset = C / sqrt(A² + B²) (SPEC §7), positive = line to the left; the heading is the
+    offset = C / sqrt(A² + B²) (the original's formula), positive = line to the left; the heading is the
     angle of the direction p1 → p2, taken forward (|heading| ≤ 90°).
     """
     x1, y1 = float(p1[0]), float(p1[1])
@@ -239,27 +239,20 @@ class OdometryHistory:
 
 
 # ----- observations ------------------------------------------------------------------------
-def observation_points(obs: Any) -> np.ndarray | None:
+def observation_points(obs: LineObservation | None) -> np.ndarray | None:
     """The robot-frame tape points (N,2) of a line observation, or None when it has none."""
-    if obs is None or getattr(obs, "lost", False):
+    if obs is None or obs.lost or obs.points_mm is None:
         return None
-    pts = getattr(obs, "points_mm", None)
-    if pts is None:
-        return None
-    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    pts = np.asarray(obs.points_mm, dtype=float).reshape(-1, 2)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     return pts if len(pts) >= 2 else None
 
 
-def observation_crossing_mm(obs: Any) -> float | None:
+def observation_crossing_mm(obs: LineObservation | None) -> float | None:
     """Distance ahead (robot x, mm) of a crossing tape in the observation, or None."""
-    if obs is None:
+    if obs is None or obs.crossing_distance_mm is None:
         return None
-    for name in ("crossing_mm", "crossing_x_mm", "crossing_distance_mm"):
-        value = getattr(obs, name, None)
-        if value is not None:
-            return float(value)
-    return None
+    return float(obs.crossing_distance_mm)
 
 
 # ----- stability -----------------------------------------------------------------------------
@@ -401,7 +394,7 @@ class LineFollower:
         """The camera's look-ahead rows reach past the end node (a lost line is expected)."""
         return self._remaining is not None and self._remaining < self.config.look_ahead_mm
 
-    def observe(self, obs: Any, stamp: float) -> bool:
+    def observe(self, obs: LineObservation, stamp: float) -> bool:
         """Take a new line observation captured at `stamp`; False when it has no line.
 
         Near the end of the edge, points at or beyond the end node belong to the next
@@ -571,7 +564,7 @@ class EdgeProgress:
         """Distance left to the (re-localised) end node."""
         return self.end_mm - self.travelled_mm
 
-    def update(self, odom_pose: Pose, obs: Any = None,
+    def update(self, odom_pose: Pose, obs: LineObservation | None = None,
                stamp: float | None = None) -> tuple[float, bool]:
         """(remaining_mm, done) after this tick; `obs` may carry a crossing seen at `stamp`."""
         if self._anchor is None:
@@ -631,7 +624,7 @@ class TurnController:
         self._settle_from = 0.0
         self._rest_since = 0.0
         self._align_started: float | None = None
-        self._pending: tuple[Any, float] | None = None
+        self._pending: tuple[LineObservation, float] | None = None
 
     # ----- life cycle -----------------------------------------------------------------
     def start(self, odom_pose: Pose, now: float) -> None:
@@ -680,7 +673,7 @@ class TurnController:
         """Angle left to the turn's target, by odometry."""
         return self.angle_deg - self._turned
 
-    def observe(self, obs: Any, stamp: float) -> None:
+    def observe(self, obs: LineObservation, stamp: float) -> None:
         """Offer a new line observation (used in the align phase only)."""
         self._pending = (obs, stamp)
 

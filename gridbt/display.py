@@ -172,7 +172,7 @@ class LiveDisplay:
             info.add_row("bumper", "HIT" if s.bumper else "-")
         sp = ctx.setpoint
         info.add_row("set-point", f"vx {sp.vx:6.1f}  vy {sp.vy:6.1f} mm/s  ω {sp.omega:6.1f}°/s")
-        obs = ctx.observation
+        obs = ex.line
         if obs is not None:
             info.add_row("line", "LOST " + (obs.reason or "") if obs.lost else
                          f"offset {obs.offset_mm:6.1f} mm  heading {obs.heading_deg:5.1f}°"

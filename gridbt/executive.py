@@ -18,23 +18,30 @@ import py_trees
 from py_trees.common import Status
 
 from gridbt.behaviours.context import (
+    BLOCKED,
     FRAME,
+    LINE,
     MOTIONS,
     NAV,
     OBSTACLE,
     OUTCOME,
     PLAN,
+    REPLANS,
     SENSORS,
     NavState,
     Outcome,
     RobotContext,
 )
 from gridbt.errors import GridbtError
-from gridbt.hw.interfaces import Pose
+from gridbt.hw.interfaces import Pose, SensorFrame
 from gridbt.mission import Mission
+from gridbt.observation import LineObservation
 
 if TYPE_CHECKING:
     from gridbt.tree import MissionTree
+
+#: The blackboard keys this run owns; `setup()` gives each its first value.
+RUN_KEYS = (SENSORS, FRAME, LINE, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE, BLOCKED, REPLANS)
 
 #: A tick observer: called after every tick with the executive (live display, tests).
 Observer = Callable[["Executive"], None]
@@ -111,22 +118,26 @@ class Executive:
         self.odom_path: list[tuple[float, float]] = []
         self.event_log: list[dict[str, Any]] = []
         self.start_time = 0.0
-        self.sensors = None
+        self.sensors: SensorFrame | None = None
         self.contacts = 0
         self._bumper = False
         self.bb = py_trees.blackboard.Client(name="Executive")
-        for key in (SENSORS, FRAME, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE):
+        for key in RUN_KEYS:
             self.bb.register_key(key, access=py_trees.common.Access.WRITE)
 
     # ----- set-up ----------------------------------------------------------------------
     def setup(self) -> None:
-        """Initialise the blackboard and hand the context to every behaviour."""
-        self.bb.set(NAV, self.nav)
-        self.bb.set(OUTCOME, self.outcome)
-        self.bb.set(PLAN, None)
-        self.bb.set(MOTIONS, [])
-        self.bb.set(FRAME, None)
-        self.bb.set(OBSTACLE, None)
+        """Give every key of this run its first value and hand the context to every behaviour.
+
+        Whatever an earlier run left on the blackboard is overwritten here: the run starts
+        from the mission alone (no blocked edges, no progress, no re-plans).
+        """
+        first: dict[str, Any] = {
+            SENSORS: None, FRAME: None, LINE: None, NAV: self.nav, OUTCOME: self.outcome,
+            PLAN: None, MOTIONS: [], OBSTACLE: None, BLOCKED: frozenset(), REPLANS: 0,
+        }
+        for key in RUN_KEYS:
+            self.bb.set(key, first[key])
         self.mtree.context = self.context
         self.tree.setup(context=self.context)
         self.start_time = self.context.clock.now()
@@ -178,11 +189,11 @@ class Executive:
         return self.status
 
     def _sense(self) -> None:
-        self.sensors = self.context.base.read()
-        if self.sensors.bumper and not self._bumper:
+        sensors = self.sensors = self.context.base.read()
+        if sensors.bumper and not self._bumper:
             self.contacts += 1
-        self._bumper = self.sensors.bumper
-        self.bb.set(SENSORS, self.sensors)
+        self._bumper = sensors.bumper
+        self.bb.set(SENSORS, sensors)
         self.bb.set(FRAME, self.context.camera.grab())
 
     def _fail(self, reason: str, detail: str | None = None) -> None:
@@ -229,8 +240,20 @@ class Executive:
             self.cross_track.append(d)
 
     def active_name(self) -> str | None:
+        """Name of the behaviour that is running now (the tree's tip)."""
         tip = self.tree.root.tip()
         return tip.name if tip is not None else None
+
+    @property
+    def line(self) -> LineObservation | None:
+        """The line observation a behaviour last acted on (blackboard `line`)."""
+        obs: LineObservation | None = self.bb.get(LINE)
+        return obs
+
+    @property
+    def blocked_edges(self) -> list[tuple[str, str]]:
+        """Edges blocked in this run that exist on the grid, sorted."""
+        return self.mission.grid.with_blocked(self.bb.get(BLOCKED)).blocked
 
     def _record(self) -> None:
         ctx = self.context
@@ -258,7 +281,7 @@ class Executive:
             }
         if self.truth is not None and self.path:
             rec["truth"] = [_round(self.path[-1][0]), _round(self.path[-1][1])]
-        obs = ctx.observation
+        obs = self.line
         if obs is not None:
             rec["line"] = {
                 "lost": obs.lost,
@@ -299,12 +322,12 @@ class Executive:
             distance_mm=_round(distance, 1),
             cross_track_rms_mm=None if rms is None else _round(rms, 2),
             cross_track_max_mm=None if not ct else _round(max(ct), 2),
-            replans=max(0, self.mtree.installs - 1),
+            replans=int(self.bb.get(REPLANS)),
             ticks=self.ticks,
             final_node=self.nav.node if self.nav.edge is None else None,
             final_heading_deg=None if heading is None else _round(heading, 2),
             extra={"detail": None if ok else self.outcome.detail,
-                   "blocked_edges": [list(e) for e in self.mission.grid.blocked],
+                   "blocked_edges": [list(e) for e in self.blocked_edges],
                    "contacts": self.contacts},
         )
 

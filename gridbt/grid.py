@@ -6,11 +6,14 @@ the per-node helpers give a readable view for small grids and the behaviours.
 
 from __future__ import annotations
 
+import copy
 import math
+import re
 import string
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 import yaml
@@ -29,20 +32,95 @@ class Edge:
     length_mm: float
 
 
-def layout_names(rows: int, cols: int) -> list[str]:
+def layout_names(rows: int, cols: int) -> Sequence[str]:
     """Default node names: A, B, C… in reading order from the south-west, else r{row}c{col}."""
     if rows * cols <= 26:
         return list(string.ascii_uppercase[: rows * cols])
-    return [f"r{r}c{c}" for r in range(rows) for c in range(cols)]
+    return LayoutNames(rows, cols)
+
+
+_RC = re.compile(r"r(0|[1-9][0-9]*)c(0|[1-9][0-9]*)")
+
+
+class LayoutNames(Sequence[str]):
+    """The names r{row}c{col} of a rows×cols layout, made when asked for.
+
+    A million-node layout needs no list of a million strings: a name is formatted from its
+    index, and an index parsed from its name (`LayoutIndex`).
+    """
+
+    def __init__(self, rows: int, cols: int) -> None:
+        self.rows, self.cols = rows, cols
+
+    def __len__(self) -> int:
+        return self.rows * self.cols
+
+    @overload
+    def __getitem__(self, i: int) -> str: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[str]: ...
+
+    def __getitem__(self, i: int | slice) -> str | list[str]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        n = len(self)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError(i)
+        r, c = divmod(int(i), self.cols)
+        return f"r{r}c{c}"
+
+    def __iter__(self) -> Iterator[str]:
+        return (f"r{r}c{c}" for r in range(self.rows) for c in range(self.cols))
+
+    def __contains__(self, name: object) -> bool:
+        return self.find(name) is not None
+
+    def find(self, name: object) -> int | None:
+        """Index of `name`, or None when it is not a node of this layout."""
+        m = _RC.fullmatch(name) if isinstance(name, str) else None
+        if m is None:
+            return None
+        r, c = int(m.group(1)), int(m.group(2))
+        return r * self.cols + c if r < self.rows and c < self.cols else None
+
+
+class LayoutIndex(Mapping[str, int]):
+    """name -> index for `LayoutNames`, computed from the name."""
+
+    def __init__(self, names: LayoutNames) -> None:
+        self._names = names
+
+    def __getitem__(self, name: str) -> int:
+        i = self._names.find(name)
+        if i is None:
+            raise KeyError(name)
+        return i
+
+    def __contains__(self, name: object) -> bool:
+        return self._names.find(name) is not None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
 
 
 class Grid:
-    """Nodes, directed edges and a run-time set of blocked edges."""
+    """Nodes and directed edges; a grid is never changed once built.
+
+    Blocked edges belong to a run, not to the grid: `with_blocked(edges)` gives a view of
+    the same grid with those edges left out of the planners' arrays (`csr`, `adjacency`,
+    `active_mask`).
+    """
 
     def __init__(
         self,
         name: str,
-        names: list[str],
+        names: Sequence[str],
         xy: np.ndarray,
         src: np.ndarray,
         dst: np.ndarray,
@@ -50,8 +128,10 @@ class Grid:
         length: np.ndarray | None = None,
     ) -> None:
         self.name = name
-        self.names = list(names)
-        self.index = {n: i for i, n in enumerate(self.names)}
+        self.names: Sequence[str] = names if isinstance(names, LayoutNames) else list(names)
+        self.index: Mapping[str, int] = (
+            LayoutIndex(self.names) if isinstance(self.names, LayoutNames)
+            else {n: i for i, n in enumerate(self.names)})
         self.xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         self.src = np.asarray(src, dtype=np.int64)
         self.dst = np.asarray(dst, dtype=np.int64)
@@ -59,10 +139,12 @@ class Grid:
         if length is None:
             length = np.hypot(*(self.xy[self.dst] - self.xy[self.src]).T)
         self.length = np.asarray(length, dtype=float)
-        self._blocked: set[tuple[int, int]] = set()
-        self.version = 0  # bumps whenever the blocked set changes
+        self._blocked: frozenset[tuple[int, int]] = frozenset()
+        #: the grid this one is a view of (itself when it is not a view)
+        self.base: Grid = self
         self._sorted_keys: tuple[np.ndarray, np.ndarray] | None = None
-        self._cache: dict[str, Any] = {}
+        self._cache: dict[Any, Any] = {}
+        self._views: dict[frozenset[tuple[int, int]], Grid] = {}
 
     # ----- construction -------------------------------------------------------------
     @classmethod
@@ -72,7 +154,7 @@ class Grid:
         cols: int,
         spacing_mm: float = 1000.0,
         weights: np.ndarray | None = None,
-        names: list[str] | None = None,
+        names: Sequence[str] | None = None,
         name: str = "grid",
     ) -> Grid:
         """A rows×cols lattice; without `weights` neighbour edges run both ways at length/1000."""
@@ -91,9 +173,8 @@ class Grid:
         ]
         s = np.concatenate([p[0] for p in pairs] + [p[1] for p in pairs])
         d = np.concatenate([p[1] for p in pairs] + [p[0] for p in pairs])
-        grid = cls(name, names, xy, s, d, np.ones(len(s)))
-        grid.weight = grid.length / 1000.0
-        return grid
+        length = np.hypot(*(xy[d] - xy[s]).T)
+        return cls(name, names, xy, s, d, length / 1000.0, length)
 
     @classmethod
     def from_data(cls, data: Any, source: str | None = None) -> Grid:
@@ -172,24 +253,27 @@ class Grid:
             raise InputError(f"{node!r} is not a node of grid {self.name} "
                              f"(nodes: {self.describe_nodes()})") from None
 
-    def block(self, a: str, b: str, both: bool = True) -> None:
-        """Block a→b (and b→a when `both`) for the rest of the mission."""
-        pairs = [(self.node_index(a), self.node_index(b))]
-        if both:
-            pairs.append((self.index[b], self.index[a]))
-        before = len(self._blocked)
-        self._blocked.update(pairs)
-        if len(self._blocked) != before:
-            self._changed()
-
-    def unblock(self, a: str, b: str, both: bool = True) -> None:
-        """Lift a block."""
-        self._blocked.discard((self.node_index(a), self.node_index(b)))
-        if both:
-            self._blocked.discard((self.index[b], self.index[a]))
-        self._changed()
+    def with_blocked(self, edges: Iterable[tuple[str, str]]) -> Grid:
+        """This grid with the directed edges `edges` (name pairs) blocked; the grid itself
+        is not changed. Views are kept per set of edges, so a re-plan reuses their arrays."""
+        pairs = frozenset((self.node_index(a), self.node_index(b)) for a, b in edges)
+        base = self.base
+        pairs |= self._blocked
+        if pairs == base._blocked:
+            return base
+        view = base._views.get(pairs)
+        if view is None:
+            if len(base._views) >= 64:
+                base._views.clear()
+            view = copy.copy(base)
+            view._blocked = pairs
+            view._cache = {}
+            view._views = {}
+            base._views[pairs] = view
+        return view
 
     def is_blocked(self, a: str, b: str) -> bool:
+        """Is the edge a→b blocked in this view?"""
         return (self.index[a], self.index[b]) in self._blocked
 
     @property
@@ -197,10 +281,6 @@ class Grid:
         """Blocked edges that exist, as (from, to) names, sorted."""
         return sorted((self.names[s], self.names[d]) for s, d in self._blocked
                       if self.edge_id(s, d) is not None)
-
-    def _changed(self) -> None:
-        self.version += 1
-        self._cache.clear()
 
     # ----- array views for planners -------------------------------------------------
     def active_mask(self) -> np.ndarray:

@@ -16,17 +16,16 @@ from typing import Any
 import yaml
 
 from gridbt import schema
-from gridbt.behaviours.guards import GuardsConfig
-from gridbt.behaviours.obstacles import ReplanConfig
+from gridbt.behaviours.config import GuardsConfig, ReplanConfig
 from gridbt.control import ControlConfig
 from gridbt.errors import ConfigError
 from gridbt.grid import Grid, read_yaml
 from gridbt.hw.config import HardwareConfig
-from gridbt.hw.sim import Obstacle, SimConfig
-from gridbt.vision import VisionConfig
+from gridbt.hw.simconfig import Obstacle, SimConfig
+from gridbt.observation import VisionConfig
+from gridbt.planning import planner_named
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
-PLANNERS = ("greedy", "dijkstra", "bfs", "dfs", "astar", "fastest")
 ROBOTS = ("sim", "robotino")
 
 
@@ -50,10 +49,24 @@ def parse_heading(value: Any, key: str) -> float:
 
 @dataclass(frozen=True)
 class Pose2:
-    """A node and an optional heading in degrees (world frame)."""
+    """A node and an optional heading in degrees (world frame): the goal."""
 
     node: str
     heading: float | None = None
+
+
+@dataclass(frozen=True)
+class StartPose:
+    """Where the robot stands at the start: a node and a heading in degrees (world frame)."""
+
+    node: str
+    heading: float
+
+
+def _parse_start(data: Any, key: str) -> StartPose:
+    pose = _parse_pose(data, key, need_heading=True)
+    assert pose.heading is not None
+    return StartPose(pose.node, pose.heading)
 
 
 def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
@@ -90,13 +103,17 @@ class ExecutiveConfig:
                                    gt=0)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Mission:
-    """A validated mission: everything the planner, the tree and the adapters need."""
+    """A validated mission: everything the planner, the tree and the adapters need.
+
+    Frozen, and nothing in it changes while it runs (blocked edges, progress and every
+    other bit of run state belong to the run), so one Mission can be run again and again.
+    """
 
     name: str
     grid: Grid
-    start: Pose2
+    start: StartPose
     goal: Pose2
     planner: str = "dijkstra"
     robot: str = "sim"
@@ -117,7 +134,7 @@ class Mission:
         return self.source.parent if self.source else Path.cwd()
 
 
-#: Sections held as typed dataclasses: key -> class. Modules add theirs here.
+#: Sections held as typed dataclasses: key -> class (each one is a field of Mission).
 SECTIONS: dict[str, type] = {
     "control": ControlConfig,
     "guards": GuardsConfig,
@@ -174,7 +191,7 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     if not isinstance(name, str):
         raise ConfigError("name", f"expected text, got {schema.describe(name)}")
     grid = _load_grid(data["grid"], base)
-    start = _parse_pose(data["start"], "start", need_heading=True)
+    start = _parse_start(data["start"], "start")
     goal = _parse_pose(data["goal"], "goal", need_heading=False)
     for key, pose in (("start", start), ("goal", goal)):
         if pose.node not in grid:
@@ -183,9 +200,7 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
                 f"{pose.node!r} is not a node of grid {grid.name} (nodes: {grid.describe_nodes()})",
             )
     planner = data.get("planner", "dijkstra")
-    if planner not in PLANNERS:
-        raise ConfigError("planner", f"{schema.describe(planner)} is not a planner "
-                          f"(planners: {', '.join(PLANNERS)})")
+    planner_named(planner, "planner")
     robot = data.get("robot", "sim")
     if robot not in ROBOTS:
         raise ConfigError("robot", f"{schema.describe(robot)} is not one of {', '.join(ROBOTS)}")
@@ -199,16 +214,8 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     sections = {k: schema.load(cls, data.get(k), k) for k, cls in SECTIONS.items()}
     sections["obstacles"] = schema.convert(list[Obstacle], data.get("obstacles") or [],
                                            "obstacles")
-    fields = {f.name for f in dataclasses.fields(Mission)}
-    extra = {k: v for k, v in sections.items() if k not in fields}
-    mission = Mission(
-        name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
-        calibration=calibration, source=source,
-        **{k: v for k, v in sections.items() if k in fields},
-    )
-    for k, v in extra.items():
-        setattr(mission, k, v)
-    return mission
+    return Mission(name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
+                   calibration=calibration, source=source, **sections)
 
 
 def _load_grid(value: Any, base: Path) -> Grid:

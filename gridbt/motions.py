@@ -21,6 +21,8 @@ AXIS_TOL_DEG = 10.0
 COMPASS = ("E", "N", "W", "S")
 #: Turn letter by number of quarter turns counter-clockwise (0 = none).
 TURNS = {1: "L", 2: "U", 3: "R"}
+#: Rotation of each turn letter, degrees counter-clockwise.
+TURN_DEG = {"L": 90.0, "R": -90.0, "U": 180.0}
 
 
 @dataclass(frozen=True)

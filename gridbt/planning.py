@@ -1,8 +1,9 @@
 """Planners by name: greedy, dijkstra, bfs, dfs, astar and the turn-aware `fastest`.
 
-Every planner honours the grid's blocked edges (it reads `grid.csr()` / the unblocked
-adjacency, which are rebuilt whenever the blocked set changes), so re-planning from the
-robot's current node and heading is just another call of `plan_from`.
+Every planner honours the blocked edges of the grid view it is given (it reads
+`grid.csr()` / the unblocked adjacency of `grid.with_blocked(edges)`); the blocked edges
+belong to the run, so re-planning from the robot's current node and heading is just
+another call of `plan_from` with them.
 
 The optimal planners also report ties: every other route of the same optimal cost. They
 are found by walking back from the goal over "tight" in-edges (dist[u] + w == dist[v])
@@ -15,16 +16,17 @@ from __future__ import annotations
 import heapq
 import math
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from gridbt.control import ControlConfig
-from gridbt.errors import InputError
+from gridbt.errors import ConfigError, InputError
 from gridbt.grid import Grid
 from gridbt.motions import compass_index, diagonal_error, edge_compass
+from gridbt.schema import describe
 
 #: At most this many tie routes are reported per plan.
 MAX_TIES = 100
@@ -52,9 +54,6 @@ class PlanResult:
     reason: str | None = None
     planner: str = ""
     ties_truncated: bool = False
-
-
-Planner = Callable[..., PlanResult]
 
 
 # ----- shared helpers -------------------------------------------------------------------
@@ -491,7 +490,7 @@ def _state_graph(grid: Grid, control: ControlConfig):
     key = ("planning.states", control.speed_mm_s, control.turn_speed_deg_s)
     if key in grid._cache:
         return grid._cache[key]
-    static = _STATIC.setdefault(grid, {})
+    static = _STATIC.setdefault(grid.base, {})
     if key not in static:
         ek = edge_compass(grid)
         straight = np.flatnonzero(ek >= 0)
@@ -578,7 +577,17 @@ def fastest(
                       None, "fastest", truncated)
 
 
-#: Planner registry by mission name.
+class Planner(Protocol):
+    """What every planner is: plan on `grid` (its blocked edges left out) from `start` to
+    `goal`. Headings are world degrees (needed by `fastest`, ignored by the others);
+    `control` gives `fastest` its speeds; `ties=False` skips listing equal-cost routes."""
+
+    def __call__(self, grid: Grid, start: str, goal: str, *,
+                 start_heading: float | None = None, goal_heading: float | None = None,
+                 control: ControlConfig | None = None, ties: bool = True) -> PlanResult: ...
+
+
+#: The planners by the name a mission (`planner:`) or `--planner` gives them.
 PLANNERS: dict[str, Planner] = {
     "greedy": greedy,
     "dijkstra": dijkstra,
@@ -587,6 +596,13 @@ PLANNERS: dict[str, Planner] = {
     "astar": astar,
     "fastest": fastest,
 }
+
+
+def planner_named(name: object, key: str = "planner") -> Planner:
+    """The planner called `name`; anything else is a ConfigError naming `key`."""
+    if isinstance(name, str) and name in PLANNERS:
+        return PLANNERS[name]
+    raise ConfigError(key, f"{describe(name)} is not a planner (planners: {', '.join(PLANNERS)})")
 
 
 def plan_from(
@@ -598,24 +614,15 @@ def plan_from(
     goal_heading: float | None = None,
     control: ControlConfig | None = None,
     *,
+    blocked: Iterable[tuple[str, str]] = (),
     ties: bool = True,
 ) -> PlanResult:
-    """Plan on `grid` (blocked edges honoured) from a node and heading; used for re-planning too."""
-    if planner not in PLANNERS:
-        raise InputError(f"{planner!r} is not a planner (planners: {', '.join(PLANNERS)})")
+    """Plan with the planner named `planner` from a node and heading, the directed edges
+    `blocked` (name pairs) left out; used for the first plan and every re-plan."""
+    fn = planner_named(planner)
     for what, node in (("start", start), ("goal", goal)):
         if node not in grid:
             raise InputError(f"{what} {node!r} is not a node of grid {grid.name} "
                              f"(nodes: {grid.describe_nodes()})")
-    return PLANNERS[planner](grid, start, goal, start_heading=heading, goal_heading=goal_heading,
-                             control=control, ties=ties)
-
-
-def plan(mission: Any, planner_name: str | None = None) -> PlanResult:
-    """Plan the mission's route with `planner_name` (default: the mission's planner)."""
-    name = planner_name or mission.planner
-    if name not in PLANNERS:
-        raise InputError(f"--planner: {name!r} is not a planner (planners: "
-                         f"{', '.join(PLANNERS)})")
-    return plan_from(mission.grid, name, mission.start.node, mission.start.heading,
-                     mission.goal.node, mission.goal.heading, mission.control)
+    return fn(grid.with_blocked(blocked), start, goal, start_heading=heading,
+              goal_heading=goal_heading, control=control, ties=ties)

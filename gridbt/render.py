@@ -19,36 +19,11 @@ import numpy as np
 
 from gridbt.camera import CameraModel
 from gridbt.hw.interfaces import Pose
+from gridbt.hw.simconfig import FloorSpec
+
+__all__ = ["FloorSpec", "render_view"]
 
 _F = np.float32
-
-
-@dataclass(frozen=True)
-class FloorSpec:
-    """The look of the floor, the tape and the room (colours are BGR 0-255)."""
-
-    tile_mm: float = 400.0
-    grout_mm: float = 2.5
-    tile_bgr: tuple[float, float, float] = (196.0, 200.0, 202.0)
-    tile_tone: float = 0.05          # per-tile brightness variation (fraction)
-    grout_bgr: tuple[float, float, float] = (150.0, 152.0, 155.0)
-    speckle_mm: float = 3.0          # terrazzo chip cell size
-    speckle_dark: float = 0.07       # fraction of cells with a black chip
-    speckle_grey: float = 0.15       # fraction of cells with a grey chip
-    dark_bgr: tuple[float, float, float] = (48.0, 48.0, 52.0)
-    grey_bgr: tuple[float, float, float] = (128.0, 130.0, 134.0)
-    tape_width_mm: float = 19.0
-    tape_bgr: tuple[float, float, float] = (40.0, 40.0, 200.0)
-    tape_edge_mm: float = 0.5        # softness of the tape edge on the floor
-    gloss: float = 0.30              # strength of the mirrored ceiling lamps (0 = matte)
-    ceiling_mm: float = 2800.0       # lamp height above the floor
-    lamp_spacing_mm: tuple[float, float] = (2400.0, 1800.0)
-    lamp_size_mm: tuple[float, float] = (1200.0, 300.0)
-    lamp_blur_mm: float = 250.0      # glossy (not mirror) reflections are soft
-    wall_bgr: tuple[float, float, float] = (120.0, 128.0, 132.0)
-    obstacle_bgr: tuple[float, float, float] = (70.0, 60.0, 40.0)
-    max_range_mm: float = 8000.0     # floor further away than this renders as wall
-    seed: int = 0                    # the floor's pattern (same seed = same floor)
 
 
 _M1, _M2, _M3 = np.uint32(0x9E3779B1), np.uint32(0x85EBCA77), np.uint32(0x2C1B3C6D)

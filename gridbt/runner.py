@@ -1,6 +1,8 @@
-"""Wire a mission to a robot (simulator or hardware), run it, and write the plot.
+"""Run a mission on a robot (simulator or hardware, opened by `gridbt.compose`) and write
+the plot.
 
-This is what `gridbt run` calls; tests call it too, with an Operator script.
+This is what `gridbt run` calls; tests and benchmarks call it too, with observers (an
+Operator script, a scorer).
 """
 
 from __future__ import annotations
@@ -8,46 +10,18 @@ from __future__ import annotations
 import contextlib
 import signal
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from types import FrameType
 
-from gridbt.behaviours.context import Operator, RobotContext
+from gridbt.behaviours.context import Operator
+from gridbt.compose import make_simulator, open_robot
 from gridbt.executive import Executive, Observer, Summary, open_trace
-from gridbt.hw.interfaces import Pose
 from gridbt.mission import Mission
-from gridbt.tree import build_tree, planner_for
+from gridbt.routing import plan_route
+from gridbt.tree import build_tree
 
-
-@dataclass
-class Robot:
-    """An opened robot: the context behaviours use, optional ground truth, how to close it."""
-
-    context: RobotContext
-    truth: Callable[[], Pose] | None = None
-    tape_node: Callable[[str], tuple[float, float]] | None = None
-    close: Callable[[], None] = lambda: None
-    sim: Any = None
-
-
-def open_robot(mission: Mission, operator: Operator | None = None, realtime: bool = False) -> Robot:
-    """The simulator (default) or the hardware the mission's `hardware:` section names."""
-    operator = operator or Operator()
-    if mission.robot == "sim":
-        from gridbt.hw.sim import make_sim
-
-        sim = make_sim(mission, realtime=realtime)
-        ctx = RobotContext(base=sim.base, camera=sim.camera, clock=sim.clock, operator=operator,
-                           camera_model=sim.camera_model)
-        return Robot(ctx, truth=sim.true_pose, tape_node=sim.node_position, close=sim.close,
-                     sim=sim)
-    from gridbt.hw.factory import open_hardware
-    from gridbt.hw.sim import load_camera_model
-
-    hw = open_hardware(mission)
-    ctx = RobotContext(base=hw.base, camera=hw.camera, clock=hw.clock, operator=operator,
-                       camera_model=load_camera_model(mission.calibration))
-    return Robot(ctx, close=hw.close)
+__all__ = ["RunOptions", "make_simulator", "open_robot", "run_mission", "sigint_quits"]
 
 
 @contextlib.contextmanager
@@ -59,7 +33,7 @@ def sigint_quits(operator: Operator) -> Iterator[None]:
     try:
         previous = signal.getsignal(signal.SIGINT)
 
-        def handler(signum, frame):
+        def handler(signum: int, frame: FrameType | None) -> None:
             if operator.quit_requested:
                 raise KeyboardInterrupt
             operator.quit()
@@ -91,10 +65,10 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
     operator = options.operator or Operator()
     # bad input in the route (a diagonal edge, a heading off the compass) is exit 2 before
     # anything moves; an unreachable goal is the tree's to report
-    planner_for(mission)(mission.start.node, mission.start.heading)
+    plan_route(mission, mission.start.node, mission.start.heading, ties=False)
     trace = open_trace(options.trace)
     robot = open_robot(mission, operator, realtime=options.realtime)
-    for warning in getattr(robot.sim, "warnings", None) or []:
+    for warning in robot.warnings:
         print(f"gridbt: warning: {warning}", file=sys.stderr)
     try:
         tree = build_tree(mission)
@@ -123,8 +97,9 @@ def write_plot(path: str, mission: Mission, ex: Executive, truth: bool) -> None:
                                                          "replanned", "paused")]
     xy = [ex.position_at(e["t"]) for e in events]
     routes = [list(r) for r in ex.mtree.routes] or [ex.summary().route]
-    plot_run(path, mission.grid, routes, ex.path if truth else ex.odom_path, events, xy,
+    grid = mission.grid.with_blocked(ex.blocked_edges)
+    plot_run(path, grid, routes, ex.path if truth else ex.odom_path, events, xy,
              title=f"{mission.name}: {ex.status.name}"
              + (f" ({ex.outcome.reason})" if ex.outcome.reason else ""),
              driven_label="driven (ground truth)" if truth else "driven (odometry)",
-             obstacles=getattr(mission, "obstacles", None))
+             obstacles=list(mission.obstacles))

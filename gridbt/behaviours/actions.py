@@ -16,7 +16,6 @@ class SafeStop(RobotBehaviour):
         self.bb = self.attach_blackboard_client(name=self.name)
         self.bb.register_key(OUTCOME, access=Access.WRITE)
 
-
     def update(self) -> Status:
         self.context.stop()
         outcome = self.bb.get(OUTCOME)
@@ -31,7 +30,6 @@ class HoldStill(RobotBehaviour):
 
     def __init__(self, name: str = "Hold still") -> None:
         super().__init__(name)
-
 
     def initialise(self) -> None:
         self.context.event("paused")

@@ -1,7 +1,9 @@
-"""What behaviours share besides the blackboard: the robot facade, the operator, key names.
+"""What behaviours share: the blackboard keys and their types, the robot facade, the operator.
 
 Behaviours receive a RobotContext through `setup(context=...)` (py_trees passes setup
-kwargs down the tree) and never touch an adapter directly.
+kwargs down the tree) and never touch an adapter directly. Everything a run changes lives
+on the blackboard under the keys below (the executive writes their first values before
+the first tick), never on the mission.
 """
 
 from __future__ import annotations
@@ -12,16 +14,20 @@ from typing import Any
 
 import py_trees
 
+from gridbt.camera import CameraModel
 from gridbt.hw.interfaces import Base, Camera, Clock, Velocity
 
-#: Blackboard keys (all at the root namespace).
+#: Blackboard keys (all at the root namespace); `KEY_TYPES` says what each one holds.
 SENSORS = "sensors"      # latest SensorFrame, written before every tick
 FRAME = "frame"          # latest camera Frame or None
-PLAN = "plan"            # PlanResult of the current route
+LINE = "line"            # the LineObservation a skill last acted on, or None
+PLAN = "plan"            # PlanResult of the current route, or None before the first plan
 MOTIONS = "motions"      # list[Motion] of the current route
 NAV = "nav"              # NavState: where the robot is on the grid and how far along
 OUTCOME = "outcome"      # Outcome: why the mission ended
 OBSTACLE = "obstacle"    # ObstacleState while an obstacle is being handled, else None
+BLOCKED = "blocked"      # frozenset of directed edges (from, to) blocked in this run
+REPLANS = "replans"      # int: re-plans done in this run
 
 
 @dataclass
@@ -96,8 +102,7 @@ class RobotContext:
     operator: Operator = field(default_factory=Operator)
     setpoint: Velocity = field(default_factory=Velocity)
     events: list[dict[str, Any]] = field(default_factory=list)
-    observation: Any = None  # the last LineObservation a skill acted on (for trace and display)
-    camera_model: Any = None  # CameraModel of the camera, for pixel -> floor points
+    camera_model: CameraModel | None = None  # the camera's calibration: pixel -> floor point
 
     def command(self, vx: float, vy: float, omega: float) -> None:
         """Send a velocity set-point (mm/s, deg/s) and remember it for the trace."""
@@ -119,7 +124,31 @@ class RobotBehaviour(py_trees.behaviour.Behaviour):
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
-        self.context: RobotContext | None = None
+        self._context: RobotContext | None = None
 
     def setup(self, **kwargs: Any) -> None:
-        self.context = kwargs.get("context", self.context)
+        """Take the RobotContext from `setup(context=...)` (py_trees passes it down the tree)."""
+        context = kwargs.get("context")
+        if context is not None:
+            self._context = context
+
+    @property
+    def context(self) -> RobotContext:
+        """The robot; a behaviour ticked without `setup(context=...)` is a programming error."""
+        if self._context is None:
+            raise RuntimeError(f"{self.name}: no RobotContext; call setup(context=...) first")
+        return self._context
+
+    @property
+    def has_context(self) -> bool:
+        """Was `setup(context=...)` called? (terminate() may run on a tree never set up.)"""
+        return self._context is not None
+
+
+#: What each blackboard key holds (for readers of the trace and of plugins).
+KEY_TYPES: dict[str, str] = {
+    SENSORS: "SensorFrame", FRAME: "Frame | None", LINE: "LineObservation | None",
+    PLAN: "PlanResult | None", MOTIONS: "list[Motion]", NAV: "NavState",
+    OUTCOME: "Outcome", OBSTACLE: "ObstacleState | None",
+    BLOCKED: "frozenset[tuple[str, str]]", REPLANS: "int",
+}

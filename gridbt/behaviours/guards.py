@@ -1,31 +1,11 @@
-"""Guard conditions re-checked every tick above the route, and the mission section `guards`."""
+"""Guard conditions re-checked every tick above the route (thresholds: `guards:`, see
+`gridbt.behaviours.config`)."""
 
 from __future__ import annotations
-
-from dataclasses import dataclass
-from typing import Literal
 
 from py_trees.common import Access, Status
 
 from gridbt.behaviours.context import NAV, SENSORS, RobotBehaviour
-from gridbt.schema import doc
-
-
-@dataclass(frozen=True)
-class GuardsConfig:
-    """Mission section `guards:`: thresholds of the guards and of line-loss recovery."""
-
-    battery_min_v: float = doc("battery low below this (Festo motor sleep 22.5 V)", 22.5, gt=0)
-    battery_debounce_s: float = doc("battery must stay low this long", 2.0, ge=0)
-    line_lost_s: float = doc("line unseen this long starts the recovery sweep", 0.6, gt=0)
-    recovery_s: float = doc("recovery sweep time before failing with 'line lost'", 4.0, gt=0)
-    recovery_sweep_deg: float = doc("half-width of the recovery sweep", 25.0, gt=0, le=90)
-    obstacle_m: float = doc("obstacle nearer than this on a forward sensor", 0.25, gt=0)
-    obstacle_wait_s: float = doc("wait this long for an obstacle to clear", 5.0, ge=0)
-    obstacle_debounce: int = doc("consecutive near readings before the guard trips", 3, ge=1)
-    sensor_radius_mm: float = doc("the IR sensors sit this far from the robot centre, mm", 185.0,
-                                  ge=0)
-    on_collision: Literal["stop", "replan"] = "stop"
 
 
 class Condition(RobotBehaviour):
@@ -33,7 +13,6 @@ class Condition(RobotBehaviour):
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
-
 
     def update(self) -> Status:
         return Status.SUCCESS if self.check() else Status.FAILURE

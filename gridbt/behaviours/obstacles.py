@@ -1,58 +1,85 @@
-"""Obstacles on the route: detect them with the forward IR sensors, wait, back off, re-plan.
+"""Obstacles on the route: see them with the forward IR sensors, wait, block, back off, re-plan.
 
-The guard branch (tree.py) is `Obstacle ahead?` → `Avoid obstacle`. The condition latches
-an ObstacleState on the blackboard so the branch keeps the tick while the robot waits,
-backs off and re-plans, even after the obstacle is out of the sensors' range.
+The recovery is a subtree of small leaves, each named for its phase so that the trace,
+the live display and `gridbt dot` show which one is running:
+
+    Obstacle guard (Sequence)
+    ├── Obstacle ahead?                  condition: debounced IR reading on the edge, or latched
+    └── Avoid obstacle (Sequence, memory)
+        ├── Latch obstacle               the obstacle's edge and time go to the blackboard
+        ├── Wait for the way to clear    RUNNING while waiting; FAILURE (route resumes) if it clears
+        ├── Block edge                   the run's blocked edges gain the edge, both ways
+        ├── Back off to the node         along the tape to the node just left
+        └── Re-plan or stop (Selector)
+            ├── Re-plan                  from that node and heading; installs the new route
+            └── Safe stop (no route)
+
+The latch (`ObstacleState` under the blackboard key `obstacle`) keeps the branch in charge
+while the robot waits, backs off and re-plans, even once the obstacle is out of the
+sensors' range; each phase marks itself done on it, so after a pause the subtree restarts
+and skips to the phase it was in. A bumper contact with `guards.on_collision: replan` runs
+the same leaves without the wait.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
+from py_trees.behaviour import Behaviour
 from py_trees.common import Access, Status
+from py_trees.composites import Selector, Sequence
 
+from gridbt.behaviours.actions import SafeStop
+from gridbt.behaviours.config import GuardsConfig, ReplanConfig
 from gridbt.behaviours.context import (
+    BLOCKED,
+    FRAME,
+    LINE,
     MOTIONS,
     NAV,
     OBSTACLE,
     OUTCOME,
     PLAN,
+    REPLANS,
     SENSORS,
+    NavState,
     RobotBehaviour,
 )
-from gridbt.behaviours.route import Installer, Planner
+from gridbt.behaviours.route import Installer
 from gridbt.grid import Grid
-from gridbt.schema import doc
+from gridbt.hw.interfaces import Pose, SensorFrame
+from gridbt.observation import VisionConfig
+from gridbt.routing import RoutePlanner
+from gridbt.skills.base import LineWatcher
 
 FORWARD_SENSORS = (8, 0, 1)  # at -40°, 0°, +40° from forward
 
 
-@dataclass(frozen=True)
-class ReplanConfig:
-    """Mission section `replan:`: how often the route may be re-planned around obstacles."""
-
-    max: int = doc("re-plans allowed in one mission", 5, ge=0)
-    back_speed_mm_s: float = doc("speed when backing off to the node just left, mm/s", 120.0,
-                                 gt=0)
-
-
 @dataclass
 class ObstacleState:
-    """An obstacle being handled: which edge it blocks, how it was found, since when."""
+    """An obstacle being handled: which edge it blocks, how it was found, since when, and
+    which phases of the recovery are done."""
 
     edge: tuple[str, str]
     source: str            # "ir" or "bumper"
     since: float
     distance_mm: float | None = None
+    waited: bool = False
+    blocked: bool = False
+    backed_off: bool = False
+
+
+def forward_min_m(sensors: SensorFrame) -> float:
+    """Nearest of the forward IR readings this tick, m."""
+    return min(sensors.distances_m[i] for i in FORWARD_SENSORS)
 
 
 class ObstacleAhead(RobotBehaviour):
     """Obstacle ahead? — a forward IR sensor (median of 3, debounced) sees something nearer
-    than `guards.obstacle_m` on the edge being followed; stays true while it is handled."""
+    than `guards.obstacle_m` on the edge being followed; true while an obstacle seen by IR
+    is latched. Only reads the blackboard."""
 
     def __init__(self, grid: Grid, obstacle_m: float, debounce: int, sensor_radius_mm: float,
                  name: str = "Obstacle ahead?") -> None:
@@ -64,23 +91,22 @@ class ObstacleAhead(RobotBehaviour):
         self._window: deque[tuple[float, ...]] = deque(maxlen=3)
         self._near = 0
         self.bb = self.attach_blackboard_client(name=name)
-        self.bb.register_key(SENSORS, access=Access.READ)
-        self.bb.register_key(NAV, access=Access.READ)
-        self.bb.register_key(OBSTACLE, access=Access.WRITE)
-
+        for key in (SENSORS, NAV, OBSTACLE):
+            self.bb.register_key(key, access=Access.READ)
 
     def nearest_m(self) -> float:
         """Median-filtered distance of the nearest forward reading, m."""
-        s = self.bb.get(SENSORS)
+        s: SensorFrame = self.bb.get(SENSORS)
         self._window.append(tuple(s.distances_m[i] for i in FORWARD_SENSORS))
-        per_sensor = zip(*self._window)
+        per_sensor = zip(*self._window, strict=True)
         return min(sorted(vals)[len(vals) // 2] for vals in per_sensor)
 
     def update(self) -> Status:
-        if self.bb.get(OBSTACLE) is not None:
-            return Status.SUCCESS
+        state: ObstacleState | None = self.bb.get(OBSTACLE)
+        if state is not None:
+            return Status.SUCCESS if state.source == "ir" else Status.FAILURE
         nearest = self.nearest_m()
-        nav = self.bb.get(NAV)
+        nav: NavState = self.bb.get(NAV)
         if nav.edge is None or nearest >= self.obstacle_m:
             self._near = 0
             return Status.FAILURE
@@ -96,171 +122,262 @@ class ObstacleAhead(RobotBehaviour):
         if self._near < self.debounce:
             return Status.FAILURE
         self._near = 0
-        state = ObstacleState(nav.edge, "ir", self.bb.get(SENSORS).stamp, round(ahead_mm, 1))
-        self.bb.set(OBSTACLE, state)
-        self.context.event("obstacle", edge=list(nav.edge), distance_mm=state.distance_mm)
+        self.feedback_message = f"{ahead_mm:.0f} mm ahead"
         return Status.SUCCESS
 
 
-
 class BumperContact(RobotBehaviour):
-    """Collision? — the bumper is pressed (latched while the contact is handled by re-planning)."""
+    """Collision? — the bumper is pressed, or a contact is latched and being handled."""
 
     def __init__(self, name: str = "Collision?") -> None:
         super().__init__(name)
         self.bb = self.attach_blackboard_client(name=name)
         self.bb.register_key(SENSORS, access=Access.READ)
-        self.bb.register_key(NAV, access=Access.READ)
-        self.bb.register_key(OBSTACLE, access=Access.WRITE)
-
-
-    def update(self) -> Status:
-        state = self.bb.get(OBSTACLE)
-        if state is not None:
-            return Status.SUCCESS if state.source == "bumper" else Status.FAILURE
-        if not self.bb.get(SENSORS).bumper:
-            return Status.FAILURE
-        nav = self.bb.get(NAV)
-        if nav.edge is None:
-            # a contact while turning on a node: there is no edge to back off along
-            self.bb.set(OBSTACLE, ObstacleState((nav.node, nav.node), "bumper",
-                                                self.bb.get(SENSORS).stamp))
-            return Status.SUCCESS
-        edge = nav.edge
-        self.bb.set(OBSTACLE, ObstacleState(tuple(edge), "bumper", self.bb.get(SENSORS).stamp))
-        self.context.event("contact", edge=list(edge))
-        return Status.SUCCESS
-
-
-class AvoidObstacle(RobotBehaviour):
-    """Avoid obstacle — stop, wait for the way to clear, else block the edge, back off to the
-    node just left along the tape and re-plan from there with the current heading.
-
-    RUNNING while it works; FAILURE when the obstacle left within the wait (the route then
-    resumes); after a successful re-plan the new route is installed and the latch cleared;
-    SUCCESS (which ends the mission) with reason "no route" when none is left.
-    """
-
-    def __init__(self, grid: Grid, planner: Planner, install: Installer,
-                 replans_done: Callable[[], int], replan: ReplanConfig, wait_s: float,
-                 clear_m: float, stop_margin_mm: float, name: str = "Avoid obstacle") -> None:
-        super().__init__(name)
-        self.grid = grid
-        self.planner = planner
-        self.install = install
-        self.replans_done = replans_done
-        self.replan = replan
-        self.wait_s = wait_s
-        self.clear_m = clear_m
-        self.stop_margin_mm = stop_margin_mm
-        self._state: ObstacleState | None = None
-        self.bb = self.attach_blackboard_client(name=name)
-        for key in (NAV, OBSTACLE, OUTCOME, PLAN, MOTIONS):
-            self.bb.register_key(key, access=Access.WRITE)
-        self.bb.register_key(SENSORS, access=Access.READ)
-        self._phase = "wait"
-        self._back: dict[str, Any] = {}
-
-
-    def initialise(self) -> None:
-        state = self.bb.get(OBSTACLE)
-        if state is self._state:
-            return  # resumed after a pause: carry on where it was
-        self._state = state
-        self._phase = "wait" if state is not None and state.source == "ir" else "block"
-        self._back = {}
-
-    def terminate(self, new_status: Status) -> None:
-        if self.context is not None and self.status == Status.RUNNING:
-            self.context.stop()
-            self._back = {}  # re-measured from where the robot stands on resume
+        self.bb.register_key(OBSTACLE, access=Access.READ)
 
     def update(self) -> Status:
         state: ObstacleState | None = self.bb.get(OBSTACLE)
+        if state is not None:
+            return Status.SUCCESS if state.source == "bumper" else Status.FAILURE
+        return Status.SUCCESS if self.bb.get(SENSORS).bumper else Status.FAILURE
+
+
+class _ObstacleLeaf(RobotBehaviour):
+    """A leaf of the recovery: reads and updates the latched ObstacleState."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.bb = self.attach_blackboard_client(name=name)
+        self.bb.register_key(OBSTACLE, access=Access.WRITE)
+        self.bb.register_key(SENSORS, access=Access.READ)
+        self.bb.register_key(NAV, access=Access.WRITE)
+
+    @property
+    def state(self) -> ObstacleState | None:
+        state: ObstacleState | None = self.bb.get(OBSTACLE)
+        return state
+
+    @property
+    def nav(self) -> NavState:
+        nav: NavState = self.bb.get(NAV)
+        return nav
+
+    @property
+    def sensors(self) -> SensorFrame:
+        sensors: SensorFrame = self.bb.get(SENSORS)
+        return sensors
+
+    def terminate(self, new_status: Status) -> None:
+        if self.status == Status.RUNNING and self.has_context:
+            self.context.stop()
+
+
+class LatchObstacle(_ObstacleLeaf):
+    """Latch obstacle — note the edge it blocks and when it was found (once per obstacle)."""
+
+    def __init__(self, source: str, sensor_radius_mm: float = 0.0,
+                 name: str | None = None) -> None:
+        super().__init__(name or ("Latch contact" if source == "bumper" else "Latch obstacle"))
+        self.source = source
+        self.sensor_radius_mm = sensor_radius_mm
+
+    def update(self) -> Status:
+        self.context.stop()
+        if self.state is not None:
+            return Status.SUCCESS
+        nav, s = self.nav, self.sensors
+        # a contact while turning on a node: there is no edge to block or back off along
+        edge = nav.edge if nav.edge is not None else (nav.node, nav.node)
+        if self.source == "ir":
+            ahead = round(forward_min_m(s) * 1000.0 + self.sensor_radius_mm, 1)
+            self.bb.set(OBSTACLE, ObstacleState(edge, "ir", s.stamp, ahead))
+            self.context.event("obstacle", edge=list(edge), distance_mm=ahead)
+        else:
+            self.bb.set(OBSTACLE, ObstacleState(edge, "bumper", s.stamp))
+            if nav.edge is not None:
+                self.context.event("contact", edge=list(edge))
+        return Status.SUCCESS
+
+
+class WaitForClear(_ObstacleLeaf):
+    """Wait for the way to clear — stand still; FAILURE (the route resumes) once the forward
+    sensors have been clear for a moment, SUCCESS when `wait_s` has passed without."""
+
+    def __init__(self, wait_s: float, clear_m: float, clear_hold_s: float,
+                 name: str = "Wait for the way to clear") -> None:
+        super().__init__(name)
+        self.wait_s = wait_s
+        self.clear_m = clear_m
+        self.clear_hold_s = clear_hold_s
+
+    def update(self) -> Status:
+        state = self.state
         if state is None:
             return Status.FAILURE
-        if self._phase == "wait":
-            return self._wait(state)
-        if self._phase == "block":
-            a, b = state.edge
-            if a != b:
-                self.grid.block(a, b)
-                self.context.event("blocked", edge=[a, b],
-                                   blocked=[list(e) for e in self.grid.blocked])
-            self._phase = "back"
-        if self._phase == "back":
-            if self._back_off():
-                return Status.RUNNING
-            self._phase = "replan"
-        return self._replan(state)
-
-    def _wait(self, state: ObstacleState) -> Status:
+        if state.waited:
+            return Status.SUCCESS
         self.context.stop()
         now = self.context.clock.now()
-        s = self.bb.get(SENSORS)
-        clear = state.source == "ir" and min(s.distances_m[i] for i in FORWARD_SENSORS) \
-            >= self.clear_m
-        if clear and now - state.since > 0.3:
+        if forward_min_m(self.sensors) >= self.clear_m and now - state.since > self.clear_hold_s:
             self.bb.set(OBSTACLE, None)
             self.context.event("obstacle cleared", after_s=round(now - state.since, 2))
+            self.feedback_message = "cleared"
             return Status.FAILURE
         if now - state.since >= self.wait_s:
-            self._phase = "block"
+            state.waited = True
+            return Status.SUCCESS
+        self.feedback_message = f"{now - state.since:.1f} of {self.wait_s:g} s"
         return Status.RUNNING
 
-    def _back_off(self) -> bool:
-        """Drive backwards along the tape to the node just left; True while still going."""
-        nav = self.bb.get(NAV)
-        odom = self.bb.get(SENSORS).odometry
-        if not self._back:
-            travelled = max(0.0, nav.edge_travelled_mm) if nav.edge else 0.0
-            self._back = {"start": odom, "travel": travelled}
-            self.context.event("backing off", to=nav.last_node or nav.node,
-                               distance_mm=round(travelled, 1))
-        start, travel = self._back["start"], self._back["travel"]
-        h = math.radians(start.phi_deg)
-        back = -((odom.x - start.x) * math.cos(h) + (odom.y - start.y) * math.sin(h))
-        left = travel - back
-        if nav.edge is not None:
-            nav.edge_travelled_mm = left
+
+class BlockEdge(_ObstacleLeaf):
+    """Block edge — the run's blocked edges (blackboard `blocked`) gain the obstacle's edge,
+    both ways, for the rest of the mission."""
+
+    def __init__(self, grid: Grid, name: str = "Block edge") -> None:
+        super().__init__(name)
+        self.grid = grid
+        self.bb.register_key(BLOCKED, access=Access.WRITE)
+
+    def update(self) -> Status:
+        state = self.state
+        if state is None:
+            return Status.FAILURE
+        a, b = state.edge
+        if a != b and not state.blocked:
+            blocked: frozenset[tuple[str, str]] = self.bb.get(BLOCKED)
+            blocked = blocked | {(a, b), (b, a)}
+            self.bb.set(BLOCKED, blocked)
+            self.context.event("blocked", edge=[a, b],
+                               blocked=[list(e) for e in self.grid.with_blocked(blocked).blocked])
+        state.blocked = True
+        return Status.SUCCESS
+
+
+class BackOff(_ObstacleLeaf):
+    """Back off to the node — drive backwards along the tape to the node just left (camera
+    still watching the tape ahead for the lateral offset); SUCCESS once there."""
+
+    def __init__(self, replan: ReplanConfig, stop_margin_mm: float,
+                 vision: VisionConfig | None = None, name: str = "Back off to the node") -> None:
+        super().__init__(name)
+        self.replan = replan
+        self.stop_margin_mm = stop_margin_mm
+        self.watcher = LineWatcher(vision)
+        self.bb.register_key(LINE, access=Access.WRITE)
+        self.bb.register_key(FRAME, access=Access.READ)
+        self._start: Pose | None = None
+        self._travel = 0.0
+        self._offset_mm: float | None = None
+
+    def initialise(self) -> None:
+        self._start = None  # measured again from where the robot stands (also after a pause)
+
+    def update(self) -> Status:
+        state = self.state
+        if state is None:
+            return Status.FAILURE
+        nav = self.nav
+        if state.backed_off or nav.edge is None:
+            state.backed_off = True
+            return Status.SUCCESS
+        odom = self.sensors.odometry
+        if self._start is None:
+            self._start = odom
+            self._travel = max(0.0, nav.edge_travelled_mm)
+            self.context.event("backing off", to=nav.last_node or nav.edge[0],
+                               distance_mm=round(self._travel, 1))
+        obs = self.watcher.see(self.bb.get(FRAME), self.context.camera_model)
+        if obs is not None:
+            self.bb.set(LINE, obs)
+            self._offset_mm = None if obs.lost else obs.offset_mm
+        h = math.radians(self._start.phi_deg)
+        back = -((odom.x - self._start.x) * math.cos(h) + (odom.y - self._start.y) * math.sin(h))
+        left = self._travel - back
+        nav.edge_travelled_mm = left
         if left <= self.stop_margin_mm:
             self.context.stop()
-            if nav.edge is not None:
-                nav.node = nav.edge[0]
+            nav.node = nav.edge[0]
             nav.edge = None
             nav.edge_travelled_mm = 0.0
-            return False
-        speed = min(self.replan.back_speed_mm_s, max(20.0, math.sqrt(2.0 * 300.0 * left)))
-        heading_err = (odom.phi_deg - start.phi_deg + 180.0) % 360.0 - 180.0
-        obs = self.context.observation
+            state.backed_off = True
+            return Status.SUCCESS
+        cfg = self.replan
+        speed = min(cfg.back_speed_mm_s,
+                    max(cfg.back_min_speed_mm_s, math.sqrt(2.0 * cfg.back_decel_mm_s2 * left)))
+        heading_err = (odom.phi_deg - self._start.phi_deg + 180.0) % 360.0 - 180.0
         vy = 0.0
-        if obs is not None and not obs.lost and obs.offset_mm is not None:
-            vy = max(-40.0, min(40.0, 1.5 * obs.offset_mm))
-        self.context.command(-speed, vy, -2.0 * heading_err)
-        return True
+        if self._offset_mm is not None:
+            vy = max(-cfg.back_max_vy_mm_s,
+                     min(cfg.back_max_vy_mm_s, cfg.back_lateral_gain_per_s * self._offset_mm))
+        self.context.command(-speed, vy, -cfg.back_heading_gain_per_s * heading_err)
+        self.feedback_message = f"{left:.0f} mm to go"
+        return Status.RUNNING
 
-    def _replan(self, state: ObstacleState) -> Status:
-        nav = self.bb.get(NAV)
-        blocked = ", ".join(f"{a}→{b}" for a, b in self.grid.blocked)
-        outcome = self.bb.get(OUTCOME)
-        if self.replans_done() >= self.replan.max:
-            self.context.stop()
-            outcome.set("no route", f"re-plan limit of {self.replan.max} reached "
-                        f"(blocked: {blocked})")
-            self.context.event("no route", reason="re-plan limit", blocked=blocked)
-            return Status.SUCCESS
-        result, motions = self.planner(nav.node, nav.heading)
+
+class Replan(_ObstacleLeaf):
+    """Re-plan — from the node the robot backed off to, with its heading and the run's blocked
+    edges; installs the new route, clears the latch and is RUNNING for that tick (the guard
+    lets go on the next one). FAILURE with the reason on the outcome when there is no route
+    or the re-plan limit is reached."""
+
+    def __init__(self, planner: RoutePlanner, install: Installer, limit: int,
+                 name: str = "Re-plan") -> None:
+        super().__init__(name)
+        self.planner = planner
+        self.install = install
+        self.limit = limit
+        for key in (OUTCOME, PLAN, MOTIONS, REPLANS, BLOCKED):
+            self.bb.register_key(key, access=Access.WRITE)
+
+    def update(self) -> Status:
+        if self.state is None:
+            return Status.FAILURE
+        nav = self.nav
+        blocked_set: frozenset[tuple[str, str]] = self.bb.get(BLOCKED)
+        blocked = ", ".join(f"{a}→{b}" for a, b in sorted(blocked_set))
+        done: int = self.bb.get(REPLANS)
+        if done >= self.limit:
+            return self._no_route("re-plan limit",
+                                  f"re-plan limit of {self.limit} reached (blocked: {blocked})",
+                                  blocked)
+        result, motions = self.planner(nav.node, nav.heading, blocked_set)
         if not result.ok:
-            self.context.stop()
-            outcome.set("no route", f"{result.reason} (blocked: {blocked})")
-            self.context.event("no route", reason=result.reason, blocked=blocked)
-            self.feedback_message = "no route"
-            return Status.SUCCESS
+            return self._no_route(result.reason or "no route",
+                                  f"{result.reason} (blocked: {blocked})", blocked)
         nav.done.clear()
         self.bb.set(PLAN, result)
         self.bb.set(MOTIONS, motions)
+        self.bb.set(REPLANS, done + 1)
         self.install(motions, list(result.route))
         self.bb.set(OBSTACLE, None)
         self.context.event("replanned", route=list(result.route), cost=result.cost,
                            blocked=blocked)
+        self.feedback_message = " ".join(result.route)
         return Status.RUNNING
+
+    def _no_route(self, why: str, detail: str, blocked: str) -> Status:
+        self.context.stop()
+        self.bb.get(OUTCOME).set("no route", detail)
+        self.context.event("no route", reason=why, blocked=blocked)
+        self.feedback_message = "no route"
+        return Status.FAILURE
+
+
+def avoid_obstacle(grid: Grid, planner: RoutePlanner, install: Installer,
+                   guards: GuardsConfig, replan: ReplanConfig, stop_margin_mm: float,
+                   vision: VisionConfig | None = None, *, source: str = "ir",
+                   name: str = "Avoid obstacle") -> Sequence:
+    """The recovery subtree (module doc); `source="bumper"` leaves out the wait."""
+    leaves: list[Behaviour] = [LatchObstacle(source, guards.sensor_radius_mm)]
+    if source == "ir":
+        leaves.append(WaitForClear(guards.obstacle_wait_s, guards.obstacle_m,
+                                   replan.clear_hold_s))
+    leaves += [
+        BlockEdge(grid),
+        BackOff(replan, stop_margin_mm, vision),
+        Selector("Re-plan or stop", memory=False, children=[
+            Replan(planner, install, replan.max), SafeStop("no route")]),
+    ]
+    return Sequence(name, memory=True, children=leaves)
+

@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 from py_trees.common import Access, Status
 
-from gridbt.behaviours.context import MOTIONS, NAV, OUTCOME, PLAN, RobotBehaviour
+from gridbt.behaviours.context import BLOCKED, MOTIONS, NAV, OUTCOME, PLAN, NavState, RobotBehaviour
+from gridbt.motions import Motion
+from gridbt.routing import RoutePlanner
 
-#: plan(node, heading) -> (PlanResult, motions); raises or returns a failed result.
-Planner = Callable[[str, float], tuple[Any, list]]
 #: install(motions, route) puts a fresh route subtree into the running tree.
-Installer = Callable[[list, list], None]
+Installer = Callable[[list[Motion], list[str]], None]
 
 
 class PlanRoute(RobotBehaviour):
@@ -22,7 +21,8 @@ class PlanRoute(RobotBehaviour):
     installs a new route subtree. FAILURE with reason "no route" when the goal is unreachable.
     """
 
-    def __init__(self, planner: Planner, install: Installer, name: str = "Plan route") -> None:
+    def __init__(self, planner: RoutePlanner, install: Installer,
+                 name: str = "Plan route") -> None:
         super().__init__(name)
         self.planner = planner
         self.install = install
@@ -30,11 +30,11 @@ class PlanRoute(RobotBehaviour):
         for key in (PLAN, MOTIONS, OUTCOME):
             self.bb.register_key(key, access=Access.WRITE)
         self.bb.register_key(NAV, access=Access.READ)
-
+        self.bb.register_key(BLOCKED, access=Access.READ)
 
     def update(self) -> Status:
-        nav = self.bb.get(NAV)
-        result, motions = self.planner(nav.node, nav.heading)
+        nav: NavState = self.bb.get(NAV)
+        result, motions = self.planner(nav.node, nav.heading, self.bb.get(BLOCKED))
         if not result.ok:
             self.bb.get(OUTCOME).set("no route", result.reason)
             self.context.event("no route", reason=result.reason)

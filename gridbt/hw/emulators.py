@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 
 from gridbt.hw import ea09
+from gridbt.hw.sim import Simulator
 from gridbt.kinematics import DEFAULT_GEOMETRY
 
 WheelsCallback = Callable[[float, float, float], None]
@@ -663,12 +664,10 @@ class SimBridge:
     """gridbt's simulator run in step with the wall clock, feeding both emulators:
     `on_wheels` drives the simulated body, `sensors` reads its bumper, IR sensors, battery
     and wheel encoders, `frame` renders what its camera sees now, `latency_s` draws a
-    capture latency from the mission's `sim.camera` figures."""
+    capture latency from the simulator's `sim.camera` figures."""
 
-    def __init__(self, mission: Any) -> None:
-        from gridbt.hw.sim import make_sim
-
-        self.sim = make_sim(mission)
+    def __init__(self, sim: Simulator) -> None:
+        self.sim = sim
         self._lock = threading.Lock()
         self._wall0 = time.monotonic()
         self._rng = np.random.default_rng(self.sim.config.seed)
@@ -719,14 +718,14 @@ class SimBridge:
 
 
 class EmulatedRobot:
-    """Both emulators coupled to a simulator of the mission: what `gridbt hw emulate` runs.
+    """Both emulators coupled to a simulator: what `gridbt hw emulate` runs.
 
     The camera asks for Digest credentials when a password is given, none otherwise.
     """
 
-    def __init__(self, mission: Any, *, user: str = "root", password: str | None = None,
+    def __init__(self, sim: Simulator, *, user: str = "root", password: str | None = None,
                  auth: str = "digest", latency_s: float | None = None) -> None:
-        self.bridge = SimBridge(mission)
+        self.bridge = SimBridge(sim)
         w, h = self.bridge.sim.camera_model.resolution
         sizes = ("640x480", "480x360", "320x240", "240x180", "160x120")
         self.board = Ea09Emulator(on_wheels=self.bridge.on_wheels, sensors=self.bridge.sensors)

@@ -67,16 +67,26 @@ def start_pose(mission: Any) -> Pose:
 
 def check_calibration(mission: Any, camera: CameraConfig) -> None:
     """Refuse a camera resolution that differs from the calibration file's."""
-    from gridbt.hw.sim import load_camera_model
+    from gridbt.camera import load_camera_model
 
     model = load_camera_model(getattr(mission, "calibration", None))
-    if tuple(model.resolution) != camera.size:
-        w, h = model.resolution
-        src = getattr(mission, "calibration", None) or "the built-in lab calibration"
+    src = getattr(mission, "calibration", None) or "the built-in lab calibration"
+    try:
+        check_resolution(camera, model.resolution, str(src))
+    except ConfigError as exc:
+        source = getattr(mission, "source", None)
+        raise (exc.with_source(str(source)) if source else exc) from None
+
+
+def check_resolution(camera: CameraConfig, resolution: tuple[int, int],
+                     calibration_name: str = "the built-in lab calibration") -> None:
+    """Refuse a camera resolution that differs from the calibration's `resolution`."""
+    if tuple(resolution) != camera.size:
+        w, h = resolution
         raise ConfigError("hardware.camera.resolution",
-                          f"{camera.resolution} does not match the calibration ({src} is for "
-                          f"{w}x{h}); calibrate at {camera.resolution} or ask for {w}x{h}",
-                          str(mission.source) if getattr(mission, "source", None) else None)
+                          f"{camera.resolution} does not match the calibration "
+                          f"({calibration_name} is for {w}x{h}); calibrate at "
+                          f"{camera.resolution} or ask for {w}x{h}")
 
 
 def open_base(cfg: BaseConfig, pose: Pose | None = None, clock: Clock | None = None) -> EA09Base:
@@ -99,20 +109,20 @@ def open_camera(cfg: CameraConfig, clock: Clock | None = None) -> VapixCamera:
 
 
 def open_hardware(
-    mission: Any,
+    cfg: HardwareConfig,
     *,
-    port: str | None = None,
-    camera_url: str | None = None,
-    user: str | None = None,
-    password_env: str | None = None,
+    start_pose: Pose,
+    camera_resolution: tuple[int, int],
+    calibration_name: str = "the built-in lab calibration",
     clock: Clock | None = None,
     latest: bool = True,
 ) -> Hardware:
-    """Open base and camera for a mission; the camera grabs in the background (`latest`)."""
-    cfg = hardware_config(mission, port, camera_url, user, password_env)
-    check_calibration(mission, cfg.camera)
+    """Open base and camera from the `hardware:` section; odometry starts at `start_pose`,
+    the camera must deliver the calibration's `camera_resolution`; the camera grabs in the
+    background (`latest`)."""
+    check_resolution(cfg.camera, camera_resolution, calibration_name)
     clock = clock or WallClock()
-    base = open_base(cfg.base, start_pose(mission), clock)
+    base = open_base(cfg.base, start_pose, clock)
     try:
         camera: Camera = open_camera(cfg.camera, clock)
         if latest:

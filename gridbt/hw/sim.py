@@ -17,29 +17,35 @@ with a first-order lag and acceleration/speed limits; the body's real motion add
 varying curving and slip that the wheels do not see, and odometry integrates the wheel
 speeds with a scale error, per-wheel errors, slip noise and heading drift.
 
-`make_sim(mission)` builds one for a mission; `SimDriver` drives edges and turns with the
-control layer through the Base/Camera interfaces (tests and bench/tracking.py).
+The simulator takes its own config section (`SimConfig`) and plain values (grid, start
+pose, camera model); the composition root (`gridbt.compose.make_simulator`) builds one
+for a mission.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from gridbt.camera import CameraModel, load_camera_model
 from gridbt.errors import BaseError, ConfigError
+from gridbt.grid import Grid
 from gridbt.hw.interfaces import Frame, Pose, SensorFrame, Velocity
+from gridbt.hw.simconfig import (
+    BatteryConfig,
+    BodyConfig,
+    FaultsConfig,
+    Obstacle,
+    SensorsConfig,
+    SimCameraConfig,
+    SimConfig,
+    TapeGap,
+)
 from gridbt.kinematics import DEFAULT_GEOMETRY, Odometry, integrate_pose, robot_velocity, wheel_rpm
-from gridbt.render import FloorSpec
-from gridbt.schema import doc
-
-if TYPE_CHECKING:
-    from gridbt.camera import CameraModel
-    from gridbt.grid import Grid
-    from gridbt.mission import Mission
 
 # ----- IR distance sensors (SPEC §8) ------------------------------------------------------
 IR_CURVE_V = np.array([0.30, 0.39, 0.41, 0.50, 0.75, 0.80, 0.95, 1.05, 1.30, 1.40, 1.55, 1.80,
@@ -60,196 +66,6 @@ def ir_voltage(distance_m: float | np.ndarray) -> float | np.ndarray:
     v = np.interp(d, IR_CURVE_M[::-1], IR_CURVE_V[::-1])
     far = d > IR_CURVE_M[0]
     return np.where(far, IR_CURVE_V[0] * IR_CURVE_M[0] / np.maximum(d, 1e-9), v)
-
-
-# ----- configuration ---------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Obstacle:
-    """A box (axis-aligned, size_mm = (x, y)) or a cylinder (radius_mm) on the floor.
-
-    It exists from `appear_s` until `leave_s` (None = stays) on the simulation clock.
-    """
-
-    shape: Literal["box", "cylinder"] = doc("box or cylinder")
-    center_mm: tuple[float, float] = doc("centre, world mm")
-    size_mm: tuple[float, float] | None = doc("box extent along x and y, mm", None)
-    radius_mm: float | None = doc("cylinder radius, mm", None, gt=0)
-    appear_s: float = doc("time it appears, s", 0.0, ge=0)
-    leave_s: float | None = doc("time it goes away, s (None = never)", None)
-
-    def __post_init__(self) -> None:
-        if self.shape == "box" and (self.size_mm is None or min(self.size_mm) <= 0):
-            raise ConfigError("size_mm", "a box needs size_mm: [x, y] with positive values")
-        if self.shape == "cylinder" and self.radius_mm is None:
-            raise ConfigError("radius_mm", "a cylinder needs radius_mm")
-        if self.leave_s is not None and self.leave_s <= self.appear_s:
-            raise ConfigError("leave_s", f"must be after appear_s ({self.appear_s:g})")
-
-    def active(self, t: float) -> bool:
-        """Is it on the floor at time t?"""
-        return self.appear_s <= t and (self.leave_s is None or t < self.leave_s)
-
-    def distance_mm(self, x: float, y: float) -> float:
-        """Distance from a point to the obstacle's outline (negative inside)."""
-        cx, cy = self.center_mm
-        if self.shape == "cylinder":
-            assert self.radius_mm is not None
-            return math.hypot(x - cx, y - cy) - self.radius_mm
-        assert self.size_mm is not None
-        hx, hy = self.size_mm[0] / 2.0, self.size_mm[1] / 2.0
-        qx, qy = abs(x - cx) - hx, abs(y - cy) - hy
-        outside = math.hypot(max(qx, 0.0), max(qy, 0.0))
-        return outside + min(max(qx, qy), 0.0)
-
-    def ray_mm(self, ox: float, oy: float, dx: float, dy: float) -> float:
-        """Distance along the unit ray (ox, oy) + t·(dx, dy) to the outline (inf = no hit)."""
-        cx, cy = self.center_mm
-        if self.shape == "cylinder":
-            assert self.radius_mm is not None
-            px, py = ox - cx, oy - cy
-            b = px * dx + py * dy
-            c = px * px + py * py - self.radius_mm ** 2
-            disc = b * b - c
-            if disc < 0:
-                return math.inf
-            t = -b - math.sqrt(disc)
-            if t < 0:
-                t = -b + math.sqrt(disc)
-                return 0.0 if t >= 0 else math.inf
-            return t
-        assert self.size_mm is not None
-        lo = (cx - self.size_mm[0] / 2.0, cy - self.size_mm[1] / 2.0)
-        hi = (cx + self.size_mm[0] / 2.0, cy + self.size_mm[1] / 2.0)
-        tmin, tmax = -math.inf, math.inf
-        for o, d, a, b in ((ox, dx, lo[0], hi[0]), (oy, dy, lo[1], hi[1])):
-            if abs(d) < 1e-12:
-                if o < a or o > b:
-                    return math.inf
-                continue
-            t1, t2 = (a - o) / d, (b - o) / d
-            tmin, tmax = max(tmin, min(t1, t2)), min(tmax, max(t1, t2))
-        if tmax < max(tmin, 0.0):
-            return math.inf
-        return max(tmin, 0.0)
-
-
-@dataclass(frozen=True)
-class TapeGap:
-    """A stretch of an edge's tape that is missing (worn, lifted): from_mm..to_mm from `edge[0]`."""
-
-    edge: tuple[str, str] = doc("the edge, as two node names")
-    from_mm: float = doc("start of the gap, mm from the first node", ge=0)
-    to_mm: float = doc("end of the gap, mm from the first node", gt=0)
-
-    def __post_init__(self) -> None:
-        if self.to_mm <= self.from_mm:
-            raise ConfigError("to_mm", f"must be greater than from_mm ({self.from_mm:g})")
-
-
-@dataclass(frozen=True)
-class BodyConfig:
-    """The simulated base: velocity response, limits and odometry errors."""
-
-    tau_s: float = doc("velocity response time constant, s", 0.10, ge=0, le=5)
-    max_speed_mm_s: float = doc("translational speed limit, mm/s", 1000.0, gt=0)
-    max_omega_deg_s: float = doc("rotation rate limit, deg/s", 180.0, gt=0)
-    max_accel_mm_s2: float = doc("translational acceleration limit, mm/s²", 2000.0, gt=0)
-    max_alpha_deg_s2: float = doc("angular acceleration limit, deg/s²", 720.0, gt=0)
-    radius_mm: float = doc("body radius for contact (Ø370 mm), mm", 185.0, gt=0)
-    watchdog_s: float = doc("motors stop when set-points are older than this, s", 0.5, gt=0)
-    odo_scale_error: float = doc("odometry reads distances this fraction too long", 0.01,
-                                 ge=-0.5, le=0.5)
-    wheel_scale_sigma: float = doc("per-wheel random scale error (drawn once per run)", 0.003,
-                                   ge=0, le=0.2)
-    slip_sigma: float = doc("random wheel slip, fraction of wheel speed", 0.01, ge=0, le=0.5)
-    slip_period_s: float = doc("slip is redrawn every this long, s", 0.2, gt=0)
-    heading_drift_deg_per_m: float = doc("odometry heading drift per metre driven, deg", 0.3)
-    curve_noise_deg_per_m: float = doc("true path: random curving while driving (std), deg/m",
-                                       3.0, ge=0)
-    side_slip: float = doc("true path: random sideways slip, fraction of speed (std)", 0.01,
-                           ge=0, le=0.5)
-    turn_slip: float = doc("true path: rotation differs from the wheels' by this (std)", 0.01,
-                           ge=0, le=0.5)
-    disturbance_length_mm: float = doc("distance over which the path disturbances change, mm",
-                                       400.0, gt=0)
-    substep_s: float = doc("physics step, s", 0.01, gt=0, le=0.05)
-
-
-@dataclass(frozen=True)
-class SimCameraConfig:
-    """The simulated camera: timing and image disturbances (SPEC §5)."""
-
-    latency_ms: float = doc("typical capture latency, ms", 230.0, ge=0, le=10000)
-    jitter_ms: float = doc("latency varies uniformly by ± this, ms", 20.0, ge=0)
-    spike_prob: float = doc("probability of a latency spike per frame", 0.03, ge=0, le=1)
-    spike_ms: float = doc("latency of a spike, ms", 480.0, ge=0)
-    gap_ms: float = doc("pause between a frame's arrival and the next capture, ms", 0.0, ge=0)
-    drop_prob: float = doc("probability that a frame never arrives", 0.0, ge=0, lt=1)
-    noise_std: float = doc("pixel noise, grey levels (std)", 3.0, ge=0)
-    blur_px: float = doc("Gaussian blur, px", 0.0, ge=0)
-    brightness: float = doc("overall brightness factor", 1.0, gt=0)
-    brightness_jitter: float = doc("frame-to-frame brightness variation (std, fraction)", 0.03,
-                                   ge=0, le=1)
-    glare_prob: float = doc("probability of a glare spot in a frame", 0.0, ge=0, le=1)
-    jpeg_quality: int | None = doc("pass frames through JPEG at this quality (None = raw)", None,
-                                   ge=1, le=100)
-    show_obstacles: bool = doc("cylinders appear in the image as dark footprints", True)
-
-
-@dataclass(frozen=True)
-class BatteryConfig:
-    """Two 12 V lead batteries: voltage draining with use."""
-
-    full_v: float = doc("voltage at the start, V", 24.5, gt=0)
-    idle_drain_v_per_h: float = doc("drain while standing, V/h", 0.3, ge=0)
-    motion_drain_v_per_km: float = doc("extra drain per km driven, V", 1.0, ge=0)
-    noise_v: float = doc("reading noise (std), V", 0.02, ge=0)
-    drop_at_s: float | None = doc("scheduled drop at this time, s (None = none)", None, ge=0)
-    drop_to_v: float = doc("voltage after the scheduled drop, V", 17.5, ge=0)
-
-
-@dataclass(frozen=True)
-class SensorsConfig:
-    """Bumper and IR distance sensors."""
-
-    ir_noise_v: float = doc("IR voltage noise (std), V", 0.01, ge=0)
-    ir_mount_radius_mm: float = doc("IR sensors sit this far from the centre, mm", 185.0, ge=0)
-    contact_mm: float = doc("the bumper closes within this of an obstacle, mm", 1.0, ge=0)
-
-
-@dataclass(frozen=True)
-class FaultsConfig:
-    """Scheduled trouble for tests and demos (times on the simulation clock, s)."""
-
-    camera_covered: list[tuple[float, float]] = doc("windows [from_s, to_s] with the lens "
-                                                   "covered", [])
-    camera_dim: list[tuple[float, float, float]] = doc("windows [from_s, to_s, factor] of "
-                                                      "changed brightness", [])
-    camera_glare: list[tuple[float, float]] = doc("windows [from_s, to_s] with glare spots", [])
-    tape_gaps: list[TapeGap] = doc("missing stretches of tape", [])
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """Mission section `sim:`: every simulator parameter (`--set sim.camera.latency_ms=400`)."""
-
-    seed: int = doc("random seed: same seed, same run", 1)
-    body: BodyConfig = field(default_factory=BodyConfig, metadata={"doc": "the base"})
-    camera: SimCameraConfig = field(default_factory=SimCameraConfig,
-                                    metadata={"doc": "the camera"})
-    battery: BatteryConfig = field(default_factory=BatteryConfig,
-                                   metadata={"doc": "the battery"})
-    sensors: SensorsConfig = field(default_factory=SensorsConfig,
-                                   metadata={"doc": "bumper and IR sensors"})
-    faults: FaultsConfig = field(default_factory=FaultsConfig,
-                                 metadata={"doc": "scheduled faults"})
-    obstacles: list[Obstacle] = doc("obstacles on the floor", [])
-    node_jitter_mm: float = doc("true node positions differ from the grid by up to this, mm",
-                                15.0, ge=0, le=200)
-    start_error: tuple[float, float, float] = doc(
-        "true start pose minus nominal: forward mm, left mm, heading deg", (0.0, 0.0, 0.0))
-    floor: FloorSpec = field(default_factory=FloorSpec,
-                             metadata={"doc": "look of the floor, tape and lamps (gridbt.render)"})
 
 
 # ----- clock -----------------------------------------------------------------------------------
@@ -378,7 +194,7 @@ class Simulator:
         self.start_pose = self._pose
         self.obstacles = list(cfg.obstacles) + list(extra_obstacles or [])
         self.gaps = self._gap_segments(cfg.faults.tape_gaps)
-        self.camera_model = camera_model if camera_model is not None else _default_camera()
+        self.camera_model = camera_model if camera_model is not None else load_camera_model()
         self._t = 0.0
         self._vel = np.zeros(3)        # true robot-frame velocity (mm/s, mm/s, deg/s)
         self._cmd = np.zeros(3)
@@ -741,284 +557,8 @@ class SimCamera:
         self.closed = True
 
 
-_DEFAULT_CAMERA: list[CameraModel] = []
-
-
-def _default_camera() -> CameraModel:
-    """The lab camera (package data), loaded once."""
-    if not _DEFAULT_CAMERA:
-        from gridbt.camera import load_default
-
-        _DEFAULT_CAMERA.append(load_default())
-    return _DEFAULT_CAMERA[0]
-
-
-def load_camera_model(path: Any = None) -> CameraModel:
-    """The mission's calibration file, or the lab default when `path` is None."""
-    if path is None:
-        return _default_camera()
-    from gridbt.camera import CameraModel
-
-    return CameraModel.load(path)
-
-
-def make_sim(mission: Mission, realtime: bool = False) -> Simulator:
-    """A simulator for a mission: its grid's tape, start pose, calibration and `sim:` section."""
-    cfg: SimConfig = getattr(mission, "sim", None) or SimConfig()
-    grid = mission.grid
-    x, y = grid.position(mission.start.node)
-    start = Pose(x, y, float(mission.start.heading or 0.0))
-    extra = [o for o in getattr(mission, "obstacles", None) or [] if isinstance(o, Obstacle)]
-    sim = Simulator(cfg, grid, start, load_camera_model(mission.calibration), realtime=realtime,
-                    extra_obstacles=extra)
-    sim.warnings = mission_warnings(mission, cfg)
-    return sim
-
-
-def mission_warnings(mission: Mission, cfg: SimConfig | None = None) -> list[str]:
-    """Warnings about a mission on this simulator: a lookahead below the stable minimum."""
-    from gridbt.control import ControlConfig, lookahead_warning
-
-    cfg = cfg or getattr(mission, "sim", None) or SimConfig()
-    control = getattr(mission, "control", None) or ControlConfig()
-    executive = getattr(mission, "executive", None)
-    tick = 1.0 / executive.tick_hz if executive is not None else 0.05
-    latency = cfg.camera.latency_ms / 1000.0
-    # without compensation the line is also held for a frame period (≈ the latency)
-    latency_eff = latency * 1.5 if not control.latency_compensation else latency
-    msg = lookahead_warning(control, cfg.body.tau_s, latency_eff, tick)
-    return [msg] if msg else []
-
-
-
-# ----- closed-loop driver (tests and bench; the mission tree has its own skills) -----------
-@dataclass
-class LegResult:
-    """One driven edge or turn, measured against the simulator's ground truth."""
-
-    kind: str
-    name: str
-    ok: bool
-    reason: str | None
-    t_start: float
-    t_end: float
-    cross_track_mm: list[float] = field(default_factory=list)
-    stop_error_mm: float | None = None      # along the edge at the end, + = past the node
-    end_lateral_mm: float | None = None
-    heading_error_deg: float | None = None  # true heading at the end minus the intended one
-    relocalised: int = 0
-    frames: int = 0
-    aligned: bool | None = None
-
-    @property
-    def duration_s(self) -> float:
-        """How long the leg took (virtual s)."""
-        return self.t_end - self.t_start
-
-    @property
-    def rms_mm(self) -> float | None:
-        """Cross-track RMS over the leg's ticks, mm."""
-        ct = np.asarray(self.cross_track_mm)
-        return float(np.sqrt(np.mean(ct * ct))) if len(ct) else None
-
-    @property
-    def max_mm(self) -> float | None:
-        """Largest |cross-track| over the leg's ticks, mm."""
-        return float(np.max(np.abs(self.cross_track_mm))) if self.cross_track_mm else None
-
-
-class SimDriver:
-    """Drives edges and turns with the control layer through the Base/Camera interfaces.
-
-    Every tick: read the base, grab the camera, run `detect_line` on a new frame, feed
-    the controllers, send the command, advance the clock by `tick_s`. Ground truth is
-    used only to score the legs (and for `trace`).
-    """
-
-    def __init__(self, sim: Simulator, control: Any = None, vision: Any = None,
-                 tick_s: float = 0.05) -> None:
-        from gridbt.control import ControlConfig, OdometryHistory
-
-        self.sim = sim
-        self.control = control or ControlConfig()
-        self.vision = vision
-        self.tick_s = tick_s
-        self.history = OdometryHistory(self.control.history_s)
-        self.trace: list[tuple[float, ...]] = []
-        self.observations = 0
-        self._last_seq: int | None = None
-        self._prev_u: float | None = None
-
-    def _sense(self) -> tuple[SensorFrame, Any, float | None]:
-        """Sensors, and a LineObservation of a new frame (or None) with its stamp."""
-        from gridbt.vision import detect_line
-
-        sensors = self.sim.base.read()
-        frame = self.sim.camera.grab()
-        if frame.seq == self._last_seq:
-            return sensors, None, None
-        self._last_seq = frame.seq
-        obs = detect_line(frame.image, self.sim.camera_model, self.vision, prev_u=self._prev_u)
-        self.observations += 1
-        if not obs.lost and obs.points_px:
-            self._prev_u = float(obs.points_px[0][0])
-        return sensors, obs, frame.stamp
-
-    def _send(self, cmd: Velocity) -> None:
-        self.sim.base.set_velocity(cmd.vx, cmd.vy, cmd.omega)
-        t = self.sim.clock.now()
-        p, o = self.sim.true_pose(), self.sim.odometry.pose
-        self.trace.append((t, p.x, p.y, p.phi_deg, o.x, o.y, o.phi_deg,
-                           cmd.vx, cmd.vy, cmd.omega))
-        self.sim.clock.sleep_until(t + self.tick_s)
-
-    def follow_edge(self, a: str, b: str, length_mm: float | None = None,
-                    timeout_s: float | None = None, lost_s: float = 3.0,
-                    pause_at_mm: float | None = None, pause_s: float = 2.0) -> LegResult:
-        """Follow the tape from node a to node b (nominal length from the grid).
-
-        `pause_at_mm`: stand still for `pause_s` once that far along, then resume the
-        edge with what remains (as the operator's pause does in a mission).
-        """
-        from gridbt.control import EdgeProgress, LineFollower
-
-        sim, cfg = self.sim, self.control
-        assert sim.grid is not None
-        if length_mm is None:
-            edge = sim.grid.edge(a, b)
-            length_mm = edge.length_mm if edge else math.dist(sim.grid.position(a),
-                                                              sim.grid.position(b))
-        timeout_s = timeout_s or 30.0 + 3.0 * length_mm / cfg.speed_mm_s
-        pa, pb = sim.node_position(a), sim.node_position(b)
-        follower = LineFollower(cfg, self.history)
-        progress = EdgeProgress(length_mm, cfg, self.history)
-        t0 = sim.clock.now()
-        sensors = sim.base.read()
-        progress.start(sensors.odometry)
-        follower.reset(sensors.odometry, t0)
-        leg = LegResult("edge", f"{a}->{b}", False, None, t0, t0)
-        lost_since: float | None = None
-        while True:
-            sensors, obs, stamp = self._sense()
-            now = sim.clock.now()
-            odom = sensors.odometry
-            if obs is not None:
-                leg.frames += 1
-                if follower.observe(obs, stamp) or follower.in_end_zone:
-                    lost_since = None     # past the end node there may be no tape at all
-                elif lost_since is None:
-                    lost_since = now
-            remaining, done = progress.update(odom, obs, stamp)
-            leg.cross_track_mm.append(cross_track_mm(sim.true_pose(), pa, pb))
-            if pause_at_mm is not None and progress.travelled_mm >= pause_at_mm:
-                pause_at_mm = None
-                sim.base.stop()
-                for _ in range(max(1, round(pause_s / self.tick_s))):
-                    self._send(Velocity())
-                self._sense()
-                odom = sim.base.read().odometry
-                progress.resume(odom)
-                follower.reset(odom, sim.clock.now(), keep_line=True)
-                t0 += pause_s
-                continue
-            if done:
-                leg.ok = True
-                break
-            if sensors.bumper:
-                leg.reason = "collision"
-                break
-            if lost_since is not None and now - lost_since > lost_s:
-                leg.reason = "line lost"
-                break
-            if now - t0 > timeout_s:
-                leg.reason = "timeout"
-                break
-            self._send(follower.command(odom, now, remaining))
-        sim.base.stop()
-        leg.t_end = sim.clock.now()
-        p = sim.true_pose()
-        u = np.subtract(pb, pa) / max(math.dist(pa, pb), 1e-9)
-        leg.stop_error_mm = float(np.dot(np.subtract((p.x, p.y), pb), u))
-        leg.end_lateral_mm = cross_track_mm(p, pa, pb)
-        leg.relocalised = len(progress.crossings)
-        return leg
-
-    def turn(self, angle_deg: float, heading_after: float | None = None,
-             next_edge: tuple[str, str] | None = None, timeout_s: float = 20.0) -> LegResult:
-        """Rotate in place by angle_deg (then align).
-
-        Scored against the true tape of `next_edge` when given, else `heading_after`
-        (world degrees), else the start heading plus the angle.
-        """
-        from gridbt.control import TurnController
-
-        sim = self.sim
-        t0 = sim.clock.now()
-        if next_edge is not None:
-            (ax, ay), (bx, by) = (sim.node_position(n) for n in next_edge)
-            target = math.degrees(math.atan2(by - ay, bx - ax))
-        elif heading_after is not None:
-            target = heading_after
-        else:
-            target = sim.true_pose().phi_deg + angle_deg
-        ctl = TurnController(angle_deg, self.control, self.history)
-        sensors = sim.base.read()
-        ctl.start(sensors.odometry, t0)
-        leg = LegResult("turn", f"turn {angle_deg:+g}", False, None, t0, t0)
-        while True:
-            sensors, obs, stamp = self._sense()
-            now = sim.clock.now()
-            if obs is not None:
-                leg.frames += 1
-                ctl.observe(obs, stamp)
-            cmd, done = ctl.command(sensors.odometry, now)
-            if done:
-                leg.ok = True
-                break
-            if sensors.bumper:
-                leg.reason = "collision"
-                break
-            if now - t0 > timeout_s:
-                leg.reason = "timeout"
-                break
-            self._send(cmd)
-        sim.base.stop()
-        self._settle()
-        leg.t_end = sim.clock.now()
-        leg.aligned = ctl.aligned
-        leg.heading_error_deg = _wrap180(sim.true_pose().phi_deg - target)
-        return leg
-
-    def _settle(self) -> None:
-        """Let the body come to rest after a stop (a few ticks at zero)."""
-        for _ in range(3):
-            self._send(Velocity())
-
-    def run_motions(self, motions: list[Any], stop_on_failure: bool = True) -> list[LegResult]:
-        """Drive a route's Motion items (gridbt.motions): S = edge, L/R/U = turn."""
-        angles = {"L": 90.0, "R": -90.0, "U": 180.0}
-        legs = []
-        for i, m in enumerate(motions):
-            if m.kind == "S":
-                assert m.edge is not None
-                leg = self.follow_edge(m.edge[0], m.edge[1])
-            else:
-                nxt = motions[i + 1].edge if i + 1 < len(motions) else None
-                leg = self.turn(angles[m.kind], heading_after=m.heading_after, next_edge=nxt)
-            legs.append(leg)
-            if stop_on_failure and not leg.ok:
-                break
-        return legs
-
-
-def _wrap180(a: float) -> float:
-    """Degrees wrapped to (−180, 180]."""
-    a = math.fmod(a, 360.0)
-    return a - 360.0 if a > 180.0 else a + 360.0 if a <= -180.0 else a
-
 __all__ = [
-    "BatteryConfig", "BodyConfig", "FaultsConfig", "LegResult", "Obstacle", "SensorsConfig",
-    "SimBase", "SimCamera", "SimCameraConfig", "SimClock", "SimConfig", "SimDriver", "Simulator",
-    "TapeGap", "Truth", "cross_track_mm", "ir_distance_m", "ir_voltage", "make_sim",
-    "tape_segments",
+    "BatteryConfig", "BodyConfig", "FaultsConfig", "Obstacle", "SensorsConfig", "SimBase",
+    "SimCamera", "SimCameraConfig", "SimClock", "SimConfig", "Simulator", "TapeGap", "Truth",
+    "cross_track_mm", "ir_distance_m", "ir_voltage", "tape_segments",
 ]

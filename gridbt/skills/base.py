@@ -1,34 +1,88 @@
-"""What FollowLine and Turn share: the context, the blackboard keys, the done-bookkeeping.
+"""What FollowLine and Turn share: the blackboard keys, the done-bookkeeping, the line watcher.
 
 Progress lives on the blackboard (NavState), not in the Route sequence: a guard or a pause
 interrupts the Route (py_trees resets a stopped sequence), and on resume every skill
 whose motion is already done succeeds at once, so the route continues where it stopped.
+Every Route member is a Skill with its own index in the route's motions (the tree
+builder checks this).
 """
 
 from __future__ import annotations
 
 from py_trees.common import Access, Status
 
-from gridbt.behaviours.context import FRAME, NAV, OUTCOME, SENSORS, NavState, RobotBehaviour
+from gridbt.behaviours.context import FRAME, LINE, NAV, OUTCOME, SENSORS, NavState, RobotBehaviour
+from gridbt.camera import CameraModel
+from gridbt.hw.interfaces import Frame, SensorFrame
+from gridbt.observation import LineObservation, VisionConfig
+from gridbt.vision import detect_line
+
+
+class LineWatcher:
+    """The tape detector run once per new camera frame.
+
+    With `track` each look-ahead row searches near the column where it last saw the tape
+    (so a crossing or a second tape in view does not make it jump); `reset()` forgets it.
+    """
+
+    def __init__(self, vision: VisionConfig | None = None, track: bool = True) -> None:
+        self.vision = vision
+        self.track = track
+        self._last_seq: int | None = None
+        self._prev_u: tuple[float, float] | None = None
+
+    def reset(self) -> None:
+        """Forget the last frame and the tape's last columns."""
+        self._last_seq = None
+        self._prev_u = None
+
+    def see(self, frame: Frame | None, camera: CameraModel | None) -> LineObservation | None:
+        """The observation of `frame` when it is new, else None."""
+        if frame is None or frame.seq == self._last_seq:
+            return None
+        self._last_seq = frame.seq
+        obs = detect_line(frame.image, camera, self.vision,
+                          prev_u=self._prev_u if self.track else None, stamp=frame.stamp)
+        if self.track and not obs.lost and len(obs.points_px) >= 2:
+            self._prev_u = (float(obs.points_px[0][0]), float(obs.points_px[1][0]))
+        return obs
 
 
 class Skill(RobotBehaviour):
     """A long-running motion of the route with index `index` in its motion list."""
 
-    def __init__(self, name: str, index: int) -> None:
+    def __init__(self, name: str, index: int, vision: VisionConfig | None = None,
+                 track_line: bool = True) -> None:
         super().__init__(name)
         self.index = index
+        self.watcher = LineWatcher(vision, track_line)
         self.bb = self.attach_blackboard_client(name=name)
         self.bb.register_key(SENSORS, access=Access.READ)
         self.bb.register_key(FRAME, access=Access.READ)
+        self.bb.register_key(LINE, access=Access.WRITE)
         self.bb.register_key(NAV, access=Access.WRITE)
         self.bb.register_key(OUTCOME, access=Access.WRITE)
         self._skip = False
 
-
     @property
     def nav(self) -> NavState:
-        return self.bb.get(NAV)
+        """Where the robot stands (blackboard `nav`)."""
+        nav: NavState = self.bb.get(NAV)
+        return nav
+
+    @property
+    def sensors(self) -> SensorFrame:
+        """This tick's sensor reading (blackboard `sensors`)."""
+        sensors: SensorFrame = self.bb.get(SENSORS)
+        return sensors
+
+    def observe_line(self) -> LineObservation | None:
+        """Run the detector on this tick's frame if it is new; the observation goes to the
+        blackboard (`line`) for the trace, the display and the other behaviours."""
+        obs = self.watcher.see(self.bb.get(FRAME), self.context.camera_model)
+        if obs is not None:
+            self.bb.set(LINE, obs)
+        return obs
 
     def initialise(self) -> None:
         self._skip = self.index in self.nav.done
@@ -41,7 +95,7 @@ class Skill(RobotBehaviour):
         return self.step()
 
     def terminate(self, new_status: Status) -> None:
-        if self._skip or self.context is None:
+        if self._skip or not self.has_context:
             return
         if new_status == Status.SUCCESS:
             self.nav.done.add(self.index)

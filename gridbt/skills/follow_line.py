@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from py_trees.common import Status
 
-from gridbt.behaviours.guards import GuardsConfig
+from gridbt.behaviours.config import GuardsConfig
 from gridbt.control import ControlConfig, EdgeProgress, LineFollower, OdometryHistory
+from gridbt.observation import VisionConfig
 from gridbt.skills.base import Skill
-from gridbt.vision import detect_line
 
 
 class FollowLine(Skill):
@@ -22,29 +20,25 @@ class FollowLine(Skill):
     """
 
     def __init__(self, index: int, edge: tuple[str, str], length_mm: float,
-                 control: ControlConfig, guards: GuardsConfig, vision: Any = None,
-                 name: str | None = None) -> None:
-        super().__init__(name or f"Follow line {edge[0]}→{edge[1]}", index)
+                 control: ControlConfig, guards: GuardsConfig,
+                 vision: VisionConfig | None = None, name: str | None = None) -> None:
+        super().__init__(name or f"Follow line {edge[0]}→{edge[1]}", index, vision)
         self.edge = edge
         self.length_mm = length_mm
         self.control = control
         self.guards = guards
-        self.vision = vision
-        self.history: OdometryHistory | None = None
-        self.follower: LineFollower | None = None
-        self.progress: EdgeProgress | None = None
-        self._last_seq: int | None = None
+        self.history = OdometryHistory(control.history_s)
+        self.follower = LineFollower(control, self.history)
+        self.progress = EdgeProgress(length_mm, control, self.history)
+        self._started = False
         self._lost_since: float | None = None
         self._sweep_start: float | None = None
-        self._prev_u: tuple[float, float] | None = None
 
     def start(self) -> None:
-        odom = self.bb.get("sensors").odometry
+        odom = self.sensors.odometry
         now = self.context.clock.now()
-        if self.progress is None:
-            self.history = OdometryHistory(self.control.history_s)
-            self.follower = LineFollower(self.control, self.history)
-            self.progress = EdgeProgress(self.length_mm, self.control, self.history)
+        if not self._started:
+            self._started = True
             self.progress.start(odom)
             self.context.event("edge started", edge=list(self.edge))
         else:
@@ -58,27 +52,14 @@ class FollowLine(Skill):
         nav.edge = self.edge
         nav.last_node = self.edge[0]
 
-    def _observe(self) -> tuple[Any, float | None]:
-        """Run the vision on a new frame, if there is one."""
-        frame = self.bb.get("frame")
-        if frame is None or frame.seq == self._last_seq:
-            return None, None
-        self._last_seq = frame.seq
-        obs = detect_line(frame.image, self.context.camera_model, self.vision,
-                          prev_u=self._prev_u, stamp=frame.stamp)
-        self.context.observation = obs
-        if not obs.lost:
-            self._prev_u = (float(obs.points_px[0][0]), float(obs.points_px[1][0]))
-        return obs, frame.stamp
-
     def step(self) -> Status:
-        sensors = self.bb.get("sensors")
-        odom = sensors.odometry
+        odom = self.sensors.odometry
         now = self.context.clock.now()
-        obs, stamp = self._observe()
+        obs = self.observe_line()
+        stamp = obs.stamp if obs is not None else None
         # Once the look-ahead rows reach past the end node (a border edge's tape ends there)
         # a lost line is expected: the follower holds the last line on odometry.
-        if obs is not None and not (obs.lost and self.follower.in_end_zone):
+        if obs is not None and stamp is not None and not (obs.lost and self.follower.in_end_zone):
             if obs.lost:
                 if self._lost_since is None:
                     self._lost_since = now
@@ -129,9 +110,9 @@ class FollowLine(Skill):
         nav.edge = None
         nav.edge_travelled_mm = 0.0
         self.context.event("edge done", edge=list(self.edge),
-                           relocalised=bool(self.progress and self.progress.crossings))
+                           relocalised=len(self.progress.crossings))
 
     def interrupted(self, new_status: Status) -> None:
         self.context.stop()
-        if self.progress is not None:
+        if self._started:
             self.nav.edge_travelled_mm = self.progress.travelled_mm

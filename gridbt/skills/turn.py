@@ -2,36 +2,34 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from py_trees.common import Status
 
 from gridbt.control import ControlConfig, TurnController
+from gridbt.motions import TURN_DEG
+from gridbt.observation import VisionConfig
 from gridbt.skills.base import Skill
-from gridbt.vision import detect_line
-
-ANGLES = {"L": 90.0, "R": -90.0, "U": 180.0}
 
 
 class Turn(Skill):
     """Turn right at G — a trapezoidal rotation in place, then alignment on the tape."""
 
     def __init__(self, index: int, kind: str, node: str, heading_after: float,
-                 control: ControlConfig, vision: Any = None, name: str | None = None) -> None:
-        super().__init__(name or f"Turn {kind} at {node}", index)
+                 control: ControlConfig, vision: VisionConfig | None = None,
+                 name: str | None = None) -> None:
+        # no column tracking: the tape ahead after the turn is not the one seen before it
+        super().__init__(name or f"Turn {kind} at {node}", index, vision, track_line=False)
         self.kind = kind
         self.node = node
         self.heading_after = heading_after
         self.control = control
-        self.vision = vision
-        self.turn: TurnController | None = None
-        self._last_seq: int | None = None
+        self.turn = TurnController(TURN_DEG[kind], control)
+        self._started = False
 
     def start(self) -> None:
-        odom = self.bb.get("sensors").odometry
+        odom = self.sensors.odometry
         now = self.context.clock.now()
-        if self.turn is None:
-            self.turn = TurnController(ANGLES[self.kind], self.control)
+        if not self._started:
+            self._started = True
             self.turn.start(odom, now)
             self.context.event("turn started", turn=self.kind, node=self.node)
         else:
@@ -40,15 +38,11 @@ class Turn(Skill):
                                remaining_deg=round(self.turn.remaining_deg, 1))
 
     def step(self) -> Status:
-        odom = self.bb.get("sensors").odometry
+        odom = self.sensors.odometry
         now = self.context.clock.now()
-        frame = self.bb.get("frame")
-        if frame is not None and frame.seq != self._last_seq:
-            self._last_seq = frame.seq
-            obs = detect_line(frame.image, self.context.camera_model, self.vision,
-                              stamp=frame.stamp)
-            self.context.observation = obs
-            self.turn.observe(obs, frame.stamp)
+        obs = self.observe_line()
+        if obs is not None and obs.stamp is not None:
+            self.turn.observe(obs, obs.stamp)
         cmd, done = self.turn.command(odom, now)
         if done:
             self.context.stop()
@@ -59,4 +53,4 @@ class Turn(Skill):
     def finish(self) -> None:
         self.nav.heading = self.heading_after
         self.context.event("turn done", turn=self.kind, node=self.node,
-                           aligned=self.turn.aligned if self.turn else None)
+                           heading_deg=self.heading_after, aligned=self.turn.aligned)

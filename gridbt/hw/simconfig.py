@@ -1,0 +1,233 @@
+"""Mission section `sim:` and the obstacles: every parameter of the built-in simulator.
+
+Plain dataclasses (no numpy, no OpenCV) so that loading a mission does not load the
+simulator or the renderer; `gridbt.hw.sim` and `gridbt.render` use them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from gridbt.errors import ConfigError
+from gridbt.schema import doc
+
+
+@dataclass(frozen=True)
+class FloorSpec:
+    """The look of the floor, the tape and the room (colours are BGR 0-255)."""
+
+    tile_mm: float = 400.0
+    grout_mm: float = 2.5
+    tile_bgr: tuple[float, float, float] = (196.0, 200.0, 202.0)
+    tile_tone: float = 0.05          # per-tile brightness variation (fraction)
+    grout_bgr: tuple[float, float, float] = (150.0, 152.0, 155.0)
+    speckle_mm: float = 3.0          # terrazzo chip cell size
+    speckle_dark: float = 0.07       # fraction of cells with a black chip
+    speckle_grey: float = 0.15       # fraction of cells with a grey chip
+    dark_bgr: tuple[float, float, float] = (48.0, 48.0, 52.0)
+    grey_bgr: tuple[float, float, float] = (128.0, 130.0, 134.0)
+    tape_width_mm: float = 19.0
+    tape_bgr: tuple[float, float, float] = (40.0, 40.0, 200.0)
+    tape_edge_mm: float = 0.5        # softness of the tape edge on the floor
+    gloss: float = 0.30              # strength of the mirrored ceiling lamps (0 = matte)
+    ceiling_mm: float = 2800.0       # lamp height above the floor
+    lamp_spacing_mm: tuple[float, float] = (2400.0, 1800.0)
+    lamp_size_mm: tuple[float, float] = (1200.0, 300.0)
+    lamp_blur_mm: float = 250.0      # glossy (not mirror) reflections are soft
+    wall_bgr: tuple[float, float, float] = (120.0, 128.0, 132.0)
+    obstacle_bgr: tuple[float, float, float] = (70.0, 60.0, 40.0)
+    max_range_mm: float = 8000.0     # floor further away than this renders as wall
+    seed: int = 0                    # the floor's pattern (same seed = same floor)
+
+
+
+# ----- configuration ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Obstacle:
+    """A box (axis-aligned, size_mm = (x, y)) or a cylinder (radius_mm) on the floor.
+
+    It exists from `appear_s` until `leave_s` (None = stays) on the simulation clock.
+    """
+
+    shape: Literal["box", "cylinder"] = doc("box or cylinder")
+    center_mm: tuple[float, float] = doc("centre, world mm")
+    size_mm: tuple[float, float] | None = doc("box extent along x and y, mm", None)
+    radius_mm: float | None = doc("cylinder radius, mm", None, gt=0)
+    appear_s: float = doc("time it appears, s", 0.0, ge=0)
+    leave_s: float | None = doc("time it goes away, s (None = never)", None)
+
+    def __post_init__(self) -> None:
+        if self.shape == "box" and (self.size_mm is None or min(self.size_mm) <= 0):
+            raise ConfigError("size_mm", "a box needs size_mm: [x, y] with positive values")
+        if self.shape == "cylinder" and self.radius_mm is None:
+            raise ConfigError("radius_mm", "a cylinder needs radius_mm")
+        if self.leave_s is not None and self.leave_s <= self.appear_s:
+            raise ConfigError("leave_s", f"must be after appear_s ({self.appear_s:g})")
+
+    def active(self, t: float) -> bool:
+        """Is it on the floor at time t?"""
+        return self.appear_s <= t and (self.leave_s is None or t < self.leave_s)
+
+    def distance_mm(self, x: float, y: float) -> float:
+        """Distance from a point to the obstacle's outline (negative inside)."""
+        cx, cy = self.center_mm
+        if self.shape == "cylinder":
+            assert self.radius_mm is not None
+            return math.hypot(x - cx, y - cy) - self.radius_mm
+        assert self.size_mm is not None
+        hx, hy = self.size_mm[0] / 2.0, self.size_mm[1] / 2.0
+        qx, qy = abs(x - cx) - hx, abs(y - cy) - hy
+        outside = math.hypot(max(qx, 0.0), max(qy, 0.0))
+        return outside + min(max(qx, qy), 0.0)
+
+    def ray_mm(self, ox: float, oy: float, dx: float, dy: float) -> float:
+        """Distance along the unit ray (ox, oy) + t·(dx, dy) to the outline (inf = no hit)."""
+        cx, cy = self.center_mm
+        if self.shape == "cylinder":
+            assert self.radius_mm is not None
+            px, py = ox - cx, oy - cy
+            b = px * dx + py * dy
+            c = px * px + py * py - self.radius_mm ** 2
+            disc = b * b - c
+            if disc < 0:
+                return math.inf
+            t = -b - math.sqrt(disc)
+            if t < 0:
+                t = -b + math.sqrt(disc)
+                return 0.0 if t >= 0 else math.inf
+            return t
+        assert self.size_mm is not None
+        lo = (cx - self.size_mm[0] / 2.0, cy - self.size_mm[1] / 2.0)
+        hi = (cx + self.size_mm[0] / 2.0, cy + self.size_mm[1] / 2.0)
+        tmin, tmax = -math.inf, math.inf
+        for o, d, a, b in ((ox, dx, lo[0], hi[0]), (oy, dy, lo[1], hi[1])):
+            if abs(d) < 1e-12:
+                if o < a or o > b:
+                    return math.inf
+                continue
+            t1, t2 = (a - o) / d, (b - o) / d
+            tmin, tmax = max(tmin, min(t1, t2)), min(tmax, max(t1, t2))
+        if tmax < max(tmin, 0.0):
+            return math.inf
+        return max(tmin, 0.0)
+
+
+@dataclass(frozen=True)
+class TapeGap:
+    """A stretch of an edge's tape that is missing (worn, lifted): from_mm..to_mm from `edge[0]`."""
+
+    edge: tuple[str, str] = doc("the edge, as two node names")
+    from_mm: float = doc("start of the gap, mm from the first node", ge=0)
+    to_mm: float = doc("end of the gap, mm from the first node", gt=0)
+
+    def __post_init__(self) -> None:
+        if self.to_mm <= self.from_mm:
+            raise ConfigError("to_mm", f"must be greater than from_mm ({self.from_mm:g})")
+
+
+@dataclass(frozen=True)
+class BodyConfig:
+    """The simulated base: velocity response, limits and odometry errors."""
+
+    tau_s: float = doc("velocity response time constant, s", 0.10, ge=0, le=5)
+    max_speed_mm_s: float = doc("translational speed limit, mm/s", 1000.0, gt=0)
+    max_omega_deg_s: float = doc("rotation rate limit, deg/s", 180.0, gt=0)
+    max_accel_mm_s2: float = doc("translational acceleration limit, mm/s²", 2000.0, gt=0)
+    max_alpha_deg_s2: float = doc("angular acceleration limit, deg/s²", 720.0, gt=0)
+    radius_mm: float = doc("body radius for contact (Ø370 mm), mm", 185.0, gt=0)
+    watchdog_s: float = doc("motors stop when set-points are older than this, s", 0.5, gt=0)
+    odo_scale_error: float = doc("odometry reads distances this fraction too long", 0.01,
+                                 ge=-0.5, le=0.5)
+    wheel_scale_sigma: float = doc("per-wheel random scale error (drawn once per run)", 0.003,
+                                   ge=0, le=0.2)
+    slip_sigma: float = doc("random wheel slip, fraction of wheel speed", 0.01, ge=0, le=0.5)
+    slip_period_s: float = doc("slip is redrawn every this long, s", 0.2, gt=0)
+    heading_drift_deg_per_m: float = doc("odometry heading drift per metre driven, deg", 0.3)
+    curve_noise_deg_per_m: float = doc("true path: random curving while driving (std), deg/m",
+                                       3.0, ge=0)
+    side_slip: float = doc("true path: random sideways slip, fraction of speed (std)", 0.01,
+                           ge=0, le=0.5)
+    turn_slip: float = doc("true path: rotation differs from the wheels' by this (std)", 0.01,
+                           ge=0, le=0.5)
+    disturbance_length_mm: float = doc("distance over which the path disturbances change, mm",
+                                       400.0, gt=0)
+    substep_s: float = doc("physics step, s", 0.01, gt=0, le=0.05)
+
+
+@dataclass(frozen=True)
+class SimCameraConfig:
+    """The simulated camera: timing and image disturbances (SPEC §5)."""
+
+    latency_ms: float = doc("typical capture latency, ms", 230.0, ge=0, le=10000)
+    jitter_ms: float = doc("latency varies uniformly by ± this, ms", 20.0, ge=0)
+    spike_prob: float = doc("probability of a latency spike per frame", 0.03, ge=0, le=1)
+    spike_ms: float = doc("latency of a spike, ms", 480.0, ge=0)
+    gap_ms: float = doc("pause between a frame's arrival and the next capture, ms", 0.0, ge=0)
+    drop_prob: float = doc("probability that a frame never arrives", 0.0, ge=0, lt=1)
+    noise_std: float = doc("pixel noise, grey levels (std)", 3.0, ge=0)
+    blur_px: float = doc("Gaussian blur, px", 0.0, ge=0)
+    brightness: float = doc("overall brightness factor", 1.0, gt=0)
+    brightness_jitter: float = doc("frame-to-frame brightness variation (std, fraction)", 0.03,
+                                   ge=0, le=1)
+    glare_prob: float = doc("probability of a glare spot in a frame", 0.0, ge=0, le=1)
+    jpeg_quality: int | None = doc("pass frames through JPEG at this quality (None = raw)", None,
+                                   ge=1, le=100)
+    show_obstacles: bool = doc("cylinders appear in the image as dark footprints", True)
+
+
+@dataclass(frozen=True)
+class BatteryConfig:
+    """Two 12 V lead batteries: voltage draining with use."""
+
+    full_v: float = doc("voltage at the start, V", 24.5, gt=0)
+    idle_drain_v_per_h: float = doc("drain while standing, V/h", 0.3, ge=0)
+    motion_drain_v_per_km: float = doc("extra drain per km driven, V", 1.0, ge=0)
+    noise_v: float = doc("reading noise (std), V", 0.02, ge=0)
+    drop_at_s: float | None = doc("scheduled drop at this time, s (None = none)", None, ge=0)
+    drop_to_v: float = doc("voltage after the scheduled drop, V", 17.5, ge=0)
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    """Bumper and IR distance sensors."""
+
+    ir_noise_v: float = doc("IR voltage noise (std), V", 0.01, ge=0)
+    ir_mount_radius_mm: float = doc("IR sensors sit this far from the centre, mm", 185.0, ge=0)
+    contact_mm: float = doc("the bumper closes within this of an obstacle, mm", 1.0, ge=0)
+
+
+@dataclass(frozen=True)
+class FaultsConfig:
+    """Scheduled trouble for tests and demos (times on the simulation clock, s)."""
+
+    camera_covered: list[tuple[float, float]] = doc("windows [from_s, to_s] with the lens "
+                                                   "covered", [])
+    camera_dim: list[tuple[float, float, float]] = doc("windows [from_s, to_s, factor] of "
+                                                      "changed brightness", [])
+    camera_glare: list[tuple[float, float]] = doc("windows [from_s, to_s] with glare spots", [])
+    tape_gaps: list[TapeGap] = doc("missing stretches of tape", [])
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Mission section `sim:`: every simulator parameter (`--set sim.camera.latency_ms=400`)."""
+
+    seed: int = doc("random seed: same seed, same run", 1)
+    body: BodyConfig = field(default_factory=BodyConfig, metadata={"doc": "the base"})
+    camera: SimCameraConfig = field(default_factory=SimCameraConfig,
+                                    metadata={"doc": "the camera"})
+    battery: BatteryConfig = field(default_factory=BatteryConfig,
+                                   metadata={"doc": "the battery"})
+    sensors: SensorsConfig = field(default_factory=SensorsConfig,
+                                   metadata={"doc": "bumper and IR sensors"})
+    faults: FaultsConfig = field(default_factory=FaultsConfig,
+                                 metadata={"doc": "scheduled faults"})
+    obstacles: list[Obstacle] = doc("obstacles on the floor", [])
+    node_jitter_mm: float = doc("true node positions differ from the grid by up to this, mm",
+                                15.0, ge=0, le=200)
+    start_error: tuple[float, float, float] = doc(
+        "true start pose minus nominal: forward mm, left mm, heading deg", (0.0, 0.0, 0.0))
+    floor: FloorSpec = field(default_factory=FloorSpec,
+                             metadata={"doc": "look of the floor, tape and lamps (gridbt.render)"})
