@@ -114,8 +114,8 @@ def line_geometry(p1: tuple[float, float], p2: tuple[float, float]) -> tuple[flo
     """Heading error (deg) and signed offset (mm) of the line through two robot-frame points.
 
     The line A·x + B·y + C = 0 with A = y2 − y1, B = x1 − x2, C = x2·y1 − x1·y2 gives
-    offset = C / sqrt(A² + B²) (the original's formula), positive = line to the left; the heading is the
-    angle of the direction p1 → p2, taken forward (|heading| ≤ 90°).
+    offset = C / sqrt(A² + B²) (the original's formula), positive = line to the left; the
+    heading is the angle of the direction p1 → p2, taken forward (|heading| ≤ 90°).
     """
     x1, y1 = float(p1[0]), float(p1[1])
     x2, y2 = float(p2[0]), float(p2[1])

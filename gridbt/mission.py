@@ -7,7 +7,6 @@ them and validated by `gridbt.schema`.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path

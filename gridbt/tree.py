@@ -82,8 +82,8 @@ class MissionTree:
                                   m.control.stop_margin_mm, m.vision, source=source, name=name)
 
         if guards.on_collision == "replan":
-            collision = Sequence("Collision guard", memory=False,
-                                 children=[BumperContact(), avoid("bumper", "Back off and re-plan")])
+            collision = Sequence("Collision guard", memory=False, children=[
+                BumperContact(), avoid("bumper", "Back off and re-plan")])
         else:
             collision = Sequence("Collision guard", memory=False,
                                  children=[CollisionDetected(), SafeStop("collision")])

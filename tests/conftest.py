@@ -1,12 +1,53 @@
-"""Shared fixtures."""
+"""Shared fixtures and the repository's paths (absolute: the tests run from any directory)."""
 
 from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
+import py_trees
 import pytest
+from py_trees.common import Access
+
+from gridbt.behaviours.context import (
+    BLOCKED,
+    FRAME,
+    LINE,
+    MOTIONS,
+    NAV,
+    OBSTACLE,
+    OUTCOME,
+    PLAN,
+    REPLANS,
+    SENSORS,
+    NavState,
+    Operator,
+    Outcome,
+    RobotContext,
+)
+from gridbt.mission import Mission, load_mission
+from tests.fakes import FakeBase, FakeCamera, FakeClock
+
+#: The repository and what tests read from it.
+ROOT = Path(__file__).resolve().parents[1]
+MISSIONS = ROOT / "missions"
+LAB = MISSIONS / "lab_a_to_i.yaml"
+CALIB = ROOT / "calib" / "axis207w_160x120.yaml"
+
+
+def mission_path(name: str) -> str:
+    """Absolute path of `missions/NAME.yaml` (or of a file below missions/)."""
+    return str(MISSIONS / (name if name.endswith(".yaml") else f"{name}.yaml"))
+
+
+@pytest.fixture
+def lab() -> Mission:
+    """The lab mission (A facing N to I on the lab grid)."""
+    return load_mission(LAB)
 
 
 @pytest.fixture
@@ -18,3 +59,59 @@ def no_leaked_threads() -> Iterator[None]:
     while time.monotonic() < end and not set(threading.enumerate()) <= before:
         time.sleep(0.02)
     assert set(threading.enumerate()) <= before, "threads leaked"
+
+
+@dataclass
+class Rig:
+    """A behaviour's world without a tree: fakes, a RobotContext and the run's blackboard keys
+    (first values as the executive writes them)."""
+
+    clock: FakeClock
+    base: FakeBase
+    camera: Any
+    ctx: RobotContext
+    bb: py_trees.blackboard.Client
+
+    def sense(self) -> None:
+        """Put the base's reading (and, with a camera, a frame) on the blackboard."""
+        self.bb.set(SENSORS, self.base.read())
+        self.bb.set(FRAME, self.camera.grab())
+
+    def setup(self, *behaviours: py_trees.behaviour.Behaviour) -> None:
+        """Hand the context to behaviours (and their children)."""
+        for b in behaviours:
+            for node in b.iterate():
+                node.setup(context=self.ctx)
+
+
+@pytest.fixture
+def rig_factory() -> Iterator[Callable[..., Rig]]:
+    """make(base=None, camera=None, nav=NavState("A", 90), camera_model=None) -> Rig; the
+    blackboard is cleared before and after."""
+    py_trees.blackboard.Blackboard.clear()
+
+    def make(base: FakeBase | None = None, camera: Any = None, nav: NavState | None = None,
+             camera_model: Any = None) -> Rig:
+        clock = base.clock if base is not None else FakeClock()
+        base = base if base is not None else FakeBase(clock)
+        camera = camera if camera is not None else FakeCamera(clock)
+        ctx = RobotContext(base=base, camera=camera, clock=clock, operator=Operator(),
+                           camera_model=camera_model)
+        bb = py_trees.blackboard.Client(name="rig")
+        first: dict[str, Any] = {
+            SENSORS: base.read(), FRAME: None, LINE: None, NAV: nav or NavState("A", 90.0),
+            OUTCOME: Outcome(), PLAN: None, MOTIONS: [], OBSTACLE: None,
+            BLOCKED: frozenset(), REPLANS: 0}
+        for key, value in first.items():
+            bb.register_key(key, access=Access.WRITE)
+            bb.set(key, value)
+        return Rig(clock, base, camera, ctx, bb)
+
+    yield make
+    py_trees.blackboard.Blackboard.clear()
+
+
+@pytest.fixture
+def rig(rig_factory: Callable[..., Rig]) -> Rig:
+    """A Rig with a FakeBase at A facing north and a blank camera."""
+    return rig_factory()

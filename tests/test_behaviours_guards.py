@@ -2,42 +2,17 @@
 
 from __future__ import annotations
 
-import py_trees
 import pytest
-from py_trees.common import Access, Status
+from py_trees.common import Status
 
 from gridbt.behaviours.actions import HoldStill, SafeStop
-from gridbt.behaviours.context import (
-    NAV,
-    OUTCOME,
-    SENSORS,
-    NavState,
-    Operator,
-    Outcome,
-    RobotContext,
-)
+from gridbt.behaviours.context import NAV, OUTCOME
 from gridbt.behaviours.guards import AtNode, BatteryLow, CollisionDetected, Paused, QuitRequested
-from tests.fakes import FakeBase, FakeCamera, FakeClock
 
 
 @pytest.fixture
-def world():
-    py_trees.blackboard.Blackboard.clear()
-    clock = FakeClock()
-    base = FakeBase(clock)
-    ctx = RobotContext(base=base, camera=FakeCamera(clock), clock=clock, operator=Operator())
-    bb = py_trees.blackboard.Client(name="test")
-    for key in (SENSORS, NAV, OUTCOME):
-        bb.register_key(key, access=Access.WRITE)
-    bb.set(NAV, NavState("A", 90.0))
-    bb.set(OUTCOME, Outcome())
-
-    def sense():
-        bb.set(SENSORS, base.read())
-
-    sense()
-    yield clock, base, ctx, bb, sense
-    py_trees.blackboard.Blackboard.clear()
+def world(rig):
+    return rig.clock, rig.base, rig.ctx, rig.bb, rig.sense
 
 
 def tick(behaviour) -> Status:

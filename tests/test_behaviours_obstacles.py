@@ -1,61 +1,45 @@
-"""Obstacle ahead? and Avoid obstacle ticked alone against fakes and a fake clock."""
+"""Obstacle ahead? and the Avoid obstacle subtree ticked against fakes and a fake clock."""
 
 from __future__ import annotations
 
-import py_trees
 import pytest
-from py_trees.common import Access, Status
+from py_trees.common import Status
 
-from gridbt.behaviours.context import (
-    MOTIONS,
-    NAV,
-    OBSTACLE,
-    OUTCOME,
-    PLAN,
-    SENSORS,
-    NavState,
-    Operator,
-    Outcome,
-    RobotContext,
+from gridbt.behaviours.config import GuardsConfig, ReplanConfig
+from gridbt.behaviours.context import BLOCKED, NAV, OBSTACLE, OUTCOME, REPLANS, NavState
+from gridbt.behaviours.obstacles import (
+    BackOff,
+    BlockEdge,
+    LatchObstacle,
+    ObstacleAhead,
+    Replan,
+    WaitForClear,
+    avoid_obstacle,
 )
-from gridbt.behaviours.obstacles import AvoidObstacle, ObstacleAhead, ReplanConfig
 from gridbt.hw.interfaces import Pose
 from gridbt.mission import load_mission
-from gridbt.tree import planner_for
-from tests.fakes import FakeCamera, FakeClock, KinematicBase
+from gridbt.routing import route_planner
+from tests.conftest import LAB
+from tests.fakes import FakeClock, KinematicBase
 
 
 @pytest.fixture
-def rig():
-    py_trees.blackboard.Blackboard.clear()
-    mission = load_mission("missions/lab_a_to_i.yaml")
-    clock = FakeClock()
-    base = KinematicBase(clock, pose=Pose(0.0, 1400.0, 90.0))
-    ctx = RobotContext(base=base, camera=FakeCamera(clock), clock=clock, operator=Operator())
-    bb = py_trees.blackboard.Client(name="rig")
-    for key in (SENSORS, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE):
-        bb.register_key(key, access=Access.WRITE)
+def obstacle_rig(rig_factory):
+    mission = load_mission(LAB)
     nav = NavState("D", 90.0, edge=("D", "G"), edge_travelled_mm=400.0, last_node="D")
-    bb.set(NAV, nav)
-    bb.set(OUTCOME, Outcome())
-    bb.set(OBSTACLE, None)
-    bb.set(PLAN, None)
-    bb.set(MOTIONS, [])
+    rig = rig_factory(base=KinematicBase(FakeClock(), pose=Pose(0.0, 1400.0, 90.0)), nav=nav)
     installed: list[list[str]] = []
     guard = ObstacleAhead(mission.grid, 0.25, 3, 185.0)
-    avoid = AvoidObstacle(mission.grid, planner_for(mission),
-                          lambda m, r: installed.append(r), lambda: len(installed),
-                          ReplanConfig(max=2), 5.0, 0.25, 12.0)
-    for b in (guard, avoid):
-        b.setup(context=ctx)
-    yield mission, clock, base, ctx, bb, guard, avoid, installed
-    py_trees.blackboard.Blackboard.clear()
+    avoid = avoid_obstacle(mission.grid, route_planner(mission),
+                           lambda m, r: installed.append(r), GuardsConfig(),
+                           ReplanConfig(max=2), 12.0)
+    rig.setup(guard, avoid)
+    return mission, rig, guard, avoid, installed
 
 
 def sense(rig, front_m: float) -> None:
-    mission, clock, base, ctx, bb, *_ = rig
-    base.distances_m = (front_m,) + (0.41,) * 8
-    bb.set(SENSORS, base.read())
+    rig.base.distances_m = (front_m,) + (0.41,) * 8
+    rig.sense()
 
 
 def tick(b) -> Status:
@@ -63,22 +47,35 @@ def tick(b) -> Status:
     return b.status
 
 
-def test_guard_trips_after_the_debounce_and_latches(rig):
-    mission, clock, base, ctx, bb, guard, avoid, installed = rig
+def trip(mission, rig, guard, avoid) -> None:
+    """Three near readings trip the guard; the first leaf of the subtree latches."""
+    for _ in range(3):
+        sense(rig, 0.12)
+        tick(guard)
+    assert guard.status == Status.SUCCESS
+    tick(avoid)
+
+
+def test_guard_trips_after_the_debounce_and_stays_true_while_latched(obstacle_rig):
+    mission, rig, guard, avoid, installed = obstacle_rig
     results = []
-    for _ in range(4):
+    for _ in range(3):
         sense(rig, 0.12)
         results.append(tick(guard))
-    assert results == [Status.FAILURE, Status.FAILURE, Status.SUCCESS, Status.SUCCESS]
-    state = bb.get(OBSTACLE)
+    assert results == [Status.FAILURE, Status.FAILURE, Status.SUCCESS]
+    assert rig.bb.get(OBSTACLE) is None            # the condition only reads
+    assert tick(avoid) == Status.RUNNING            # Latch obstacle, then Wait…
+    state = rig.bb.get(OBSTACLE)
     assert state.edge == ("D", "G") and state.source == "ir"
-    sense(rig, 0.41)  # out of range: still handled until the handler clears the latch
+    assert avoid.children[0].name == "Latch obstacle"
+    assert [e["event"] for e in rig.ctx.events] == ["obstacle"]
+    sense(rig, 0.41)  # out of range: still handled until the subtree clears the latch
     assert tick(guard) == Status.SUCCESS
 
 
-def test_guard_ignores_what_lies_beyond_the_edge_and_nodes(rig):
-    mission, clock, base, ctx, bb, guard, avoid, installed = rig
-    nav = bb.get(NAV)
+def test_guard_ignores_what_lies_beyond_the_edge_and_nodes(obstacle_rig):
+    mission, rig, guard, avoid, installed = obstacle_rig
+    nav = rig.bb.get(NAV)
     nav.edge_travelled_mm = 900.0  # 100 mm to G: 0.2 m + 185 mm ahead is past G
     for _ in range(5):
         sense(rig, 0.20)
@@ -89,56 +86,112 @@ def test_guard_ignores_what_lies_beyond_the_edge_and_nodes(rig):
         assert tick(guard) == Status.FAILURE
 
 
-def test_obstacle_that_clears_in_time_releases_the_route(rig):
-    mission, clock, base, ctx, bb, guard, avoid, installed = rig
-    for _ in range(3):
-        sense(rig, 0.12)
-        tick(guard)
-    ctx.command(200.0, 0.0, 0.0)
+def test_subtree_names_each_phase():
+    mission = load_mission(LAB)
+    ir = avoid_obstacle(mission.grid, route_planner(mission), lambda m, r: None,
+                        GuardsConfig(), ReplanConfig(), 3.0)
+    assert [c.name for c in ir.children] == [
+        "Latch obstacle", "Wait for the way to clear", "Block edge", "Back off to the node",
+        "Re-plan or stop"]
+    assert [c.name for c in ir.children[-1].children] == ["Re-plan", "Safe stop (no route)"]
+    assert [type(c) for c in ir.children[:4]] == [LatchObstacle, WaitForClear, BlockEdge,
+                                                   BackOff]
+    assert isinstance(ir.children[-1].children[0], Replan)
+    bump = avoid_obstacle(mission.grid, route_planner(mission), lambda m, r: None,
+                          GuardsConfig(), ReplanConfig(), 3.0, source="bumper")
+    assert [c.name for c in bump.children] == [
+        "Latch contact", "Block edge", "Back off to the node", "Re-plan or stop"]
+
+
+def test_obstacle_that_clears_in_time_releases_the_route(obstacle_rig):
+    mission, rig, guard, avoid, installed = obstacle_rig
+    trip(mission, rig, guard, avoid)
+    rig.ctx.command(200.0, 0.0, 0.0)
     for _ in range(20):  # 2 s of waiting
         sense(rig, 0.12)
         assert tick(avoid) == Status.RUNNING
-        assert base.last == (0.0, 0.0, 0.0)
-        base.advance(0.1)
+        assert avoid.current_child.name == "Wait for the way to clear"
+        assert rig.base.last == (0.0, 0.0, 0.0)
+        rig.base.advance(0.1)
     sense(rig, 0.41)
     assert tick(avoid) == Status.FAILURE
-    assert bb.get(OBSTACLE) is None and installed == [] and mission.grid.blocked == []
+    assert rig.bb.get(OBSTACLE) is None and installed == []
+    assert rig.bb.get(BLOCKED) == frozenset()
+    assert mission.grid.with_blocked(()).blocked == []
 
 
-def test_obstacle_that_stays_blocks_backs_off_and_replans(rig):
-    mission, clock, base, ctx, bb, guard, avoid, installed = rig
-    for _ in range(3):
-        sense(rig, 0.12)
-        tick(guard)
-    statuses = []
-    while clock.t < 20.0 and not installed:
-        sense(rig, 0.12 if base.pose.y > 1300 else 0.41)
+def test_obstacle_that_stays_blocks_backs_off_and_replans(obstacle_rig):
+    mission, rig, guard, avoid, installed = obstacle_rig
+    trip(mission, rig, guard, avoid)
+    statuses, phases = [], []
+    while rig.clock.t < 20.0 and not installed:
+        sense(rig, 0.12 if rig.base.pose.y > 1300 else 0.41)
         statuses.append(tick(avoid))
-        base.advance(0.05)
+        phases.append(avoid.tip().name)
+        rig.base.advance(0.05)
     assert installed, "re-planned"
     assert set(statuses) == {Status.RUNNING}
-    assert mission.grid.blocked == [("D", "G"), ("G", "D")]
-    assert 5.0 <= clock.t <= 12.0
-    assert base.pose.y == pytest.approx(1000.0, abs=20.0)  # backed 400 mm to D
-    nav = bb.get(NAV)
+    assert list(dict.fromkeys(phases)) == ["Wait for the way to clear", "Back off to the node",
+                                           "Re-plan"]
+    assert rig.bb.get(BLOCKED) == {("D", "G"), ("G", "D")}
+    assert mission.grid.blocked == []          # the mission's grid is never changed
+    assert 5.0 <= rig.clock.t <= 12.0
+    assert rig.base.pose.y == pytest.approx(1000.0, abs=20.0)  # backed 400 mm to D
+    nav = rig.bb.get(NAV)
     assert nav.node == "D" and nav.edge is None
     assert installed[0][0] == "D" and "G" not in installed[0][:2]
-    assert bb.get(OBSTACLE) is None
+    assert rig.bb.get(OBSTACLE) is None and rig.bb.get(REPLANS) == 1
 
 
-def test_no_route_left_ends_the_mission(rig):
-    mission, clock, base, ctx, bb, guard, avoid, installed = rig
-    for a, b in (("D", "E"), ("D", "A")):
-        mission.grid.block(a, b)
-    for _ in range(3):
+def test_a_pause_during_the_back_off_resumes_it(obstacle_rig):
+    mission, rig, guard, avoid, installed = obstacle_rig
+    trip(mission, rig, guard, avoid)
+    while rig.clock.t < 20.0 and avoid.tip().name != "Back off to the node":
         sense(rig, 0.12)
-        tick(guard)
+        tick(avoid)
+        rig.base.advance(0.05)
+    for _ in range(4):
+        sense(rig, 0.41)
+        tick(avoid)
+        rig.base.advance(0.05)
+    avoid.stop(Status.INVALID)              # what a pause above it does
+    assert rig.base.last == (0.0, 0.0, 0.0)
+    y_paused = rig.base.pose.y
+    assert 1000.0 < y_paused < 1400.0
+    sense(rig, 0.41)
+    assert tick(avoid) == Status.RUNNING    # straight back into the back-off: no new wait
+    assert avoid.tip().name == "Back off to the node"
+    while rig.clock.t < 30.0 and not installed:
+        sense(rig, 0.41)
+        tick(avoid)
+        rig.base.advance(0.05)
+    assert rig.base.pose.y == pytest.approx(1000.0, abs=20.0)
+    assert rig.bb.get(REPLANS) == 1
+
+
+def test_no_route_left_ends_the_mission(obstacle_rig):
+    mission, rig, guard, avoid, installed = obstacle_rig
+    rig.bb.set(BLOCKED, frozenset({("D", "E"), ("E", "D"), ("D", "A"), ("A", "D")}))
+    trip(mission, rig, guard, avoid)
     status = Status.RUNNING
-    while clock.t < 20.0 and status == Status.RUNNING:
+    while rig.clock.t < 20.0 and status == Status.RUNNING:
         sense(rig, 0.12)
         status = tick(avoid)
-        base.advance(0.05)
-    assert status == Status.SUCCESS  # handled: the mission ends
-    outcome = bb.get(OUTCOME)
+        rig.base.advance(0.05)
+    assert status == Status.SUCCESS  # handled by "Safe stop (no route)": the mission ends
+    outcome = rig.bb.get(OUTCOME)
     assert outcome.reason == "no route" and "D→G" in outcome.detail
-    assert base.last == (0.0, 0.0, 0.0) and installed == []
+    assert rig.base.last == (0.0, 0.0, 0.0) and installed == []
+
+
+def test_the_replan_limit_ends_the_mission(obstacle_rig):
+    mission, rig, guard, avoid, installed = obstacle_rig
+    rig.bb.set(REPLANS, 2)
+    trip(mission, rig, guard, avoid)
+    status = Status.RUNNING
+    while rig.clock.t < 20.0 and status == Status.RUNNING:
+        sense(rig, 0.12)
+        status = tick(avoid)
+        rig.base.advance(0.05)
+    assert status == Status.SUCCESS
+    assert "re-plan limit of 2" in rig.bb.get(OUTCOME).detail and installed == []

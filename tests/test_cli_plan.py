@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from gridbt.cli import main
+from tests.conftest import mission_path
 
 ROOT = Path(__file__).resolve().parents[1]
 LAB = ROOT / "missions" / "lab_a_to_i.yaml"
@@ -167,7 +168,7 @@ def _cli(*argv, cwd=ROOT):
 
 
 def test_python_m_gridbt_plan_lab():
-    p = _cli("missions/lab_a_to_i.yaml")
+    p = _cli(mission_path("lab_a_to_i"))
     assert p.returncode == 0, p.stderr
     assert "A D G H I" in p.stdout and p.stderr == ""
 

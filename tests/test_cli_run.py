@@ -9,7 +9,9 @@ import sys
 
 import pytest
 
-LAB = "missions/lab_a_to_i.yaml"
+from tests.conftest import mission_path
+
+LAB = mission_path("lab_a_to_i")
 KEYS = {"status", "reason", "route", "motions", "time_s", "distance_mm", "cross_track_rms_mm",
         "cross_track_max_mm", "replans", "ticks", "final_node", "final_heading_deg"}
 
@@ -42,7 +44,7 @@ def test_run_failure_exits_1_with_the_reason(tmp_path):
 
 
 @pytest.mark.parametrize("args,needle", [
-    (["run", "missions/nope.yaml"], "file not found"),
+    (["run", mission_path("nope")], "file not found"),
     (["run", LAB, "--set", "control.speed_mm_s=-5"], "control.speed_mm_s"),
     (["run", LAB, "--set", "sim.camera.latency_ms=lots"], "sim.camera.latency_ms"),
     (["run", LAB, "--set", "nonsense"], "KEY=VALUE"),

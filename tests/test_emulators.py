@@ -12,6 +12,7 @@ import pytest
 import requests
 from requests.auth import HTTPBasicAuth, HTTPDigestAuth
 
+from gridbt.compose import make_simulator
 from gridbt.hw import ea09
 from gridbt.hw.emulators import Ea09Emulator, SimBridge, VapixEmulator
 from gridbt.mission import load_mission
@@ -217,7 +218,7 @@ def test_camera_latency_and_error_injection() -> None:
 
 # ----- coupling -----
 def test_sim_bridge_moves_the_simulated_robot() -> None:
-    bridge = SimBridge(load_mission(LAB))
+    bridge = SimBridge(make_simulator(load_mission(LAB)))
     start = bridge.sim.true_pose()
     ticks0 = bridge.sensors()["positions"]
     from gridbt.kinematics import wheel_rpm

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from gridbt import cli
+from gridbt.compose import make_simulator
 from gridbt.hw.emulators import EmulatedRobot
 from gridbt.mission import load_mission
 
@@ -29,7 +30,7 @@ def robot(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[EmulatedRobot, str]
     password = "hil-" + secrets.token_hex(8)
     monkeypatch.setenv(ENV, password)
     before = set(threading.enumerate())
-    with EmulatedRobot(load_mission(LAB), password=password) as rob:
+    with EmulatedRobot(make_simulator(load_mission(LAB)), password=password) as rob:
         yield rob, password
     end = time.monotonic() + 3.0
     while time.monotonic() < end and not set(threading.enumerate()) <= before:

@@ -12,8 +12,9 @@ from gridbt.executive import OperatorScript
 from gridbt.mission import load_mission
 from gridbt.runner import RunOptions, run_mission
 from gridbt.skills.follow_line import FollowLine
+from tests.conftest import mission_path
 
-LAB = "missions/lab_a_to_i.yaml"
+LAB = mission_path("lab_a_to_i")
 
 
 def run(tmp_path, overrides=(), script=None, **kw):

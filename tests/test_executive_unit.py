@@ -13,6 +13,7 @@ from gridbt.behaviours.context import Operator, RobotContext
 from gridbt.errors import BaseError
 from gridbt.executive import Executive, point_line_distance
 from gridbt.mission import load_mission
+from tests.conftest import LAB
 from tests.fakes import FakeBase, FakeCamera, FakeClock
 
 
@@ -47,9 +48,9 @@ class FakeTree:
 
 
 @pytest.fixture
-def mission():
+def mission(lab):
     py_trees.blackboard.Blackboard.clear()
-    return load_mission("missions/lab_a_to_i.yaml")
+    return lab
 
 
 def run(mission, final, n=5, base_kw=None):
@@ -95,8 +96,8 @@ def test_hardware_error_reading_sensors_fails_with_its_message(mission):
     assert base.commands[-1][1:] == (0.0, 0.0, 0.0)
 
 
-def test_timeout_ends_the_mission(mission):
-    mission.executive = type(mission.executive)(tick_hz=10.0, max_time_s=1.0)
+def test_timeout_ends_the_mission():
+    mission = load_mission(LAB, ["executive.tick_hz=10", "executive.max_time_s=1"])
     summary, base, records, clock = run(mission, Status.SUCCESS, n=10_000)
     assert summary.status == "FAILURE" and summary.reason == "timeout"
     assert 1.0 < summary.time_s <= 1.2

@@ -101,20 +101,37 @@ def test_bad_grids_name_the_key(data, key, text):
     assert str(info.value).startswith("g.yaml: ") and "\n" not in str(info.value)
 
 
-def test_blocking_updates_every_view():
+def test_a_blocked_view_leaves_the_grid_alone():
     g = Grid.from_layout(2, 2)
-    v0, csr0 = g.version, g.csr().nnz
-    g.block("A", "B")
-    assert g.version > v0 and g.is_blocked("A", "B") and g.is_blocked("B", "A")
-    assert g.blocked == [("A", "B"), ("B", "A")]
-    assert g.csr().nnz == csr0 - 2 and g.csr(reverse=True).nnz == csr0 - 2
-    assert int((~g.active_mask()).sum()) == 2
-    assert [e.dst for e in g.out_edges("A")] == ["C"]
-    assert all(j != g.index["B"] for j, _, _ in g.adjacency()[g.index["A"]])
-    assert g.edge("A", "B") is not None  # blocked edges still exist
-    g.unblock("A", "B", both=False)
-    assert not g.is_blocked("A", "B") and g.is_blocked("B", "A")
-    assert g.csr().nnz == csr0 - 1
+    csr0 = g.csr().nnz
+    v = g.with_blocked([("A", "B"), ("B", "A")])
+    assert v is not g and v.base is g and g.blocked == [] and not g.is_blocked("A", "B")
+    assert v.is_blocked("A", "B") and v.is_blocked("B", "A")
+    assert v.blocked == [("A", "B"), ("B", "A")]
+    assert v.csr().nnz == csr0 - 2 and v.csr(reverse=True).nnz == csr0 - 2
+    assert g.csr().nnz == csr0
+    assert int((~v.active_mask()).sum()) == 2
+    assert [e.dst for e in v.out_edges("A")] == ["C"]
+    assert all(j != v.index["B"] for j, _, _ in v.adjacency()[v.index["A"]])
+    assert v.edge("A", "B") is not None  # blocked edges still exist
+    one = v.with_blocked([])            # views add up; the same set gives the same view
+    assert one is v and g.with_blocked([("B", "A"), ("A", "B")]) is v
+    assert g.with_blocked([]) is g
+    half = g.with_blocked([("B", "A")])
+    assert not half.is_blocked("A", "B") and half.is_blocked("B", "A")
+    assert half.csr().nnz == csr0 - 1
+    assert g.with_blocked([("A", "D")]).blocked == []  # only edges that exist are listed
+
+
+def test_layout_names_are_made_on_demand():
+    g = Grid.from_layout(1000, 1000)
+    assert len(g) == 1_000_000 and g.names[0] == "r0c0" and g.names[-1] == "r999c999"
+    assert g.names[1001] == "r1c1" and g.index["r1c1"] == 1001
+    assert "r999c999" in g and "r1000c0" not in g and "r01c1" not in g and "x" not in g
+    assert g.position("r2c3") == (3000.0, 2000.0)
+    small = Grid.from_layout(5, 6)
+    assert list(small.names) == [f"r{r}c{c}" for r in range(5) for c in range(6)]
+    assert small.names[2:4] == ["r0c2", "r0c3"]
 
 
 def test_reverse_csr_is_the_transpose():
@@ -127,7 +144,7 @@ def test_reverse_csr_is_the_transpose():
 def test_block_unknown_node_is_input_error():
     g = Grid.from_layout(2, 2)
     with pytest.raises(InputError, match="'Z' is not a node"):
-        g.block("A", "Z")
+        g.with_blocked([("A", "Z")])
 
 
 def test_missing_and_broken_files(tmp_path):

@@ -12,6 +12,7 @@ import pytest
 from gridbt.behaviours.obstacles import ObstacleAhead
 from gridbt.mission import load_mission
 from gridbt.runner import RunOptions, run_mission
+from tests.conftest import mission_path
 
 
 def run(path, tmp_path, overrides=()):
@@ -31,7 +32,7 @@ def min_clearance_mm(ex, mission) -> float:
 
 
 def test_box_on_dg_stop_return_to_d_replan_reach_i(tmp_path):
-    summary, ex, records, events = run("missions/lab_obstacle_dg.yaml", tmp_path)
+    summary, ex, records, events = run(mission_path("lab_obstacle_dg"), tmp_path)
     assert summary.status == "SUCCESS", summary.reason
     assert summary.final_node == "I" and summary.replans == 1
     j = summary.to_json()
@@ -52,7 +53,7 @@ def test_box_on_dg_stop_return_to_d_replan_reach_i(tmp_path):
 
 
 def test_obstacle_that_leaves_in_time_causes_no_replan(tmp_path):
-    summary, ex, records, events = run("missions/lab_obstacle_passing.yaml", tmp_path)
+    summary, ex, records, events = run(mission_path("lab_obstacle_passing"), tmp_path)
     assert summary.status == "SUCCESS"
     assert summary.replans == 0 and summary.route == ["A", "D", "G", "H", "I"]
     kinds = [e["event"] for e in events]
@@ -61,7 +62,7 @@ def test_obstacle_that_leaves_in_time_causes_no_replan(tmp_path):
 
 
 def test_obstacles_cutting_every_route_fail_with_no_route(tmp_path):
-    summary, ex, records, events = run("missions/lab_boxed_in.yaml", tmp_path)
+    summary, ex, records, events = run(mission_path("lab_boxed_in"), tmp_path)
     assert summary.status == "FAILURE" and summary.reason == "no route"
     j = summary.to_json()
     assert "A→D" in j["detail"] and "A→B" in j["detail"]
@@ -70,7 +71,7 @@ def test_obstacles_cutting_every_route_fail_with_no_route(tmp_path):
 
 
 def test_no_route_exits_1_on_the_command_line():
-    p = subprocess.run([sys.executable, "-m", "gridbt", "run", "missions/lab_boxed_in.yaml",
+    p = subprocess.run([sys.executable, "-m", "gridbt", "run", mission_path("lab_boxed_in"),
                         "--json"], capture_output=True, text=True, timeout=120)
     assert p.returncode == 1
     out = json.loads(p.stdout)
@@ -78,14 +79,14 @@ def test_no_route_exits_1_on_the_command_line():
 
 
 def test_replan_limit(tmp_path):
-    summary, ex, records, events = run("missions/lab_obstacle_dg.yaml", tmp_path,
+    summary, ex, records, events = run(mission_path("lab_obstacle_dg"), tmp_path,
                                        ["replan.max=0"])
     assert summary.status == "FAILURE" and summary.reason == "no route"
     assert "re-plan limit" in summary.to_json()["detail"]
 
 
 def test_ten_by_ten_grid_with_fastest_replans_around_obstacles(tmp_path):
-    summary, ex, records, events = run("missions/floor10x10_obstacles.yaml", tmp_path)
+    summary, ex, records, events = run(mission_path("floor10x10_obstacles"), tmp_path)
     assert summary.status == "SUCCESS", summary.reason
     assert summary.final_node == "r9c9"
     assert summary.replans >= 1
@@ -98,7 +99,7 @@ def test_bumper_policy_replan_backs_off_and_replans(tmp_path):
     # A box appears just in front of the robot; the IR threshold is below the sensors'
     # 40 mm minimum, so only the bumper can tell.
     box = "{shape: box, center_mm: [0, 800], size_mm: [300, 300], appear_s: 2.5}"
-    summary, ex, records, events = run("missions/lab_a_to_i.yaml", tmp_path, [
+    summary, ex, records, events = run(mission_path("lab_a_to_i"), tmp_path, [
         f"obstacles=[{box}]", "guards.on_collision=replan", "guards.obstacle_m=0.01"])
     assert summary.status == "SUCCESS", summary.reason
     j = summary.to_json()
@@ -110,7 +111,7 @@ def test_bumper_policy_replan_backs_off_and_replans(tmp_path):
 
 def test_bumper_policy_stop_is_the_default(tmp_path):
     box = "{shape: box, center_mm: [0, 800], size_mm: [300, 300], appear_s: 2.5}"
-    summary, ex, records, events = run("missions/lab_a_to_i.yaml", tmp_path, [
+    summary, ex, records, events = run(mission_path("lab_a_to_i"), tmp_path, [
         f"obstacles=[{box}]", "guards.obstacle_m=0.01"])
     assert summary.status == "FAILURE" and summary.reason == "collision"
 
@@ -123,7 +124,7 @@ def test_bumper_policy_stop_is_the_default(tmp_path):
     ("replan.max=-1", "replan.max"),
 ])
 def test_bad_obstacle_sections_are_one_line_errors(bad, needle):
-    p = subprocess.run([sys.executable, "-m", "gridbt", "run", "missions/lab_a_to_i.yaml",
+    p = subprocess.run([sys.executable, "-m", "gridbt", "run", mission_path("lab_a_to_i"),
                         "--set", bad], capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and needle in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
@@ -131,7 +132,7 @@ def test_bad_obstacle_sections_are_one_line_errors(bad, needle):
 
 def test_forward_filter_is_a_median_of_three():
     py_trees.blackboard.Blackboard.clear()
-    mission = load_mission("missions/lab_a_to_i.yaml")
+    mission = load_mission(mission_path("lab_a_to_i"))
     guard = ObstacleAhead(mission.grid, 0.25, 3, 185.0)
     writer = py_trees.blackboard.Client(name="writer")
     writer.register_key("sensors", access=py_trees.common.Access.WRITE)

@@ -1,23 +1,28 @@
-"""Planners on the lab mission (SPEC §3 values), blocked edges, start == goal, failures."""
-
-from pathlib import Path
+"""Planners on the lab mission (the original's weights and routes), blocked edges,
+start == goal, failures."""
 
 import pytest
 
 from gridbt.control import ControlConfig
-from gridbt.errors import InputError
+from gridbt.errors import ConfigError, InputError
 from gridbt.grid import Grid
 from gridbt.mission import load_mission
 from gridbt.motions import route_motions
-from gridbt.planning import MAX_TIES, PLANNERS, plan, plan_from
+from gridbt.planning import MAX_TIES, PLANNERS, PlanResult, plan_from, planner_named
+from gridbt.routing import plan_route
+from tests.conftest import LAB
 
-LAB = Path(__file__).resolve().parents[1] / "missions" / "lab_a_to_i.yaml"
 OPTIMAL = ("dijkstra", "bfs", "dfs", "astar")
 
 
-@pytest.fixture()
-def lab():
-    return load_mission(LAB)
+def two_way(*edges):
+    return {e for a, b in edges for e in ((a, b), (b, a))}
+
+
+def plan(mission, name=None, blocked=()) -> PlanResult:
+    """The mission's route from its start with planner `name` and `blocked` edges."""
+    return plan_route(mission, mission.start.node, mission.start.heading, blocked,
+                      planner=name).result
 
 
 def test_greedy_lab_route(lab):
@@ -51,9 +56,8 @@ def test_dijkstra_motions_from_a_facing_north(lab):
 
 
 def test_blocked_edge_changes_every_optimal_route(lab):
-    lab.grid.block("D", "G")
     for name in OPTIMAL:
-        r = plan(lab, name)
+        r = plan(lab, name, two_way(("D", "G")))
         assert r.ok, name
         assert ("D", "G") not in zip(r.route, r.route[1:], strict=False)
         assert r.cost == 9, name  # A B C F I: 2 + 5 + 1 + 1 and A D E F I: 3 + 2 + 3 + 1
@@ -61,16 +65,13 @@ def test_blocked_edge_changes_every_optimal_route(lab):
 
 
 def test_blocked_edges_honoured_by_greedy(lab):
-    lab.grid.block("B", "E")
-    r = plan(lab, "greedy")
+    r = plan(lab, "greedy", two_way(("B", "E")))
     assert r.ok and r.route == list("ABCFI") and r.cost == 9
 
 
 @pytest.mark.parametrize("name", list(PLANNERS))
 def test_unreachable_is_a_failure_with_reason(lab, name):
-    lab.grid.block("A", "B")
-    lab.grid.block("A", "D")
-    r = plan(lab, name)
+    r = plan(lab, name, two_way(("A", "B"), ("A", "D")))
     assert not r.ok and r.route == [] and r.reason
     assert "A" in r.reason
 
@@ -97,8 +98,7 @@ def test_greedy_dead_end():
 
 
 def test_replan_from_current_node_and_heading(lab):
-    lab.grid.block("G", "H")
-    r = plan_from(lab.grid, "dijkstra", "D", 90.0, "I")
+    r = plan_from(lab.grid, "dijkstra", "D", 90.0, "I", blocked=two_way(("G", "H")))
     assert r.ok and r.route[0] == "D" and r.route[-1] == "I"
     assert r.route == list("DEFI") and r.cost == 2 + 3 + 1
 
@@ -138,7 +138,9 @@ def test_fastest_prefers_fewer_turns_over_lab_weights(lab):
 
 
 def test_unknown_planner_and_node_are_input_errors(lab):
-    with pytest.raises(InputError, match="--planner"):
+    with pytest.raises(ConfigError, match="--planner: 'quickest' is not a planner"):
+        planner_named("quickest", "--planner")
+    with pytest.raises(ConfigError, match="planner: 'quickest' is not a planner"):
         plan(lab, "quickest")
     with pytest.raises(InputError, match="'Z' is not a node"):
         plan_from(lab.grid, "dijkstra", "Z", 90.0, "I")
@@ -160,19 +162,26 @@ def test_dfs_gives_up_on_huge_searches(monkeypatch):
 
 
 @pytest.mark.parametrize("name", ["fastest", "astar", "dijkstra"])
-def test_replans_after_block_and_unblock_match_a_fresh_grid(name):
+def test_replans_with_blocked_edges_match_a_fresh_grid_and_leave_the_grid_alone(name):
     g = Grid.from_layout(4, 4)
     ctl = ControlConfig()
     first = plan_from(g, name, "A", 90.0, "P", None, ctl)
+    blocked: set[tuple[str, str]] = set()
     for a, b in zip(first.route[:-1], first.route[1:], strict=True):
-        g.block(a, b)
-        fresh = Grid.from_layout(4, 4)
-        for x, y in g.blocked:
-            fresh.block(x, y, both=False)
-        again, ref = plan_from(g, name, "A", 90.0, "P", None, ctl), plan_from(
-            fresh, name, "A", 90.0, "P", None, ctl)
+        blocked |= two_way((a, b))
+        again = plan_from(g, name, "A", 90.0, "P", None, ctl, blocked=blocked)
+        ref = plan_from(Grid.from_layout(4, 4), name, "A", 90.0, "P", None, ctl,
+                        blocked=sorted(blocked))
         assert (again.route, again.cost, again.ties) == (ref.route, ref.cost, ref.ties)
         assert (a, b) not in zip(again.route, again.route[1:], strict=False)
-        g.unblock(a, b)
+        assert g.blocked == []
+        blocked -= two_way((a, b))
     back = plan_from(g, name, "A", 90.0, "P", None, ctl)
     assert (back.route, back.cost, back.ties) == (first.route, first.cost, first.ties)
+
+
+def test_one_registry_of_planners_with_one_check():
+    assert set(PLANNERS) == {"greedy", "dijkstra", "bfs", "dfs", "astar", "fastest"}
+    assert all(planner_named(n) is PLANNERS[n] for n in PLANNERS)
+    with pytest.raises(InputError, match=r"'nope' is not a planner \(planners: greedy, "):
+        planner_named("nope")

@@ -38,9 +38,9 @@ def grids(draw):
     n = len(grid)
     s = draw(st.integers(0, n - 1))
     t = draw(st.integers(0, n - 1).filter(lambda x: x != s))
-    for e in draw(st.lists(st.integers(0, len(grid.src) - 1), max_size=3)):
-        grid.block(grid.names[grid.src[e]], grid.names[grid.dst[e]], both=False)
-    return grid, grid.names[s], grid.names[t]
+    blocked = [(grid.names[grid.src[e]], grid.names[grid.dst[e]])
+               for e in draw(st.lists(st.integers(0, len(grid.src) - 1), max_size=3))]
+    return grid.with_blocked(blocked), grid.names[s], grid.names[t]
 
 
 def to_nx(grid: Grid) -> nx.DiGraph:

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gridbt import schema
 from gridbt.camera import default_calibration_path
+from gridbt.compose import make_simulator, sim_warnings
 from gridbt.errors import BaseError, CameraError, ConfigError
 from gridbt.grid import Grid
 from gridbt.hw.interfaces import Base, Camera, Clock, Pose
@@ -23,17 +23,17 @@ from gridbt.hw.sim import (
     cross_track_mm,
     ir_distance_m,
     ir_voltage,
-    make_sim,
     tape_segments,
 )
 from gridbt.mission import load_mission
 from gridbt.vision import detect_line
+from tests.conftest import LAB
 
-MISSION = Path(__file__).resolve().parents[1] / "missions" / "lab_a_to_i.yaml"
+MISSION = LAB
 
 
 def sim_with(*overrides: str) -> Simulator:
-    return make_sim(load_mission(MISSION, list(overrides)))
+    return make_simulator(load_mission(MISSION, list(overrides)))
 
 
 def drive(sim: Simulator, vx: float, vy: float, omega: float, seconds: float,
@@ -267,7 +267,7 @@ def test_same_seed_same_run_other_seed_differs():
 def test_sim_section_overrides_and_defaults():
     m = load_mission(MISSION, ["sim.camera.latency_ms=400", "sim.body.tau_s=0.2"])
     assert m.sim.camera.latency_ms == 400 and m.sim.body.tau_s == 0.2
-    sched = make_sim(m).camera.schedule()
+    sched = make_simulator(m).camera.schedule()
     assert 0.38 <= sched[1][2] - sched[1][1] <= 0.50
     with pytest.raises(ConfigError, match="sim.camera.latency_ms"):
         load_mission(MISSION, ["sim.camera.latency_ms=-5"])
@@ -284,7 +284,7 @@ def test_sim_section_overrides_and_defaults():
 def test_calibration_from_mission_or_default(tmp_path):
     m = load_mission(MISSION)
     assert m.calibration is None
-    assert make_sim(m).camera_model.source == str(default_calibration_path())
+    assert make_simulator(m).camera_model.source == str(default_calibration_path())
     assert default_calibration_path().is_file()
     calib = tmp_path / "cam.yaml"
     calib.write_text(default_calibration_path().read_text())
@@ -293,7 +293,7 @@ def test_calibration_from_mission_or_default(tmp_path):
                                        str(MISSION.parent / "grids" / "lab3x3.yaml"))
     mission.write_text(text + "\ncalibration: cam.yaml\n")
     m2 = load_mission(mission)
-    assert make_sim(m2).camera_model.source == str(calib.resolve())
+    assert make_simulator(m2).camera_model.source == str(calib.resolve())
 
 
 def test_tape_segments_and_cross_track():
@@ -305,11 +305,11 @@ def test_tape_segments_and_cross_track():
 
 
 def test_lookahead_warning_for_the_mission():
-    ok = make_sim(load_mission(MISSION))
-    assert ok.warnings == []
-    bad = sim_with("control.latency_compensation=false", "control.speed_mm_s=400",
-                   "control.lookahead_mm=200")
-    assert len(bad.warnings) == 1 and "minimum stable lookahead" in bad.warnings[0]
+    assert sim_warnings(load_mission(MISSION)) == []
+    bad = sim_warnings(load_mission(MISSION, ["control.latency_compensation=false",
+                                              "control.speed_mm_s=400",
+                                              "control.lookahead_mm=200"]))
+    assert len(bad) == 1 and "minimum stable lookahead" in bad[0]
 
 
 def test_realtime_clock_paces_to_the_wall():

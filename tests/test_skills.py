@@ -2,31 +2,20 @@
 
 from __future__ import annotations
 
-import py_trees
 import pytest
-from py_trees.common import Access, Status
+from py_trees.common import Status
 
-from gridbt.behaviours.context import (
-    FRAME,
-    MOTIONS,
-    NAV,
-    OUTCOME,
-    PLAN,
-    SENSORS,
-    NavState,
-    Operator,
-    Outcome,
-    RobotContext,
-)
-from gridbt.behaviours.guards import GuardsConfig
+from gridbt.behaviours.config import GuardsConfig
+from gridbt.behaviours.context import BLOCKED, FRAME, LINE, MOTIONS, NAV, OUTCOME, PLAN, SENSORS
 from gridbt.behaviours.route import PlanRoute
 from gridbt.camera import load_default
 from gridbt.control import ControlConfig
 from gridbt.hw.interfaces import Pose
 from gridbt.mission import load_mission
+from gridbt.routing import route_planner
 from gridbt.skills.follow_line import FollowLine
 from gridbt.skills.turn import Turn
-from gridbt.tree import planner_for
+from tests.conftest import LAB
 from tests.fakes import FakeClock, KinematicBase, RenderCamera
 
 # Tape from A (0, 0) north to D (0, 1000) and on to G, plus the crossing D→E.
@@ -34,23 +23,11 @@ TAPE = [[[0, -300], [0, 2000]], [[-300, 1000], [1300, 1000]]]
 
 
 @pytest.fixture
-def rig():
-    py_trees.blackboard.Blackboard.clear()
-    clock = FakeClock()
-    base = KinematicBase(clock, pose=Pose(0.0, 0.0, 90.0))
+def rig(rig_factory):
+    base = KinematicBase(FakeClock(), pose=Pose(0.0, 0.0, 90.0))
     model = load_default()
-    camera = RenderCamera(base, model, TAPE)
-    ctx = RobotContext(base=base, camera=camera, clock=clock, operator=Operator(),
-                       camera_model=model)
-    bb = py_trees.blackboard.Client(name="rig")
-    for key in (SENSORS, FRAME, NAV, OUTCOME, PLAN, MOTIONS):
-        bb.register_key(key, access=Access.WRITE)
-    bb.set(NAV, NavState("A", 90.0))
-    bb.set(OUTCOME, Outcome())
-    bb.set(PLAN, None)
-    bb.set(MOTIONS, [])
-    yield clock, base, camera, ctx, bb
-    py_trees.blackboard.Blackboard.clear()
+    r = rig_factory(base=base, camera=RenderCamera(base, model, TAPE), camera_model=model)
+    return r.clock, r.base, r.camera, r.ctx, r.bb
 
 
 def drive(behaviour, rig, max_s: float, dt: float = 0.05, until=None) -> Status:
@@ -84,6 +61,8 @@ def test_follow_line_drives_the_edge_and_stops_at_the_node(rig):
     nav = bb.get(NAV)
     assert nav.node == "D" and nav.edge is None and 0 in nav.done
     assert max(c[1] for c in base.commands) == pytest.approx(200.0, abs=1.0)
+    obs = bb.get(LINE)  # what the skill acted on is on the blackboard, typed
+    assert obs is not None and obs.stamp is not None and not obs.lost
 
 
 def test_follow_line_lost_sweeps_then_fails_with_line_lost(rig):
@@ -148,9 +127,9 @@ def test_turn_right_ends_within_three_degrees(rig):
 
 def test_plan_route_writes_the_plan_and_installs_the_route(rig):
     clock, base, camera, ctx, bb = rig
-    mission = load_mission("missions/lab_a_to_i.yaml")
+    mission = load_mission(LAB)
     installed = []
-    plan = PlanRoute(planner_for(mission), lambda motions, route: installed.append(route))
+    plan = PlanRoute(route_planner(mission), lambda motions, route: installed.append(route))
     plan.setup(context=ctx)
     plan.tick_once()
     assert plan.status == Status.SUCCESS
@@ -161,10 +140,9 @@ def test_plan_route_writes_the_plan_and_installs_the_route(rig):
 
 def test_plan_route_fails_with_no_route_when_blocked(rig):
     clock, base, camera, ctx, bb = rig
-    mission = load_mission("missions/lab_a_to_i.yaml")
-    mission.grid.block("A", "B")
-    mission.grid.block("A", "D")
-    plan = PlanRoute(planner_for(mission), lambda motions, route: None)
+    mission = load_mission(LAB)
+    bb.set(BLOCKED, frozenset({("A", "B"), ("A", "D")}))
+    plan = PlanRoute(route_planner(mission), lambda motions, route: None)
     plan.setup(context=ctx)
     plan.tick_once()
     assert plan.status == Status.FAILURE

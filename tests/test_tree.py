@@ -1,4 +1,4 @@
-"""The mission tree's shape (DESIGN.md), its names, and the live display's rendering."""
+"""The mission tree's shape (drawn in gridbt/tree.py), its names, and the live display."""
 
 from __future__ import annotations
 
@@ -11,14 +11,16 @@ from rich.console import Console
 from gridbt.behaviours.context import Operator
 from gridbt.display import KeyReader, LiveDisplay, grid_sketch
 from gridbt.mission import load_mission
+from gridbt.routing import route_planner
 from gridbt.runner import RunOptions, run_mission
-from gridbt.tree import build_tree, planner_for
+from gridbt.tree import build_tree
+from tests.conftest import LAB
 
 
 def lab_tree():
     py_trees.blackboard.Blackboard.clear()
-    mission = load_mission("missions/lab_a_to_i.yaml")
-    _, motions = planner_for(mission)("A", 90.0)
+    mission = load_mission(LAB)
+    _, motions = route_planner(mission)("A", 90.0, ())
     return mission, build_tree(mission, motions)
 
 
@@ -36,6 +38,11 @@ def test_tree_shape_follows_the_design():
             ("Quit requested?", "Safe stop (quit)"), ("Paused?", "Hold still"),
             ("Obstacle ahead?", "Avoid obstacle")]):
         assert [c.name for c in guard.children] == [question, action]
+    avoid = guarded.children[4].children[1]
+    assert isinstance(avoid, Sequence) and avoid.memory
+    assert [c.name for c in avoid.children] == [
+        "Latch obstacle", "Wait for the way to clear", "Block edge", "Back off to the node",
+        "Re-plan or stop"]
     route = guarded.children[-1]
     assert route.memory
     assert [c.name for c in route.children] == [
@@ -46,13 +53,27 @@ def test_tree_shape_follows_the_design():
 def test_install_replaces_the_route_subtree():
     mission, tree = lab_tree()
     old = tree.route
-    result, motions = planner_for(mission)("E", 90.0)
+    result, motions = route_planner(mission)("E", 90.0, ())
     assert result.route == ["E", "F", "I"]
     tree.install(motions, result.route)
     assert tree.route is not old and tree.guarded.children[-1] is tree.route
     assert [c.name for c in tree.route.children] == [
         "Turn right at E", "Follow line E→F", "Turn left at F", "Follow line F→I"]
     assert tree.routes[-1] == result.route
+
+
+def test_the_drawing_in_the_module_doc_is_the_tree():
+    import gridbt.tree
+
+    mission, tree = lab_tree()
+    doc = gridbt.tree.__doc__ or ""
+    guarded = tree.guarded
+    for guard in guarded.children[:5]:
+        question, action = (c.name for c in guard.children)
+        assert f"{guard.name}:" in doc and question in doc and action in doc, guard.name
+    for name in ("Mission (Sequence, memory)", "Plan route", "Guarded execution (Selector",
+                 "Route (Sequence, memory)", "At goal I?"):
+        assert name in doc, name
 
 
 def test_grid_sketch_marks_route_and_robot():
@@ -65,7 +86,7 @@ def test_grid_sketch_marks_route_and_robot():
 
 def test_live_display_renders_the_screen():
     py_trees.blackboard.Blackboard.clear()
-    mission = load_mission("missions/lab_a_to_i.yaml")
+    mission = load_mission(LAB)
     shots = []
     display = LiveDisplay(fps=1000.0)
 

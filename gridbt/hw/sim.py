@@ -158,7 +158,7 @@ class Simulator:
 
     Public: `clock` (SimClock), `base` (SimBase), `camera` (SimCamera), `camera_model`,
     `truth` / `true_pose()` (ground truth), `odometry`, `node_position(name)` (true node
-    positions), `tape` (K,2,2 world segments), `collided`, `distance_mm`, `warnings`,
+    positions), `tape` (K,2,2 world segments), `collided`, `distance_mm`,
     `step(dt)`, `close()`.
     """
 
@@ -210,7 +210,6 @@ class Simulator:
         self._distance_mm = 0.0
         self.bumper = False
         self.collided = False
-        self.warnings: list[str] = []
         self.clock.attach(self._advance)
         self.camera = SimCamera(self)
         self.base = SimBase(self)
