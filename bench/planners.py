@@ -3,18 +3,25 @@
 Square grids of 100×100 and 1000×1000 nodes, every neighbour edge both ways, random
 positive weights (uniform 1..10, fixed seed), corner to corner. Prints one table with
 times and ratios (peer time / gridbt time, so > 1 means gridbt is faster) and checks that
-every planner's cost equals the peers'. Run: `.venv/bin/python bench/planners.py [--quick]`.
+every planner's cost equals the peers'. Then `gridbt plan` on a 1000×1000 layout mission
+end to end (a new process: start, imports, mission and grid load, plan, ties, motions,
+JSON out) beside networkx building the same graph and running Dijkstra on it.
+Run: `.venv/bin/python bench/planners.py [--quick]`.
 
-Targets (issue 2): 1000×1000 dijkstra ≤ 1.0 s and ≥ 5× networkx; 100×100 re-plan ≤ 10 ms;
-astar ≥ 2× networkx astar_path.
+Targets: 1000×1000 dijkstra ≤ 1.0 s and ≥ 5× networkx; 100×100 re-plan ≤ 10 ms; astar ≥ 2×
+networkx astar_path; `gridbt plan` on 1000×1000 end to end ≤ 1.0 s.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -163,16 +170,48 @@ def replan_times(n: int, planner: str, count: int = 20) -> list[float]:
     goal = f"r{n - 1}c{n - 1}"
     route = plan_from(grid, planner, "r0c0", 90.0, goal, None, CONTROL).route
     times, here = [], 0
+    blocked: set[tuple[str, str]] = set()
     for _ in range(count):
         here = min(here + 5, len(route) - 2)
         a, b = route[here], route[here + 1]
-        grid.block(a, b)
+        blocked |= {(a, b), (b, a)}
         t0 = time.perf_counter()
-        res = plan_from(grid, planner, a, 90.0, goal, None, CONTROL)
+        res = plan_from(grid, planner, a, 90.0, goal, None, CONTROL, blocked=blocked)
         times.append(time.perf_counter() - t0)
         assert res.ok and (a, b) not in zip(res.route, res.route[1:], strict=False)
         route, here = res.route, 0
     return times
+
+
+def bench_cli(n: int, rows: list[tuple], targets: list[tuple], repeat: int = 3) -> None:
+    """`gridbt plan` on an n×n layout mission, end to end in a new process, against
+    networkx building the same graph and running Dijkstra on it."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, f"layout{n}.yaml")
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(f"name: layout {n}x{n}\n"
+                     f"grid: {{name: layout{n}, layout: {{rows: {n}, cols: {n}}}}}\n"
+                     f"start: {{node: r0c0, heading: N}}\n"
+                     f"goal: {{node: r{n - 1}c{n - 1}}}\nplanner: dijkstra\n")
+        cmd = [sys.executable, "-m", "gridbt", "plan", path, "--json"]
+        times, out = [], {}
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            p = subprocess.run(cmd, capture_output=True, text=True, check=True)
+            times.append(time.perf_counter() - t0)
+            out = json.loads(p.stdout)
+    ours = statistics.median(times)
+
+    def networkx_plan() -> float:
+        grid = Grid.from_layout(n, n)
+        g = to_nx(grid)
+        return nx.single_source_dijkstra(g, 0, n * n - 1)[0]
+
+    nx_t, nx_cost = timed(networkx_plan, 1)
+    assert same(nx_cost, out["cost"]) and len(out["route"]) == 2 * n - 1
+    rows.append((n, f"`gridbt plan` end to end (median of {repeat})", ours, nx_t, math.nan))
+    targets.append((f"`gridbt plan` {n}×{n} end to end ≤ 1.0 s (median {ours:.2f} s, best "
+                    f"{min(times):.2f} s)", ours <= 1.0))
 
 
 def fmt(x: float) -> str:
@@ -194,6 +233,8 @@ def main(argv: list[str] | None = None) -> int:
     targets: list[tuple] = []
     for n in args.sizes:
         bench_size(n, rows, targets, args.quick)
+    if 1000 in args.sizes:
+        bench_cli(1000, rows, targets)
     print(f"seed {SEED}, weights uniform(1, 10), corner to corner; ratio = peer time / gridbt")
     head = f"{'grid':>9}  {'task':<44} {'gridbt':>12} {'networkx':>12} {'scipy':>12} " \
            f"{'nx ratio':>9} {'scipy ratio':>11}"
@@ -202,8 +243,9 @@ def main(argv: list[str] | None = None) -> int:
     for n, task, ours, nxt, spt in rows:
         print(f"{n:>4}×{n:<4}  {task:<44} {fmt(ours):>12} {fmt(nxt):>12} {fmt(spt):>12} "
               f"{ratio(nxt, ours):>9} {ratio(spt, ours):>11}")
-    print("networkx and scipy times exclude building their graphs; gridbt's first calls include"
-          " its CSR/state-graph build;\nwarm astar reuses the reduced-cost graph of the same goal"
+    print("networkx and scipy times exclude building their graphs (except on the `gridbt plan`"
+          " row, where networkx builds the graph too); gridbt's first calls include its"
+          " CSR/state-graph build;\nwarm astar reuses the reduced-cost graph of the same goal"
           " (as a re-plan without a new block would).")
     for text, ok in targets:
         print(f"target {text}: {'—' if ok is None else 'met' if ok else 'MISSED'}")

@@ -51,6 +51,7 @@ class LayoutNames(Sequence[str]):
 
     def __init__(self, rows: int, cols: int) -> None:
         self.rows, self.cols = rows, cols
+        self._parts: tuple[list[str], list[str]] | None = None
 
     def __len__(self) -> int:
         return self.rows * self.cols
@@ -74,6 +75,15 @@ class LayoutNames(Sequence[str]):
 
     def __iter__(self) -> Iterator[str]:
         return (f"r{r}c{c}" for r in range(self.rows) for c in range(self.cols))
+
+    def take(self, indices: Iterable[int]) -> list[str]:
+        """The names of many indices at once."""
+        if self._parts is None:
+            self._parts = ([f"r{r}" for r in range(self.rows)],
+                           [f"c{c}" for c in range(self.cols)])
+        rs, cs = self._parts
+        r, c = np.divmod(np.fromiter(indices, dtype=np.int64), self.cols)
+        return [rs[a] + cs[b] for a, b in zip(r.tolist(), c.tolist(), strict=True)]
 
     def __contains__(self, name: object) -> bool:
         return self.find(name) is not None
@@ -126,15 +136,22 @@ class Grid:
         dst: np.ndarray,
         weight: np.ndarray,
         length: np.ndarray | None = None,
+        *,
+        presorted: bool = False,
     ) -> None:
+        """Node names and positions (N,2 mm), directed edges as index arrays `src` → `dst`
+        with their weights and tape lengths (default: the straight distance). `presorted`
+        promises the edges are ordered by (src, dst) (the layout builder's are)."""
         self.name = name
         self.names: Sequence[str] = names if isinstance(names, LayoutNames) else list(names)
         self.index: Mapping[str, int] = (
             LayoutIndex(self.names) if isinstance(self.names, LayoutNames)
             else {n: i for i, n in enumerate(self.names)})
         self.xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        self.src = np.asarray(src, dtype=np.int64)
-        self.dst = np.asarray(dst, dtype=np.int64)
+        # int32 indices are what scipy's sparse graphs use: no conversion copies
+        idx = np.int32 if len(self.names) < 2**31 else np.int64
+        self.src = np.asarray(src, dtype=idx)
+        self.dst = np.asarray(dst, dtype=idx)
         self.weight = np.asarray(weight, dtype=float)
         if length is None:
             length = np.hypot(*(self.xy[self.dst] - self.xy[self.src]).T)
@@ -142,7 +159,8 @@ class Grid:
         self._blocked: frozenset[tuple[int, int]] = frozenset()
         #: the grid this one is a view of (itself when it is not a view)
         self.base: Grid = self
-        self._sorted_keys: tuple[np.ndarray, np.ndarray] | None = None
+        self._presorted = presorted
+        self._rows: tuple[np.ndarray, np.ndarray | None] | None = None
         self._cache: dict[Any, Any] = {}
         self._views: dict[frozenset[tuple[int, int]], Grid] = {}
 
@@ -160,21 +178,29 @@ class Grid:
         """A rows×cols lattice; without `weights` neighbour edges run both ways at length/1000."""
         n = rows * cols
         names = names or layout_names(rows, cols)
-        r, c = np.divmod(np.arange(n), cols)
-        xy = np.stack([c * spacing_mm, r * spacing_mm], axis=1).astype(float)
+        xy = np.empty((n, 2))
+        xy[:, 0] = np.tile(np.arange(cols) * float(spacing_mm), rows)
+        xy[:, 1] = np.repeat(np.arange(rows) * float(spacing_mm), cols)
         if weights is not None:
             w = np.asarray(weights, dtype=float)
             s, d = np.nonzero(w)
             return cls(name, names, xy, s, d, w[s, d])
-        idx = np.arange(n).reshape(rows, cols)
-        pairs = [
-            (idx[:, :-1].ravel(), idx[:, 1:].ravel()),
-            (idx[:-1, :].ravel(), idx[1:, :].ravel()),
-        ]
-        s = np.concatenate([p[0] for p in pairs] + [p[1] for p in pairs])
-        d = np.concatenate([p[1] for p in pairs] + [p[0] for p in pairs])
-        length = np.hypot(*(xy[d] - xy[s]).T)
-        return cls(name, names, xy, s, d, length / 1000.0, length)
+        # neighbours in increasing index order (south, west, east, north), so the edge arrays
+        # come out sorted by (from, to) and the planners' CSR needs no sort
+        idx = np.arange(n, dtype=np.int32).reshape(rows, cols)
+        nb = np.full((rows, cols, 4), -1, dtype=np.int32)
+        nb[1:, :, 0] = idx[:-1, :]
+        nb[:, 1:, 1] = idx[:, :-1]
+        nb[:, :-1, 2] = idx[:, 1:]
+        nb[:-1, :, 3] = idx[1:, :]
+        nb = nb.reshape(n, 4)
+        valid = nb >= 0
+        s = np.repeat(idx.ravel(), valid.sum(axis=1))
+        d = nb[valid]
+        # every edge is one spacing long: one number seen as an array (no memory per edge)
+        length = np.broadcast_to(float(spacing_mm), s.shape)
+        weight = np.full(s.shape, float(spacing_mm) / 1000.0)
+        return cls(name, names, xy, s, d, weight, length, presorted=True)
 
     @classmethod
     def from_data(cls, data: Any, source: str | None = None) -> Grid:
@@ -209,18 +235,38 @@ class Grid:
             return ", ".join(self.names)
         return f"{self.names[0]}..{self.names[-1]}"
 
+    def _structure(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """Row pointers of the edges ordered by (from, to), and that order as edge ids
+        (None when the edges are stored in it)."""
+        if self._rows is None:
+            n, src, dst = len(self.names), self.src, self.dst
+            order: np.ndarray | None = None
+            if not self._presorted and len(src) > 1:
+                ahead = (src[1:] > src[:-1]) | ((src[1:] == src[:-1]) & (dst[1:] > dst[:-1]))
+                if not bool(ahead.all()):
+                    order = np.lexsort((dst, src))
+            indptr = np.zeros(n + 1, dtype=np.int64)
+            np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+            self._rows = (indptr, order)
+        return self._rows
+
     def edge_id(self, s: int, d: int) -> int | None:
         """Index into the edge arrays of the edge s→d (node indices), or None."""
-        if self._sorted_keys is None:
-            keys = self.src * len(self.names) + self.dst
-            order = np.argsort(keys, kind="stable")
-            self._sorted_keys = (keys[order], order)
-        keys, order = self._sorted_keys
-        key = s * len(self.names) + d
-        pos = int(np.searchsorted(keys, key))
-        if pos < len(keys) and keys[pos] == key:
-            return int(order[pos])
+        indptr, order = self._structure()
+        lo, hi = int(indptr[s]), int(indptr[s + 1])
+        ids = np.arange(lo, hi) if order is None else order[lo:hi]
+        targets = self.dst[ids]
+        pos = int(np.searchsorted(targets, d))
+        if pos < len(targets) and targets[pos] == d:
+            return int(ids[pos])
         return None
+
+    def names_of(self, indices: Iterable[int]) -> list[str]:
+        """The names of node indices, in order (fast for large layouts)."""
+        if isinstance(self.names, LayoutNames):
+            return self.names.take(indices)
+        names = self.names
+        return [names[int(i)] for i in indices]
 
     def edge(self, a: str, b: str) -> Edge | None:
         """The edge a→b, or None when there is none (blocked edges are still returned)."""
@@ -269,6 +315,7 @@ class Grid:
             view._blocked = pairs
             view._cache = {}
             view._views = {}
+            view._rows = base._structure()
             base._views[pairs] = view
         return view
 
@@ -320,11 +367,14 @@ class Grid:
             if reverse:  # transposing the forward CSR is ~20x faster than a fresh COO build
                 self._cache[key] = self.csr().T.tocsr()
                 return self._cache[key]
-            mask = self.active_mask()
             n = len(self.names)
-            self._cache[key] = csr_matrix(
-                (self.weight[mask], (self.src[mask], self.dst[mask])), shape=(n, n)
-            )
+            indptr, order = self._structure()
+            if order is None and not self._blocked:  # stored sorted: the arrays as they are
+                self._cache[key] = csr_matrix((self.weight, self.dst, indptr), shape=(n, n))
+            else:
+                mask = self.active_mask()
+                self._cache[key] = csr_matrix(
+                    (self.weight[mask], (self.src[mask], self.dst[mask])), shape=(n, n))
         return self._cache[key]
 
     def min_weight_per_mm(self) -> float:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import heapq
 import math
 import weakref
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -94,37 +94,42 @@ def _tie_paths(
     source: int,
     dist: Callable[[int], float],
     preds: Callable[[int], list[tuple[int, float]]],
-    node_of: Callable[[int], int],
+    node_of: Callable[[int], int] | None,
     limit: int,
 ) -> tuple[list[tuple[int, ...]], bool]:
     """Distinct node routes of every optimal path, walking tight in-edges back from `targets`.
 
     A predecessor u of v is tight when dist(u) + w == dist(v) (relative REL_EPS). Labels
     must be real path costs and exact on optimal routes; then every walk ends at `source`.
-    Returns at most `limit` routes and whether more exist.
+    `node_of` maps a search state to its node (None: the states are the nodes). Returns at
+    most `limit` routes and whether more exist.
     """
     found: list[tuple[int, ...]] = []
     seen: set[tuple[int, ...]] = set()
+    memo: dict[int, tuple[int, ...]] = {}
 
-    memo: dict[int, list[int]] = {}
-
-    def tight(v: int) -> list[int]:
-        if v not in memo:
+    def tight(v: int) -> Iterator[int]:
+        opts = memo.get(v)
+        if opts is None:
             dv = dist(v)
             tol = _tol(dv)
-            memo[v] = sorted(u for u, w in preds(v) if abs(dist(u) + w - dv) <= tol)
-        return list(memo[v])
+            opts = memo[v] = tuple(sorted(u for u, w in preds(v)
+                                          if abs(dist(u) + w - dv) <= tol))
+        return iter(opts)
 
     for target in targets:
         path, options = [target], [tight(target)]
         while path:
             if path[-1] == source:
-                nodes: list[int] = []
-                for st in reversed(path):
-                    n = node_of(st)
-                    if not nodes or nodes[-1] != n:
-                        nodes.append(n)
-                key = tuple(nodes)
+                if node_of is None:
+                    key = tuple(reversed(path))
+                else:
+                    nodes: list[int] = []
+                    for st in reversed(path):
+                        n = node_of(st)
+                        if not nodes or nodes[-1] != n:
+                            nodes.append(n)
+                    key = tuple(nodes)
                 if key not in seen:
                     if len(found) >= limit:
                         return found, True
@@ -133,13 +138,13 @@ def _tie_paths(
                 path.pop()
                 options.pop()
                 continue
-            if not options[-1]:
+            u = next(options[-1], None)
+            if u is None:
                 path.pop()
                 options.pop()
                 continue
-            u = options[-1].pop(0)
             path.append(u)
-            options.append([] if u == source else tight(u))
+            options.append(iter(()) if u == source else tight(u))
     return found, False
 
 
@@ -170,12 +175,12 @@ def _finish(
     truncated = False
     if with_ties:
         preds = _csr_preds(grid.csr(reverse=True))
-        paths, truncated = _tie_paths([t], s, dist, preds, lambda v: v, MAX_TIES + 1)
+        paths, truncated = _tie_paths([t], s, dist, preds, None, MAX_TIES + 1)
         own = tuple(route_idx)
         others = sorted(p for p in paths if p != own)
         truncated = truncated or len(others) > MAX_TIES
-        ties = [[grid.names[i] for i in p] for p in others[:MAX_TIES]]
-    return PlanResult(True, [grid.names[i] for i in route_idx], float(cost), expanded, ties,
+        ties = [grid.names_of(p) for p in others[:MAX_TIES]]
+    return PlanResult(True, grid.names_of(route_idx), float(cost), expanded, ties,
                       None, planner, truncated)
 
 
