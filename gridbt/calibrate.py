@@ -104,7 +104,8 @@ def fit(images: Sequence[np.ndarray], board: tuple[int, int], square_mm: float, 
     corners = [find_corners(img, board) for img in images]
     warnings = [f"{n}: board {board[0]}x{board[1]} not found, view skipped"
                 for n, c in zip(names, corners, strict=True) if c is None]
-    if corners[ext] is None:
+    img_pts = corners[ext]
+    if img_pts is None:
         raise InputError(f"{names[ext]}: board {board[0]}x{board[1]} not found in the "
                          "extrinsic view (inner corners COLSxROWS; is the whole board visible?)")
     obj = board_points(board, square_mm)
@@ -124,7 +125,6 @@ def fit(images: Sequence[np.ndarray], board: tuple[int, int], square_mm: float, 
             (w, h), None, None, flags=flags)
         dist = dist.ravel()
         views = len(found)
-    img_pts = corners[ext]
     ok, rvec, tvec = cv2.solvePnP(obj, img_pts, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
     if not ok:
         raise InputError(f"{names[ext]}: solvePnP found no board pose")

@@ -140,6 +140,16 @@ class CameraModel:
     fit: dict | None = None
     source: str | None = None
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
+    # derived in __post_init__ (robot <-> camera transforms, fast-path constants)
+    _d8: np.ndarray = field(init=False, repr=False, compare=False)
+    _R_rc: np.ndarray = field(init=False, repr=False, compare=False)
+    _t_rc: np.ndarray = field(init=False, repr=False, compare=False)
+    _R_cr: np.ndarray = field(init=False, repr=False, compare=False)
+    _centre: np.ndarray = field(init=False, repr=False, compare=False)
+    _K_inv: np.ndarray = field(init=False, repr=False, compare=False)
+    _has_dist: bool = field(init=False, repr=False, compare=False)
+    _M_py: tuple[tuple[float, ...], ...] = field(init=False, repr=False, compare=False)
+    _c_py: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         K = np.asarray(self.K, dtype=float)

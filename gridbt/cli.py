@@ -88,7 +88,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         keys = KeyReader(options.operator)
         options.observers.append(live)
     try:
-        if live is not None:
+        if live is not None and keys is not None:
             keys.start()
             with live:
                 summary, ex = run_mission(mission, options)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from gridbt.behaviours.context import Operator, RobotContext
 from gridbt.camera import CameraModel, load_camera_model
@@ -74,11 +75,11 @@ def open_robot(mission: Mission, operator: Operator | None = None,
     from gridbt.hw.factory import open_hardware
 
     model = camera_model(mission)
-    calibration = str(mission.calibration) if mission.calibration else None
+    names: dict[str, Any] = {"calibration_name": str(mission.calibration)} \
+        if mission.calibration else {}
     try:
         hw = open_hardware(mission.hardware, start_pose=start_pose(mission),
-                           camera_resolution=model.resolution,
-                           **({"calibration_name": calibration} if calibration else {}))
+                           camera_resolution=model.resolution, **names)
     except ConfigError as exc:  # the resolution does not match the calibration
         raise (exc.with_source(str(mission.source)) if mission.source else exc) from None
     ctx = RobotContext(base=hw.base, camera=hw.camera, clock=hw.clock, operator=operator,

@@ -10,7 +10,7 @@ import select
 import sys
 import threading
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import py_trees
 from rich.console import Group
@@ -83,7 +83,7 @@ class KeyReader:
         self.stream = stream or sys.stdin
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._saved = None
+        self._saved: list[Any] | None = None
 
     def start(self) -> None:
         if not self.stream.isatty():

@@ -150,9 +150,9 @@ class Grid:
         self.xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         # int32 indices are what scipy's sparse graphs use: no conversion copies
         idx = np.int32 if len(self.names) < 2**31 else np.int64
-        self.src = np.asarray(src, dtype=idx)
-        self.dst = np.asarray(dst, dtype=idx)
-        self.weight = np.asarray(weight, dtype=float)
+        self.src: np.ndarray = np.asarray(src, dtype=idx)
+        self.dst: np.ndarray = np.asarray(dst, dtype=idx)
+        self.weight: np.ndarray = np.asarray(weight, dtype=float)
         if length is None:
             length = np.hypot(*(self.xy[self.dst] - self.xy[self.src]).T)
         self.length = np.asarray(length, dtype=float)
@@ -188,19 +188,19 @@ class Grid:
         # neighbours in increasing index order (south, west, east, north), so the edge arrays
         # come out sorted by (from, to) and the planners' CSR needs no sort
         idx = np.arange(n, dtype=np.int32).reshape(rows, cols)
-        nb = np.full((rows, cols, 4), -1, dtype=np.int32)
-        nb[1:, :, 0] = idx[:-1, :]
-        nb[:, 1:, 1] = idx[:, :-1]
-        nb[:, :-1, 2] = idx[:, 1:]
-        nb[:-1, :, 3] = idx[1:, :]
-        nb = nb.reshape(n, 4)
+        grid_nb = np.full((rows, cols, 4), -1, dtype=np.int32)
+        grid_nb[1:, :, 0] = idx[:-1, :]
+        grid_nb[:, 1:, 1] = idx[:, :-1]
+        grid_nb[:, :-1, 2] = idx[:, 1:]
+        grid_nb[:-1, :, 3] = idx[1:, :]
+        nb = grid_nb.reshape(n, 4)
         valid = nb >= 0
-        s = np.repeat(idx.ravel(), valid.sum(axis=1))
-        d = nb[valid]
+        src = np.repeat(idx.ravel(), valid.sum(axis=1))
+        dst = nb[valid]
         # every edge is one spacing long: one number seen as an array (no memory per edge)
-        length = np.broadcast_to(float(spacing_mm), s.shape)
-        weight = np.full(s.shape, float(spacing_mm) / 1000.0)
-        return cls(name, names, xy, s, d, weight, length, presorted=True)
+        length = np.broadcast_to(float(spacing_mm), src.shape)
+        weight = np.full(src.shape, float(spacing_mm) / 1000.0)
+        return cls(name, names, xy, src, dst, weight, length, presorted=True)
 
     @classmethod
     def from_data(cls, data: Any, source: str | None = None) -> Grid:

@@ -100,13 +100,14 @@ class Odometry:
     def update_ticks(self, ticks: tuple[int, int, int]) -> Pose:
         """Integrate the change in the three encoder positions since the last call."""
         if self._last_ticks is None:
-            self._last_ticks = tuple(ticks)
+            self._last_ticks = ticks
             return self.pose
         d = np.array(ticks, dtype=float) - np.array(self._last_ticks, dtype=float)
-        self._last_ticks = tuple(ticks)
+        self._last_ticks = ticks
         motor_rev = d / self.geom.ticks_per_rev
         # revolutions = rpm × minutes, so revolutions × 60 through the inverse is a displacement.
-        dx, dy, dphi = robot_velocity(*(motor_rev * 60.0), geom=self.geom)
+        r0, r1, r2 = (float(v) for v in motor_rev * 60.0)
+        dx, dy, dphi = robot_velocity(r0, r1, r2, geom=self.geom)
         self.pose = integrate_pose(self.pose, dx, dy, dphi)
         return self.pose
 

@@ -210,7 +210,8 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
         calibration = (base / calibration).resolve()
         if not calibration.is_file():
             raise ConfigError("calibration", f"file not found: {calibration}")
-    sections = {k: schema.load(cls, data.get(k), k) for k, cls in SECTIONS.items()}
+    sections: dict[str, Any] = {k: schema.load(cls, data.get(k), k)
+                                for k, cls in SECTIONS.items()}
     sections["obstacles"] = schema.convert(list[Obstacle], data.get("obstacles") or [],
                                            "obstacles")
     return Mission(name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,

@@ -424,7 +424,7 @@ def _astar_heap(grid: Grid, s: int, t: int, ties: bool, budget: int) -> _AStarOu
                     hv = hs[v] = hypot(float(xs[v]) - xt, float(ys[v]) - yt) * r
                 push(heap, (gv + hv, v))
     if t not in closed:
-        return None, INF, len(closed), g.get
+        return None, INF, len(closed), lambda v: g.get(v, INF)
     return _walk_back(parent, s, t), found, len(closed), lambda v: g.get(v, INF)
 
 

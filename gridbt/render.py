@@ -153,7 +153,8 @@ def _to_world(pose: Pose, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.
     return (_F(pose.x) + _F(c) * x - _F(s) * y, _F(pose.y) + _F(s) * x + _F(c) * y)
 
 
-def _soft_inside(d: np.ndarray, half: float, soft: np.ndarray | float) -> np.ndarray:
+def _soft_inside(d: np.ndarray, half: float,
+                 soft: np.ndarray | float | np.floating) -> np.ndarray:
     """Coverage of a band |d| <= half, with a linear ramp `soft` wide at the edge."""
     return np.clip((half - d) / soft + _F(0.5), 0.0, 1.0)
 
@@ -256,16 +257,16 @@ def render_view(
         r2 = ((uu - u0) ** 2 + (vv - v0) ** 2).astype(_F)
         img += (_F(255.0 * strength) * np.exp(r2 * _F(-0.5 / max(radius, 0.5) ** 2)))[..., None]
     if blur_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), float(blur_px))
+        img = np.asarray(cv2.GaussianBlur(img, (0, 0), float(blur_px)), dtype=_F)
     if noise_std > 0:
         noise = np.empty_like(img)
         cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-        cv2.randn(noise, (0.0, 0.0, 0.0), (float(noise_std),) * 3)
+        cv2.randn(noise, (0.0, 0.0, 0.0), (float(noise_std),) * 3)  # type: ignore[call-overload]
         img += noise
     out = np.clip(img, 0, 255).astype(np.uint8) if img.dtype != np.uint8 else img
     if jpeg_quality is not None:
         ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
-        out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        out = np.asarray(cv2.imdecode(buf, cv2.IMREAD_COLOR), dtype=np.uint8)
     return out
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
-from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+from typing import Any, Literal, TypeVar, cast, get_args, get_origin, get_type_hints
 
 from gridbt.errors import ConfigError
 
@@ -79,7 +79,7 @@ def convert(tp: Any, value: Any, key: str) -> Any:
             raise ConfigError(key, f"expected a mapping, got {describe(value)}")
         kt, vt = get_args(tp) or (Any, Any)
         return {convert(kt, k, key): convert(vt, v, f"{key}.{k}") for k, v in value.items()}
-    if dataclasses.is_dataclass(tp):
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         return load(tp, value, key)
     if tp is bool:
         if not isinstance(value, bool):
@@ -113,7 +113,7 @@ def load(cls: type[T], data: Any, key: str = "") -> T:
     if not isinstance(data, dict):
         raise ConfigError(key, f"expected a mapping, got {describe(data)}")
     hints = get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {f.name: f for f in dataclasses.fields(cast(Any, cls)) if f.init}
     unknown = [k for k in data if k not in fields]
     if unknown:
         k = unknown[0]

@@ -349,7 +349,7 @@ def _floor_points(cam: CameraModel, f: tuple[float, ...], band: _Band, ycc: np.n
         if cut_l != cut_r:
             u = right - half_px if cut_l else left + half_px
         elif width < 0.8 * tape_mm:
-            side = _glared_side(ycc[band.lo:band.hi], s0, e0)
+            side = _glared_side(ycc[band.lo:band.hi], int(s0), int(e0))
             if side:
                 u = right - half_px if side < 0 else left + half_px
     return cam.unproject((u, v)), a, z
@@ -516,8 +516,8 @@ def draw_overlay(image: np.ndarray, obs: LineObservation,
         c = (int(round((u + 0.5) * s)), int(round((v + 0.5) * s)))
         cv2.circle(out, c, 2 * s, (0, 255, 0), 1, cv2.LINE_AA)
         if obs.points_mm is not None and i < len(obs.points_mm):
-            x, y = obs.points_mm[i]
-            _label(out, f"{x:.0f}, {y:.0f} mm", (c[0] + 3 * s, c[1] + s), (0, 255, 0))
+            x_mm, y_mm = obs.points_mm[i]
+            _label(out, f"{x_mm:.0f}, {y_mm:.0f} mm", (c[0] + 3 * s, c[1] + s), (0, 255, 0))
     if obs.crossing_px is not None:
         c = (int(round((obs.crossing_px[0] + 0.5) * s)), int(round((obs.crossing_px[1] + 0.5) * s)))
         cv2.drawMarker(out, c, (255, 255, 0), cv2.MARKER_CROSS, 6 * s, 2)

@@ -144,3 +144,19 @@ def test_forward_filter_is_a_median_of_three():
                                           (front,) + (0.41,) * 8, 24.0))
         out.append(guard.nearest_m())
     assert out == [0.41, 0.41, 0.41, 0.2, 0.2]
+
+
+def test_the_same_mission_run_twice_gives_the_same_run():
+    """Blocked edges, progress and re-plans belong to the run: a second run of the same
+    Mission object starts from the mission alone and repeats the first exactly."""
+    import dataclasses
+
+    mission = load_mission(mission_path("lab_obstacle_dg"))
+    first, ex1 = run_mission(mission)
+    second, ex2 = run_mission(mission)
+    assert first.to_json() == second.to_json()
+    assert first.replans == 1 and first.to_json()["blocked_edges"] == [["D", "G"], ["G", "D"]]
+    assert ex1.mtree.routes == ex2.mtree.routes
+    assert mission.grid.blocked == []
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        mission.planner = "greedy"  # type: ignore[misc]

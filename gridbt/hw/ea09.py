@@ -48,12 +48,15 @@ from __future__ import annotations
 import struct
 import threading
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 
 from gridbt.errors import BaseError
 from gridbt.hw.interfaces import Clock, Pose, SensorFrame, Velocity, WallClock
 from gridbt.kinematics import DEFAULT_GEOMETRY, Odometry, OmniGeometry, robot_velocity, wheel_rpm
+
+T = TypeVar("T")
 
 REQUEST_LEN = 47
 REPLY_LEN = 101
@@ -193,10 +196,11 @@ def decode_request(frame: bytes) -> Request:
             brake.append(off)
             reset.append(bool(frame[o + 1] & 0x08))
             rpm.append((s * RPM_PER_SPEED if pos else -s * RPM_PER_SPEED) if off else 0.0)
-    pid = tuple(tuple(frame[4 + 10 * b + 7:4 + 10 * b + 10]) for b in range(4))
+    pid = tuple(_three(list(frame[4 + 10 * b + 7:4 + 10 * b + 10])) for b in range(4))
     return Request(
-        rpm=tuple(rpm), speed=tuple(speed), positive=tuple(positive), brake_off=tuple(brake),
-        reset_position=tuple(reset), digital_outputs=dout & 0xFF, relays=relays,
+        rpm=_three(rpm), speed=_three(speed), positive=_three(positive),
+        brake_off=_three(brake), reset_position=_three(reset), digital_outputs=dout & 0xFF,
+        relays=relays,
         power_output=frame[34 + 2], shutdown=bool(frame[3] & MASTER_SHUTDOWN), pid=pid,
     )
 
@@ -281,6 +285,12 @@ def encode_reply(reply: Reply) -> bytes:
     return bytes(buf)
 
 
+def _three(values: list[T]) -> tuple[T, T, T]:
+    """The three values of a per-motor list as a 3-tuple."""
+    a, b, c = values
+    return a, b, c
+
+
 def decode_reply(frame: bytes) -> Reply:
     """A 101-byte reply frame → Reply; ValueError when the framing is wrong."""
     if len(frame) != REPLY_LEN or frame[:3] != HEAD or frame[98:101] != TAIL:
@@ -296,9 +306,9 @@ def decode_reply(frame: bytes) -> Reply:
         battery_raw=_get10(frame, 5, 6, 0),
         current_raw=_get10(frame, 3, 4, 0),
         digital_inputs=frame[10],
-        speed=tuple(speed),
-        position=tuple(pos),
-        motor_current_raw=tuple(mcur),
+        speed=_three(speed),
+        position=_three(pos),
+        motor_current_raw=_three(mcur),
         bumper=bool(frame[BLOCKS[0] + 16] & 0x10),
         timer_ms=struct.unpack_from("<I", frame, BLOCKS[0] + 17)[0],
         distance_raw=tuple(_get10(frame, *_analog_slot(b)) for b in DISTANCE_BYTES),
@@ -323,7 +333,7 @@ class FrameParser:
     def feed(self, data: bytes) -> list[bytes]:
         """Add received bytes; return the complete, well-framed frames found so far."""
         self._buf += data
-        frames = []
+        frames: list[bytes] = []
         while True:
             i = self._buf.find(HEAD)
             if i < 0:
@@ -527,7 +537,7 @@ class EA09Base:
                 and reply.timer_ms > self._last_timer):
             dt_min = (reply.timer_ms - self._last_timer) / 60000.0
             d = np.subtract(reply.position, self._last_ticks) / self.geometry.ticks_per_rev
-            rpm = tuple(float(v) for v in d / dt_min)
+            rpm = _three([float(v) for v in d / dt_min])
         self._last_ticks, self._last_timer = reply.position, reply.timer_ms
         vx, vy, w = robot_velocity(*rpm, geom=self.geometry)
         with self._lock:

@@ -224,7 +224,8 @@ class Ea09Emulator:
             self._raw.append(frame)
             self._request_times.append(now)
             self._rpm = req.rpm
-            self._speed = tuple(int(round(r / ea09.RPM_PER_SPEED)) for r in req.rpm)
+            s0, s1, s2 = (int(round(r / ea09.RPM_PER_SPEED)) for r in req.rpm)
+            self._speed = (s0, s1, s2)
             for i, reset in enumerate(req.reset_position):
                 if reset:
                     self._pos[i] = 0.0
@@ -247,7 +248,7 @@ class Ea09Emulator:
                 firmware=self.firmware,
                 battery_raw=int(round(battery * ea09.BATTERY_SCALE)),
                 current_raw=int(round(self.current_a * ea09.CURRENT_SCALE)),
-                speed=self._speed,  # type: ignore[arg-type]
+                speed=self._speed,
                 position=tuple(int(round(p)) for p in self._pos),  # type: ignore[arg-type]
                 motor_current_raw=tuple(int(abs(s) * 2) for s in self._speed),  # type: ignore[arg-type]
                 bumper=bumper,

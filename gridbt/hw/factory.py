@@ -45,8 +45,8 @@ def hardware_config(
 ) -> HardwareConfig:
     """The mission's hardware section with command-line overrides applied and re-validated."""
     hw: HardwareConfig = getattr(mission, "hardware", None) or HardwareConfig()
-    base_changes = {"port": port} if port else {}
-    cam_changes = {k: v for k, v in (("url", camera_url), ("user", user),
+    base_changes: dict[str, Any] = {"port": port} if port else {}
+    cam_changes: dict[str, Any] = {k: v for k, v in (("url", camera_url), ("user", user),
                                      ("password_env", password_env)) if v}
     try:
         base = dataclasses.replace(hw.base, **base_changes)

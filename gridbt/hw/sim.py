@@ -365,7 +365,7 @@ class Simulator:
             odometry=self.odometry.pose,
             velocity=self._odo_vel,
             bumper=self.bumper,
-            distances_m=tuple(float(d) for d in ir_distance_m(volts)),
+            distances_m=tuple(float(d) for d in np.asarray(ir_distance_m(volts))),
             battery_v=self.battery_v(),
             extra={"ticks": tuple(int(round(v)) for v in self._ticks),
                    "ir_voltage": tuple(float(v) for v in volts)},
@@ -542,8 +542,8 @@ class SimCamera:
                       or any(t1 <= t < t2 for t1, t2 in faults.camera_glare)) else None
         obstacles = None
         if c.show_obstacles:
-            obstacles = [(o.center_mm[0], o.center_mm[1], o.radius_mm)
-                         for o in sim.obstacles if o.shape == "cylinder" and o.active(t)]
+            obstacles = [(o.center_mm[0], o.center_mm[1], o.radius_mm) for o in sim.obstacles
+                         if o.radius_mm is not None and o.shape == "cylinder" and o.active(t)]
         return render_view(
             sim.camera_model, pose, sim.config.floor,
             sim.tape, rng=rng, noise_std=c.noise_std, blur_px=c.blur_px,

@@ -159,8 +159,10 @@ class VapixCamera:
                 f"mode={self.mode!r}, resolution={self.resolution!r})")
 
     # -- HTTP with auth negotiation and retries --
-    def _params(self, extra: Mapping[str, object] | None = None) -> dict[str, object]:
-        params: dict[str, object] = {"resolution": self.resolution, "camera": self.camera}
+    def _params(self, extra: Mapping[str, str | int | float] | None = None
+                ) -> dict[str, str | int | float]:
+        params: dict[str, str | int | float] = {"resolution": self.resolution,
+                                                 "camera": self.camera}
         if self.compression is not None and self.mode != "bmp":
             params["compression"] = self.compression
         params.update(extra or {})
@@ -186,7 +188,7 @@ class VapixCamera:
         self._auth = cls(self.user, self._password.reveal())
         self.auth_scheme = scheme
 
-    def get(self, path: str, params: Mapping[str, object] | None = None,
+    def get(self, path: str, params: Mapping[str, str | int | float] | None = None,
             stream: bool = False) -> requests.Response:
         """GET with auth negotiation and bounded retries; returns a 200 response."""
         attempts, last = 0, ""

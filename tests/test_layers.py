@@ -1,0 +1,152 @@
+"""The layers point one way: no import cycle, adapters know nothing above hw/, one
+composition root, and `gridbt plan` loads neither OpenCV nor py_trees.
+
+The imports are read from the source (every `import` statement, also those inside
+functions and under `if TYPE_CHECKING:`), so a lazy or type-only import counts too.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import LAB, ROOT
+
+PACKAGE = ROOT / "gridbt"
+
+#: Each module's layer; a module may import its own layer and those below, never above.
+LAYERS: list[tuple[int, tuple[str, ...]]] = [
+    (0, ("gridbt", "gridbt.errors", "gridbt.schema", "gridbt.observation",
+         "gridbt.kinematics", "gridbt.grid", "gridbt.camera", "gridbt.hw.interfaces",
+         "gridbt.hw.config", "gridbt.hw.simconfig", "gridbt.behaviours.config")),
+    (1, ("gridbt.control", "gridbt.vision", "gridbt.render", "gridbt.motions",
+         "gridbt.planning", "gridbt.calibrate", "gridbt.plot", "gridbt.hw")),
+    (2, ("gridbt.mission", "gridbt.routing")),
+    (3, ("gridbt.behaviours", "gridbt.skills")),
+    (4, ("gridbt.tree", "gridbt.executive", "gridbt.scoring", "gridbt.display")),
+    (5, ("gridbt.compose", "gridbt.runner")),
+    (6, ("gridbt.cli", "gridbt.__main__")),
+]
+#: What a module in gridbt/hw/ may import from gridbt.
+HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.schema", "gridbt.grid",
+                 "gridbt.kinematics", "gridbt.camera", "gridbt.render")
+#: The adapters: only the composition root (and the command line's `hw` commands) may
+#: import one of them together with the mission.
+ADAPTERS = ("gridbt.hw.sim", "gridbt.hw.factory", "gridbt.hw.ea09", "gridbt.hw.vapix",
+            "gridbt.hw.emulators", "gridbt.hw.check")
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def gridbt_imports(path: Path, modules: set[str]) -> set[str]:
+    """The gridbt modules a source file imports, anywhere in it."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    me = module_name(path)
+    out: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = me.rsplit(".", node.level - (path.name == "__init__.py"))[0]
+                target = f"{base}.{node.module}" if node.module else base
+            else:
+                target = node.module or ""
+            names = [f"{target}.{a.name}" if f"{target}.{a.name}" in modules else target
+                     for a in node.names]
+        else:
+            continue
+        out.update(n for n in names if n.split(".")[0] == "gridbt" and n in modules)
+    out.discard(me)
+    return out
+
+
+@pytest.fixture(scope="module")
+def graph() -> dict[str, set[str]]:
+    files = sorted(PACKAGE.rglob("*.py"))
+    modules = {module_name(p) for p in files}
+    return {module_name(p): gridbt_imports(p, modules) for p in files}
+
+
+def layer(module: str) -> int:
+    best: tuple[int, int] | None = None  # (prefix length, layer)
+    for rank, prefixes in LAYERS:
+        for prefix in prefixes:
+            if module == prefix or module.startswith(prefix + "."):
+                if best is None or len(prefix) > best[0]:
+                    best = (len(prefix), rank)
+    assert best is not None, f"{module} is in no layer: add it to LAYERS"
+    return best[1]
+
+
+def test_the_walk_sees_lazy_and_type_only_imports(graph):
+    assert "gridbt.executive" in graph["gridbt.display"]      # under TYPE_CHECKING
+    assert "gridbt.hw.factory" in graph["gridbt.compose"]     # inside a function
+    assert "gridbt.hw.ea09" in graph["gridbt.hw.emulators"]   # `from gridbt.hw import ea09`
+
+
+def test_no_import_cycle(graph):
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m: str) -> None:
+        state[m] = 1
+        stack.append(m)
+        for n in sorted(graph.get(m, ())):
+            if state.get(n) == 1:
+                cycle = stack[stack.index(n):] + [n]
+                pytest.fail("import cycle: " + " → ".join(cycle))
+            if n not in state:
+                visit(n)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+
+
+def test_layers_point_one_way(graph):
+    wrong = [f"{m} (layer {layer(m)}) imports {n} (layer {layer(n)})"
+             for m, deps in sorted(graph.items()) for n in sorted(deps) if layer(n) > layer(m)]
+    assert wrong == []
+
+
+def test_adapters_know_nothing_above_hw_interfaces(graph):
+    wrong = [f"{m} imports {n}" for m, deps in sorted(graph.items())
+             if m.startswith("gridbt.hw.") for n in sorted(deps)
+             if not any(n == p or n.startswith(p + ".") for p in HW_MAY_IMPORT)]
+    assert wrong == []
+
+
+def test_one_composition_root_knows_mission_and_adapters(graph):
+    both = sorted(m for m, deps in graph.items()
+                  if "gridbt.mission" in deps and deps & set(ADAPTERS))
+    assert both == ["gridbt.cli", "gridbt.compose"]
+    builds = sorted(m for m, deps in graph.items() if "gridbt.hw.sim" in deps
+                    and not m.startswith("gridbt.hw."))
+    assert builds == ["gridbt.compose"]
+
+
+def test_gridbt_plan_loads_neither_opencv_nor_py_trees_nor_the_simulator():
+    code = ("import json, sys\n"
+            "from gridbt.cli import main\n"
+            f"code = main(['plan', {str(LAB)!r}, '--json'])\n"
+            "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('cv2', 'py_trees')\n"
+            "               or m in ('gridbt.hw.sim', 'gridbt.render', 'gridbt.vision',\n"
+            "                        'matplotlib', 'rich'))\n"
+            "print(json.dumps({'code': code, 'heavy': heavy}))\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/",
+                       check=True)
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out == {"code": 0, "heavy": []}
