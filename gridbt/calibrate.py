@@ -21,7 +21,7 @@ import numpy as np
 from gridbt.camera import CameraModel
 from gridbt.errors import InputError
 
-#: Reprojection error above which a calibration is suspect (SPEC §6).
+#: Reprojection error above which a calibration is suspect: a good one stays below 1 px.
 GOOD_RMS_PX = 1.0
 _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
 

@@ -1,4 +1,5 @@
-"""Omni-wheel kinematics of the Robotino (SPEC §8) and odometry into a world pose.
+"""Omni-wheel kinematics of the Robotino (wheel radius 40 mm, gear 16:1, 2000 ticks per
+motor revolution) and odometry into a world pose.
 
 Robot frame: x forward, y left (mm), omega counter-clockwise (deg/s). Wheels at 60°, 180°
 and 300° drive tangentially, counter-clockwise positive; motor speeds are in rpm.

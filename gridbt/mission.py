@@ -22,7 +22,7 @@ from gridbt.grid import Grid, read_yaml
 from gridbt.hw.config import HardwareConfig
 from gridbt.hw.simconfig import Obstacle, SimConfig
 from gridbt.observation import VisionConfig
-from gridbt.planning import planner_named
+from gridbt.planning import PLANNERS, planner_named
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 ROBOTS = ("sim", "robotino")
@@ -144,7 +144,23 @@ SECTIONS: dict[str, type] = {
     "replan": ReplanConfig,
 }
 
-_CORE = ("name", "grid", "start", "goal", "planner", "robot", "calibration", "obstacles")
+#: The keys outside the sections: key -> (type, default, doc), for the mission reference.
+CORE_KEYS: dict[str, tuple[str, str, str]] = {
+    "name": ("text", "the file's name", "the mission's name in messages and plots"),
+    "grid": ("path or mapping", "required",
+             "a grid file (relative to the mission file) or an inline grid mapping"),
+    "start": ("{node, heading}", "required",
+              "start node and heading: N, E, S, W or degrees counter-clockwise from east"),
+    "goal": ("{node, heading}", "required",
+             "goal node; with a heading (optional) the route ends with a turn to face it"),
+    "planner": (" \\| ".join(PLANNERS), "dijkstra", "how the route is planned"),
+    "robot": (" \\| ".join(ROBOTS), "sim",
+              "the built-in simulator, or the real robot named by `hardware:`"),
+    "calibration": ("path", "the lab camera (AXIS 207W, 160x120)",
+                    "camera calibration file, relative to the mission file"),
+    "obstacles": ("list of obstacles", "[]", "boxes and cylinders on the simulated floor"),
+}
+_CORE = tuple(CORE_KEYS)
 
 
 def apply_overrides(data: dict, overrides: list[str] | None) -> dict:

@@ -612,7 +612,7 @@ def planner_named(name: object, key: str = "planner") -> Planner:
 
 def plan_from(
     grid: Grid,
-    planner: str,
+    planner: str | Planner,
     start: str,
     heading: float | None,
     goal: str,
@@ -622,9 +622,9 @@ def plan_from(
     blocked: Iterable[tuple[str, str]] = (),
     ties: bool = True,
 ) -> PlanResult:
-    """Plan with the planner named `planner` from a node and heading, the directed edges
-    `blocked` (name pairs) left out; used for the first plan and every re-plan."""
-    fn = planner_named(planner)
+    """Plan with `planner` (a registered name, or a planner itself) from a node and heading,
+    the directed edges `blocked` (name pairs) left out; the first plan and every re-plan."""
+    fn = planner_named(planner) if isinstance(planner, str) else planner
     for what, node in (("start", start), ("goal", goal)):
         if node not in grid:
             raise InputError(f"{what} {node!r} is not a node of grid {grid.name} "

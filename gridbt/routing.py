@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 from gridbt.mission import Mission
 from gridbt.motions import Motion, route_motions
-from gridbt.planning import PlanResult, plan_from
+from gridbt.planning import PLANNERS, PlanResult, plan_from
 
 
 class RoutePlan(NamedTuple):
@@ -31,9 +31,9 @@ def plan_route(mission: Mission, node: str, heading: float,
                ties: bool = True) -> RoutePlan:
     """Plan from `node` facing `heading` to the mission's goal with its planner (or
     `planner`), leaving out `blocked` (directed edges as name pairs)."""
-    result = plan_from(mission.grid, planner or mission.planner, node, heading,
-                       mission.goal.node, mission.goal.heading, mission.control,
-                       blocked=blocked, ties=ties)
+    fn = PLANNERS[planner or mission.planner]   # the name was checked when it was read
+    result = plan_from(mission.grid, fn, node, heading, mission.goal.node,
+                       mission.goal.heading, mission.control, blocked=blocked, ties=ties)
     if not result.ok:
         return RoutePlan(result, [])
     steps = route_motions(mission.grid, result.route, heading, mission.goal.heading, at=node)

@@ -1,13 +1,13 @@
 """Tape detection: BGR frame -> LineObservation (line points, heading, offset, crossing).
 
-Pipeline (SPEC §5, improved): Cr layer of YCrCb (the tape is red) -> threshold (fixed, or
-`auto` = Otsu with a floor) -> opening with a vertical structuring element (keeps the
-followed tape, removes tape running across the image) -> the crossing is what the opening
-removed -> in a band of rows around each look-ahead row pick the run nearest the previous
-estimate (not the first from the left, which jumps to the wrong tape at crossings), edges
-refined to sub-pixel on the Cr profile. With a CameraModel the points go to the floor
-(robot frame, x forward, y left, mm) and give the tape's heading and lateral offset.
-numpy/OpenCV only; no per-pixel Python loops.
+Pipeline (the original program's, improved): Cr layer of YCrCb (the tape is red) ->
+threshold (fixed, or `auto` = Otsu with a floor) -> opening with a vertical structuring
+element (keeps the followed tape, removes tape running across the image) -> the crossing
+is what the opening removed -> in a band of rows around each look-ahead row pick the run
+nearest the previous estimate (not the first from the left, which jumps to the wrong tape
+at crossings), edges refined to sub-pixel on the Cr profile. With a CameraModel the
+points go to the floor (robot frame, x forward, y left, mm) and give the tape's heading
+and lateral offset. numpy/OpenCV only; no per-pixel Python loops.
 """
 
 from __future__ import annotations

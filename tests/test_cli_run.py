@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+from gridbt.cli import main
 from tests.conftest import mission_path
 
 LAB = mission_path("lab_a_to_i")
@@ -53,11 +54,13 @@ def test_run_failure_exits_1_with_the_reason(tmp_path):
     (["run", LAB, "--set", "grid={nodes: {A: [0, 0], I: [1000, 1000]}, edges: [[A, I, 1]]}"],
      "diagonal"),
 ])
-def test_bad_input_exits_2_with_one_line(args, needle):
-    p = gridbt(*args)
-    assert p.returncode == 2, p.stderr
-    assert needle in p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+def test_bad_input_exits_2_with_one_line(args, needle, capsys):
+    # in process (the exit-code path of a real process is covered by the tests around it)
+    code = main(args)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert needle in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
 def test_dot_names_every_skill_of_the_route_in_order(tmp_path):

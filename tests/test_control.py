@@ -56,7 +56,8 @@ def test_line_geometry(p1, p2, heading, offset):
 
 
 def test_line_geometry_matches_spec_formula():
-    # SPEC §7: x = C / sqrt(A² + B²) for the line A·x + B·y + C = 0 (up to the sign convention)
+    # the original's formula: x = C / sqrt(A² + B²) for the line A·x + B·y + C = 0
+    # (up to the sign convention)
     rng = np.random.default_rng(3)
     for _ in range(50):
         p1 = rng.uniform(200, 600, 2) * (1, 0.3)

@@ -1,4 +1,5 @@
-"""EA09 codec: request/reply bytes written by hand from SPEC §8's layout, and the framer."""
+"""EA09 codec: request/reply bytes written by hand from the published EA09 layout, and
+the framer."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ ZERO_PID = bytes([0, 0, 0, 0, 0xFF, 0xFF, 0xFF])  # +3..+6 target position 0, +7
 
 
 def block(flags: int, dirbits: int, speed: int) -> bytes:
-    """One 10-byte request block, written straight from SPEC §8."""
+    """One 10-byte request block, written straight from the published EA09 layout."""
     return bytes([flags, dirbits, speed]) + ZERO_PID
 
 
@@ -66,7 +67,8 @@ def test_decode_request_reads_hand_written_bytes() -> None:
 
 
 def hand_reply() -> bytearray:
-    """A 101-byte reply laid out by hand from SPEC §8 and the module's documented choices."""
+    """A 101-byte reply laid out by hand from the published EA09 layout and the module's
+    documented choices."""
     buf = bytearray(101)
     buf[0:3], buf[98:101] = b"REC", b"rec"
     buf[3], buf[4] = 0x10, 0x01  # system current raw (0x10 << 2) | 1 = 65

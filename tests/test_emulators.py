@@ -59,7 +59,8 @@ def board() -> Iterator[tuple[Ea09Emulator, Wire]]:
 
 
 def request(speed: int, positive: bool = True) -> bytes:
-    """A request with the same speed on all three motors, written from SPEC §8."""
+    """A request with the same speed on all three motors, written from the published EA09
+    request layout."""
     flags = 0x01 if speed else 0x00
     blk = bytes([flags, 0x02 if positive else 0x00, speed]) + PID
     return b"REC\x08" + blk * 3 + bytes([0, 0, 0]) + PID + b"rec"

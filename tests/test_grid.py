@@ -9,7 +9,7 @@ from gridbt.errors import ConfigError, InputError
 from gridbt.grid import Grid, layout_names
 
 LAB_GRID = Path(__file__).resolve().parents[1] / "missions" / "grids" / "lab3x3.yaml"
-SPEC_MATRIX = [
+LAB_MATRIX = [
     [0, 2, 0, 3, 0, 0, 0, 0, 0],
     [9, 0, 5, 0, 4, 0, 0, 0, 0],
     [0, 9, 0, 0, 0, 1, 0, 0, 0],
@@ -28,7 +28,7 @@ def test_lab_file_has_the_spec_matrix():
     m = np.zeros((9, 9))
     for e in g.edges():
         m[g.index[e.src], g.index[e.dst]] = e.weight
-    assert m.tolist() == SPEC_MATRIX
+    assert m.tolist() == LAB_MATRIX
     assert g.position("A") == (0, 0) and g.position("B") == (1000, 0)
     assert g.position("D") == (0, 1000) and g.position("I") == (2000, 2000)
     assert g.edge("A", "B").weight == 2 and g.edge("B", "A").weight == 9

@@ -1,4 +1,4 @@
-"""Omni-wheel kinematics (SPEC §8) and odometry."""
+"""Omni-wheel kinematics (the Robotino's published wheel geometry) and odometry."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ from gridbt.kinematics import (
     wheel_rpm,
 )
 
-# SPEC §8 written out by hand: k = 60·16/(2π·0.040), directions v0, v1, v2, rb = 0.132 m.
+# The Robotino's published kinematics written out by hand: k = 60·16/(2π·0.040),
+# directions v0, v1, v2, rb = 0.132 m.
 K = 60.0 * 16.0 / (2.0 * math.pi * 0.040)
 DIRS = ((-math.sqrt(3) / 2, 0.5), (0.0, -1.0), (math.sqrt(3) / 2, 0.5))
 

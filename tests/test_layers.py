@@ -30,7 +30,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (3, ("gridbt.behaviours", "gridbt.skills")),
     (4, ("gridbt.tree", "gridbt.executive", "gridbt.scoring", "gridbt.display")),
     (5, ("gridbt.compose", "gridbt.runner")),
-    (6, ("gridbt.cli", "gridbt.__main__")),
+    (6, ("gridbt.cli", "gridbt.__main__", "gridbt.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.
 HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.schema", "gridbt.grid",

@@ -1,4 +1,5 @@
-"""Route -> motions: SPEC §4 examples, U-turns, final headings, per-motion detail, errors."""
+"""Route -> motions: the original program's examples, U-turns, final headings, per-motion
+detail, errors."""
 
 import pytest
 

@@ -123,11 +123,13 @@ def test_bumper_policy_stop_is_the_default(tmp_path):
      "obstacles[0].colour"),
     ("replan.max=-1", "replan.max"),
 ])
-def test_bad_obstacle_sections_are_one_line_errors(bad, needle):
-    p = subprocess.run([sys.executable, "-m", "gridbt", "run", mission_path("lab_a_to_i"),
-                        "--set", bad], capture_output=True, text=True, timeout=60)
-    assert p.returncode == 2 and needle in p.stderr, p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1
+def test_bad_obstacle_sections_are_one_line_errors(bad, needle, capsys):
+    from gridbt.cli import main
+
+    code = main(["run", mission_path("lab_a_to_i"), "--set", bad])
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err, err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_forward_filter_is_a_median_of_three():

@@ -141,7 +141,9 @@ def test_unknown_planner_and_node_are_input_errors(lab):
     with pytest.raises(ConfigError, match="--planner: 'quickest' is not a planner"):
         planner_named("quickest", "--planner")
     with pytest.raises(ConfigError, match="planner: 'quickest' is not a planner"):
-        plan(lab, "quickest")
+        load_mission(LAB, ["planner=quickest"])
+    with pytest.raises(ConfigError, match="'quickest' is not a planner"):
+        plan_from(lab.grid, "quickest", "A", 90.0, "I")
     with pytest.raises(InputError, match="'Z' is not a node"):
         plan_from(lab.grid, "dijkstra", "Z", 90.0, "I")
 

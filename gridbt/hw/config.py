@@ -30,7 +30,7 @@ def parse_resolution(text: str, key: str = "resolution") -> tuple[int, int]:
 class BaseConfig:
     """`hardware.base`: the EA09 I/O board on a serial port."""
 
-    driver: Literal["ea09"] = "ea09"
+    driver: Literal["ea09"] = doc("I/O board driver (the Robotino's EA09)", "ea09")
     port: str = doc("serial port of the I/O board", "/dev/ttyS0")
     cycle_ms: float = doc("exchange period, ms", 20.0, gt=0, le=200)
     baudrate: int = doc("serial speed (the board speaks 115200 8N1)", 115200, gt=0)
@@ -53,13 +53,14 @@ class BaseConfig:
 class CameraConfig:
     """`hardware.camera`: the AXIS camera over VAPIX HTTP."""
 
-    driver: Literal["vapix"] = "vapix"
+    driver: Literal["vapix"] = doc("camera driver (AXIS VAPIX over HTTP)", "vapix")
     url: str = doc("camera base URL (no credentials in it)", "http://192.168.1.114")
     user: str | None = doc("user name for Basic/Digest auth (none: no credentials)", "root")
     password_env: str = doc("environment variable holding the camera password",
                             "GRIDBT_CAMERA_PASSWORD")
     resolution: str = doc("image size asked for; must match the calibration", "160x120")
-    mode: Literal["bmp", "jpeg", "mjpeg"] = "bmp"
+    mode: Literal["bmp", "jpeg", "mjpeg"] = doc("snapshots as BMP or JPEG, or an MJPEG stream",
+                                                "bmp")
     compression: int | None = doc("JPEG/MJPEG compression 0-100 (camera default if unset)",
                                   None, ge=0, le=100)
     fps: int = doc("MJPEG frame rate asked for", 10, gt=0, le=30)

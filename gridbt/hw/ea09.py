@@ -1,7 +1,9 @@
 """The Robotino I/O board (EA05/EA09) over RS-232: protocol codec and a threaded `Base`.
 
-SPEC §8 fixes the frame sizes, the motor blocks and most byte positions; where it is
-silent this module decides, and the emulator (gridbt/hw/emulators.py) uses the same codec.
+The frame sizes, the motor blocks and most byte positions follow the published
+OpenRobotinoAPI 1 sources (REC, LGPL 2.1: `rec/iocontrol/sercom/qdsa_protocol.h`); where
+they are silent this module decides, and the emulator (gridbt/hw/emulators.py) uses the
+same codec.
 
 Request, 47 bytes::
 
@@ -38,8 +40,8 @@ Reply, 101 bytes::
     98-100 'r' 'e' 'c'
 
 A 10-bit analogue value is (high << 2) | low bits. Distance sensors sit on the analogue
-channels of SPEC §8 (0 at 58, 1 at 57, 2 at 42, 3 at 37, 4 at 36, 5 at 15, 6 at 16, 7 at 21,
-8 at 63); channel +8 of motor block i is motor i's current (A = raw/61.44, the system
+channels (high bytes of sensor 0 at 58, 1 at 57, 2 at 42, 3 at 37, 4 at 36, 5 at 15, 6 at
+16, 7 at 21, 8 at 63); channel +8 of motor block i is motor i's current (A = raw/61.44, the system
 current's scale); channels +1..+8 of block 3 are the board's analogue inputs AIN0-7.
 """
 
@@ -70,9 +72,9 @@ VOLT_PER_RAW = 2.55 / 1024.0
 BLOCKS = (14, 35, 56, 77)
 BLOCK_LEN = 21
 
-#: Absolute reply byte of each distance sensor's high bits (SPEC §8), sensor 0..8.
+#: Absolute reply byte of each distance sensor's high bits, sensor 0..8.
 DISTANCE_BYTES = (58, 57, 42, 37, 36, 15, 16, 21, 63)
-#: IR sensor curve (V, m) from SPEC §8; linear in between, clamped outside.
+#: IR sensor curve (V, m) of the Robotino's sensors; linear in between, clamped outside.
 IR_CURVE = (
     (0.30, 0.41), (0.39, 0.35), (0.41, 0.30), (0.50, 0.25), (0.75, 0.18), (0.80, 0.16),
     (0.95, 0.14), (1.05, 0.12), (1.30, 0.10), (1.40, 0.09), (1.55, 0.08), (1.80, 0.07),
@@ -83,7 +85,7 @@ _CURVE_M = np.array([p[1] for p in IR_CURVE])
 
 
 def voltage_to_distance(volts: float) -> float:
-    """IR sensor voltage → distance in metres (SPEC §8 curve, clamped to its ends)."""
+    """IR sensor voltage → distance in metres (the curve above, clamped to its ends)."""
     return float(np.interp(volts, _CURVE_V, _CURVE_M))
 
 
@@ -249,7 +251,7 @@ class Reply:
 
     @property
     def distances_m(self) -> tuple[float, ...]:
-        """The 9 IR distances in metres via the SPEC curve."""
+        """The 9 IR distances in metres via the sensors' curve."""
         return tuple(voltage_to_distance(v) for v in self.distances_v)
 
     @property

@@ -1,7 +1,8 @@
 """Real-transport stand-ins for the robot: an EA09 board on a pseudo-terminal and an AXIS
 camera on a loopback HTTP server.
 
-Both speak the same bytes as the hardware (SPEC §8-9), so the real adapters (ea09.py,
+Both speak the same bytes as the hardware (the EA09's 47/101-byte frames, VAPIX's HTTP
+requests), so the real adapters (ea09.py,
 vapix.py) run unchanged against them. Coupling to a simulator is by callbacks: the board
 emulator reports commanded wheel speeds through `on_wheels(rpm0, rpm1, rpm2)` and reads
 `sensors()` for bumper/distances/battery/encoder positions; the camera emulator serves
@@ -159,7 +160,7 @@ class Ea09Emulator:
         return self._parser.bad_frames
 
     def set_distances_m(self, metres: Sequence[float]) -> None:
-        """Set the 9 IR sensors to show these distances (via the inverse of the SPEC curve)."""
+        """Set the 9 IR sensors to show these distances (via the inverse of the sensors' curve)."""
         self.set_distances_v([ea09.distance_to_voltage(m) for m in metres])
 
     def set_distances_v(self, volts: Sequence[float]) -> None:

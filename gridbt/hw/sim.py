@@ -6,7 +6,7 @@ seed. The simulator implements the `Base` and `Camera` protocols; behaviours can
 it from hardware. Ground truth (true pose, cross-track) is exposed for metrics only.
 
 Camera timing: the simulated AXIS camera is pulled frame after frame: a capture at t_k
-arrives at r_k = t_k + latency_k (SPEC §5: typically 210–250 ms, spikes ~480 ms) and the
+arrives at r_k = t_k + latency_k (the lab camera: typically 210–250 ms, spikes ~480 ms) and the
 next capture starts at r_k + gap. `grab()` never blocks: it returns the newest frame that
 has arrived by the virtual now (stamp = capture time, seq = frame index, so it grows on a
 new frame). The camera streams from before the start: frame 0 was captured at the start
@@ -47,7 +47,7 @@ from gridbt.hw.simconfig import (
 )
 from gridbt.kinematics import DEFAULT_GEOMETRY, Odometry, integrate_pose, robot_velocity, wheel_rpm
 
-# ----- IR distance sensors (SPEC §8) ------------------------------------------------------
+# ----- IR distance sensors: the Robotino's published voltage → distance table --------------
 IR_CURVE_V = np.array([0.30, 0.39, 0.41, 0.50, 0.75, 0.80, 0.95, 1.05, 1.30, 1.40, 1.55, 1.80,
                        2.35, 2.55])
 IR_CURVE_M = np.array([0.41, 0.35, 0.30, 0.25, 0.18, 0.16, 0.14, 0.12, 0.10, 0.09, 0.08, 0.07,
@@ -56,7 +56,7 @@ IR_COUNT = 9
 
 
 def ir_distance_m(voltage: float | np.ndarray) -> float | np.ndarray:
-    """Sensor voltage → distance (m) by SPEC §8's table, linear between, clamped at its ends."""
+    """Sensor voltage → distance (m) by the table above, linear between, clamped at its ends."""
     return np.interp(voltage, IR_CURVE_V, IR_CURVE_M)
 
 

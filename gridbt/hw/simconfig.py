@@ -18,28 +18,33 @@ from gridbt.schema import doc
 class FloorSpec:
     """The look of the floor, the tape and the room (colours are BGR 0-255)."""
 
-    tile_mm: float = 400.0
-    grout_mm: float = 2.5
-    tile_bgr: tuple[float, float, float] = (196.0, 200.0, 202.0)
-    tile_tone: float = 0.05          # per-tile brightness variation (fraction)
-    grout_bgr: tuple[float, float, float] = (150.0, 152.0, 155.0)
-    speckle_mm: float = 3.0          # terrazzo chip cell size
-    speckle_dark: float = 0.07       # fraction of cells with a black chip
-    speckle_grey: float = 0.15       # fraction of cells with a grey chip
-    dark_bgr: tuple[float, float, float] = (48.0, 48.0, 52.0)
-    grey_bgr: tuple[float, float, float] = (128.0, 130.0, 134.0)
-    tape_width_mm: float = 19.0
-    tape_bgr: tuple[float, float, float] = (40.0, 40.0, 200.0)
-    tape_edge_mm: float = 0.5        # softness of the tape edge on the floor
-    gloss: float = 0.30              # strength of the mirrored ceiling lamps (0 = matte)
-    ceiling_mm: float = 2800.0       # lamp height above the floor
-    lamp_spacing_mm: tuple[float, float] = (2400.0, 1800.0)
-    lamp_size_mm: tuple[float, float] = (1200.0, 300.0)
-    lamp_blur_mm: float = 250.0      # glossy (not mirror) reflections are soft
-    wall_bgr: tuple[float, float, float] = (120.0, 128.0, 132.0)
-    obstacle_bgr: tuple[float, float, float] = (70.0, 60.0, 40.0)
-    max_range_mm: float = 8000.0     # floor further away than this renders as wall
-    seed: int = 0                    # the floor's pattern (same seed = same floor)
+    tile_mm: float = doc("floor tile size, mm", 400.0, gt=0)
+    grout_mm: float = doc("grout line width between tiles, mm", 2.5, ge=0)
+    tile_bgr: tuple[float, float, float] = doc("tile colour, BGR", (196.0, 200.0, 202.0))
+    tile_tone: float = doc("per-tile brightness variation (fraction)", 0.05, ge=0, le=1)
+    grout_bgr: tuple[float, float, float] = doc("grout colour, BGR", (150.0, 152.0, 155.0))
+    speckle_mm: float = doc("terrazzo chip cell size, mm", 3.0, gt=0)
+    speckle_dark: float = doc("fraction of cells with a black chip", 0.07, ge=0, le=1)
+    speckle_grey: float = doc("fraction of cells with a grey chip", 0.15, ge=0, le=1)
+    dark_bgr: tuple[float, float, float] = doc("black chip colour, BGR", (48.0, 48.0, 52.0))
+    grey_bgr: tuple[float, float, float] = doc("grey chip colour, BGR", (128.0, 130.0, 134.0))
+    tape_width_mm: float = doc("tape width, mm", 19.0, gt=0)
+    tape_bgr: tuple[float, float, float] = doc("tape colour, BGR", (40.0, 40.0, 200.0))
+    tape_edge_mm: float = doc("softness of the tape edge on the floor, mm", 0.5, ge=0)
+    gloss: float = doc("strength of the mirrored ceiling lamps (0 = matte)", 0.30, ge=0)
+    ceiling_mm: float = doc("lamp height above the floor, mm", 2800.0, gt=0)
+    lamp_spacing_mm: tuple[float, float] = doc("lamp pitch along x and y, mm",
+                                               (2400.0, 1800.0))
+    lamp_size_mm: tuple[float, float] = doc("lamp size along x and y, mm", (1200.0, 300.0))
+    lamp_blur_mm: float = doc("blur of the lamps' reflection (glossy, not a mirror), mm",
+                              250.0, ge=0)
+    wall_bgr: tuple[float, float, float] = doc("colour beyond the floor, BGR",
+                                               (120.0, 128.0, 132.0))
+    obstacle_bgr: tuple[float, float, float] = doc("colour of an obstacle's footprint, BGR",
+                                                   (70.0, 60.0, 40.0))
+    max_range_mm: float = doc("floor further away than this renders as wall, mm", 8000.0,
+                              gt=0)
+    seed: int = doc("the floor's pattern (same seed = same floor)", 0)
 
 
 
@@ -56,7 +61,7 @@ class Obstacle:
     size_mm: tuple[float, float] | None = doc("box extent along x and y, mm", None)
     radius_mm: float | None = doc("cylinder radius, mm", None, gt=0)
     appear_s: float = doc("time it appears, s", 0.0, ge=0)
-    leave_s: float | None = doc("time it goes away, s (None = never)", None)
+    leave_s: float | None = doc("time it goes away, s (null = never)", None)
 
     def __post_init__(self) -> None:
         if self.shape == "box" and (self.size_mm is None or min(self.size_mm) <= 0):
@@ -158,7 +163,8 @@ class BodyConfig:
 
 @dataclass(frozen=True)
 class SimCameraConfig:
-    """The simulated camera: timing and image disturbances (SPEC §5)."""
+    """The simulated camera: timing and image disturbances (the lab's AXIS 207W at 160x120
+    took 210–250 ms per capture, with spikes to ~480 ms)."""
 
     latency_ms: float = doc("typical capture latency, ms", 230.0, ge=0, le=10000)
     jitter_ms: float = doc("latency varies uniformly by ± this, ms", 20.0, ge=0)
@@ -172,7 +178,7 @@ class SimCameraConfig:
     brightness_jitter: float = doc("frame-to-frame brightness variation (std, fraction)", 0.03,
                                    ge=0, le=1)
     glare_prob: float = doc("probability of a glare spot in a frame", 0.0, ge=0, le=1)
-    jpeg_quality: int | None = doc("pass frames through JPEG at this quality (None = raw)", None,
+    jpeg_quality: int | None = doc("pass frames through JPEG at this quality (null = raw)", None,
                                    ge=1, le=100)
     show_obstacles: bool = doc("cylinders appear in the image as dark footprints", True)
 
@@ -185,7 +191,7 @@ class BatteryConfig:
     idle_drain_v_per_h: float = doc("drain while standing, V/h", 0.3, ge=0)
     motion_drain_v_per_km: float = doc("extra drain per km driven, V", 1.0, ge=0)
     noise_v: float = doc("reading noise (std), V", 0.02, ge=0)
-    drop_at_s: float | None = doc("scheduled drop at this time, s (None = none)", None, ge=0)
+    drop_at_s: float | None = doc("scheduled drop at this time, s (null = none)", None, ge=0)
     drop_to_v: float = doc("voltage after the scheduled drop, V", 17.5, ge=0)
 
 

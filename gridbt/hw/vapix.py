@@ -1,4 +1,4 @@
-"""The AXIS camera over VAPIX HTTP (SPEC §9): snapshots (BMP, JPEG) or an MJPEG stream.
+"""The AXIS camera over VAPIX HTTP (`/axis-cgi/...`): snapshots (BMP, JPEG) or an MJPEG stream.
 
 Auth is negotiated from the first 401 (Basic or Digest); the password is handed in by the
 caller (read from the environment variable the mission names) and never printed, logged

@@ -1,4 +1,4 @@
-# AXIS 207W on the lab Robotino, at 160x120 (SPEC §6). Calibrated at 480x360 with the
+# AXIS 207W on the lab Robotino, at 160x120 (the original program's values). Calibrated at 480x360 with the
 # Caltech toolbox: KK = [[528.5307, 0, 239.5], [0, 520.4079, 179.5], [0, 0, 1]]; scaled by
 # 1/3 with the pixel-centre convention: f/3, c' = (c + 0.5)/3 - 0.5 -> (79.5, 59.5).
 # Convention: P_cam = R · P_pattern + T (mm), λ·(u, v, 1) = K · P_cam, 0-based pixels.

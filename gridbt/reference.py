@@ -1,0 +1,156 @@
+"""The mission reference: every mission key with its type, default, bounds and doc string,
+generated from the config dataclasses (`python -m gridbt.reference [-o FILE]`).
+
+`docs/mission-reference.md` is this module's output; a test regenerates it and fails
+when the file is stale, so a doc string edited without regenerating is caught.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import types
+import typing
+from collections.abc import Iterator
+from typing import Any, Literal, get_args, get_origin, get_type_hints
+
+from gridbt.hw.simconfig import Obstacle
+from gridbt.mission import CORE_KEYS, SECTIONS
+
+HEADER = """# Mission reference
+
+Every key of a mission file: its type, default, bounds and what it does. Generated from
+the config dataclasses by `python -m gridbt.reference -o docs/mission-reference.md`; do
+not edit by hand. Any key can be overridden on the command line with
+`--set KEY=VALUE` (the value is read as YAML), e.g. `--set control.speed_mm_s=300`.
+Unknown keys are errors.
+"""
+
+_BOUNDS = (("gt", ">"), ("ge", "≥"), ("lt", "<"), ("le", "≤"))
+
+
+def type_name(tp: Any) -> str:
+    """A reader's name for a field type: number, whole number, [number, number], a | b, …"""
+    origin = get_origin(tp)
+    if tp is float:
+        return "number"
+    if tp is int:
+        return "whole number"
+    if tp is bool:
+        return "true/false"
+    if tp is str:
+        return "text"
+    if tp is type(None):
+        return "null"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(type_name(a) for a in get_args(tp))
+    if origin is Literal:
+        return " \\| ".join(str(a) for a in get_args(tp))
+    if origin is tuple:
+        args = get_args(tp)
+        if args and args[-1] is Ellipsis:
+            return f"list of {type_name(args[0])}"
+        return "[" + ", ".join(type_name(a) for a in args) + "]"
+    if origin is list:
+        (item,) = get_args(tp) or (Any,)
+        return f"list of {type_name(item)}"
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        return "mapping"
+    return getattr(tp, "__name__", str(tp))
+
+
+def default_text(f: dataclasses.Field) -> str:
+    """The field's default as YAML would write it."""
+    if f.default is not dataclasses.MISSING:
+        value = f.default
+    elif f.default_factory is not dataclasses.MISSING:
+        value = f.default_factory()
+    else:
+        return "required"
+    if dataclasses.is_dataclass(value):
+        return "(below)"
+    if isinstance(value, tuple):
+        value = list(value)
+    if isinstance(value, list) and value and dataclasses.is_dataclass(value[0]):
+        return "(list)"
+    return json.dumps(value)
+
+
+def bounds_text(f: dataclasses.Field) -> str:
+    """'> 0, ≤ 2000' from the field's metadata."""
+    return ", ".join(f"{sign} {f.metadata[k]:g}" for k, sign in _BOUNDS if k in f.metadata)
+
+
+def doc_text(f: dataclasses.Field, tp: Any) -> str:
+    """The field's doc string, or the nested section's class doc."""
+    text = f.metadata.get("doc", "")
+    if not text and dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        text = (tp.__doc__ or "").strip().splitlines()[0]
+    return str(text)
+
+
+def rows(cls: type, prefix: str) -> Iterator[tuple[str, str, str, str, str]]:
+    """(key, type, default, bounds, doc) of every key of `cls`, nested sections after."""
+    hints = get_type_hints(cls)
+    nested: list[tuple[str, type]] = []
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        tp = hints[f.name]
+        key = f"{prefix}.{f.name}" if prefix else f.name
+        item = _list_item(tp)
+        if item is not None:
+            nested.append((f"{key}[]", item))
+        elif dataclasses.is_dataclass(tp) and isinstance(tp, type):
+            nested.append((key, tp))
+        yield key, type_name(tp), default_text(f), bounds_text(f), doc_text(f, tp)
+    for key, sub in nested:
+        yield from rows(sub, key)
+
+
+def _list_item(tp: Any) -> type | None:
+    """The dataclass a list field holds, if it holds one."""
+    if get_origin(tp) in (list, tuple):
+        args = get_args(tp)
+        if args and dataclasses.is_dataclass(args[0]) and isinstance(args[0], type):
+            return args[0]
+    return None
+
+
+def _table(lines: list[str], body: list[tuple[str, ...]]) -> None:
+    lines.append("| key | type | default | bounds | doc |")
+    lines.append("|---|---|---|---|---|")
+    for key, tp, default, bounds, doc in body:
+        lines.append(f"| `{key}` | {tp} | {default} | {bounds} | {doc} |")
+    lines.append("")
+
+
+def reference() -> str:
+    """The whole reference as Markdown."""
+    lines = [HEADER, "## Top level", ""]
+    _table(lines, [(k, tp, d, "", doc) for k, (tp, d, doc) in CORE_KEYS.items()])
+    lines += ["## `obstacles:` (each item)", ""]
+    _table(lines, list(rows(Obstacle, "obstacles[]")))
+    for key, cls in SECTIONS.items():
+        lines += [f"## `{key}:`", "", (cls.__doc__ or "").strip().splitlines()[0], ""]
+        _table(lines, list(rows(cls, key)))
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="Write the mission reference (Markdown).")
+    ap.add_argument("-o", "--output", help="file to write (default: stdout)")
+    args = ap.parse_args(argv)
+    text = reference()
+    if args.output:
+        with open(args.output, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
