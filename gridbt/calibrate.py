@@ -22,7 +22,7 @@ import numpy as np
 from gridbt.camera import CameraModel
 from gridbt.errors import InputError
 
-#: Reprojection error above which a calibration is suspect.
+#: Reprojection error above which a calibration is suspect: a good one stays below 1 px.
 GOOD_RMS_PX = 1.0
 _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
 
@@ -139,7 +139,8 @@ def fit(images: Sequence[np.ndarray], board: tuple[int, int], square_mm: float, 
     corners = [find_corners(img, board) for img in images]
     warnings = [f"{n}: board {board[0]}x{board[1]} not found, view skipped"
                 for n, c in zip(names, corners, strict=True) if c is None]
-    if corners[ext] is None:
+    img_pts = corners[ext]
+    if img_pts is None:
         raise InputError(f"{names[ext]}: board {board[0]}x{board[1]} not found in the "
                          "extrinsic view (inner corners COLSxROWS; is the whole board visible?)")
     obj = board_points(board, square_mm)
@@ -159,8 +160,6 @@ def fit(images: Sequence[np.ndarray], board: tuple[int, int], square_mm: float, 
             (w, h), None, None, flags=flags)
         dist = dist.ravel()
         views = len(found)
-    img_pts = corners[ext]
-    assert img_pts is not None  # checked above: the extrinsic view has the board
     ok, rvec, tvec = cv2.solvePnP(obj, img_pts, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
     if not ok:
         raise InputError(f"{names[ext]}: solvePnP found no board pose")

@@ -33,6 +33,7 @@ _TO_FRAME = {
     "rep103": np.eye(3),
 }
 _ORTHO_TOL = 1e-3
+_DEFAULT: list[CameraModel] = []
 _UNDISTORT_ITERS = 40
 
 
@@ -42,8 +43,15 @@ def default_calibration_path() -> Path:
 
 
 def load_default() -> CameraModel:
-    """The lab camera (AXIS 207W at 160x120) as a CameraModel."""
-    return CameraModel.load(default_calibration_path())
+    """The lab camera (AXIS 207W at 160x120) as a CameraModel, read once per process."""
+    if not _DEFAULT:
+        _DEFAULT.append(CameraModel.load(default_calibration_path()))
+    return _DEFAULT[0]
+
+
+def load_camera_model(path: str | Path | None = None) -> CameraModel:
+    """A mission's calibration file, or the lab camera when `path` is None."""
+    return load_default() if path is None else CameraModel.load(path)
 
 
 def rot_z(deg: float) -> np.ndarray:
@@ -136,6 +144,16 @@ class CameraModel:
     source: str | None = None
     uncalibrated: str | None = None
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
+    # derived in __post_init__ (robot <-> camera transforms, fast-path constants)
+    _d8: np.ndarray = field(init=False, repr=False, compare=False)
+    _R_rc: np.ndarray = field(init=False, repr=False, compare=False)
+    _t_rc: np.ndarray = field(init=False, repr=False, compare=False)
+    _R_cr: np.ndarray = field(init=False, repr=False, compare=False)
+    _centre: np.ndarray = field(init=False, repr=False, compare=False)
+    _K_inv: np.ndarray = field(init=False, repr=False, compare=False)
+    _has_dist: bool = field(init=False, repr=False, compare=False)
+    _M_py: tuple[tuple[float, ...], ...] = field(init=False, repr=False, compare=False)
+    _c_py: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         K = np.asarray(self.K, dtype=float)

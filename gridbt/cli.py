@@ -91,16 +91,17 @@ def check_output(flag: str, path: str, suffixes: tuple[str, ...]) -> None:
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan a route for a mission and print route, cost, motions and ties."""
     from gridbt.mission import load_mission
-    from gridbt.motions import route_motions
-    from gridbt.planning import plan
+    from gridbt.planning import planner_named
+    from gridbt.routing import plan_route
 
+    if args.planner is not None:
+        planner_named(args.planner, "--planner")
     mission = load_mission(args.mission, args.set)
     planner = args.planner or mission.planner
     with _about(mission):
-        result = plan(mission, planner)
-        motions = route_motions(mission.grid, result.route, mission.start.heading,
-                                mission.goal.heading,
-                                at=mission.start.node).motions if result.ok else []
+        result, items = plan_route(mission, mission.start.node, mission.start.heading,
+                                   planner=planner)
+        motions = [m.kind for m in items]
     if args.json:
         emit_json({
             "planner": planner, "route": result.route, "cost": result.cost if result.ok else None,
@@ -266,14 +267,15 @@ def _add_replay(sub: Any) -> None:
 def cmd_dot(args: argparse.Namespace) -> int:
     """Render the mission's tree, with the planned route expanded, as Graphviz dot."""
     from gridbt.mission import load_mission
-    from gridbt.tree import build_tree, planner_for
+    from gridbt.routing import plan_route
+    from gridbt.tree import build_tree
 
     if args.output:
         check_output("-o", args.output, DOT_SUFFIXES)
         _check_graphviz("-o", args.output)
     mission = load_mission(args.mission, args.set)
     with _about(mission):
-        _, motions = planner_for(mission)(mission.start.node, mission.start.heading)
+        _, motions = plan_route(mission, mission.start.node, mission.start.heading, ties=False)
     root = build_tree(mission, motions).root
     if not args.output:
         sys.stdout.write(tree_dot(root).to_string())
@@ -346,7 +348,7 @@ def _hw_mission(args: argparse.Namespace) -> Any:
 
 def _calibration(mission: Any) -> tuple[tuple[int, int], str]:
     """The calibrated image size and how to name the calibration in messages."""
-    from gridbt.hw.sim import load_camera_model
+    from gridbt.camera import load_camera_model
 
     model = load_camera_model(mission.calibration)
     name = str(mission.calibration) if mission.calibration else "the built-in lab calibration"
@@ -469,8 +471,8 @@ class _AnyKey:
     """On a terminal, notices any key pressed (cbreak mode) without blocking."""
 
     def __enter__(self) -> _AnyKey:
-        self._saved = None
-        self._fd = None
+        self._saved: list[Any] | None = None
+        self._fd: int | None = None
         if sys.stdin.isatty():
             import termios
             import tty
@@ -490,7 +492,7 @@ class _AnyKey:
         return bool(ready)
 
     def __exit__(self, *exc: object) -> None:
-        if self._saved is not None:
+        if self._saved is not None and self._fd is not None:
             import termios
 
             termios.tcsetattr(self._fd, termios.TCSADRAIN, self._saved)
@@ -500,8 +502,8 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     """Run a base emulator and a camera emulator coupled to the simulator until Ctrl-C."""
     import time
 
+    from gridbt.compose import make_simulator
     from gridbt.hw.emulators import EmulatedRobot
-    from gridbt.hw.sim import make_sim
     from gridbt.mission import load_mission
 
     mission = load_mission(args.mission, args.set)
@@ -509,7 +511,7 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     env = args.password_env or getattr(cam, "password_env", None) or "GRIDBT_CAMERA_PASSWORD"
     password = os.environ.get(env) if args.base != "rest" else None
     latency = None if args.latency_ms is None else args.latency_ms / 1000.0
-    with EmulatedRobot(make_sim(mission), base=args.base, user=args.user, password=password,
+    with EmulatedRobot(make_simulator(mission), base=args.base, user=args.user, password=password,
                        auth=args.auth, latency_s=latency, ir_units=args.ir_units) as robot:
         b = robot.base_section()
         where = b.get("url") or (f"{b['host']}:{b['port']}" if "host" in b else b["port"])

@@ -375,7 +375,7 @@ def _fields(ex: Executive) -> list[Text]:
                            style="bold red" if low else "green"))
     sp = ctx.setpoint
     fields.append(Text(f"set-point vx {sp.vx:.0f} vy {sp.vy:.0f} mm/s ω {sp.omega:.1f}°/s"))
-    obs = ctx.observation
+    obs = ex.line
     if obs is not None:
         if obs.lost:
             fields.append(Text("line LOST" + (f" {obs.reason}" if obs.reason else ""),
@@ -451,7 +451,7 @@ def render_screen(ex: Executive, width: int, height: int,
     for b in ex.tree.root.iterate():
         if b.name == "Plan route" and route:
             notes[b.id] = (f"re-planned {replans}×: " if replans else "") + " ".join(route)
-    grid = ex.mission.grid
+    grid = ex.mission.grid.with_blocked(ex.blocked_edges)
     rule = Text("─" * width, style="dim")
     body_h = height - len(header) - 1
     side_cell = None
@@ -500,7 +500,7 @@ class KeyReader:
         self.stream = stream or sys.stdin
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._saved: Any = None
+        self._saved: list[Any] | None = None
 
     def start(self) -> None:
         if not self.stream.isatty():

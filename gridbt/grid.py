@@ -6,11 +6,14 @@ the per-node helpers give a readable view for small grids and the behaviours.
 
 from __future__ import annotations
 
+import copy
 import math
+import re
 import string
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 import yaml
@@ -29,40 +32,137 @@ class Edge:
     length_mm: float
 
 
-def layout_names(rows: int, cols: int) -> list[str]:
+def layout_names(rows: int, cols: int) -> Sequence[str]:
     """Default node names: A, B, C… in reading order from the south-west, else r{row}c{col}."""
     if rows * cols <= 26:
         return list(string.ascii_uppercase[: rows * cols])
-    return [f"r{r}c{c}" for r in range(rows) for c in range(cols)]
+    return LayoutNames(rows, cols)
+
+
+_RC = re.compile(r"r(0|[1-9][0-9]*)c(0|[1-9][0-9]*)")
+
+
+class LayoutNames(Sequence[str]):
+    """The names r{row}c{col} of a rows×cols layout, made when asked for.
+
+    A million-node layout needs no list of a million strings: a name is formatted from its
+    index, and an index parsed from its name (`LayoutIndex`).
+    """
+
+    def __init__(self, rows: int, cols: int) -> None:
+        self.rows, self.cols = rows, cols
+        self._parts: tuple[list[str], list[str]] | None = None
+
+    def __len__(self) -> int:
+        return self.rows * self.cols
+
+    @overload
+    def __getitem__(self, i: int) -> str: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[str]: ...
+
+    def __getitem__(self, i: int | slice) -> str | list[str]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        n = len(self)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError(i)
+        r, c = divmod(int(i), self.cols)
+        return f"r{r}c{c}"
+
+    def __iter__(self) -> Iterator[str]:
+        return (f"r{r}c{c}" for r in range(self.rows) for c in range(self.cols))
+
+    def take(self, indices: Iterable[int]) -> list[str]:
+        """The names of many indices at once."""
+        if self._parts is None:
+            self._parts = ([f"r{r}" for r in range(self.rows)],
+                           [f"c{c}" for c in range(self.cols)])
+        rs, cs = self._parts
+        r, c = np.divmod(np.fromiter(indices, dtype=np.int64), self.cols)
+        return [rs[a] + cs[b] for a, b in zip(r.tolist(), c.tolist(), strict=True)]
+
+    def __contains__(self, name: object) -> bool:
+        return self.find(name) is not None
+
+    def find(self, name: object) -> int | None:
+        """Index of `name`, or None when it is not a node of this layout."""
+        m = _RC.fullmatch(name) if isinstance(name, str) else None
+        if m is None:
+            return None
+        r, c = int(m.group(1)), int(m.group(2))
+        return r * self.cols + c if r < self.rows and c < self.cols else None
+
+
+class LayoutIndex(Mapping[str, int]):
+    """name -> index for `LayoutNames`, computed from the name."""
+
+    def __init__(self, names: LayoutNames) -> None:
+        self._names = names
+
+    def __getitem__(self, name: str) -> int:
+        i = self._names.find(name)
+        if i is None:
+            raise KeyError(name)
+        return i
+
+    def __contains__(self, name: object) -> bool:
+        return self._names.find(name) is not None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
 
 
 class Grid:
-    """Nodes, directed edges and a run-time set of blocked edges."""
+    """Nodes and directed edges; a grid is never changed once built.
+
+    Blocked edges belong to a run, not to the grid: `with_blocked(edges)` gives a view of
+    the same grid with those edges left out of the planners' arrays (`csr`, `adjacency`,
+    `active_mask`).
+    """
 
     def __init__(
         self,
         name: str,
-        names: list[str],
+        names: Sequence[str],
         xy: np.ndarray,
         src: np.ndarray,
         dst: np.ndarray,
         weight: np.ndarray,
         length: np.ndarray | None = None,
+        *,
+        presorted: bool = False,
     ) -> None:
+        """Node names and positions (N,2 mm), directed edges as index arrays `src` → `dst`
+        with their weights and tape lengths (default: the straight distance). `presorted`
+        promises the edges are ordered by (src, dst) (the layout builder's are)."""
         self.name = name
-        self.names = list(names)
-        self.index = {n: i for i, n in enumerate(self.names)}
+        self.names: Sequence[str] = names if isinstance(names, LayoutNames) else list(names)
+        self.index: Mapping[str, int] = (
+            LayoutIndex(self.names) if isinstance(self.names, LayoutNames)
+            else {n: i for i, n in enumerate(self.names)})
         self.xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        self.src = np.asarray(src, dtype=np.int64)
-        self.dst = np.asarray(dst, dtype=np.int64)
-        self.weight = np.asarray(weight, dtype=float)
+        # int32 indices are what scipy's sparse graphs use: no conversion copies
+        idx = np.int32 if len(self.names) < 2**31 else np.int64
+        self.src: np.ndarray = np.asarray(src, dtype=idx)
+        self.dst: np.ndarray = np.asarray(dst, dtype=idx)
+        self.weight: np.ndarray = np.asarray(weight, dtype=float)
         if length is None:
             length = np.hypot(*(self.xy[self.dst] - self.xy[self.src]).T)
         self.length = np.asarray(length, dtype=float)
-        self._blocked: set[tuple[int, int]] = set()
-        self.version = 0  # bumps whenever the blocked set changes
-        self._sorted_keys: tuple[np.ndarray, np.ndarray] | None = None
-        self._cache: dict[str, Any] = {}
+        self._blocked: frozenset[tuple[int, int]] = frozenset()
+        #: the grid this one is a view of (itself when it is not a view)
+        self.base: Grid = self
+        self._presorted = presorted
+        self._rows: tuple[np.ndarray, np.ndarray | None] | None = None
+        self._cache: dict[Any, Any] = {}
+        self._views: dict[frozenset[tuple[int, int]], Grid] = {}
         self.source: str | None = None  # the grid file, for error messages
 
     # ----- construction -------------------------------------------------------------
@@ -73,28 +173,35 @@ class Grid:
         cols: int,
         spacing_mm: float = 1000.0,
         weights: np.ndarray | None = None,
-        names: list[str] | None = None,
+        names: Sequence[str] | None = None,
         name: str = "grid",
     ) -> Grid:
         """A rows×cols lattice; without `weights` neighbour edges run both ways at length/1000."""
         n = rows * cols
         names = names or layout_names(rows, cols)
-        r, c = np.divmod(np.arange(n), cols)
-        xy = np.stack([c * spacing_mm, r * spacing_mm], axis=1).astype(float)
+        xy = np.empty((n, 2))
+        xy[:, 0] = np.tile(np.arange(cols) * float(spacing_mm), rows)
+        xy[:, 1] = np.repeat(np.arange(rows) * float(spacing_mm), cols)
         if weights is not None:
             w = np.asarray(weights, dtype=float)
             s, d = np.nonzero(w)
             return cls(name, names, xy, s, d, w[s, d])
-        idx = np.arange(n).reshape(rows, cols)
-        pairs = [
-            (idx[:, :-1].ravel(), idx[:, 1:].ravel()),
-            (idx[:-1, :].ravel(), idx[1:, :].ravel()),
-        ]
-        s = np.concatenate([p[0] for p in pairs] + [p[1] for p in pairs])
-        d = np.concatenate([p[1] for p in pairs] + [p[0] for p in pairs])
-        grid = cls(name, names, xy, s, d, np.ones(len(s)))
-        grid.weight = grid.length / 1000.0
-        return grid
+        # neighbours in increasing index order (south, west, east, north), so the edge arrays
+        # come out sorted by (from, to) and the planners' CSR needs no sort
+        idx = np.arange(n, dtype=np.int32).reshape(rows, cols)
+        grid_nb = np.full((rows, cols, 4), -1, dtype=np.int32)
+        grid_nb[1:, :, 0] = idx[:-1, :]
+        grid_nb[:, 1:, 1] = idx[:, :-1]
+        grid_nb[:, :-1, 2] = idx[:, 1:]
+        grid_nb[:-1, :, 3] = idx[1:, :]
+        nb = grid_nb.reshape(n, 4)
+        valid = nb >= 0
+        src = np.repeat(idx.ravel(), valid.sum(axis=1))
+        dst = nb[valid]
+        # every edge is one spacing long: one number seen as an array (no memory per edge)
+        length = np.broadcast_to(float(spacing_mm), src.shape)
+        weight = np.full(src.shape, float(spacing_mm) / 1000.0)
+        return cls(name, names, xy, src, dst, weight, length, presorted=True)
 
     @classmethod
     def from_data(cls, data: Any, source: str | None = None) -> Grid:
@@ -131,18 +238,38 @@ class Grid:
             return ", ".join(self.names)
         return f"{self.names[0]}..{self.names[-1]}"
 
+    def _structure(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """Row pointers of the edges ordered by (from, to), and that order as edge ids
+        (None when the edges are stored in it)."""
+        if self._rows is None:
+            n, src, dst = len(self.names), self.src, self.dst
+            order: np.ndarray | None = None
+            if not self._presorted and len(src) > 1:
+                ahead = (src[1:] > src[:-1]) | ((src[1:] == src[:-1]) & (dst[1:] > dst[:-1]))
+                if not bool(ahead.all()):
+                    order = np.lexsort((dst, src))
+            indptr = np.zeros(n + 1, dtype=np.int64)
+            np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+            self._rows = (indptr, order)
+        return self._rows
+
     def edge_id(self, s: int, d: int) -> int | None:
         """Index into the edge arrays of the edge s→d (node indices), or None."""
-        if self._sorted_keys is None:
-            keys = self.src * len(self.names) + self.dst
-            order = np.argsort(keys, kind="stable")
-            self._sorted_keys = (keys[order], order)
-        keys, order = self._sorted_keys
-        key = s * len(self.names) + d
-        pos = int(np.searchsorted(keys, key))
-        if pos < len(keys) and keys[pos] == key:
-            return int(order[pos])
+        indptr, order = self._structure()
+        lo, hi = int(indptr[s]), int(indptr[s + 1])
+        ids = np.arange(lo, hi) if order is None else order[lo:hi]
+        targets = self.dst[ids]
+        pos = int(np.searchsorted(targets, d))
+        if pos < len(targets) and targets[pos] == d:
+            return int(ids[pos])
         return None
+
+    def names_of(self, indices: Iterable[int]) -> list[str]:
+        """The names of node indices, in order (fast for large layouts)."""
+        if isinstance(self.names, LayoutNames):
+            return self.names.take(indices)
+        names = self.names
+        return [names[int(i)] for i in indices]
 
     def edge(self, a: str, b: str) -> Edge | None:
         """The edge a→b, or None when there is none (blocked edges are still returned)."""
@@ -175,24 +302,28 @@ class Grid:
             raise InputError(f"{node!r} is not a node of grid {self.name} "
                              f"(nodes: {self.describe_nodes()})") from None
 
-    def block(self, a: str, b: str, both: bool = True) -> None:
-        """Block a→b (and b→a when `both`) for the rest of the mission."""
-        pairs = [(self.node_index(a), self.node_index(b))]
-        if both:
-            pairs.append((self.index[b], self.index[a]))
-        before = len(self._blocked)
-        self._blocked.update(pairs)
-        if len(self._blocked) != before:
-            self._changed()
-
-    def unblock(self, a: str, b: str, both: bool = True) -> None:
-        """Lift a block."""
-        self._blocked.discard((self.node_index(a), self.node_index(b)))
-        if both:
-            self._blocked.discard((self.index[b], self.index[a]))
-        self._changed()
+    def with_blocked(self, edges: Iterable[tuple[str, str]]) -> Grid:
+        """This grid with the directed edges `edges` (name pairs) blocked; the grid itself
+        is not changed. Views are kept per set of edges, so a re-plan reuses their arrays."""
+        pairs = frozenset((self.node_index(a), self.node_index(b)) for a, b in edges)
+        base = self.base
+        pairs |= self._blocked
+        if pairs == base._blocked:
+            return base
+        view = base._views.get(pairs)
+        if view is None:
+            if len(base._views) >= 64:
+                base._views.clear()
+            view = copy.copy(base)
+            view._blocked = pairs
+            view._cache = {}
+            view._views = {}
+            view._rows = base._structure()
+            base._views[pairs] = view
+        return view
 
     def is_blocked(self, a: str, b: str) -> bool:
+        """Is the edge a→b blocked in this view?"""
         return (self.index[a], self.index[b]) in self._blocked
 
     @property
@@ -200,10 +331,6 @@ class Grid:
         """Blocked edges that exist, as (from, to) names, sorted."""
         return sorted((self.names[s], self.names[d]) for s, d in self._blocked
                       if self.edge_id(s, d) is not None)
-
-    def _changed(self) -> None:
-        self.version += 1
-        self._cache.clear()
 
     # ----- array views for planners -------------------------------------------------
     def active_mask(self) -> np.ndarray:
@@ -243,11 +370,14 @@ class Grid:
             if reverse:  # transposing the forward CSR is ~20x faster than a fresh COO build
                 self._cache[key] = self.csr().T.tocsr()
                 return self._cache[key]
-            mask = self.active_mask()
             n = len(self.names)
-            self._cache[key] = csr_matrix(
-                (self.weight[mask], (self.src[mask], self.dst[mask])), shape=(n, n)
-            )
+            indptr, order = self._structure()
+            if order is None and not self._blocked:  # stored sorted: the arrays as they are
+                self._cache[key] = csr_matrix((self.weight, self.dst, indptr), shape=(n, n))
+            else:
+                mask = self.active_mask()
+                self._cache[key] = csr_matrix(
+                    (self.weight[mask], (self.src[mask], self.dst[mask])), shape=(n, n))
         return self._cache[key]
 
     def min_weight_per_mm(self) -> float:

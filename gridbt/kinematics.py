@@ -1,4 +1,5 @@
-"""Omni-wheel kinematics of the Robotino (SPEC §8) and odometry into a world pose.
+"""Omni-wheel kinematics of the Robotino (wheel radius 40 mm, gear 16:1, 2000 ticks per
+motor revolution) and odometry into a world pose.
 
 Robot frame: x forward, y left (mm), omega counter-clockwise (deg/s). Wheels at 60°, 180°
 and 300° drive tangentially, counter-clockwise positive; motor speeds are in rpm.
@@ -100,13 +101,14 @@ class Odometry:
     def update_ticks(self, ticks: tuple[int, int, int]) -> Pose:
         """Integrate the change in the three encoder positions since the last call."""
         if self._last_ticks is None:
-            self._last_ticks = tuple(ticks)
+            self._last_ticks = ticks
             return self.pose
         d = np.array(ticks, dtype=float) - np.array(self._last_ticks, dtype=float)
-        self._last_ticks = tuple(ticks)
+        self._last_ticks = ticks
         motor_rev = d / self.geom.ticks_per_rev
         # revolutions = rpm × minutes, so revolutions × 60 through the inverse is a displacement.
-        dx, dy, dphi = robot_velocity(*(motor_rev * 60.0), geom=self.geom)
+        r0, r1, r2 = (float(v) for v in motor_rev * 60.0)
+        dx, dy, dphi = robot_velocity(r0, r1, r2, geom=self.geom)
         self.pose = integrate_pose(self.pose, dx, dy, dphi)
         return self.pose
 

@@ -1,8 +1,9 @@
 """Planners by name: greedy, dijkstra, bfs, dfs, astar and the turn-aware `fastest`.
 
-Every planner honours the grid's blocked edges (it reads `grid.csr()` / the unblocked
-adjacency, which are rebuilt whenever the blocked set changes), so re-planning from the
-robot's current node and heading is just another call of `plan_from`.
+Every planner honours the blocked edges of the grid view it is given (it reads
+`grid.csr()` / the unblocked adjacency of `grid.with_blocked(edges)`); the blocked edges
+belong to the run, so re-planning from the robot's current node and heading is just
+another call of `plan_from` with them.
 
 The optimal planners also report ties: every other route of the same optimal cost. They
 are found by walking back from the goal over "tight" in-edges (dist[u] + w == dist[v])
@@ -22,16 +23,17 @@ from __future__ import annotations
 import heapq
 import math
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from gridbt.control import ControlConfig
-from gridbt.errors import InputError
+from gridbt.errors import ConfigError, InputError
 from gridbt.grid import Grid
 from gridbt.motions import AXIS_TOL_DEG, compass_index, diagonal_error, edge_compass
+from gridbt.schema import describe
 
 #: At most this many tie routes are reported per plan.
 MAX_TIES = 100
@@ -59,9 +61,6 @@ class PlanResult:
     reason: str | None = None
     planner: str = ""
     ties_truncated: bool = False
-
-
-Planner = Callable[..., PlanResult]
 
 
 # ----- shared helpers -------------------------------------------------------------------
@@ -102,37 +101,42 @@ def _tie_paths(
     source: int,
     dist: Callable[[int], float],
     preds: Callable[[int], list[tuple[int, float]]],
-    node_of: Callable[[int], int],
+    node_of: Callable[[int], int] | None,
     limit: int,
 ) -> tuple[list[tuple[int, ...]], bool]:
     """Distinct node routes of every optimal path, walking tight in-edges back from `targets`.
 
     A predecessor u of v is tight when dist(u) + w == dist(v) (relative REL_EPS). Labels
     must be real path costs and exact on optimal routes; then every walk ends at `source`.
-    Returns at most `limit` routes and whether more exist.
+    `node_of` maps a search state to its node (None: the states are the nodes). Returns at
+    most `limit` routes and whether more exist.
     """
     found: list[tuple[int, ...]] = []
     seen: set[tuple[int, ...]] = set()
+    memo: dict[int, tuple[int, ...]] = {}
 
-    memo: dict[int, list[int]] = {}
-
-    def tight(v: int) -> list[int]:
-        if v not in memo:
+    def tight(v: int) -> Iterator[int]:
+        opts = memo.get(v)
+        if opts is None:
             dv = dist(v)
             tol = _tol(dv)
-            memo[v] = sorted(u for u, w in preds(v) if abs(dist(u) + w - dv) <= tol)
-        return list(memo[v])
+            opts = memo[v] = tuple(sorted(u for u, w in preds(v)
+                                          if abs(dist(u) + w - dv) <= tol))
+        return iter(opts)
 
     for target in targets:
         path, options = [target], [tight(target)]
         while path:
             if path[-1] == source:
-                nodes: list[int] = []
-                for st in reversed(path):
-                    n = node_of(st)
-                    if not nodes or nodes[-1] != n:
-                        nodes.append(n)
-                key = tuple(nodes)
+                if node_of is None:
+                    key = tuple(reversed(path))
+                else:
+                    nodes: list[int] = []
+                    for st in reversed(path):
+                        n = node_of(st)
+                        if not nodes or nodes[-1] != n:
+                            nodes.append(n)
+                    key = tuple(nodes)
                 if key not in seen:
                     if len(found) >= limit:
                         return found, True
@@ -141,13 +145,13 @@ def _tie_paths(
                 path.pop()
                 options.pop()
                 continue
-            if not options[-1]:
+            u = next(options[-1], None)
+            if u is None:
                 path.pop()
                 options.pop()
                 continue
-            u = options[-1].pop(0)
             path.append(u)
-            options.append([] if u == source else tight(u))
+            options.append(iter(()) if u == source else tight(u))
     return found, False
 
 
@@ -287,7 +291,7 @@ def _finish(
     """Assemble a successful optimal result: fewest turns among ties, ties from the labels."""
     preds = _csr_preds(grid.csr(reverse=True))
     if with_ties:
-        paths, truncated = _tie_paths([t], s, dist, preds, lambda v: v, MAX_TIES + 2)
+        paths, truncated = _tie_paths([t], s, dist, preds, None, MAX_TIES + 2)
         tied = len(paths) > 1
     else:
         paths, truncated = [], False
@@ -301,10 +305,10 @@ def _finish(
         own = tuple(route_idx)
         others = sorted(p for p in paths if p != own)
         truncated = truncated or len(others) > MAX_TIES
-        ties = [[grid.names[i] for i in p] for p in others[:MAX_TIES]]
+        ties = [grid.names_of(p) for p in others[:MAX_TIES]]
     else:
         truncated = False
-    return PlanResult(True, [grid.names[i] for i in route_idx], float(cost), expanded, ties,
+    return PlanResult(True, grid.names_of(route_idx), float(cost), expanded, ties,
                       None, planner, truncated)
 
 
@@ -570,7 +574,7 @@ def _astar_heap(grid: Grid, s: int, t: int, ties: bool, budget: int) -> _AStarOu
                     hv = hs[v] = hypot(float(xs[v]) - xt, float(ys[v]) - yt) * r
                 push(heap, (gv + hv, v))
     if t not in closed:
-        return None, INF, len(closed), g.get
+        return None, INF, len(closed), lambda v: g.get(v, INF)
     return _walk_back(parent, s, t), found, len(closed), lambda v: g.get(v, INF)
 
 
@@ -641,7 +645,7 @@ def _state_graph(grid: Grid, control: ControlConfig):
     key = ("planning.states", control.speed_mm_s, control.turn_speed_deg_s)
     if key in grid._cache:
         return grid._cache[key]
-    static = _STATIC.setdefault(grid, {})
+    static = _STATIC.setdefault(grid.base, {})
     if key not in static:
         ek = edge_compass(grid)
         straight = np.flatnonzero(ek >= 0)
@@ -799,7 +803,17 @@ def fastest(
                       None, "fastest", truncated)
 
 
-#: Planner registry by mission name.
+class Planner(Protocol):
+    """What every planner is: plan on `grid` (its blocked edges left out) from `start` to
+    `goal`. Headings are world degrees (needed by `fastest`, ignored by the others);
+    `control` gives `fastest` its speeds; `ties=False` skips listing equal-cost routes."""
+
+    def __call__(self, grid: Grid, start: str, goal: str, *,
+                 start_heading: float | None = None, goal_heading: float | None = None,
+                 control: ControlConfig | None = None, ties: bool = True) -> PlanResult: ...
+
+
+#: The planners by the name a mission (`planner:`) or `--planner` gives them.
 PLANNERS: dict[str, Planner] = {
     "greedy": greedy,
     "dijkstra": dijkstra,
@@ -810,33 +824,31 @@ PLANNERS: dict[str, Planner] = {
 }
 
 
+def planner_named(name: object, key: str = "planner") -> Planner:
+    """The planner called `name`; anything else is a ConfigError naming `key`."""
+    if isinstance(name, str) and name in PLANNERS:
+        return PLANNERS[name]
+    raise ConfigError(key, f"{describe(name)} is not a planner (planners: {', '.join(PLANNERS)})")
+
+
 def plan_from(
     grid: Grid,
-    planner: str,
+    planner: str | Planner,
     start: str,
     heading: float | None,
     goal: str,
     goal_heading: float | None = None,
     control: ControlConfig | None = None,
     *,
+    blocked: Iterable[tuple[str, str]] = (),
     ties: bool = True,
 ) -> PlanResult:
-    """Plan on `grid` (blocked edges honoured) from a node and heading; used for re-planning too."""
-    if planner not in PLANNERS:
-        raise InputError(f"{planner!r} is not a planner (planners: {', '.join(PLANNERS)})")
+    """Plan with `planner` (a registered name, or a planner itself) from a node and heading,
+    the directed edges `blocked` (name pairs) left out; the first plan and every re-plan."""
+    fn = planner_named(planner) if isinstance(planner, str) else planner
     for what, node in (("start", start), ("goal", goal)):
         if node not in grid:
             raise InputError(f"{what} {node!r} is not a node of grid {grid.name} "
                              f"(nodes: {grid.describe_nodes()})")
-    return PLANNERS[planner](grid, start, goal, start_heading=heading, goal_heading=goal_heading,
-                             control=control, ties=ties)
-
-
-def plan(mission: Any, planner_name: str | None = None) -> PlanResult:
-    """Plan the mission's route with `planner_name` (default: the mission's planner)."""
-    name = planner_name or mission.planner
-    if name not in PLANNERS:
-        raise InputError(f"--planner: {name!r} is not a planner (planners: "
-                         f"{', '.join(PLANNERS)})")
-    return plan_from(mission.grid, name, mission.start.node, mission.start.heading,
-                     mission.goal.node, mission.goal.heading, mission.control)
+    return fn(grid.with_blocked(blocked), start, goal, start_heading=heading,
+              goal_heading=goal_heading, control=control, ties=ties)

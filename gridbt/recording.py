@@ -389,7 +389,7 @@ class RunRecorder:
         if rec is None:
             return
         image = None
-        obs = ex.context.observation
+        obs = ex.line
         if obs is not None and obs is not self._obs:
             self._obs = obs
             frame = ex.bb.get("frame")

@@ -19,36 +19,11 @@ import numpy as np
 
 from gridbt.camera import CameraModel
 from gridbt.hw.interfaces import Pose
+from gridbt.hw.simconfig import FloorSpec
+
+__all__ = ["FloorSpec", "render_view"]
 
 _F = np.float32
-
-
-@dataclass(frozen=True)
-class FloorSpec:
-    """The look of the floor, the tape and the room (colours are BGR 0-255)."""
-
-    tile_mm: float = 400.0
-    grout_mm: float = 2.5
-    tile_bgr: tuple[float, float, float] = (196.0, 200.0, 202.0)
-    tile_tone: float = 0.05          # per-tile brightness variation (fraction)
-    grout_bgr: tuple[float, float, float] = (150.0, 152.0, 155.0)
-    speckle_mm: float = 3.0          # terrazzo chip cell size
-    speckle_dark: float = 0.07       # fraction of cells with a black chip
-    speckle_grey: float = 0.15       # fraction of cells with a grey chip
-    dark_bgr: tuple[float, float, float] = (48.0, 48.0, 52.0)
-    grey_bgr: tuple[float, float, float] = (128.0, 130.0, 134.0)
-    tape_width_mm: float = 19.0
-    tape_bgr: tuple[float, float, float] = (40.0, 40.0, 200.0)
-    tape_edge_mm: float = 0.5        # softness of the tape edge on the floor
-    gloss: float = 0.30              # strength of the mirrored ceiling lamps (0 = matte)
-    ceiling_mm: float = 2800.0       # lamp height above the floor
-    lamp_spacing_mm: tuple[float, float] = (2400.0, 1800.0)
-    lamp_size_mm: tuple[float, float] = (1200.0, 300.0)
-    lamp_blur_mm: float = 250.0      # glossy (not mirror) reflections are soft
-    wall_bgr: tuple[float, float, float] = (120.0, 128.0, 132.0)
-    obstacle_bgr: tuple[float, float, float] = (70.0, 60.0, 40.0)
-    max_range_mm: float = 8000.0     # floor further away than this renders as wall
-    seed: int = 0                    # the floor's pattern (same seed = same floor)
 
 
 _M1, _M2, _M3 = np.uint32(0x9E3779B1), np.uint32(0x85EBCA77), np.uint32(0x2C1B3C6D)
@@ -178,7 +153,8 @@ def _to_world(pose: Pose, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.
     return (_F(pose.x) + _F(c) * x - _F(s) * y, _F(pose.y) + _F(s) * x + _F(c) * y)
 
 
-def _soft_inside(d: np.ndarray, half: float, soft: np.ndarray | float) -> np.ndarray:
+def _soft_inside(d: np.ndarray, half: float,
+                 soft: np.ndarray | float | np.floating) -> np.ndarray:
     """Coverage of a band |d| <= half, with a linear ramp `soft` wide at the edge."""
     return np.clip((half - d) / soft + _F(0.5), 0.0, 1.0)
 
@@ -281,16 +257,16 @@ def render_view(
         r2 = ((uu - u0) ** 2 + (vv - v0) ** 2).astype(_F)
         img += (_F(255.0 * strength) * np.exp(r2 * _F(-0.5 / max(radius, 0.5) ** 2)))[..., None]
     if blur_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), float(blur_px))
+        img = np.asarray(cv2.GaussianBlur(img, (0, 0), float(blur_px)), dtype=_F)
     if noise_std > 0:
         noise = np.empty_like(img)
         cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-        cv2.randn(noise, (0.0, 0.0, 0.0), (float(noise_std),) * 3)
+        cv2.randn(noise, (0.0, 0.0, 0.0), (float(noise_std),) * 3)  # type: ignore[call-overload]
         img += noise
     out = np.clip(img, 0, 255).astype(np.uint8) if img.dtype != np.uint8 else img
     if jpeg_quality is not None:
         ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
-        out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        out = np.asarray(cv2.imdecode(buf, cv2.IMREAD_COLOR), dtype=np.uint8)
     return out
 
 

@@ -1,6 +1,8 @@
-"""Wire a mission to a robot (simulator or hardware), run it, and write the plot.
+"""Run a mission on a robot (simulator or hardware, opened by `gridbt.compose`) and write
+the plot.
 
-This is what `gridbt run` calls; tests call it too, with an Operator script.
+This is what `gridbt run` calls; tests and benchmarks call it too, with observers (an
+Operator script, a scorer).
 """
 
 from __future__ import annotations
@@ -8,50 +10,19 @@ from __future__ import annotations
 import contextlib
 import signal
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from types import FrameType
 from typing import Any
 
-from gridbt.behaviours.context import Operator, RobotContext
+from gridbt.behaviours.context import Operator
+from gridbt.compose import make_simulator, open_robot
 from gridbt.executive import Executive, Observer, Summary, open_trace
-from gridbt.hw.interfaces import Pose
 from gridbt.mission import Mission
-from gridbt.tree import build_tree, planner_for
+from gridbt.routing import plan_route
+from gridbt.tree import build_tree
 
-
-@dataclass
-class Robot:
-    """An opened robot: the context behaviours use, optional ground truth, how to close it."""
-
-    context: RobotContext
-    truth: Callable[[], Pose] | None = None
-    tape_node: Callable[[str], tuple[float, float]] | None = None
-    close: Callable[[], None] = lambda: None
-    sim: Any = None
-
-
-def open_robot(mission: Mission, operator: Operator | None = None, realtime: bool = False) -> Robot:
-    """The simulator (default) or the hardware the mission's `hardware:` section names."""
-    operator = operator or Operator()
-    if mission.robot == "sim":
-        from gridbt.hw.sim import make_sim
-
-        sim = make_sim(mission, realtime=realtime)
-        ctx = RobotContext(base=sim.base, camera=sim.camera, clock=sim.clock, operator=operator,
-                           camera_model=sim.camera_model)
-        return Robot(ctx, truth=sim.true_pose, tape_node=sim.node_position, close=sim.close,
-                     sim=sim)
-    from gridbt.hw.factory import open_hardware
-    from gridbt.hw.sim import load_camera_model
-
-    model = load_camera_model(mission.calibration)
-    x, y = mission.grid.position(mission.start.node)
-    hw = open_hardware(mission.hardware, start_pose=Pose(x, y, float(mission.start.heading or 0.0)),
-                       camera_resolution=tuple(model.resolution),
-                       calibration_name=str(mission.calibration or "the built-in lab calibration"))
-    ctx = RobotContext(base=hw.base, camera=hw.camera, clock=hw.clock, operator=operator,
-                       camera_model=model)
-    return Robot(ctx, close=hw.close)
+__all__ = ["RunOptions", "make_simulator", "open_robot", "run_mission", "sigint_quits"]
 
 
 @contextlib.contextmanager
@@ -63,7 +34,7 @@ def sigint_quits(operator: Operator) -> Iterator[None]:
     try:
         previous = signal.getsignal(signal.SIGINT)
 
-        def handler(signum, frame):
+        def handler(signum: int, frame: FrameType | None) -> None:
             if operator.quit_requested:
                 raise KeyboardInterrupt
             operator.quit()
@@ -95,10 +66,10 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
     operator = options.operator or Operator()
     # bad input in the route (a diagonal edge, a heading off the compass) is exit 2 before
     # anything moves; an unreachable goal is the tree's to report
-    planner_for(mission)(mission.start.node, mission.start.heading)
+    plan_route(mission, mission.start.node, mission.start.heading, ties=False)
     trace = open_trace(options.trace)
     robot = open_robot(mission, operator, realtime=options.realtime)
-    for warning in getattr(robot.sim, "warnings", None) or []:
+    for warning in robot.warnings:
         print(f"gridbt: warning: {warning}", file=sys.stderr)
     try:
         tree = build_tree(mission)
@@ -137,10 +108,11 @@ def run_picture(mission: Mission, ex: Executive, truth: bool) -> Any:
                         ex.cross_track_at if truth else ex.line_offset_mm,
                         "cross-track (ground truth)" if truth else "line offset (camera)")
     return RunPicture(
-        mission.grid, routes, ex.path if truth else ex.odom_path, ex.event_log, xy,
+        mission.grid.with_blocked(ex.blocked_edges), routes,
+        ex.path if truth else ex.odom_path, ex.event_log, xy,
         title=f"{mission.name}: {ex.status.name}"
         + (f" ({ex.outcome.reason})" if ex.outcome.reason else ""),
         driven_label="driven (ground truth)" if truth else "driven (odometry)",
-        obstacles=list(getattr(mission, "obstacles", None) or []),
+        obstacles=list(mission.obstacles),
         last_abandoned=ex.outcome.reason == "no route", start=mission.start.node,
         goal=mission.goal.node, timeline=timeline, start_time=t0)

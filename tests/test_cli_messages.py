@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 
 from gridbt.cli import build_parser, main
+from tests.conftest import mission_path
 
 ROOT = Path(__file__).resolve().parents[1]
-LAB = "missions/lab_a_to_i.yaml"
+LAB = mission_path("lab_a_to_i")
 
 
 def gridbt(*argv: str) -> subprocess.CompletedProcess:

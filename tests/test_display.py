@@ -28,6 +28,7 @@ from gridbt.executive import OperatorScript
 from gridbt.grid import Grid
 from gridbt.mission import load_mission
 from gridbt.runner import RunOptions, run_mission
+from tests.conftest import mission_path
 
 GOLDEN = Path(__file__).parent / "golden"
 SIZES = [(80, 24), (120, 40), (160, 50)]
@@ -61,7 +62,7 @@ def plain(screen: Text) -> str:
 
 @pytest.fixture(scope="module")
 def lab_shots():
-    summary, out = shots("missions/lab_a_to_i.yaml", [7.0, 12.0])
+    summary, out = shots(mission_path("lab_a_to_i"), [7.0, 12.0])
     assert summary.reason == "quit" and len(out) == 2
     return out
 
@@ -104,7 +105,7 @@ def test_golden_screens(lab_shots):
 
 
 def test_paused_screen_keeps_finished_motions_done():
-    summary, out = shots("missions/lab_a_to_i.yaml", [7.5], script=[(7.0, "pause")])
+    summary, out = shots(mission_path("lab_a_to_i"), [7.5], script=[(7.0, "pause")])
     assert summary.reason == "quit"
     active, _, screens, _ = out[0]
     assert active == "Hold still"
@@ -117,7 +118,7 @@ def test_paused_screen_keeps_finished_motions_done():
 
 
 def test_replanned_route_is_the_one_shown():
-    summary, out = shots("missions/lab_obstacle_dg.yaml", [12.0])
+    summary, out = shots(mission_path("lab_obstacle_dg"), [12.0])
     assert summary.replans == 1
     _, _, screens, _ = out[0]
     for size, screen in screens.items():
@@ -128,7 +129,7 @@ def test_replanned_route_is_the_one_shown():
 
 
 def test_small_screens_fold_the_route_into_counts():
-    summary, out = shots("missions/floor10x10_obstacles.yaml", [40.0])
+    summary, out = shots(mission_path("floor10x10_obstacles"), [40.0])
     active, battery, screens, _ = out[0]
     text = plain(screens[(80, 24)])
     assert active in text and f"battery {battery:.2f} V" in text
@@ -143,7 +144,7 @@ def test_sketch_labels_rows_and_columns():
     assert [ln.split()[0] for ln in lines[:-1]] == [f"r{i}" for i in range(9, -1, -1)]
     assert lines[-1].split() == [f"c{j}" for j in range(10)]
     assert "●" in text and "r9c" not in text
-    lab = load_mission("missions/lab_a_to_i.yaml").grid
+    lab = load_mission(mission_path("lab_a_to_i")).grid
     lines = grid_sketch(lab, ["A", "D", "G", "H", "I"], {"A"}, (0.0, 500.0)).plain.split("\n")
     assert lines[0].split()[:2] == ["2", "G─────H─────I"]
     assert lines[-2].split()[:2] == ["0", "A─────B─────C"] and lines[-1].split() == ["0", "1", "2"]
@@ -151,7 +152,7 @@ def test_sketch_labels_rows_and_columns():
 
 def test_live_display_draws_on_a_console():
     py_trees.blackboard.Blackboard.clear()
-    mission = load_mission("missions/lab_a_to_i.yaml")
+    mission = load_mission(mission_path("lab_a_to_i"))
     display = LiveDisplay(fps=1000.0, size=(80, 24))
     drawn = []
 
@@ -171,7 +172,7 @@ def test_live_display_draws_on_a_console():
 
 def test_screen_text_is_plain():
     py_trees.blackboard.Blackboard.clear()
-    mission = load_mission("missions/lab_a_to_i.yaml")
+    mission = load_mission(mission_path("lab_a_to_i"))
     seen = []
     run_mission(mission, RunOptions(observers=[
         OperatorScript([(3.0, "quit")]),

@@ -14,8 +14,8 @@ import pytest
 import requests
 from requests.auth import HTTPBasicAuth, HTTPDigestAuth
 
+from gridbt.compose import make_simulator
 from gridbt.hw.emulators import Ea09Emulator, SimBridge, VapixEmulator
-from gridbt.hw.sim import make_sim
 from gridbt.mission import load_mission
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -245,7 +245,7 @@ def test_camera_latency_and_error_injection() -> None:
 
 # ----- coupling -----
 def test_sim_bridge_moves_the_simulated_robot() -> None:
-    bridge = SimBridge(make_sim(load_mission(LAB)))
+    bridge = SimBridge(make_simulator(load_mission(LAB)))
     start = bridge.sim.true_pose()
     ticks0 = bridge.sensors()["positions"]
     from gridbt.kinematics import wheel_rpm

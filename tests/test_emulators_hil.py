@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from gridbt import cli
+from gridbt.compose import make_simulator
 from gridbt.hw.emulators import EmulatedRobot
-from gridbt.hw.sim import make_sim
 from gridbt.mission import load_mission
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,7 +37,7 @@ def robot(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
     password = "hil-" + secrets.token_hex(8)
     monkeypatch.setenv(ENV, password)
     before = set(threading.enumerate())
-    with EmulatedRobot(make_sim(load_mission(LAB)), base=request.param,
+    with EmulatedRobot(make_simulator(load_mission(LAB)), base=request.param,
                        password=password) as rob:
         yield rob, password
     end = time.monotonic() + 3.0

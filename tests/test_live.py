@@ -16,8 +16,9 @@ from websockets.sync.client import connect
 from gridbt import cli
 from gridbt.recording import TOPICS
 from tests import foxglove_wire as wire
+from tests.conftest import mission_path
 
-LAB = "missions/lab_a_to_i.yaml"
+LAB = mission_path("lab_a_to_i")
 SUBPROTOCOL = "foxglove.sdk.v1"
 
 

@@ -13,6 +13,7 @@ import pytest
 from gridbt.mission import load_mission
 from gridbt.plot import figure_run, time_marks
 from gridbt.runner import RunOptions, run_mission, run_picture
+from tests.conftest import mission_path
 
 
 def run(path: str):
@@ -24,7 +25,7 @@ def run(path: str):
 
 @pytest.fixture(scope="module")
 def replanned():
-    summary, ex, pic = run("missions/lab_obstacle_dg.yaml")
+    summary, ex, pic = run(mission_path("lab_obstacle_dg"))
     assert summary.status == "SUCCESS" and summary.replans == 1
     fig = figure_run(pic)
     yield ex, pic, fig
@@ -84,7 +85,7 @@ def test_abandoned_routes_are_drawn_dashed(replanned):
 
 
 def test_a_last_plan_given_up_is_abandoned_too():
-    summary, _, pic = run("missions/lab_boxed_in.yaml")
+    summary, _, pic = run(mission_path("lab_boxed_in"))
     assert summary.reason == "no route" and len(pic.routes) == 2 and pic.last_abandoned
     fig = figure_run(pic)
     texts = legend_texts(fig.axes[0])

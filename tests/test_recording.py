@@ -14,8 +14,9 @@ from gridbt import cli
 from gridbt.recording import TOPICS, parse_listen
 from gridbt.tracing import TreeState
 from tests import foxglove_wire as wire
+from tests.conftest import mission_path
 
-DG = "missions/lab_obstacle_dg.yaml"
+DG = mission_path("lab_obstacle_dg")
 
 
 def read_mcap(path):
@@ -166,14 +167,14 @@ def test_listen_address(text, expect):
     (["--mcap", "/nonexistent-dir/run.mcap"], "no such directory"),
 ])
 def test_bad_recording_flags_are_exit_2_before_anything_moves(args, needle, capsys):
-    assert cli.main(["run", "missions/lab_a_to_i.yaml", *args]) == 2
+    assert cli.main(["run", mission_path("lab_a_to_i"), *args]) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err and err.count("\n") == 1
 
 
 def test_a_run_that_never_starts_leaves_no_mcap(tmp_path, capsys):
     out = tmp_path / "run.mcap"
-    rc = cli.main(["run", "missions/lab_a_to_i.yaml", "--mcap", str(out),
+    rc = cli.main(["run", mission_path("lab_a_to_i"), "--mcap", str(out),
                    "--trace", "/nonexistent-dir/t.jsonl"])
     assert rc == 2 and not out.exists()
 

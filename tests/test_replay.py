@@ -12,8 +12,9 @@ from gridbt import cli
 from gridbt.replay.gif import write_gif
 from gridbt.replay.page import page_data, render_page
 from gridbt.replay.run import event_text, load_trace
+from tests.conftest import mission_path
 
-DG = "missions/lab_obstacle_dg.yaml"
+DG = mission_path("lab_obstacle_dg")
 
 
 @pytest.fixture

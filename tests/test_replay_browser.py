@@ -11,6 +11,7 @@ import pytest
 
 from gridbt import cli
 from tests import browser
+from tests.conftest import mission_path
 
 pytestmark = [
     pytest.mark.slow,
@@ -19,7 +20,7 @@ pytestmark = [
                               " them)"),
 ]
 
-LAB = "missions/lab_a_to_i.yaml"
+LAB = mission_path("lab_a_to_i")
 CATCH_ERRORS = """
 window.__errors = [];
 window.addEventListener('error', e => window.__errors.push(String(e.message)));

@@ -10,6 +10,7 @@ from py_trees.common import Status
 from gridbt.mission import load_mission
 from gridbt.runner import RunOptions, run_mission
 from gridbt.tracing import TreeState, TreeTrace, walk
+from tests.conftest import mission_path
 
 
 def live_view(root) -> list[tuple[str, int, str]]:
@@ -59,7 +60,7 @@ def test_replaced_subtree_is_recorded_added_and_removed():
 
 def test_trace_rebuilds_the_live_tree_at_every_tick_through_a_replan(tmp_path):
     py_trees.blackboard.Blackboard.clear()
-    mission = load_mission("missions/lab_obstacle_dg.yaml")
+    mission = load_mission(mission_path("lab_obstacle_dg"))
     trace = tmp_path / "trace.jsonl"
     seen: list[list[tuple[str, int, str]]] = []
     summary, ex = run_mission(mission, RunOptions(

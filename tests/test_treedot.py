@@ -12,8 +12,9 @@ from gridbt.cli import main
 from gridbt.mission import load_mission
 from gridbt.runner import RunOptions, run_mission
 from gridbt.treedot import STATUS_FILL, tree_dot
+from tests.conftest import mission_path
 
-LAB = "missions/lab_a_to_i.yaml"
+LAB = mission_path("lab_a_to_i")
 
 
 def nodes(graph):
@@ -32,7 +33,7 @@ def test_before_a_run_kinds_are_words(capsys):
 
 def test_after_a_run_nodes_are_coloured_by_status(tmp_path):
     py_trees.blackboard.Blackboard.clear()
-    mission = load_mission("missions/lab_obstacle_dg.yaml")
+    mission = load_mission(mission_path("lab_obstacle_dg"))
     summary, ex = run_mission(mission, RunOptions())
     assert summary.status == "SUCCESS"
     got = nodes(tree_dot(ex.tree.root, statuses=True))
@@ -48,7 +49,7 @@ def test_after_a_run_nodes_are_coloured_by_status(tmp_path):
 
 def test_run_dot_writes_the_final_tree(tmp_path):
     out = tmp_path / "final.dot"
-    assert main(["run", "missions/lab_obstacle_dg.yaml", "--no-display", "--dot", str(out)]) == 0
+    assert main(["run", mission_path("lab_obstacle_dg"), "--no-display", "--dot", str(out)]) == 0
     text = out.read_text()
     assert "Follow line D→E" in text and "Follow line A→D" not in text
     assert "fillcolor=palegreen" in text

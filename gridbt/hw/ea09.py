@@ -320,7 +320,7 @@ def decode_reply(frame: bytes) -> Reply:
         slave_adc=slaves,
         misc_in=misc,  # type: ignore[arg-type]
         speed=speed,  # type: ignore[arg-type]
-        position=position,  # type: ignore[arg-type]
+        position=position,
         digital_inputs=(frame[s0 + 16] & 0x0F) | ((frame[s1 + 16] & 0x0F) << 4),
         bumper=bool(frame[s0 + 16] & 0x10),
         time=struct.unpack_from("<I", frame, s0 + 17)[0],
