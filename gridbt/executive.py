@@ -22,15 +22,14 @@ from gridbt.behaviours.context import (
     FRAME,
     LINE,
     MOTIONS,
-    NAV,
-    OBSTACLE,
-    OUTCOME,
     PLAN,
     REPLANS,
+    RUN_KEYS,
     SENSORS,
     NavState,
     Outcome,
     RobotContext,
+    first_values,
 )
 from gridbt.errors import GridbtError
 from gridbt.hw.interfaces import Pose, SensorFrame
@@ -40,8 +39,6 @@ from gridbt.observation import LineObservation
 if TYPE_CHECKING:
     from gridbt.tree import MissionTree
 
-#: The blackboard keys this run owns; `setup()` gives each its first value.
-RUN_KEYS = (SENSORS, FRAME, LINE, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE, BLOCKED, REPLANS)
 
 #: A tick observer: called after every tick with the executive (live display, tests).
 Observer = Callable[["Executive"], None]
@@ -132,10 +129,7 @@ class Executive:
         Whatever an earlier run left on the blackboard is overwritten here: the run starts
         from the mission alone (no blocked edges, no progress, no re-plans).
         """
-        first: dict[str, Any] = {
-            SENSORS: None, FRAME: None, LINE: None, NAV: self.nav, OUTCOME: self.outcome,
-            PLAN: None, MOTIONS: [], OBSTACLE: None, BLOCKED: frozenset(), REPLANS: 0,
-        }
+        first = first_values(self.nav, self.outcome)
         for key in RUN_KEYS:
             self.bb.set(key, first[key])
         self.mtree.context = self.context

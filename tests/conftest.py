@@ -1,4 +1,5 @@
-"""Shared fixtures and the repository's paths (absolute: the tests run from any directory)."""
+"""Shared fixtures (on gridbt.testing, whose pytest plugin adds `robot`, `fake_base`, ...) and
+the repository's paths (absolute: the tests run from any directory)."""
 
 from __future__ import annotations
 
@@ -11,26 +12,17 @@ from typing import Any
 
 import py_trees
 import pytest
-from py_trees.common import Access
 
-from gridbt.behaviours.context import (
-    BLOCKED,
-    FRAME,
-    LINE,
-    MOTIONS,
-    NAV,
-    OBSTACLE,
-    OUTCOME,
-    PLAN,
-    REPLANS,
-    SENSORS,
-    NavState,
-    Operator,
-    Outcome,
-    RobotContext,
-)
+from gridbt.behaviours.context import SENSORS, NavState, RobotContext
 from gridbt.mission import Mission, load_mission
-from tests.fakes import FakeBase, FakeCamera, FakeClock
+from gridbt.testing import (
+    FakeBase,
+    VirtualClock,
+    blackboard_client,
+    reset_blackboard,
+    robot_context,
+    sense,
+)
 
 #: The repository and what tests read from it.
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,19 +55,18 @@ def no_leaked_threads() -> Iterator[None]:
 
 @dataclass
 class Rig:
-    """A behaviour's world without a tree: fakes, a RobotContext and the run's blackboard keys
-    (first values as the executive writes them)."""
+    """A behaviour's world without a tree (gridbt.testing): fakes, a RobotContext and the run's
+    blackboard keys with a run's first values."""
 
-    clock: FakeClock
+    clock: VirtualClock
     base: FakeBase
     camera: Any
     ctx: RobotContext
     bb: py_trees.blackboard.Client
 
     def sense(self) -> None:
-        """Put the base's reading (and, with a camera, a frame) on the blackboard."""
-        self.bb.set(SENSORS, self.base.read())
-        self.bb.set(FRAME, self.camera.grab())
+        """Put the base's reading and a camera frame on the blackboard."""
+        sense(self.ctx)
 
     def setup(self, *behaviours: py_trees.behaviour.Behaviour) -> None:
         """Hand the context to behaviours (and their children)."""
@@ -88,27 +79,18 @@ class Rig:
 def rig_factory() -> Iterator[Callable[..., Rig]]:
     """make(base=None, camera=None, nav=NavState("A", 90), camera_model=None) -> Rig; the
     blackboard is cleared before and after."""
-    py_trees.blackboard.Blackboard.clear()
 
     def make(base: FakeBase | None = None, camera: Any = None, nav: NavState | None = None,
              camera_model: Any = None) -> Rig:
-        clock = base.clock if base is not None else FakeClock()
-        base = base if base is not None else FakeBase(clock)
-        camera = camera if camera is not None else FakeCamera(clock)
-        ctx = RobotContext(base=base, camera=camera, clock=clock, operator=Operator(),
-                           camera_model=camera_model)
-        bb = py_trees.blackboard.Client(name="rig")
-        first: dict[str, Any] = {
-            SENSORS: base.read(), FRAME: None, LINE: None, NAV: nav or NavState("A", 90.0),
-            OUTCOME: Outcome(), PLAN: None, MOTIONS: [], OBSTACLE: None,
-            BLOCKED: frozenset(), REPLANS: 0}
-        for key, value in first.items():
-            bb.register_key(key, access=Access.WRITE)
-            bb.set(key, value)
-        return Rig(clock, base, camera, ctx, bb)
+        ctx = robot_context(base, camera, camera_model=camera_model, nav=nav)
+        assert isinstance(ctx.base, FakeBase) and isinstance(ctx.clock, VirtualClock)
+        bb = blackboard_client("rig")
+        bb.set(SENSORS, ctx.base.read())
+        return Rig(ctx.clock, ctx.base, ctx.camera, ctx, bb)
 
+    reset_blackboard()
     yield make
-    py_trees.blackboard.Blackboard.clear()
+    reset_blackboard()
 
 
 @pytest.fixture

@@ -19,15 +19,16 @@ from gridbt.behaviours.obstacles import (
 from gridbt.hw.interfaces import Pose
 from gridbt.mission import load_mission
 from gridbt.routing import route_planner
+from gridbt.testing import FakeBase, VirtualClock
 from tests.conftest import LAB
-from tests.fakes import FakeClock, KinematicBase
 
 
 @pytest.fixture
 def obstacle_rig(rig_factory):
     mission = load_mission(LAB)
     nav = NavState("D", 90.0, edge=("D", "G"), edge_travelled_mm=400.0, last_node="D")
-    rig = rig_factory(base=KinematicBase(FakeClock(), pose=Pose(0.0, 1400.0, 90.0)), nav=nav)
+    rig = rig_factory(base=FakeBase(VirtualClock(), pose=Pose(0.0, 1400.0, 90.0),
+                                    kinematic=True), nav=nav)
     installed: list[list[str]] = []
     guard = ObstacleAhead(mission.grid, 0.25, 3, 185.0)
     avoid = avoid_obstacle(mission.grid, route_planner(mission),

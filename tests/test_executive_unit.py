@@ -13,8 +13,8 @@ from gridbt.behaviours.context import Operator, RobotContext
 from gridbt.errors import BaseError
 from gridbt.executive import Executive, point_line_distance
 from gridbt.mission import load_mission
+from gridbt.testing import FakeBase, FakeCamera, VirtualClock
 from tests.conftest import LAB
-from tests.fakes import FakeBase, FakeCamera, FakeClock
 
 
 class Scripted(py_trees.behaviour.Behaviour):
@@ -54,7 +54,7 @@ def mission(lab):
 
 
 def run(mission, final, n=5, base_kw=None):
-    clock = FakeClock()
+    clock = VirtualClock()
     base = FakeBase(clock, **(base_kw or {}))
     ctx = RobotContext(base=base, camera=FakeCamera(clock), clock=clock, operator=Operator())
     trace = io.StringIO()
@@ -86,7 +86,7 @@ def test_exception_in_a_behaviour_stops_and_fails_cleanly(mission):
 
 
 def test_hardware_error_reading_sensors_fails_with_its_message(mission):
-    clock = FakeClock()
+    clock = VirtualClock()
     base = FakeBase(clock, fail_read=BaseError("I/O board not responding on /dev/pts/9 for 500 ms"))
     ctx = RobotContext(base=base, camera=FakeCamera(clock), clock=clock)
     ex = Executive(mission, FakeTree(Scripted(5, Status.SUCCESS)), ctx)

@@ -29,7 +29,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (2, ("gridbt.mission", "gridbt.routing")),
     (3, ("gridbt.behaviours", "gridbt.skills")),
     (4, ("gridbt.tree", "gridbt.executive", "gridbt.scoring", "gridbt.display")),
-    (5, ("gridbt.compose", "gridbt.runner")),
+    (5, ("gridbt.compose", "gridbt.runner", "gridbt.testing")),
     (6, ("gridbt.cli", "gridbt.__main__", "gridbt.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.
@@ -82,7 +82,8 @@ def layer(module: str) -> int:
     best: tuple[int, int] | None = None  # (prefix length, layer)
     for rank, prefixes in LAYERS:
         for prefix in prefixes:
-            if module == prefix or module.startswith(prefix + "."):
+            # the package itself is no prefix: each module must be placed
+            if module == prefix or (prefix != "gridbt" and module.startswith(prefix + ".")):
                 if best is None or len(prefix) > best[0]:
                     best = (len(prefix), rank)
     assert best is not None, f"{module} is in no layer: add it to LAYERS"

@@ -15,8 +15,8 @@ from gridbt.mission import load_mission
 from gridbt.routing import route_planner
 from gridbt.skills.follow_line import FollowLine
 from gridbt.skills.turn import Turn
+from gridbt.testing import FakeBase, TapeCamera, VirtualClock
 from tests.conftest import LAB
-from tests.fakes import FakeClock, KinematicBase, RenderCamera
 
 # Tape from A (0, 0) north to D (0, 1000) and on to G, plus the crossing D→E.
 TAPE = [[[0, -300], [0, 2000]], [[-300, 1000], [1300, 1000]]]
@@ -24,9 +24,9 @@ TAPE = [[[0, -300], [0, 2000]], [[-300, 1000], [1300, 1000]]]
 
 @pytest.fixture
 def rig(rig_factory):
-    base = KinematicBase(FakeClock(), pose=Pose(0.0, 0.0, 90.0))
+    base = FakeBase(VirtualClock(), pose=Pose(0.0, 0.0, 90.0), kinematic=True)
     model = load_default()
-    r = rig_factory(base=base, camera=RenderCamera(base, model, TAPE), camera_model=model)
+    r = rig_factory(base=base, camera=TapeCamera(base, model, TAPE), camera_model=model)
     return r.clock, r.base, r.camera, r.ctx, r.bb
 
 

@@ -145,6 +145,16 @@ class RobotBehaviour(py_trees.behaviour.Behaviour):
         return self._context is not None
 
 
+#: The blackboard keys a run owns, in the order the executive writes them before the first tick.
+RUN_KEYS = (SENSORS, FRAME, LINE, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE, BLOCKED, REPLANS)
+
+
+def first_values(nav: NavState, outcome: Outcome | None = None) -> dict[str, Any]:
+    """The value each run key starts with: nothing sensed, planned, blocked or done yet."""
+    return {SENSORS: None, FRAME: None, LINE: None, NAV: nav, OUTCOME: outcome or Outcome(),
+            PLAN: None, MOTIONS: [], OBSTACLE: None, BLOCKED: frozenset(), REPLANS: 0}
+
+
 #: What each blackboard key holds (for readers of the trace and of plugins).
 KEY_TYPES: dict[str, str] = {
     SENSORS: "SensorFrame", FRAME: "Frame | None", LINE: "LineObservation | None",

@@ -442,6 +442,15 @@ class EA09Base:
             self._set = (float(vx), float(vy), float(omega))
             self._set_at = self.clock.now()
 
+    def set_output(self, n: int, on: bool) -> None:
+        """Switch digital output n (0-7); the next request (sent at once) carries it."""
+        if not 0 <= n <= 7:
+            raise ValueError(f"digital output {n} is not 0-7")
+        with self._lock:
+            mask = self.digital_outputs | (1 << n) if on else self.digital_outputs & ~(1 << n)
+            self.digital_outputs = mask & 0xFF
+        self._wake.set()
+
     def stop(self) -> None:
         """Zero velocity now: the next request (sent at once) asks for zero speed."""
         with self._lock:

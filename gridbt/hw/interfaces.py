@@ -89,6 +89,13 @@ class Base(Protocol):
 
 
 @runtime_checkable
+class DigitalOutputs(Protocol):
+    """A base with switchable digital outputs (the Robotino's I/O board has 8, numbered 0-7)."""
+
+    def set_output(self, n: int, on: bool) -> None: ...
+
+
+@runtime_checkable
 class Camera(Protocol):
     """A camera that returns the newest frame (may block for the capture latency)."""
 

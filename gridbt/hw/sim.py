@@ -210,6 +210,8 @@ class Simulator:
         self._distance_mm = 0.0
         self.bumper = False
         self.collided = False
+        self.digital_outputs = 0                              # bit n = output n on
+        self.output_log: list[tuple[float, int, bool]] = []   # (t, output, on) as switched
         self.clock.attach(self._advance)
         self.camera = SimCamera(self)
         self.base = SimBase(self)
@@ -425,6 +427,15 @@ class SimBase:
     def stop(self) -> None:
         """Zero velocity now."""
         self._sim.command(0.0, 0.0, 0.0)
+
+    def set_output(self, n: int, on: bool) -> None:
+        """Switch digital output n (0-7): logged in `Simulator.output_log` as (t, n, on)."""
+        if not 0 <= n <= 7:
+            raise BaseError(f"sim base: digital output {n} is not 0-7")
+        sim = self._sim
+        sim.digital_outputs = (sim.digital_outputs | (1 << n)) if on \
+            else (sim.digital_outputs & ~(1 << n))
+        sim.output_log.append((round(sim.clock.now(), 4), n, bool(on)))
 
     def close(self) -> None:
         """Stop and refuse further set-points."""
