@@ -23,6 +23,7 @@ from gridbt.hw.config import HardwareConfig
 from gridbt.hw.simconfig import Obstacle, SimConfig
 from gridbt.observation import VisionConfig
 from gridbt.planning import PLANNERS, planner_named
+from gridbt.plugins import Behaviours, BehavioursConfig, resolve
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 ROBOTS = ("sim", "robotino")
@@ -123,6 +124,7 @@ class Mission:
     sim: SimConfig = field(default_factory=SimConfig)
     vision: VisionConfig = field(default_factory=VisionConfig)
     replan: ReplanConfig = field(default_factory=ReplanConfig)
+    behaviours: Behaviours = field(default_factory=Behaviours)
     obstacles: list[Obstacle] = field(default_factory=list)
     calibration: Path | None = None
     source: Path | None = None
@@ -142,6 +144,7 @@ SECTIONS: dict[str, type] = {
     "sim": SimConfig,
     "vision": VisionConfig,
     "replan": ReplanConfig,
+    "behaviours": BehavioursConfig,
 }
 
 #: The keys outside the sections: key -> (type, default, doc), for the mission reference.
@@ -230,6 +233,7 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
                                 for k, cls in SECTIONS.items()}
     sections["obstacles"] = schema.convert(list[Obstacle], data.get("obstacles") or [],
                                            "obstacles")
+    sections["behaviours"] = resolve(sections["behaviours"], base, grid)
     return Mission(name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
                    calibration=calibration, source=source, **sections)
 

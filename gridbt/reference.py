@@ -16,8 +16,10 @@ import typing
 from collections.abc import Iterator
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
+from gridbt.behaviours import node_actions
 from gridbt.hw.simconfig import Obstacle
 from gridbt.mission import CORE_KEYS, SECTIONS
+from gridbt.plugins import BUILTINS
 
 HEADER = """# Mission reference
 
@@ -56,6 +58,11 @@ def type_name(tp: Any) -> str:
     if origin is list:
         (item,) = get_args(tp) or (Any,)
         return f"list of {type_name(item)}"
+    if origin is dict:
+        kt, vt = get_args(tp) or (Any, Any)
+        return f"mapping of {type_name(kt)} to {type_name(vt)}"
+    if tp is Any:
+        return "any"
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         return "mapping"
     return getattr(tp, "__name__", str(tp))
@@ -101,8 +108,11 @@ def rows(cls: type, prefix: str) -> Iterator[tuple[str, str, str, str, str]]:
         tp = hints[f.name]
         key = f"{prefix}.{f.name}" if prefix else f.name
         item = _list_item(tp)
+        value = _dict_item(tp)
         if item is not None:
             nested.append((f"{key}[]", item))
+        elif value is not None:
+            nested.append((f"{key}.NODE[]", value))
         elif dataclasses.is_dataclass(tp) and isinstance(tp, type):
             nested.append((key, tp))
         yield key, type_name(tp), default_text(f), bounds_text(f), doc_text(f, tp)
@@ -116,6 +126,15 @@ def _list_item(tp: Any) -> type | None:
         args = get_args(tp)
         if args and dataclasses.is_dataclass(args[0]) and isinstance(args[0], type):
             return args[0]
+    return None
+
+
+def _dict_item(tp: Any) -> type | None:
+    """The dataclass the lists of a mapping field hold (`at_nodes: {NODE: [...]}`)."""
+    if get_origin(tp) is dict:
+        args = get_args(tp)
+        if len(args) == 2:
+            return _list_item(args[1])
     return None
 
 
@@ -136,6 +155,10 @@ def reference() -> str:
     for key, cls in SECTIONS.items():
         lines += [f"## `{key}:`", "", (cls.__doc__ or "").strip().splitlines()[0], ""]
         _table(lines, list(rows(cls, key)))
+    for use, target in BUILTINS.items():
+        action = getattr(node_actions, target.rpartition(":")[2])
+        lines += [f"### `use: {use}`", "", " ".join((action.__doc__ or "").split()), ""]
+        _table(lines, list(rows(action.Config, "args")))
     return "\n".join(lines).rstrip() + "\n"
 
 

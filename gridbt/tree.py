@@ -8,15 +8,19 @@ Mission (Sequence, memory)
 │   ├── Quit guard:      Quit requested? → Safe stop (quit)
 │   ├── Pause:           Paused? → Hold still
 │   ├── Obstacle guard:  Obstacle ahead? → Avoid obstacle (wait, block, back off, re-plan)
-│   └── Route (Sequence, memory): Follow line A→D, Turn right at G, …
+│   └── Route (Sequence, memory): Follow line A→D, Turn right at G, …, At H, …
 └── At goal I?
 
 The guards are re-checked every tick, highest first; the first that holds takes the tick
-(and, for a safe stop, ends the mission). Re-planning replaces the Route subtree in place
-(`MissionTree.install`).
+(and, for a safe stop, ends the mission). Plugin guards (`behaviours.guards`) go where
+their `priority:` puts them, each as `X guard: X → Safe stop (reason)`. After a motion
+that arrives at a node with `behaviours.at_nodes`, the Route has an "At NODE" step that
+runs them. Re-planning replaces the Route subtree in place (`MissionTree.install`).
 """
 
 from __future__ import annotations
+
+import uuid
 
 import py_trees
 from py_trees.composites import Selector, Sequence
@@ -28,8 +32,10 @@ from gridbt.behaviours.obstacles import BumperContact, ObstacleAhead, avoid_obst
 from gridbt.behaviours.route import PlanRoute
 from gridbt.mission import Mission
 from gridbt.motions import Motion
+from gridbt.plugins import GuardSpec
 from gridbt.routing import RoutePlanner, route_planner
-from gridbt.skills.base import Skill
+from gridbt.skills.at_node import NodeActions
+from gridbt.skills.base import RouteStep, Skill
 from gridbt.skills.follow_line import FollowLine
 from gridbt.skills.turn import Turn
 
@@ -50,11 +56,62 @@ def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
                 mission.vision, name=f"{TURN_WORDS[motion.kind]} at {motion.node}")
 
 
-def build_route(motions: list[Motion], mission: Mission) -> Sequence:
-    """The Route subtree: one skill per motion, in order, with memory."""
-    route = Sequence("Route", memory=True)
-    route.add_children([skill_for(i, m, mission) for i, m in enumerate(motions)])
-    return route
+class Route(Sequence):
+    """The Route (Sequence, memory): route steps in order, each with its own index.
+
+    Only RouteSteps (skills, node actions) may be members: an interrupted sequence starts
+    again from its first child, and a RouteStep that is done succeeds at once, so the route
+    carries on where it stopped; anything else would run again after every pause.
+    """
+
+    def __init__(self, steps: list[py_trees.behaviour.Behaviour] | None = None) -> None:
+        super().__init__("Route", memory=True)
+        self.add_children(steps or [])
+
+    def add_child(self, child: py_trees.behaviour.Behaviour) -> uuid.UUID:
+        if not isinstance(child, RouteStep):
+            raise TypeError(
+                f"Route member {child.name!r} ({type(child).__name__}) is not a route step: "
+                "every member of the Route must be a Skill or NodeActions with its own "
+                "index, or it runs again after a pause (wrap actions in NodeActions)")
+        taken = {c.index for c in self.children if isinstance(c, RouteStep)}
+        if child.index in taken:
+            raise TypeError(f"Route member {child.name!r} has index {child.index}, which "
+                            "another step of the Route has already")
+        return super().add_child(child)
+
+
+def plugin_guard(spec: GuardSpec) -> Sequence:
+    """A plugin guard: its condition, then a safe stop with the entry's reason."""
+    return Sequence(f"{spec.name} guard", memory=False,
+                    children=[spec.build(), SafeStop(spec.reason)])
+
+
+def place_guards(builtin: list[tuple[str, py_trees.behaviour.Behaviour]],
+                 plugins: tuple[GuardSpec, ...]) -> list[py_trees.behaviour.Behaviour]:
+    """The built-in guards (by name, in priority order) with the plugin guards placed as
+    their `priority:` says; several in one place keep the file's order."""
+    first = [plugin_guard(g) for g in plugins if g.placement[0] == "first"]
+    last = [plugin_guard(g) for g in plugins if g.placement[0] == "last"]
+    out: list[py_trees.behaviour.Behaviour] = list(first)
+    for name, guard in builtin:
+        out += [plugin_guard(g) for g in plugins if g.placement == ("before", name)]
+        out.append(guard)
+        out += [plugin_guard(g) for g in plugins if g.placement == ("after", name)]
+    return out + last
+
+
+def build_route(motions: list[Motion], mission: Mission) -> Route:
+    """The Route subtree: one skill per motion, in order; after a motion that arrives at a
+    node with actions (`behaviours.at_nodes`), a NodeActions step for them."""
+    steps: list[py_trees.behaviour.Behaviour] = []
+    for m in motions:
+        steps.append(skill_for(len(steps), m, mission))
+        if m.kind == "S" and m.edge is not None:
+            specs = mission.behaviours.actions_at(m.edge[1])
+            if specs:
+                steps.append(NodeActions(len(steps), m.edge[1], [s.build() for s in specs]))
+    return Route(steps)
 
 
 class MissionTree:
@@ -87,24 +144,26 @@ class MissionTree:
         else:
             collision = Sequence("Collision guard", memory=False,
                                  children=[CollisionDetected(), SafeStop("collision")])
-        return [
-            collision,
-            Sequence("Battery guard", memory=False,
-                     children=[BatteryLow(guards.battery_min_v, guards.battery_debounce_s),
-                               SafeStop("battery low")]),
-            Sequence("Quit guard", memory=False, children=[QuitRequested(), SafeStop("quit")]),
-            Sequence("Pause", memory=False, children=[Paused(), HoldStill()]),
-            Sequence("Obstacle guard", memory=False, children=[
+        builtin: list[tuple[str, py_trees.behaviour.Behaviour]] = [
+            ("collision", collision),
+            ("battery", Sequence("Battery guard", memory=False, children=[
+                BatteryLow(guards.battery_min_v, guards.battery_debounce_s),
+                SafeStop("battery low")])),
+            ("quit", Sequence("Quit guard", memory=False,
+                              children=[QuitRequested(), SafeStop("quit")])),
+            ("pause", Sequence("Pause", memory=False, children=[Paused(), HoldStill()])),
+            ("obstacle", Sequence("Obstacle guard", memory=False, children=[
                 ObstacleAhead(m.grid, guards.obstacle_m, guards.obstacle_debounce,
                               guards.sensor_radius_mm),
-                avoid("ir", "Avoid obstacle")]),
+                avoid("ir", "Avoid obstacle")])),
         ]
+        return place_guards(builtin, m.behaviours.guards)
 
     @property
-    def route(self) -> Sequence:
+    def route(self) -> Route:
         """The Route subtree now in the tree."""
         route = self.guarded.children[-1]
-        assert isinstance(route, Sequence)
+        assert isinstance(route, Route)
         return route
 
     def install(self, motions: list[Motion], route: list[str]) -> None:

@@ -26,7 +26,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.hw.config", "gridbt.hw.simconfig", "gridbt.behaviours.config")),
     (1, ("gridbt.control", "gridbt.vision", "gridbt.render", "gridbt.motions",
          "gridbt.planning", "gridbt.calibrate", "gridbt.plot", "gridbt.hw")),
-    (2, ("gridbt.mission", "gridbt.routing")),
+    (2, ("gridbt.mission", "gridbt.routing", "gridbt.plugins")),
     (3, ("gridbt.behaviours", "gridbt.skills")),
     (4, ("gridbt.tree", "gridbt.executive", "gridbt.scoring", "gridbt.display")),
     (5, ("gridbt.compose", "gridbt.runner", "gridbt.testing")),

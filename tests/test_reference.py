@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from gridbt import reference
+from gridbt.behaviours import node_actions
 from gridbt.hw.simconfig import Obstacle
 from gridbt.mission import CORE_KEYS, SECTIONS
 from tests.conftest import ROOT
@@ -31,6 +32,8 @@ def keys_of(cls: type, prefix: str) -> set[str]:
             out |= keys_of(tp, key)
         elif args and dataclasses.is_dataclass(args[0]) and isinstance(args[0], type):
             out |= keys_of(args[0], key + "[]")
+        elif len(args) == 2 and dataclasses.is_dataclass(getattr(args[1], "__args__", [0])[0]):
+            out |= keys_of(args[1].__args__[0], key + ".NODE[]")
     return out
 
 
@@ -45,6 +48,8 @@ def test_every_key_is_listed_with_a_doc_string():
     expected = set(CORE_KEYS) | keys_of(Obstacle, "obstacles[]")
     for name, cls in SECTIONS.items():
         expected |= keys_of(cls, name)
+    for action in (node_actions.Wait, node_actions.Snapshot, node_actions.Signal):
+        expected |= keys_of(action.Config, "args")
     listed = {line.split("`")[1] for line in text.splitlines() if line.startswith("| `")}
     assert listed == expected
     undocumented = [line for line in text.splitlines()

@@ -48,7 +48,19 @@ class LineWatcher:
         return obs
 
 
-class Skill(RobotBehaviour):
+class RouteStep:
+    """What every member of the Route is: a step with its own `index` in the route, done
+    once (its index goes to `NavState.done`) and, after a pause, skipped once done.
+
+    A Route member that is not a RouteStep would run again whenever a pause or a guard
+    interrupts the route (py_trees restarts an interrupted sequence from its first child);
+    `gridbt.tree.Route` refuses one.
+    """
+
+    index: int
+
+
+class Skill(RouteStep, RobotBehaviour):
     """A long-running motion of the route with index `index` in its motion list."""
 
     def __init__(self, name: str, index: int, vision: VisionConfig | None = None,
