@@ -35,6 +35,7 @@ def clean_env() -> dict[str, str]:
     return env
 
 
+@pytest.mark.slow  # a pytest in a new process: ~2.5 s
 def test_the_examples_pass_their_own_tests_outside_the_repo(outside):
     p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                         "test_mylab.py"], cwd=outside, capture_output=True, text=True,
