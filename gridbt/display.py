@@ -227,9 +227,12 @@ class StatusMemory:
 
 
 def _kind(node: py_trees.behaviour.Behaviour) -> str:
+    """'Sequence, memory' for a composite (by its py_trees kind, also for a subclass such as
+    the Route), '' for a leaf."""
     if isinstance(node, py_trees.composites.Composite):
         memory = getattr(node, "memory", None)
-        kind = type(node).__name__
+        kind = next((k for k in ("Selector", "Sequence", "Parallel")
+                     if isinstance(node, getattr(py_trees.composites, k))), type(node).__name__)
         return f"{kind}, memory" if memory else (f"{kind}, no memory" if memory is not None
                                                   else kind)
     return ""

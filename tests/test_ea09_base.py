@@ -83,6 +83,19 @@ def test_turn_request_bytes_on_the_wire(base: EA09Base, emu: Ea09Emulator) -> No
     assert wait_for(lambda: emu.raw_requests[-1] == stop, 0.1)
 
 
+def test_digital_outputs_on_the_wire(base: EA09Base, emu: Ea09Emulator) -> None:
+    # block +0 bits 1-4 carry digital outputs: DO0-3 in motor 0's block (request byte 4),
+    # DO4-7 in motor 1's (byte 14); output 5 is bit 2 of byte 14
+    base.set_output(5, True)
+    on = b"REC\x08" + bytes([0x00, 0x02, 0]) + ZERO_PID + bytes([0x04, 0x02, 0]) + ZERO_PID \
+        + bytes([0x00, 0x02, 0]) + ZERO_PID + bytes([0, 0, 0]) + ZERO_PID + b"rec"
+    assert wait_for(lambda: emu.raw_requests[-1] == on)
+    base.set_output(5, False)
+    assert wait_for(lambda: emu.raw_requests[-1][14] == 0x00)
+    with pytest.raises(ValueError):
+        base.set_output(8, True)
+
+
 def test_encoders_become_odometry(emu: Ea09Emulator) -> None:
     with EA09Base(emu.port, start_pose=Pose(1000.0, 0.0, 90.0)) as base:
         start = emu.positions

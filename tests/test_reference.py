@@ -13,6 +13,7 @@ from typing import get_origin
 import pytest
 
 from gridbt import reference
+from gridbt.behaviours import node_actions
 from gridbt.hw.simconfig import Obstacle
 from gridbt.mission import CORE_KEYS, SECTIONS
 from tests.conftest import ROOT
@@ -32,6 +33,8 @@ def keys_of(cls: type, prefix: str) -> set[str]:
             out |= keys_of(tp, key)
         elif get_origin(tp) in (list, tuple) and args and dataclasses.is_dataclass(args[0]):
             out |= keys_of(args[0], key + "[]")
+        elif len(args) == 2 and dataclasses.is_dataclass(getattr(args[1], "__args__", [0])[0]):
+            out |= keys_of(args[1].__args__[0], key + ".NODE[]")
         else:  # one of several sections (hardware.base: ea09, api1 or rest)
             for variant in args:
                 if dataclasses.is_dataclass(variant) and isinstance(variant, type):
@@ -50,6 +53,8 @@ def test_every_key_is_listed_with_a_doc_string():
     expected = set(CORE_KEYS) | keys_of(Obstacle, "obstacles[]")
     for name, cls in SECTIONS.items():
         expected |= keys_of(cls, name)
+    for action in (node_actions.Wait, node_actions.Snapshot, node_actions.Signal):
+        expected |= keys_of(action.Config, "args")
     listed = {line.split("`")[1] for line in text.splitlines() if line.startswith("| `")}
     assert listed == expected
     undocumented = [line for line in text.splitlines()
