@@ -224,9 +224,9 @@ def test_curve_inverse() -> None:
 
 
 def test_bad_lengths_are_refused() -> None:
-    with pytest.raises(ValueError):
+    with pytest.raises(ea09.ProtocolError):
         ea09.decode_reply(b"REC" + bytes(94) + b"rec")
-    with pytest.raises(ValueError):
+    with pytest.raises(ea09.ProtocolError):
         ea09.decode_request(b"REC" + bytes(41) + b"xyz")
 
 

@@ -13,8 +13,11 @@ import pytest
 
 from gridbt.errors import CameraError
 from gridbt.hw.emulators import VapixEmulator, encode_bmp
+from gridbt.hw.images import CorruptFrame, FrameMissed, decode_image
 from gridbt.hw.interfaces import Frame
-from gridbt.hw.vapix import LatestFrameCamera, MjpegReader, VapixCamera, decode_image
+from gridbt.hw.latest import LatestFrameCamera
+from gridbt.hw.mjpeg import MjpegReader
+from gridbt.hw.vapix import VapixCamera
 
 PASSWORD = "pw-" + secrets.token_hex(8)
 
@@ -41,6 +44,7 @@ def camera(emu: VapixEmulator, **kw: object) -> VapixCamera:
     kw.setdefault("user", "root")
     kw.setdefault("password", PASSWORD)
     kw.setdefault("backoff_s", 0.01)
+    kw.setdefault("allow_basic", True)  # the emulator is on plain http (refusal tested below)
     return VapixCamera(emu.url, **kw)  # type: ignore[arg-type]
 
 
@@ -118,7 +122,7 @@ def test_mjpeg_reader_parts(boundary: str, written: bytes, length: bool) -> None
     reader = MjpegReader(stream, boundary, chunk=7)
     got = [reader.next_part(Clock0())[2] for _ in bodies]
     assert got == bodies
-    with pytest.raises(EOFError):
+    with pytest.raises(FrameMissed, match="ended the MJPEG stream"):
         reader.next_part(Clock0())
 
 
@@ -196,7 +200,7 @@ def test_corrupt_images(mode: str) -> None:
         emu.corrupt_next(1)
         assert cam.grab().image.shape == (120, 160, 3)  # one retry heals a single bad image
         emu.corrupt_next(5)
-        with pytest.raises(CameraError, match="corrupt JPEG|corrupt BMP"):
+        with pytest.raises(CorruptFrame, match="corrupt JPEG|truncated BMP"):
             cam.grab()
 
 
@@ -271,12 +275,13 @@ def test_latest_frame_does_not_block() -> None:
 
 def test_latest_frame_reraises_the_background_error() -> None:
     with emulator() as emu:
-        latest = LatestFrameCamera(camera(emu, retries=0), first_timeout_s=2.0)
+        latest = LatestFrameCamera(camera(emu, retries=0), first_timeout_s=2.0, max_age_s=0.5)
         try:
             latest.grab()
             emu.fail_next(500, 1000)
             deadline = time.monotonic() + 2.0
-            with pytest.raises(CameraError, match="HTTP 500"):
+            with pytest.raises(CameraError, match=r"no new frame from the camera for 0\.\d s "
+                               r"\(at most 0\.5 s\) \(last: .*HTTP 500"):
                 while time.monotonic() < deadline:
                     latest.grab()
                     time.sleep(0.01)

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from gridbt.errors import BaseError
 from gridbt.hw.board import BoardBase
 from gridbt.hw.ea09 import HEAD as FRAME_HEAD
-from gridbt.hw.ea09 import REPLY_LEN, REQUEST_LEN, TAIL, encode_request
+from gridbt.hw.ea09 import REPLY_LEN, REQUEST_LEN, TAIL, ProtocolError, encode_request
 from gridbt.hw.interfaces import Clock, Pose
 from gridbt.kinematics import DEFAULT_GEOMETRY, OmniGeometry
 
@@ -50,10 +50,6 @@ INFO_TEXT_LEN = 2000
 IOSTATUS_FRAME = 2          # offset of the reply frame in IOStatus
 IOSTATUS_PASSIVE = 121      # offset of the passive-mode byte in IOStatus
 IOCONTROL_FRAME = 9         # offset of the request frame in IOControl
-
-
-class ProtocolError(BaseError):
-    """The robot sent bytes that are not OpenRobotinoAPI 1 messages."""
 
 
 def encode_message(msg_id: int, payload: bytes = b"") -> bytes:

@@ -15,6 +15,7 @@ import threading
 from gridbt.errors import BaseError
 from gridbt.hw.ea09 import Reply, decode_reply, encode_request
 from gridbt.hw.interfaces import Clock, Pose, SensorFrame, Velocity, WallClock
+from gridbt.hw.setpoints import checked_rpm, checked_velocity
 from gridbt.kinematics import DEFAULT_GEOMETRY, Odometry, OmniGeometry, robot_velocity, wheel_rpm
 
 
@@ -42,6 +43,8 @@ class BoardBase:
         self.clock: Clock = clock or WallClock()
         self.watchdog_s = watchdog_ms / 1000.0
         self.silent_s = silent_ms / 1000.0
+        #: a reading older than this is an error: the thread latches silence by then
+        self.max_age_s = self.silent_s + 2 * self.cycle_s
         self.geometry = geometry
         self.digital_outputs = digital_outputs
         self._lock = threading.Lock()
@@ -101,20 +104,32 @@ class BoardBase:
 
     # -- Base protocol --
     def read(self) -> SensorFrame:
-        """The newest sensor frame (never blocks); raises the latched BaseError."""
+        """The newest sensor frame (never blocks); raises the latched BaseError, and a
+        BaseError when the newest reading is older than `max_age_s` (the exchange stalled)
+        or the exchange thread is gone."""
         with self._lock:
+            if self._error is None and self._frame is not None:
+                age = self.clock.now() - self._frame.stamp
+                if age > self.max_age_s:
+                    self._error = BaseError(
+                        f"{self.link}: newest reading is {age * 1000:.0f} ms old (at most "
+                        f"{self.max_age_s * 1000:.0f} ms): the exchange has stalled")
+                elif (self._thread is not None and not self._thread.is_alive()
+                      and not self._closed):
+                    self._error = BaseError(f"{self.link}: the exchange thread stopped")
             if self._error is not None:
                 raise self._error
             assert self._frame is not None
             return self._frame
 
     def set_velocity(self, vx: float, vy: float, omega: float) -> None:
-        """Command a robot velocity (mm/s, deg/s); must be refreshed within the watchdog."""
-        self._command((float(vx), float(vy), float(omega)), rpm=False)
+        """Command a robot velocity (mm/s, deg/s); must be refreshed within the watchdog.
+        A non-finite or out-of-range value raises BaseError and changes nothing."""
+        self._command(checked_velocity(self.link, vx, vy, omega), rpm=False)
 
     def set_motor_rpm(self, rpm0: float, rpm1: float, rpm2: float) -> None:
         """Command the three motors directly (rpm; `hw check --wheels`), same watchdog."""
-        self._command((float(rpm0), float(rpm1), float(rpm2)), rpm=True)
+        self._command(checked_rpm(self.link, rpm0, rpm1, rpm2), rpm=True)
 
     def _command(self, values: tuple[float, float, float], rpm: bool) -> None:
         with self._lock:

@@ -177,11 +177,17 @@ class VapixConfig:
                                   None, ge=0, le=100)
     fps: int = doc("MJPEG frame rate asked for", 10, gt=0, le=30)
     connect_timeout_s: float = doc("TCP connect timeout, s", 2.0, gt=0, le=60)
-    read_timeout_s: float = doc("read timeout per response, s", 2.0, gt=0, le=60)
-    retries: int = doc("extra attempts after a timeout, 5xx or corrupt image", 2, ge=0, le=10)
+    read_timeout_s: float = doc("timeout of one socket read, s", 2.0, gt=0, le=60)
+    frame_timeout_s: float = doc("total deadline of one frame, retries included; the mission "
+                                 "stops when no good frame came for this long, s", 2.0, gt=0,
+                                 le=60)
+    retries: int = doc("extra attempts after a timeout, 5xx or corrupt image (within the "
+                       "frame's deadline)", 2, ge=0, le=10)
     backoff_s: float = doc("wait before the first retry, doubled each time, s", 0.1, ge=0, le=10)
     first_frame_timeout_s: float = doc("how long the background grabber waits for frame one, s",
                                        5.0, gt=0, le=60)
+    allow_basic: bool = doc("accept Basic auth over plain http, which sends the password "
+                            "readable (Digest is always preferred)", False)
 
     def __post_init__(self) -> None:
         parse_resolution(self.resolution)
@@ -202,7 +208,8 @@ class RestCameraConfig:
 
     driver: Literal["rest"] = doc("the camera: vapix or rest")
     url: str | None = doc("the robot's base URL (default: hardware.base.url)", None)
-    timeout_s: float = doc("timeout of one frame request, s", 2.0, gt=0, le=60)
+    timeout_s: float = doc("total deadline of one frame, retries included; the mission stops "
+                           "when no good frame came for this long, s", 2.0, gt=0, le=60)
     retries: int = doc("extra attempts after a timeout, 5xx or corrupt image", 2, ge=0, le=10)
     backoff_s: float = doc("wait before the first retry, doubled each time, s", 0.1, ge=0, le=10)
     first_frame_timeout_s: float = doc("how long the background grabber waits for frame one, s",

@@ -49,10 +49,13 @@ zero speed carries direction 1; the power-output block carries its PWM value in 
 
 from __future__ import annotations
 
+import math
 import struct
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from gridbt.errors import BaseError
 
 REQUEST_LEN = 47
 REPLY_LEN = 101
@@ -82,6 +85,10 @@ _CURVE_V = np.array([p[0] for p in IR_CURVE])
 _CURVE_M = np.array([p[1] for p in IR_CURVE])
 
 
+class ProtocolError(BaseError):
+    """Bytes that are not the frames (or messages) the robot link speaks."""
+
+
 def voltage_to_distance(volts: float) -> float:
     """IR sensor voltage → distance in metres (the sensor curve, clamped to its ends)."""
     return float(np.interp(volts, _CURVE_V, _CURVE_M))
@@ -93,7 +100,10 @@ def distance_to_voltage(metres: float) -> float:
 
 
 def speed_byte(rpm: float) -> tuple[int, bool]:
-    """Motor rpm → (|speed| byte in units of 27 rpm, clamped to 255; direction positive)."""
+    """Motor rpm → (|speed| byte in units of 27 rpm, clamped to 255; direction positive);
+    ValueError for a value that is not a finite number."""
+    if not math.isfinite(rpm):
+        raise ValueError(f"motor speed {rpm!r} is not a finite number")
     speed = min(255, int(round(abs(rpm) / RPM_PER_SPEED)))
     return speed, speed == 0 or rpm > 0
 
@@ -161,9 +171,9 @@ def encode_request(
 
 
 def decode_request(frame: bytes) -> Request:
-    """A 47-byte request frame → Request; ValueError when the framing is wrong."""
+    """A 47-byte request frame → Request; ProtocolError when the framing is wrong."""
     if len(frame) != REQUEST_LEN or frame[:3] != HEAD or frame[44:47] != TAIL:
-        raise ValueError(f"not a {REQUEST_LEN}-byte REC…rec request")
+        raise ProtocolError(f"not a {REQUEST_LEN}-byte REC…rec request")
     rpm, speed, positive, brake, reset = [], [], [], [], []
     dout = relays = 0
     for b in range(4):
@@ -304,9 +314,9 @@ def _firmware_code(misc: int) -> int:
 
 
 def decode_reply(frame: bytes) -> Reply:
-    """A 101-byte reply frame → Reply; ValueError when the framing is wrong."""
+    """A 101-byte reply frame → Reply; ProtocolError when the framing is wrong."""
     if len(frame) != REPLY_LEN or frame[:3] != HEAD or frame[98:101] != TAIL:
-        raise ValueError(f"not a {REPLY_LEN}-byte REC…rec reply")
+        raise ProtocolError(f"not a {REPLY_LEN}-byte REC…rec reply")
     frame = bytes(frame)
     slaves = tuple(tuple(adc(frame, s, ch) for ch in range(8)) for s in SLAVE_BLOCKS)
     misc = tuple(frame[s + 10] for s in SLAVE_BLOCKS)

@@ -104,7 +104,8 @@ def open_camera(cfg: CameraConfig, *, base: BaseConfig | None, size: tuple[int, 
             cfg.url, user=cfg.user, password=os.environ.get(cfg.password_env),
             password_env=cfg.password_env, resolution=cfg.resolution, mode=cfg.mode,
             compression=cfg.compression, fps=cfg.fps, connect_timeout_s=cfg.connect_timeout_s,
-            read_timeout_s=cfg.read_timeout_s, retries=cfg.retries, backoff_s=cfg.backoff_s,
+            read_timeout_s=cfg.read_timeout_s, frame_timeout_s=cfg.frame_timeout_s,
+            retries=cfg.retries, backoff_s=cfg.backoff_s, allow_basic=cfg.allow_basic,
             clock=clock,
         )
     if isinstance(cfg, RestCameraConfig):
@@ -128,7 +129,7 @@ def open_hardware(
 ) -> Hardware:
     """Open base and camera; the camera grabs in the background (`latest`) so `grab()`
     returns the newest frame without blocking the tick."""
-    from gridbt.hw.vapix import LatestFrameCamera
+    from gridbt.hw.latest import LatestFrameCamera
 
     base_cfg, cam_cfg = check_config(cfg, camera_resolution, calibration_name)
     clock = clock or WallClock()
@@ -138,7 +139,9 @@ def open_hardware(
         camera: Camera = open_camera(cam_cfg, base=base_cfg, size=size,
                                      calibration_name=calibration_name, clock=clock)
         if latest:
-            camera = LatestFrameCamera(camera, cam_cfg.first_frame_timeout_s)
+            max_age = cam_cfg.frame_timeout_s if isinstance(cam_cfg, VapixConfig) \
+                else cam_cfg.timeout_s
+            camera = LatestFrameCamera(camera, cam_cfg.first_frame_timeout_s, max_age)
     except BaseException:
         base.close()
         raise

@@ -31,11 +31,20 @@ from typing import Any
 
 import numpy as np
 import requests
+import urllib3
 
 from gridbt.errors import BaseError, CameraError
 from gridbt.hw.ea09 import voltage_to_distance
+from gridbt.hw.images import (
+    CorruptFrame,
+    FrameMissed,
+    decode_image,
+    image_size,
+    read_whole,
+)
 from gridbt.hw.interfaces import Clock, Frame, Pose, SensorFrame, Velocity, WallClock
-from gridbt.hw.vapix import decode_image, short_reason
+from gridbt.hw.setpoints import checked_rpm, checked_velocity
+from gridbt.hw.vapix import short_reason
 from gridbt.kinematics import (
     DEFAULT_GEOMETRY,
     OmniGeometry,
@@ -98,6 +107,8 @@ class RestBase:
         self.timeout_s = timeout_ms / 1000.0
         self.watchdog_s = watchdog_ms / 1000.0
         self.silent_s = silent_ms / 1000.0
+        #: a reading older than this is an error (the thread latches silence before then)
+        self.max_age_s = self.silent_s + 2 * self.cycle_s + self.timeout_s
         self.ir_units = ir_units
         self.sid = sid
         self.clock: Clock = clock or WallClock()
@@ -192,24 +203,37 @@ class RestBase:
 
     # -- Base protocol --
     def read(self) -> SensorFrame:
-        """The newest sensor frame (never blocks); raises the latched BaseError."""
+        """The newest sensor frame (never blocks); raises the latched BaseError, and a
+        BaseError when the newest reading is older than `max_age_s` (the poll stalled) or
+        the poll thread is gone."""
         with self._lock:
+            if self._error is None and self._frame is not None:
+                age = self.clock.now() - self._frame.stamp
+                if age > self.max_age_s:
+                    self._error = BaseError(
+                        f"robot at {self.url}: newest reading is {age * 1000:.0f} ms old (at "
+                        f"most {self.max_age_s * 1000:.0f} ms): the poll has stalled")
+                elif not self._thread.is_alive() and not self._closed:
+                    self._error = BaseError(f"robot at {self.url}: the poll thread stopped")
             if self._error is not None:
                 raise self._error
             assert self._frame is not None
             return self._frame
 
     def set_velocity(self, vx: float, vy: float, omega: float) -> None:
-        """Command a robot velocity (mm/s, deg/s); must be refreshed within the watchdog."""
+        """Command a robot velocity (mm/s, deg/s); must be refreshed within the watchdog.
+        A non-finite or out-of-range value raises BaseError and changes nothing."""
+        values = checked_velocity(self.link, vx, vy, omega)
         with self._lock:
             if self._error is not None:
                 raise self._error
-            self._set = (float(vx), float(vy), float(omega))
+            self._set = values
             self._set_at = self.clock.now()
 
     def set_motor_rpm(self, rpm0: float, rpm1: float, rpm2: float) -> None:
         """The robot velocity that turns the motors at these speeds (`hw check --wheels`)."""
-        self.set_velocity(*robot_velocity(rpm0, rpm1, rpm2, geom=self.geometry))
+        rpm = checked_rpm(self.link, rpm0, rpm1, rpm2)
+        self.set_velocity(*robot_velocity(*rpm, geom=self.geometry))
 
     def stop(self) -> None:
         """Zero velocity now: the next post (at once) asks for zero."""
@@ -364,7 +388,8 @@ class RestBase:
 
 class RestCamera:
     """A `Camera` on a Robotino 4's `/cam0`: one JPEG per request, stamped with the request
-    time, refused unless it is the calibrated resolution (checked on open)."""
+    time, refused unless it is the calibrated resolution (checked on open). Each frame has
+    a total deadline (`timeout_s`, retries included), checked between received chunks."""
 
     def __init__(self, url: str, *, size: tuple[int, int], timeout_s: float = 2.0,
                  retries: int = 2, backoff_s: float = 0.1, sid: str = "gridbt",
@@ -380,6 +405,7 @@ class RestCamera:
         self.last_latency_s: float | None = None
         self.auth_scheme = "none"
         self.reported_size: tuple[int, int] | None = None
+        self.corrupt_frames = 0
         self._session = requests.Session()
         self._session.headers["User-Agent"] = "gridbt-rest"
         self._seq = 0
@@ -391,52 +417,64 @@ class RestCamera:
             raise
 
     def grab(self) -> Frame:
-        """One frame; CameraError after the retries, or at once for a wrong size or 4xx."""
+        """One frame by the deadline; FrameMissed when it could not be had, CameraError at
+        once for a wrong size, a 4xx or a wrong content type."""
         if self._closed:
             raise CameraError(f"camera at {self.url} is closed")
+        deadline = time.monotonic() + self.timeout_s
         attempts = 0
         while True:
             stamp, t0 = self.clock.now(), time.monotonic()
             try:
-                img = self._fetch()
-            except _Transient as exc:
+                img = self._fetch(deadline)
+            except FrameMissed as exc:
+                self.corrupt_frames += isinstance(exc, CorruptFrame)
                 attempts += 1
-                if attempts > self.retries:
-                    raise CameraError(f"camera at {self.url}: {CAMERA} failed after {attempts} "
-                                      f"attempts: {exc}") from None
-                time.sleep(self.backoff_s * (2 ** (attempts - 1)))
+                pause = self.backoff_s * (2 ** (attempts - 1))
+                if attempts > self.retries or time.monotonic() + pause >= deadline:
+                    raise type(exc)(f"camera at {self.url}: {CAMERA} failed after {attempts} "
+                                    f"attempt{'s' if attempts > 1 else ''}: {exc}") from None
+                time.sleep(pause)
                 continue
             self.last_latency_s = time.monotonic() - t0
             self._seq += 1
             return Frame(image=img, stamp=stamp, seq=self._seq)
 
-    def _fetch(self) -> np.ndarray:
+    def _fetch(self, deadline: float) -> np.ndarray:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise FrameMissed(f"no frame within {self.timeout_s:g} s")
         try:
             resp = self._session.get(f"{self.url}{CAMERA}", params={"sid": self.sid},
-                                     timeout=self.timeout_s)
+                                     timeout=remaining, stream=True)
         except requests.Timeout:
-            raise _Transient(f"no answer within {self.timeout_s:g} s") from None
+            raise FrameMissed(f"no answer within {remaining:.2g} s") from None
         except requests.RequestException as exc:
-            raise _Transient(short_reason(exc)) from None
-        if resp.status_code >= 500:
-            raise _Transient(f"HTTP {resp.status_code}")
-        if resp.status_code != 200:
-            raise CameraError(f"camera at {self.url} answered {CAMERA} with HTTP "
-                              f"{resp.status_code} (expected 200)")
-        ctype = resp.headers.get("Content-Type", "").split(";")[0].strip().lower()
-        if ctype not in ("image/jpeg", "image/jpg"):
-            raise CameraError(f"camera at {self.url} sent {ctype or 'no content type'} for "
-                              f"{CAMERA}, expected image/jpeg")
-        img = decode_image(resp.content, "jpeg")
-        if img is None:
-            raise _Transient(f"corrupt JPEG ({len(resp.content)} bytes)")
-        h, w = img.shape[:2]
+            raise FrameMissed(short_reason(exc)) from None
+        try:
+            if resp.status_code >= 500:
+                raise FrameMissed(f"HTTP {resp.status_code}")
+            if resp.status_code != 200:
+                raise CameraError(f"camera at {self.url} answered {CAMERA} with HTTP "
+                                  f"{resp.status_code} (expected 200)")
+            ctype = resp.headers.get("Content-Type", "").split(";")[0].strip().lower()
+            if ctype not in ("image/jpeg", "image/jpg"):
+                raise CameraError(f"camera at {self.url} sent {ctype[:40] or 'no content type'}"
+                                  f" for {CAMERA}, expected image/jpeg")
+        except BaseException:
+            resp.close()
+            raise
+        try:
+            body = read_whole(resp, deadline, f"JPEG from {CAMERA}")
+        except (requests.RequestException, urllib3.exceptions.HTTPError, OSError) as exc:
+            raise FrameMissed(f"reading {CAMERA}: {short_reason(exc)}") from None
+        w, h = image_size(body.rstrip(b"\r\n"), "jpeg")
         self.reported_size = (w, h)
-        if (w, h) != self.size:
+        if (w, h) != tuple(self.size):
             raise CameraError(f"camera at {self.url} sends {w}x{h} frames but "
                               f"{self.calibration_name} is for {self.size[0]}x{self.size[1]}; "
                               f"calibrate at {w}x{h}")
-        return img
+        return decode_image(body, "jpeg", self.size)
 
     def close(self) -> None:
         """Close the session (idempotent)."""

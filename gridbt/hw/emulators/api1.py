@@ -8,11 +8,13 @@ then answers every IOControl with one IOStatus (id 1, 141 bytes: u16 link rate, 
 last IOControl; ~2 s after it the robot closes the connection. The first client is in
 control; others are served in passive mode (their IOControl ignored, their IOStatus a
 copy). Faults: `silent`, `latency_s`, `busy` (ConnectionBusy, id 5, for new clients),
-`inject_garbage(bytes)`, `drop_connections()`, and `close()` (the robot gone).
+`garbage_frames` (random bytes where the reply frame should be), `inject_garbage(bytes)`
+(bytes in the stream), `drop_connections()`, and `close()` (the robot gone).
 """
 
 from __future__ import annotations
 
+import random
 import select
 import socket
 import struct
@@ -40,6 +42,9 @@ class Api1Emulator:
         self.silent = False
         self.latency_s = 0.0
         self.busy = False
+        #: the reply frame inside every IOStatus replaced by random bytes
+        self.garbage_frames = False
+        self._rng = random.Random(9)
         self._garbage = b""
         self._lock = threading.Lock()
         self._server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -171,6 +176,8 @@ class Api1Emulator:
                         reply = self.model.handle(payload[9:56])
                     if self.silent:
                         continue
+                    if self.garbage_frames:
+                        reply = bytes(self._rng.randrange(256) for _ in range(101))
                     if not info_sent:
                         text = self.info_text.encode("latin-1")[:2000].ljust(2000, b"\0")
                         conn.sendall(_message(6, text + bytes([1 if passive else 0])))

@@ -1,14 +1,16 @@
 """The I/O board on a pseudo-terminal: the serial link a PC wired to the board sees.
 
 Answers each complete request at once with the board model's reply. Faults for tests:
-`silent` (requests read, nothing answered), `inject_garbage(bytes)`, `drop_bytes(n)`
-(a shortened reply), and `close()` (the cable pulled: the pty goes away).
+`silent` (requests read, nothing answered), `garbage_replies` (random bytes instead of
+every reply), `inject_garbage(bytes)`, `drop_bytes(n)` (a shortened reply), and `close()`
+(the cable pulled: the pty goes away).
 """
 
 from __future__ import annotations
 
 import errno
 import os
+import random
 import select
 import threading
 import tty
@@ -79,6 +81,9 @@ class Ea09Emulator:
         if distances_m is not None:
             self.set_distances_m(distances_m)
         self.silent = False
+        #: every reply replaced by random bytes of the same length (a board gone mad)
+        self.garbage_replies = False
+        self._rng = random.Random(9)
         self._lock = threading.Lock()
         self._splitter = _RequestSplitter()
         self._garbage = b""
@@ -195,6 +200,8 @@ class Ea09Emulator:
                     self._send(reply)
 
     def _send(self, reply: bytes) -> None:
+        if self.garbage_replies:
+            reply = bytes(self._rng.randrange(256) for _ in range(len(reply)))
         with self._lock:
             if self._drop:
                 n = self._drop.pop(0)

@@ -10,8 +10,10 @@ on), `/cam0` → `image/jpeg`, `/data/controllerinfo`, `/data/imageversion`,
 
 The robot is `StandaloneRobot` (integrates the commanded velocity) unless a `RestRobot`
 is given (the simulator bridge). Faults: `latency_s`, `silent` (requests held unanswered),
-`fail_next(status)`, `garbage_next()` (malformed JSON), `drop_next()` (the connection
-closed without an answer), and `close()` (the robot gone).
+`fail_next(status)`, `garbage_next()` (malformed JSON, a truncated frame),
+`corrupt_next()` (a frame that does not decode whole), `trickle_s` (a camera that sends
+one byte at a time), `drop_next()` (the connection closed without an answer), and
+`close()` (the robot gone).
 """
 
 from __future__ import annotations
@@ -99,6 +101,8 @@ class RestEmulator:
         self.controller_version = controller_version
         self.latency_s: float | Callable[[], float] = 0.0
         self.silent = False
+        #: seconds between the bytes of a /cam0 frame (0: sent at once)
+        self.trickle_s = 0.0
         self._lock = threading.Lock()
         self._faults: list[tuple[str, int]] = []
         self._conns: set[socket.socket] = set()
@@ -171,6 +175,12 @@ class RestEmulator:
         """Close the connection instead of answering the next `count` requests."""
         with self._lock:
             self._faults.extend([("drop", 0)] * count)
+
+    def corrupt_next(self, count: int = 1) -> None:
+        """Send the next `count` /cam0 frames with their middle cut out (start and end
+        markers intact: a frame that does not decode whole)."""
+        with self._lock:
+            self._faults.extend([("splice", 200)] * count)
 
     def _take_fault(self) -> tuple[str, int] | None:
         with self._lock:
@@ -252,12 +262,19 @@ class RestEmulator:
             def log_message(self, format: str, *args: Any) -> None:  # noqa: A002
                 """Silent: tests read `emu.log`."""
 
-            def _send(self, status: int, ctype: str, body: bytes) -> None:
+            def _send(self, status: int, ctype: str, body: bytes, trickle: float = 0.0) -> None:
                 self.send_response(status)
                 self.send_header("Content-Type", ctype)
                 self.send_header("Content-Length", str(len(body)))
                 self.end_headers()
-                self.wfile.write(body)
+                if trickle <= 0:
+                    self.wfile.write(body)
+                    return
+                for i in range(len(body)):  # a trickling camera: one byte at a time
+                    if emu._stopping.wait(trickle):
+                        return
+                    self.wfile.write(body[i:i + 1])
+                    self.wfile.flush()
 
             def _prelude(self) -> tuple[str, str | None]:
                 """The path, or a fault that has been served (None: nothing else to do)."""
@@ -313,8 +330,10 @@ class RestEmulator:
                     body = buf.tobytes()
                     if fault == "garbage":
                         body = body[: len(body) // 2]
+                    elif fault == "splice":
+                        body = body[: len(body) // 3] + body[2 * len(body) // 3:]
                     emu.frames_served += 1
-                    self._send(200, "image/jpeg", body)
+                    self._send(200, "image/jpeg", body, trickle=emu.trickle_s)
                     emu.log.append(("GET", path, 200))
                     return
                 data = emu._data(path)

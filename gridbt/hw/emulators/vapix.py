@@ -23,6 +23,8 @@ import cv2
 import numpy as np
 
 FrameSource = Callable[[], np.ndarray]
+#: "basic+digest" offers both in two headers, "basic,digest" in one, Basic first either way
+AUTH_MODES = ("digest", "basic", "none", "basic+digest", "basic,digest")
 
 
 # ----- images ----------------------------------------------------------------------------
@@ -78,8 +80,8 @@ class VapixEmulator:
         forbid: bool = False,
         realm: str = "AXIS_00408C000000",
     ) -> None:
-        if auth not in ("digest", "basic", "none"):
-            raise ValueError(f"auth must be digest, basic or none, got {auth!r}")
+        if auth not in AUTH_MODES:
+            raise ValueError(f"auth must be one of {', '.join(AUTH_MODES)}, got {auth!r}")
         self.user, self._password, self.auth, self.realm = user, password, auth, realm
         self.resolutions = tuple(resolutions)
         self.frame_source = frame_source
@@ -91,11 +93,14 @@ class VapixEmulator:
         self.imagesize = imagesize
         self.force_size = force_size
         self.forbid = forbid
+        #: seconds between the bytes of an image body (0: sent at once); a trickling camera
+        self.trickle_s = 0.0
         self._lock = threading.Lock()
         self._faults: list[tuple[str, int]] = []
         self._nonces: set[str] = set()
         self._conns: set[socket.socket] = set()
         self.log: list[tuple[str, str, str]] = []  # (path with query, auth scheme used, status)
+        self.schemes_sent: list[str] = []  # the scheme of every Authorization header received
         self.frames_served = 0
         self.connections = 0
         self._stopping = threading.Event()
@@ -165,10 +170,24 @@ class VapixEmulator:
         with self._lock:
             self._faults.extend([("html", 200)] * count)
 
-    def corrupt_next(self, count: int = 1) -> None:
-        """Truncate the next `count` image bodies."""
+    def corrupt_next(self, count: int = 1, how: str = "truncate") -> None:
+        """Corrupt the next `count` images: "truncate" cuts them in half; "splice" keeps the
+        start and end markers and drops the middle (a frame that does not decode whole)."""
+        if how not in ("truncate", "splice"):
+            raise ValueError("how must be truncate or splice")
         with self._lock:
-            self._faults.extend([("corrupt", 200)] * count)
+            self._faults.extend([(f"corrupt-{how}", 200)] * count)
+
+    def _write_body(self, wfile: Any, body: bytes) -> None:
+        """Write an image body, one byte per `trickle_s` when trickling."""
+        if self.trickle_s <= 0:
+            wfile.write(body)
+            return
+        for i in range(len(body)):
+            if self._stopping.wait(self.trickle_s):
+                return
+            wfile.write(body[i:i + 1])
+            wfile.flush()
 
     def _take_fault(self) -> tuple[str, int] | None:
         with self._lock:
@@ -202,13 +221,13 @@ class VapixEmulator:
         if not header:
             return None
         scheme, _, rest = header.partition(" ")
-        if self.auth == "basic" and scheme.lower() == "basic":
+        if "basic" in self.auth and scheme.lower() == "basic":
             try:
                 user, _, pw = base64.b64decode(rest.strip()).decode().partition(":")
             except (ValueError, UnicodeDecodeError):
                 return None
             return "basic" if (user, pw) == (self.user, self._password) else None
-        if self.auth == "digest" and scheme.lower() == "digest":
+        if "digest" in self.auth and scheme.lower() == "digest":
             p = _parse_auth_params(rest)
             if p.get("username") != self.user or p.get("nonce") not in self._nonces:
                 return None
@@ -224,13 +243,20 @@ class VapixEmulator:
             return "digest" if secrets.compare_digest(expect, p.get("response", "")) else None
         return None
 
-    def _challenge(self) -> str:
-        if self.auth == "basic":
-            return f'Basic realm="{self.realm}"'
+    def _challenges(self) -> list[tuple[str, str]]:
+        """The WWW-Authenticate header(s) of a 401, Basic first when both are offered."""
+        basic = f'Basic realm="{self.realm}"'
         nonce = secrets.token_hex(16)
         with self._lock:
             self._nonces.add(nonce)
-        return f'Digest realm="{self.realm}", nonce="{nonce}", algorithm=MD5, qop="auth"'
+        digest = f'Digest realm="{self.realm}", nonce="{nonce}", algorithm=MD5, qop="auth"'
+        if self.auth == "basic":
+            return [("WWW-Authenticate", basic)]
+        if self.auth == "digest":
+            return [("WWW-Authenticate", digest)]
+        if self.auth == "basic+digest":
+            return [("WWW-Authenticate", basic), ("WWW-Authenticate", digest)]
+        return [("WWW-Authenticate", f"{basic}, {digest}")]
 
     def _handler_class(self) -> type[BaseHTTPRequestHandler]:
         emu = self
@@ -258,14 +284,17 @@ class VapixEmulator:
                 """Silent: tests read `emu.log` instead."""
 
             def _send(self, status: int, ctype: str, body: bytes,
-                      headers: Mapping[str, str] | None = None) -> None:
+                      headers: Sequence[tuple[str, str]] = ()) -> None:
                 self.send_response(status)
                 self.send_header("Content-Type", ctype)
                 self.send_header("Content-Length", str(len(body)))
-                for k, v in (headers or {}).items():
+                for k, v in headers:
                     self.send_header(k, v)
                 self.end_headers()
-                self.wfile.write(body)
+                if ctype.startswith("image/"):
+                    emu._write_body(self.wfile, body)
+                else:
+                    self.wfile.write(body)
 
             def do_GET(self) -> None:  # noqa: N802
                 try:
@@ -276,14 +305,17 @@ class VapixEmulator:
             def _get(self) -> None:
                 parts = urlsplit(self.path)
                 query = {k: v[-1] for k, v in parse_qs(parts.query).items()}
-                scheme = emu._check_auth(self.headers.get("Authorization"), "GET", self.path)
+                sent = self.headers.get("Authorization")
+                if sent:
+                    emu.schemes_sent.append(sent.split(" ", 1)[0].lower())
+                scheme = emu._check_auth(sent, "GET", self.path)
                 if scheme is None:
                     emu.log.append((self.path, "", "401"))
                     if emu.forbid and self.headers.get("Authorization"):
                         self._send(403, "text/plain", b"Forbidden\n")
                     else:
                         self._send(401, "text/html", b"<html>401 Unauthorized</html>\n",
-                                   {"WWW-Authenticate": emu._challenge()})
+                                   emu._challenges())
                     return
                 emu.log.append((self.path, scheme, "200"))
                 route = {
@@ -344,8 +376,7 @@ class VapixEmulator:
                     body, ctype = encode_bmp(img, emu.bmp_top_down), "image/bitmap"
                 else:
                     body, ctype = _jpeg(img, query.get("compression")), "image/jpeg"
-                if fault and fault[0] == "corrupt":
-                    body = body[: len(body) // 2]
+                body = _corrupt(body, fault)
                 self._send(200, ctype, body)
 
             def _mjpeg(self, path: str, query: Mapping[str, str]) -> None:
@@ -364,16 +395,26 @@ class VapixEmulator:
                     emu._delay()
                     fault = emu._take_fault()
                     data = _jpeg(img, query.get("compression"))
-                    if fault and fault[0] == "corrupt":
-                        data = data[: len(data) // 2]
+                    data = _corrupt(data, fault)
                     head = f"--{emu.boundary}\r\nContent-Type: image/jpeg\r\n"
                     if emu.mjpeg_content_length:
                         head += f"Content-Length: {len(data)}\r\n"
-                    self.wfile.write(head.encode() + b"\r\n" + data + b"\r\n")
+                    self.wfile.write(head.encode() + b"\r\n")
+                    emu._write_body(self.wfile, data)
+                    self.wfile.write(b"\r\n")
                     self.wfile.flush()
                     emu._stopping.wait(1.0 / fps)
 
         return Handler
+
+
+def _corrupt(body: bytes, fault: tuple[str, int] | None) -> bytes:
+    """Apply a corrupt-truncate / corrupt-splice fault to an image body."""
+    if not fault or not fault[0].startswith("corrupt"):
+        return body
+    if fault[0] == "corrupt-splice":
+        return body[: len(body) // 3] + body[2 * len(body) // 3:]
+    return body[: len(body) // 2]
 
 
 def _jpeg(img: np.ndarray, compression: str | None) -> bytes:
