@@ -18,6 +18,7 @@ a corrupt image); other CameraErrors will not get better by retrying.
 
 from __future__ import annotations
 
+import re
 import struct
 import time
 from typing import Any
@@ -47,7 +48,7 @@ def content_length(value: str | None, what: str) -> int | None:
     if value is None:
         return None
     text = value.strip()
-    if not text.isdigit() or len(text) > 12:
+    if not re.fullmatch(r"[0-9]{1,12}", text):  # ASCII digits only ('²' is a digit to Python)
         raise FrameMissed(f"{what} has a malformed Content-Length {text[:20]!r}")
     n = int(text)
     if n > MAX_FRAME_BYTES:

@@ -213,7 +213,8 @@ class RestBase:
                     self._error = BaseError(
                         f"robot at {self.url}: newest reading is {age * 1000:.0f} ms old (at "
                         f"most {self.max_age_s * 1000:.0f} ms): the poll has stalled")
-                elif not self._thread.is_alive() and not self._closed:
+                elif (self._thread is not None and not self._thread.is_alive()
+                      and not self._closed):
                     self._error = BaseError(f"robot at {self.url}: the poll thread stopped")
             if self._error is not None:
                 raise self._error

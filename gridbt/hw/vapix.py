@@ -331,8 +331,10 @@ class VapixCamera:
                 return Frame(image=img, stamp=stamp, seq=self._seq)
             except (FrameMissed, requests.RequestException, urllib3.exceptions.HTTPError,
                     OSError) as exc:
-                self._close_stream()
-                self.corrupt_frames += isinstance(exc, CorruptFrame)
+                if isinstance(exc, CorruptFrame):
+                    self.corrupt_frames += 1  # a bad part in a stream still in step
+                else:
+                    self._close_stream()
                 attempts += 1
                 reason = str(exc) if isinstance(exc, FrameMissed) else short_reason(exc)
                 pause = self.backoff_s * (2 ** (attempts - 1))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import hashlib
+import re
 import secrets
 import socket
 import struct
@@ -418,7 +419,9 @@ def _corrupt(body: bytes, fault: tuple[str, int] | None) -> bytes:
 
 
 def _jpeg(img: np.ndarray, compression: str | None) -> bytes:
-    quality = 100 - int(compression) if compression and compression.isdigit() else 90
+    quality = 90
+    if compression is not None and re.fullmatch(r"[0-9]{1,3}", compression):
+        quality = 100 - int(compression)
     ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, max(1, min(100, quality))])
     if not ok:
         raise RuntimeError("JPEG encoding failed")
