@@ -142,3 +142,47 @@ def test_losing_the_robot_mid_edge_ends_the_mission(
         (end["t"] - at[0], end["reason"])
     late = [zero for t, zero in drive_requests(rob) if t > when[0] + SILENT_S + 0.1]
     assert all(late)  # once the error latched, only zero set-points went out
+
+
+@pytest.mark.parametrize("kind", ["ea09", "rest"])
+def test_a_trickling_camera_stops_the_mission_within_its_deadline(
+        kind: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The camera starts sending one byte every 50 ms mid-edge (VAPIX beside ea09, /cam0 on
+    a Robotino 4): the mission stops with a camera reason once no good frame has come for
+    the frame deadline, not at max_time_s."""
+    deadline_s = 1.0
+    monkeypatch.setenv(ENV, "trickle")
+    with EmulatedRobot(make_sim(load_mission(LAB)), base=kind, password="trickle") as rob:
+        key = "frame_timeout_s" if rob.camera is not None else "timeout_s"
+        trace = tmp_path / "trace.jsonl"
+        at: list[float] = []
+        stop = threading.Event()
+        cam = rob.camera if rob.camera is not None else rob.rest
+
+        def trickle_mid_edge() -> None:
+            start_y = rob.bridge.sim.true_pose().y
+            while not stop.is_set():
+                if rob.bridge.sim.true_pose().y - start_y > 300:
+                    at.append(last_t(trace))
+                    cam.trickle_s = 0.05
+                    return
+                time.sleep(0.005)
+
+        watcher = threading.Thread(target=trickle_mid_edge)
+        watcher.start()
+        try:
+            rc = cli.main(run_args(rob, "--trace", str(trace), "--set",
+                                   f"hardware.camera.{key}={deadline_s}"))
+        finally:
+            stop.set()
+            watcher.join()
+            cam.trickle_s = 0.0
+    err = capsys.readouterr().err
+    assert at and rc == 1, err
+    end = json.loads(trace.read_text().strip().splitlines()[-1])
+    assert "no new frame from the camera" in end["reason"], end["reason"]
+    assert end["setpoint"] == [0.0, 0.0, 0.0]
+    # the frame already in flight may still arrive whole (up to a capture latency later)
+    print(f"{kind} camera trickle: mission ended {end['t'] - at[0]:.3f} s after the fault")
+    assert end["t"] - at[0] <= deadline_s + 0.5 + TICK_S + 0.1

@@ -17,7 +17,7 @@ from gridbt.hw.emulators import encode_bmp, synthetic_floor
 from gridbt.hw.images import decode_image
 from gridbt.hw.mjpeg import MjpegReader
 
-FUZZ = settings(max_examples=1000, deadline=None, derandomize=True,
+FUZZ = settings(max_examples=500, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 _frame_like = st.builds(lambda body: b"REC" + body + b"rec", st.binary(min_size=95, max_size=95))

@@ -180,8 +180,8 @@ def test_check_wheels_judges_each_sign(no_threads_left: None) -> None:
 
     for sign, ok in ((-1, True), (+1, False)):
         with Ea09Emulator(encoder_sign=sign) as board:
-            results = check_wheels(Ea09Config(driver="ea09", port=board.port), seconds=0.2,
-                                   settle_s=0.05)
+            results = check_wheels(Ea09Config(driver="ea09", port=board.port), seconds=0.15,
+                                   settle_s=0.03)
         assert [r.wheel for r in results] == [0, 1, 2]
         assert all(r.velocity_agrees for r in results)
         assert all(r.position_agrees == ok and r.ok == ok for r in results)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 import struct
 import threading
 import time
@@ -46,9 +47,10 @@ def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:
     return cond()
 
 
-@pytest.fixture(params=["ea09", "api1", "rest"])
+@pytest.fixture(params=["ea09", pytest.param("api1", marks=pytest.mark.slow), "rest"])
 def base(request: pytest.FixtureRequest) -> Iterator[tuple[object, object]]:
-    """A real adapter on its emulator: (base, emulator)."""
+    """A real adapter on its emulator: (base, emulator); api1 shares ea09's BoardBase, so
+    it runs with the slow tests."""
     if request.param == "ea09":
         with Ea09Emulator() as emu, EA09Base(emu.port) as b:
             yield b, emu
@@ -61,23 +63,37 @@ def base(request: pytest.FixtureRequest) -> Iterator[tuple[object, object]]:
 
 
 # ----- set-points -----
-@pytest.mark.parametrize("values,why", [
+BAD_SET_POINTS = [
     ((math.nan, 0.0, 0.0), "not finite"), ((0.0, math.inf, 0.0), "not finite"),
     ((0.0, 0.0, -math.inf), "not finite"), ((1e9, 0.0, 0.0), "out of range"),
     ((2500.0, 2500.0, 0.0), "out of range"), ((0.0, 0.0, 5000.0), "out of range"),
     (("1", 0.0, 0.0), "not finite"), ((True, 0.0, 0.0), "not finite"),
-])
+]
+
+
 def test_bad_set_points_are_refused_and_the_base_stays_healthy(
-        base: tuple[object, object], values: tuple[object, ...], why: str) -> None:
+        base: tuple[object, object]) -> None:
     b, _ = base
-    b.set_velocity(100.0, 0.0, 0.0)  # type: ignore[attr-defined]
-    with pytest.raises(BaseError, match=f"{b.link}: velocity set-point .* refused: {why}"):  # type: ignore[attr-defined]
-        b.set_velocity(*values)  # type: ignore[attr-defined]
+    link = re.escape(b.link)  # type: ignore[attr-defined]
+    for values, why in BAD_SET_POINTS:
+        b.set_velocity(100.0, 0.0, 0.0)  # type: ignore[attr-defined]
+        with pytest.raises(BaseError, match=f"{link}: velocity set-point .* refused: {why}"):
+            b.set_velocity(*values)  # type: ignore[attr-defined]
     with pytest.raises(BaseError, match="motor set-point .* refused"):
         b.set_motor_rpm(1e6, 0.0, 0.0)  # type: ignore[attr-defined]
     time.sleep(0.1)
     b.read()  # type: ignore[attr-defined]  # the exchange goes on
     b.stop()  # type: ignore[attr-defined]
+
+
+def test_the_simulated_base_refuses_them_too() -> None:
+    from gridbt.hw.sim import Simulator
+
+    sim = Simulator()
+    for values, why in BAD_SET_POINTS:
+        with pytest.raises(BaseError, match=f"sim base: velocity set-point .* refused: {why}"):
+            sim.base.set_velocity(*values)  # type: ignore[arg-type]
+    sim.base.set_velocity(100.0, 0.0, 0.0)
 
 
 def test_the_codec_refuses_a_non_finite_speed() -> None:
@@ -139,7 +155,8 @@ def test_a_dying_grabber_is_reraised() -> None:
 
 
 # ----- a total deadline per frame -----
-@pytest.mark.parametrize("mode", ["bmp", "jpeg", "mjpeg"])
+@pytest.mark.parametrize("mode", [pytest.param("bmp", marks=pytest.mark.slow), "jpeg",
+                                  pytest.param("mjpeg", marks=pytest.mark.slow)])
 def test_a_trickling_camera_fails_within_the_frame_deadline(mode: str) -> None:
     with VapixEmulator(auth="none") as emu:
         cam = VapixCamera(emu.url, mode=mode, frame_timeout_s=0.6, retries=5, backoff_s=0.05)
@@ -184,7 +201,8 @@ def test_latest_frame_ages_out_on_a_trickling_camera() -> None:
 
 
 # ----- frames that do not decode whole -----
-@pytest.mark.parametrize("mode", ["bmp", "jpeg", "mjpeg"])
+@pytest.mark.parametrize("mode", [pytest.param("bmp", marks=pytest.mark.slow), "jpeg",
+                                  pytest.param("mjpeg", marks=pytest.mark.slow)])
 def test_spliced_frames_are_rejected_counted_and_the_last_good_one_kept(mode: str) -> None:
     with VapixEmulator(auth="none") as emu:
         cam = VapixCamera(emu.url, mode=mode, retries=0)

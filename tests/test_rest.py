@@ -110,9 +110,9 @@ def test_transient_errors_are_ridden_out(emu: RestEmulator) -> None:
 
 @pytest.mark.parametrize("fault,message", [
     ("silent", "no answer within"),
-    ("500", "answered HTTP 500"),
+    pytest.param("500", "answered HTTP 500", marks=pytest.mark.slow),
     ("garbage", "not JSON"),
-    ("close", "connection refused"),
+    pytest.param("close", "connection refused", marks=pytest.mark.slow),
 ])
 def test_a_robot_that_stays_broken_latches_a_named_error(emu: RestEmulator, fault: str,
                                                          message: str) -> None:

@@ -32,6 +32,7 @@ import numpy as np
 
 from gridbt.errors import BaseError, ConfigError
 from gridbt.hw.interfaces import Frame, Pose, SensorFrame, Velocity
+from gridbt.hw.setpoints import checked_velocity
 from gridbt.kinematics import DEFAULT_GEOMETRY, Odometry, integrate_pose, robot_velocity, wheel_rpm
 from gridbt.render import FloorSpec
 from gridbt.schema import doc
@@ -605,7 +606,7 @@ class SimBase:
         """Velocity set-point; like the real firmware it lapses after `body.watchdog_s`."""
         if self.closed:
             raise BaseError("sim base: set_velocity after close")
-        self._sim.command(vx, vy, omega)
+        self._sim.command(*checked_velocity("sim base", vx, vy, omega))
 
     def stop(self) -> None:
         """Zero velocity now."""

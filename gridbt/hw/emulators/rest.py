@@ -292,8 +292,8 @@ class RestEmulator:
                     emu.log.append((self.command, path, 0))
                     return path, None
                 if fault and fault[0] == "status":
-                    self._send(fault[1], "text/html", f"<html>{fault[1]}</html>".encode())
                     emu.log.append((self.command, path, fault[1]))
+                    self._send(fault[1], "text/html", f"<html>{fault[1]}</html>".encode())
                     return path, None
                 return path, (fault[0] if fault else "")
 
@@ -304,12 +304,12 @@ class RestEmulator:
                 if fault is None:
                     return
                 if path != "/data/omnidrive":
-                    self._send(404, "text/plain", b"not found")
                     emu.log.append((self.command, path, 404))
+                    self._send(404, "text/plain", b"not found")
                     return
                 status = emu._drive(body)
-                self._send(status, "application/json", b"{}" if status == 200 else b"")
                 emu.log.append((self.command, path, status))
+                self._send(status, "application/json", b"{}" if status == 200 else b"")
 
             do_POST = _drive  # noqa: N815
             do_PUT = _drive  # noqa: N815
@@ -333,18 +333,18 @@ class RestEmulator:
                     elif fault == "splice":
                         body = body[: len(body) // 3] + body[2 * len(body) // 3:]
                     emu.frames_served += 1
-                    self._send(200, "image/jpeg", body, trickle=emu.trickle_s)
                     emu.log.append(("GET", path, 200))
+                    self._send(200, "image/jpeg", body, trickle=emu.trickle_s)
                     return
                 data = emu._data(path)
                 if data is None:
-                    self._send(404, "text/plain", b"not found")
                     emu.log.append(("GET", path, 404))
+                    self._send(404, "text/plain", b"not found")
                     return
                 body = json.dumps(data).encode()
                 if fault == "garbage":
                     body = b'{"value": tru' if path == "/data/bumper" else body[:-1] + b",]"
-                self._send(200, "application/json", body)
                 emu.log.append(("GET", path, 200))
+                self._send(200, "application/json", body)
 
         return Handler
