@@ -66,7 +66,7 @@ def base(request: pytest.FixtureRequest) -> Iterator[tuple[object, object]]:
 BAD_SET_POINTS = [
     ((math.nan, 0.0, 0.0), "not finite"), ((0.0, math.inf, 0.0), "not finite"),
     ((0.0, 0.0, -math.inf), "not finite"), ((1e9, 0.0, 0.0), "out of range"),
-    ((2500.0, 2500.0, 0.0), "out of range"), ((0.0, 0.0, 5000.0), "out of range"),
+    ((8000.0, 8000.0, 0.0), "out of range"), ((0.0, 0.0, 4000.0), "out of range"),
     (("1", 0.0, 0.0), "not finite"), ((True, 0.0, 0.0), "not finite"),
 ]
 

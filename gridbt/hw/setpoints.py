@@ -12,9 +12,9 @@ import math
 
 from gridbt.errors import BaseError
 
-#: far beyond a Robotino's ~1 m/s and ~180 °/s: a value past these is a bug, not a command
-MAX_SPEED_MM_S = 3000.0
-MAX_OMEGA_DEG_S = 1080.0
+#: ten times what any Robotino drives (~1 m/s, ~180 °/s): a value past these is a bug
+MAX_SPEED_MM_S = 10000.0
+MAX_OMEGA_DEG_S = 3600.0
 MAX_MOTOR_RPM = 255 * 27.0
 
 
