@@ -35,6 +35,7 @@ from gridbt.camera import CameraModel, load_camera_model
 from gridbt.errors import BaseError, ConfigError
 from gridbt.grid import Grid
 from gridbt.hw.interfaces import Frame, Pose, SensorFrame, Velocity
+from gridbt.hw.setpoints import checked_velocity
 from gridbt.hw.simconfig import (
     BatteryConfig,
     BodyConfig,
@@ -422,7 +423,7 @@ class SimBase:
         """Velocity set-point; like the real firmware it lapses after `body.watchdog_s`."""
         if self.closed:
             raise BaseError("sim base: set_velocity after close")
-        self._sim.command(vx, vy, omega)
+        self._sim.command(*checked_velocity("sim base", vx, vy, omega))
 
     def stop(self) -> None:
         """Zero velocity now."""
