@@ -8,9 +8,11 @@ spikes to ~480 ms), latency compensation on and off.
 
 Columns: cross-track RMS and max (mm, over every tick on every edge), stop error at the
 end node (mm along the edge, + = past it), turn heading error (deg), completion time
-(clock s, first leg's start to last leg's end) and the ratio of the run at 20 mm/s to
-this one (> 1 = faster than the original). Several seeds per cell, averaged (max over
-seeds for the max columns). The last lines give the minimum stable pure-pursuit
+(clock s, first leg's start to last leg's end), the final error (mm, ground truth: the
+robot at rest to the true goal node; mean and worst over seeds) and the ratio of the run
+at 20 mm/s to this one (> 1 = faster than the original). The scenarios run at the
+simulator's default lab day and on `missions/lab_bad_day.yaml`. Several seeds per cell,
+averaged (max over seeds for the max columns). The last lines give the minimum stable pure-pursuit
 lookahead (Ollero & Heredia with delay) per speed.
 
 Scenarios and columns are tables (`SCENARIOS`, `COLUMNS`): a new scenario is one entry
@@ -42,6 +44,7 @@ from gridbt.runner import RunOptions, run_mission  # noqa: E402
 from gridbt.scoring import Leg, LegScorer  # noqa: E402
 
 LAB = ROOT / "missions" / "lab_a_to_i.yaml"
+BAD_DAY = ROOT / "missions" / "lab_bad_day.yaml"
 SPEEDS = (20.0, 50.0, 100.0, 200.0, 300.0, 400.0)
 QUICK_SPEEDS = (20.0, 100.0, 300.0, 400.0)
 
@@ -60,6 +63,8 @@ class Scenario:
 SCENARIOS: dict[str, Scenario] = {
     "edge": Scenario(LAB, ("goal.node=D",), 1, "one 1000 mm edge, A→D of the lab grid"),
     "route": Scenario(LAB, (), 5, "the lab mission A→I (dijkstra: A D G H I, S S R S S)"),
+    "badday": Scenario(BAD_DAY, (), 5, "the lab mission on lab_bad_day.yaml (everything "
+                       "turned up)"),
 }
 
 
@@ -72,6 +77,7 @@ class Run:
     status: str
     wall_s: float
     virtual_s: float
+    final_error_mm: float = math.nan
 
     @property
     def edges(self) -> list[Leg]:
@@ -95,7 +101,9 @@ def run_once(name: str, speed: float, compensate: bool, seed: int) -> Run:
     wall = time.perf_counter() - wall
     ok = summary.status == "SUCCESS" and len(scorer.legs) >= sc.legs \
         and all(leg.ok for leg in scorer.legs)
-    return Run(ok, scorer.legs, summary.status, wall, summary.time_s)
+    final = summary.to_json().get("final_error_mm")
+    return Run(ok, scorer.legs, summary.status, wall, summary.time_s,
+               math.nan if final is None else float(final))
 
 
 def _cross_track(r: Run) -> np.ndarray:
@@ -149,6 +157,10 @@ COLUMNS: list[Column] = [
     Column("stop_mm_worst", "worst", "7.1f", lambda runs: _worst(_stops(runs))),
     Column("turn_err_deg_max", "turn°", "6.2f", _turn),
     Column("time_s", "time s", "7.2f", _time),
+    Column("final_mm_mean", "final mm", "8.1f",
+           lambda runs: float(np.mean([r.final_error_mm for r in runs]))),
+    Column("final_mm_worst", "worst", "6.1f",
+           lambda runs: float(np.max([r.final_error_mm for r in runs]))),
 ]
 
 

@@ -128,6 +128,13 @@ def _undistort(xd: np.ndarray, yd: np.ndarray, d: np.ndarray) -> tuple[np.ndarra
     return x, y
 
 
+def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation by `angle` (rad, right-handed) about the unit vector `axis` (Rodrigues)."""
+    x, y, z = axis
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+
+
 @dataclass(frozen=True, eq=False)
 class CameraModel:
     """A calibrated camera on the robot: pixel <-> floor point (robot frame, mm)."""
@@ -317,6 +324,37 @@ class CameraModel:
                 self.pattern_origin_mm, self.pattern_rotation_deg, self.fit, self.source,
                 self.uncalibrated)
         return self._cache[key]
+
+    def moved(self, pitch_deg: float = 0.0, yaw_deg: float = 0.0, roll_deg: float = 0.0,
+              shift_mm: tuple[float, float, float] = (0.0, 0.0, 0.0),
+              focal_scale: float = 1.0) -> CameraModel:
+        """The same camera with its mount moved: a new model (never `self`).
+
+        `pitch_deg` tips the camera further down (about the horizontal axis across its
+        view), `yaw_deg` turns it left (about the robot's vertical), `roll_deg` turns it
+        clockwise as seen from behind (about its optical axis), all about the camera
+        centre; `shift_mm` moves that centre (forward, left, up) in the robot frame;
+        `focal_scale` multiplies the focal lengths. The simulator renders with such a
+        model while the detector keeps the calibration file.
+        """
+        R = self._R_rc
+        z = R[2]
+        h = np.array([z[0], z[1], 0.0])
+        h /= max(float(np.linalg.norm(h)), 1e-12)
+        left = np.array([-h[1], h[0], 0.0])
+        Q = _axis_rotation(left, math.radians(pitch_deg))
+        Q = rot_z(yaw_deg) @ Q
+        c, s = math.cos(math.radians(roll_deg)), math.sin(math.radians(roll_deg))
+        roll = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        R_new = roll @ R @ Q.T
+        centre = self._centre + np.asarray(shift_mm, dtype=float)
+        K = self.K.copy()
+        K[0, 0] *= focal_scale
+        K[0, 1] *= focal_scale
+        K[1, 1] *= focal_scale
+        return CameraModel(self.resolution, K, self.dist, R_new, -R_new @ centre, "rep103",
+                           (0.0, 0.0), 0.0, None,
+                           f"{self.source or 'camera'} (moved)", self.uncalibrated)
 
     def project_many(self, points: np.ndarray) -> np.ndarray:
         """Robot-frame points (N,2) on the floor or (N,3) -> pixels (N,2); NaN behind the camera."""

@@ -52,13 +52,15 @@ def sim_warnings(mission: Mission) -> list[str]:
 
 @dataclass
 class Robot:
-    """An opened robot: the context behaviours use, ground truth when simulated, how to
-    close it, and warnings to print before the run."""
+    """An opened robot: the context behaviours use, ground truth when simulated (the true
+    pose, the true node positions, and `settle`: run on until the robot is at rest), how
+    to close it, and warnings to print before the run."""
 
     context: RobotContext
     close: Callable[[], None]
     truth: Callable[[], Pose] | None = None
     tape_node: Callable[[str], tuple[float, float]] | None = None
+    settle: Callable[[], Pose] | None = None
     warnings: list[str] = field(default_factory=list)
 
 
@@ -71,7 +73,7 @@ def open_robot(mission: Mission, operator: Operator | None = None,
         ctx = RobotContext(base=sim.base, camera=sim.camera, clock=sim.clock, operator=operator,
                            camera_model=sim.camera_model)
         return Robot(ctx, close=sim.close, truth=sim.true_pose, tape_node=sim.node_position,
-                     warnings=sim_warnings(mission))
+                     settle=sim.settle, warnings=sim_warnings(mission))
     from gridbt.hw.factory import open_hardware
 
     model = camera_model(mission)

@@ -96,6 +96,7 @@ class Executive:
         truth: Callable[[], Pose] | None = None,
         observers: list[Observer] | None = None,
         tape_node: Callable[[str], tuple[float, float]] | None = None,
+        settle: Callable[[], Pose] | None = None,
     ) -> None:
         self.mission = mission
         self.mtree = tree
@@ -104,6 +105,13 @@ class Executive:
         self.truth = truth
         self.tape_node = tape_node or mission.grid.position  # where the tape really is
         self.observers = list(observers or [])
+        #: the simulator's "let the robot come to rest, give its true pose" (None on
+        #: hardware): ground truth at the end of a run
+        self.settle = settle
+        #: `final_error_mm` and `final_heading_error_deg`, once measured at rest, and when
+        #: and where the robot came to rest
+        self.final_truth: dict[str, float] = {}
+        self.rest: dict[str, Any] = {}
         self.tree = py_trees.trees.BehaviourTree(tree.root)
         self.ticks = 0
         self.status = Status.INVALID
@@ -123,6 +131,7 @@ class Executive:
         self.odom_path: list[tuple[float, float]] = []
         self.event_log: list[dict[str, Any]] = []
         self.start_time = 0.0
+        self.end_time: float | None = None    # when the tree left RUNNING
         self.sensors: SensorFrame | None = None
         self.contacts = 0
         self._bumper = False
@@ -164,10 +173,56 @@ class Executive:
                 self.context.clock.sleep_until(next_t)
         except KeyboardInterrupt:
             self._fail("quit", "interrupted")
+            self._safe_stop()
+            self._finish()
             self._record()
         finally:
             self._safe_stop()
         return self.summary()
+
+    def _finish(self) -> None:
+        """The tree has left RUNNING (the base is already stopped): note the time and, on
+        the simulator, measure at rest. Once per run."""
+        if self.end_time is not None:
+            return
+        self.end_time = self.context.clock.now()
+        self._at_rest()
+
+    def _at_rest(self) -> None:
+        """Simulator only: once the robot has stopped moving, measure how far from the true
+        goal node it stands and how far off the heading it meant to have (the last trace
+        record carries it)."""
+        if self.settle is None:
+            return
+        pose = self.settle()
+        goal = self.mission.goal
+        gx, gy = self.tape_node(goal.node)
+        want = self._tape_heading(goal.node, float(goal.heading) if goal.heading is not None
+                                  else self.nav.heading)
+        d = (pose.phi_deg - want + 180.0) % 360.0 - 180.0
+        self.final_truth = {"final_error_mm": _round(math.hypot(pose.x - gx, pose.y - gy), 1),
+                            "final_heading_error_deg": _round(d, 2)}
+        self.rest = {"t": _round(self.context.clock.now() - self.start_time, 3),
+                     "truth": [_round(pose.x), _round(pose.y)],
+                     "truth_phi_deg": _round(pose.phi_deg)}
+
+    def _tape_heading(self, node: str, want: float) -> float:
+        """The direction of the tape really laid at `node` nearest the compass heading
+        `want` (the grid's nodes are not exactly where the file says); `want` without one."""
+        grid = self.mission.grid
+        x0, y0 = grid.position(node)
+        tx, ty = self.tape_node(node)
+        best, best_d = want, 45.0
+        for e in grid.out_edges(node):
+            x1, y1 = grid.position(e.dst)
+            ux, uy = self.tape_node(e.dst)
+            nominal = math.degrees(math.atan2(y1 - y0, x1 - x0))
+            true = math.degrees(math.atan2(uy - ty, ux - tx))
+            for flip in (0.0, 180.0):
+                d = abs((nominal + flip - want + 180.0) % 360.0 - 180.0)
+                if d < best_d:
+                    best, best_d = true + flip, d
+        return best
 
     def step(self) -> Status:
         """One tick: sense, tick, enforce the safe stop, trace, notify observers."""
@@ -190,6 +245,8 @@ class Executive:
             self._safe_stop()
         self.ticks += 1
         self._measure()
+        if self.status != Status.RUNNING:
+            self._finish()
         self._record()
         for observer in self.observers:
             observer(self)
@@ -276,8 +333,9 @@ class Executive:
     def _record(self) -> None:
         ctx = self.context
         self.event_log.extend(ctx.events)
+        now = self.end_time if self.end_time is not None else ctx.clock.now()
         rec: dict[str, Any] = {
-            "t": _round(ctx.clock.now() - self.start_time, 3),
+            "t": _round(now - self.start_time, 3),
             "tick": self.ticks,
             "status": self.status.name,
             "active": self.active_name(),
@@ -316,6 +374,9 @@ class Executive:
             rec["reason"] = self.outcome.reason
             if self.error:
                 rec["error"] = self.error
+        if self.final_truth:     # the last record: ground truth once at rest
+            rec.update(self.final_truth)
+            rec["rest"] = self.rest
         rec.update(self.tree_trace.keys(self.tree.root))
         if self.record is None:
             rec["map"] = map_info(self.mission, "truth" if self.truth is not None else "odometry")
@@ -344,7 +405,8 @@ class Executive:
             reason=None if ok else (self.outcome.reason or "failed"),
             route=list(plan.route) if plan is not None else [],
             motions=[m.kind for m in motions],
-            time_s=_round(self.context.clock.now() - self.start_time, 3),
+            time_s=_round((self.end_time if self.end_time is not None
+                           else self.context.clock.now()) - self.start_time, 3),
             distance_mm=_round(distance, 1),
             cross_track_rms_mm=None if rms is None else _round(rms, 2),
             cross_track_max_mm=None if not ct else _round(max(ct), 2),
@@ -354,7 +416,7 @@ class Executive:
             final_heading_deg=None if heading is None else _round(heading, 2),
             extra={"detail": None if ok else self.outcome.detail,
                    "blocked_edges": [list(e) for e in self.blocked_edges],
-                   "contacts": self.contacts},
+                   "contacts": self.contacts, **self.final_truth},
         )
 
 

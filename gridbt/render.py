@@ -5,6 +5,13 @@ as floor points and mirrored ceiling points in the robot frame; each frame only 
 them into the world by the robot pose and colours them. The floor pattern (tiles, grout,
 terrazzo speckle) comes from an integer hash of the world position, so it stays fixed in
 the world from frame to frame. Tape is anti-aliased along its edge by the pixel footprint.
+
+What the lab adds to that (all vectorised, no per-pixel Python): light that changes
+across the floor and soft shadows (`FloorSpec.light_gradient_per_m`, `shadows`), red
+things that are not the tape (`red_clutter`), faded tape (`tape_fade`), a rolling
+shutter and motion blur for a moving robot (`motion`, `rolling_shutter_ms`,
+`exposure_ms`), and per-channel gains and a brightness gradient over the image (white
+balance, lens fall-off: `gains`, `image_gradient`).
 """
 
 from __future__ import annotations
@@ -103,6 +110,7 @@ class _ViewCache:
     all_valid: bool
     centre: np.ndarray     # bounding circle of the visible floor (robot frame)
     radius: float
+    row_frac: np.ndarray   # (M,) sample row from the top, −0.5 (top) .. 0.5 (bottom)
 
 
 def _view_cache(camera: CameraModel, supersample: int, floor: FloorSpec) -> _ViewCache:
@@ -141,6 +149,7 @@ def _view_cache(camera: CameraModel, supersample: int, floor: FloorSpec) -> _Vie
         fresnel=fresnel.ravel()[flat].astype(_F), centre=centre, radius=radius,
         soft_area=np.zeros(0, _F), fade=np.zeros(0, _F), fade_mm=floor.speckle_mm,
         all_valid=bool(flat.all()),
+        row_frac=(np.repeat(np.arange(h) / max(h - 1, 1) - 0.5, w)[flat]).astype(_F),
     )
     vc.soft_area = np.maximum(vc.area, _F(0.5))
     vc.fade = _fade(vc.area, floor.speckle_mm)
@@ -231,6 +240,12 @@ def render_view(
     obstacles: Sequence[tuple[float, float, float]] | None = None,
     supersample: int = 1,
     jpeg_quality: int | None = None,
+    t: float = 0.0,
+    motion: tuple[float, float, float] | None = None,
+    exposure_ms: float = 0.0,
+    rolling_shutter_ms: float = 0.0,
+    gains: tuple[float, float, float] | None = None,
+    image_gradient: tuple[float, float] = (0.0, 0.0),
 ) -> np.ndarray:
     """Render the camera's view (HxWx3 uint8 BGR) with the robot at `pose` (world mm, deg).
 
@@ -240,7 +255,12 @@ def render_view(
     one tape width of it is missing). obstacles: flat footprints (x, y, radius) world mm.
     covered: the lens is covered (dark frame). rng drives noise and random glare
     (default_rng(0) when None, so frames are reproducible). jpeg_quality: pass the frame
-    through JPEG like the real camera.
+    through JPEG like the real camera. t: the clock time (moving shadows). motion: the
+    robot's velocity at the capture (vx, vy mm/s, ω deg/s, robot frame): with
+    `rolling_shutter_ms` each row sees the floor from where the robot was when that row
+    was exposed (the middle row at `pose`), with `exposure_ms` the image is smeared along
+    the floor's motion in the image. gains: B, G, R multipliers (white balance);
+    image_gradient: brightness right minus left edge and bottom minus top, fraction.
     """
     floor = floor or FloorSpec()
     rng = rng if rng is not None else np.random.default_rng(0)
@@ -248,10 +268,18 @@ def render_view(
     if covered:
         img = np.full((h_out, w_out, 3), 10.0, dtype=_F)
     else:
-        img = _render_floor(camera, pose, floor, tape_segments, gaps, obstacles,
-                            max(1, int(supersample)))
+        ss = max(1, int(supersample))
+        shutter = (motion, rolling_shutter_ms / 1000.0) if motion is not None else None
+        img = _render_floor(camera, pose, floor, tape_segments, gaps, obstacles, ss, t,
+                            shutter)
+        if motion is not None and exposure_ms > 0:
+            img = _motion_blur(img, camera, floor, ss, motion, exposure_ms / 1000.0)
         if brightness != 1.0:
             img *= _F(brightness)
+        if gains is not None or image_gradient != (0.0, 0.0):
+            scale = _gradient(w_out, h_out, float(image_gradient[0]), float(image_gradient[1]))
+            g = np.asarray(gains if gains is not None else (1.0, 1.0, 1.0), dtype=_F)
+            img *= scale[..., None] * g[None, None, :]
     for u0, v0, radius, strength in _glare_spots(glare, w_out, h_out, rng):
         vv, uu = np.ogrid[0:h_out, 0:w_out]
         r2 = ((uu - u0) ** 2 + (vv - v0) ** 2).astype(_F)
@@ -272,11 +300,17 @@ def render_view(
 
 def _render_floor(camera: CameraModel, pose: Pose, floor: FloorSpec,
                   tape_segments: np.ndarray | Sequence | None,
-                  gaps: Sequence | None, obstacles: Sequence | None, ss: int) -> np.ndarray:
+                  gaps: Sequence | None, obstacles: Sequence | None, ss: int,
+                  time_s: float = 0.0,
+                  shutter: tuple[tuple[float, float, float], float] | None = None
+                  ) -> np.ndarray:
     """The noise-free floor image (float32 BGR) at output resolution."""
     vc = _view_cache(camera, ss, floor)
     h, w = vc.shape
-    X, Y = _to_world(pose, vc.fx, vc.fy)
+    if shutter is not None and shutter[1] > 0:
+        X, Y = _to_world_rolling(pose, vc, shutter[0], shutter[1])
+    else:
+        X, Y = _to_world(pose, vc.fx, vc.fy)
 
     # tiles: luminance from per-tile tone, terrazzo chips (faded out where a pixel covers
     # many chips) and grout lines; one colour multiply at the end
@@ -317,6 +351,8 @@ def _render_floor(camera: CameraModel, pose: Pose, floor: FloorSpec,
             idx, dist, ex, ey = idx[keep], dist[keep], ex[keep], ey[keep]
         if len(idx):
             alpha = _tape_alpha(pose, vc, idx, dist, ex, ey, floor)
+            if floor.tape_fade > 0:
+                alpha *= _F(1.0) - _tape_fade(X[idx], Y[idx], floor)
             for gap in gaps or ():
                 gp = np.asarray(gap, dtype=float).reshape(-1, 2)
                 if len(gp) == 2:
@@ -328,10 +364,16 @@ def _render_floor(camera: CameraModel, pose: Pose, floor: FloorSpec,
                 sub = plane[idx]
                 plane[idx] = sub + (_F(floor.tape_bgr[k]) - sub) * alpha
 
+    if floor.red_clutter:
+        _clutter(planes, X, Y, lum, pose, vc, floor)
     for ox, oy, orad in obstacles or ():
         inside = (X - _F(ox)) ** 2 + (Y - _F(oy)) ** 2 <= _F(orad) ** 2
         for k, plane in enumerate(planes):
             plane[inside] = _F(floor.obstacle_bgr[k])
+    light = _light(X, Y, pose, vc, floor, time_s)
+    if light is not None:
+        for plane in planes:
+            plane *= light
     if gloss is not None:
         for plane in planes:
             plane += gloss
@@ -379,3 +421,160 @@ def _tape_alpha(pose: Pose, vc: _ViewCache, idx: np.ndarray, dist: np.ndarray,
                      + (rnx * dv[:, 0] + rny * dv[:, 1]) ** 2)
     soft = np.maximum(across, _F(floor.tape_edge_mm))
     return _soft_inside(dist, floor.tape_width_mm / 2, soft)
+
+
+# ----- what the lab adds ---------------------------------------------------------------------
+def _to_world_rolling(pose: Pose, vc: _ViewCache, motion: tuple[float, float, float],
+                      readout_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """World points of the samples, each row seen from the pose at its own exposure time."""
+    dt = vc.row_frac * _F(readout_s)
+    vx, vy, w = motion
+    a0 = math.radians(pose.phi_deg)
+    c0, s0 = math.cos(a0), math.sin(a0)
+    px = _F(pose.x) + dt * _F(c0 * vx - s0 * vy)
+    py = _F(pose.y) + dt * _F(s0 * vx + c0 * vy)
+    phi = _F(a0) + dt * _F(math.radians(w))
+    c, s = np.cos(phi), np.sin(phi)
+    return px + c * vc.fx - s * vc.fy, py + s * vc.fx + c * vc.fy
+
+
+def _tape_fade(x: np.ndarray, y: np.ndarray, floor: FloorSpec) -> np.ndarray:
+    """Fraction of the tape's colour lost at world points: patches of 30 mm, ½–1½ × fade."""
+    cell = _F(1.0 / 30.0)
+    hsh = _hash8(np.floor(x * cell), np.floor(y * cell), floor.seed ^ 0x7A9E).astype(_F)
+    return np.clip(_F(floor.tape_fade) * (_F(0.5) + hsh * _F(1.0 / 255.0)), 0.0, 1.0)
+
+
+def _in_view(pose: Pose, vc: _ViewCache, x: float, y: float, radius: float) -> bool:
+    """Can a circle (world mm) overlap the visible floor?"""
+    cx, cy = _to_world(pose, np.array([vc.centre[0]]), np.array([vc.centre[1]]))
+    return math.hypot(float(cx[0]) - x, float(cy[0]) - y) <= vc.radius + radius
+
+
+def _light(X: np.ndarray, Y: np.ndarray, pose: Pose, vc: _ViewCache, floor: FloorSpec,
+           t: float) -> np.ndarray | None:
+    """Illumination of the floor samples (1 = nominal), or None when it is uniform."""
+    gx, gy = floor.light_gradient_per_m
+    light = None
+    if gx or gy:
+        light = np.clip(_F(1.0) + X * _F(gx / 1000.0) + Y * _F(gy / 1000.0), 0.2, 3.0)
+    for sh in floor.shadows:
+        cx = sh.center_mm[0] + sh.velocity_mm_s[0] * t
+        cy = sh.center_mm[1] + sh.velocity_mm_s[1] * t
+        if sh.depth <= 0 or not _in_view(pose, vc, cx, cy, sh.radius_mm + sh.softness_mm):
+            continue
+        d = np.hypot(X - _F(cx), Y - _F(cy))
+        if sh.softness_mm > 0:
+            f = np.clip((d - _F(sh.radius_mm)) * _F(1.0 / sh.softness_mm), 0.0, 1.0)
+            f = f * f * (_F(3.0) - _F(2.0) * f)
+        else:
+            f = (d > _F(sh.radius_mm)).astype(_F)
+        dark = _F(1.0) - _F(sh.depth) * (_F(1.0) - f)
+        light = dark if light is None else light * dark
+    return light
+
+
+def _clutter(planes: list[np.ndarray], X: np.ndarray, Y: np.ndarray, lum: np.ndarray,
+             pose: Pose, vc: _ViewCache, floor: FloorSpec) -> None:
+    """Paint the red clutter onto the floor planes (in place), edges ramped by footprint."""
+    soft = vc.soft_area
+    for item in floor.red_clutter:
+        col = item.colour
+        if item.kind == "cable":
+            pts = np.asarray(item.points_mm, dtype=float)
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            mid = 0.5 * (lo + hi)
+            if not _in_view(pose, vc, float(mid[0]), float(mid[1]),
+                            float(np.hypot(*(hi - lo))) / 2 + item.width_mm):
+                continue
+            segs = np.stack([pts[:-1], pts[1:]], axis=1)
+            dist, _, _ = _segment_distance(X, Y, segs)
+            alpha = _soft_inside(dist, item.width_mm / 2, soft)
+            tone = np.ones_like(lum)
+        else:
+            assert item.at_mm is not None
+            if item.kind == "tile":
+                tile = floor.tile_mm
+                cx = (math.floor(item.at_mm[0] / tile) + 0.5) * tile
+                cy = (math.floor(item.at_mm[1] / tile) + 0.5) * tile
+                length = width = tile - floor.grout_mm
+                angle = 0.0
+                tone = lum    # the tile keeps the floor's chips and tone
+            else:
+                cx, cy = item.at_mm
+                length, width = item.size_mm
+                angle = math.radians(item.angle_deg)
+                tone = np.ones_like(lum)
+            if not _in_view(pose, vc, cx, cy, math.hypot(length, width) / 2):
+                continue
+            c, s = math.cos(angle), math.sin(angle)
+            dx, dy = X - _F(cx), Y - _F(cy)
+            u = np.abs(dx * _F(c) + dy * _F(s))
+            v = np.abs(dy * _F(c) - dx * _F(s))
+            alpha = _soft_inside(u, length / 2, soft) * _soft_inside(v, width / 2, soft)
+        hit = np.flatnonzero(alpha > 0)
+        if not len(hit):
+            continue
+        a = alpha[hit]
+        for k, plane in enumerate(planes):
+            sub = plane[hit]
+            plane[hit] = sub + (_F(col[k]) * tone[hit] - sub) * a
+
+
+@functools.lru_cache(maxsize=16)
+def _gradient(w: int, h: int, across: float, down: float) -> np.ndarray:
+    """(h, w) brightness factors: `across` from the left to the right edge, `down` top→bottom."""
+    u = np.linspace(-0.5, 0.5, w, dtype=_F)[None, :]
+    v = np.linspace(-0.5, 0.5, h, dtype=_F)[:, None]
+    out = np.clip(_F(1.0) + _F(across) * u + _F(down) * v, 0.05, None).astype(_F)
+    out.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _pixel_maps(w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel-centre coordinates (for cv2.remap)."""
+    xs, ys = np.meshgrid(np.arange(w, dtype=_F), np.arange(h, dtype=_F))
+    return xs, ys
+
+
+def _motion_blur(img: np.ndarray, camera: CameraModel, floor: FloorSpec, ss: int,
+                 motion: tuple[float, float, float], exposure_s: float) -> np.ndarray:
+    """Smear the image along the floor's motion in it during the exposure.
+
+    A world-fixed floor point P moves in the robot frame by T·(−v − ω × P) over the exposure
+    T; the pixel Jacobian (the floor step per pixel column and row) turns that into a
+    per-pixel flow, and the image is averaged over taps along it (cv2.remap).
+    """
+    vc = _view_cache(camera, ss, floor)
+    vx, vy, w = motion
+    om = math.radians(w)
+    T = _F(exposure_s)
+    dx = T * (_F(-vx) + _F(om) * vc.fy)
+    dy = T * (_F(-vy) - _F(om) * vc.fx)
+    du, dv = vc.du, vc.dv
+    det = du[:, 0] * dv[:, 1] - dv[:, 0] * du[:, 1]
+    det = np.where(np.abs(det) < 1e-9, _F(np.inf), det)
+    fc = (dv[:, 1] * dx - dv[:, 0] * dy) / det     # flow in sample columns
+    fr = (du[:, 0] * dy - du[:, 1] * dx) / det     # and rows
+    h, wd = vc.shape
+    flow = np.zeros((2, h * wd), dtype=_F)
+    flow[0][vc.valid] = fc
+    flow[1][vc.valid] = fr
+    fx, fy = flow[0].reshape(h, wd), flow[1].reshape(h, wd)
+    if ss > 1:
+        size = (camera.width, camera.height)
+        fx = cv2.resize(fx, size, interpolation=cv2.INTER_AREA) / _F(ss)
+        fy = cv2.resize(fy, size, interpolation=cv2.INTER_AREA) / _F(ss)
+    np.clip(fx, -40.0, 40.0, out=fx)
+    np.clip(fy, -40.0, 40.0, out=fy)
+    longest = float(np.max(np.hypot(fx, fy)))
+    if longest < 0.3:
+        return img
+    taps = int(min(9, max(2, math.ceil(longest) + 1)))
+    xs, ys = _pixel_maps(camera.width, camera.height)
+    acc = np.zeros_like(img)
+    for f in np.linspace(-0.5, 0.5, taps, dtype=_F):
+        acc += cv2.remap(img, xs + f * fx, ys + f * fy, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+    return acc * _F(1.0 / taps)

@@ -74,7 +74,8 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
     try:
         tree = build_tree(mission)
         ex = Executive(mission, tree, robot.context, trace=trace, truth=robot.truth,
-                       tape_node=robot.tape_node, observers=options.observers)
+                       tape_node=robot.tape_node, observers=options.observers,
+                       settle=robot.settle)
         with sigint_quits(operator):
             summary = ex.run()
     finally:

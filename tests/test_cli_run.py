@@ -36,6 +36,12 @@ def test_run_json_is_one_object_and_meets_the_goals(tmp_path):
     lines = trace.read_text().splitlines()
     assert len(lines) == out["ticks"]
     assert all(json.loads(line)["t"] >= 0 for line in lines)
+    # ground truth once the robot is at rest: in the summary and the trace's last record
+    last = json.loads(lines[-1])
+    assert 0 <= out["final_error_mm"] < 50 and abs(out["final_heading_error_deg"]) < 5
+    assert last["final_error_mm"] == out["final_error_mm"]
+    assert last["final_heading_error_deg"] == out["final_heading_error_deg"]
+    assert last["rest"]["t"] >= last["t"]
 
 
 def test_run_failure_exits_1_with_the_reason(tmp_path):

@@ -73,6 +73,8 @@ def test_lab_mission_reaches_i_through_each_driver(
     summary = json.loads(out.out)
     assert summary["status"] == "SUCCESS" and summary["final_node"] == "I"
     assert summary["route"] == ["A", "D", "G", "H", "I"]
+    # ground truth is the simulator's alone: a run on (emulated) hardware has none
+    assert "final_error_mm" not in summary and "final_heading_error_deg" not in summary
     pose = rob.bridge.sim.true_pose()
     assert abs(pose.x - 2000) < 150 and abs(pose.y - 2000) < 150  # the robot really is at I
     drives = drive_requests(rob)

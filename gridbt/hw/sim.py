@@ -5,17 +5,26 @@ steps the physics, so missions run far faster than real time and are determinist
 seed. The simulator implements the `Base` and `Camera` protocols; behaviours cannot tell
 it from hardware. Ground truth (true pose, cross-track) is exposed for metrics only.
 
-Camera timing: the simulated AXIS camera is pulled frame after frame: a capture at t_k
-arrives at r_k = t_k + latency_k (the lab camera: typically 210–250 ms, spikes ~480 ms) and the
-next capture starts at r_k + gap. `grab()` never blocks: it returns the newest frame that
-has arrived by the virtual now (stamp = capture time, seq = frame index, so it grows on a
-new frame). The camera streams from before the start: frame 0 was captured at the start
-pose and is ready at the start time. Frames are rendered lazily, only when grabbed.
+Camera timing: the simulated camera is asked for frame after frame. Frame k is requested
+at q_k, exposed (captured) at c_k = q_k + `capture_delay_ms` and arrives at r_k = q_k +
+latency_k (the lab's AXIS 207W: typically 210–250 ms, spikes ~480 ms). With
+`period_ms: 0` the next request goes out when a frame has arrived (+ `gap_ms`), so the
+latency sets the frame rate; with a period the requests go out on it and the frames
+arrive in order, a latency later. `grab()` never blocks: it returns the newest frame
+that has arrived by the virtual now, seq = frame index, stamped as a real driver would
+(`stamp`: capture, request or arrival). The camera streams from before the start: frame
+0 was captured at the start pose and is ready at the start time. Frames are rendered
+lazily, only when grabbed, with the *true* camera (the calibration moved by the
+`sim.camera` mount errors) and the robot's true velocity at the capture (motion blur,
+rolling shutter); the robot's software keeps the calibration file.
 
 Body: the set-point (refreshed within `body.watchdog_s`, else the motors stop) is followed
-with a first-order lag and acceleration/speed limits; the body's real motion adds slowly
-varying curving and slip that the wheels do not see, and odometry integrates the wheel
-speeds with a scale error, per-wheel errors, slip noise and heading drift.
+by the wheels with a first-order lag and acceleration/speed limits; the body follows the
+wheels over the floor only within the traction limit (beyond it they slip, and odometry,
+which counts wheel turns, does not see it). The body's real motion adds slowly varying
+curving and slip that the wheels do not see, and odometry integrates the wheel speeds
+with a scale error, per-wheel errors, slip noise and heading drift. The tape is laid
+slightly wavy between the nodes (`floor.tape_wave_mm`).
 
 The simulator takes its own config section (`SimConfig`) and plain values (grid, start
 pose, camera model); the composition root (`gridbt.compose.make_simulator`) builds one
@@ -24,6 +33,7 @@ for a mission.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -118,16 +128,39 @@ class SimClock:
 
 # ----- helpers ---------------------------------------------------------------------------------
 def tape_segments(grid: Grid, positions: np.ndarray | None = None,
-                  extend_mm: float = 9.5) -> np.ndarray:
-    """(K,2,2) world segments of tape, one per undirected edge, extended to close corners."""
+                  extend_mm: float = 9.5, wave_mm: float = 0.0,
+                  rng: np.random.Generator | None = None, piece_mm: float = 125.0
+                  ) -> np.ndarray:
+    """(K,2,2) world segments of tape: per undirected edge, extended to close corners.
+
+    Straight by default (one segment per edge). With `wave_mm` each edge's tape is laid
+    slightly curved: its deviation from the node-to-node line is
+    w(s) = wave·(c₁·sin(πs/L) + c₂·sin(2πs/L)) (a bow and an S, |c₁| + |c₂| ≤ 1 drawn from
+    `rng`), zero at both nodes, as pieces of at most `piece_mm`.
+    """
     xy = grid.xy if positions is None else positions
     pairs = sorted({(min(s, d), max(s, d)) for s, d in zip(grid.src.tolist(), grid.dst.tolist())})
-    segs = np.zeros((len(pairs), 2, 2))
-    for k, (s, d) in enumerate(pairs):
+    out: list[np.ndarray] = []
+    for s, d in pairs:
         a, b = xy[s], xy[d]
-        u = (b - a) / max(np.hypot(*(b - a)), 1e-9)
-        segs[k, 0], segs[k, 1] = a - u * extend_mm, b + u * extend_mm
-    return segs
+        length = max(float(np.hypot(*(b - a))), 1e-9)
+        u = (b - a) / length
+        if wave_mm <= 0:
+            out.append(np.array([[a - u * extend_mm, b + u * extend_mm]]))
+            continue
+        gen = rng if rng is not None else np.random.default_rng(0)
+        c = gen.uniform(-1.0, 1.0, 2)
+        if abs(c).sum() > 1.0:
+            c /= abs(c).sum()
+        n = max(2, int(math.ceil(length / piece_mm)))
+        sv = np.linspace(0.0, length, n + 1)
+        w = wave_mm * (c[0] * np.sin(np.pi * sv / length) + c[1] * np.sin(2 * np.pi * sv / length))
+        normal = np.array([-u[1], u[0]])
+        pts = a + sv[:, None] * u + w[:, None] * normal
+        pts[0] -= u * extend_mm
+        pts[-1] += u * extend_mm
+        out.append(np.stack([pts[:-1], pts[1:]], axis=1))
+    return np.concatenate(out) if out else np.zeros((0, 2, 2))
 
 
 def cross_track_mm(pose: Pose | tuple[float, float], a: tuple[float, float],
@@ -157,10 +190,11 @@ class Truth:
 class Simulator:
     """The simulated world: body physics, sensors, battery, camera schedule, ground truth.
 
-    Public: `clock` (SimClock), `base` (SimBase), `camera` (SimCamera), `camera_model`,
-    `truth` / `true_pose()` (ground truth), `odometry`, `node_position(name)` (true node
-    positions), `tape` (K,2,2 world segments), `collided`, `distance_mm`,
-    `step(dt)`, `close()`.
+    Public: `clock` (SimClock), `base` (SimBase), `camera` (SimCamera), `camera_model`
+    (the calibration the robot's software uses), `true_camera` (what the frames are
+    rendered with), `truth` / `true_pose()` (ground truth), `odometry`,
+    `node_position(name)` (true node positions), `tape` (K,2,2 world segments),
+    `collided`, `distance_mm`, `settle()` (run on until at rest), `step(dt)`, `close()`.
     """
 
     def __init__(
@@ -175,15 +209,17 @@ class Simulator:
         self.config = cfg = config or SimConfig()
         self.clock = SimClock(realtime=realtime)
         self.grid = grid
-        seeds = np.random.SeedSequence(cfg.seed).spawn(6)
+        seeds = np.random.SeedSequence(cfg.seed).spawn(7)
         self._rng_layout, self._rng_body, self._rng_cam, self._rng_ir, self._rng_bat = (
             np.random.default_rng(s) for s in seeds[:5])
         self._frame_seed = int(seeds[5].generate_state(1)[0])
+        rng_tape = np.random.default_rng(seeds[6])
         nominal = Pose() if start is None else start
         if grid is not None:
             jitter = self._rng_layout.uniform(-1, 1, grid.xy.shape) * cfg.node_jitter_mm
             self.node_xy = grid.xy + jitter
-            self.tape = tape_segments(grid, self.node_xy, cfg.floor.tape_width_mm / 2.0)
+            self.tape = tape_segments(grid, self.node_xy, cfg.floor.tape_width_mm / 2.0,
+                                      cfg.floor.tape_wave_mm, rng_tape)
             true_xy = self._true_node_near(nominal)
         else:
             self.node_xy = np.zeros((0, 2))
@@ -195,9 +231,13 @@ class Simulator:
         self.start_pose = self._pose
         self.obstacles = list(cfg.obstacles) + list(extra_obstacles or [])
         self.gaps = self._gap_segments(cfg.faults.tape_gaps)
+        #: the calibration (what the robot's software believes) and the true camera the
+        #: frames are rendered with: two models, never one object
         self.camera_model = camera_model if camera_model is not None else load_camera_model()
+        self.true_camera = true_camera(self.camera_model, cfg.camera)
         self._t = 0.0
-        self._vel = np.zeros(3)        # true robot-frame velocity (mm/s, mm/s, deg/s)
+        self._vel = np.zeros(3)        # the wheels' robot-frame velocity (mm/s, mm/s, deg/s)
+        self._body = np.zeros(3)       # the body's over the floor (differs while slipping)
         self._cmd = np.zeros(3)
         self._cmd_t = -math.inf
         self.odometry = Odometry(pose=nominal)
@@ -235,7 +275,10 @@ class Simulator:
             a = self.node_xy[self.grid.index[gap.edge[0]]]
             b = self.node_xy[self.grid.index[gap.edge[1]]]
             u = (b - a) / max(np.hypot(*(b - a)), 1e-9)
-            out.append(np.array([a + u * gap.from_mm, a + u * gap.to_mm]))
+            n = np.array([-u[1], u[0]]) * (self.config.floor.tape_width_mm
+                                           + self.config.floor.tape_wave_mm)
+            p, q = a + u * gap.from_mm, a + u * gap.to_mm
+            out.append(np.array([p - n, q - n, q + n, p + n]))   # covers the wavy tape too
         return out
 
     def node_position(self, node: str) -> tuple[float, float]:
@@ -283,8 +326,17 @@ class Simulator:
             dv[:2] *= b.max_accel_mm_s2 * dt / lin
         dv[2] = max(-b.max_alpha_deg_s2 * dt, min(b.max_alpha_deg_s2 * dt, dv[2]))
         vel = self._vel + dv
+        # the body follows the wheels within the traction limit; beyond it they slip
+        db = vel - self._body
+        lin = math.hypot(db[0], db[1])
+        cap = b.traction_mm_s2 * dt
+        if lin > cap:
+            db[:2] *= cap / lin
+        cap_w = math.degrees(b.traction_mm_s2 / DEFAULT_GEOMETRY.base_radius_mm) * dt
+        db[2] = max(-cap_w, min(cap_w, db[2]))
+        body = self._body + db
         mean = 0.5 * (self._vel + vel)        # the wheels' motion (what odometry sees)
-        real = self._disturbed(mean, dt)       # the body's motion over the floor
+        real = self._disturbed(0.5 * (self._body + body), dt)   # the body's over the floor
         cand = integrate_pose(self._pose, float(real[0] * dt), float(real[1] * dt),
                               float(real[2] * dt))
         gap = self._contact(cand, self._t + dt)
@@ -292,12 +344,14 @@ class Simulator:
         if gap < 0 and gap < self._contact(self._pose, self._t + dt):
             self.collided = True
             vel = np.zeros(3)
+            body = np.zeros(3)
             mean = np.zeros(3)
             real = mean
             cand = self._pose
             gap = self._contact(cand, self._t + dt)
         self.bumper = gap <= self.config.sensors.contact_mm
         self._vel = vel
+        self._body = body
         self._pose = cand
         self._odometry_step(mean, dt)
         speed = math.hypot(real[0], real[1])
@@ -390,9 +444,23 @@ class Simulator:
     @property
     def truth(self) -> Truth:
         """Ground truth now."""
-        v = self._vel
+        v = self._body
         return Truth(self._t, self._pose, Velocity(float(v[0]), float(v[1]), float(v[2])),
                      self.odometry.pose, self.bumper, self.config.battery.full_v - self._drained_v)
+
+    @property
+    def at_rest(self) -> bool:
+        """The body and the wheels have stopped (below 0.5 mm/s and 0.2 deg/s)."""
+        return all(math.hypot(v[0], v[1]) < 0.5 and abs(v[2]) < 0.2
+                   for v in (self._body, self._vel))
+
+    def settle(self, timeout_s: float = 5.0, step_s: float = 0.05) -> Pose:
+        """Let time run (on the set-point given, normally zero) until the robot is at rest,
+        at most `timeout_s`; the true pose then. For ground truth at the end of a run."""
+        end = self._t + timeout_s
+        while not self.at_rest and self.clock.now() < end - 1e-9:
+            self.clock.advance(min(step_s, end - self.clock.now()))
+        return self._pose
 
     @property
     def distance_mm(self) -> float:
@@ -444,15 +512,33 @@ class SimBase:
         self.closed = True
 
 
+@functools.lru_cache(maxsize=16)
+def _moved_camera(calibration: CameraModel, pitch: float, yaw: float, roll: float,
+                  shift: tuple[float, float, float], focal: float) -> CameraModel:
+    return calibration.moved(pitch, yaw, roll, shift, focal)
+
+
+def true_camera(calibration: CameraModel, config: SimCameraConfig) -> CameraModel:
+    """The camera the simulator renders with: the calibration moved by the `sim.camera`
+    mount errors. Always a model of its own (cached per calibration and errors), so the
+    renderer never shares an object, or its caches, with the detector's calibration."""
+    c = config
+    return _moved_camera(calibration, c.pitch_error_deg, c.yaw_error_deg, c.roll_error_deg,
+                         (c.offset_error_mm[0], c.offset_error_mm[1], c.height_error_mm),
+                         1.0 + c.focal_error)
+
+
 @dataclass
 class _Shot:
-    """One scheduled camera frame."""
+    """One scheduled camera frame: requested, exposed (captured) and arrived."""
 
     k: int
+    request_t: float
     capture_t: float
     ready_t: float
     dropped: bool
     pose: Pose | None = None
+    motion: tuple[float, float, float] = (0.0, 0.0, 0.0)   # true velocity at the capture
 
 
 class SimCamera:
@@ -467,7 +553,8 @@ class SimCamera:
         self.rendered = 0
         self.closed = False
         first = self._latency()
-        self._shots.append(_Shot(0, -first, 0.0, False, sim.start_pose))
+        delay = min(self._cfg.capture_delay_ms / 1000.0, first)
+        self._shots.append(_Shot(0, -first, -first + delay, 0.0, False, sim.start_pose))
         self._next_capture = 1
         self._extend()
 
@@ -479,11 +566,24 @@ class SimCamera:
         return max(0.0, base + rng.uniform(-c.jitter_ms, c.jitter_ms)) / 1000.0
 
     def _extend(self) -> None:
+        c = self._cfg
         last = self._shots[-1]
-        cap = last.ready_t + self._cfg.gap_ms / 1000.0
-        lat = self._latency()
-        dropped = bool(self._sim._rng_cam.random() < self._cfg.drop_prob)
-        self._shots.append(_Shot(last.k + 1, cap, cap + max(lat, 1e-3), dropped))
+        if c.period_ms > 0:   # frames start on a period and arrive in order
+            req = last.request_t + c.period_ms / 1000.0
+        else:                 # a snapshot asked for as soon as the last one arrived
+            req = last.ready_t + c.gap_ms / 1000.0
+        lat = max(self._latency(), 1e-3)
+        cap = max(req + min(c.capture_delay_ms / 1000.0, lat), last.capture_t + 1e-6)
+        ready = max(req + lat, cap, last.ready_t + 1e-3)
+        dropped = bool(self._sim._rng_cam.random() < c.drop_prob)
+        self._shots.append(_Shot(last.k + 1, req, cap, ready, dropped))
+
+    def stamp(self, shot: _Shot) -> float:
+        """The stamp a real driver would put on this frame (`sim.camera.stamp`)."""
+        kind = self._cfg.stamp
+        if kind == "request":
+            return shot.request_t
+        return shot.ready_t if kind == "arrival" else shot.capture_t
 
     def next_capture_after(self, t: float) -> float | None:
         """The next capture time the physics must stop at (to take the pose there)."""
@@ -492,7 +592,7 @@ class SimCamera:
         return self._shots[self._next_capture].capture_t
 
     def on_time(self, t: float, pose: Pose) -> None:
-        """Physics reached t: take the pose for captures at or before t."""
+        """Physics reached t: take the pose (and velocity) for captures at or before t."""
         while True:
             if self._next_capture >= len(self._shots):
                 self._extend()
@@ -500,28 +600,35 @@ class SimCamera:
             if shot.capture_t > t + 1e-12:
                 break
             shot.pose = pose
+            v = self._sim.truth.velocity
+            shot.motion = (v.vx, v.vy, v.omega)
             self._next_capture += 1
         while len(self._shots) > 64 and self._shots[1].ready_t < t - 5.0:
             self._shots.pop(0)
             self._next_capture -= 1
 
     def schedule(self) -> list[tuple[int, float, float, bool]]:
-        """(seq, capture_t, ready_t, dropped) of the frames known so far (for tests)."""
-        return [(s.k, s.capture_t, s.ready_t, s.dropped) for s in self._shots]
+        """(seq, request_t, ready_t, dropped) of the frames known so far (for tests):
+        ready − request is the latency the lab measured."""
+        return [(s.k, s.request_t, s.ready_t, s.dropped) for s in self._shots]
+
+    def shots(self) -> list[_Shot]:
+        """The frames known so far, with their request, capture and arrival times."""
+        return list(self._shots)
 
     def _newest(self, now: float) -> _Shot:
         best = None
         for shot in self._shots:
             if shot.ready_t <= now + 1e-12 and not shot.dropped and shot.pose is not None:
                 best = shot
-            elif shot.capture_t > now:
+            elif shot.request_t > now:
                 break
         if best is None:  # only old, dropped shots are known: fall back to the oldest kept
             best = self._shots[0]
         return best
 
     def grab(self) -> Frame:
-        """The newest frame that has arrived by now (stamp = its capture time)."""
+        """The newest frame that has arrived by now (stamped as `sim.camera.stamp` says)."""
         from gridbt.errors import CameraError
 
         if self.closed:
@@ -529,17 +636,19 @@ class SimCamera:
         shot = self._newest(self._sim.clock.now())
         if self._cache is not None and self._cache[0] == shot.k:
             return self._cache[1]
-        frame = Frame(self._render(shot), shot.capture_t, shot.k)
+        frame = Frame(self._render(shot), self.stamp(shot), shot.k)
         self._cache = (shot.k, frame)
         return frame
 
     def _render(self, shot: _Shot) -> np.ndarray:
         assert shot.pose is not None
         self.rendered += 1
-        return self.render_at(shot.capture_t, shot.pose, shot.k)
+        return self.render_at(shot.capture_t, shot.pose, shot.k, shot.motion)
 
-    def render_at(self, t: float, pose: Pose, k: int) -> np.ndarray:
-        """Frame number k seen from `pose` at time t, with the noise and faults of that time."""
+    def render_at(self, t: float, pose: Pose, k: int,
+                  motion: tuple[float, float, float] | None = None) -> np.ndarray:
+        """Frame number k seen from `pose` at time t (moving at `motion`: vx, vy mm/s, ω
+        deg/s, robot frame), with the noise, light and faults of that time."""
         from gridbt.render import render_view
 
         sim, c = self._sim, self._cfg
@@ -552,15 +661,18 @@ class SimCamera:
         covered = any(t1 <= t < t2 for t1, t2 in faults.camera_covered)
         glare = 1 if (rng.random() < c.glare_prob
                       or any(t1 <= t < t2 for t1, t2 in faults.camera_glare)) else None
+        wb_b, wb_r = (1.0 + c.white_balance_jitter * rng.normal(size=2)).tolist()
         obstacles = None
         if c.show_obstacles:
             obstacles = [(o.center_mm[0], o.center_mm[1], o.radius_mm) for o in sim.obstacles
                          if o.radius_mm is not None and o.shape == "cylinder" and o.active(t)]
         return render_view(
-            sim.camera_model, pose, sim.config.floor,
+            sim.true_camera, pose, sim.config.floor,
             sim.tape, rng=rng, noise_std=c.noise_std, blur_px=c.blur_px,
             brightness=max(bright, 0.01), glare=glare, covered=covered, gaps=sim.gaps or None,
-            obstacles=obstacles, jpeg_quality=c.jpeg_quality,
+            obstacles=obstacles, jpeg_quality=c.jpeg_quality, t=t, motion=motion,
+            exposure_ms=c.exposure_ms, rolling_shutter_ms=c.rolling_shutter_ms,
+            gains=(max(wb_b, 0.05), 1.0, max(wb_r, 0.05)), image_gradient=c.image_gradient,
         )
 
     def close(self) -> None:
@@ -571,5 +683,5 @@ class SimCamera:
 __all__ = [
     "BatteryConfig", "BodyConfig", "FaultsConfig", "Obstacle", "SensorsConfig", "SimBase",
     "SimCamera", "SimCameraConfig", "SimClock", "SimConfig", "Simulator", "TapeGap", "Truth",
-    "cross_track_mm", "ir_distance_m", "ir_voltage", "tape_segments",
+    "cross_track_mm", "ir_distance_m", "ir_voltage", "tape_segments", "true_camera",
 ]

@@ -15,6 +15,57 @@ from gridbt.schema import doc
 
 
 @dataclass(frozen=True)
+class Shadow:
+    """A soft dark patch on the floor (a table, a person, a cart): round, fixed or moving.
+
+    Its centre is at `center_mm + velocity_mm_s · t` on the simulation clock; inside
+    `radius_mm` the light falls to `1 − depth`, over a soft edge `softness_mm` wide.
+    """
+
+    center_mm: tuple[float, float] = doc("centre at t = 0, world mm")
+    radius_mm: float = doc("radius of the full shadow, mm", 300.0, gt=0)
+    depth: float = doc("fraction of the light it takes away", 0.4, ge=0, le=1)
+    softness_mm: float = doc("width of the soft edge (penumbra), mm", 200.0, ge=0)
+    velocity_mm_s: tuple[float, float] = doc("how it moves (0, 0 = fixed), world mm/s",
+                                             (0.0, 0.0))
+
+
+@dataclass(frozen=True)
+class Clutter:
+    """Something red on the floor that is not the tape.
+
+    `tile`: the floor tile that contains `at_mm` is reddish (a repaired tile); `box`: a
+    flat red footprint `size_mm` (along, across) centred at `at_mm`, turned `angle_deg`
+    (a toolbox, a red mat); `cable`: a red cable `width_mm` wide along `points_mm`.
+    """
+
+    kind: Literal["tile", "box", "cable"] = doc("tile, box or cable")
+    at_mm: tuple[float, float] | None = doc("a point in the tile, or the box's centre, world mm",
+                                            None)
+    size_mm: tuple[float, float] = doc("box length and width, mm", (300.0, 200.0))
+    angle_deg: float = doc("box direction (its length) from world x, deg", 0.0)
+    points_mm: tuple[tuple[float, float], ...] = doc("cable: its course, world mm", ())
+    width_mm: float = doc("cable width, mm", 8.0, gt=0)
+    bgr: tuple[float, float, float] | None = doc(
+        "colour, BGR (null: terracotta for a tile, signal red for a box or cable)", None)
+
+    def __post_init__(self) -> None:
+        if self.kind in ("tile", "box") and self.at_mm is None:
+            raise ConfigError("at_mm", f"a {self.kind} needs at_mm: [x, y]")
+        if self.kind == "box" and min(self.size_mm) <= 0:
+            raise ConfigError("size_mm", "a box needs positive size_mm: [length, width]")
+        if self.kind == "cable" and len(self.points_mm) < 2:
+            raise ConfigError("points_mm", "a cable needs at least two points")
+
+    @property
+    def colour(self) -> tuple[float, float, float]:
+        """Its BGR colour (the default for its kind when `bgr` is not given)."""
+        if self.bgr is not None:
+            return self.bgr
+        return (80.0, 100.0, 185.0) if self.kind == "tile" else (45.0, 45.0, 205.0)
+
+
+@dataclass(frozen=True)
 class FloorSpec:
     """The look of the floor, the tape and the room (colours are BGR 0-255)."""
 
@@ -45,6 +96,22 @@ class FloorSpec:
     max_range_mm: float = doc("floor further away than this renders as wall, mm", 8000.0,
                               gt=0)
     seed: int = doc("the floor's pattern (same seed = same floor)", 0)
+    light_gradient_per_m: tuple[float, float] = doc(
+        "change of the light per metre along world x and y, fraction (from the world "
+        "origin; clamped to 0.2-3). Default: a lab lit by windows along one side and a lamp "
+        "row, about 4 % brighter per metre toward the windows", (0.04, 0.0))
+    shadows: tuple[Shadow, ...] = doc("soft dark patches, fixed or moving (default: none)", ())
+    red_clutter: tuple[Clutter, ...] = doc(
+        "red things on the floor that are not the tape (default: none, it depends on the "
+        "room)", ())
+    tape_fade: float = doc(
+        "how much of the tape's colour is lost toward the floor's, in patches of 30 mm from "
+        "half to one and a half times this (0 = new tape, 1 = gone). Default: tape a few "
+        "weeks down, scuffed by wheels and shoes", 0.1, ge=0, le=1)
+    tape_wave_mm: float = doc(
+        "the tape is laid slightly curved between nodes: largest deviation from the straight "
+        "node-to-node line, mm (one bow and one S per edge, drawn per seed). Default: tape "
+        "laid by hand along a chalk line, a few mm off", 3.0, ge=0, le=50)
 
 
 
@@ -141,6 +208,11 @@ class BodyConfig:
     max_omega_deg_s: float = doc("rotation rate limit, deg/s", 180.0, gt=0)
     max_accel_mm_s2: float = doc("translational acceleration limit, mm/s²", 2000.0, gt=0)
     max_alpha_deg_s2: float = doc("angular acceleration limit, deg/s²", 720.0, gt=0)
+    traction_mm_s2: float = doc(
+        "traction limit: the body's acceleration over the floor, mm/s²; beyond it the "
+        "wheels slip (they, and so odometry, follow the motors; the body lags). Default: "
+        "a 20 kg Robotino on three omniwheels' rubber rollers on polished terrazzo holds "
+        "about 0.15 g", 1500.0, gt=0)
     radius_mm: float = doc("body radius for contact (Ø370 mm), mm", 185.0, gt=0)
     watchdog_s: float = doc("motors stop when set-points are older than this, s", 0.5, gt=0)
     odo_scale_error: float = doc("odometry reads distances this fraction too long", 0.01,
@@ -163,20 +235,68 @@ class BodyConfig:
 
 @dataclass(frozen=True)
 class SimCameraConfig:
-    """The simulated camera: timing and image disturbances (the lab's AXIS 207W at 160x120
-    took 210–250 ms per capture, with spikes to ~480 ms)."""
+    """The simulated camera: its true mount, timing and image disturbances (the lab's AXIS
+    207W at 160x120 took 210–250 ms per snapshot, with spikes to ~480 ms).
 
-    latency_ms: float = doc("typical capture latency, ms", 230.0, ge=0, le=10000)
+    The camera renders with the *true* camera: the calibration file moved by the errors
+    below; gridbt's vision keeps the calibration file, as on the robot. Defaults are a
+    plausible lab day.
+    """
+
+    pitch_error_deg: float = doc(
+        "the true camera looks this much further down than calibrated, deg. Default: a "
+        "board fit leaves ~0.5° and the mount bends a little more when bumped", 1.0,
+        ge=-15, le=15)
+    yaw_error_deg: float = doc("the true camera looks this much further left, deg. Default: "
+                               "the board squared to the robot by eye", 0.3, ge=-15, le=15)
+    roll_error_deg: float = doc("the true camera is turned this much about its optical axis "
+                                "(clockwise as seen from behind it), deg", 0.2, ge=-15, le=15)
+    height_error_mm: float = doc("the true camera sits this much higher, mm (default: the "
+                                 "height measured to a few mm)", 2.0, ge=-100, le=100)
+    offset_error_mm: tuple[float, float] = doc(
+        "the true camera sits this much further forward and left, mm", (2.0, -1.0))
+    focal_error: float = doc("the true focal length is this fraction longer (default: a "
+                             "fit from a handful of board views)", 0.01, ge=-0.3, le=0.3)
+    stamp: Literal["capture", "request", "arrival"] = doc(
+        "what a frame's stamp means: capture (exact, no real driver knows it), request "
+        "(a snapshot camera: the time the request went out, as the AXIS and REST drivers "
+        "stamp it) or arrival (a stream: the time the frame came in, as the MJPEG driver "
+        "stamps it). Default: request, the lab's snapshot driver", "request")
+    capture_delay_ms: float = doc(
+        "from the request (or the start of a frame period) to the middle of the exposure, "
+        "ms; the rest of the latency is compression and transfer. Default: the camera waits "
+        "for its next sensor frame (≤ 33 ms at 30 fps) and exposes", 40.0, ge=0, le=2000)
+    period_ms: float = doc(
+        "time between frame starts, ms (0 = a snapshot camera asked again as soon as a "
+        "frame arrives, so the latency sets the frame rate; > 0 = frames start on this "
+        "period and arrive a latency later, in order, like a stream)", 0.0, ge=0, le=10000)
+    latency_ms: float = doc("typical request-to-arrival latency, ms", 230.0, ge=0, le=10000)
     jitter_ms: float = doc("latency varies uniformly by ± this, ms", 20.0, ge=0)
     spike_prob: float = doc("probability of a latency spike per frame", 0.03, ge=0, le=1)
     spike_ms: float = doc("latency of a spike, ms", 480.0, ge=0)
-    gap_ms: float = doc("pause between a frame's arrival and the next capture, ms", 0.0, ge=0)
+    gap_ms: float = doc("pause between a frame's arrival and the next request (period 0), ms",
+                        0.0, ge=0)
     drop_prob: float = doc("probability that a frame never arrives", 0.0, ge=0, lt=1)
     noise_std: float = doc("pixel noise, grey levels (std)", 3.0, ge=0)
     blur_px: float = doc("Gaussian blur, px", 0.0, ge=0)
     brightness: float = doc("overall brightness factor", 1.0, gt=0)
     brightness_jitter: float = doc("frame-to-frame brightness variation (std, fraction)", 0.03,
                                    ge=0, le=1)
+    white_balance_jitter: float = doc(
+        "frame-to-frame gain on the red and the blue channel (std, fraction, each drawn per "
+        "frame). Default: the camera's automatic white balance hunts a little under "
+        "fluorescent light", 0.03, ge=0, le=0.5)
+    image_gradient: tuple[float, float] = doc(
+        "brightness across the image: right edge minus left edge and bottom minus top, "
+        "fraction of the mean. Default: lens fall-off and the lamps behind the robot",
+        (0.06, -0.08))
+    exposure_ms: float = doc(
+        "exposure time, ms: the image is smeared along the motion by speed × exposure. "
+        "Default: automatic exposure indoors, about 1/50 s", 20.0, ge=0, le=500)
+    rolling_shutter_ms: float = doc(
+        "time from the top row's exposure to the bottom row's, ms (0 = global shutter): a "
+        "moving or turning robot sees a skewed floor. Default: a CMOS sensor read out in "
+        "about a frame time", 30.0, ge=0, le=500)
     glare_prob: float = doc("probability of a glare spot in a frame", 0.0, ge=0, le=1)
     jpeg_quality: int | None = doc("pass frames through JPEG at this quality (null = raw)", None,
                                    ge=1, le=100)
