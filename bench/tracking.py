@@ -18,7 +18,8 @@ lookahead (Ollero & Heredia with delay) per speed.
 Scenarios and columns are tables (`SCENARIOS`, `COLUMNS`): a new scenario is one entry
 (a mission file and `--set` overrides), a new figure one column over the scored legs.
 
-Run: `.venv/bin/python bench/tracking.py [--quick] [--seeds N] [--json]`.
+Run: `.venv/bin/python bench/tracking.py [--quick] [--seeds N] [--scenario NAME]...
+[--speed MM_S]... [--json]`.
 """
 
 from __future__ import annotations
@@ -216,9 +217,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=None, help="seeds per cell (default 3)")
     ap.add_argument("--scenario", action="append", choices=list(SCENARIOS),
                     help="run only these scenarios (default: all)")
+    ap.add_argument("--speed", type=float, action="append",
+                    help="run only at these cruise speeds, mm/s (default: 20 to 400)")
     ap.add_argument("--json", action="store_true", help="print the rows as one JSON object")
     args = ap.parse_args(argv)
-    speeds = QUICK_SPEEDS if args.quick else SPEEDS
+    speeds = tuple(args.speed) if args.speed else QUICK_SPEEDS if args.quick else SPEEDS
     seeds = args.seeds or (1 if args.quick else 3)
     names = args.scenario or list(SCENARIOS)
     t0 = time.perf_counter()

@@ -21,6 +21,7 @@ floor points are moved into the current pose with the odometry poses recorded si
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -276,6 +277,7 @@ def _mikhailov_stable(V: float, L: float, T: float, tau: float) -> bool:
     return abs((arg[-1] - arg[0]) - n * math.pi / 2.0) < math.pi / 4.0
 
 
+@functools.lru_cache(maxsize=256)
 def min_stable_lookahead(v_mm_s: float, lag_s: float, delay_s: float) -> float:
     """Smallest pure-pursuit lookahead (mm) with a stable linearised loop (Ollero & Heredia).
 

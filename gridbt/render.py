@@ -571,10 +571,10 @@ def _motion_blur(img: np.ndarray, camera: CameraModel, floor: FloorSpec, ss: int
     longest = float(np.max(np.hypot(fx, fy)))
     if longest < 0.3:
         return img
-    taps = int(min(9, max(2, math.ceil(longest) + 1)))
+    taps = int(min(6, max(2, math.ceil(longest) + 1)))
     xs, ys = _pixel_maps(camera.width, camera.height)
     acc = np.zeros_like(img)
-    for f in np.linspace(-0.5, 0.5, taps, dtype=_F):
+    for f in ((np.arange(taps, dtype=_F) + _F(0.5)) / _F(taps) - _F(0.5)):  # sub-interval centres
         acc += cv2.remap(img, xs + f * fx, ys + f * fy, cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_REPLICATE)
     return acc * _F(1.0 / taps)

@@ -129,7 +129,7 @@ class SimClock:
 # ----- helpers ---------------------------------------------------------------------------------
 def tape_segments(grid: Grid, positions: np.ndarray | None = None,
                   extend_mm: float = 9.5, wave_mm: float = 0.0,
-                  rng: np.random.Generator | None = None, piece_mm: float = 125.0
+                  rng: np.random.Generator | None = None, piece_mm: float = 250.0
                   ) -> np.ndarray:
     """(K,2,2) world segments of tape: per undirected edge, extended to close corners.
 
