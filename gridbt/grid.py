@@ -1,4 +1,6 @@
-"""Grid: named nodes with world positions (mm), directed weighted edges, blocked edges.
+"""Grid: named nodes with world positions (mm), directed weighted edges with rules
+(speed limits, penalties, classes, closed edges: `gridbt.edgerules`), actions at nodes,
+and the blocked edges of a run.
 
 Storage is array-based (numpy) so that grids of a million nodes load and plan quickly;
 the per-node helpers give a readable view for small grids and the behaviours.
@@ -18,6 +20,7 @@ from typing import Any, overload
 import numpy as np
 import yaml
 
+from gridbt.edgerules import RULE_KEYS, EdgeRule, EdgeRules, parse_classes, parse_rule
 from gridbt.errors import ConfigError, InputError
 from gridbt.schema import describe
 
@@ -122,9 +125,12 @@ class LayoutIndex(Mapping[str, int]):
 class Grid:
     """Nodes and directed edges; a grid is never changed once built.
 
-    Blocked edges belong to a run, not to the grid: `with_blocked(edges)` gives a view of
-    the same grid with those edges left out of the planners' arrays (`csr`, `adjacency`,
-    `active_mask`).
+    `cost` is each edge's weight as the file gives it; `weight`, what the planners add up,
+    is that plus the edge's `penalty` and the mission's cost for its class
+    (`with_rules`). Closed edges (`closed: true`, a mission's `closed_edges`) are never
+    planned. Blocked edges belong to a run, not to the grid: `with_blocked(edges)` gives a
+    view of the same grid with those edges left out of the planners' arrays too (`csr`,
+    `adjacency`, `active_mask`).
     """
 
     def __init__(
@@ -138,10 +144,15 @@ class Grid:
         length: np.ndarray | None = None,
         *,
         presorted: bool = False,
+        rules: EdgeRules | None = None,
+        class_costs: Mapping[str, float] | None = None,
+        node_actions: Mapping[str, list[dict[str, Any]]] | None = None,
     ) -> None:
         """Node names and positions (N,2 mm), directed edges as index arrays `src` → `dst`
         with their weights and tape lengths (default: the straight distance). `presorted`
-        promises the edges are ordered by (src, dst) (the layout builder's are)."""
+        promises the edges are ordered by (src, dst) (the layout builder's are). `rules`
+        are the edges' rules, `class_costs` the cost added per class, `node_actions` the
+        file's actions per node (entries as written: `{use:, args:}`)."""
         self.name = name
         self.names: Sequence[str] = names if isinstance(names, LayoutNames) else list(names)
         self.index: Mapping[str, int] = (
@@ -152,7 +163,16 @@ class Grid:
         idx = np.int32 if len(self.names) < 2**31 else np.int64
         self.src: np.ndarray = np.asarray(src, dtype=idx)
         self.dst: np.ndarray = np.asarray(dst, dtype=idx)
-        self.weight: np.ndarray = np.asarray(weight, dtype=float)
+        #: the weights as given; `weight` adds penalties and class costs to them
+        self.cost: np.ndarray = np.asarray(weight, dtype=float)
+        self.rules = rules
+        self.class_costs: dict[str, float] = dict(class_costs or {})
+        self.node_actions: dict[str, list[dict[str, Any]]] = dict(node_actions or {})
+        self.weight: np.ndarray = self.cost
+        self._closed: np.ndarray | None = None
+        if rules is not None:
+            self.weight = self.cost + rules.penalty + rules.class_cost(self.class_costs)
+            self._closed = rules.closed if rules.closed.any() else None
         if length is None:
             length = np.hypot(*(self.xy[self.dst] - self.xy[self.src]).T)
         self.length = np.asarray(length, dtype=float)
@@ -293,6 +313,57 @@ class Grid:
             Edge(node, self.names[j], w, float(self.length[e])) for j, w, e in adj[i]
         ]
 
+    # ----- rules --------------------------------------------------------------------
+    def rule(self, a: str, b: str) -> EdgeRule:
+        """The rules of the edge a→b (an unknown edge is a KeyError)."""
+        e = self.edge_id(self.index[a], self.index[b])
+        if e is None:
+            raise KeyError((a, b))
+        return self.rules.rule(e) if self.rules is not None else EdgeRule()
+
+    def speed_mm_s(self, cruise_mm_s: float) -> np.ndarray:
+        """Per edge: how fast it is driven at cruise speed `cruise_mm_s` (its limits applied)."""
+        if self.rules is None:
+            return np.broadcast_to(float(cruise_mm_s), self.src.shape)
+        return self.rules.speed_mm_s(cruise_mm_s)
+
+    def edge_speed_mm_s(self, a: str, b: str, cruise_mm_s: float) -> float:
+        """How fast the edge a→b is driven at cruise speed `cruise_mm_s`."""
+        e = self.edge_id(self.index[a], self.index[b])
+        if e is None or self.rules is None:
+            return float(cruise_mm_s)
+        return float(self.rules.speed_mm_s(cruise_mm_s)[e])
+
+    @property
+    def closed(self) -> list[tuple[str, str]]:
+        """Closed edges, as (from, to) names, sorted."""
+        if self._closed is None:
+            return []
+        ids = np.flatnonzero(self._closed)
+        return sorted(zip(self.names_of(self.src[ids]), self.names_of(self.dst[ids]),
+                          strict=True))
+
+    def with_rules(self, class_costs: Mapping[str, float] | None = None,
+                   closed: Iterable[tuple[str, str]] = ()) -> Grid:
+        """This grid with the mission's costs per class and its edges closed for the run
+        (name pairs; an unknown edge is an InputError): a new grid, this one unchanged."""
+        closed = list(closed)
+        if not class_costs and not closed:
+            return self
+        base = self.base
+        rules = base.rules.copy() if base.rules is not None else EdgeRules(len(base.src))
+        for a, b in closed:
+            e = base.edge_id(base.node_index(a), base.node_index(b))
+            if e is None:
+                raise InputError(f"grid {base.name} has no edge {a}→{b}")
+            rules.closed[e] = True
+        grid = Grid(base.name, base.names, base.xy, base.src, base.dst, base.cost, base.length,
+                    presorted=base._presorted, rules=rules,
+                    class_costs={**base.class_costs, **(class_costs or {})},
+                    node_actions=base.node_actions)
+        grid.source = base.source
+        return grid
+
     # ----- blocking -----------------------------------------------------------------
     def node_index(self, node: str) -> int:
         """Index of a node; an unknown name is an InputError naming the grid's nodes."""
@@ -334,9 +405,10 @@ class Grid:
 
     # ----- array views for planners -------------------------------------------------
     def active_mask(self) -> np.ndarray:
-        """Boolean mask over the edge arrays: True where the edge is not blocked."""
+        """Boolean mask over the edge arrays: True where the edge is neither closed nor blocked."""
         if "mask" not in self._cache:
-            mask = np.ones(len(self.src), dtype=bool)
+            mask = (np.ones(len(self.src), dtype=bool) if self._closed is None
+                    else ~self._closed)
             for s, d in self._blocked:
                 i = self.edge_id(s, d)
                 if i is not None:
@@ -372,7 +444,8 @@ class Grid:
                 return self._cache[key]
             n = len(self.names)
             indptr, order = self._structure()
-            if order is None and not self._blocked:  # stored sorted: the arrays as they are
+            if order is None and not self._blocked and self._closed is None:
+                # stored sorted, nothing left out: the arrays as they are
                 self._cache[key] = csr_matrix((self.weight, self.dst, indptr), shape=(n, n))
             else:
                 mask = self.active_mask()
@@ -432,11 +505,19 @@ def _parse_grid(data: Any) -> Grid:
     raise ConfigError("", "a grid needs either `layout` or `nodes`")
 
 
-def _parse_layout(data: dict, name: str) -> Grid:
-    known = {"name", "layout", "names", "weights"}
+#: Keys of a grid file besides its form's own (`layout:` or `nodes:`/`edges:`).
+COMMON_KEYS = ("name", "edge_classes", "at_nodes")
+
+
+def _check_keys(data: dict, form: tuple[str, ...]) -> None:
+    known = COMMON_KEYS + form
     for k in data:
         if k not in known:
             raise ConfigError(str(k), f"unknown key (known: {', '.join(sorted(known))})")
+
+
+def _parse_layout(data: dict, name: str) -> Grid:
+    _check_keys(data, ("layout", "names", "weights", "edge_rules"))
     layout = data["layout"]
     if not isinstance(layout, dict):
         raise ConfigError("layout", f"expected a mapping, got {describe(layout)}")
@@ -465,7 +546,123 @@ def _parse_layout(data: dict, name: str) -> Grid:
     weights = None
     if data.get("weights") is not None:
         weights = _parse_matrix(data["weights"], n)
-    return Grid.from_layout(rows, cols, spacing, weights=weights, names=names, name=name)
+    grid = Grid.from_layout(rows, cols, spacing, weights=weights, names=names, name=name)
+    return _with_layout_rules(grid, data)
+
+
+#: Keys of an `edge_rules:` entry besides the rule keys.
+_LAYOUT_RULE_KEYS = ("edge", "both", "one_way")
+
+
+def _with_layout_rules(grid: Grid, data: dict) -> Grid:
+    """The layout grid with the file's `edge_rules`, `edge_classes` and `at_nodes`."""
+    classes = parse_classes(data.get("edge_classes"))
+    actions = _parse_node_actions(data.get("at_nodes"), grid.index, grid.describe_nodes())
+    entries = data.get("edge_rules")
+    if entries is None:
+        entries = []
+    if not isinstance(entries, list):
+        raise ConfigError("edge_rules", "expected a list of {edge: [from, to], ...} rules")
+    own: dict[int, dict[str, Any]] = {}
+    where: dict[int, str] = {}
+    drop: set[int] = set()
+    for k, entry in enumerate(entries):
+        key = f"edge_rules[{k}]"
+        if not isinstance(entry, dict):
+            raise ConfigError(key, f"expected a mapping like {{edge: [D, G], "
+                              f"speed_limit_mm_s: 100}}, got {describe(entry)}")
+        for opt in entry:
+            if opt not in _LAYOUT_RULE_KEYS and opt not in RULE_KEYS:
+                known = ", ".join((*_LAYOUT_RULE_KEYS, *RULE_KEYS))
+                raise ConfigError(f"{key}.{opt}", f"unknown key (known: {known})")
+        pair = entry.get("edge")
+        if not (isinstance(pair, list) and len(pair) == 2):
+            raise ConfigError(f"{key}.edge", f"expected [from, to], got {describe(pair)}")
+        both = _flag(entry, "both", key)
+        one_way = _flag(entry, "one_way", key)
+        if both and one_way:
+            raise ConfigError(key, "both and one_way cannot both be true")
+        rule = parse_rule(entry, key)
+        a, b = (_node_of(grid, x, f"{key}.edge") for x in pair)
+        e = _edge_of(grid, a, b, f"{key}.edge")
+        targets = [e] + ([_edge_of(grid, b, a, f"{key}.edge")] if both else [])
+        if one_way:
+            back = grid.edge_id(b, a)
+            if back is None:
+                raise ConfigError(f"{key}.one_way", f"there is no edge {grid.names[b]}→"
+                                  f"{grid.names[a]} to take away")
+            drop.add(back)
+        for t in targets:
+            if t in where:
+                raise ConfigError(key, f"edge {grid.names[int(grid.src[t])]}→"
+                                  f"{grid.names[int(grid.dst[t])]} has a rule already "
+                                  f"({where[t]})")
+            where[t] = key
+            own[t] = rule
+    _check_class_use(classes, own)
+    clash = drop & own.keys()
+    if clash:
+        t = min(clash)
+        raise ConfigError(where[t], f"edge {grid.names[int(grid.src[t])]}→"
+                          f"{grid.names[int(grid.dst[t])]} is taken away by a one_way rule")
+    rules = EdgeRules.from_rules(len(grid.src), own, classes)
+    if rules is None and not drop and not actions:
+        return grid
+    keep = np.ones(len(grid.src), dtype=bool)
+    keep[list(drop)] = False
+    ids = np.flatnonzero(keep)
+    return Grid(grid.name, grid.names, grid.xy, grid.src[ids], grid.dst[ids], grid.cost[ids],
+                grid.length[ids], presorted=grid._presorted,
+                rules=None if rules is None else rules.take(ids), node_actions=actions)
+
+
+def _flag(opts: Mapping[str, Any], name: str, key: str) -> bool:
+    value = opts.get(name, False)
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key}.{name}", f"expected true or false, got {describe(value)}")
+    return value
+
+
+def _node_of(grid: Grid, name: Any, key: str) -> int:
+    i = grid.index.get(name) if isinstance(name, str) else None
+    if i is None:
+        raise ConfigError(key, f"{describe(name)} is not a node (nodes: {grid.describe_nodes()})")
+    return i
+
+
+def _edge_of(grid: Grid, a: int, b: int, key: str) -> int:
+    e = grid.edge_id(a, b)
+    if e is None:
+        raise ConfigError(key, f"there is no edge {grid.names[a]}→{grid.names[b]}")
+    return e
+
+
+def _check_class_use(classes: Mapping[str, Any], own: Mapping[int, Mapping[str, Any]]) -> None:
+    used = {r.get("class") for r in own.values()}
+    for name in classes:
+        if name not in used:
+            raise ConfigError(f"edge_classes.{name}", "no edge has this class")
+
+
+def _parse_node_actions(data: Any, index: Mapping[str, int],
+                        nodes: str) -> dict[str, list[dict[str, Any]]]:
+    """`at_nodes: {G: [{use: wait, args: {seconds: 5}}]}`: the shape only (the mission
+    checks each entry like its own `behaviours.at_nodes`)."""
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError("at_nodes", f"expected a mapping of node: actions, got "
+                          f"{describe(data)}")
+    out: dict[str, list[dict[str, Any]]] = {}
+    for node, entries in data.items():
+        key = f"at_nodes.{node}"
+        if not isinstance(node, str) or node not in index:
+            raise ConfigError(key, f"{describe(node)} is not a node (nodes: {nodes})")
+        if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+            raise ConfigError(key, "expected a list of actions like {use: wait, args: "
+                              "{seconds: 2}}")
+        out[node] = [dict(e) for e in entries]
+    return out
 
 
 def _parse_matrix(rows_data: Any, n: int) -> np.ndarray:
@@ -491,11 +688,12 @@ def _parse_matrix(rows_data: Any, n: int) -> np.ndarray:
     return out
 
 
+#: Keys of an edge's options in the `edges:` form besides the rule keys.
+_EDGE_OPTION_KEYS = ("both", "length_mm")
+
+
 def _parse_nodes(data: dict, name: str) -> Grid:
-    known = {"name", "nodes", "edges"}
-    for k in data:
-        if k not in known:
-            raise ConfigError(str(k), f"unknown key (known: {', '.join(sorted(known))})")
+    _check_keys(data, ("nodes", "edges"))
     nodes = data["nodes"]
     if not isinstance(nodes, dict) or not nodes:
         raise ConfigError("nodes", "expected a mapping of name: [x_mm, y_mm]")
@@ -509,10 +707,15 @@ def _parse_nodes(data: dict, name: str) -> Grid:
         names.append(node)
         xy.append((_number(pos[0], key + "[0]"), _number(pos[1], key + "[1]")))
     index = {n: i for i, n in enumerate(names)}
+    classes = parse_classes(data.get("edge_classes"))
     edges = data.get("edges")
     if not isinstance(edges, list):
         raise ConfigError("edges", "expected a list of [from, to, weight] rows")
-    src, dst, weight, length = [], [], [], []
+    src: list[int] = []
+    dst: list[int] = []
+    weight: list[float] = []
+    length: list[float] = []
+    own: dict[int, dict[str, Any]] = {}
     seen: set[tuple[int, int]] = set()
     for k, row in enumerate(edges):
         key = f"edges[{k}]"
@@ -526,8 +729,9 @@ def _parse_nodes(data: dict, name: str) -> Grid:
         if not isinstance(row, list) or len(row) != 3:
             raise ConfigError(key, f"expected [from, to, weight], got {describe(row)}")
         for opt in opts:
-            if opt not in ("both", "length_mm"):
-                raise ConfigError(f"{key}.{opt}", "unknown key (known: both, length_mm)")
+            if opt not in _EDGE_OPTION_KEYS and opt not in RULE_KEYS:
+                known = ", ".join((*_EDGE_OPTION_KEYS, *RULE_KEYS))
+                raise ConfigError(f"{key}.{opt}", f"unknown key (known: {known})")
         a, b, w = row
         for end, label in ((a, "from"), (b, "to")):
             if end not in index:
@@ -539,9 +743,8 @@ def _parse_nodes(data: dict, name: str) -> Grid:
         w = _number(w, f"{key}.weight")
         if w <= 0:
             raise ConfigError(f"{key}.weight", f"weight must be positive, got {w:g}")
-        both = opts.get("both", False)
-        if not isinstance(both, bool):
-            raise ConfigError(f"{key}.both", f"expected true or false, got {describe(both)}")
+        both = _flag(opts, "both", key)
+        rule = parse_rule(opts, key)
         ln = opts.get("length_mm")
         pa, pb = xy[index[a]], xy[index[b]]
         ln = math.dist(pa, pb) if ln is None else _number(ln, f"{key}.length_mm")
@@ -552,9 +755,54 @@ def _parse_nodes(data: dict, name: str) -> Grid:
             if (s, d) in seen:
                 raise ConfigError(key, f"duplicate edge {names[s]}→{names[d]}")
             seen.add((s, d))
+            if rule:
+                own[len(src)] = rule
             src.append(s)
             dst.append(d)
             weight.append(w)
             length.append(ln)
+    _check_class_use(classes, own)
+    actions = _parse_node_actions(data.get("at_nodes"), index, ", ".join(names))
     return Grid(name, names, np.array(xy), np.array(src, dtype=np.int64),
-                np.array(dst, dtype=np.int64), np.array(weight), np.array(length))
+                np.array(dst, dtype=np.int64), np.array(weight), np.array(length),
+                rules=EdgeRules.from_rules(len(src), own, classes), node_actions=actions)
+
+
+# ----- writing --------------------------------------------------------------------------
+def _plain(x: float) -> float | int:
+    """A number as YAML shows it best: 1000 rather than 1000.0."""
+    return int(x) if float(x).is_integer() and abs(x) < 2**53 else float(x)
+
+
+def grid_data(grid: Grid) -> dict[str, Any]:
+    """The grid as a `nodes:`/`edges:` mapping that `Grid.from_data` reads back into the
+    same nodes, edges, weights, lengths and rules (pairs alike both ways become one
+    `both: true` row; class rules are written on each edge)."""
+    names = list(grid.names)
+    nodes = {n: [_plain(x), _plain(y)] for n, (x, y) in zip(names, grid.xy.tolist(),
+                                                             strict=True)}
+    rows: list[list[Any]] = []
+    done: set[int] = set()
+    for e in range(len(grid.src)):
+        if e in done:
+            continue
+        s, d = int(grid.src[e]), int(grid.dst[e])
+        rule = grid.rules.rule(e) if grid.rules is not None else EdgeRule()
+        opts = rule.as_options()
+        straight = math.dist(grid.xy[s], grid.xy[d])
+        ln = float(grid.length[e])
+        if abs(ln - straight) > 1e-6 * max(1.0, straight):
+            opts["length_mm"] = _plain(ln)
+        back = grid.edge_id(d, s)
+        if back is not None and back not in done and back > e and \
+                grid.cost[back] == grid.cost[e] and grid.length[back] == grid.length[e] and \
+                (grid.rules.rule(back) if grid.rules is not None else EdgeRule()) == rule:
+            opts = {"both": True, **opts}
+            done.add(back)
+        done.add(e)
+        row: list[Any] = [names[s], names[d], _plain(float(grid.cost[e]))]
+        rows.append(row + [opts] if opts else row)
+    out: dict[str, Any] = {"name": grid.name, "nodes": nodes, "edges": rows}
+    if grid.node_actions:
+        out["at_nodes"] = {n: [dict(a) for a in acts] for n, acts in grid.node_actions.items()}
+    return out

@@ -8,7 +8,7 @@ them and validated by `gridbt.schema`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +23,7 @@ from gridbt.hw.config import HardwareConfig
 from gridbt.hw.simconfig import Obstacle, SimConfig
 from gridbt.observation import VisionConfig
 from gridbt.planning import PLANNERS, planner_named
-from gridbt.plugins import Behaviours, BehavioursConfig, resolve
+from gridbt.plugins import ActionEntry, Behaviours, BehavioursConfig, resolve
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 ROBOTS = ("sim", "robotino")
@@ -162,6 +162,10 @@ CORE_KEYS: dict[str, tuple[str, str, str]] = {
     "calibration": ("path", "the lab camera (AXIS 207W, 160x120)",
                     "camera calibration file, relative to the mission file"),
     "obstacles": ("list of obstacles", "[]", "boxes and cylinders on the simulated floor"),
+    "class_costs": ("{class: cost}", "{}",
+                    "added to the weight of every edge of that class (grid `class:`)"),
+    "closed_edges": ("list of [from, to]", "[]",
+                     "edges closed for this mission, both ways (`--set closed_edges=[[D,G]]`)"),
 }
 _CORE = tuple(CORE_KEYS)
 
@@ -209,6 +213,8 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     if not isinstance(name, str):
         raise ConfigError("name", f"expected text, got {schema.describe(name)}")
     grid = _load_grid(data["grid"], base)
+    grid = grid.with_rules(_class_costs(data.get("class_costs"), grid),
+                           _closed_edges(data.get("closed_edges"), grid))
     start = _parse_start(data["start"], "start")
     goal = _parse_pose(data["goal"], "goal", need_heading=False)
     for key, pose in (("start", start), ("goal", goal)):
@@ -235,9 +241,56 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
                                 for k, cls in SECTIONS.items()}
     sections["obstacles"] = schema.convert(list[Obstacle], data.get("obstacles") or [],
                                            "obstacles")
-    sections["behaviours"] = resolve(sections["behaviours"], base, grid)
+    sections["behaviours"] = _with_grid_actions(resolve(sections["behaviours"], base, grid),
+                                                grid, data["grid"], base)
     return Mission(name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
                    calibration=calibration, source=source, **sections)
+
+
+def _class_costs(data: Any, grid: Grid) -> dict[str, float]:
+    """`class_costs: {door: 5}`: every class must be one some edge of the grid has."""
+    costs = schema.convert(dict[str, float], data or {}, "class_costs")
+    known = grid.rules.classes() if grid.rules is not None else set()
+    for name, cost in costs.items():
+        if name not in known:
+            have = f"classes: {', '.join(sorted(known))}" if known else "it has no classes"
+            raise ConfigError(f"class_costs.{name}", f"no edge of grid {grid.name} has this "
+                              f"class ({have})")
+        if cost < 0:
+            raise ConfigError(f"class_costs.{name}", f"must be at least 0 (got {cost:g})")
+    return costs
+
+
+def _closed_edges(data: Any, grid: Grid) -> list[tuple[str, str]]:
+    """`closed_edges: [[D, G]]`: each pair closes D→G and G→D (the ones that exist)."""
+    pairs = schema.convert(list[tuple[str, str]], data or [], "closed_edges")
+    out: list[tuple[str, str]] = []
+    for i, (a, b) in enumerate(pairs):
+        key = f"closed_edges[{i}]"
+        for node in (a, b):
+            if node not in grid:
+                raise ConfigError(key, f"{node!r} is not a node of grid {grid.name} "
+                                  f"(nodes: {grid.describe_nodes()})")
+        found = [(u, v) for u, v in ((a, b), (b, a)) if grid.edge(u, v) is not None]
+        if not found:
+            raise ConfigError(key, f"grid {grid.name} has no edge between {a} and {b}")
+        out += found
+    return out
+
+
+def _with_grid_actions(behaviours: Behaviours, grid: Grid, written: Any,
+                       base: Path) -> Behaviours:
+    """The grid file's actions at nodes (`at_nodes:`, e.g. a Nav2 stop operation) run
+    before the mission's own at the same node."""
+    if not grid.node_actions:
+        return behaviours
+    where = (Path(grid.source).parent if grid.source else base)
+    key = f"grid ({written}) at_nodes" if isinstance(written, str) else "grid.at_nodes"
+    entries = schema.convert(dict[str, list[ActionEntry]], grid.node_actions, key)
+    from_grid = resolve(BehavioursConfig(at_nodes=entries), where, grid, key=key).at_nodes
+    at_nodes = {n: (*from_grid.get(n, ()), *behaviours.at_nodes.get(n, ()))
+                for n in {*from_grid, *behaviours.at_nodes}}
+    return replace(behaviours, at_nodes=at_nodes)
 
 
 def _check_calibration(path: Path, written: str) -> None:

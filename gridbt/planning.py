@@ -1,9 +1,11 @@
 """Planners by name: greedy, dijkstra, bfs, dfs, astar and the turn-aware `fastest`.
 
-Every planner honours the blocked edges of the grid view it is given (it reads
-`grid.csr()` / the unblocked adjacency of `grid.with_blocked(edges)`); the blocked edges
-belong to the run, so re-planning from the robot's current node and heading is just
-another call of `plan_from` with them.
+Every planner honours the grid's edge rules: closed edges are never planned, penalties
+and class costs are part of `grid.weight`, and `fastest` drives each edge at its speed
+limit when that is below the cruise speed. They also honour the blocked edges of the
+grid view they are given (they read `grid.csr()` / the unblocked adjacency of
+`grid.with_blocked(edges)`); the blocked edges belong to the run, so re-planning from
+the robot's current node and heading is just another call of `plan_from` with them.
 
 The optimal planners also report ties: every other route of the same optimal cost. They
 are found by walking back from the goal over "tight" in-edges (dist[u] + w == dist[v])
@@ -82,8 +84,11 @@ def _fail(planner: str, reason: str, expanded: int) -> PlanResult:
 
 
 def _unreachable(grid: Grid, planner: str, s: int, t: int, expanded: int) -> PlanResult:
-    blocked = int((~grid.active_mask()).sum())  # edges that exist and are blocked
-    extra = f" with {blocked} blocked edge{'s' * (blocked != 1)}" if blocked else ""
+    closed = len(grid.closed)
+    blocked = int((~grid.active_mask()).sum()) - closed  # edges that exist and are blocked
+    parts = [f"{n} {what} edge{'s' * (n != 1)}" for n, what in ((blocked, "blocked"),
+                                                                (closed, "closed")) if n]
+    extra = f" with {' and '.join(parts)}" if parts else ""
     return _fail(planner, f"{grid.names[t]} cannot be reached from {grid.names[s]}{extra}",
                  expanded)
 
@@ -639,8 +644,10 @@ def _csr_with_positions(rows: np.ndarray, cols: np.ndarray, cost: np.ndarray, n:
 def _state_graph(grid: Grid, control: ControlConfig):
     """CSR over (node, compass heading) states: drive along an edge, or turn 90° in place.
 
-    The structure is built once per grid and speeds (positions and lengths do not change);
-    blocked edges only set their drive entries to inf, so a re-plan after a block is cheap.
+    Driving an edge takes its length at `control.speed_mm_s` or the edge's speed limit,
+    whichever is lower, plus its penalty (and class cost) taken as seconds. The structure
+    is built once per grid and speeds (positions and lengths do not change); blocked edges
+    only set their drive entries to inf, so a re-plan after a block is cheap.
     """
     key = ("planning.states", control.speed_mm_s, control.turn_speed_deg_s)
     if key in grid._cache:
@@ -656,8 +663,11 @@ def _state_graph(grid: Grid, control: ControlConfig):
         node, hk = np.divmod(base, 4)
         rows = np.concatenate([src * 4 + k, base, base])
         cols = np.concatenate([dst * 4 + k, node * 4 + (hk + 1) % 4, node * 4 + (hk - 1) % 4])
-        cost = np.concatenate([grid.length[straight] / control.speed_mm_s,
-                               np.full(2 * n * 4, turn)])
+        # drive: tape length at the edge's speed (its limits applied), plus its penalty and
+        # class cost as seconds
+        extra = (grid.weight - grid.cost)[straight]
+        drive = grid.length[straight] / grid.speed_mm_s(control.speed_mm_s)[straight] + extra
+        cost = np.concatenate([drive, np.full(2 * n * 4, turn)])
         fwd, fpos = _csr_with_positions(rows, cols, cost, 4 * n)
         rev, rpos = _csr_with_positions(cols, rows, cost, 4 * n)
         static[key] = (ek, straight, fwd, rev, fpos[:len(straight)], rpos[:len(straight)], turn)

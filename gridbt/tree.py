@@ -20,6 +20,7 @@ runs them. Re-planning replaces the Route subtree in place (`MissionTree.install
 
 from __future__ import annotations
 
+import dataclasses
 import uuid
 
 import py_trees
@@ -43,14 +44,21 @@ TURN_WORDS = {"L": "Turn left", "R": "Turn right", "U": "U-turn"}
 
 
 def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
-    """One skill per motion, named for what it does ("Follow line A→D", "Turn right at G")."""
+    """One skill per motion, named for what it does ("Follow line A→D", "Turn right at G").
+
+    An edge with a speed limit below `control.speed_mm_s` is followed with its limit as the
+    cruise speed."""
     if motion.kind == "S":
         assert motion.edge is not None
         a, b = motion.edge
         edge = mission.grid.edge(a, b)
         assert edge is not None, f"route edge {a}→{b} is not on the grid"
-        return FollowLine(index, (a, b), edge.length_mm, mission.control, mission.guards,
-                          mission.vision, name=f"Follow line {a}→{b}")
+        control, limit = mission.control, None
+        speed = mission.grid.edge_speed_mm_s(a, b, control.speed_mm_s)
+        if speed < control.speed_mm_s:
+            control, limit = dataclasses.replace(control, speed_mm_s=speed), speed
+        return FollowLine(index, (a, b), edge.length_mm, control, mission.guards,
+                          mission.vision, name=f"Follow line {a}→{b}", speed_limit_mm_s=limit)
     assert motion.node is not None
     return Turn(index, motion.kind, motion.node, motion.heading_after, mission.control,
                 mission.vision, name=f"{TURN_WORDS[motion.kind]} at {motion.node}")

@@ -22,7 +22,8 @@ PACKAGE = ROOT / "gridbt"
 #: Each module's layer; a module may import its own layer and those below, never above.
 LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (0, ("gridbt", "gridbt.errors", "gridbt.schema", "gridbt.observation",
-         "gridbt.kinematics", "gridbt.grid", "gridbt.camera", "gridbt.hw.interfaces",
+         "gridbt.kinematics", "gridbt.edgerules", "gridbt.grid", "gridbt.camera",
+         "gridbt.hw.interfaces",
          "gridbt.hw.config", "gridbt.hw.simconfig", "gridbt.behaviours.config",
          "gridbt.tracing", "gridbt.treedot")),
     (1, ("gridbt.control", "gridbt.vision", "gridbt.render", "gridbt.motions",

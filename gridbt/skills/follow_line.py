@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from py_trees.common import Status
 
 from gridbt.behaviours.config import GuardsConfig
@@ -16,17 +18,21 @@ class FollowLine(Skill):
     A lost line first coasts on the last tracked line (latency-compensated), then stops and
     sweeps slowly left and right to re-acquire the tape; still lost after
     `guards.recovery_s` → FAILURE "line lost". After a pause the edge continues with what
-    remains (the progress is kept in this skill and on the blackboard).
+    remains (the progress is kept in this skill and on the blackboard). With
+    `speed_limit_mm_s` (an edge rule) the set-point's speed, lateral correction included,
+    never exceeds it.
     """
 
     def __init__(self, index: int, edge: tuple[str, str], length_mm: float,
                  control: ControlConfig, guards: GuardsConfig,
-                 vision: VisionConfig | None = None, name: str | None = None) -> None:
+                 vision: VisionConfig | None = None, name: str | None = None,
+                 speed_limit_mm_s: float | None = None) -> None:
         super().__init__(name or f"Follow line {edge[0]}→{edge[1]}", index, vision)
         self.edge = edge
         self.length_mm = length_mm
         self.control = control
         self.guards = guards
+        self.speed_limit_mm_s = speed_limit_mm_s
         self.history = OdometryHistory(control.history_s)
         self.follower = LineFollower(control, self.history)
         self.progress = EdgeProgress(length_mm, control, self.history)
@@ -87,7 +93,11 @@ class FollowLine(Skill):
             if lost_for >= self.guards.line_lost_s:
                 return self._sweep(now)
         cmd = self.follower.command(odom, now, remaining)
-        self.context.command(cmd.vx, cmd.vy, cmd.omega)
+        vx, vy = cmd.vx, cmd.vy
+        speed = math.hypot(vx, vy)
+        if self.speed_limit_mm_s is not None and speed > self.speed_limit_mm_s:
+            vx, vy = vx * self.speed_limit_mm_s / speed, vy * self.speed_limit_mm_s / speed
+        self.context.command(vx, vy, cmd.omega)
         return Status.RUNNING
 
     def _sweep(self, now: float) -> Status:
