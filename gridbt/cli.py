@@ -89,36 +89,85 @@ def check_output(flag: str, path: str, suffixes: tuple[str, ...]) -> None:
 
 # ----- gridbt plan ----------------------------------------------------------------------
 def cmd_plan(args: argparse.Namespace) -> int:
-    """Plan a route for a mission and print route, cost, motions and ties."""
-    from gridbt.mission import load_mission
+    """Plan a mission's route (or, with stops, every leg) and print route, cost, motions
+    and ties; a route over a diagonal edge is printed with why it cannot be driven."""
+    from gridbt.mission import heading_name, load_mission
     from gridbt.planning import planner_named
-    from gridbt.routing import plan_route
+    from gridbt.routing import plan_legs
 
     if args.planner is not None:
         planner_named(args.planner, "--planner")
     mission = load_mission(args.mission, args.set)
     planner = args.planner or mission.planner
     with _about(mission):
-        result, items = plan_route(mission, mission.start.node, mission.start.heading,
-                                   planner=planner)
-        motions = [m.kind for m in items]
+        legs = plan_legs(mission, planner, drivable=False)
+    ok = all(leg.result.ok for leg in legs)
+    failed = next((leg.result for leg in legs if not leg.result.ok), None)
+    undrivable = next((leg.undrivable for leg in legs if leg.undrivable), None)
+    if isinstance(undrivable, ConfigError) and mission.source:
+        undrivable = undrivable.with_source(str(mission.source))
+    why = None if undrivable is None else str(undrivable)
+    total = sum(leg.result.cost for leg in legs) if ok else None
+    route: list[str] = []
+    for leg in legs:
+        route += leg.result.route[1:] if route and leg.result.route[:1] == route[-1:] \
+            else leg.result.route
+    motions = None if why else [m.kind for leg in legs for m in leg.motions]
     if args.json:
-        emit_json({
-            "planner": planner, "route": result.route, "cost": result.cost if result.ok else None,
-            "motions": motions, "ties": result.ties, "expanded": result.expanded,
-            **({} if result.ok else {"error": result.reason}),
-        })
-    elif result.ok:
+        obj: dict[str, Any] = {
+            "planner": planner, "route": route, "cost": total, "motions": motions,
+            "ties": legs[0].result.ties if not mission.stops else [],
+            "expanded": sum(leg.result.expanded for leg in legs)}
+        if mission.stops:
+            obj["order"] = mission.order
+            obj["legs"] = [{"from": leg.node, "to": leg.stop.node,
+                            "route": leg.result.route,
+                            "cost": leg.result.cost if leg.result.ok else None,
+                            "motions": [m.kind for m in leg.motions],
+                            "ties": leg.result.ties, "expanded": leg.result.expanded}
+                           for leg in legs]
+        if why:
+            obj["undrivable"] = why
+        if failed is not None:
+            obj["error"] = failed.reason
+        emit_json(obj)
+    elif not mission.stops and ok:
+        result = legs[0].result
         print(f"{mission.name}: {planner} route {' '.join(result.route) or '(already there)'}"
               f"  cost {result.cost:g}  ({result.expanded} nodes expanded)")
-        print(f"motions: {' '.join(motions) or '(none)'}")
+        print(f"motions: {' '.join(motions or []) or '(none)'}" if not why
+              else f"motions: none, the route cannot be driven: {why}")
         for tie in result.ties:
             print(f"tie:     {' '.join(tie)}  cost {result.cost:g}")
         if result.ties_truncated:
             print(f"(more ties exist; only the first {len(result.ties)} are listed)")
-    else:
-        print(f"gridbt: error: {mission.source}: no route: {result.reason}", file=sys.stderr)
-    return EXIT_OK if result.ok else EXIT_FAILED
+    elif mission.stops:
+        order = "" if mission.order == "as_given" else \
+            f", order {mission.order} (as given: " \
+            f"{' '.join(s.node for s in sorted(mission.stops, key=lambda s: s.given))})"
+        print(f"{mission.name}: {planner}, {len(mission.stops)} stops{order}")
+        for n, leg in enumerate(legs, start=1):
+            stop = leg.stop
+            extras = [f"face {heading_name(stop.heading)}"] if stop.heading is not None else []
+            extras += [f"wait {stop.wait_s:g} s"] if stop.wait_s else []
+            extras += [a.name for a in stop.actions]
+            head = f"leg {n} {leg.node} → {stop.node}" + (f" ({', '.join(extras)})"
+                                                           if extras else "")
+            if not leg.result.ok:
+                print(f"{head}: no route")
+                continue
+            kinds = " ".join(m.kind for m in leg.motions) or "(none)"
+            print(f"{head}: route {' '.join(leg.result.route) or '(already there)'}  cost "
+                  f"{leg.result.cost:g}  motions {kinds if not leg.undrivable else '-'}")
+            for tie in leg.result.ties:
+                print(f"  tie:   {' '.join(tie)}  cost {leg.result.cost:g}")
+        if ok:
+            print(f"total cost {total:g}")
+        if why:
+            print(f"the route cannot be driven: {why}")
+    if failed is not None and not args.json:
+        print(f"gridbt: error: {mission.source}: no route: {failed.reason}", file=sys.stderr)
+    return EXIT_OK if ok else EXIT_FAILED
 
 
 def _add_plan(sub: Any) -> None:
@@ -845,9 +894,87 @@ def _add_vision(sub: Any) -> None:
     p.set_defaults(func=cmd_vision)
 
 
+# ----- gridbt grid import / export ---------------------------------------------------------
+def cmd_grid_import(args: argparse.Namespace) -> int:
+    """A Nav2 route graph (GeoJSON) to a grid file; prints what was left out."""
+    from pathlib import Path
+
+    from gridbt.grid import Grid, grid_data
+    from gridbt.nav2 import grid_yaml, import_graph, read_geojson
+
+    check_output("-o", args.output, ("yaml", "yml"))
+    obj = read_geojson(args.geojson)
+    named = obj.get("name") if isinstance(obj, dict) else None
+    name = named if isinstance(named, str) and named and named != "graph" \
+        else Path(args.output).stem
+    try:
+        data, dropped = import_graph(obj, name)
+        grid = Grid.from_data(data)
+    except ConfigError as exc:
+        raise exc.with_source(args.geojson) from None
+    out = grid_data(grid)
+    header = [f"Imported from {Path(args.geojson).name} (a Nav2 route graph) by gridbt grid "
+              "import.", *(["Left out:"] + [f"  {d}" for d in dropped] if dropped else [])]
+    _write_text("-o", args.output, grid_yaml(out, header))
+    edges = len(grid.src)
+    if args.json:
+        emit_json({"output": args.output, "nodes": len(grid), "edges": edges,
+                   "dropped": dropped})
+    else:
+        print(f"{args.output}: grid {grid.name}, {len(grid)} nodes, {edges} edges "
+              f"from {args.geojson}")
+        for d in dropped:
+            print(f"left out: {d}")
+    return EXIT_OK
+
+
+def cmd_grid_export(args: argparse.Namespace) -> int:
+    """A grid file to a Nav2 route graph (GeoJSON, metres)."""
+    from gridbt.grid import Grid
+    from gridbt.nav2 import export_graph
+
+    check_output("-o", args.output, ("geojson", "json"))
+    grid = Grid.load(args.grid)
+    obj, dropped = export_graph(grid)
+    _write_text("-o", args.output, json.dumps(obj, indent=2, ensure_ascii=False) + "\n")
+    edges = len(grid.src)
+    if args.json:
+        emit_json({"output": args.output, "nodes": len(grid), "edges": edges,
+                   "dropped": dropped})
+    else:
+        print(f"{args.output}: {len(grid)} nodes, {edges} edges from {args.grid}")
+        for d in dropped:
+            print(f"left out: {d}")
+    return EXIT_OK
+
+
+def _write_text(flag: str, path: str, text: str) -> None:
+    try:
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    except OSError as exc:
+        raise InputError(f"{flag} {path}: cannot write: {exc.strerror}") from None
+
+
+def _add_grid(sub: Any) -> None:
+    p = sub.add_parser("grid", help="grid files from and to Nav2 route graphs (GeoJSON)")
+    gs = p.add_subparsers(dest="grid_command", required=True, parser_class=_Parser)
+    im = gs.add_parser("import", help="a Nav2 route graph (GeoJSON, metres) to a grid file")
+    im.add_argument("geojson", metavar="FILE.geojson")
+    im.add_argument("-o", "--output", required=True, metavar="GRID.yaml", help="file to write")
+    im.add_argument("--json", action="store_true", help="print one JSON object")
+    im.set_defaults(func=cmd_grid_import)
+    ex = gs.add_parser("export", help="a grid file to a Nav2 route graph (GeoJSON, metres)")
+    ex.add_argument("grid", metavar="GRID.yaml")
+    ex.add_argument("-o", "--output", required=True, metavar="FILE.geojson",
+                    help="file to write")
+    ex.add_argument("--json", action="store_true", help="print one JSON object")
+    ex.set_defaults(func=cmd_grid_export)
+
+
 #: Each entry adds one sub-command to the parser.
 COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_run, _add_replay, _add_dot, _add_hw,
-                                         _add_calib, _add_vision]
+                                         _add_calib, _add_vision, _add_grid]
 
 
 def build_parser() -> argparse.ArgumentParser:

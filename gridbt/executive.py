@@ -23,11 +23,13 @@ from gridbt.behaviours.context import (
     LINE,
     MOTIONS,
     PLAN,
+    PROGRESS,
     REPLANS,
     RUN_KEYS,
     SENSORS,
     NavState,
     Outcome,
+    Progress,
     RobotContext,
     first_values,
 )
@@ -128,6 +130,9 @@ class Executive:
         self._bumper = False
         self.truth_phi_deg: float | None = None
         self.tree_trace = TreeTrace()
+        #: per stop reached: its number, node, mission time and how far from the node the
+        #: robot stood (ground truth in the simulator, else odometry)
+        self.arrivals: list[dict[str, Any]] = []
         #: this tick's trace record (built whether or not a trace is written; recorders
         #: such as the MCAP writer read it from a tick observer)
         self.record: dict[str, Any] | None = None
@@ -142,7 +147,8 @@ class Executive:
         Whatever an earlier run left on the blackboard is overwritten here: the run starts
         from the mission alone (no blocked edges, no progress, no re-plans).
         """
-        first = first_values(self.nav, self.outcome)
+        first = first_values(self.nav, self.outcome, Progress(
+            tuple(s.node for s in self.mission.destinations)))
         for key in RUN_KEYS:
             self.bb.set(key, first[key])
         self.mtree.context = self.context
@@ -257,6 +263,47 @@ class Executive:
             self.cross_track.append(d)
         self.cross_track_at.append(d)
 
+    def _note_arrivals(self) -> None:
+        """Measure the robot at each stop reached this tick ("stop reached" events)."""
+        for ev in self.context.events:
+            if ev.get("event") != "stop reached":
+                continue
+            number = int(ev["stop"])
+            stop = self.mission.destinations[number - 1]
+            pose = self.truth() if self.truth is not None else (
+                self.sensors.odometry if self.sensors is not None else None)
+            arrival: dict[str, Any] = {"stop": number, "node": stop.node,
+                                       "arrived_s": _round(ev["t"] - self.start_time, 3)}
+            if pose is not None:
+                nx, ny = self.tape_node(stop.node)
+                arrival["error_mm"] = _round(math.hypot(pose.x - nx, pose.y - ny), 1)
+                if stop.heading is not None:
+                    err = (pose.phi_deg - stop.heading + 180.0) % 360.0 - 180.0
+                    arrival["heading_error_deg"] = _round(err, 2)
+                arrival["measured_by"] = "truth" if self.truth is not None else "odometry"
+            self.arrivals.append(arrival)
+
+    def progress(self) -> dict[str, Any]:
+        """Where the mission stands: last node passed, next node, edge, stops done and left,
+        and whether the leg being driven was re-planned (the trace's `progress`)."""
+        nav = self.nav
+        prog: Progress = self.bb.get(PROGRESS)
+        plan = self.bb.get(PLAN)
+        route = list(plan.route) if plan is not None else []
+        nxt: str | None
+        if nav.edge is not None:
+            last, nxt = nav.edge
+        else:
+            last = nav.node
+            nxt = route[route.index(last) + 1] if last in route[:-1] else None
+        done = prog.done if self.mission.stops else int(self.status == Status.SUCCESS)
+        total = len(prog.stops)
+        return {"last_node": last, "next_node": nxt,
+                "edge": list(nav.edge) if nav.edge else None,
+                "stop": prog.stops[min(prog.current, total - 1)] if total else None,
+                "stops_done": done, "stops_left": total - done,
+                "replanned": int(self.bb.get(REPLANS)) > prog.replans_then}
+
     def active_name(self) -> str | None:
         """Name of the behaviour that is running now (the tree's tip)."""
         tip = self.tree.root.tip()
@@ -276,6 +323,7 @@ class Executive:
     def _record(self) -> None:
         ctx = self.context
         self.event_log.extend(ctx.events)
+        self._note_arrivals()
         rec: dict[str, Any] = {
             "t": _round(ctx.clock.now() - self.start_time, 3),
             "tick": self.ticks,
@@ -285,6 +333,7 @@ class Executive:
                          _round(ctx.setpoint.omega)],
             "node": self.nav.node,
             "edge": list(self.nav.edge) if self.nav.edge else None,
+            "progress": self.progress(),
         }
         s = self.sensors
         if s is not None:
@@ -339,11 +388,20 @@ class Executive:
             heading = self.truth().phi_deg % 360.0
         elif self.sensors is not None:
             heading = self.sensors.odometry.phi_deg % 360.0
+        extra: dict[str, Any] = {"detail": None if ok else self.outcome.detail,
+                                 "blocked_edges": [list(e) for e in self.blocked_edges],
+                                 "contacts": self.contacts}
+        route = list(plan.route) if plan is not None else []
+        kinds = [m.kind for m in motions]
+        if self.mission.stops:
+            extra["stops"] = self.stop_summary()
+            route, kinds = self.driven_route()
+            route = route or (list(plan.route) if plan is not None else [])
         return Summary(
             status="SUCCESS" if ok else "FAILURE",
             reason=None if ok else (self.outcome.reason or "failed"),
-            route=list(plan.route) if plan is not None else [],
-            motions=[m.kind for m in motions],
+            route=route,
+            motions=kinds,
             time_s=_round(self.context.clock.now() - self.start_time, 3),
             distance_mm=_round(distance, 1),
             cross_track_rms_mm=None if rms is None else _round(rms, 2),
@@ -352,10 +410,34 @@ class Executive:
             ticks=self.ticks,
             final_node=self.nav.node if self.nav.edge is None else None,
             final_heading_deg=None if heading is None else _round(heading, 2),
-            extra={"detail": None if ok else self.outcome.detail,
-                   "blocked_edges": [list(e) for e in self.blocked_edges],
-                   "contacts": self.contacts},
+            extra=extra,
         )
+
+    def stop_summary(self) -> list[dict[str, Any]]:
+        """Per stop, in visit order: its node, whether and when it was reached, the error."""
+        reached = {a["stop"]: a for a in self.arrivals}
+        out = []
+        for i, stop in enumerate(self.mission.destinations, start=1):
+            got = reached.get(i)
+            out.append({"stop": i, "node": stop.node, "reached": got is not None,
+                        **({k: v for k, v in got.items() if k not in ("stop", "node")}
+                           if got else {})})
+        return out
+
+    def driven_route(self) -> tuple[list[str], list[str]]:
+        """The legs' last routes joined, and their motions (re-plans applied)."""
+        last: dict[int, tuple[list[str], list[str]]] = {}
+        for leg, route, kinds in zip(getattr(self.mtree, "route_legs", []),
+                                     getattr(self.mtree, "routes", []),
+                                     getattr(self.mtree, "route_motions", []), strict=False):
+            last[leg] = (list(route), list(kinds))
+        nodes: list[str] = []
+        letters: list[str] = []
+        for leg in sorted(last):
+            route, kinds = last[leg]
+            nodes += [n for i, n in enumerate(route) if not (i == 0 and nodes and nodes[-1] == n)]
+            letters += kinds
+        return nodes, letters
 
 
 class OperatorScript:

@@ -1,6 +1,7 @@
 """Mission files: schema, loading, `--set` overrides and one-line validation errors.
 
-A mission names a grid, a start pose, a goal, a planner and a robot; later sections
+A mission names a grid, a start pose, a goal or a round of stops (`stops:`, visited in
+the order given or in the order of least total cost), a planner and a robot; later sections
 (`control`, `guards`, `sim`, `hardware`, …) are dataclasses owned by the modules that use
 them and validated by `gridbt.schema`.
 """
@@ -17,13 +18,14 @@ import yaml
 from gridbt import schema
 from gridbt.behaviours.config import GuardsConfig, ReplanConfig
 from gridbt.control import ControlConfig
-from gridbt.errors import ConfigError
+from gridbt.errors import ConfigError, InputError
 from gridbt.grid import Grid, read_yaml
 from gridbt.hw.config import HardwareConfig
 from gridbt.hw.simconfig import Obstacle, SimConfig
 from gridbt.observation import VisionConfig
 from gridbt.planning import PLANNERS, planner_named
-from gridbt.plugins import ActionEntry, Behaviours, BehavioursConfig, resolve
+from gridbt.plugins import ActionEntry, Behaviours, BehavioursConfig, PluginSpec, resolve
+from gridbt.tour import MAX_BEST_STOPS, Place, best_order, leg_costs
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 ROBOTS = ("sim", "robotino")
@@ -95,6 +97,37 @@ def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
 
 
 @dataclass(frozen=True)
+class StopEntry:
+    """One item of `stops:` as the file gives it."""
+
+    node: str = schema.doc("the node to stop at")
+    heading: str | float | None = schema.doc(
+        "face this way on arrival (N, E, S, W or degrees); none: as the route arrives", None)
+    wait_s: float = schema.doc("stand still this long on arrival (a `wait` action), s", 0.0,
+                               ge=0)
+    at_node: list[ActionEntry] = schema.doc(
+        "actions run in order on arrival (after the wait), like behaviours.at_nodes", [])
+
+
+@dataclass(frozen=True)
+class Stop:
+    """A stop of the mission: where, which way to face, and what to do there (resolved)."""
+
+    node: str
+    heading: float | None = None
+    wait_s: float = 0.0
+    actions: tuple[PluginSpec, ...] = ()
+    given: int = 0                      # its place in the file's `stops:` list
+
+    @property
+    def pose(self) -> Pose2:
+        return Pose2(self.node, self.heading)
+
+
+ORDERS = ("as_given", "best")
+
+
+@dataclass(frozen=True)
 class ExecutiveConfig:
     """Mission section `executive:`: how the tree is ticked."""
 
@@ -116,6 +149,11 @@ class Mission:
     start: StartPose
     goal: Pose2
     planner: str = "dijkstra"
+    #: the stops in the order they are visited (`order: best` resolved with `planner`);
+    #: empty for a mission with only a goal. With stops `goal` is the last of them.
+    stops: tuple[Stop, ...] = ()
+    order: str = "as_given"
+    ends_at_goal: bool = False          # `goal:` given with `stops:`: the last stop, fixed
     robot: str = "sim"
     control: ControlConfig = field(default_factory=ControlConfig)
     guards: GuardsConfig = field(default_factory=GuardsConfig)
@@ -128,6 +166,11 @@ class Mission:
     obstacles: list[Obstacle] = field(default_factory=list)
     calibration: Path | None = None
     source: Path | None = None
+
+    @property
+    def destinations(self) -> tuple[Stop, ...]:
+        """Where the robot goes, in order: the stops, or the goal as the one stop."""
+        return self.stops or (Stop(self.goal.node, self.goal.heading),)
 
     @property
     def base_dir(self) -> Path:
@@ -154,8 +197,12 @@ CORE_KEYS: dict[str, tuple[str, str, str]] = {
              "a grid file (relative to the mission file) or an inline grid mapping"),
     "start": ("{node, heading}", "required",
               "start node and heading: N, E, S, W or degrees counter-clockwise from east"),
-    "goal": ("{node, heading}", "required",
-             "goal node; with a heading (optional) the route ends with a turn to face it"),
+    "goal": ("{node, heading}", "required unless `stops`",
+             "goal node; with a heading (optional) the route ends with a turn to face it; "
+             "with `stops` it is visited after them"),
+    "stops": ("list of stops", "[]", "stops visited one after the other (`stops[]` below)"),
+    "order": (" \\| ".join(ORDERS), "as_given", "visit the stops in the order given, or in the "
+              f"order of least total cost (exact, up to {MAX_BEST_STOPS} stops)"),
     "planner": (" \\| ".join(PLANNERS), "dijkstra", "how the route is planned"),
     "robot": (" \\| ".join(ROBOTS), "sim",
               "the built-in simulator, or the real robot named by `hardware:`"),
@@ -206,9 +253,11 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     for k in data:
         if k not in known:
             raise ConfigError(str(k), f"unknown key (known: {', '.join(known)})")
-    for k in ("grid", "start", "goal"):
+    for k in ("grid", "start"):
         if k not in data:
             raise ConfigError(k, "missing required key")
+    if "goal" not in data and not data.get("stops"):
+        raise ConfigError("goal", "missing required key (or give `stops`)")
     name = data.get("name", source.stem if source else "mission")
     if not isinstance(name, str):
         raise ConfigError("name", f"expected text, got {schema.describe(name)}")
@@ -216,9 +265,10 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     grid = grid.with_rules(_class_costs(data.get("class_costs"), grid),
                            _closed_edges(data.get("closed_edges"), grid))
     start = _parse_start(data["start"], "start")
-    goal = _parse_pose(data["goal"], "goal", need_heading=False)
+    goal = (_parse_pose(data["goal"], "goal", need_heading=False) if "goal" in data
+            else None)
     for key, pose in (("start", start), ("goal", goal)):
-        if pose.node not in grid:
+        if pose is not None and pose.node not in grid:
             raise ConfigError(
                 f"{key}.node",
                 f"{pose.node!r} is not a node of grid {grid.name} (nodes: {grid.describe_nodes()})",
@@ -243,8 +293,53 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
                                            "obstacles")
     sections["behaviours"] = _with_grid_actions(resolve(sections["behaviours"], base, grid),
                                                 grid, data["grid"], base)
+    stops = _parse_stops(data.get("stops"), grid, base)
+    order = data.get("order", "as_given")
+    if order not in ORDERS:
+        raise ConfigError("order", f"{schema.describe(order)} is not one of {', '.join(ORDERS)}")
+    ends_at_goal = bool(stops) and goal is not None
+    if stops:
+        if goal is not None:
+            stops.append(Stop(goal.node, goal.heading, given=len(stops)))
+        if order == "best":
+            try:
+                stops = visit_order(grid, planner, sections["control"], start, stops,
+                                    fixed_last=ends_at_goal)
+            except InputError as exc:
+                raise ConfigError("order", str(exc)) from None
+        goal = stops[-1].pose
+    assert goal is not None
     return Mission(name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
+                   stops=tuple(stops), order=order, ends_at_goal=ends_at_goal,
                    calibration=calibration, source=source, **sections)
+
+
+def _parse_stops(data: Any, grid: Grid, base: Path) -> list[Stop]:
+    """`stops:`: each stop's node, heading, wait and actions, checked."""
+    entries = schema.convert(list[StopEntry], data or [], "stops")
+    out = []
+    for i, e in enumerate(entries):
+        key = f"stops[{i}]"
+        if e.node not in grid:
+            raise ConfigError(f"{key}.node", f"{e.node!r} is not a node of grid {grid.name} "
+                              f"(nodes: {grid.describe_nodes()})")
+        heading = None if e.heading is None else parse_heading(e.heading, f"{key}.heading")
+        actions = resolve(BehavioursConfig(at_nodes={e.node: e.at_node}), base, grid,
+                          key=key).at_nodes.get(e.node, ())
+        out.append(Stop(e.node, heading, e.wait_s, tuple(actions), given=i))
+    return out
+
+
+def visit_order(grid: Grid, planner: str, control: ControlConfig, start: StartPose,
+                stops: list[Stop], fixed_last: bool = False) -> list[Stop]:
+    """The stops in the order of least total cost with `planner` (the last one stays last
+    when `fixed_last`: a mission's goal given with its stops)."""
+    free = stops[:-1] if fixed_last else stops
+    leg = leg_costs(grid, PLANNERS[planner], control)
+    order, _ = best_order(leg, Place(start.node), start.heading,
+                          [Place(s.node, s.heading) for s in free],
+                          Place(stops[-1].node, stops[-1].heading) if fixed_last else None)
+    return [free[i] for i in order] + (stops[-1:] if fixed_last else [])
 
 
 def _class_costs(data: Any, grid: Grid) -> dict[str, float]:

@@ -18,7 +18,7 @@ from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from gridbt.behaviours import node_actions
 from gridbt.hw.simconfig import Obstacle
-from gridbt.mission import CORE_KEYS, SECTIONS
+from gridbt.mission import CORE_KEYS, SECTIONS, StopEntry
 from gridbt.plugins import BUILTINS
 
 HEADER = """# Mission reference
@@ -173,6 +173,8 @@ def reference() -> str:
     _table(lines, [(k, tp, d, "", doc) for k, (tp, d, doc) in CORE_KEYS.items()])
     lines += ["## `obstacles:` (each item)", ""]
     _table(lines, list(rows(Obstacle, "obstacles[]")))
+    lines += ["## `stops:` (each item)", "", (StopEntry.__doc__ or "").strip(), ""]
+    _table(lines, list(rows(StopEntry, "stops[]")))
     for key, cls in SECTIONS.items():
         lines += [f"## `{key}:`", "", (cls.__doc__ or "").strip().splitlines()[0], ""]
         _table(lines, list(rows(cls, key)))

@@ -16,6 +16,18 @@ The guards are re-checked every tick, highest first; the first that holds takes 
 their `priority:` puts them, each as `X guard: X → Safe stop (reason)`. After a motion
 that arrives at a node with `behaviours.at_nodes`, the Route has an "At NODE" step that
 runs them. Re-planning replaces the Route subtree in place (`MissionTree.install`).
+
+A mission with `stops:` has one Visit sequence per stop instead, each planned when it
+starts, from where the robot stands (so re-planning, pause and the guards work per stop):
+
+Mission (Sequence, memory)
+├── Visit C (Sequence, memory)
+│   ├── Plan route to C
+│   ├── Guarded execution (Selector, no memory): the guards, then
+│   │   └── Route (Sequence, memory): …, Stop at C (Reached C, Wait 3 s, its actions)
+│   └── At C?
+├── Visit G (Sequence, memory) …
+└── Visit A (Sequence, memory) …
 """
 
 from __future__ import annotations
@@ -31,7 +43,8 @@ from gridbt.behaviours.context import RobotContext
 from gridbt.behaviours.guards import AtNode, BatteryLow, CollisionDetected, Paused, QuitRequested
 from gridbt.behaviours.obstacles import BumperContact, ObstacleAhead, avoid_obstacle
 from gridbt.behaviours.route import PlanRoute
-from gridbt.mission import Mission
+from gridbt.behaviours.stops import stop_actions
+from gridbt.mission import Mission, Stop
 from gridbt.motions import Motion
 from gridbt.plugins import GuardSpec
 from gridbt.routing import RoutePlanner, route_planner
@@ -109,9 +122,11 @@ def place_guards(builtin: list[tuple[str, py_trees.behaviour.Behaviour]],
     return out + last
 
 
-def build_route(motions: list[Motion], mission: Mission) -> Route:
+def build_route(motions: list[Motion], mission: Mission, stop: Stop | None = None,
+                number: int = 0) -> Route:
     """The Route subtree: one skill per motion, in order; after a motion that arrives at a
-    node with actions (`behaviours.at_nodes`), a NodeActions step for them."""
+    node with actions (`behaviours.at_nodes`), a NodeActions step for them; for a stop
+    (number `number`, from 1), a last NodeActions step "Stop at C" with its actions."""
     steps: list[py_trees.behaviour.Behaviour] = []
     for m in motions:
         steps.append(skill_for(len(steps), m, mission))
@@ -119,31 +134,114 @@ def build_route(motions: list[Motion], mission: Mission) -> Route:
             specs = mission.behaviours.actions_at(m.edge[1])
             if specs:
                 steps.append(NodeActions(len(steps), m.edge[1], [s.build() for s in specs]))
+    if stop is not None:
+        steps.append(NodeActions(len(steps), stop.node, stop_actions(stop, number),
+                                 name=f"Stop at {stop.node}"))
     return Route(steps)
 
 
+class Leg:
+    """One destination's part of the tree: its planner, its guarded selector (the guards,
+    then its Route) and the routes installed for it."""
+
+    def __init__(self, mtree: MissionTree, number: int, stop: Stop | None,
+                 planner: RoutePlanner, motions: list[Motion]) -> None:
+        self.mtree = mtree
+        self.number = number          # 1-based; 0 for a mission with only a goal
+        self.stop = stop
+        self.planner = planner
+        self.guarded = Selector("Guarded execution", memory=False)
+        self.guarded.add_children([*mtree._guards(self), self._build(motions)])
+
+    def _build(self, motions: list[Motion]) -> Route:
+        return build_route(motions, self.mtree.mission, self.stop, self.number)
+
+    @property
+    def route(self) -> Route:
+        route = self.guarded.children[-1]
+        assert isinstance(route, Route)
+        return route
+
+    def install(self, motions: list[Motion], route: list[str]) -> None:
+        """Replace this leg's Route subtree with one for `motions`."""
+        new = self._build(motions)
+        if self.mtree.context is not None:
+            for node in new.iterate():
+                node.setup(context=self.mtree.context)
+        self.guarded.replace_child(self.route, new)
+        self.mtree._installed(self, route, motions)
+
+
 class MissionTree:
-    """The mission's tree and the handles the executive needs: the root, the guarded
-    selector whose last child is the Route, and the routes installed so far."""
+    """The mission's tree and the handles the executive needs: the root, the legs (one per
+    stop, or one for the goal), the guarded selector and Route of the leg being driven,
+    and the routes installed so far."""
 
     def __init__(self, mission: Mission, motions: list[Motion] | None = None,
                  planner: RoutePlanner | None = None) -> None:
         self.mission = mission
-        self.planner = planner or route_planner(mission)
         self.context: RobotContext | None = None
         self.installs = 0
         self.routes: list[list[str]] = []
-        self.guarded = Selector("Guarded execution", memory=False)
-        self.guarded.add_children([*self._guards(), build_route(motions or [], mission)])
-        self.root: py_trees.behaviour.Behaviour = Sequence("Mission", memory=True, children=[
-            PlanRoute(self.planner, self.install), self.guarded, AtNode(mission.goal.node)])
+        #: per installed route, the index of its leg and its motion letters
+        self.route_legs: list[int] = []
+        self.route_motions: list[list[str]] = []
+        self.current = 0
+        if not mission.stops:
+            leg = Leg(self, 0, None, planner or route_planner(mission), motions or [])
+            self.legs = [leg]
+            self.root: py_trees.behaviour.Behaviour = Sequence(
+                "Mission", memory=True, children=[PlanRoute(leg.planner, leg.install),
+                                                  leg.guarded, AtNode(mission.goal.node)])
+            return
+        self.legs = []
+        visits = []
+        for i, stop in enumerate(mission.stops):
+            leg = Leg(self, i + 1, stop, route_planner(mission, stop.pose),
+                      (motions or []) if i == 0 else [])
+            self.legs.append(leg)
+            visits.append(Sequence(f"Visit {stop.node}", memory=True, children=[
+                PlanRoute(leg.planner, leg.install, name=f"Plan route to {stop.node}", leg=i),
+                leg.guarded, AtNode(stop.node, name=f"At {stop.node}?")]))
+        self.root = Sequence("Mission", memory=True, children=visits)
 
-    def _guards(self) -> list[py_trees.behaviour.Behaviour]:
+    @property
+    def planner(self) -> RoutePlanner:
+        """The planner of the leg being driven."""
+        return self.legs[self.current].planner
+
+    @property
+    def guarded(self) -> Selector:
+        """The guarded selector of the leg being driven."""
+        return self.legs[self.current].guarded
+
+    @property
+    def route(self) -> Route:
+        """The Route subtree of the leg being driven."""
+        return self.legs[self.current].route
+
+    def install(self, motions: list[Motion], route: list[str]) -> None:
+        """Replace the Route subtree of the leg being driven (first plan or a re-plan)."""
+        self.legs[self.current].install(motions, route)
+
+    def _installed(self, leg: Leg, route: list[str], motions: list[Motion]) -> None:
+        self.current = self.legs.index(leg)
+        self.installs += 1
+        self.routes.append(route)
+        self.route_legs.append(self.current)
+        self.route_motions.append([m.kind for m in motions])
+
+    def abandoned(self) -> list[bool]:
+        """Per installed route: was it given up for a re-plan of the same leg?"""
+        return [any(j == leg for j in self.route_legs[i + 1:])
+                for i, leg in enumerate(self.route_legs)]
+
+    def _guards(self, leg: Leg) -> list[py_trees.behaviour.Behaviour]:
         m = self.mission
         guards = m.guards
 
         def avoid(source: str, name: str) -> Sequence:
-            return avoid_obstacle(m.grid, self.planner, self.install, guards, m.replan,
+            return avoid_obstacle(m.grid, leg.planner, leg.install, guards, m.replan,
                                   m.control.stop_margin_mm, m.vision, source=source, name=name)
 
         if guards.on_collision == "replan":
@@ -167,24 +265,8 @@ class MissionTree:
         ]
         return place_guards(builtin, m.behaviours.guards)
 
-    @property
-    def route(self) -> Route:
-        """The Route subtree now in the tree."""
-        route = self.guarded.children[-1]
-        assert isinstance(route, Route)
-        return route
-
-    def install(self, motions: list[Motion], route: list[str]) -> None:
-        """Replace the Route subtree with one for `motions` (first plan or a re-plan)."""
-        new = build_route(motions, self.mission)
-        if self.context is not None:
-            for node in new.iterate():
-                node.setup(context=self.context)
-        self.guarded.replace_child(self.route, new)
-        self.installs += 1
-        self.routes.append(route)
-
 
 def build_tree(mission: Mission, motions: list[Motion] | None = None) -> MissionTree:
-    """The mission tree; with `motions` the route subtree is expanded already (for `dot`)."""
+    """The mission tree; with `motions` the (first) route subtree is expanded already (for
+    `dot`)."""
     return MissionTree(mission, motions)

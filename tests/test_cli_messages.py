@@ -112,16 +112,25 @@ def test_diagonal_edge_names_the_grid_file(tmp_path, capsys):
                                      "edges: [[A, B, 1]]\n")
     m = tmp_path / "m.yaml"
     m.write_text("name: m\ngrid: g.yaml\nstart: {node: A, heading: N}\ngoal: {node: B}\n")
-    for argv in (["plan", str(m)], ["run", str(m), "--no-display"], ["dot", str(m)]):
+    for argv in (["run", str(m), "--no-display"], ["dot", str(m)]):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "g.yaml: edges: edge A→B runs at 45°" in err, argv
         assert "docs/grids.md" in err
+    # planning is fine: the route, and why it cannot be driven
+    assert main(["plan", str(m)]) == 0
+    out = capsys.readouterr().out
+    assert "route A B  cost 1" in out
+    assert "cannot be driven: " in out and "g.yaml: edges: edge A→B runs at 45°" in out
     inline = tmp_path / "inline.yaml"
     inline.write_text("name: m\ngrid: {name: g, nodes: {A: [0, 0], B: [1000, 1000]}, "
                       "edges: [[A, B, 1]]}\nstart: {node: A, heading: N}\ngoal: {node: B}\n")
-    assert main(["plan", str(inline)]) == 2
+    assert main(["run", str(inline), "--no-display"]) == 2
     assert f"{inline}: grid.edges: edge A→B" in capsys.readouterr().err
+    assert main(["plan", str(inline), "--json"]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    assert obj["route"] == ["A", "B"] and obj["motions"] is None
+    assert f"{inline}: grid.edges: edge A→B" in obj["undrivable"]
 
 
 def test_off_compass_heading_names_the_mission(tmp_path, capsys):

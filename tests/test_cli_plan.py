@@ -138,9 +138,6 @@ CASES = [
     ("negative speed", MISSION + "control: {speed_mm_s: -5}\n", None, [], 2,
      "control.speed_mm_s: must be greater than 0"),
     ("bad --set", None, None, ["--set", "planner"], 2, "--set: expected KEY=VALUE"),
-    ("diagonal edge", MISSION.replace("{node: D}", "{node: B}"),
-     "name: g\nnodes: {A: [0, 0], B: [1000, 1000]}\nedges: [[A, B, 1]]\n", [], 2,
-     "grid.yaml: edges: edge A→B runs at 45°"),
     ("unknown robot", MISSION + "robot: roomba\n", None, [], 2, "robot: 'roomba'"),
     ("mission file missing", None, None, ["--", "absent.yaml"], 2, "file not found"),
 ]

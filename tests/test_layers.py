@@ -28,6 +28,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.tracing", "gridbt.treedot")),
     (1, ("gridbt.control", "gridbt.vision", "gridbt.render", "gridbt.motions",
          "gridbt.planning", "gridbt.calibrate", "gridbt.board", "gridbt.plot", "gridbt.hw",
+         "gridbt.nav2", "gridbt.tour",
          "gridbt.replay")),
     (2, ("gridbt.mission", "gridbt.routing", "gridbt.plugins")),
     (3, ("gridbt.behaviours", "gridbt.skills")),

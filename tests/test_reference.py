@@ -15,7 +15,7 @@ import pytest
 from gridbt import reference
 from gridbt.behaviours import node_actions
 from gridbt.hw.simconfig import Obstacle
-from gridbt.mission import CORE_KEYS, SECTIONS
+from gridbt.mission import CORE_KEYS, SECTIONS, StopEntry
 from tests.conftest import ROOT
 
 DOC = ROOT / "docs" / "mission-reference.md"
@@ -50,7 +50,7 @@ def test_the_reference_is_up_to_date():
 
 def test_every_key_is_listed_with_a_doc_string():
     text = DOC.read_text(encoding="utf-8")
-    expected = set(CORE_KEYS) | keys_of(Obstacle, "obstacles[]")
+    expected = set(CORE_KEYS) | keys_of(Obstacle, "obstacles[]") | keys_of(StopEntry, "stops[]")
     for name, cls in SECTIONS.items():
         expected |= keys_of(cls, name)
     for action in (node_actions.Wait, node_actions.Snapshot, node_actions.Signal):

@@ -28,6 +28,7 @@ OUTCOME = "outcome"      # Outcome: why the mission ended
 OBSTACLE = "obstacle"    # ObstacleState while an obstacle is being handled, else None
 BLOCKED = "blocked"      # frozenset of directed edges (from, to) blocked in this run
 REPLANS = "replans"      # int: re-plans done in this run
+PROGRESS = "progress"    # Progress: the stops, which one is being visited, how many are done
 
 
 @dataclass
@@ -40,6 +41,21 @@ class NavState:
     edge: tuple[str, str] | None = None     # the edge being followed, if any
     edge_travelled_mm: float = 0.0          # how far along it (kept across a pause)
     last_node: str | None = None            # the node most recently left
+
+
+@dataclass
+class Progress:
+    """The mission's stops and how far along it is (the trace and the live display show it).
+
+    `stops` are the stop nodes in the order they are visited; `current` is the index of the
+    one the robot is on its way to (or at), `done` how many it has reached; `replans_then`
+    is the run's re-plan count when the current leg was planned (more now: it was re-planned).
+    """
+
+    stops: tuple[str, ...] = ()
+    current: int = 0
+    done: int = 0
+    replans_then: int = 0
 
 
 @dataclass
@@ -146,13 +162,16 @@ class RobotBehaviour(py_trees.behaviour.Behaviour):
 
 
 #: The blackboard keys a run owns, in the order the executive writes them before the first tick.
-RUN_KEYS = (SENSORS, FRAME, LINE, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE, BLOCKED, REPLANS)
+RUN_KEYS = (SENSORS, FRAME, LINE, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE, BLOCKED, REPLANS,
+            PROGRESS)
 
 
-def first_values(nav: NavState, outcome: Outcome | None = None) -> dict[str, Any]:
+def first_values(nav: NavState, outcome: Outcome | None = None,
+                 progress: Progress | None = None) -> dict[str, Any]:
     """The value each run key starts with: nothing sensed, planned, blocked or done yet."""
     return {SENSORS: None, FRAME: None, LINE: None, NAV: nav, OUTCOME: outcome or Outcome(),
-            PLAN: None, MOTIONS: [], OBSTACLE: None, BLOCKED: frozenset(), REPLANS: 0}
+            PLAN: None, MOTIONS: [], OBSTACLE: None, BLOCKED: frozenset(), REPLANS: 0,
+            PROGRESS: progress or Progress()}
 
 
 #: What each blackboard key holds (for readers of the trace and of plugins).
@@ -160,5 +179,5 @@ KEY_TYPES: dict[str, str] = {
     SENSORS: "SensorFrame", FRAME: "Frame | None", LINE: "LineObservation | None",
     PLAN: "PlanResult | None", MOTIONS: "list[Motion]", NAV: "NavState",
     OUTCOME: "Outcome", OBSTACLE: "ObstacleState | None",
-    BLOCKED: "frozenset[tuple[str, str]]", REPLANS: "int",
+    BLOCKED: "frozenset[tuple[str, str]]", REPLANS: "int", PROGRESS: "Progress",
 }
