@@ -316,7 +316,7 @@ def _add_replay(sub: Any) -> None:
 def cmd_dot(args: argparse.Namespace) -> int:
     """Render the mission's tree, with the planned route expanded, as Graphviz dot."""
     from gridbt.mission import load_mission
-    from gridbt.routing import plan_route
+    from gridbt.routing import plan_legs
     from gridbt.tree import build_tree
 
     if args.output:
@@ -324,8 +324,8 @@ def cmd_dot(args: argparse.Namespace) -> int:
         _check_graphviz("-o", args.output)
     mission = load_mission(args.mission, args.set)
     with _about(mission):
-        _, motions = plan_route(mission, mission.start.node, mission.start.heading, ties=False)
-    root = build_tree(mission, motions).root
+        legs = plan_legs(mission, ties=False)
+    root = build_tree(mission, leg_motions=[leg.motions for leg in legs]).root
     if not args.output:
         sys.stdout.write(tree_dot(root).to_string())
         return EXIT_OK

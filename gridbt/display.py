@@ -1,7 +1,8 @@
 """Live terminal display (rich): robot state, the tree with its statuses, the route on a sketch.
 
 The screen is laid out for the terminal it runs in (80×24 and up): the header (mission,
-state, time, node, edge, battery, set-point, line) and the tree's active branch come
+state, time, last and next node, edge, stops done and left, re-planned, battery,
+set-point, line) and the tree's active branch come
 first; the rest of the tree folds (finished motions into a count, idle guards into one
 line) when rows are short; the route sketch goes beside the tree when the terminal is
 wide, below it when there is room, and is left out otherwise. A motion finished before a
@@ -369,9 +370,16 @@ def _fields(ex: Executive) -> list[Text]:
     if ex.outcome.reason:
         head.append(f" ({ex.outcome.reason})", style="red")
     fields = [head, Text(f"t {ctx.clock.now() - ex.start_time:.1f} s")]
-    nav = ex.nav
-    fields.append(Text(f"node {nav.node}" + (f"  edge {nav.edge[0]}→{nav.edge[1]}"
-                                               if nav.edge else "")))
+    prog = ex.progress()
+    where = Text(f"last node {prog['last_node']}  next {prog['next_node'] or '-'}")
+    if prog["edge"]:
+        where.append(f"  edge {prog['edge'][0]}→{prog['edge'][1]}")
+    fields.append(where)
+    if ex.mission.stops:
+        fields.append(Text(f"stops {prog['stops_done']} done, {prog['stops_left']} left"
+                           + (f" (to {prog['stop']})" if prog["stops_left"] else "")))
+    if prog["replanned"]:
+        fields.append(Text("re-planned", style="bold yellow"))
     if s is not None:
         low = s.battery_v < ex.mission.guards.battery_min_v
         fields.append(Text(f"battery {s.battery_v:.2f} V " + ("LOW" if low else "OK"),
@@ -449,11 +457,16 @@ def render_screen(ex: Executive, width: int, height: int,
     done = set(route[: route.index(node) + 1]) if node in route else set()
     robot = ex.path[-1] if ex.path else ((ex.sensors.odometry.x, ex.sensors.odometry.y)
                                          if ex.sensors is not None else None)
-    replans = max(0, len(getattr(ex.mtree, "routes", []) or []) - 1)
+    routes = list(getattr(ex.mtree, "routes", []) or [])
+    legs = list(getattr(ex.mtree, "route_legs", []) or [0] * len(routes))
     notes = {}
-    for b in ex.tree.root.iterate():
-        if b.name == "Plan route" and route:
-            notes[b.id] = (f"re-planned {replans}×: " if replans else "") + " ".join(route)
+    plans = [b for b in ex.tree.root.iterate() if b.name.startswith("Plan route")]
+    for i, b in enumerate(plans):   # one per leg, in leg order
+        mine = [r for r, leg in zip(routes, legs, strict=False) if leg == i]
+        if mine or (i == 0 and route):
+            last = mine[-1] if mine else route
+            replans = max(0, len(mine) - 1)
+            notes[b.id] = (f"re-planned {replans}×: " if replans else "") + " ".join(last)
     grid = ex.mission.grid.with_blocked(ex.blocked_edges)
     rule = Text("─" * width, style="dim")
     body_h = height - len(header) - 1

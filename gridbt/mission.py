@@ -24,7 +24,14 @@ from gridbt.hw.config import HardwareConfig
 from gridbt.hw.simconfig import Obstacle, SimConfig
 from gridbt.observation import VisionConfig
 from gridbt.planning import PLANNERS, planner_named
-from gridbt.plugins import ActionEntry, Behaviours, BehavioursConfig, PluginSpec, resolve
+from gridbt.plugins import (
+    ActionEntry,
+    Behaviours,
+    BehavioursConfig,
+    PluginSpec,
+    resolve,
+    resolve_actions,
+)
 from gridbt.tour import MAX_BEST_STOPS, Place, best_order, leg_costs
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
@@ -324,9 +331,8 @@ def _parse_stops(data: Any, grid: Grid, base: Path) -> list[Stop]:
             raise ConfigError(f"{key}.node", f"{e.node!r} is not a node of grid {grid.name} "
                               f"(nodes: {grid.describe_nodes()})")
         heading = None if e.heading is None else parse_heading(e.heading, f"{key}.heading")
-        actions = resolve(BehavioursConfig(at_nodes={e.node: e.at_node}), base, grid,
-                          key=key).at_nodes.get(e.node, ())
-        out.append(Stop(e.node, heading, e.wait_s, tuple(actions), given=i))
+        actions = resolve_actions(e.at_node, base, f"{key}.at_node")
+        out.append(Stop(e.node, heading, e.wait_s, actions, given=i))
     return out
 
 

@@ -56,6 +56,9 @@ class RunPicture:
     goal: str | None = None
     timeline: Timeline | None = None
     start_time: float = 0.0          # clock time of mission time 0 (events carry clock time)
+    #: per route, whether it was given up for a re-plan (None: every route but the last)
+    abandoned: list[bool] | None = None
+    stops: list[str] = field(default_factory=list)   # a mission's stops, in visit order
 
 
 def event_text(ev: dict[str, Any]) -> str | None:
@@ -175,7 +178,8 @@ def figure_run(pic: RunPicture) -> Any:
         if len(route) < 2:
             continue
         xs, ys = zip(*(grid.position(n) for n in route), strict=True)
-        abandoned = i < len(pic.routes) - 1 or pic.last_abandoned
+        abandoned = ((pic.abandoned[i] if pic.abandoned is not None else i < len(pic.routes) - 1)
+                     or (i == len(pic.routes) - 1 and pic.last_abandoned))
         n_dropped += abandoned
         ax.plot(xs, ys, zorder=2, **(dropped if abandoned else kept))
     if pic.routes and len(pic.routes[-1]) >= 2 and not pic.last_abandoned:
@@ -194,6 +198,14 @@ def figure_run(pic: RunPicture) -> Any:
                     zorder=5, ls="")
             handles.append(Line2D([], [], marker=marker, color=colour, mec="black", ms=10,
                                   ls="", label=f"{label} {node}"))
+    for number, node in enumerate(pic.stops, start=1):
+        x, y = grid.position(node)
+        ax.annotate(str(number), (x, y), xytext=(9, -13), textcoords="offset points",
+                    fontsize=8, color="white", zorder=7, ha="center", va="center",
+                    bbox=dict(boxstyle="circle,pad=0.25", fc="tab:purple", ec="none"))
+    if pic.stops:
+        handles.append(Line2D([], [], marker="o", color="tab:purple", ls="", ms=8,
+                              label="stops, in order: " + " ".join(pic.stops)))
     groups = _groups(pic)
     for xy, _ in groups:
         ax.plot(*xy, marker="X", color="crimson", ms=9, zorder=6)

@@ -147,6 +147,12 @@ def resolve(config: BehavioursConfig, base_dir: Path, grid: Grid,
     return Behaviours(tuple(guards), at_nodes)
 
 
+def resolve_actions(entries: list[ActionEntry], base_dir: Path,
+                    key: str) -> tuple[PluginSpec, ...]:
+    """Import, check and trial-build a list of actions (`key[0]`, `key[1]`, … in errors)."""
+    return tuple(_spec(e, f"{key}[{j}]", base_dir) for j, e in enumerate(entries))
+
+
 def _spec(entry: ActionEntry, key: str, base_dir: Path) -> PluginSpec:
     cls = load_class(entry.use, f"{key}.use", base_dir)
     kwargs = check_args(cls, entry.args, f"{key}.args")

@@ -19,7 +19,7 @@ from gridbt.behaviours.context import Operator
 from gridbt.compose import make_simulator, open_robot
 from gridbt.executive import Executive, Observer, Summary, open_trace
 from gridbt.mission import Mission
-from gridbt.routing import plan_route
+from gridbt.routing import plan_legs
 from gridbt.tree import build_tree
 
 __all__ = ["RunOptions", "make_simulator", "open_robot", "run_mission", "sigint_quits"]
@@ -65,8 +65,8 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
     options = options or RunOptions()
     operator = options.operator or Operator()
     # bad input in the route (a diagonal edge, a heading off the compass) is exit 2 before
-    # anything moves; an unreachable goal is the tree's to report
-    plan_route(mission, mission.start.node, mission.start.heading, ties=False)
+    # anything moves, on every leg; an unreachable goal is the tree's to report
+    plan_legs(mission, ties=False)
     trace = open_trace(options.trace)
     robot = open_robot(mission, operator, realtime=options.realtime)
     for warning in robot.warnings:
@@ -115,4 +115,6 @@ def run_picture(mission: Mission, ex: Executive, truth: bool) -> Any:
         driven_label="driven (ground truth)" if truth else "driven (odometry)",
         obstacles=list(mission.obstacles),
         last_abandoned=ex.outcome.reason == "no route", start=mission.start.node,
-        goal=mission.goal.node, timeline=timeline, start_time=t0)
+        goal=mission.goal.node, timeline=timeline, start_time=t0,
+        abandoned=ex.mtree.abandoned() if ex.mtree.routes else None,
+        stops=[s.node for s in mission.stops])

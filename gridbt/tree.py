@@ -178,7 +178,9 @@ class MissionTree:
     and the routes installed so far."""
 
     def __init__(self, mission: Mission, motions: list[Motion] | None = None,
-                 planner: RoutePlanner | None = None) -> None:
+                 planner: RoutePlanner | None = None,
+                 leg_motions: list[list[Motion]] | None = None) -> None:
+        """`motions` expand the (first) route; `leg_motions`, with stops, each leg's."""
         self.mission = mission
         self.context: RobotContext | None = None
         self.installs = 0
@@ -188,7 +190,8 @@ class MissionTree:
         self.route_motions: list[list[str]] = []
         self.current = 0
         if not mission.stops:
-            leg = Leg(self, 0, None, planner or route_planner(mission), motions or [])
+            first = motions or (leg_motions[0] if leg_motions else [])
+            leg = Leg(self, 0, None, planner or route_planner(mission), first)
             self.legs = [leg]
             self.root: py_trees.behaviour.Behaviour = Sequence(
                 "Mission", memory=True, children=[PlanRoute(leg.planner, leg.install),
@@ -196,9 +199,10 @@ class MissionTree:
             return
         self.legs = []
         visits = []
+        expanded = list(leg_motions or [motions or []])
         for i, stop in enumerate(mission.stops):
             leg = Leg(self, i + 1, stop, route_planner(mission, stop.pose),
-                      (motions or []) if i == 0 else [])
+                      expanded[i] if i < len(expanded) else [])
             self.legs.append(leg)
             visits.append(Sequence(f"Visit {stop.node}", memory=True, children=[
                 PlanRoute(leg.planner, leg.install, name=f"Plan route to {stop.node}", leg=i),
@@ -266,7 +270,8 @@ class MissionTree:
         return place_guards(builtin, m.behaviours.guards)
 
 
-def build_tree(mission: Mission, motions: list[Motion] | None = None) -> MissionTree:
-    """The mission tree; with `motions` the (first) route subtree is expanded already (for
-    `dot`)."""
-    return MissionTree(mission, motions)
+def build_tree(mission: Mission, motions: list[Motion] | None = None,
+               leg_motions: list[list[Motion]] | None = None) -> MissionTree:
+    """The mission tree; with `motions` (or, with stops, `leg_motions`) the route subtrees
+    are expanded already (for `dot`)."""
+    return MissionTree(mission, motions, leg_motions=leg_motions)
