@@ -109,10 +109,12 @@ def grid_sketch(grid: Grid, route: list[str], done_nodes: set[str],
         return gutter + int(round(cx * cw)), rows - 1 - int(round(cy * ch))
 
     route_edges = set(zip(route, route[1:]))
+    closed = set(grid.closed)
     for e in grid.edges():
         (c1, r1), (c2, r2) = at(*grid.position(e.src)), at(*grid.position(e.dst))
         on_route = (e.src, e.dst) in route_edges or (e.dst, e.src) in route_edges
-        blocked = grid.is_blocked(e.src, e.dst) and grid.is_blocked(e.dst, e.src)
+        blocked = ((grid.is_blocked(e.src, e.dst) or (e.src, e.dst) in closed)
+                   and (grid.is_blocked(e.dst, e.src) or (e.dst, e.src) in closed))
         mark = "bold red" if on_route else ("dim red" if blocked else "dim")
         if r1 == r2:
             for c in range(min(c1, c2) + 1, max(c1, c2)):

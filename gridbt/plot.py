@@ -161,6 +161,13 @@ def figure_run(pic: RunPicture) -> Any:
         ax.plot([x1, x2], [y1, y2], color="black", lw=1.5, ls=":", zorder=2)
     if blocked:
         handles.append(Line2D([], [], color="black", lw=1.5, ls=":", label="blocked edge"))
+    closed = set(grid.closed) - blocked
+    for a, b in sorted(closed):
+        (x1, y1), (x2, y2) = grid.position(a), grid.position(b)
+        ax.plot([x1, x2], [y1, y2], color="tab:purple", lw=1.5, ls="--", zorder=2)
+    if closed:
+        handles.append(Line2D([], [], color="tab:purple", lw=1.5, ls="--",
+                              label="closed edge"))
     for ob in pic.obstacles:
         if ob.shape == "box":
             w, h = ob.size_mm

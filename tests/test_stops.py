@@ -246,6 +246,7 @@ def test_a_pause_during_a_stop_wait_resumes_the_wait(tmp_path):
     assert [s["node"] for s in summary.to_json()["stops"] if s["reached"]] == ["D", "G"]
 
 
+@pytest.mark.slow
 def test_an_obstacle_re_plans_the_leg_it_is_on(tmp_path):
     sets = ["stops=[{node: H}]", "goal={node: I}"]
     summary, ex, records, events = run(mission_path("lab_obstacle_dg"), tmp_path, sets)
