@@ -665,8 +665,9 @@ def _state_graph(grid: Grid, control: ControlConfig):
         cols = np.concatenate([dst * 4 + k, node * 4 + (hk + 1) % 4, node * 4 + (hk - 1) % 4])
         # drive: tape length at the edge's speed (its limits applied), plus its penalty and
         # class cost as seconds
-        extra = (grid.weight - grid.cost)[straight]
-        drive = grid.length[straight] / grid.speed_mm_s(control.speed_mm_s)[straight] + extra
+        drive = grid.length[straight] / grid.speed_mm_s(control.speed_mm_s)[straight]
+        if grid.rules is not None:
+            drive = drive + (grid.weight - grid.cost)[straight]
         cost = np.concatenate([drive, np.full(2 * n * 4, turn)])
         fwd, fpos = _csr_with_positions(rows, cols, cost, 4 * n)
         rev, rpos = _csr_with_positions(cols, rows, cost, 4 * n)

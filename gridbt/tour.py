@@ -93,7 +93,8 @@ def best_order(leg: LegCost, start: Place, heading: float, stops: Sequence[Place
     """
     n = len(stops)
     if n > MAX_BEST_STOPS:
-        raise InputError(f"order: best is exact up to {MAX_BEST_STOPS} stops, not {n}")
+        raise InputError(f"best is exact up to {MAX_BEST_STOPS} stops, not {n}: give them "
+                         "in the order to visit them (order: as_given)")
     State = tuple[int, int, float]      # (visited mask, last stop or -1, heading)
     best: dict[State, tuple[float, float, tuple[int, ...]]] = {(0, -1, heading): (0.0, heading, ())}
     for _ in range(n):

@@ -66,7 +66,7 @@ def test_stops_are_read_with_their_waits_headings_and_actions(tmp_path):
     ("stops: [{node: C}]\norder: shortest", "order: 'shortest' is not one of as_given, best"),
     ("planner: dijkstra", "goal: missing required key (or give `stops`)"),
     ("stops: [" + ", ".join(["{node: B}", "{node: C}"] * 6) + "]\norder: best",
-     "order: order: best is exact up to 10 stops, not 12"),
+     "order: best is exact up to 10 stops, not 12: give them in the order"),
 ])
 def test_bad_stops_exit_2_with_one_line(tmp_path, capsys, body, message):
     assert main(["plan", write(tmp_path, body + "\n")]) == 2
