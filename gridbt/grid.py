@@ -184,6 +184,7 @@ class Grid:
         self._cache: dict[Any, Any] = {}
         self._views: dict[frozenset[tuple[int, int]], Grid] = {}
         self.source: str | None = None  # the grid file, for error messages
+        self._slack: float | None = None
 
     # ----- construction -------------------------------------------------------------
     @classmethod
@@ -221,7 +222,9 @@ class Grid:
         # every edge is one spacing long: one number seen as an array (no memory per edge)
         length = np.broadcast_to(float(spacing_mm), src.shape)
         weight = np.full(src.shape, float(spacing_mm) / 1000.0)
-        return cls(name, names, xy, src, dst, weight, length, presorted=True)
+        grid = cls(name, names, xy, src, dst, weight, length, presorted=True)
+        grid._slack = 0.0  # neighbours on a lattice: every edge exactly along an axis
+        return grid
 
     @classmethod
     def from_data(cls, data: Any, source: str | None = None) -> Grid:
@@ -452,6 +455,18 @@ class Grid:
                 self._cache[key] = csr_matrix(
                     (self.weight[mask], (self.src[mask], self.dst[mask])), shape=(n, n))
         return self._cache[key]
+
+    def edge_slack(self) -> float:
+        """The largest sideways step per unit forward of any edge (0 when every edge runs
+        exactly along an axis): how far a run of edges in one direction can drift off its
+        line."""
+        if self._slack is None:
+            d = self.xy[self.dst] - self.xy[self.src]
+            ax, ay = np.abs(d[:, 0]), np.abs(d[:, 1])
+            big = np.maximum(ax, ay)
+            ratio = np.divide(np.minimum(ax, ay), big, out=np.zeros_like(big), where=big > 0)
+            self._slack = float(ratio.max()) if len(ratio) else 0.0
+        return self._slack
 
     def min_weight_per_mm(self) -> float:
         """The smallest weight/length ratio over edges: scales distance into an admissible bound."""

@@ -212,6 +212,40 @@ def test_ties_break_by_fewest_turns_then_listing_order(case, h0, hg):
         assert quick.route == r.route and quick.ties == [], name
 
 
+def _three_tie_breaks(grid: Grid, s: int, t: int, h0, hg, budget: int = 20_000):
+    """The per-node walk, the state search and the level sweep on Dijkstra's labels."""
+    from scipy.sparse.csgraph import dijkstra
+
+    dist = dijkstra(grid.csr(), directed=True, indices=s)
+    label = lambda v: float(dist[v])  # noqa: E731
+    preds = planning._csr_preds(grid.csr(reverse=True))
+    return (planning._fewest_turns(grid, s, t, label, preds, h0, hg),
+            planning._fewest_turns_search(grid, s, t, label, preds, h0, hg, budget),
+            planning._fewest_turns_levels(grid, s, t, dist, h0, hg))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grids(), st.sampled_from((None,) + HEADINGS), st.sampled_from((None, 45.0) + HEADINGS))
+def test_the_three_tie_breaks_agree(case, h0, hg):
+    grid, s, t = case
+    si, ti = grid.index[s], grid.index[t]
+    walk, search, levels = _three_tie_breaks(grid, si, ti, h0, hg)
+    if walk is None:
+        return
+    assert search in (None, walk) and levels in (None, walk)
+    assert search is not None  # compass grids and headings: the search always applies
+
+
+def test_when_the_search_gives_up_the_level_sweep_gives_the_same_route():
+    # facing S in the SW corner, the NE goal faced E: every column is a route of 3 turns
+    grid = Grid.from_layout(40, 40)
+    s, t = grid.index["r0c0"], grid.index["r39c39"]
+    walk, search, levels = _three_tie_breaks(grid, s, t, 270.0, 0.0, budget=50)
+    assert search is None and levels == walk and walk is not None
+    assert planning.plan_from(grid, "dijkstra", "r0c0", 270.0, "r39c39", 0.0).route == \
+        grid.names_of(walk)
+
+
 def test_open_grid_corner_to_corner_takes_one_turn():
     grid = Grid.from_layout(10, 10, name="open10")
     for name in PLANNERS:
