@@ -72,10 +72,22 @@ def _about(mission: Any) -> Iterator[None]:
         raise InputError(f"{mission.source}: {text}") from None
 
 
-def check_output(flag: str, path: str, suffixes: tuple[str, ...]) -> None:
-    """Refuse an output path whose folder is missing or whose type is not written."""
+def check_output(flag: str, path: str, suffixes: tuple[str, ...],
+                 devices: bool = False) -> None:
+    """Refuse an output path whose folder is missing or whose type is not written; with
+    `devices`, a writable character device (/dev/null, a terminal) is taken as it is."""
     import os.path
+    import stat
 
+    if devices:
+        try:
+            mode = os.stat(path).st_mode
+        except OSError:
+            mode = 0
+        if stat.S_ISCHR(mode):
+            if not os.access(path, os.W_OK):
+                raise InputError(f"{flag} {path}: not writable")
+            return
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise InputError(f"{flag} {path}: folder {os.path.dirname(path) or '.'} does not exist")
@@ -143,7 +155,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                                  ("--plot", args.plot, PLOT_SUFFIXES),
                                  ("--dot", args.dot, DOT_SUFFIXES)):
         if path:
-            check_output(flag, path, suffixes)
+            check_output(flag, path, suffixes, devices=flag == "--trace")
     if args.dot:
         _check_graphviz("--dot", args.dot)
     mission = load_mission(args.mission, args.set)

@@ -1,7 +1,18 @@
 """The tick loop: sense, tick the tree, enforce the safe stop, trace, display, summarise.
 
-The safe-stop invariant lives here, in one place: whenever the tree leaves RUNNING, a
-guard fires or an exception escapes a tick, the base is commanded to zero in that tick.
+The one end path lives here. Whatever ends a mission — the tree leaving RUNNING, a guard
+(even during the final turn at the goal), the time limit, a signal, an exception anywhere
+in a tick (sensing, a behaviour, the ground-truth probe, the trace, an observer such as
+the live display) — ends it the same way, in this order:
+
+1. the reason is set (the first one wins) and the status is FAILURE: a mission with a
+   reason never succeeds;
+2. the tree is stopped (`root.stop(INVALID)`, so every running behaviour's terminate()
+   runs; py_trees' `BehaviourTree.interrupt()` only sets a flag);
+3. the base is commanded to zero;
+4. the end record is written (zero set-point, the reason); when the failure came after
+   this tick's record was written (an observer), the end record is a tick of its own;
+5. the observers see it, and the summary says the same as the end record.
 """
 
 from __future__ import annotations
@@ -35,7 +46,7 @@ from gridbt.errors import GridbtError
 from gridbt.hw.interfaces import Pose, SensorFrame
 from gridbt.mission import Mission
 from gridbt.observation import LineObservation
-from gridbt.tracing import TreeTrace, map_info
+from gridbt.tracing import TreeTrace, map_info, walk
 
 if TYPE_CHECKING:
     from gridbt.tree import MissionTree
@@ -43,6 +54,15 @@ if TYPE_CHECKING:
 
 #: A tick observer: called after every tick with the executive (live display, tests).
 Observer = Callable[["Executive"], None]
+
+
+class Interrupted(KeyboardInterrupt):
+    """Raised by a signal handler to break out of a blocking call; the executive ends the
+    mission with `reason` through the one end path."""
+
+    def __init__(self, reason: str = "quit") -> None:
+        super().__init__(reason)
+        self.reason = reason
 
 
 @dataclass
@@ -131,6 +151,13 @@ class Executive:
         #: this tick's trace record (built whether or not a trace is written; recorders
         #: such as the MCAP writer read it from a tick observer)
         self.record: dict[str, Any] | None = None
+        #: an end asked for from outside the tree (a signal): (reason, detail)
+        self.end_request: tuple[str, str | None] | None = None
+        #: the end path has begun (the tree is being or has been stopped)
+        self.ending = False
+        #: the end record has been built (and written, unless the trace failed)
+        self.finished = False
+        self._trace_failed = False
         self.bb = py_trees.blackboard.Client(name="Executive")
         for key in RUN_KEYS:
             self.bb.register_key(key, access=py_trees.common.Access.WRITE)
@@ -151,49 +178,64 @@ class Executive:
 
     # ----- the loop --------------------------------------------------------------------
     def run(self) -> Summary:
-        """Tick at the mission's rate until the tree leaves RUNNING (or time runs out)."""
+        """Tick at the mission's rate until the mission ends (module doc: the end path)."""
         self.setup()
         period = 1.0 / self.mission.executive.tick_hz
         next_t = self.start_time
         try:
-            while True:
+            while not self.finished:
                 self.step()
-                if self.status != Status.RUNNING:
+                if self.finished:
                     break
                 next_t += period
                 self.context.clock.sleep_until(next_t)
-        except KeyboardInterrupt:
-            self._fail("quit", "interrupted")
-            self._record()
+        except KeyboardInterrupt as exc:  # a repeated signal broke a blocking call
+            self._end_tick(getattr(exc, "reason", "quit"), "interrupted")
+        except Exception as exc:  # noqa: BLE001 - outside a tick (the clock): still one end
+            self._end_tick(*self._error(exc))
         finally:
             self._safe_stop()
         return self.summary()
 
+    def request_end(self, reason: str, detail: str | None = None) -> None:
+        """End the mission at the next tick with `reason` (what a signal handler calls)."""
+        if self.end_request is None:
+            self.end_request = (reason, detail)
+
     def step(self) -> Status:
-        """One tick: sense, tick, enforce the safe stop, trace, notify observers."""
-        ctx = self.context
-        ctx.events = []
+        """One tick: sense, tick, end the mission if it ends, trace, notify observers."""
+        if self.finished:
+            return self.status
+        self.context.events = []
         try:
             self._sense()
             self.tree.tick()
             self.status = self.tree.root.status
             if self.outcome.reason is None and self.status == Status.RUNNING:
-                elapsed = ctx.clock.now() - self.start_time
-                if elapsed > self.mission.executive.max_time_s:
-                    self._fail("timeout", f"mission still running after {elapsed:.0f} s")
+                self._check_limits()
         except GridbtError as exc:
             self._fail(str(exc), type(exc).__name__)
         except Exception as exc:  # noqa: BLE001 - any escape must stop the robot
-            self.error = "".join(traceback.format_exception(exc)).strip()
-            self._fail(f"error: {type(exc).__name__}: {exc}", self.error)
-        if self.status != Status.RUNNING or self.outcome.reason is not None:
-            self._safe_stop()
-        self.ticks += 1
-        self._measure()
-        self._record()
-        for observer in self.observers:
-            observer(self)
+            self._fail(*self._error(exc))
+        self._settle()
+        self._close_tick()
         return self.status
+
+    def _check_limits(self) -> None:
+        """The time limit, and an end asked for from outside (a signal)."""
+        elapsed = self.context.clock.now() - self.start_time
+        if self.end_request is not None:
+            self._fail(*self.end_request)
+        elif elapsed > self.mission.executive.max_time_s:
+            self._fail("timeout", f"mission still running after {elapsed:.0f} s")
+
+    def _error(self, exc: BaseException, where: str | None = None) -> tuple[str, str]:
+        """(reason, detail) for an exception that escaped: its type and message, and the
+        traceback (kept for the trace's end record)."""
+        self.error = "".join(traceback.format_exception(exc)).strip()
+        if isinstance(exc, GridbtError):
+            return (f"{where}: {exc}" if where else str(exc)), self.error
+        return f"error: {where + ': ' if where else ''}{type(exc).__name__}: {exc}", self.error
 
     def _sense(self) -> None:
         sensors = self.sensors = self.context.base.read()
@@ -204,14 +246,60 @@ class Executive:
         self.bb.set(FRAME, self.context.camera.grab())
 
     def _fail(self, reason: str, detail: str | None = None) -> None:
+        """The mission fails with `reason` (unless an earlier reason stands)."""
+        if self.outcome.reason is None:
+            self.context.event("failure", reason=reason)
         self.outcome.set(reason, detail)
-        self.context.event("failure", reason=reason)
         self.status = Status.FAILURE
-        if self.tree.root.status == Status.RUNNING:
-            try:
-                self.tree.interrupt()
-            except Exception as exc:  # noqa: BLE001 - a broken terminate must not hide why
-                self.context.event("interrupt failed", error=f"{type(exc).__name__}: {exc}")
+
+    def _settle(self) -> None:
+        """Does the mission end in this tick? Then end it here: a reason means FAILURE (a
+        guard that fired at the goal too), the tree is stopped and the base gets zero."""
+        if self.ending:
+            return
+        if self.outcome.reason is None and self.status == Status.RUNNING:
+            return
+        self.ending = True
+        if self.outcome.reason is not None or self.status != Status.SUCCESS:
+            if self.outcome.reason is None:
+                self._fail("failed", "the tree failed without naming a reason")
+            self.status = Status.FAILURE
+        self._stop_tree()
+        self._safe_stop()
+
+    def _end_here(self, reason: str, detail: str | None = None) -> None:
+        """End the mission now, from wherever in the tick it is."""
+        if not self.ending:
+            self._fail(reason, detail)
+            self._settle()
+
+    def _end_tick(self, reason: str, detail: str | None = None) -> None:
+        """End the mission in a tick of its own (nothing sensed or ticked): after a failure
+        that came once this tick's record was out, or an interrupt between ticks."""
+        if self.finished:
+            return
+        self._end_here(reason, detail)
+        self._close_tick()
+
+    def _stop_tree(self) -> None:
+        """Stop every behaviour still running, so that its terminate() runs; a terminate
+        that raises is recorded and the others are still stopped."""
+        nodes = [node for node, _, _ in walk(self.tree.root)]
+        if not any(n.status == Status.RUNNING for n in nodes):
+            return
+        try:
+            self.tree.root.stop(Status.INVALID)
+            return
+        except Exception as exc:  # noqa: BLE001 - a broken terminate must not hide why
+            self.context.event("stop failed", error=f"{type(exc).__name__}: {exc}")
+        for node in reversed(nodes):  # every child before its parent
+            if node.status != Status.INVALID:
+                try:
+                    node.stop(Status.INVALID)
+                except Exception as exc:  # noqa: BLE001
+                    self.context.event("stop failed", behaviour=node.name,
+                                       error=f"{type(exc).__name__}: {exc}")
+                    node.status = Status.INVALID
 
     def _safe_stop(self) -> None:
         """Zero velocity; a failing base must not hide the original reason."""
@@ -219,6 +307,60 @@ class Executive:
             self.context.stop()
         except Exception as exc:  # noqa: BLE001
             self.context.event("stop failed", error=str(exc))
+
+    def _close_tick(self) -> None:
+        """Measure, write the record, notify the observers. A failure in any of them ends
+        the mission: before the record, the record is the end record; after it (an
+        observer), the end comes in a record of its own."""
+        try:
+            self._measure()
+        except Exception as exc:  # noqa: BLE001 - a measurement that cannot be taken
+            self._end_here(*self._error(exc, "measuring"))
+        try:
+            self._record()
+        except Exception as exc:  # noqa: BLE001 - building or writing the record
+            self._trace_broke(exc)
+        ended = self.status != Status.RUNNING
+        if ended:
+            self.finished = True
+        self.context.events = []
+        failure: tuple[str, str] | None = None
+        for observer in self.observers:
+            try:
+                observer(self)
+            except Exception as exc:  # noqa: BLE001 - a display must not keep the robot going
+                name = getattr(observer, "__name__", type(observer).__name__)
+                self.event_log.append({"event": "observer failed", "observer": name,
+                                       "error": f"{type(exc).__name__}: {exc}",
+                                       "t": round(self.context.clock.now(), 4)})
+                if failure is None:
+                    failure = self._error(exc, f"observer {name}")
+        if failure is not None and not ended:
+            self._end_tick(*failure)
+
+    def _trace_broke(self, exc: Exception) -> None:
+        """The trace cannot be written (disk full): the mission ends with `trace write
+        failed`, after the stop; nothing more is written to it."""
+        if self.trace is None or self._trace_failed:
+            raise exc
+        self._trace_failed = True
+        detail = f"{type(exc).__name__}: {exc}"
+        if self.ending:
+            self.event_log.append({"event": "trace write failed", "error": detail,
+                                   "t": round(self.context.clock.now(), 4)})
+            return
+        n = len(self.context.events)
+        self._end_here("trace write failed", detail)
+        self.event_log.extend(self.context.events[n:])
+        old = self.record
+        if old is not None:  # the end record, for the observers, with what the lost one had
+            new = self._build_record()
+            for key in ("tree", "tree_added", "tree_removed", "map"):
+                if key in old and key not in new:
+                    new[key] = old[key]
+            if "changes" in old:
+                new["changes"] = {**old["changes"], **new.get("changes", {})}
+            self.record = new
 
     # ----- measurements and trace ------------------------------------------------------
     def position_at(self, t: float) -> tuple[float, float] | None:
@@ -232,30 +374,37 @@ class Executive:
         return path[i]
 
     def _measure(self) -> None:
+        """This tick's figures, appended together so that the series stay aligned. The
+        ground-truth probe goes first: when it fails, the set-point sampled is the zero
+        of the stop that follows."""
         ctx = self.context
-        self.times.append(ctx.clock.now())
+        pose = None
+        if self.truth is not None:
+            try:
+                pose = self.truth()
+            except Exception as exc:  # noqa: BLE001 - the probe failing ends the mission
+                self._end_here(*self._error(exc, "ground truth"))
         v = self.sensors.velocity if self.sensors is not None else None
+        obs = self.line
+        d = math.nan
+        edge = self.nav.edge
+        if pose is not None and edge is not None and self.status == Status.RUNNING:
+            d = point_line_distance((pose.x, pose.y), self.tape_node(edge[0]),
+                                    self.tape_node(edge[1]))
+        self.times.append(ctx.clock.now())
         self.speed_mm_s.append(math.hypot(v.vx, v.vy) if v is not None else math.nan)
         self.setpoint_mm_s.append(math.hypot(ctx.setpoint.vx, ctx.setpoint.vy))
-        obs = self.line
         self.line_offset_mm.append(obs.offset_mm if obs is not None and not obs.lost
                                    and obs.offset_mm is not None else math.nan)
         if self.sensors is not None:
             o = self.sensors.odometry
             self.odom_path.append((o.x, o.y))
-        if self.truth is None:
-            self.cross_track_at.append(math.nan)
-            return
-        pose = self.truth()
-        self.path.append((pose.x, pose.y))
-        self.truth_phi_deg = pose.phi_deg
-        edge = self.nav.edge
-        d = math.nan
-        if edge is not None and self.status == Status.RUNNING:
-            d = point_line_distance((pose.x, pose.y), self.tape_node(edge[0]),
-                                    self.tape_node(edge[1]))
-            self.cross_track.append(d)
         self.cross_track_at.append(d)
+        if pose is not None:
+            self.path.append((pose.x, pose.y))
+            self.truth_phi_deg = pose.phi_deg
+            if not math.isnan(d):
+                self.cross_track.append(d)
 
     def active_name(self) -> str | None:
         """Name of the behaviour that is running now (the tree's tip)."""
@@ -274,8 +423,17 @@ class Executive:
         return self.mission.grid.with_blocked(self.bb.get(BLOCKED)).blocked
 
     def _record(self) -> None:
+        """This tick's record: built (recorders read `self.record`) and written to the trace."""
+        self.ticks += 1
+        self.event_log.extend(self.context.events)
+        self.record = self._build_record()
+        if self.trace is None or self._trace_failed:
+            return
+        self.trace.write(json.dumps(self.record, default=str) + "\n")
+        self.trace.flush()
+
+    def _build_record(self) -> dict[str, Any]:
         ctx = self.context
-        self.event_log.extend(ctx.events)
         rec: dict[str, Any] = {
             "t": _round(ctx.clock.now() - self.start_time, 3),
             "tick": self.ticks,
@@ -317,13 +475,9 @@ class Executive:
             if self.error:
                 rec["error"] = self.error
         rec.update(self.tree_trace.keys(self.tree.root))
-        if self.record is None:
+        if self.ticks == 1:
             rec["map"] = map_info(self.mission, "truth" if self.truth is not None else "odometry")
-        self.record = rec
-        if self.trace is None:
-            return
-        self.trace.write(json.dumps(rec) + "\n")
-        self.trace.flush()
+        return rec
 
     # ----- summary ---------------------------------------------------------------------
     def summary(self) -> Summary:
@@ -336,7 +490,7 @@ class Executive:
         rms = math.sqrt(sum(d * d for d in ct) / len(ct)) if ct else None
         heading = None
         if self.truth is not None:
-            heading = self.truth().phi_deg % 360.0
+            heading = None if self.truth_phi_deg is None else self.truth_phi_deg % 360.0
         elif self.sensors is not None:
             heading = self.sensors.odometry.phi_deg % 360.0
         return Summary(

@@ -10,43 +10,65 @@ from __future__ import annotations
 import contextlib
 import signal
 import sys
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from types import FrameType
-from typing import Any
+from typing import IO, Any
 
 from gridbt.behaviours.context import Operator
 from gridbt.compose import make_simulator, open_robot
-from gridbt.executive import Executive, Observer, Summary, open_trace
+from gridbt.executive import Executive, Interrupted, Observer, Summary, open_trace
 from gridbt.mission import Mission
 from gridbt.routing import plan_route
 from gridbt.tree import build_tree
 
-__all__ = ["RunOptions", "make_simulator", "open_robot", "run_mission", "sigint_quits"]
+__all__ = ["RunOptions", "make_simulator", "open_robot", "run_mission", "signals_end"]
 
 
 @contextlib.contextmanager
-def sigint_quits(operator: Operator) -> Iterator[None]:
-    """The first Ctrl-C asks the tree to quit (a clean safe stop); a second one interrupts."""
-    if sys.platform == "win32" or signal.getsignal(signal.SIGINT) is None:
+def signals_end(operator: Operator, ex: Executive) -> Iterator[None]:
+    """Signals end the mission through the executive's one end path (tree stopped, zero,
+    end record, summary; `gridbt run` exits 1):
+
+    - SIGINT (Ctrl-C): the first asks the tree to quit, as the `q` key does (reason
+      `quit`); a second ends the mission at the next tick whatever the tree is doing;
+    - SIGTERM, SIGHUP: end the mission at the next tick (reason `terminated`);
+    - one more while that end is still waiting for its tick (a call that blocks) raises
+      `Interrupted` to break out of the call; the executive then ends the mission.
+
+    Once the end path has begun, signals are ignored until the run is closed (the robot
+    is stopped by then). Outside the main thread the handlers stay as they are.
+    """
+    wanted = [getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    try:
-        previous = signal.getsignal(signal.SIGINT)
 
-        def handler(signum: int, frame: FrameType | None) -> None:
-            if operator.quit_requested:
-                raise KeyboardInterrupt
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if ex.ending or ex.finished:
+            return
+        if signum == signal.SIGINT and not operator.quit_requested and ex.end_request is None:
             operator.quit()
+            return
+        if ex.end_request is None:
+            ex.request_end("quit" if signum == signal.SIGINT else "terminated",
+                           signal.Signals(signum).name)
+            return
+        raise Interrupted(ex.end_request[0])
 
-        signal.signal(signal.SIGINT, handler)
-    except ValueError:  # not the main thread
-        yield
-        return
+    previous: dict[int, Any] = {}
     try:
+        for signum in wanted:
+            old = signal.getsignal(signum)
+            if old is None:  # installed outside Python: leave it alone
+                continue
+            previous[signum] = old
+            signal.signal(signum, handler)
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for signum, old in previous.items():
+            signal.signal(signum, old)
 
 
 @dataclass
@@ -68,26 +90,50 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
     # anything moves; an unreachable goal is the tree's to report
     plan_route(mission, mission.start.node, mission.start.heading, ties=False)
     trace = open_trace(options.trace)
-    robot = open_robot(mission, operator, realtime=options.realtime)
+    try:
+        robot = open_robot(mission, operator, realtime=options.realtime)
+    except BaseException:
+        _close_trace(trace)
+        raise
     for warning in robot.warnings:
         print(f"gridbt: warning: {warning}", file=sys.stderr)
-    try:
-        tree = build_tree(mission)
-        ex = Executive(mission, tree, robot.context, trace=trace, truth=robot.truth,
-                       tape_node=robot.tape_node, observers=options.observers)
-        with sigint_quits(operator):
-            summary = ex.run()
-    finally:
+    closed = False
+
+    def close() -> None:
+        nonlocal closed
+        if closed:
+            return
+        closed = True
         try:
             robot.context.base.stop()
         except Exception:  # noqa: BLE001 - closing must go on
             pass
         robot.close()
-        if trace is not None:
-            trace.close()
+        _close_trace(trace)
+
+    try:
+        tree = build_tree(mission)
+        ex = Executive(mission, tree, robot.context, trace=trace, truth=robot.truth,
+                       tape_node=robot.tape_node, observers=options.observers)
+        with signals_end(operator, ex):
+            summary = ex.run()
+            close()
+    finally:
+        close()
     if options.plot:
         write_plot(options.plot, mission, ex, robot.truth is not None)
     return summary, ex
+
+
+def _close_trace(trace: IO[str] | None) -> None:
+    """Close the trace; a trace that cannot be flushed (disk full) has been reported by the
+    executive already."""
+    if trace is None:
+        return
+    try:
+        trace.close()
+    except OSError:
+        pass
 
 
 def write_plot(path: str, mission: Mission, ex: Executive, truth: bool) -> None:

@@ -128,7 +128,8 @@ class MissionTree:
         self.guarded = Selector("Guarded execution", memory=False)
         self.guarded.add_children([*self._guards(), build_route(motions or [], mission)])
         self.root: py_trees.behaviour.Behaviour = Sequence("Mission", memory=True, children=[
-            PlanRoute(self.planner, self.install), self.guarded, AtNode(mission.goal.node)])
+            PlanRoute(self.planner, self.install), self.guarded,
+            AtNode(mission.goal.node, mission.goal.heading)])
 
     def _guards(self) -> list[py_trees.behaviour.Behaviour]:
         m = self.mission

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from py_trees.common import Status
 
@@ -31,24 +32,53 @@ def test_collision_is_a_question_on_the_bumper(world):
     assert tick(guard) == Status.SUCCESS
 
 
-def test_battery_low_is_debounced(world):
+def battery_trip_time(world, volts, dt=0.05):
+    """Feed the guard one reading per tick (t = i·dt); the first time it trips, or None."""
     clock, base, ctx, bb, sense = world
     guard = BatteryLow(22.5, 2.0)
     guard.setup(context=ctx)
-    base.battery_v = 22.0
-    for t, expect in ((0.0, Status.FAILURE), (1.0, Status.FAILURE), (1.99, Status.FAILURE),
-                      (2.0, Status.SUCCESS)):
-        clock.t = t
+    for i, v in enumerate(volts):
+        clock.t = i * dt
+        base.battery_v = v
         sense()
-        assert tick(guard) == expect, t
-    base.battery_v = 23.0
-    clock.t = 2.5
-    sense()
-    assert tick(guard) == Status.FAILURE
-    base.battery_v = 22.0  # a new dip starts the debounce again
-    clock.t = 3.0
-    sense()
-    assert tick(guard) == Status.FAILURE
+        if tick(guard) == Status.SUCCESS:
+            return clock.t
+    return None
+
+
+def test_battery_low_is_debounced(world):
+    # low from the start: trips once 2 s of readings are in, not before
+    assert battery_trip_time(world, [22.0] * 100) == pytest.approx(2.0)
+
+
+def test_battery_low_trips_two_seconds_after_a_clean_drop(world):
+    t = battery_trip_time(world, [24.0] * 100 + [21.0] * 100)  # drop at 5 s
+    assert t == pytest.approx(7.0, abs=0.06)
+
+
+def test_a_short_dip_does_not_trip_the_battery_guard(world):
+    # 1.5 s low in a 4 s window: the median stays high
+    assert battery_trip_time(world, [24.0] * 100 + [21.0] * 30 + [24.0] * 100) is None
+
+
+def test_a_noisy_battery_below_the_threshold_trips(world):
+    """22.40 V mean with 0.1 V of noise: 84 % of the readings are low but runs of 2 s of
+    consecutive low readings never happen; the median over the window is low."""
+    rng = np.random.default_rng(3)
+    volts = 22.40 + 0.1 * rng.standard_normal(400)
+    assert (volts < 22.5).mean() > 0.8
+    run = longest = 0
+    for v in volts:
+        run = run + 1 if v < 22.5 else 0
+        longest = max(longest, run)
+    assert longest * 0.05 < 2.0  # the old rule (2 s of consecutive low readings) never trips
+    t = battery_trip_time(world, volts)
+    assert t is not None and t <= 2.1
+
+
+def test_a_noisy_battery_above_the_threshold_does_not_trip(world):
+    rng = np.random.default_rng(4)
+    assert battery_trip_time(world, 22.65 + 0.1 * rng.standard_normal(400)) is None
 
 
 def test_operator_conditions(world):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -132,7 +133,7 @@ def test_bad_obstacle_sections_are_one_line_errors(bad, needle, capsys):
     assert len(err.strip().splitlines()) == 1
 
 
-def test_forward_filter_is_a_median_of_three():
+def forward_filter(readings: list[float]) -> list[float]:
     py_trees.blackboard.Blackboard.clear()
     mission = load_mission(mission_path("lab_a_to_i"))
     guard = ObstacleAhead(mission.grid, 0.25, 3, 185.0)
@@ -141,11 +142,25 @@ def test_forward_filter_is_a_median_of_three():
     from gridbt.hw.interfaces import Pose, SensorFrame, Velocity
 
     out = []
-    for front in (0.41, 0.10, 0.41, 0.2, 0.2):  # one spike is ignored, a lasting one is not
+    for front in readings:
         writer.set("sensors", SensorFrame(0.0, Pose(), Velocity(), False,
                                           (front,) + (0.41,) * 8, 24.0))
         out.append(guard.nearest_m())
-    assert out == [0.41, 0.41, 0.41, 0.2, 0.2]
+    return out
+
+
+def test_forward_filter_is_a_median_of_five():
+    """debounce 3: the median of each sensor's last 5 readings (readings not yet taken
+    count as far): a spike is ignored, the third near reading turns it."""
+    out = forward_filter([0.41, 0.10, 0.41, 0.41, 0.41, 0.2, 0.2, 0.2])
+    assert out == [math.inf, math.inf, 0.41, 0.41, 0.41, 0.41, 0.41, 0.2]
+
+
+def test_forward_filter_sees_a_noisy_obstacle():
+    """Two near readings in three, never three in a row: a run of consecutive near readings
+    never comes, the median does."""
+    out = forward_filter([0.2, 0.2, 0.41] * 4)
+    assert out[-1] == 0.2 and min(out[4:]) == 0.2
 
 
 def test_the_same_mission_run_twice_gives_the_same_run():

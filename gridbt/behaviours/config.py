@@ -16,13 +16,16 @@ class GuardsConfig:
     """Mission section `guards:`: thresholds of the guards and of line-loss recovery."""
 
     battery_min_v: float = doc("battery low below this (Festo motor sleep 22.5 V)", 22.5, gt=0)
-    battery_debounce_s: float = doc("battery must stay low this long", 2.0, ge=0)
+    battery_debounce_s: float = doc("battery low when the median of the last 2× this time is "
+                                    "below battery_min_v (a clean drop trips after this "
+                                    "long)", 2.0, ge=0, le=600)
     line_lost_s: float = doc("line unseen this long starts the recovery sweep", 0.6, gt=0)
     recovery_s: float = doc("recovery sweep time before failing with 'line lost'", 4.0, gt=0)
     recovery_sweep_deg: float = doc("half-width of the recovery sweep", 25.0, gt=0, le=90)
     obstacle_m: float = doc("obstacle nearer than this on a forward sensor", 0.25, gt=0)
     obstacle_wait_s: float = doc("wait this long for an obstacle to clear", 5.0, ge=0)
-    obstacle_debounce: int = doc("consecutive near readings before the guard trips", 3, ge=1)
+    obstacle_debounce: int = doc("near readings among a sensor's last 2n−1 (their median) "
+                                 "before the guard trips", 3, ge=1, le=50)
     sensor_radius_mm: float = doc("the IR sensors sit this far from the robot centre, mm", 185.0,
                                   ge=0)
     on_collision: Literal["stop", "replan"] = doc(

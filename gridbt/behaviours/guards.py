@@ -3,6 +3,10 @@
 
 from __future__ import annotations
 
+import math
+import statistics
+from collections import deque
+
 from py_trees.common import Access, Status
 
 from gridbt.behaviours.context import NAV, SENSORS, RobotBehaviour
@@ -41,22 +45,42 @@ class CollisionDetected(SensorCondition):
 
 
 class BatteryLow(SensorCondition):
-    """Battery low? — below the threshold continuously for the debounce time."""
+    """Battery low? — the median of the readings of the last 2·`debounce_s` seconds is below
+    the threshold (once `debounce_s` of readings are in).
+
+    A filtered value, not a run of consecutive low readings: with the voltage just below
+    the threshold and noise around it, most readings are low but a run never lasts, and
+    the guard must still trip. A clean drop trips after `debounce_s` (the median turns
+    once half the window is low), a few low readings never do.
+    """
 
     def __init__(self, min_v: float, debounce_s: float, name: str = "Battery low?") -> None:
         super().__init__(name)
         self.min_v = min_v
         self.debounce_s = debounce_s
-        self._low_since: float | None = None
+        self._readings: deque[tuple[float, float]] = deque()
+        self._first: float | None = None
+
+    def filtered_v(self) -> float | None:
+        """Take this tick's reading in; the median of the window, None until it is full."""
+        frame = self.bb.get(SENSORS)
+        t, v = float(frame.stamp), float(frame.battery_v)
+        if self._readings and t < self._readings[-1][0]:  # another run's clock
+            self._readings.clear()
+            self._first = None
+        if math.isfinite(v) and (not self._readings or t > self._readings[-1][0]):
+            self._readings.append((t, v))
+        if self._first is None:
+            self._first = t
+        while self._readings and self._readings[0][0] < t - 2.0 * self.debounce_s:
+            self._readings.popleft()
+        if not self._readings or t - self._first < self.debounce_s:
+            return None
+        return statistics.median(r[1] for r in self._readings)
 
     def check(self) -> bool:
-        frame = self.bb.get(SENSORS)
-        if frame.battery_v >= self.min_v:
-            self._low_since = None
-            return False
-        if self._low_since is None:
-            self._low_since = frame.stamp
-        return frame.stamp - self._low_since >= self.debounce_s
+        v = self.filtered_v()
+        return v is not None and v < self.min_v
 
 
 class QuitRequested(Condition):
@@ -80,14 +104,20 @@ class Paused(Condition):
 
 
 class AtNode(Condition):
-    """At goal I? — the route has brought the robot to the goal node."""
+    """At goal I? — the route has brought the robot to the goal node (and, when the goal has
+    a heading, the final turn has brought it to face that way)."""
 
-    def __init__(self, node: str, name: str | None = None) -> None:
+    def __init__(self, node: str, heading: float | None = None, name: str | None = None) -> None:
         super().__init__(name or f"At goal {node}?")
         self.node = node
+        self.heading = heading
         self.bb = self.attach_blackboard_client(name=self.name)
         self.bb.register_key(NAV, access=Access.READ)
 
     def check(self) -> bool:
         nav = self.bb.get(NAV)
-        return nav.node == self.node and nav.edge is None
+        if nav.node != self.node or nav.edge is not None:
+            return False
+        if self.heading is None:
+            return True
+        return abs((nav.heading - self.heading + 180.0) % 360.0 - 180.0) < 1e-6

@@ -77,9 +77,14 @@ def forward_min_m(sensors: SensorFrame) -> float:
 
 
 class ObstacleAhead(RobotBehaviour):
-    """Obstacle ahead? — a forward IR sensor (median of 3, debounced) sees something nearer
-    than `guards.obstacle_m` on the edge being followed; true while an obstacle seen by IR
-    is latched. Only reads the blackboard."""
+    """Obstacle ahead? — a forward IR sensor sees something nearer than `guards.obstacle_m`
+    on the edge being followed; true while an obstacle seen by IR is latched. Only reads
+    the blackboard.
+
+    Each sensor's reading is the median of its last 2·`debounce`−1 readings: the guard
+    trips once `debounce` of them are near (a clean approach trips on the `debounce`-th
+    near reading), and noise around the threshold cannot hold it off as it would a run
+    of consecutive near readings."""
 
     def __init__(self, grid: Grid, obstacle_m: float, debounce: int, sensor_radius_mm: float,
                  name: str = "Obstacle ahead?") -> None:
@@ -88,14 +93,16 @@ class ObstacleAhead(RobotBehaviour):
         self.obstacle_m = obstacle_m
         self.debounce = debounce
         self.sensor_radius_mm = sensor_radius_mm
-        self._window: deque[tuple[float, ...]] = deque(maxlen=3)
-        self._near = 0
+        # readings not yet taken count as far: the first `debounce`-1 cannot trip it
+        far = (math.inf,) * len(FORWARD_SENSORS)
+        self._window: deque[tuple[float, ...]] = deque([far] * (2 * debounce - 1),
+                                                       maxlen=2 * debounce - 1)
         self.bb = self.attach_blackboard_client(name=name)
         for key in (SENSORS, NAV, OBSTACLE):
             self.bb.register_key(key, access=Access.READ)
 
     def nearest_m(self) -> float:
-        """Median-filtered distance of the nearest forward reading, m."""
+        """Median-filtered distance of the nearest forward sensor, m."""
         s: SensorFrame = self.bb.get(SENSORS)
         self._window.append(tuple(s.distances_m[i] for i in FORWARD_SENSORS))
         per_sensor = zip(*self._window, strict=True)
@@ -108,7 +115,6 @@ class ObstacleAhead(RobotBehaviour):
         nearest = self.nearest_m()
         nav: NavState = self.bb.get(NAV)
         if nav.edge is None or nearest >= self.obstacle_m:
-            self._near = 0
             return Status.FAILURE
         # only what lies on the edge being followed counts; beyond its end node it is on
         # another edge, which is judged when (and if) the route follows that one
@@ -116,12 +122,7 @@ class ObstacleAhead(RobotBehaviour):
         edge = self.grid.edge(*nav.edge)
         length = edge.length_mm if edge is not None else math.inf
         if nav.edge_travelled_mm + ahead_mm > length + self.sensor_radius_mm:
-            self._near = 0
             return Status.FAILURE
-        self._near += 1
-        if self._near < self.debounce:
-            return Status.FAILURE
-        self._near = 0
         self.feedback_message = f"{ahead_mm:.0f} mm ahead"
         return Status.SUCCESS
 
