@@ -22,8 +22,8 @@ import yaml
 
 from gridbt import schema
 from gridbt.errors import ConfigError, InputError
-from gridbt.grid import read_yaml
 from gridbt.schema import doc
+from gridbt.yamlfile import read_yaml
 
 Frame = Literal["right_forward", "rep103"]
 

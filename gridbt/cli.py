@@ -871,6 +871,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Longest error message printed (a value quoted in it is cut before this).
+MAX_MESSAGE = 400
+
+
+def one_line(message: str) -> str:
+    """The message on one line of at most MAX_MESSAGE characters."""
+    text = " ".join(message.split())
+    return text if len(text) <= MAX_MESSAGE else text[:MAX_MESSAGE - 1] + "…"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: every gridbt error becomes one line on stderr and an exit code.
 
@@ -883,6 +893,7 @@ def main(argv: list[str] | None = None) -> int:
     wants_json = "--json" in argv
 
     def fail(message: str, code: int) -> int:
+        message = one_line(message)
         print(f"gridbt: error: {message}", file=sys.stderr)
         if wants_json and not _emitted:
             emit_json({"error": message})

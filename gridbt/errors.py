@@ -20,7 +20,8 @@ class ConfigError(InputError):
 
     def _text(self) -> str:
         where = f"{self.source}: " if self.source else ""
-        key = f"{self.key}: " if self.key else ""
+        short = self.key if len(self.key) <= 80 else self.key[:77] + "..."
+        key = f"{short}: " if self.key else ""
         return f"{where}{key}{self.message}"
 
     def with_source(self, source: str) -> "ConfigError":

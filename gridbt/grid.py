@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any, overload
 
 import numpy as np
-import yaml
 
 from gridbt.errors import ConfigError, InputError
 from gridbt.schema import describe
+from gridbt.yamlfile import read_yaml
 
 
 @dataclass(frozen=True)
@@ -388,25 +388,6 @@ class Grid:
 
 
 # ----- parsing ------------------------------------------------------------------------
-def read_yaml(path: Path) -> Any:
-    """Load a YAML file; unreadable files and syntax errors become one-line ConfigErrors."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError("", "file not found", str(path)) from None
-    except IsADirectoryError:
-        raise ConfigError("", "is a directory, expected a YAML file", str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError("", f"cannot read: {exc}", str(path)) from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError("", f"YAML syntax error at {where}{problem}", str(path)) from None
-
-
 def _number(value: Any, key: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ConfigError(key, f"expected a number, got {describe(value)}")
@@ -417,6 +398,11 @@ def _positive_int(value: Any, key: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ConfigError(key, f"expected a whole number ≥ 1, got {describe(value)}")
     return value
+
+
+#: Most nodes a `layout:` may have (a 1000×1000 floor); node lists and weight matrices are
+#: bounded by the file size (`gridbt.yamlfile.MAX_FILE_BYTES`).
+MAX_LAYOUT_NODES = 1_000_000
 
 
 def _parse_grid(data: Any) -> Grid:
@@ -448,6 +434,9 @@ def _parse_layout(data: dict, name: str) -> Grid:
             raise ConfigError(f"layout.{k}", "missing required key")
     rows = _positive_int(layout["rows"], "layout.rows")
     cols = _positive_int(layout["cols"], "layout.cols")
+    if rows * cols > MAX_LAYOUT_NODES:
+        raise ConfigError("layout", f"{rows}×{cols} is {rows * cols} nodes; a layout has at "
+                          f"most {MAX_LAYOUT_NODES} (1000×1000)")
     spacing = _number(layout.get("spacing_mm", 1000), "layout.spacing_mm")
     if spacing <= 0:
         raise ConfigError("layout.spacing_mm", f"must be greater than 0 (got {spacing:g})")
@@ -530,7 +519,7 @@ def _parse_nodes(data: dict, name: str) -> Grid:
                 raise ConfigError(f"{key}.{opt}", "unknown key (known: both, length_mm)")
         a, b, w = row
         for end, label in ((a, "from"), (b, "to")):
-            if end not in index:
+            if not isinstance(end, str) or end not in index:
                 raise ConfigError(
                     key, f"{label} {end!r} is not a node (nodes: {', '.join(names)})"
                 )

@@ -12,18 +12,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from gridbt import schema
 from gridbt.behaviours.config import GuardsConfig, ReplanConfig
 from gridbt.control import ControlConfig
 from gridbt.errors import ConfigError
-from gridbt.grid import Grid, read_yaml
+from gridbt.grid import Grid
 from gridbt.hw.config import HardwareConfig
 from gridbt.hw.simconfig import Obstacle, SimConfig
-from gridbt.observation import VisionConfig
+from gridbt.observation import VisionConfig, rows_outside
 from gridbt.planning import PLANNERS, planner_named
 from gridbt.plugins import Behaviours, BehavioursConfig, resolve
+from gridbt.yamlfile import parse_value, read_yaml
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 ROBOTS = ("sim", "robotino")
@@ -98,9 +97,9 @@ def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
 class ExecutiveConfig:
     """Mission section `executive:`: how the tree is ticked."""
 
-    tick_hz: float = schema.doc("tree ticks per second", 20.0, gt=0, le=1000)
+    tick_hz: float = schema.doc("tree ticks per second", 20.0, ge=1, le=1000)
     max_time_s: float = schema.doc("give up (FAILURE 'timeout') after this mission time", 600.0,
-                                   gt=0)
+                                   gt=0, le=86400)
 
 
 @dataclass(frozen=True)
@@ -173,10 +172,7 @@ def apply_overrides(data: dict, overrides: list[str] | None) -> dict:
             raise ConfigError("--set", f"expected KEY=VALUE, got {item!r}")
         key, text = item.split("=", 1)
         key = key.strip()
-        try:
-            value = yaml.safe_load(text) if text.strip() else ""
-        except yaml.YAMLError:
-            raise ConfigError(f"--set {key}", f"value {text!r} is not valid YAML") from None
+        value = parse_value(text, key) if text.strip() else ""
         schema.set_dotted(data, key, value)
     return data
 
@@ -227,7 +223,7 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
         if not isinstance(calibration, str):
             raise ConfigError("calibration", "expected a path to a calibration file")
         written = calibration
-        calibration = (base / calibration).resolve()
+        calibration = _resolve(base / calibration, "calibration")
         if not calibration.is_file():
             raise ConfigError("calibration", f"file not found: {calibration}")
         _check_calibration(calibration, written)
@@ -236,8 +232,20 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     sections["obstacles"] = schema.convert(list[Obstacle], data.get("obstacles") or [],
                                            "obstacles")
     sections["behaviours"] = resolve(sections["behaviours"], base, grid)
+    _check_rows(sections["vision"], calibration)
     return Mission(name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
                    calibration=calibration, source=source, **sections)
+
+
+def _check_rows(vision: VisionConfig, calibration: Path | None) -> None:
+    """The look-ahead rows lie inside the image the camera is calibrated for."""
+    from gridbt.camera import load_camera_model
+
+    w, h = load_camera_model(calibration).resolution
+    outside = rows_outside(vision, w, h)
+    if outside:
+        raise ConfigError("vision.rows", f"row {outside[0]:g} is outside the {w}x{h} image "
+                          f"of the calibration (rows are given at 160x120: 0 to 119)")
 
 
 def _check_calibration(path: Path, written: str) -> None:
@@ -251,9 +259,18 @@ def _check_calibration(path: Path, written: str) -> None:
                           "--rotation-deg measured (docs/calibration.md)")
 
 
+def _resolve(path: Path, key: str) -> Path:
+    """The absolute path; a symlink loop or an unreadable folder is a ConfigError."""
+    try:
+        return path.resolve()
+    except (OSError, RuntimeError) as exc:
+        raise ConfigError(key, f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") \
+            from None
+
+
 def _load_grid(value: Any, base: Path) -> Grid:
     if isinstance(value, str):
-        path = (base / value).resolve()
+        path = _resolve(base / value, "grid")
         try:
             data = read_yaml(path)
         except ConfigError as exc:

@@ -35,6 +35,21 @@ class VisionConfig:
     min_quality: float = doc("below this quality the line counts as lost", 0.3, ge=0, le=1)
 
 
+#: The image size the vision's pixel figures (rows, band, opening) are given for.
+REF_W, REF_H = 160, 120
+
+
+def row_centre(row: float, height: int) -> int:
+    """The image row (0-based) a look-ahead row given at 160x120 falls on in an image
+    `height` rows high."""
+    return int(round((row + 0.5) * height / REF_H - 0.5))
+
+
+def rows_outside(vision: VisionConfig, width: int, height: int) -> list[float]:
+    """The look-ahead rows that fall outside a width×height image."""
+    return [r for r in vision.rows if not 0 <= row_centre(r, height) < height]
+
+
 @dataclass(frozen=True)
 class LineObservation:
     """What one frame says about the tape. Robot frame: x forward, y left, mm.

@@ -17,9 +17,11 @@ from collections.abc import Iterator
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from gridbt.behaviours import node_actions
+from gridbt.grid import MAX_LAYOUT_NODES
 from gridbt.hw.simconfig import Obstacle
 from gridbt.mission import CORE_KEYS, SECTIONS
 from gridbt.plugins import BUILTINS
+from gridbt.yamlfile import MAX_DEPTH, MAX_FILE_BYTES, MAX_INT_DIGITS, MAX_VALUES
 
 HEADER = """# Mission reference
 
@@ -28,7 +30,15 @@ the config dataclasses by `python -m gridbt.reference -o docs/mission-reference.
 not edit by hand. Any key can be overridden on the command line with
 `--set KEY=VALUE` (the value is read as YAML), e.g. `--set control.speed_mm_s=300`.
 Unknown keys are errors.
-"""
+
+Mission, grid and calibration files (and `--set` values) are plain YAML held to what a
+config file needs, so that a malformed one is a one-line error at once: a regular file of
+at most {max_bytes} bytes (1 MiB), UTF-8; nesting at most {depth} levels; anchors and
+aliases expanding to at most {values} values (an alias inside its own anchor is refused);
+no explicit tags (`!!int`, `!!python/...`); no duplicate keys; whole numbers of at most
+{digits} digits; a grid `layout:` of at most {nodes} nodes (1000×1000).
+""".format(max_bytes=MAX_FILE_BYTES, depth=MAX_DEPTH, values=MAX_VALUES, digits=MAX_INT_DIGITS,
+           nodes=MAX_LAYOUT_NODES)
 
 _BOUNDS = (("gt", ">"), ("ge", "≥"), ("lt", "<"), ("le", "≤"))
 

@@ -8,6 +8,7 @@ checks types, bounds and unknown keys and raises ConfigError with the key path.
 from __future__ import annotations
 
 import dataclasses
+import reprlib
 import types
 import typing
 from typing import Any, Literal, TypeVar, cast, get_args, get_origin, get_type_hints
@@ -19,9 +20,15 @@ T = TypeVar("T")
 _NONE = type(None)
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 3, 6, 6, 4
+_REPR.maxstring, _REPR.maxlong, _REPR.maxother = 50, 30, 50
+
+
 def describe(value: Any) -> str:
-    """A short, quoted rendering of a value for error messages."""
-    text = repr(value)
+    """A short, quoted rendering of a value for error messages (bounded in time and length
+    whatever the value: a huge or deeply nested one is cut before it is rendered)."""
+    text = _REPR.repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 

@@ -21,12 +21,11 @@ import numpy as np
 
 from gridbt.camera import CameraModel
 from gridbt.errors import InputError
-from gridbt.observation import LineObservation, VisionConfig
+from gridbt.observation import REF_H, REF_W, LineObservation, VisionConfig, row_centre
 
 __all__ = ["LineObservation", "VisionConfig", "detect_line", "draw_overlay", "load_image", "masks"]
 
 #: Rows, widths and kernel sizes in VisionConfig are given for this resolution and scaled.
-REF_W, REF_H = 160, 120
 
 
 def check_image(image: Any) -> np.ndarray:
@@ -79,7 +78,7 @@ def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
         half = int(round(cfg.row_band * sy))
         bands = []
         for r in cfg.rows:
-            centre = int(round((r + 0.5) * sy - 0.5))
+            centre = row_centre(r, h)
             lo, hi = max(0, centre - half), min(h, centre + half + 1)
             if lo >= hi:
                 raise InputError(f"vision row {r:g} is outside a {w}x{h} image")

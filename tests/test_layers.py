@@ -24,7 +24,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (0, ("gridbt", "gridbt.errors", "gridbt.schema", "gridbt.observation",
          "gridbt.kinematics", "gridbt.grid", "gridbt.camera", "gridbt.hw.interfaces",
          "gridbt.hw.config", "gridbt.hw.simconfig", "gridbt.behaviours.config",
-         "gridbt.tracing", "gridbt.treedot")),
+         "gridbt.tracing", "gridbt.treedot", "gridbt.yamlfile")),
     (1, ("gridbt.control", "gridbt.vision", "gridbt.render", "gridbt.motions",
          "gridbt.planning", "gridbt.calibrate", "gridbt.board", "gridbt.plot", "gridbt.hw",
          "gridbt.replay")),

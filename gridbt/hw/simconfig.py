@@ -44,7 +44,7 @@ class FloorSpec:
                                                    (70.0, 60.0, 40.0))
     max_range_mm: float = doc("floor further away than this renders as wall, mm", 8000.0,
                               gt=0)
-    seed: int = doc("the floor's pattern (same seed = same floor)", 0)
+    seed: int = doc("the floor's pattern (same seed = same floor)", 0, ge=0, le=2**32 - 1)
 
 
 
@@ -148,7 +148,7 @@ class BodyConfig:
     wheel_scale_sigma: float = doc("per-wheel random scale error (drawn once per run)", 0.003,
                                    ge=0, le=0.2)
     slip_sigma: float = doc("random wheel slip, fraction of wheel speed", 0.01, ge=0, le=0.5)
-    slip_period_s: float = doc("slip is redrawn every this long, s", 0.2, gt=0)
+    slip_period_s: float = doc("slip is redrawn every this long, s", 0.2, ge=0.001)
     heading_drift_deg_per_m: float = doc("odometry heading drift per metre driven, deg", 0.3)
     curve_noise_deg_per_m: float = doc("true path: random curving while driving (std), deg/m",
                                        3.0, ge=0)
@@ -158,7 +158,7 @@ class BodyConfig:
                            ge=0, le=0.5)
     disturbance_length_mm: float = doc("distance over which the path disturbances change, mm",
                                        400.0, gt=0)
-    substep_s: float = doc("physics step, s", 0.01, gt=0, le=0.05)
+    substep_s: float = doc("physics step, s", 0.01, ge=0.0005, le=0.05)
 
 
 @dataclass(frozen=True)
@@ -220,7 +220,7 @@ class FaultsConfig:
 class SimConfig:
     """Mission section `sim:`: every simulator parameter (`--set sim.camera.latency_ms=400`)."""
 
-    seed: int = doc("random seed: same seed, same run", 1)
+    seed: int = doc("random seed: same seed, same run", 1, ge=0, le=2**32 - 1)
     body: BodyConfig = field(default_factory=BodyConfig, metadata={"doc": "the base"})
     camera: SimCameraConfig = field(default_factory=SimCameraConfig,
                                     metadata={"doc": "the camera"})
