@@ -23,7 +23,7 @@ from gridbt.mission import CORE_KEYS, SECTIONS
 from gridbt.plugins import BUILTINS
 from gridbt.yamlfile import MAX_DEPTH, MAX_FILE_BYTES, MAX_INT_DIGITS, MAX_VALUES
 
-HEADER = """# Mission reference
+HEADER = f"""# Mission reference
 
 Every key of a mission file: its type, default, bounds and what it does. Generated from
 the config dataclasses by `python -m gridbt.reference -o docs/mission-reference.md`; do
@@ -33,12 +33,11 @@ Unknown keys are errors.
 
 Mission, grid and calibration files (and `--set` values) are plain YAML held to what a
 config file needs, so that a malformed one is a one-line error at once: a regular file of
-at most {max_bytes} bytes (1 MiB), UTF-8; nesting at most {depth} levels; anchors and
-aliases expanding to at most {values} values (an alias inside its own anchor is refused);
+at most {MAX_FILE_BYTES} bytes (1 MiB), UTF-8; nesting at most {MAX_DEPTH} levels; anchors and
+aliases expanding to at most {MAX_VALUES} values (an alias inside its own anchor is refused);
 no explicit tags (`!!int`, `!!python/...`); no duplicate keys; whole numbers of at most
-{digits} digits; a grid `layout:` of at most {nodes} nodes (1000×1000).
-""".format(max_bytes=MAX_FILE_BYTES, depth=MAX_DEPTH, values=MAX_VALUES, digits=MAX_INT_DIGITS,
-           nodes=MAX_LAYOUT_NODES)
+{MAX_INT_DIGITS} digits; a grid `layout:` of at most {MAX_LAYOUT_NODES} nodes (1000×1000).
+"""
 
 _BOUNDS = (("gt", ">"), ("ge", "≥"), ("lt", "<"), ("le", "≤"))
 
