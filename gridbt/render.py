@@ -155,8 +155,9 @@ def _to_world(pose: Pose, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.
 
 def _soft_inside(d: np.ndarray, half: float,
                  soft: np.ndarray | float | np.floating) -> np.ndarray:
-    """Coverage of a band |d| <= half, with a linear ramp `soft` wide at the edge."""
-    return np.clip((half - d) / soft + _F(0.5), 0.0, 1.0)
+    """Coverage of a band |d| <= half, with a linear ramp `soft` wide at the edge (a hard
+    edge when `soft` is 0)."""
+    return np.clip((half - d) / np.maximum(soft, _F(1e-6)) + _F(0.5), 0.0, 1.0)
 
 
 def _periodic_box(q: np.ndarray, period: float, size: float, blur: float) -> np.ndarray:

@@ -382,6 +382,11 @@ class Simulator:
         self._cmd = np.array(values, dtype=float)
         self._cmd_t = self._t
 
+    @property
+    def commanded(self) -> Velocity:
+        """The last velocity set-point the base received (mm/s, deg/s)."""
+        return Velocity(float(self._cmd[0]), float(self._cmd[1]), float(self._cmd[2]))
+
     # ----- ground truth ------------------------------------------------------------------
     def true_pose(self) -> Pose:
         """The robot's true pose (world mm, deg)."""

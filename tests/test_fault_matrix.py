@@ -1,0 +1,289 @@
+"""The fault matrix: every way a mission can end, run through `gridbt run --json --trace`.
+
+Each row asserts the reason and the exit code, a zero set-point as the last thing the
+simulator was told (the hardware rows in tests/test_fault_matrix_hil.py look at the
+wire), a summary that says what the trace's end record says, and a complete trace: one
+record per tick, numbered 1…n, RUNNING until the last, which is the end. The README's
+"What ends a mission" table lists the same rows.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import re
+import signal
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import py_trees
+import pytest
+from rich.console import Console
+from rich.live import Live
+from rich.text import Text
+
+from gridbt import cli, compose, display
+from gridbt.errors import BaseError
+from gridbt.executive import Executive, OperatorScript
+from gridbt.hw.interfaces import Velocity
+from gridbt.hw.sim import Simulator, SimBase
+from gridbt.skills.follow_line import FollowLine
+from tests.conftest import mission_path
+
+LAB = mission_path("lab_a_to_i")
+#: the lab route with a final turn at I to face south: Turn right at I runs 24.4 - 27.4 s
+AT_GOAL = ("goal={node: I, heading: S}",)
+Inject = Callable[[pytest.MonkeyPatch], list[Any]]  # patches; returns observers to add
+
+
+def after(t_s: float, action: Callable[[Executive], None]) -> Callable[[Executive], None]:
+    """An observer that acts once, at the first tick at or after mission time t_s."""
+    done: list[bool] = []
+
+    def observer(ex: Executive) -> None:
+        if not done and ex.context.clock.now() - ex.start_time >= t_s:
+            done.append(True)
+            action(ex)
+
+    return observer
+
+
+def send(*signums: int) -> Callable[[Executive], None]:
+    """Signal this process (the run's handlers catch it, in this thread)."""
+
+    def action(ex: Executive) -> None:
+        for signum in signums:
+            handler = signal.getsignal(signum)
+            assert callable(handler) and getattr(handler, "__module__", "") == "gridbt.runner", \
+                "the run's signal handlers are not installed"
+            os.kill(os.getpid(), signum)
+
+    return action
+
+
+def raise_after(t_s: float, exc: BaseException) -> Callable[..., None]:
+    def check(clock_now: float) -> None:
+        if clock_now > t_s:
+            raise exc
+    return check
+
+
+def behaviour_raises(mp: pytest.MonkeyPatch) -> list[Any]:
+    original = FollowLine.step
+
+    def broken(self: FollowLine) -> Any:
+        raise_after(2.0, ZeroDivisionError("controller blew up"))(self.context.clock.now())
+        return original(self)
+
+    mp.setattr(FollowLine, "step", broken)
+    return []
+
+
+def probe_raises(mp: pytest.MonkeyPatch) -> list[Any]:
+    original = Simulator.true_pose
+
+    def broken(self: Simulator) -> Any:
+        raise_after(2.0, RuntimeError("probe lost"))(self.clock.now())
+        return original(self)
+
+    mp.setattr(Simulator, "true_pose", broken)
+    return []
+
+
+def base_read_raises(mp: pytest.MonkeyPatch) -> list[Any]:
+    original = SimBase.read
+
+    def broken(self: SimBase) -> Any:
+        raise_after(2.0, BaseError("I/O board on /dev/ttyX: not responding for 500 ms"))(
+            self._sim.clock.now())
+        return original(self)
+
+    mp.setattr(SimBase, "read", broken)
+    return []
+
+
+def display_raises(mp: pytest.MonkeyPatch) -> list[Any]:
+    """The live display (a real LiveDisplay drawing to a string) fails while drawing."""
+    original = display.render_screen
+
+    def broken(ex: Executive, *a: Any, **kw: Any) -> Any:
+        raise_after(2.0, ValueError("terminal went away"))(ex.context.clock.now())
+        return original(ex, *a, **kw)
+
+    mp.setattr(display, "render_screen", broken)
+    live = display.LiveDisplay(fps=1000, size=(100, 30))
+    live._live = Live(Text(""), console=Console(file=io.StringIO(), width=100),
+                      auto_refresh=False)
+    return [live]
+
+
+def observers(*obs: Any) -> Inject:
+    return lambda mp: list(obs)
+
+
+@dataclass
+class Fault:
+    """One row: what goes wrong, and what the run must give."""
+
+    name: str
+    reason: str                        # a regular expression for the summary's reason
+    sets: tuple[str, ...] = ()
+    mission: str = LAB
+    code: int = 1
+    inject: Inject | None = None
+    trace: str | None = None           # a trace path other than a file in tmp_path
+    marks: tuple[Any, ...] = field(default_factory=tuple)
+
+
+BOX_ON_AD = "{shape: box, center_mm: [0, 600], size_mm: [500, 1200], appear_s: 3.0}"
+BOX_AT_I = "{shape: box, center_mm: [2000, 2000], size_mm: [700, 700], appear_s: 25.5}"
+FAULTS = [
+    Fault("bumper (collision)", "collision", (f"sim.obstacles=[{BOX_ON_AD}]",)),
+    Fault("battery low", "battery low", ("sim.battery.drop_at_s=5", "sim.battery.drop_to_v=21")),
+    Fault("battery just below the limit, noisy", "battery low",
+          ("sim.battery.full_v=22.4", "sim.battery.noise_v=0.1")),
+    Fault("battery low during the final turn at the goal", "battery low",
+          (*AT_GOAL, "sim.battery.drop_at_s=23.2"), marks=(pytest.mark.slow,)),
+    Fault("start = goal with a heading, battery low from the start", "battery low",
+          ("goal={node: A, heading: S}", "sim.battery.full_v=21")),
+    Fault("collision during the final turn at the goal", "collision",
+          (*AT_GOAL, f"sim.obstacles=[{BOX_AT_I}]"), marks=(pytest.mark.slow,)),
+    Fault("quit during the final turn at the goal", "quit", AT_GOAL,
+          inject=observers(OperatorScript([(25.5, "quit")])), marks=(pytest.mark.slow,)),
+    Fault("covered camera", "line lost", ("sim.faults.camera_covered=[[4, 100]]",)),
+    Fault("lost line (tape missing)", "line lost",
+          ("sim.faults.tape_gaps=[{edge: [A, D], from_mm: 300, to_mm: 1000}]",)),
+    Fault("obstacle, way round it", "", mission=mission_path("lab_obstacle_dg"), code=0,
+          marks=(pytest.mark.slow,)),
+    Fault("obstacle, no way round", "no route", mission=mission_path("lab_boxed_in")),
+    Fault("no route", "no route", ("grid={nodes: {A: [0,0], D: [0,1000], I: [2000, 2000]}, "
+                                   "edges: [[A, D, 1]]}",)),
+    Fault("timeout", "timeout", ("executive.max_time_s=3",)),
+    Fault("operator quit", "quit", inject=observers(OperatorScript([(2.0, "quit")]))),
+    Fault("operator quit while paused", "quit",
+          inject=observers(OperatorScript([(2.0, "pause"), (4.0, "quit")]))),
+    Fault("SIGTERM", "terminated", inject=observers(after(2.0, send(signal.SIGTERM)))),
+    Fault("SIGHUP", "terminated", inject=observers(after(2.0, send(signal.SIGHUP)))),
+    Fault("SIGINT", "quit", inject=observers(after(2.0, send(signal.SIGINT)))),
+    Fault("SIGINT twice", "quit",
+          inject=observers(after(2.0, send(signal.SIGINT, signal.SIGINT)))),
+    Fault("SIGINT three times (breaks a blocking call)", "quit",
+          inject=observers(after(2.0, send(signal.SIGINT, signal.SIGINT, signal.SIGINT)))),
+    Fault("SIGTERM twice", "terminated",
+          inject=observers(after(2.0, send(signal.SIGTERM, signal.SIGTERM)))),
+    Fault("exception in a behaviour", r"error: ZeroDivisionError: controller blew up",
+          inject=behaviour_raises),
+    Fault("exception in the ground-truth probe", r"error: ground truth: RuntimeError: probe lost",
+          inject=probe_raises),
+    Fault("exception reading the base", r"I/O board on /dev/ttyX: not responding",
+          inject=base_read_raises),
+    Fault("exception in the live display", r"error: observer LiveDisplay: ValueError: terminal "
+          r"went away", inject=display_raises),
+    Fault("trace write fails (disk full)", "trace write failed", trace="/dev/full"),
+]
+
+
+@pytest.fixture
+def sims(monkeypatch: pytest.MonkeyPatch) -> list[Simulator]:
+    """The simulators the runs open (to ask what they were told last)."""
+    made: list[Simulator] = []
+    real = compose.make_simulator
+
+    def make(mission: Any, realtime: bool = False) -> Simulator:
+        made.append(real(mission, realtime=realtime))
+        return made[-1]
+
+    monkeypatch.setattr(compose, "make_simulator", make)
+    return made
+
+
+def add_observers(mp: pytest.MonkeyPatch, extra: list[Any]) -> None:
+    setup = Executive.setup
+
+    def with_extra(self: Executive) -> None:
+        setup(self)
+        self.observers.extend(extra)
+
+    mp.setattr(Executive, "setup", with_extra)
+
+
+def run_fault(fault: Fault, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+              capsys: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any], list[dict], str]:
+    py_trees.blackboard.Blackboard.clear()
+    if fault.inject is not None:
+        extra = fault.inject(monkeypatch)
+        if extra:
+            add_observers(monkeypatch, extra)
+    trace = fault.trace or str(tmp_path / "trace.jsonl")
+    sets = [a for s in fault.sets for a in ("--set", s)]
+    code = cli.main(["run", fault.mission, "--json", "--trace", trace, *sets])
+    out = capsys.readouterr()
+    summary = json.loads(out.out)
+    records = [] if fault.trace else [json.loads(x) for x in Path(trace).read_text().splitlines()]
+    return code, summary, records, out.err
+
+
+@pytest.mark.parametrize("fault", [pytest.param(f, id=f.name, marks=f.marks) for f in FAULTS])
+def test_fault_ends_named_stopped_and_traced(fault: Fault, tmp_path: Path,
+                                             monkeypatch: pytest.MonkeyPatch,
+                                             capsys: pytest.CaptureFixture[str],
+                                             sims: list[Simulator]) -> None:
+    code, summary, records, err = run_fault(fault, tmp_path, monkeypatch, capsys)
+    assert code == fault.code, err
+    ok = fault.code == 0
+    assert summary["status"] == ("SUCCESS" if ok else "FAILURE")
+    if ok:
+        assert summary["reason"] is None
+    else:
+        assert summary["reason"] and re.match(fault.reason, summary["reason"]), summary["reason"]
+    assert "Traceback" not in err and "internal error" not in err
+    # the simulator's last set-point is zero
+    assert len(sims) == 1 and sims[0].commanded == Velocity(0.0, 0.0, 0.0)
+    if fault.trace:  # nothing could be written: the summary still names why, after the stop
+        return
+    # a complete trace: a record per tick, numbered in order, RUNNING until the end record
+    assert [r["tick"] for r in records] == list(range(1, summary["ticks"] + 1))
+    end = records[-1]
+    assert all(r["status"] == "RUNNING" for r in records[:-1])
+    assert end["status"] == summary["status"] and end.get("reason") == summary["reason"]
+    assert end["setpoint"] == [0.0, 0.0, 0.0]
+    assert end["t"] == summary["time_s"]
+
+
+def test_the_stop_comes_before_the_end_record_and_every_running_skill_is_terminated(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        sims: list[Simulator]) -> None:
+    """A SIGTERM mid-edge: the tree is stopped (FollowLine's terminate runs, once, with
+    INVALID) and the base told zero before the end record is written."""
+    seen: list[tuple[str, bool]] = []
+    original = FollowLine.terminate
+
+    def terminate(self: FollowLine, new_status: py_trees.common.Status) -> None:
+        if self.status == py_trees.common.Status.RUNNING:
+            seen.append((new_status.name, sims[0].commanded == Velocity()))
+        original(self, new_status)
+
+    monkeypatch.setattr(FollowLine, "terminate", terminate)
+    fault = Fault("SIGTERM", "terminated", inject=observers(after(2.0, send(signal.SIGTERM))))
+    code, summary, records, _ = run_fault(fault, tmp_path, monkeypatch, capsys)
+    assert code == 1 and summary["reason"] == "terminated"
+    assert seen == [("INVALID", False)]  # stopped while still moving: the zero comes next
+    changes = records[-1]["changes"]
+    assert set(changes.values()) == {"INVALID"}  # the end record shows the stopped tree
+    events = [e["event"] for e in records[-1].get("events", [])]
+    assert events == ["failure"]
+
+
+def test_a_guard_at_the_goal_is_never_a_success_for_the_summary_or_the_trace(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        sims: list[Simulator]) -> None:
+    """start = goal with a heading: the route is one turn; a battery low from the start
+    ends it before the turn is done; `At goal A?` asks for the heading too."""
+    fault = Fault("", "battery low", ("goal={node: A, heading: S}", "sim.battery.full_v=21"))
+    code, summary, records, _ = run_fault(fault, tmp_path, monkeypatch, capsys)
+    assert code == 1 and summary["status"] == "FAILURE" and summary["reason"] == "battery low"
+    assert summary["final_heading_deg"] is not None and abs(summary["final_heading_deg"] - 270) > 5
+    assert records[-1]["status"] == "FAILURE" and records[-1]["reason"] == "battery low"

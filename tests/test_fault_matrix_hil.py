@@ -1,0 +1,205 @@
+"""The fault matrix's hardware rows: `gridbt run` on the real adapters against emulators (the
+I/O board on a pty, an AXIS camera on loopback HTTP), in wall time. A fault comes once the
+robot is 300 mm along A→D; each row asserts the reason, exit 1, the last request on the
+serial link at zero speed with nothing but zero after the end record, and a complete
+trace whose last record is the end. Signals are sent to a `gridbt run` process."""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gridbt import cli
+from gridbt.compose import make_simulator
+from gridbt.executive import Executive
+from gridbt.hw.emulators import EmulatedRobot
+from gridbt.mission import load_mission
+from tests.conftest import LAB, ROOT
+
+pytestmark = pytest.mark.hil
+ENV = "GRIDBT_TEST_HIL_PASSWORD"
+PASSWORD = "hil-matrix-7f3a"
+DEADLINE_S = 1.0  # hardware.camera.frame_timeout_s in these runs
+
+
+@pytest.fixture
+def robot(monkeypatch: pytest.MonkeyPatch) -> Iterator[EmulatedRobot]:
+    monkeypatch.setenv(ENV, PASSWORD)
+    with EmulatedRobot(make_simulator(load_mission(LAB)), base="ea09",
+                       password=PASSWORD) as rob:
+        yield rob
+
+
+def args(rob: EmulatedRobot, trace: Path) -> list[str]:
+    sets = [*rob.overrides(), f"hardware.camera.password_env={ENV}",
+            f"hardware.camera.frame_timeout_s={DEADLINE_S}", "hardware.camera.retries=1"]
+    return ["run", str(LAB), "--no-display", "--json", "--trace", str(trace),
+            *[a for s in sets for a in ("--set", s)]]
+
+
+def when_along(rob: EmulatedRobot, action: Callable[[], None], mm: float = 300.0
+               ) -> tuple[threading.Thread, threading.Event, list[float]]:
+    """Run `action` once the robot is `mm` along its first edge; returns (thread, stop, wall
+    time of the fault)."""
+    stop = threading.Event()
+    at: list[float] = []
+
+    def watch() -> None:
+        y0 = rob.bridge.sim.true_pose().y
+        while not stop.is_set():
+            if rob.bridge.sim.true_pose().y - y0 > mm:
+                at.append(time.monotonic())
+                action()
+                return
+            time.sleep(0.005)
+
+    thread = threading.Thread(target=watch)
+    thread.start()
+    return thread, stop, at
+
+
+def check_end(rob: EmulatedRobot, summary: dict[str, Any], trace: Path, reason: str,
+              end_wall: float | None) -> None:
+    assert summary["status"] == "FAILURE"
+    assert re.search(reason, summary["reason"]), summary["reason"]
+    records = [json.loads(x) for x in trace.read_text().splitlines()]
+    assert [r["tick"] for r in records] == list(range(1, summary["ticks"] + 1))
+    assert all(r["status"] == "RUNNING" for r in records[:-1])
+    end = records[-1]
+    assert end["status"] == "FAILURE" and end["reason"] == summary["reason"]
+    assert end["setpoint"] == [0.0, 0.0, 0.0]
+    model = rob.model
+    assert model is not None
+    settle = time.monotonic() + 1.0  # the last bytes may still be in the pty
+    n = -1
+    while time.monotonic() < settle and len(model.requests) != n:
+        n = len(model.requests)
+        time.sleep(0.1)
+    requests, times = model.requests, model.request_times
+    assert requests and requests[-1].is_zero, "the last request on the wire is not zero"
+    if end_wall is not None:
+        late = [r.is_zero for r, t in zip(requests, times) if t >= end_wall]
+        assert all(late), "a moving request went out after the end"
+
+
+def end_record_wall_time(monkeypatch: pytest.MonkeyPatch) -> list[float]:
+    """The wall time the end record was made at (an observer added to the run)."""
+    out: list[float] = []
+    setup = Executive.setup
+
+    def with_clock(self: Executive) -> None:
+        setup(self)
+        self.observers.append(lambda ex: out.append(time.monotonic()) if ex.finished else None)
+
+    monkeypatch.setattr(Executive, "setup", with_clock)
+    return out
+
+
+def camera_fault(kind: str) -> Callable[[EmulatedRobot], None]:
+    def fault(rob: EmulatedRobot) -> None:
+        cam = rob.camera
+        assert cam is not None
+        if kind == "401":
+            cam.fail_next(401, 100000)
+        elif kind == "500":
+            cam.fail_next(500, 100000)
+        elif kind == "timeout":
+            cam.latency_s = 30.0
+        elif kind == "corrupt":
+            cam.corrupt_next(100000, "splice")
+        elif kind == "trickle":
+            cam.trickle_s = 0.05
+    return fault
+
+
+def board_fault(kind: str) -> Callable[[EmulatedRobot], None]:
+    def fault(rob: EmulatedRobot) -> None:
+        assert rob.board is not None
+        if kind == "silence":
+            rob.board.silent = True
+        else:
+            rob.board.garbage_replies = True
+    return fault
+
+
+NO_FRAME = "no new frame from the camera"
+ROWS = [
+    ("serial silence", board_fault("silence"), r"I/O board not responding on /dev/"),
+    ("serial garbage", board_fault("garbage"), r"I/O board not responding on .*bytes in all"),
+    ("camera 401", camera_fault("401"), r"camera .*(refused|401)"),
+    ("camera 500", camera_fault("500"), NO_FRAME),
+    ("camera timeout", camera_fault("timeout"), NO_FRAME),
+    ("camera corrupt frames", camera_fault("corrupt"), NO_FRAME),
+    ("camera trickling", camera_fault("trickle"), NO_FRAME),
+]
+
+
+@pytest.mark.parametrize("fault,reason", [pytest.param(f, r, id=n) for n, f, r in ROWS])
+def test_hardware_fault_ends_named_stopped_and_traced(
+        fault: Callable[[EmulatedRobot], None], reason: str, robot: EmulatedRobot,
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    trace = tmp_path / "trace.jsonl"
+    end_wall = end_record_wall_time(monkeypatch)
+    thread, stop, at = when_along(robot, lambda: fault(robot))
+    try:
+        code = cli.main(args(robot, trace))
+    finally:
+        stop.set()
+        thread.join()
+        if robot.camera is not None:
+            robot.camera.trickle_s = 0.0
+            robot.camera.latency_s = 0.0
+    out = capsys.readouterr()
+    assert at, "the fault never came"
+    assert code == 1, out.err
+    summary = json.loads(out.out)
+    check_end(robot, summary, trace, reason, end_wall[0] if end_wall else None)
+    # named within the camera deadline (or the board's silent_ms) plus a frame and a tick
+    took = end_wall[0] - at[0]
+    print(f"{summary['reason']}: {took:.2f} s after the fault")
+    assert took <= DEADLINE_S + 0.6 + 0.1, took
+    assert PASSWORD not in out.out + out.err + trace.read_text()
+
+
+@pytest.mark.parametrize("signals,reason", [
+    ((signal.SIGTERM,), "terminated"), ((signal.SIGHUP,), "terminated"),
+    ((signal.SIGINT, signal.SIGINT), "quit")], ids=["SIGTERM", "SIGHUP", "SIGINT twice"])
+def test_signals_end_a_serial_run_with_zero_on_the_wire(
+        signals: tuple[int, ...], reason: str, robot: EmulatedRobot, tmp_path: Path) -> None:
+    """SIGTERM (or SIGHUP, or Ctrl-C twice) to `gridbt run` on the serial emulator: the last
+    request on the wire has zero speed; exit 1; the summary printed; the trace complete."""
+    trace = tmp_path / "trace.jsonl"
+    p = subprocess.Popen([sys.executable, "-m", "gridbt", *args(robot, trace)], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sent: list[float] = []
+
+    def kill() -> None:
+        for s in signals:
+            p.send_signal(s)
+        sent.append(time.monotonic())
+
+    thread, stop, at = when_along(robot, kill)
+    try:
+        out, err = p.communicate(timeout=60)
+    finally:
+        stop.set()
+        thread.join()
+        if p.poll() is None:
+            p.kill()
+    assert sent, "the robot never got going"
+    assert p.returncode == 1, err
+    summary = json.loads(out)
+    # everything on the wire a tick (50 ms) and a board cycle after the signal is zero
+    check_end(robot, summary, trace, f"^{reason}$", sent[0] + 0.05 + 0.02 + 0.03)
+    assert "Traceback" not in err
