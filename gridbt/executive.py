@@ -158,6 +158,7 @@ class Executive:
         #: the end record has been built (and written, unless the trace failed)
         self.finished = False
         self._trace_failed = False
+        self._recorded_events: list[dict[str, Any]] | None = None
         self.bb = py_trees.blackboard.Client(name="Executive")
         for key in RUN_KEYS:
             self.bb.register_key(key, access=py_trees.common.Access.WRITE)
@@ -175,6 +176,7 @@ class Executive:
         self.mtree.context = self.context
         self.tree.setup(context=self.context)
         self.start_time = self.context.clock.now()
+        self.context.t0 = self.start_time
 
     # ----- the loop --------------------------------------------------------------------
     def run(self) -> Summary:
@@ -278,6 +280,8 @@ class Executive:
         that came once this tick's record was out, or an interrupt between ticks."""
         if self.finished:
             return
+        if self.context.events is self._recorded_events:  # in the last record already
+            self.context.events = []
         self._end_here(reason, detail)
         self._close_tick()
 
@@ -316,14 +320,10 @@ class Executive:
             self._measure()
         except Exception as exc:  # noqa: BLE001 - a measurement that cannot be taken
             self._end_here(*self._error(exc, "measuring"))
-        try:
-            self._record()
-        except Exception as exc:  # noqa: BLE001 - building or writing the record
-            self._trace_broke(exc)
+        self._record()
         ended = self.status != Status.RUNNING
         if ended:
             self.finished = True
-        self.context.events = []
         failure: tuple[str, str] | None = None
         for observer in self.observers:
             try:
@@ -332,7 +332,7 @@ class Executive:
                 name = getattr(observer, "__name__", type(observer).__name__)
                 self.event_log.append({"event": "observer failed", "observer": name,
                                        "error": f"{type(exc).__name__}: {exc}",
-                                       "t": round(self.context.clock.now(), 4)})
+                                       "t": round(self.context.clock.now() - self.start_time, 4)})
                 if failure is None:
                     failure = self._error(exc, f"observer {name}")
         if failure is not None and not ended:
@@ -341,13 +341,11 @@ class Executive:
     def _trace_broke(self, exc: Exception) -> None:
         """The trace cannot be written (disk full): the mission ends with `trace write
         failed`, after the stop; nothing more is written to it."""
-        if self.trace is None or self._trace_failed:
-            raise exc
         self._trace_failed = True
         detail = f"{type(exc).__name__}: {exc}"
         if self.ending:
             self.event_log.append({"event": "trace write failed", "error": detail,
-                                   "t": round(self.context.clock.now(), 4)})
+                                   "t": round(self.context.clock.now() - self.start_time, 4)})
             return
         n = len(self.context.events)
         self._end_here("trace write failed", detail)
@@ -423,14 +421,31 @@ class Executive:
         return self.mission.grid.with_blocked(self.bb.get(BLOCKED)).blocked
 
     def _record(self) -> None:
-        """This tick's record: built (recorders read `self.record`) and written to the trace."""
+        """This tick's record: built (recorders read `self.record`) and written to the trace.
+        A record that cannot be built ends the mission with a plain end record instead; one
+        that cannot be written ends it with `trace write failed`."""
         self.ticks += 1
         self.event_log.extend(self.context.events)
-        self.record = self._build_record()
+        self._recorded_events = self.context.events
+        try:
+            self.record = self._build_record()
+        except Exception as exc:  # noqa: BLE001 - a record that cannot be built is a bug
+            self._end_here(*self._error(exc, "trace record"))
+            self.record = self._plain_record()
         if self.trace is None or self._trace_failed:
             return
-        self.trace.write(json.dumps(self.record, default=str) + "\n")
-        self.trace.flush()
+        try:
+            self.trace.write(json.dumps(self.record, default=str) + "\n")
+            self.trace.flush()
+        except Exception as exc:  # noqa: BLE001 - disk full, a closed file, ...
+            self._trace_broke(exc)
+
+    def _plain_record(self) -> dict[str, Any]:
+        """The few keys every record has, from plain values (nothing that can fail)."""
+        sp = self.context.setpoint
+        return {"t": _round(self.context.clock.now() - self.start_time, 3), "tick": self.ticks,
+                "status": self.status.name, "setpoint": [sp.vx, sp.vy, sp.omega],
+                "node": self.nav.node, "reason": self.outcome.reason, "error": self.error}
 
     def _build_record(self) -> dict[str, Any]:
         ctx = self.context

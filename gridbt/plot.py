@@ -55,7 +55,8 @@ class RunPicture:
     start: str | None = None
     goal: str | None = None
     timeline: Timeline | None = None
-    start_time: float = 0.0          # clock time of mission time 0 (events carry clock time)
+    start_time: float = 0.0          # time of mission time 0 in the events' `t` (0: they
+                                     # carry mission time, as the executive's do)
 
 
 def event_text(ev: dict[str, Any]) -> str | None:

@@ -147,9 +147,9 @@ def run_picture(mission: Mission, ex: Executive, truth: bool) -> Any:
     """What the plot shows of a finished run, as plain values (a gridbt.plot.RunPicture)."""
     from gridbt.plot import RunPicture, Timeline
 
-    xy = [ex.position_at(e["t"]) for e in ex.event_log]
-    routes = [list(r) for r in ex.mtree.routes] or [ex.summary().route]
     t0 = ex.start_time
+    xy = [ex.position_at(e["t"] + t0) for e in ex.event_log]  # events carry mission time
+    routes = [list(r) for r in ex.mtree.routes] or [ex.summary().route]
     timeline = Timeline([t - t0 for t in ex.times], ex.speed_mm_s, ex.setpoint_mm_s,
                         ex.cross_track_at if truth else ex.line_offset_mm,
                         "cross-track (ground truth)" if truth else "line offset (camera)")
@@ -161,4 +161,4 @@ def run_picture(mission: Mission, ex: Executive, truth: bool) -> Any:
         driven_label="driven (ground truth)" if truth else "driven (odometry)",
         obstacles=list(mission.obstacles),
         last_abandoned=ex.outcome.reason == "no route", start=mission.start.node,
-        goal=mission.goal.node, timeline=timeline, start_time=t0)
+        goal=mission.goal.node, timeline=timeline)

@@ -29,8 +29,9 @@ from gridbt import cli, compose, display
 from gridbt.errors import BaseError
 from gridbt.executive import Executive, OperatorScript
 from gridbt.hw.interfaces import Velocity
-from gridbt.hw.sim import Simulator, SimBase
+from gridbt.hw.sim import SimBase, SimClock, Simulator
 from gridbt.skills.follow_line import FollowLine
+from gridbt.tracing import TreeTrace
 from tests.conftest import mission_path
 
 LAB = mission_path("lab_a_to_i")
@@ -120,6 +121,31 @@ def display_raises(mp: pytest.MonkeyPatch) -> list[Any]:
     return [live]
 
 
+def record_raises(mp: pytest.MonkeyPatch) -> list[Any]:
+    original = TreeTrace.keys
+    clock: list[Any] = []
+
+    def broken(self: TreeTrace, root: Any) -> Any:
+        if clock and clock[0]() > 2.0:
+            raise KeyError("tree walk")
+        return original(self, root)
+
+    mp.setattr(TreeTrace, "keys", broken)
+    return [lambda ex: clock.append(ex.context.clock.now) if not clock else None]
+
+
+def clock_raises(mp: pytest.MonkeyPatch) -> list[Any]:
+    """The clock fails between ticks (outside every tick's own handling)."""
+    original = SimClock.sleep_until
+
+    def broken(self: SimClock, t: float) -> None:
+        raise_after(2.0, OSError("clock source gone"))(self.now())
+        original(self, t)
+
+    mp.setattr(SimClock, "sleep_until", broken)
+    return []
+
+
 def observers(*obs: Any) -> Inject:
     return lambda mp: list(obs)
 
@@ -182,6 +208,10 @@ FAULTS = [
           inject=base_read_raises),
     Fault("exception in the live display", r"error: observer LiveDisplay: ValueError: terminal "
           r"went away", inject=display_raises),
+    Fault("exception building the trace record", r"error: trace record: KeyError",
+          inject=record_raises),
+    Fault("exception in the clock between ticks", r"error: OSError: clock source gone",
+          inject=clock_raises),
     Fault("trace write fails (disk full)", "trace write failed", trace="/dev/full"),
 ]
 

@@ -103,6 +103,7 @@ class RobotContext:
     setpoint: Velocity = field(default_factory=Velocity)
     events: list[dict[str, Any]] = field(default_factory=list)
     camera_model: CameraModel | None = None  # the camera's calibration: pixel -> floor point
+    t0: float = 0.0  # clock time of mission time 0 (the executive sets it at the start)
 
     def command(self, vx: float, vy: float, omega: float) -> None:
         """Send a velocity set-point (mm/s, deg/s) and remember it for the trace."""
@@ -115,8 +116,9 @@ class RobotContext:
         self.base.stop()
 
     def event(self, kind: str, **data: Any) -> None:
-        """Record an event for this tick's trace record."""
-        self.events.append({"event": kind, "t": round(self.clock.now(), 4), **data})
+        """Record an event for this tick's trace record, at mission time (s since the start,
+        as the records' `t`)."""
+        self.events.append({"event": kind, "t": round(self.clock.now() - self.t0, 4), **data})
 
 
 class RobotBehaviour(py_trees.behaviour.Behaviour):
