@@ -4,7 +4,8 @@
 
 Targets: board (I/O-board frame splitter, reply decoder, field listing), api1 (the
 OpenRobotinoAPI 1 message reader and payload decoders), mjpeg (the MJPEG part reader),
-images (JPEG and BMP decoding). An exception that is not one of gridbt's own errors is a
+images (JPEG and BMP decoding), mission (the mission loader: YAML text → a validated
+Mission). An exception that is not one of gridbt's own errors is a
 finding: the input is saved to fuzz-crash-TARGET-N.bin and the run goes on.
 
 With atheris installed (`pip install atheris`, not a gridbt dependency) each target runs
@@ -23,8 +24,9 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
-TARGETS = ("board", "api1", "mjpeg", "images")
+TARGETS = ("board", "api1", "mjpeg", "images", "mission")
 
 
 class _Clock0:
@@ -47,6 +49,8 @@ def _load() -> dict[str, tuple[Callable[[bytes], None], list[bytes]]]:
     from gridbt.hw.emulators.board import BoardModel
     from gridbt.hw.images import decode_image
     from gridbt.hw.mjpeg import MjpegReader
+    from gridbt.mission import mission_from_data
+    from gridbt.yamlfile import parse_text
 
     reply = BoardModel().reply()
     jpeg = cv2.imencode(".jpg", synthetic_floor(64, 48))[1].tobytes()
@@ -91,6 +95,24 @@ def _load() -> dict[str, tuple[Callable[[bytes], None], list[bytes]]]:
         except GridbtError:
             pass
 
+    missions = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "missions")
+    source = Path(missions) / "lab_a_to_i.yaml"
+
+    def mission(data: bytes) -> None:
+        try:
+            loaded = parse_text(data.decode("utf-8", "replace"), "fuzz")
+            if isinstance(loaded, dict):
+                mission_from_data(loaded, source)
+        except GridbtError:
+            pass
+
+    mission_seeds = [open(os.path.join(missions, f), "rb").read() for f in
+                     ("lab_a_to_i.yaml", "lab_obstacle_dg.yaml", "floor10x10_obstacles.yaml")]
+    mission_seeds.append(b"name: m\ngrid: {nodes: {A: [0, 0], B: [0, 1000]}, edges: "
+                         b"[[A, B, 1, {both: true}]]}\nstart: {node: A, heading: N}\n"
+                         b"goal: {node: B, heading: 90}\nsim: {seed: 3, faults: "
+                         b"{camera_covered: [[1, 2]]}}\nguards: {battery_min_v: 23}\n"
+                         b"a: &x [1, 2]\nvision: {rows: *x}\n")
     status = struct.pack("<BHH", 1, 141, 55) + reply + bytes(39)
     info = struct.pack("<BH", 6, 2001) + b"firmware: 670".ljust(2001, b"\0")
     part = b"--b\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(jpeg)
@@ -100,6 +122,7 @@ def _load() -> dict[str, tuple[Callable[[bytes], None], list[bytes]]]:
         "mjpeg": (mjpeg, [part + jpeg + b"\r\n" + part + jpeg + b"\r\n--b--\r\n",
                           b"--b\r\n\r\n" + jpeg + b"\r\n--b\r\n"]),
         "images": (images, [jpeg, bmp]),
+        "mission": (mission, mission_seeds),
     }
 
 

@@ -195,13 +195,17 @@ def read_text(path: Path, what: str = "a YAML file") -> str:
 
 def read_yaml(path: Path) -> Any:
     """Load a YAML file; every malformed file is a one-line ConfigError naming it."""
-    text = read_text(path)
+    return parse_text(read_text(path), str(path))
+
+
+def parse_text(text: str, source: str) -> Any:
+    """Load YAML text read from `source`; every malformed text is a one-line ConfigError."""
     try:
         return parse_yaml(text)
     except Refused as exc:
-        raise ConfigError("", exc.text(), str(path)) from None
+        raise ConfigError("", exc.text(), source) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError("", f"YAML syntax error at {where}{problem}", str(path)) from None
+        raise ConfigError("", f"YAML syntax error at {where}{problem}", source) from None
