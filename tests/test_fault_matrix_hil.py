@@ -30,19 +30,24 @@ pytestmark = pytest.mark.hil
 ENV = "GRIDBT_TEST_HIL_PASSWORD"
 PASSWORD = "hil-matrix-7f3a"
 DEADLINE_S = 1.0  # hardware.camera.frame_timeout_s in these runs
+IN_FLIGHT_S = 0.05  # a link cycle (20-50 ms): a command sent before the stop lands within it
 
 
 @pytest.fixture
-def robot(monkeypatch: pytest.MonkeyPatch) -> Iterator[EmulatedRobot]:
+def robot(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
+          ) -> Iterator[EmulatedRobot]:
+    """The robot on the serial emulator (or, parametrised indirectly, `api1` or `rest`)."""
     monkeypatch.setenv(ENV, PASSWORD)
-    with EmulatedRobot(make_simulator(load_mission(LAB)), base="ea09",
+    with EmulatedRobot(make_simulator(load_mission(LAB)), base=getattr(request, "param", "ea09"),
                        password=PASSWORD) as rob:
         yield rob
 
 
 def args(rob: EmulatedRobot, trace: Path) -> list[str]:
-    sets = [*rob.overrides(), f"hardware.camera.password_env={ENV}",
-            f"hardware.camera.frame_timeout_s={DEADLINE_S}", "hardware.camera.retries=1"]
+    sets = list(rob.overrides())
+    if rob.camera is not None:
+        sets += [f"hardware.camera.password_env={ENV}",
+                 f"hardware.camera.frame_timeout_s={DEADLINE_S}", "hardware.camera.retries=1"]
     return ["run", str(LAB), "--no-display", "--json", "--trace", str(trace),
             *[a for s in sets for a in ("--set", s)]]
 
@@ -78,18 +83,24 @@ def check_end(rob: EmulatedRobot, summary: dict[str, Any], trace: Path, reason: 
     end = records[-1]
     assert end["status"] == "FAILURE" and end["reason"] == summary["reason"]
     assert end["setpoint"] == [0.0, 0.0, 0.0]
-    model = rob.model
-    assert model is not None
-    settle = time.monotonic() + 1.0  # the last bytes may still be in the pty
+    settle = time.monotonic() + 1.0  # the last bytes may still be on their way
     n = -1
-    while time.monotonic() < settle and len(model.requests) != n:
-        n = len(model.requests)
+    while time.monotonic() < settle and len(drives(rob)) != n:
+        n = len(drives(rob))
         time.sleep(0.1)
-    requests, times = model.requests, model.request_times
-    assert requests and requests[-1].is_zero, "the last request on the wire is not zero"
-    if end_wall is not None:
-        late = [r.is_zero for r, t in zip(requests, times) if t >= end_wall]
-        assert all(late), "a moving request went out after the end"
+    sent = drives(rob)
+    assert sent and sent[-1][1], "the last drive command on the link is not zero"
+    if end_wall is not None:  # one command already on its way may still land after it
+        late = [zero for t, zero in sent if t >= end_wall + IN_FLIGHT_S]
+        assert all(late), "a moving command went out after the end"
+
+
+def drives(rob: EmulatedRobot) -> list[tuple[float, bool]]:
+    """(time.monotonic(), is zero) of every drive command the emulated robot received."""
+    if rob.model is not None:  # the I/O board: over the pty (ea09) or TCP (api1)
+        return [(t, r.is_zero) for t, r in zip(rob.model.request_times, rob.model.requests)]
+    assert rob.rest is not None  # a Robotino 4's omnidrive over HTTP
+    return [(t, not any(v)) for t, v in rob.rest.drives]
 
 
 def end_record_wall_time(monkeypatch: pytest.MonkeyPatch) -> list[float]:
@@ -172,13 +183,17 @@ def test_hardware_fault_ends_named_stopped_and_traced(
     assert PASSWORD not in out.out + out.err + trace.read_text()
 
 
-@pytest.mark.parametrize("signals,reason", [
-    ((signal.SIGTERM,), "terminated"), ((signal.SIGHUP,), "terminated"),
-    ((signal.SIGINT, signal.SIGINT), "quit")], ids=["SIGTERM", "SIGHUP", "SIGINT twice"])
-def test_signals_end_a_serial_run_with_zero_on_the_wire(
+@pytest.mark.parametrize("robot,signals,reason", [
+    ("ea09", (signal.SIGTERM,), "terminated"), ("ea09", (signal.SIGHUP,), "terminated"),
+    ("ea09", (signal.SIGINT, signal.SIGINT), "quit"), ("api1", (signal.SIGTERM,), "terminated"),
+    ("rest", (signal.SIGTERM,), "terminated")],
+    ids=["serial SIGTERM", "serial SIGHUP", "serial SIGINT twice", "TCP SIGTERM",
+         "HTTP SIGTERM"], indirect=["robot"])
+def test_signals_end_a_run_with_zero_on_the_wire(
         signals: tuple[int, ...], reason: str, robot: EmulatedRobot, tmp_path: Path) -> None:
-    """SIGTERM (or SIGHUP, or Ctrl-C twice) to `gridbt run` on the serial emulator: the last
-    request on the wire has zero speed; exit 1; the summary printed; the trace complete."""
+    """SIGTERM (or SIGHUP, or Ctrl-C twice) to `gridbt run` on the serial emulator (and
+    SIGTERM on the TCP and HTTP robots): the last drive command on the link has zero speed;
+    exit 1; the summary printed; the trace complete."""
     trace = tmp_path / "trace.jsonl"
     p = subprocess.Popen([sys.executable, "-m", "gridbt", *args(robot, trace)], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -201,5 +216,5 @@ def test_signals_end_a_serial_run_with_zero_on_the_wire(
     assert p.returncode == 1, err
     summary = json.loads(out)
     # everything on the wire a tick (50 ms) and a board cycle after the signal is zero
-    check_end(robot, summary, trace, f"^{reason}$", sent[0] + 0.05 + 0.02 + 0.03)
+    check_end(robot, summary, trace, f"^{reason}$", sent[0] + 0.05)  # and a tick
     assert "Traceback" not in err
