@@ -352,7 +352,10 @@ class Executive:
         self.event_log.extend(self.context.events[n:])
         old = self.record
         if old is not None:  # the end record, for the observers, with what the lost one had
-            new = self._build_record()
+            try:
+                new = self._build_record()
+            except Exception:  # noqa: BLE001 - the plain keys will do
+                new = self._plain_record()
             for key in ("tree", "tree_added", "tree_removed", "map"):
                 if key in old and key not in new:
                     new[key] = old[key]
