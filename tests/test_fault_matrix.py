@@ -172,7 +172,7 @@ FAULTS = [
     Fault("battery just below the limit, noisy", "battery low",
           ("sim.battery.full_v=22.4", "sim.battery.noise_v=0.1")),
     Fault("battery low during the final turn at the goal", "battery low",
-          (*AT_GOAL, "sim.battery.drop_at_s=23.2"), marks=(pytest.mark.slow,)),
+          (*AT_GOAL, "sim.battery.drop_at_s=23.2")),
     Fault("start = goal with a heading, battery low from the start", "battery low",
           ("goal={node: A, heading: S}", "sim.battery.full_v=21")),
     Fault("collision during the final turn at the goal", "collision",
@@ -243,16 +243,23 @@ def add_observers(mp: pytest.MonkeyPatch, extra: list[Any]) -> None:
 def run_fault(fault: Fault, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
               capsys: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any], list[dict], str]:
     py_trees.blackboard.Blackboard.clear()
-    if fault.inject is not None:
-        extra = fault.inject(monkeypatch)
-        if extra:
-            add_observers(monkeypatch, extra)
+    extra = fault.inject(monkeypatch) if fault.inject is not None else []
+    seen: list[tuple[int, str, str | None]] = []  # what a recorder (MCAP) is shown
+
+    def recorder(ex: Executive) -> None:
+        assert ex.record is not None
+        seen.append((ex.record["tick"], ex.record["status"], ex.record.get("reason")))
+
+    add_observers(monkeypatch, [recorder, *extra])
     trace = fault.trace or str(tmp_path / "trace.jsonl")
     sets = [a for s in fault.sets for a in ("--set", s)]
     code = cli.main(["run", fault.mission, "--json", "--trace", trace, *sets])
     out = capsys.readouterr()
     summary = json.loads(out.out)
     records = [] if fault.trace else [json.loads(x) for x in Path(trace).read_text().splitlines()]
+    # the observers saw every tick once, the end record last
+    assert [t for t, _, _ in seen] == list(range(1, summary["ticks"] + 1))
+    assert seen[-1][1:] == (summary["status"], summary["reason"])
     return code, summary, records, out.err
 
 
