@@ -13,16 +13,14 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from gridbt import schema
 from gridbt.behaviours.config import GuardsConfig, ReplanConfig
 from gridbt.control import ControlConfig
 from gridbt.errors import ConfigError, InputError
-from gridbt.grid import Grid, read_yaml
+from gridbt.grid import Grid
 from gridbt.hw.config import HardwareConfig
 from gridbt.hw.simconfig import Obstacle, SimConfig
-from gridbt.observation import VisionConfig
+from gridbt.observation import VisionConfig, rows_outside
 from gridbt.planning import PLANNERS, planner_named
 from gridbt.plugins import (
     ActionEntry,
@@ -33,6 +31,7 @@ from gridbt.plugins import (
     resolve_actions,
 )
 from gridbt.tour import MAX_BEST_STOPS, Place, best_order, leg_costs
+from gridbt.yamlfile import parse_value, read_yaml
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 ROBOTS = ("sim", "robotino")
@@ -138,9 +137,9 @@ ORDERS = ("as_given", "best")
 class ExecutiveConfig:
     """Mission section `executive:`: how the tree is ticked."""
 
-    tick_hz: float = schema.doc("tree ticks per second", 20.0, gt=0, le=1000)
+    tick_hz: float = schema.doc("tree ticks per second", 20.0, ge=1, le=1000)
     max_time_s: float = schema.doc("give up (FAILURE 'timeout') after this mission time", 600.0,
-                                   gt=0)
+                                   gt=0, le=86400)
 
 
 @dataclass(frozen=True)
@@ -231,10 +230,7 @@ def apply_overrides(data: dict, overrides: list[str] | None) -> dict:
             raise ConfigError("--set", f"expected KEY=VALUE, got {item!r}")
         key, text = item.split("=", 1)
         key = key.strip()
-        try:
-            value = yaml.safe_load(text) if text.strip() else ""
-        except yaml.YAMLError:
-            raise ConfigError(f"--set {key}", f"value {text!r} is not valid YAML") from None
+        value = parse_value(text, key) if text.strip() else ""
         schema.set_dotted(data, key, value)
     return data
 
@@ -290,7 +286,7 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
         if not isinstance(calibration, str):
             raise ConfigError("calibration", "expected a path to a calibration file")
         written = calibration
-        calibration = (base / calibration).resolve()
+        calibration = _resolve(base / calibration, "calibration")
         if not calibration.is_file():
             raise ConfigError("calibration", f"file not found: {calibration}")
         _check_calibration(calibration, written)
@@ -300,6 +296,7 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
                                            "obstacles")
     sections["behaviours"] = _with_grid_actions(resolve(sections["behaviours"], base, grid),
                                                 grid, data["grid"], base)
+    _check_rows(sections["vision"], calibration)
     stops = _parse_stops(data.get("stops"), grid, base)
     order = data.get("order", "as_given")
     if order not in ORDERS:
@@ -394,6 +391,17 @@ def _with_grid_actions(behaviours: Behaviours, grid: Grid, written: Any,
     return replace(behaviours, at_nodes=at_nodes)
 
 
+def _check_rows(vision: VisionConfig, calibration: Path | None) -> None:
+    """The look-ahead rows lie inside the image the camera is calibrated for."""
+    from gridbt.camera import load_camera_model
+
+    w, h = load_camera_model(calibration).resolution
+    outside = rows_outside(vision, w, h)
+    if outside:
+        raise ConfigError("vision.rows", f"row {outside[0]:g} is outside the {w}x{h} image "
+                          f"of the calibration (rows are given at 160x120: 0 to 119)")
+
+
 def _check_calibration(path: Path, written: str) -> None:
     """A calibration a mission can drive by: well formed and not marked uncalibrated."""
     from gridbt.camera import CameraModel
@@ -405,9 +413,18 @@ def _check_calibration(path: Path, written: str) -> None:
                           "--rotation-deg measured (docs/calibration.md)")
 
 
+def _resolve(path: Path, key: str) -> Path:
+    """The absolute path; a symlink loop or an unreadable folder is a ConfigError."""
+    try:
+        return path.resolve()
+    except (OSError, RuntimeError) as exc:
+        raise ConfigError(key, f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") \
+            from None
+
+
 def _load_grid(value: Any, base: Path) -> Grid:
     if isinstance(value, str):
-        path = (base / value).resolve()
+        path = _resolve(base / value, "grid")
         try:
             data = read_yaml(path)
         except ConfigError as exc:

@@ -17,17 +17,26 @@ from collections.abc import Iterator
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from gridbt.behaviours import node_actions
+from gridbt.grid import MAX_LAYOUT_NODES
 from gridbt.hw.simconfig import Obstacle
 from gridbt.mission import CORE_KEYS, SECTIONS, StopEntry
 from gridbt.plugins import BUILTINS
+from gridbt.yamlfile import MAX_DEPTH, MAX_FILE_BYTES, MAX_INT_DIGITS, MAX_VALUES
 
-HEADER = """# Mission reference
+HEADER = f"""# Mission reference
 
 Every key of a mission file: its type, default, bounds and what it does. Generated from
 the config dataclasses by `python -m gridbt.reference -o docs/mission-reference.md`; do
 not edit by hand. Any key can be overridden on the command line with
 `--set KEY=VALUE` (the value is read as YAML), e.g. `--set control.speed_mm_s=300`.
 Unknown keys are errors.
+
+Mission, grid and calibration files (and `--set` values) are plain YAML held to what a
+config file needs, so that a malformed one is a one-line error at once: a regular file of
+at most {MAX_FILE_BYTES} bytes (1 MiB), UTF-8; nesting at most {MAX_DEPTH} levels; anchors and
+aliases expanding to at most {MAX_VALUES} values (an alias inside its own anchor is refused);
+no explicit tags (`!!int`, `!!python/...`); no duplicate keys; whole numbers of at most
+{MAX_INT_DIGITS} digits; a grid `layout:` of at most {MAX_LAYOUT_NODES} nodes (1000×1000).
 """
 
 _BOUNDS = (("gt", ">"), ("ge", "≥"), ("lt", "<"), ("le", "≤"))

@@ -195,7 +195,8 @@ class MissionTree:
             self.legs = [leg]
             self.root: py_trees.behaviour.Behaviour = Sequence(
                 "Mission", memory=True, children=[PlanRoute(leg.planner, leg.install),
-                                                  leg.guarded, AtNode(mission.goal.node)])
+                                                  leg.guarded, AtNode(mission.goal.node,
+                                                                 mission.goal.heading)])
             return
         self.legs = []
         visits = []
@@ -206,7 +207,7 @@ class MissionTree:
             self.legs.append(leg)
             visits.append(Sequence(f"Visit {stop.node}", memory=True, children=[
                 PlanRoute(leg.planner, leg.install, name=f"Plan route to {stop.node}", leg=i),
-                leg.guarded, AtNode(stop.node, name=f"At {stop.node}?")]))
+                leg.guarded, AtNode(stop.node, stop.heading, name=f"At {stop.node}?")]))
         self.root = Sequence("Mission", memory=True, children=visits)
 
     @property
