@@ -32,6 +32,7 @@ from gridbt.edgerules import parse_rule
 from gridbt.errors import ConfigError
 from gridbt.grid import Grid, grid_data
 from gridbt.schema import describe
+from gridbt.yamlfile import read_text
 
 #: The coordinate reference Nav2's own graph saver writes (gridbt's metres are local).
 CRS = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::3857"}}
@@ -61,21 +62,17 @@ class Report:
 
 # ----- reading ------------------------------------------------------------------------------
 def read_geojson(path: str | Path) -> Any:
-    """The parsed JSON of a file; unreadable files and syntax errors are one-line errors."""
+    """The parsed JSON of a file; unreadable files (not a regular file, larger than the
+    loader's limit) and syntax errors are one-line errors."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError("", "file not found", str(p)) from None
-    except IsADirectoryError:
-        raise ConfigError("", "is a directory, expected a GeoJSON file", str(p)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError("", f"cannot read: {exc}", str(p)) from None
+    text = read_text(p, "a GeoJSON file")
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise ConfigError("", f"not JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}",
                           str(p)) from None
+    except RecursionError:
+        raise ConfigError("", "not a GeoJSON file: nested too deeply", str(p)) from None
 
 
 def _id(value: Any, key: str, what: str) -> int:

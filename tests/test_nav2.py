@@ -291,3 +291,13 @@ def test_export_of_a_bad_grid_is_exit_2(tmp_path, capsys):
     assert main(["grid", "export", str(tmp_path / "g.yaml"), "-o", out]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "layout.rows" in err
+
+
+def test_import_refuses_a_device_and_a_deep_file_in_one_line(tmp_path, capsys):
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000)
+    for src, needle in (("/dev/zero", "not a regular file"), (str(deep), "nested too deeply")):
+        assert main(["grid", "import", src, "-o", str(tmp_path / "g.yaml")]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and err.count("\n") == 1
+    assert not (tmp_path / "g.yaml").exists()
