@@ -33,6 +33,16 @@ LAB = MISSIONS / "lab_a_to_i.yaml"
 CALIB = ROOT / "calib" / "axis207w_160x120.yaml"
 
 
+def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:
+    """Poll `cond` (a link, a thread, an emulator) until it holds or `timeout` passes."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.005)
+    return cond()
+
+
 def mission_path(name: str) -> str:
     """Absolute path of `missions/NAME.yaml` (or of a file below missions/)."""
     return str(MISSIONS / (name if name.endswith(".yaml") else f"{name}.yaml"))

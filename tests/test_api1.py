@@ -6,7 +6,7 @@ from __future__ import annotations
 import socket
 import struct
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 
@@ -14,6 +14,7 @@ from gridbt.errors import BaseError
 from gridbt.hw import api1
 from gridbt.hw.api1 import Api1Base, MessageReader, ProtocolError
 from gridbt.hw.emulators import Api1Emulator
+from tests.conftest import wait_for
 
 pytestmark = pytest.mark.usefixtures("no_leaked_threads")
 
@@ -27,15 +28,6 @@ def iocontrol(request: bytes) -> bytes:
                + struct.pack("<fff", 0, 0, 0) + struct.pack("<f", 1.0) + bytes(3))
     assert len(payload) == 76
     return bytes([0]) + struct.pack("<H", 76) + payload
-
-
-def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return cond()
 
 
 # ----- codec -----

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 
@@ -13,18 +13,9 @@ from gridbt.errors import BaseError
 from gridbt.hw.ea09_serial import EA09Base
 from gridbt.hw.emulators import Ea09Emulator
 from gridbt.hw.interfaces import Pose
+from tests.conftest import wait_for
 
 ZERO_PID = bytes([0, 0, 0, 0, 0xFF, 0xFF, 0xFF])
-
-
-def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:
-    """Poll `cond` until it holds or `timeout` passes."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return cond()
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ import re
 import struct
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import cv2
 import numpy as np
@@ -33,19 +33,10 @@ from gridbt.hw.latest import LatestFrameCamera
 from gridbt.hw.mjpeg import MjpegReader
 from gridbt.hw.rest import RestBase, RestCamera
 from gridbt.hw.vapix import VapixCamera
-from tests.conftest import mission_path
+from tests.conftest import mission_path, wait_for
 
 pytestmark = pytest.mark.usefixtures("no_leaked_threads")
 PASSWORD = "hunter2-" + "x" * 6
-
-
-def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return cond()
 
 
 @pytest.fixture(params=["ea09", pytest.param("api1", marks=pytest.mark.slow), "rest"])

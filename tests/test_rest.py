@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 import requests
@@ -13,17 +13,9 @@ from gridbt.errors import BaseError, CameraError
 from gridbt.hw.emulators import RestEmulator, StandaloneRobot, VapixEmulator
 from gridbt.hw.interfaces import Pose
 from gridbt.hw.rest import RestBase, RestCamera
+from tests.conftest import wait_for
 
 pytestmark = pytest.mark.usefixtures("no_leaked_threads")
-
-
-def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return cond()
 
 
 @pytest.fixture

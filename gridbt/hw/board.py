@@ -15,6 +15,7 @@ import threading
 from gridbt.errors import BaseError
 from gridbt.hw.ea09 import Reply, decode_reply, encode_request
 from gridbt.hw.interfaces import Clock, Pose, SensorFrame, Velocity, WallClock
+from gridbt.hw.liveness import stale_reading
 from gridbt.hw.setpoints import checked_rpm, checked_velocity
 from gridbt.kinematics import DEFAULT_GEOMETRY, Odometry, OmniGeometry, robot_velocity, wheel_rpm
 
@@ -109,14 +110,8 @@ class BoardBase:
         or the exchange thread is gone."""
         with self._lock:
             if self._error is None and self._frame is not None:
-                age = self.clock.now() - self._frame.stamp
-                if age > self.max_age_s:
-                    self._error = BaseError(
-                        f"{self.link}: newest reading is {age * 1000:.0f} ms old (at most "
-                        f"{self.max_age_s * 1000:.0f} ms): the exchange has stalled")
-                elif (self._thread is not None and not self._thread.is_alive()
-                      and not self._closed):
-                    self._error = BaseError(f"{self.link}: the exchange thread stopped")
+                self._error = stale_reading(self.link, self.clock.now() - self._frame.stamp,
+                                            self.max_age_s, self._thread, self._closed)
             if self._error is not None:
                 raise self._error
             assert self._frame is not None

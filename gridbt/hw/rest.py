@@ -43,6 +43,7 @@ from gridbt.hw.images import (
     read_whole,
 )
 from gridbt.hw.interfaces import Clock, Frame, Pose, SensorFrame, Velocity, WallClock
+from gridbt.hw.liveness import stale_reading
 from gridbt.hw.setpoints import checked_rpm, checked_velocity
 from gridbt.hw.vapix import short_reason
 from gridbt.kinematics import (
@@ -208,14 +209,9 @@ class RestBase:
         the poll thread is gone."""
         with self._lock:
             if self._error is None and self._frame is not None:
-                age = self.clock.now() - self._frame.stamp
-                if age > self.max_age_s:
-                    self._error = BaseError(
-                        f"robot at {self.url}: newest reading is {age * 1000:.0f} ms old (at "
-                        f"most {self.max_age_s * 1000:.0f} ms): the poll has stalled")
-                elif (self._thread is not None and not self._thread.is_alive()
-                      and not self._closed):
-                    self._error = BaseError(f"robot at {self.url}: the poll thread stopped")
+                self._error = stale_reading(f"robot at {self.url}",
+                                            self.clock.now() - self._frame.stamp,
+                                            self.max_age_s, self._thread, self._closed, "poll")
             if self._error is not None:
                 raise self._error
             assert self._frame is not None
