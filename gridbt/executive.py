@@ -416,7 +416,9 @@ class Executive:
             final_heading_deg=None if heading is None else _round(heading, 2),
             extra={"detail": None if ok else self.outcome.detail,
                    "blocked_edges": [list(e) for e in self.blocked_edges],
-                   "contacts": self.contacts, **self.final_truth},
+                   "contacts": self.contacts,
+                   "arrival": self.nav.arrival.how if self.nav.arrival is not None else None,
+                   **self.final_truth},
         )
 
 

@@ -20,12 +20,17 @@ class VisionConfig:
     row_band: int = doc("rows either side of each look-ahead row that are averaged", 1,
                         ge=0, le=10)
     threshold: float | Literal["auto"] = doc(
-        "Cr >= threshold is tape (OpenCV 0-255 YCrCb); `auto` = Otsu", 174.0)
+        "Cr >= threshold is tape (OpenCV 0-255 YCrCb); `auto` (default) = Otsu's threshold "
+        "of each frame, at least auto_min: it follows the light (half as bright, worn tape, "
+        "a shadow) where a fixed 174 loses the tape", "auto")
     auto_min: float = doc("lowest threshold `auto` may choose (a frame without tape)", 150.0,
                           ge=128, le=255)
-    open_height: int = doc("vertical opening height, px: taller than a crossing tape looks",
-                           7, ge=1, le=60)
+    open_height: int = doc("vertical opening height, px: taller than a crossing tape looks "
+                           "(15: one 200 mm ahead, the nearest the lab camera sees, where "
+                           "its distance is least off)", 15, ge=1, le=60)
     min_run_px: float = doc("narrowest run that counts as tape, px", 2.0, gt=0)
+    max_run_px: float = doc("a run wider than this (px) is tape beside something less red "
+                            "(a terracotta tile): the tape is its reddest part", 24.0, gt=0)
     crossing_min_width: float = doc(
         "a removed blob at least this fraction of the image wide is a crossing tape", 0.2,
         gt=0, le=1)
@@ -43,7 +48,8 @@ class LineObservation:
     lost). `heading_deg`: tape direction relative to robot forward, counter-clockwise
     positive. `offset_mm`: signed perpendicular distance from the robot centre to the tape
     line, positive = tape to the left. `crossing_distance_mm`: how far ahead (robot x)
-    the crossing tape meets the followed line. `quality` in [0, 1]: the worse look-ahead
+    the crossing tape meets the followed line, `crossing_heading_deg` its direction (the
+principal axis of its floor points, −90..90°). `quality` in [0, 1]: the worse look-ahead
     row's product of row coverage in its band, Cr contrast above the threshold (full at
     20) and, with a camera, how well the run's width matches the tape's. `stamp`: the
     frame's capture time, copied from `detect_line(..., stamp=frame.stamp)`.
@@ -62,6 +68,7 @@ class LineObservation:
     crossing_px: tuple[float, float] | None = None
     runs_px: tuple[tuple[float, float, float], ...] = ()   # (v, u_left, u_right) per row
     stamp: float | None = None
+    crossing_heading_deg: float | None = None   # the crossing tape's direction, robot frame
 
     def to_json(self) -> dict[str, Any]:
         """The `gridbt vision --json` object."""

@@ -36,7 +36,7 @@ from gridbt.plugins import GuardSpec
 from gridbt.routing import RoutePlanner, route_planner
 from gridbt.skills.at_node import NodeActions
 from gridbt.skills.base import RouteStep, Skill
-from gridbt.skills.follow_line import FollowLine
+from gridbt.skills.follow_line import FollowLine, LineRun
 from gridbt.skills.turn import Turn
 
 TURN_WORDS = {"L": "Turn left", "R": "Turn right", "U": "U-turn"}
@@ -103,14 +103,38 @@ def place_guards(builtin: list[tuple[str, py_trees.behaviour.Behaviour]],
 
 def build_route(motions: list[Motion], mission: Mission) -> Route:
     """The Route subtree: one skill per motion, in order; after a motion that arrives at a
-    node with actions (`behaviours.at_nodes`), a NodeActions step for them."""
+    node with actions (`behaviours.at_nodes`), a NodeActions step for them.
+
+    Consecutive straight edges (no turn, no actions between them) share one `LineRun`:
+    one motion for the controller, which does not stop at the nodes in between.
+    """
     steps: list[py_trees.behaviour.Behaviour] = []
-    for m in motions:
-        steps.append(skill_for(len(steps), m, mission))
-        if m.kind == "S" and m.edge is not None:
-            specs = mission.behaviours.actions_at(m.edge[1])
-            if specs:
-                steps.append(NodeActions(len(steps), m.edge[1], [s.build() for s in specs]))
+    i = 0
+    while i < len(motions):
+        m = motions[i]
+        if m.kind != "S" or m.edge is None:
+            steps.append(skill_for(len(steps), m, mission))
+            i += 1
+            continue
+        group = [m]
+        while (i + len(group) < len(motions) and motions[i + len(group)].kind == "S"
+               and not mission.behaviours.actions_at(group[-1].edge[1])):  # type: ignore[index]
+            group.append(motions[i + len(group)])
+        edges = [g.edge for g in group if g.edge is not None]
+        lengths = []
+        for a, b in edges:
+            edge = mission.grid.edge(a, b)
+            assert edge is not None, f"route edge {a}→{b} is not on the grid"
+            lengths.append(edge.length_mm)
+        run = LineRun(edges, lengths, mission.control, mission.guards, mission.vision)
+        for k, (a, b) in enumerate(edges):
+            steps.append(FollowLine(len(steps), (a, b), lengths[k], mission.control,
+                                    mission.guards, mission.vision,
+                                    name=f"Follow line {a}→{b}", run=run, k=k))
+        specs = mission.behaviours.actions_at(edges[-1][1])
+        if specs:
+            steps.append(NodeActions(len(steps), edges[-1][1], [s.build() for s in specs]))
+        i += len(group)
     return Route(steps)
 
 
@@ -128,7 +152,8 @@ class MissionTree:
         self.guarded = Selector("Guarded execution", memory=False)
         self.guarded.add_children([*self._guards(), build_route(motions or [], mission)])
         self.root: py_trees.behaviour.Behaviour = Sequence("Mission", memory=True, children=[
-            PlanRoute(self.planner, self.install), self.guarded, AtNode(mission.goal.node)])
+            PlanRoute(self.planner, self.install), self.guarded,
+            AtNode(mission.goal.node, tolerance_mm=2.0 * mission.control.arrive_tolerance_mm)])
 
     def _guards(self) -> list[py_trees.behaviour.Behaviour]:
         m = self.mission

@@ -65,6 +65,7 @@ class _Plan:
     min_cross_w: int
     cross_f: int           # reduction factor for the crossing search
     margin: np.ndarray     # horizontal kernel: the kept tape's neighbourhood
+    max_run: float         # a run wider than this is not tape alone
 
 
 _PLANS: dict[tuple[int, int, VisionConfig], _Plan] = {}
@@ -87,7 +88,8 @@ def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
         k = max(1, int(round(cfg.open_height * sy)))
         plan = _Plan(tuple(bands), np.ones((k, 1), np.uint8), cfg.min_run_px * w / REF_W,
                      max(2, int(round(cfg.crossing_min_width * w))), max(1, w // REF_W),
-                     np.ones((1, 4 * max(1, w // REF_W) + 1), np.uint8))
+                     np.ones((1, 4 * max(1, w // REF_W) + 1), np.uint8),
+                     cfg.max_run_px * w / REF_W)
         if len(_PLANS) > 64:
             _PLANS.clear()
         _PLANS[key] = plan
@@ -152,7 +154,7 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
     lo, hi = band.lo, band.hi
     n = hi - lo
     prof = cr[lo:hi].sum(axis=0, dtype=np.float32)
-    thr_n = thr * n
+    thr_n = thr_c = thr * n
     above = prof >= thr_n
     if block is not None:
         above &= block == 0
@@ -175,6 +177,20 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
             break
     else:
         return None
+    if e0 - s0 > plan.max_run:
+        # far wider than tape: the tape beside something less red (a terracotta tile, a
+        # mat) under one threshold; the tape is where the run is reddest, above half-way
+        # between the threshold and the run's peak
+        seg = prof[s0:e0]
+        level_in = 0.5 * (float(seg.max()) + thr_n)
+        inner = np.flatnonzero(seg >= level_in)
+        if len(inner):
+            cuts = np.flatnonzero(np.diff(inner) > 1)
+            parts = np.split(inner, cuts + 1)
+            parts = [q for q in parts if len(q) >= plan.min_run] or parts
+            best = min(parts, key=lambda q: abs(s0 + 0.5 * (q[0] + q[-1]) - prev))
+            s0, e0 = s0 + int(best[0]), s0 + int(best[-1]) + 1
+            thr_n = level_in
     w = prof.shape[0]
     a0, a1 = max(0, s0 - 4), min(w, e0 + 4)
     row = prof[a0:a1].tolist()
@@ -188,7 +204,7 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
     left = _edge(row, blk, i0, -1, level, thr_n) + a0
     right = _edge(row, blk, i1 - 1, +1, level, thr_n) + a0
     coverage = float(np.count_nonzero(sub[:, s0:e0].any(axis=1))) / n
-    return (0.5 * (left + right), band.v, right - left, (plateau - thr_n) / n, coverage,
+    return (0.5 * (left + right), band.v, right - left, (plateau - thr_c) / n, coverage,
             left, right, s0, e0)
 
 
@@ -321,13 +337,14 @@ def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: 
         heading = math.degrees(hd)
         offset = -math.sin(hd) * xn + math.cos(hd) * yn
     quality = 0.0 if lost else float(min(scores))
-    cross_px = None
+    cross_px = cross_deg = None
     if crossing is not None:
         cross_px = (crossing[0], crossing[1])
         if crossing[2] is not None and len(crossing[2]) >= 3:
-            cross_mm = _crossing_distance(crossing[2], None if lost else points_mm)
+            cross_mm, cross_deg = _crossing_distance(crossing[2], None if lost else points_mm)
     return LineObservation(points_px, points_mm, heading, offset, crossing is not None,
-                           cross_mm, quality, lost, reason, thr, cross_px, runs, stamp)
+                           cross_mm, quality, lost, reason, thr, cross_px, runs, stamp,
+                           cross_deg)
 
 
 def _floor_points(cam: CameraModel, f: tuple[float, ...], band: _Band, ycc: np.ndarray,
@@ -380,22 +397,24 @@ def _glared_side(rows: np.ndarray, s0: int, e0: int) -> int:
     return 0
 
 
-def _crossing_distance(pts: np.ndarray, line: tuple | None) -> float:
-    """Forward distance where the crossing's centre line meets the followed line."""
+def _crossing_distance(pts: np.ndarray, line: tuple | None) -> tuple[float, float]:
+    """Forward distance where the crossing's centre line meets the followed line, and the
+    crossing's direction (deg, −90..90, robot frame)."""
     c = pts.mean(axis=0)
-    if line is None:
-        return float(c[0])
     d = pts - c
     sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
     ang = 0.5 * math.atan2(2.0 * sxy, sxx - syy)       # principal axis: the crossing's direction
+    deg = math.degrees(ang)
+    if line is None:
+        return float(c[0]), deg
     dx, dy = math.cos(ang), math.sin(ang)
     (px, py), (qx, qy) = line[0], line[1]
     ex, ey = qx - px, qy - py                          # followed line direction
     den = ex * dy - ey * dx
     if abs(den) < 1e-6 * math.hypot(ex, ey):
-        return float(c[0])
+        return float(c[0]), deg
     t = ((c[0] - px) * dy - (c[1] - py) * dx) / den
-    return float(px + t * ex)
+    return float(px + t * ex), deg
 
 
 # ----- files and overlays (the `gridbt vision` command) -----------------------------------

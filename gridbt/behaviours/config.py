@@ -17,7 +17,12 @@ class GuardsConfig:
 
     battery_min_v: float = doc("battery low below this (Festo motor sleep 22.5 V)", 22.5, gt=0)
     battery_debounce_s: float = doc("battery must stay low this long", 2.0, ge=0)
-    line_lost_s: float = doc("line unseen this long starts the recovery sweep", 0.6, gt=0)
+    line_coast_mm: float = doc(
+        "a lost line is coasted this far on odometry and the last line (a gap in the tape, "
+        "a start where no tape is in view yet) before the recovery sweep, mm. Default: a "
+        "200 mm gap at 400 mm/s plus a frame's latency of travel", 400.0, gt=0)
+    line_lost_s: float = doc("…and at most this long (a robot that hardly moves), s", 3.0,
+                             gt=0)
     recovery_s: float = doc("recovery sweep time before failing with 'line lost'", 4.0, gt=0)
     recovery_sweep_deg: float = doc("half-width of the recovery sweep", 25.0, gt=0, le=90)
     obstacle_m: float = doc("obstacle nearer than this on a forward sensor", 0.25, gt=0)

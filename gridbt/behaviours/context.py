@@ -30,6 +30,25 @@ BLOCKED = "blocked"      # frozenset of directed edges (from, to) blocked in thi
 REPLANS = "replans"      # int: re-plans done in this run
 
 
+@dataclass(frozen=True)
+class Arrival:
+    """How the robot came to rest at a node at the end of a straight run.
+
+    `how`: "crossing" when the node's crossing tape was seen on the way and placed the
+    stop, "odometry" when it was reckoned only (no crossing there, or none seen).
+    `residual_mm`: where the robot thinks it stopped, + = short of the node. The
+    directions (odometry frame, deg) are those of the node's crossing tape and of the tape
+    it arrived on, for a turn at the node.
+    """
+
+    node: str
+    how: str
+    residual_mm: float
+    at_rest: bool
+    crossing_heading_deg: float | None = None
+    line_heading_deg: float | None = None
+
+
 @dataclass
 class NavState:
     """Where the robot stands on the grid, and which motions of the route are done."""
@@ -40,6 +59,7 @@ class NavState:
     edge: tuple[str, str] | None = None     # the edge being followed, if any
     edge_travelled_mm: float = 0.0          # how far along it (kept across a pause)
     last_node: str | None = None            # the node most recently left
+    arrival: Arrival | None = None          # the last stop at a node (None while moving)
 
 
 @dataclass

@@ -80,14 +80,29 @@ class Paused(Condition):
 
 
 class AtNode(Condition):
-    """At goal I? — the route has brought the robot to the goal node."""
+    """At goal I? — the robot has arrived at the goal node: the route brought it there and
+    it came to rest within `tolerance_mm` of the node by its own estimate (placed by the
+    node's crossing, or reckoned on odometry: `nav.arrival`). A robot that never moved
+    (start = goal) is there."""
 
-    def __init__(self, node: str, name: str | None = None) -> None:
+    def __init__(self, node: str, name: str | None = None, tolerance_mm: float = 25.0) -> None:
         super().__init__(name or f"At goal {node}?")
         self.node = node
+        self.tolerance_mm = tolerance_mm
         self.bb = self.attach_blackboard_client(name=self.name)
         self.bb.register_key(NAV, access=Access.READ)
 
     def check(self) -> bool:
         nav = self.bb.get(NAV)
-        return nav.node == self.node and nav.edge is None
+        if nav.node != self.node or nav.edge is not None:
+            self.feedback_message = "not at the node"
+            return False
+        arrival = nav.arrival
+        if arrival is None:
+            self.feedback_message = "never left it" if not nav.done else "no arrival"
+            return not nav.done
+        ok = (arrival.node == self.node and arrival.at_rest
+              and abs(arrival.residual_mm) <= self.tolerance_mm)
+        self.feedback_message = (f"arrived ({arrival.how}, {arrival.residual_mm:+.0f} mm)"
+                                 if ok else f"stopped {arrival.residual_mm:+.0f} mm off")
+        return ok

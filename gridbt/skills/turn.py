@@ -30,12 +30,24 @@ class Turn(Skill):
         now = self.context.clock.now()
         if not self._started:
             self._started = True
-            self.turn.start(odom, now)
-            self.context.event("turn started", turn=self.kind, node=self.node)
+            self.turn.start(odom, now, self._target())
+            self.context.event("turn started", turn=self.kind, node=self.node,
+                               target=self.turn.target_source,
+                               angle_deg=round(self.turn.angle_deg, 2))
         else:
             self.turn.resume(odom, now)
             self.context.event("turn resumed", turn=self.kind,
                                remaining_deg=round(self.turn.remaining_deg, 1))
+
+    def _target(self) -> float | None:
+        """The tape to end on, as seen on the way to this node (odometry frame): the
+        crossing for a left or right turn, the tape arrived on for a U-turn."""
+        arrival = self.nav.arrival
+        if arrival is None or arrival.node != self.node:
+            return None
+        if self.kind == "U":
+            return None if arrival.line_heading_deg is None else arrival.line_heading_deg + 180.0
+        return arrival.crossing_heading_deg
 
     def step(self) -> Status:
         odom = self.sensors.odometry
@@ -53,4 +65,5 @@ class Turn(Skill):
     def finish(self) -> None:
         self.nav.heading = self.heading_after
         self.context.event("turn done", turn=self.kind, node=self.node,
-                           heading_deg=self.heading_after, aligned=self.turn.aligned)
+                           heading_deg=self.heading_after, aligned=self.turn.aligned,
+                           target=self.turn.target_source)
