@@ -138,8 +138,10 @@ class ControlConfig:
         "largest difference between the crossing's direction and the nominal turn that is "
         "trusted, deg (nodes laid ±25 mm off put a 1 m edge ±1.5° off; beyond that the "
         "sightings are suspect and the turn aligns at rest instead)", 5.0, gt=0, le=45)
-    align_after_turn: bool = doc("without a crossing seen, rotate onto the tape seen ahead "
-                                 "after the turn", True)
+    align_after_turn: bool = doc(
+        "without a crossing seen (or trusted), stop after the turn and rotate onto the tape "
+        "seen ahead; off by default: the line follower aligns on the move, without the "
+        "stop", False)
     align_tolerance_deg: float = doc("tape heading accepted as aligned after a turn, deg",
                                      1.0, gt=0)
     align_max_tries: int = doc("alignment corrections after a turn", 3, ge=0, le=20)
@@ -438,7 +440,7 @@ def age_speed(config: ControlConfig, age_s: float | None) -> float:
 
 def _single_row_lost(obs: LineObservation) -> bool:
     """A frame lost only because one look-ahead row has no tape (the other still has it)."""
-    reason = obs.reason or ""
+    reason = getattr(obs, "reason", None) or ""
     return (obs.lost and obs.points_mm is not None and len(obs.points_mm) == 1
             and reason.startswith("no tape in row ") and " and " not in reason)
 
@@ -595,7 +597,7 @@ class LineFollower:
         """With the line out of view (the end of a border edge) a crossing tape still shows
         which way the line runs: at right angles to it. Within `gate_deg` of the held line,
         the held line turns (about the robot's place on it) to be square to the crossing."""
-        heading = obs.crossing_heading_deg
+        heading = getattr(obs, "crossing_heading_deg", None)
         if heading is None or then is None or self._line_world is None \
                 or not self.config.latency_compensation:
             return
@@ -855,7 +857,7 @@ class RunProgress:
         if abs(node_s - self.nodes_mm[j]) <= cfg.relocalise_window_mm:
             self.sightings[j].append((node_s, crossing))
             self._place()
-            heading = obs.crossing_heading_deg if obs is not None else None
+            heading = getattr(obs, "crossing_heading_deg", None)
             if heading is not None:
                 self.crossing_headings[j].append(then.phi_deg + heading)
 
@@ -1039,9 +1041,8 @@ class TurnController:
         The trapezoid (`turn_accel_deg_s2`, `turn_speed_deg_s`) is planned for the *body*,
         which follows the rate sent with a first-order lag of `body_lag_s`: the rate sent
         each tick is the one that brings the modelled body to the planned rate at the next
-        tick (the lag's exact inverse for a rate held for a tick), and the body's angle is
-        integrated along. The lagging body thus comes to rest on the target when the plan
-        ends; odometry checks it afterwards.
+        tick (the lag's exact inverse for a rate held for a tick), braking for what odometry
+        says is left. The lagging body thus comes to rest on the target when the plan ends.
         """
         cfg = self.config
         a, h = cfg.turn_accel_deg_s2, self._last_dt
@@ -1055,7 +1056,9 @@ class TurnController:
                 b1 = self._w
                 self._seg_cmd += self._w * dt
             self._body_rate = b0 = b1
-        rem = self._seg_target - self._seg_cmd
+        # what is left by odometry (the wheels' own count: a plant that differs from the model
+        # a little is followed all the same); the body's rate from the model
+        rem = self._seg_target - (self._turned - self._seg_from)
         if abs(rem) < 0.25 or (rem * self._seg_target < 0 and abs(b0) < cfg.min_turn_rate_deg_s):
             self._w = 0.0
             self._body_rate = 0.0

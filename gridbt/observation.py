@@ -25,9 +25,14 @@ class VisionConfig:
         "a shadow) where a fixed 174 loses the tape", "auto")
     auto_min: float = doc("lowest threshold `auto` may choose (a frame without tape)", 150.0,
                           ge=128, le=255)
-    open_height: int = doc("vertical opening height, px: taller than a crossing tape looks "
-                           "(15: one 200 mm ahead, the nearest the lab camera sees, where "
-                           "its distance is least off)", 15, ge=1, le=60)
+    open_height: int = doc("vertical opening height, px: taller than a crossing tape looks",
+                           7, ge=1, le=60)
+    open_height_near: int = doc(
+        "the same below `near_from_row`, px: a crossing tape near the robot looks thicker "
+        "(15: one 200 mm ahead, the nearest the lab camera sees, where its distance is "
+        "least off)", 15, ge=1, le=60)
+    near_from_row: float = doc("where the near part of the image begins, row at 160x120 "
+                               "(below the look-ahead rows)", 70.0, ge=0)
     min_run_px: float = doc("narrowest run that counts as tape, px", 2.0, gt=0)
     max_run_px: float = doc("a run wider than this (px) is tape beside something less red "
                             "(a terracotta tile): the tape is its reddest part", 24.0, gt=0)

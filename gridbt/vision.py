@@ -61,6 +61,8 @@ class _Plan:
 
     bands: tuple[_Band, ...]
     kernel: np.ndarray
+    kernel_near: np.ndarray  # taller, for the rows from `near` down (a near crossing)
+    near: int
     min_run: float
     min_cross_w: int
     cross_f: int           # reduction factor for the crossing search
@@ -86,7 +88,10 @@ def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
                 raise InputError(f"vision row {r:g} is outside a {w}x{h} image")
             bands.append(_Band(lo, hi, 0.5 * (lo + hi - 1), centre))
         k = max(1, int(round(cfg.open_height * sy)))
-        plan = _Plan(tuple(bands), np.ones((k, 1), np.uint8), cfg.min_run_px * w / REF_W,
+        k_near = max(1, int(round(cfg.open_height_near * sy)))
+        near = min(h, max(0, int(round(cfg.near_from_row * sy))))
+        plan = _Plan(tuple(bands), np.ones((k, 1), np.uint8), np.ones((k_near, 1), np.uint8),
+                     near, cfg.min_run_px * w / REF_W,
                      max(2, int(round(cfg.crossing_min_width * w))), max(1, w // REF_W),
                      np.ones((1, 4 * max(1, w // REF_W) + 1), np.uint8),
                      cfg.max_run_px * w / REF_W)
@@ -137,7 +142,14 @@ def _binarise(img: np.ndarray, cfg: VisionConfig, plan: _Plan
         thr = float(cfg.threshold)
     # Cr >= thr  <=>  Cr > ceil(thr) - 1 on integers
     _, mask = cv2.threshold(cr, math.ceil(thr) - 1, 255, cv2.THRESH_BINARY)
-    return ycc, cr, mask, cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel), thr
+    opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel)
+    if plan.near < mask.shape[0] and plan.kernel_near.shape[0] != plan.kernel.shape[0]:
+        # below `near` a crossing tape is thicker: open with the taller kernel there (on a
+        # few rows more, so that the kernel sees them whole)
+        top = max(0, plan.near - plan.kernel_near.shape[0])
+        tall = cv2.morphologyEx(mask[top:], cv2.MORPH_OPEN, plan.kernel_near)
+        opened[plan.near:] = tall[plan.near - top:]
+    return ycc, cr, mask, opened, thr
 
 
 def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr: float,

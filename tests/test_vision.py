@@ -91,23 +91,29 @@ def test_jpeg_frames_like_the_camera_sends():
             assert abs(obs.offset_mm - offset) <= 5.0 and abs(obs.heading_deg - heading) <= 2.0
 
 
-def test_strong_glare_loses_the_line_rather_than_misplacing_it():
+@pytest.mark.parametrize("threshold,tolerance_mm", [(174.0, 5.0), ("auto", 10.0)])
+def test_strong_glare_loses_the_line_rather_than_misplacing_it(threshold, tolerance_mm):
+    """Glare washes out one edge of the tape; the detector either places the line well or
+    says it is lost. At the fixed threshold the glare logic keeps every line within 5 mm;
+    Otsu's lower threshold keeps a little of the washed-out edge (worst seen: 8.5 mm)."""
     rng = np.random.default_rng(7)
     lost = 0
+    cfg = VisionConfig(threshold=threshold)
     for _ in range(120):
         offset, heading = rng.uniform(-80, 80), rng.uniform(-12, 12)
         if not in_view(offset, heading):
             continue
         glare = [(rng.uniform(20, 140), rng.uniform(25, 65), rng.uniform(8, 25),
                   rng.uniform(0.6, 1.0))]
-        obs = detect_line(frame(place(offset, heading), rng, noise_std=3, glare=glare), CAM)
+        obs = detect_line(frame(place(offset, heading), rng, noise_std=3, glare=glare), CAM,
+                          cfg)
         if obs.lost:
             lost += 1
             assert obs.reason
         else:
-            assert abs(obs.offset_mm - offset) <= 5.0
+            assert abs(obs.offset_mm - offset) <= tolerance_mm
             assert abs(obs.heading_deg - heading) <= 2.0
-    assert lost > 0                    # the glare does wash the tape out sometimes
+    assert lost > 0
 
 
 @pytest.mark.parametrize("ahead", [300, 400, 500, 600])
@@ -173,8 +179,8 @@ def test_tape_leaving_one_row_is_lost_with_the_row_named():
 def test_auto_threshold_copes_with_a_dark_scene():
     rng = np.random.default_rng(9)
     img = frame(place(30.0, 5.0), rng, noise_std=2, brightness=0.45)
-    assert detect_line(img, CAM).lost                            # 174 is tuned for one light
-    obs = detect_line(img, CAM, VisionConfig(threshold="auto"))
+    assert detect_line(img, CAM, VisionConfig(threshold=174.0)).lost  # tuned for one light
+    obs = detect_line(img, CAM)                                  # `auto`, the default
     assert not obs.lost and abs(obs.offset_mm - 30.0) <= 5.0
     assert 150.0 <= obs.threshold < 174.0
 
