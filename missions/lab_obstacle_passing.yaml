@@ -7,4 +7,4 @@ goal: {node: I}
 planner: dijkstra
 robot: sim
 obstacles:
-  - {shape: cylinder, center_mm: [0, 1500], radius_mm: 150, appear_s: 6, leave_s: 10}
+  - {shape: cylinder, center_mm: [0, 1500], radius_mm: 150, appear_s: 1.5, leave_s: 5.5}

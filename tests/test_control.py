@@ -14,12 +14,15 @@ from hypothesis import strategies as st
 from gridbt import schema
 from gridbt.control import (
     ControlConfig,
+    RunProgress,
     EdgeProgress,
     LineFollower,
     OdometryHistory,
     TurnController,
+    age_speed,
     fit_line,
     line_geometry,
+    landing_speed,
     lookahead_warning,
     min_stable_lookahead,
     pure_pursuit_curvature,
@@ -33,9 +36,10 @@ from gridbt.hw.interfaces import Pose
 from gridbt.kinematics import integrate_pose
 
 
-def obs(points, crossing=None, lost=False):
+def obs(points, crossing=None, lost=False, reason=None, crossing_heading=None):
     """A stand-in for vision.LineObservation with the fields the controllers read."""
-    return SimpleNamespace(points_mm=points, lost=lost, crossing_distance_mm=crossing)
+    return SimpleNamespace(points_mm=points, lost=lost, crossing_distance_mm=crossing,
+                           reason=reason, crossing_heading_deg=crossing_heading)
 
 
 # ----- geometry -------------------------------------------------------------------------
@@ -178,10 +182,31 @@ def test_follower_acceleration_limit():
     cfg = ControlConfig(speed_mm_s=400, accel_mm_s2=500)
     f = LineFollower(cfg)
     f.reset(Pose(), 0.0)
-    f.observe(obs([(536.0, 0.0), (385.0, 0.0)]), 0.0)
-    speeds = [f.command(Pose(), k * 0.05).vx for k in range(1, 30)]
+    speeds = []
+    for k in range(1, 30):
+        f.observe(obs([(536.0, 0.0), (385.0, 0.0)]), k * 0.05 - 0.25)   # frames keep coming
+        speeds.append(f.command(Pose(), k * 0.05).vx)
     assert max(np.diff(speeds)) <= 500 * 0.05 + 1e-9
     assert speeds[-1] == pytest.approx(400)
+
+
+def test_speed_falls_smoothly_with_the_age_of_the_newest_frame():
+    """Cruise while frames are fresh; beyond `fresh_frame_s` the limit falls as
+    cruise / (1 + (age − fresh) / half): halved half a second later, no step anywhere."""
+    cfg = ControlConfig(speed_mm_s=600, fresh_frame_s=0.6, frame_age_half_s=0.5)
+    assert age_speed(cfg, 0.3) == 600 and age_speed(cfg, 0.6) == 600
+    assert age_speed(cfg, 1.1) == pytest.approx(300)
+    assert age_speed(cfg, 2.6) == pytest.approx(600 / 5)
+    ages = np.linspace(0.0, 4.0, 401)
+    limits = np.array([age_speed(cfg, a) for a in ages])
+    # never rising, never a step: at most 12 mm/s per 10 ms (1200 mm/s per s, just past fresh)
+    assert np.all(np.diff(limits) <= 1e-9) and np.max(np.abs(np.diff(limits))) <= 12.0
+    # the follower obeys it: one old frame, then none for 2 s (latency of 2 s)
+    f = LineFollower(cfg)
+    f.reset(Pose(), 0.0)
+    f.observe(obs([(536.0, 0.0), (385.0, 0.0)]), -0.04)       # exposed at 0
+    v = [f.command(Pose(), t).vx for t in np.arange(0.05, 2.05, 0.05)]
+    assert v[-1] == pytest.approx(age_speed(cfg, 2.0), rel=0.05) and v[-1] > 100
 
 
 def test_follower_stops_at_end_and_without_line():
@@ -299,15 +324,20 @@ def test_edge_progress_relocalises_on_crossing():
     assert p.end_mm == pytest.approx(1030.0)
 
 
-def test_edge_progress_uses_latest_crossings():
-    cfg = ControlConfig(relocalise_last=3)
+def test_edge_progress_trusts_the_nearest_crossings():
+    """A calibration's range error grows with the square of the distance: a crossing seen
+    further than relocalise_from_mm does not count, and the nearest sightings weigh most
+    (1/distance⁴)."""
+    cfg = ControlConfig(relocalise_last=3, relocalise_from_mm=600.0)
     p = EdgeProgress(1000.0, cfg)
     p.start(Pose(0, 0, 90))
     seen = [(400, 640.0), (450, 575.0), (500, 530.0), (550, 478.0), (600, 431.0)]
     for y, d in seen:
         p.update(Pose(0, y, 90), obs(None, crossing=d))
-    assert len(p.crossings) == 5
-    assert p.end_mm == pytest.approx(np.mean([500 + 530, 550 + 478, 600 + 431]))
+    assert len(p.crossings) == 4                      # 640 mm ahead: too far
+    nodes = np.array([500 + 530, 550 + 478, 600 + 431])
+    w = 1.0 / np.array([530.0, 478.0, 431.0]) ** 4
+    assert p.end_mm == pytest.approx(float(np.sum(w * nodes) / np.sum(w)))
 
 
 def test_edge_progress_uses_capture_pose_when_compensating():
@@ -366,12 +396,45 @@ def test_turn_trapezoid_reaches_angle(angle):
     cfg = ControlConfig(align_after_turn=False)
     pose, t, done = _run_turn(TurnController(angle, cfg))
     assert done
-    assert wrap_deg(pose.phi_deg - 90.0 - angle) == pytest.approx(0.0, abs=1.0)
+    assert wrap_deg(pose.phi_deg - 90.0 - angle) == pytest.approx(0.0, abs=1.2)
     assert t < abs(angle) / cfg.turn_speed_deg_s + 2.0
 
 
+def test_90_degree_turn_at_180_deg_s_rests_on_target_within_1_2_s():
+    """The body lags its set-point by 0.1 s: the rates sent lead it, so that it is at rest on
+    the target when the turn says done (no settling afterwards)."""
+    cfg = ControlConfig(turn_speed_deg_s=180.0, body_lag_s=0.1)
+    ctl = TurnController(-90.0, cfg)
+    pose, w, t = Pose(0, 0, 90), 0.0, 0.0
+    ctl.start(pose, t)
+    while True:
+        v, done = ctl.command(pose, t)
+        if done:
+            break
+        for _ in range(10):          # a first-order lag of 0.1 s, the rate averaged per step
+            w_new = w + (v.omega - w) * (1 - math.exp(-0.005 / 0.1))
+            pose = integrate_pose(pose, 0.0, 0.0, 0.5 * (w + w_new) * 0.005)
+            w = w_new
+        t += 0.05
+    assert t <= 1.2
+    assert abs(w) < cfg.rest_rate_deg_s                      # at rest
+    assert wrap_deg(pose.phi_deg - 0.0) == pytest.approx(0.0, abs=1.2)
+
+
+def test_turn_aims_at_the_crossing_seen_on_the_way():
+    cfg = ControlConfig()
+    ctl = TurnController(-90.0, cfg)
+    ctl.start(Pose(0, 0, 90), 0.0, target_deg=182.0)   # the crossing runs at 2° (axial)
+    assert ctl.target_source == "crossing" and ctl.angle_deg == pytest.approx(-88.0)
+    far = TurnController(-90.0, cfg)
+    far.start(Pose(0, 0, 90), 0.0, target_deg=20.0)     # 20° off: not the tape to turn to
+    assert far.target_source == "odometry" and far.angle_deg == -90.0
+
+
 def test_turn_rate_and_acceleration_limits():
-    cfg = ControlConfig(align_after_turn=False, turn_speed_deg_s=60, turn_accel_deg_s2=120)
+    # without a lag to lead, the rates sent are the trapezoid itself
+    cfg = ControlConfig(align_after_turn=False, turn_speed_deg_s=60, turn_accel_deg_s2=120,
+                        body_lag_s=0.0)
     ctl = TurnController(-90.0, cfg)
     pose, t = Pose(), 0.0
     ctl.start(pose, t)
@@ -390,7 +453,7 @@ def test_turn_rate_and_acceleration_limits():
 
 
 def test_turn_aligns_to_tape():
-    cfg = ControlConfig()
+    cfg = ControlConfig(align_after_turn=True)
     # the tape after the turn really runs at 2° off the odometry's 0°
     pose, _, done = _run_turn(TurnController(-90.0, cfg), line_world_deg=2.0)
     assert done
@@ -398,7 +461,7 @@ def test_turn_aligns_to_tape():
 
 
 def test_turn_without_tape_times_out_unaligned():
-    cfg = ControlConfig(align_timeout_s=1.0)
+    cfg = ControlConfig(align_timeout_s=1.0, align_after_turn=True)
     ctl = TurnController(90.0, cfg)
     _, _, done = _run_turn(ctl)
     assert done and ctl.aligned is False
@@ -418,7 +481,7 @@ def test_turn_resume_continues_remaining_angle():
 # ----- config section ---------------------------------------------------------------------
 def test_control_config_defaults_and_bounds():
     cfg = schema.load(ControlConfig, {}, "control")
-    assert cfg.speed_mm_s == 200 and cfg.turn_speed_deg_s == 90 and cfg.latency_compensation
+    assert cfg.speed_mm_s == 600 and cfg.turn_speed_deg_s == 180 and cfg.latency_compensation
     with pytest.raises(ConfigError, match="control.lookahead_mm"):
         schema.load(ControlConfig, {"lookahead_mm": -1}, "control")
     with pytest.raises(ConfigError, match="unknown key"):

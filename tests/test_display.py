@@ -62,7 +62,7 @@ def plain(screen: Text) -> str:
 
 @pytest.fixture(scope="module")
 def lab_shots():
-    summary, out = shots(mission_path("lab_a_to_i"), [7.0, 12.0])
+    summary, out = shots(mission_path("lab_a_to_i"), [3.0, 5.5])
     assert summary.reason == "quit" and len(out) == 2
     return out
 
@@ -91,9 +91,9 @@ def test_the_whole_lab_tree_fits_at_120x40(lab_shots):
 
 
 def test_golden_screens(lab_shots):
-    """The screens at 7 s (following D→G) and 12 s (turning at G), at every size."""
+    """The screens at 3 s (following D→G) and 5.5 s (turning at G), at every size."""
     update = os.environ.get("GRIDBT_UPDATE_GOLDEN") == "1"
-    for (_, _, screens, _), t in zip(lab_shots, ("07s", "12s"), strict=True):
+    for (_, _, screens, _), t in zip(lab_shots, ("03s", "05s"), strict=True):
         for (w, h), screen in screens.items():
             path = GOLDEN / f"lab_{t}_{w}x{h}.txt"
             text = plain(screen) + "\n"
@@ -105,7 +105,7 @@ def test_golden_screens(lab_shots):
 
 
 def test_paused_screen_keeps_finished_motions_done():
-    summary, out = shots(mission_path("lab_a_to_i"), [7.5], script=[(7.0, "pause")])
+    summary, out = shots(mission_path("lab_a_to_i"), [3.5], script=[(3.0, "pause")])
     assert summary.reason == "quit"
     active, _, screens, _ = out[0]
     assert active == "Hold still"

@@ -66,14 +66,14 @@ def test_lab_mission_meets_the_time_and_accuracy_goals(tmp_path):
 
 def test_bumper_hit_mid_edge_fails_with_collision(tmp_path):
     # A box appears over the robot's body while it drives A→D (y 0..1200 covers it).
-    box = "{shape: box, center_mm: [0, 600], size_mm: [500, 1200], appear_s: 3.0}"
+    box = "{shape: box, center_mm: [0, 600], size_mm: [500, 1200], appear_s: 1.0}"
     summary, ex, records = run(tmp_path, [f"sim.obstacles=[{box}]"])
     assert_stopped_cleanly(summary, records, "collision")
     trip = next(r for r in records if any(e.get("reason") == "collision"
                                           for e in r.get("events", [])))
     assert trip["sensors"]["bumper"] is True
     assert trip["setpoint"] == [0.0, 0.0, 0.0]  # zero velocity in the tick the guard fired
-    assert 3.0 <= trip["t"] <= 3.2
+    assert 1.0 <= trip["t"] <= 1.2
 
 
 def test_battery_drained_below_the_limit_fails_with_battery_low(tmp_path):
@@ -104,7 +104,7 @@ def test_pause_mid_edge_then_resume_finishes_and_holds_still(tmp_path):
     assert moved < 1.0, f"moved {moved:.2f} mm while paused"
     events = [e["event"] for r in records for e in r.get("events", [])]
     assert "paused" in events and "resumed" in events and "edge resumed" in events
-    assert summary.time_s >= 10.0 + 20.0  # the pause added its 10 s
+    assert summary.time_s >= 10.0 + 10.0  # the pause added its 10 s to a ~11 s mission
 
 
 def test_quit_ends_with_quit(tmp_path):

@@ -18,7 +18,7 @@ def test_lab_mission_values():
     assert m.start.node == "A" and m.start.heading == 90.0
     assert m.goal.node == "I" and m.goal.heading is None
     assert m.planner == "dijkstra" and m.robot == "sim"
-    assert m.control.speed_mm_s == 200 and m.control.turn_speed_deg_s == 90
+    assert m.control.speed_mm_s == 600 and m.control.turn_speed_deg_s == 180
     assert m.base_dir == LAB.parent
 
 

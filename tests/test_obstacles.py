@@ -98,7 +98,7 @@ def test_ten_by_ten_grid_with_fastest_replans_around_obstacles(tmp_path):
 def test_bumper_policy_replan_backs_off_and_replans(tmp_path):
     # A box appears just in front of the robot; the IR threshold is below the sensors'
     # 40 mm minimum, so only the bumper can tell.
-    box = "{shape: box, center_mm: [0, 800], size_mm: [300, 300], appear_s: 2.5}"
+    box = "{shape: box, center_mm: [0, 800], size_mm: [300, 300], appear_s: 1.0}"
     summary, ex, records, events = run(mission_path("lab_a_to_i"), tmp_path, [
         f"obstacles=[{box}]", "guards.on_collision=replan", "guards.obstacle_m=0.01"])
     assert summary.status == "SUCCESS", summary.reason
@@ -110,7 +110,7 @@ def test_bumper_policy_replan_backs_off_and_replans(tmp_path):
 
 
 def test_bumper_policy_stop_is_the_default(tmp_path):
-    box = "{shape: box, center_mm: [0, 800], size_mm: [300, 300], appear_s: 2.5}"
+    box = "{shape: box, center_mm: [0, 800], size_mm: [300, 300], appear_s: 1.0}"
     summary, ex, records, events = run(mission_path("lab_a_to_i"), tmp_path, [
         f"obstacles=[{box}]", "guards.obstacle_m=0.01"])
     assert summary.status == "FAILURE" and summary.reason == "collision"

@@ -133,7 +133,8 @@ def test_fastest_counts_turns():
 
 def test_fastest_prefers_fewer_turns_over_lab_weights(lab):
     r = plan(lab, "fastest")
-    assert r.route == list("ADGHI") and r.cost == pytest.approx(21)
+    # the time at the mission's speeds: four 1 m edges at 600 mm/s and one 90° turn at 180°/s
+    assert r.route == list("ADGHI") and r.cost == pytest.approx(4 * 1000 / 600 + 90 / 180)
     assert route_motions(lab.grid, r.route, 90.0).turn_quarters() == 1
 
 

@@ -68,10 +68,18 @@ def test_turn_ends_within_3_degrees_on_the_tape(start, goal, heading, turn):
     assert leg.aligned
 
 
-def test_turn_without_tape_ahead_keeps_odometry_turn():
-    legs, _, _ = drive("goal.node=D", "goal.heading=W")   # west of D there is no tape
+def test_turn_without_tape_ahead_aims_at_the_crossing_axis():
+    # west of D there is no tape, but the crossing D–E seen on the way gives the axis
+    legs, _, _ = drive("goal.node=D", "goal.heading=W")
     leg = legs[-1]
-    assert leg.kind == "turn" and leg.ok and leg.aligned is False
+    assert leg.kind == "turn" and leg.ok and leg.aligned is True
+    assert abs(leg.heading_error_deg) <= 3.0
+
+
+def test_turn_without_any_tape_keeps_the_odometry_turn():
+    legs, _, _ = drive("goal.node=D", "goal.heading=W", "control.turn_to_crossing=false")
+    leg = legs[-1]
+    assert leg.kind == "turn" and leg.ok and leg.aligned is None
     assert abs(leg.heading_error_deg) <= 3.0
 
 

@@ -60,7 +60,7 @@ def test_follow_line_drives_the_edge_and_stops_at_the_node(rig):
     assert base.last == (0.0, 0.0, 0.0)
     nav = bb.get(NAV)
     assert nav.node == "D" and nav.edge is None and 0 in nav.done
-    assert max(c[1] for c in base.commands) == pytest.approx(200.0, abs=1.0)
+    assert max(c[1] for c in base.commands) == pytest.approx(ControlConfig().speed_mm_s, abs=1.0)
     obs = bb.get(LINE)  # what the skill acted on is on the blackboard, typed
     assert obs is not None and obs.stamp is not None and not obs.lost
 

@@ -20,6 +20,10 @@ from gridbt.hw.interfaces import Pose
 from gridbt.observation import LineObservation, VisionConfig
 from gridbt.skills.base import LineWatcher, Skill
 
+#: The IR sensors that look ahead (0° and ±40°), and the reading that means "nothing seen".
+FORWARD_SENSORS = (0, 1, 8)
+IR_CLEAR_M = 0.40
+
 
 class LineRun:
     """What the Follow line skills of one straight run share (built by the tree builder).
@@ -49,6 +53,7 @@ class LineRun:
         self.phase_since = 0.0
         self.crawl_to_mm = 0.0
         self.crawl_from_mm = 0.0
+        self.begun_at = -math.inf              # frames exposed before it show something else
         self.crawls = 0
 
     @property
@@ -60,6 +65,7 @@ class LineRun:
         self.progress.start(odom)
         self.follower.reset(odom, now)
         self.follower.hold_heading(odom, now)
+        self.begun_at = now
         self.lost_since = self.lost_at_mm = self.sweep_start = None
         self.phase = None
         self.crawls = 0
@@ -165,6 +171,7 @@ class FollowLine(Skill):
                                      "recovery sweep")
                 return self._sweep(now)
         cmd = run.follower.command(odom, now, progress.remaining_mm(),
+                                   speed_limit_mm_s=self._ir_limit(),
                                    measured_mm_s=self.sensors.velocity.vx)
         self.context.command(cmd.vx, cmd.vy, cmd.omega)
         return Status.RUNNING
@@ -176,11 +183,12 @@ class FollowLine(Skill):
         run = self.run
         stamp = obs.stamp if obs is not None else None
         exposed = run.follower.exposed_at(stamp) if stamp is not None else None
-        run.progress.update(odom, obs, stamp, exposed)
-        if obs is None or stamp is None:
+        early = exposed is not None and exposed < run.begun_at
+        run.progress.update(odom, None if early else obs, stamp, exposed)
+        if obs is None or stamp is None or (exposed is not None and exposed < run.begun_at):
             if run.follower.in_end_zone:
                 run.lost_since = run.lost_at_mm = None
-            return
+            return                  # no new frame, or one taken before the run (in a turn)
         if run.follower.observe(obs, stamp):      # tape in view (both rows, or one)
             if run.lost_since is not None:
                 self.context.event("line found", after_s=round(now - run.lost_since, 2))
@@ -192,6 +200,22 @@ class FollowLine(Skill):
         elif run.lost_since is None:
             run.lost_since, run.lost_at_mm = now, run.progress.travelled_mm
             self.context.event("line lost", reason=obs.reason)
+
+    def _ir_limit(self) -> float | None:
+        """Slow enough to stop short of what the forward IR sensors see: they read up to
+        ~0.4 m, the obstacle guard trips at `guards.obstacle_m`; between the two the speed
+        is the one that brakes (control.decel_mm_s2, less the body's lag) in what is left."""
+        d = self.sensors.distances_m
+        if not d:
+            return None
+        near = min(d[i] for i in FORWARD_SENSORS if i < len(d))
+        if near >= IR_CLEAR_M:
+            return None
+        room = max(0.0, (near - self.guards.obstacle_m) * 1000.0)
+        cfg = self.control
+        lag = cfg.body_lag_s + 0.15       # the lag, and the guard's few readings
+        v = cfg.decel_mm_s2 * (math.sqrt(lag * lag + 2.0 * room / cfg.decel_mm_s2) - lag)
+        return max(cfg.min_speed_mm_s, v)
 
     def _stop(self, odom: Pose, now: float) -> Status:
         """The run's end: zero, wait for the body to come to rest, creep the rest of the way
