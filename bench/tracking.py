@@ -1,25 +1,31 @@
-"""Tracking benchmark: the mission tree on the simulator at 20 mm/s (the original) up to 400.
+"""Tracking benchmark: the mission tree on the simulator, scored against ground truth.
 
-Each scenario is a mission run through the real executive (`gridbt.runner.run_mission`):
-the tree's skills do the per-frame work (every camera frame through `detect_line`, the
-controllers of gridbt.control); a `gridbt.scoring.LegScorer` observer scores every edge
-and turn against the simulator's ground truth. Default camera latency (230 ± 20 ms, 3 %
-spikes to ~480 ms), latency compensation on and off.
+Two tables, both runs of the real executive (`gridbt.runner.run_mission`): the tree's
+skills do the per-frame work (every camera frame through `detect_line`, the controllers
+of gridbt.control); a `gridbt.scoring.LegScorer` observer scores every edge and turn.
 
-Columns: cross-track RMS and max (mm, over every tick on every edge), stop error at the
-end node (mm along the edge, + = past it), turn heading error (deg), completion time
-(clock s, first leg's start to last leg's end), the final error (mm, ground truth: the
-robot at rest to the true goal node; mean and worst over seeds) and the ratio of the run
-at 20 mm/s to this one (> 1 = faster than the original). The scenarios run at the
-simulator's default lab day and on `missions/lab_bad_day.yaml`. Several seeds per cell,
-averaged (max over seeds for the max columns). The last lines give the minimum stable pure-pursuit
-lookahead (Ollero & Heredia with delay) per speed.
+Missions (the default): the lab mission at the defaults and on `lab_bad_day.yaml`, the
+10x10 floor corner to corner (`planner: fastest`, at 600 mm/s), 200 mm tape gaps on every
+edge of the lab route, half the light, a 4x4 grid of 300 mm edges and 2 s of camera
+latency, several seeds each. Columns: runs that succeeded, simulated time (mean and
+worst), cross-track RMS and max (mm, over every tick of every edge), the final error
+(mm, the robot at rest to the true goal node: mean and worst), turn times (s, worst),
+SUCCESS runs more than 50 mm off their goal, and the same figures of the code before the
+motion work (`bench/baseline_honest_done.json`, recorded with `--record` from the
+`honest-done` tag: `GRIDBT_CODE=/path/to/that/checkout python bench/tracking.py --record
+FILE`) with the ratio of the times.
 
-Scenarios and columns are tables (`SCENARIOS`, `COLUMNS`): a new scenario is one entry
-(a mission file and `--set` overrides), a new figure one column over the scored legs.
+Speeds (`--speeds`): one edge and the lab route at 20 mm/s (the original) up to 400, latency
+compensation on and off: cross-track RMS and max, stop error at the end node (mm along the
+edge, + = past it), turn heading error (deg), completion time, the final error and the
+ratio of the run at 20 mm/s to this one (> 1 = faster than the original), then the
+minimum stable pure-pursuit lookahead (Ollero & Heredia with delay) per speed.
 
-Run: `.venv/bin/python bench/tracking.py [--quick] [--seeds N] [--scenario NAME]...
-[--speed MM_S]... [--json]`.
+Scenarios and columns are tables (`MISSIONS`, `SCENARIOS`, `COLUMNS`): a new scenario is
+one entry (a mission file and `--set` overrides), a new figure one column.
+
+Run: `.venv/bin/python bench/tracking.py [--seeds N] [--mission NAME]... [--json]`,
+`... --speeds [--quick] [--scenario NAME]... [--speed MM_S]...`.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -37,7 +44,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+#: the gridbt code to measure (default: this checkout); the missions are this checkout's
+CODE = Path(os.environ.get("GRIDBT_CODE", str(ROOT))).resolve()
+sys.path.insert(0, str(CODE))
 
 from gridbt.control import effective_delay_s, min_stable_lookahead  # noqa: E402
 from gridbt.mission import Mission, load_mission  # noqa: E402
@@ -67,6 +76,112 @@ SCENARIOS: dict[str, Scenario] = {
     "badday": Scenario(BAD_DAY, (), 5, "the lab mission on lab_bad_day.yaml (everything "
                        "turned up)"),
 }
+
+
+GAPS = "sim.faults.tape_gaps=[" + ", ".join(
+    f"{{edge: [{a}, {b}], from_mm: 400, to_mm: 600}}" for a, b in ("AD", "DG", "GH", "HI")) + "]"
+
+
+@dataclass(frozen=True)
+class MissionCase:
+    """A row of the missions table: a mission file, `--set` overrides, seeds."""
+
+    mission: str
+    overrides: tuple[str, ...] = ()
+    seeds: int = 5
+    about: str = ""
+
+
+#: The missions table, in order (mission files relative to the repository).
+MISSIONS: dict[str, MissionCase] = {
+    "lab": MissionCase("missions/lab_a_to_i.yaml", (), 10, "lab A→I at the defaults"),
+    "badday": MissionCase("missions/lab_bad_day.yaml", (), 10, "lab A→I on lab_bad_day.yaml"),
+    "floor10": MissionCase("missions/floor10x10.yaml", ("control.speed_mm_s=600",), 2,
+                           "10x10 floor corner to corner, fastest, both at 600 mm/s"),
+    "gaps": MissionCase("missions/lab_a_to_i.yaml", (GAPS,), 5,
+                        "lab A→I, a 200 mm gap on every edge (400-600 mm along)"),
+    "gaps400": MissionCase("missions/lab_a_to_i.yaml", (GAPS, "control.speed_mm_s=400"), 5,
+                           "the same at 400 mm/s"),
+    "dim": MissionCase("missions/lab_a_to_i.yaml", ("sim.camera.brightness=0.5",), 5,
+                       "lab A→I at half the light"),
+    "small": MissionCase("missions/small_4x4.yaml", (), 5, "4x4 grid, 300 mm edges, A→P"),
+    "latency": MissionCase("missions/lab_a_to_i.yaml", ("sim.camera.latency_ms=2000",), 5,
+                           "lab A→I with 2 s of camera latency"),
+}
+
+
+def mission_runs(case: MissionCase, seeds: int | None = None) -> list[dict]:
+    """Run a missions-table case over its seeds: the figures of each run."""
+    out = []
+    for seed in range(1, (seeds or case.seeds) + 1):
+        mission = load_mission(ROOT / case.mission, [*case.overrides, f"sim.seed={seed}"])
+        scorer = LegScorer()
+        wall = time.perf_counter()
+        summary, _ = run_mission(mission, RunOptions(observers=[scorer]))
+        j = summary.to_json()
+        ct = np.concatenate([np.asarray(leg.cross_track_mm) for leg in scorer.legs
+                             if leg.kind == "edge"] or [np.zeros(0)])
+        out.append({
+            "ok": summary.status == "SUCCESS", "reason": summary.reason,
+            "time_s": summary.time_s, "wall_s": time.perf_counter() - wall,
+            "rms_mm": float(np.sqrt(np.mean(ct ** 2))) if len(ct) else math.nan,
+            "max_mm": float(np.max(np.abs(ct))) if len(ct) else math.nan,
+            "final_mm": j.get("final_error_mm", math.nan),
+            "turn_s": max((leg.duration_s for leg in scorer.legs if leg.kind == "turn"),
+                          default=math.nan),
+            "arrival": j.get("arrival")})
+    return out
+
+
+def mission_row(runs: list[dict]) -> dict:
+    """A missions-table row from its runs."""
+    def col(key: str) -> np.ndarray:
+        return np.array([r[key] for r in runs], dtype=float)
+
+    ok = [r for r in runs if r["ok"]]
+    return {
+        "ok": len(ok), "runs": len(runs),
+        "time_s_mean": float(np.mean(col("time_s"))), "time_s_max": float(np.max(col("time_s"))),
+        "rms_mm": float(np.nanmean(col("rms_mm"))), "max_mm": float(np.nanmax(col("max_mm"))),
+        "final_mm_mean": float(np.nanmean(col("final_mm"))),
+        "final_mm_worst": float(np.nanmax(col("final_mm"))),
+        "turn_s_max": float(np.nanmax(col("turn_s"))) if np.any(np.isfinite(col("turn_s")))
+        else math.nan,
+        "success_off_50mm": sum(1 for r in ok if r["final_mm"] > 50.0),
+        "unconfirmed": sum(1 for r in ok if r["arrival"] == "odometry"),
+        "wall_s": float(np.sum(col("wall_s"))),
+    }
+
+
+def missions_table(names: list[str], seeds: int | None, baseline: dict) -> dict[str, dict]:
+    """Run and print the missions table beside the baseline's figures."""
+    rows = {name: mission_row(mission_runs(MISSIONS[name], seeds)) for name in names}
+    print("tracking bench, missions: the mission tree on the simulator (default lab day unless "
+          "the mission says otherwise); beside: the code before the motion work "
+          f"({baseline.get('code', 'no baseline recorded')})")
+    for name in names:
+        print(f"  {name}: {MISSIONS[name].about} ({MISSIONS[name].seeds} seeds)")
+
+    def f(v: float | None, spec: str) -> str:
+        return format(v, spec) if v is not None and math.isfinite(v) else " " * len(
+            format(0.0, spec))
+
+    head = (f"{'mission':8} {'ok':>5} {'time s':>6} {'max':>6} {'rms mm':>6} {'max mm':>6} "
+            f"{'final':>6} {'worst':>6} {'turn s':>6} {'>50mm':>5} | {'before':>6} "
+            f"{'ok':>5} {'final':>6} {'worst':>6} {'time ×':>6}")
+    print(head)
+    print("-" * len(head))
+    for name, r in rows.items():
+        b = baseline.get("rows", {}).get(name)
+        ratio = r["time_s_mean"] / b["time_s_mean"] if b else None
+        before = (f"{f(b['time_s_mean'], '6.2f')} {b['ok']:>2}/{b['runs']:<2} "
+                  f"{f(b['final_mm_mean'], '6.1f')} {f(b['final_mm_worst'], '6.1f')} "
+                  f"{f(ratio, '6.2f')}") if b else ""
+        print(f"{name:8} {r['ok']:>2}/{r['runs']:<2} {f(r['time_s_mean'], '6.2f')} "
+              f"{f(r['time_s_max'], '6.2f')} {f(r['rms_mm'], '6.2f')} {f(r['max_mm'], '6.1f')} "
+              f"{f(r['final_mm_mean'], '6.1f')} {f(r['final_mm_worst'], '6.1f')} "
+              f"{f(r['turn_s_max'], '6.2f')} {r['success_off_50mm']:>5} | {before}")
+    return rows
 
 
 @dataclass
@@ -213,14 +328,43 @@ def stability(speeds: tuple[float, ...]) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer speeds, one seed")
-    ap.add_argument("--seeds", type=int, default=None, help="seeds per cell (default 3)")
+    ap.add_argument("--speeds", action="store_true",
+                    help="the speed table (one edge and the lab route at 20-400 mm/s)")
+    ap.add_argument("--quick", action="store_true", help="speeds: fewer speeds, one seed")
+    ap.add_argument("--seeds", type=int, default=None,
+                    help="seeds per row (default: the mission's, 3 for the speeds)")
+    ap.add_argument("--mission", action="append", choices=list(MISSIONS),
+                    help="run only these missions (default: all)")
     ap.add_argument("--scenario", action="append", choices=list(SCENARIOS),
-                    help="run only these scenarios (default: all)")
+                    help="speeds: run only these scenarios (default: all)")
     ap.add_argument("--speed", type=float, action="append",
-                    help="run only at these cruise speeds, mm/s (default: 20 to 400)")
+                    help="speeds: run only at these cruise speeds, mm/s (default: 20 to 400)")
+    ap.add_argument("--baseline", default=str(ROOT / "bench" / "baseline_honest_done.json"),
+                    help="figures of the code before (a --record file)")
+    ap.add_argument("--record", help="write the missions table's figures to this file")
     ap.add_argument("--json", action="store_true", help="print the rows as one JSON object")
     args = ap.parse_args(argv)
+    if not args.speeds:
+        base_path = Path(args.baseline)
+        baseline = json.loads(base_path.read_text()) if base_path.is_file() else {}
+        t0 = time.perf_counter()
+        names = args.mission or list(MISSIONS)
+        if args.json:
+            import contextlib
+            import io
+            with contextlib.redirect_stdout(io.StringIO()):
+                rows = missions_table(names, args.seeds, baseline)
+        else:
+            rows = missions_table(names, args.seeds, baseline)
+        total = time.perf_counter() - t0
+        if args.record:
+            Path(args.record).write_text(json.dumps({"code": str(CODE), "rows": rows},
+                                                    indent=1) + "\n")
+        if args.json:
+            print(json.dumps({"rows": rows, "baseline": baseline, "bench_wall_s": total}))
+        else:
+            print(f"\nbench wall time {total:.1f} s")
+        return 0
     speeds = tuple(args.speed) if args.speed else QUICK_SPEEDS if args.quick else SPEEDS
     seeds = args.seeds or (1 if args.quick else 3)
     names = args.scenario or list(SCENARIOS)

@@ -14,7 +14,6 @@ from hypothesis import strategies as st
 from gridbt import schema
 from gridbt.control import (
     ControlConfig,
-    RunProgress,
     EdgeProgress,
     LineFollower,
     OdometryHistory,
@@ -22,7 +21,6 @@ from gridbt.control import (
     age_speed,
     fit_line,
     line_geometry,
-    landing_speed,
     lookahead_warning,
     min_stable_lookahead,
     pure_pursuit_curvature,
