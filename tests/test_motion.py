@@ -157,7 +157,7 @@ def test_turn_aims_at_the_crossing_and_needs_no_stop_to_align():
     assert started["target"] == "crossing"
 
 
-# ----- lost line -----------------------------------------------------------------------------------
+# ----- lost line ---------------------------------------------------------------------------------
 def test_one_row_is_enough_to_track():
     f = LineFollower(ControlConfig())
     f.reset(Pose(), 0.0)
@@ -216,7 +216,7 @@ def test_line_lost_just_before_the_end_zone_of_a_border_edge_is_not_a_failure():
     assert summary.to_json()["final_error_mm"] <= 25.0
 
 
-# ----- the sweeps ----------------------------------------------------------------------------------
+# ----- the sweeps ---------------------------------------------------------------------------------
 def _sweep(mission_file, seeds, *overrides, time_s=None, final_mm=None):
     results = []
     for seed in range(1, seeds + 1):
