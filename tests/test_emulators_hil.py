@@ -78,10 +78,11 @@ def test_lab_mission_reaches_i_through_each_driver(
     pose = rob.bridge.sim.true_pose()
     assert abs(pose.x - 2000) < 150 and abs(pose.y - 2000) < 150  # the robot really is at I
     drives = drive_requests(rob)
-    assert len(drives) > 15 / CYCLE_S[rob.kind] * 0.8  # the adapter drove at its cycle
+    # the adapter drove at its cycle all along the mission
+    assert len(drives) > summary["time_s"] / CYCLE_S[rob.kind] * 0.8
     assert drives[-1][1]  # the last command on the link was zero
     frames = rob.camera.frames_served if rob.camera else rob.rest.frames_served
-    assert frames > 50
+    assert frames > summary["time_s"] / 0.35        # a frame every ~0.23 s all along
     if rob.camera is not None:
         assert any(scheme == "digest" for _, scheme, _ in rob.camera.log)
     text = trace.read_text() + out.out + out.err + caplog.text
