@@ -646,7 +646,9 @@ class Executive:
             ticks=self.ticks,
             final_node=self.nav.node if self.nav.edge is None else None,
             final_heading_deg=None if heading is None else _round(heading, 2),
-            extra={**extra, **self.final_truth},
+            extra={**extra,
+                   "arrival": self.nav.arrival.how if self.nav.arrival is not None else None,
+                   **self.final_truth},
         )
 
     def stop_summary(self) -> list[dict[str, Any]]:

@@ -32,7 +32,6 @@ Mission (Sequence, memory)
 
 from __future__ import annotations
 
-import dataclasses
 import uuid
 
 import py_trees
@@ -50,7 +49,7 @@ from gridbt.plugins import GuardSpec
 from gridbt.routing import RoutePlanner, route_planner
 from gridbt.skills.at_node import NodeActions
 from gridbt.skills.base import RouteStep, Skill
-from gridbt.skills.follow_line import FollowLine
+from gridbt.skills.follow_line import FollowLine, LineRun
 from gridbt.skills.turn import Turn
 
 TURN_WORDS = {"L": "Turn left", "R": "Turn right", "U": "U-turn"}
@@ -59,19 +58,18 @@ TURN_WORDS = {"L": "Turn left", "R": "Turn right", "U": "U-turn"}
 def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
     """One skill per motion, named for what it does ("Follow line A→D", "Turn right at G").
 
-    An edge with a speed limit below `control.speed_mm_s` is followed with its limit as the
-    cruise speed."""
+    An edge followed alone is a run of one edge (its speed limit, an edge rule, applies)."""
     if motion.kind == "S":
         assert motion.edge is not None
         a, b = motion.edge
         edge = mission.grid.edge(a, b)
         assert edge is not None, f"route edge {a}→{b} is not on the grid"
-        control, limit = mission.control, None
-        speed = mission.grid.edge_speed_mm_s(a, b, control.speed_mm_s)
-        if speed < control.speed_mm_s:
-            control, limit = dataclasses.replace(control, speed_mm_s=speed), speed
-        return FollowLine(index, (a, b), edge.length_mm, control, mission.guards,
-                          mission.vision, name=f"Follow line {a}→{b}", speed_limit_mm_s=limit)
+        cruise = mission.control.speed_mm_s
+        speed = mission.grid.edge_speed_mm_s(a, b, cruise)
+        run = LineRun([(a, b)], [edge.length_mm], mission.control, mission.guards,
+                      mission.vision, limits_mm_s=[speed if speed < cruise else None])
+        return FollowLine(index, (a, b), edge.length_mm, mission.control, mission.guards,
+                          mission.vision, name=f"Follow line {a}→{b}", run=run)
     assert motion.node is not None
     return Turn(index, motion.kind, motion.node, motion.heading_after, mission.control,
                 mission.vision, name=f"{TURN_WORDS[motion.kind]} at {motion.node}")
@@ -126,14 +124,44 @@ def build_route(motions: list[Motion], mission: Mission, stop: Stop | None = Non
                 number: int = 0) -> Route:
     """The Route subtree: one skill per motion, in order; after a motion that arrives at a
     node with actions (`behaviours.at_nodes`), a NodeActions step for them; for a stop
-    (number `number`, from 1), a last NodeActions step "Stop at C" with its actions."""
+    (number `number`, from 1), a last NodeActions step "Stop at C" with its actions.
+
+    Consecutive straight edges (no turn, no actions between them) share one `LineRun`:
+    one motion for the controller, which does not stop at the nodes in between; an edge
+    with a speed limit (an edge rule) is driven at most that fast, braking for it ahead.
+    """
     steps: list[py_trees.behaviour.Behaviour] = []
-    for m in motions:
-        steps.append(skill_for(len(steps), m, mission))
-        if m.kind == "S" and m.edge is not None:
-            specs = mission.behaviours.actions_at(m.edge[1])
-            if specs:
-                steps.append(NodeActions(len(steps), m.edge[1], [s.build() for s in specs]))
+    i = 0
+    while i < len(motions):
+        m = motions[i]
+        if m.kind != "S" or m.edge is None:
+            steps.append(skill_for(len(steps), m, mission))
+            i += 1
+            continue
+        group = [m]
+        while (i + len(group) < len(motions) and motions[i + len(group)].kind == "S"
+               and not mission.behaviours.actions_at(group[-1].edge[1])):  # type: ignore[index]
+            group.append(motions[i + len(group)])
+        edges = [g.edge for g in group if g.edge is not None]
+        lengths: list[float] = []
+        limits: list[float | None] = []
+        cruise = mission.control.speed_mm_s
+        for a, b in edges:
+            edge = mission.grid.edge(a, b)
+            assert edge is not None, f"route edge {a}→{b} is not on the grid"
+            lengths.append(edge.length_mm)
+            speed = mission.grid.edge_speed_mm_s(a, b, cruise)
+            limits.append(speed if speed < cruise else None)
+        run = LineRun(edges, lengths, mission.control, mission.guards, mission.vision,
+                      limits_mm_s=limits)
+        for k, (a, b) in enumerate(edges):
+            steps.append(FollowLine(len(steps), (a, b), lengths[k], mission.control,
+                                    mission.guards, mission.vision,
+                                    name=f"Follow line {a}→{b}", run=run, k=k))
+        specs = mission.behaviours.actions_at(edges[-1][1])
+        if specs:
+            steps.append(NodeActions(len(steps), edges[-1][1], [s.build() for s in specs]))
+        i += len(group)
     if stop is not None:
         steps.append(NodeActions(len(steps), stop.node, stop_actions(stop, number),
                                  name=f"Stop at {stop.node}"))
@@ -189,14 +217,15 @@ class MissionTree:
         self.route_legs: list[int] = []
         self.route_motions: list[list[str]] = []
         self.current = 0
+        tolerance = 2.0 * mission.control.arrive_tolerance_mm
         if not mission.stops:
             first = motions or (leg_motions[0] if leg_motions else [])
             leg = Leg(self, 0, None, planner or route_planner(mission), first)
             self.legs = [leg]
+            at_goal = AtNode(mission.goal.node, mission.goal.heading, tolerance_mm=tolerance)
             self.root: py_trees.behaviour.Behaviour = Sequence(
-                "Mission", memory=True, children=[PlanRoute(leg.planner, leg.install),
-                                                  leg.guarded, AtNode(mission.goal.node,
-                                                                 mission.goal.heading)])
+                "Mission", memory=True,
+                children=[PlanRoute(leg.planner, leg.install), leg.guarded, at_goal])
             return
         self.legs = []
         visits = []
@@ -207,7 +236,8 @@ class MissionTree:
             self.legs.append(leg)
             visits.append(Sequence(f"Visit {stop.node}", memory=True, children=[
                 PlanRoute(leg.planner, leg.install, name=f"Plan route to {stop.node}", leg=i),
-                leg.guarded, AtNode(stop.node, stop.heading, name=f"At {stop.node}?")]))
+                leg.guarded, AtNode(stop.node, stop.heading, name=f"At {stop.node}?",
+                                    tolerance_mm=tolerance)]))
         self.root = Sequence("Mission", memory=True, children=visits)
 
     @property

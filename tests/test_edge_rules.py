@@ -145,6 +145,10 @@ def test_every_planner_honours_closed_edges_and_penalties(case):
             assert math.isclose(r.cost, nx.path_weight(g, r.route, "weight")), name
 
 
+#: The pace these tests reckon times with (the defaults may change): 200 mm/s, 90°/s.
+LAB_PACE = ControlConfig(speed_mm_s=200.0, turn_speed_deg_s=90.0)
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(ruled_grids(), st.sampled_from([0.0, 90.0, 180.0, 270.0]))
 def test_fastest_times_each_edge_at_its_speed_limit(case, h0):
@@ -161,7 +165,7 @@ def test_fastest_times_each_edge_at_its_speed_limit(case, h0):
         sg.add_edge((a, k), (b, k), weight=d["time"])
     dist = nx.single_source_dijkstra_path_length(sg, (s, int(h0 // 90)))
     best = min((dist[(t, k)] for k in range(4) if (t, k) in dist), default=math.inf)
-    r = plan_from(grid, "fastest", s, h0, t, None, ControlConfig(speed_mm_s=200.0))
+    r = plan_from(grid, "fastest", s, h0, t, None, LAB_PACE)
     assert r.ok == math.isfinite(best)
     if r.ok:
         assert math.isclose(r.cost, best)
@@ -169,16 +173,17 @@ def test_fastest_times_each_edge_at_its_speed_limit(case, h0):
 
 
 def test_fastest_avoids_a_slow_edge_only_when_a_detour_is_quicker():
-    # A facing N to G: A→D→G is 2 m. At 100 mm/s on D→G: 5 + 10 = 15 s; a detour (A D E
-    # H G or A B E H G) takes 4 × 5 s + 3 quarter turns = 23 s. At 20 mm/s D→G takes 50 s.
+    # At 200 mm/s and 90°/s, A facing N to G: A→D→G is 2 m. At 100 mm/s on D→G: 5 + 10 =
+    # 15 s; a detour (A D E H G or A B E H G) takes 4 × 5 s + 3 quarter turns = 23 s. At
+    # 20 mm/s D→G takes 50 s.
     detours = (list("ABEHG"), list("ADEHG"))
     for limit, routes, cost in ((100, [list("ADG")], 15.0), (20, detours, 23.0)):
         grid = layout(f"edge_rules: [{{edge: [D, G], both: true, speed_limit_mm_s: {limit}}}]")
-        r = plan_from(grid, "fastest", "A", 90.0, "G")
+        r = plan_from(grid, "fastest", "A", 90.0, "G", control=LAB_PACE)
         assert r.route in routes and r.cost == pytest.approx(cost), limit
     # the same limit as Nav2's percentage of control.speed_mm_s (200): 10 % = 20 mm/s
     grid = layout("edge_rules: [{edge: [D, G], both: true, speed_limit_pct: 10}]")
-    assert plan_from(grid, "fastest", "A", 90.0, "G").route in detours
+    assert plan_from(grid, "fastest", "A", 90.0, "G", control=LAB_PACE).route in detours
     # dijkstra goes by weight, not time: the slow edge stays on its route
     assert plan_from(grid, "dijkstra", "A", 90.0, "G").route == list("ADG")
 

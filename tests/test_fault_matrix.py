@@ -164,24 +164,26 @@ class Fault:
     marks: tuple[Any, ...] = field(default_factory=tuple)
 
 
-BOX_ON_AD = "{shape: box, center_mm: [0, 600], size_mm: [500, 1200], appear_s: 3.0}"
-BOX_AT_I = "{shape: box, center_mm: [2000, 2000], size_mm: [700, 700], appear_s: 25.5}"
+BOX_ON_AD = "{shape: box, center_mm: [0, 600], size_mm: [500, 1200], appear_s: 1.0}"
+BOX_AT_I = "{shape: box, center_mm: [2000, 2000], size_mm: [700, 700], appear_s: 11.2}"
 FAULTS = [
     Fault("bumper (collision)", "collision", (f"sim.obstacles=[{BOX_ON_AD}]",)),
     Fault("battery low", "battery low", ("sim.battery.drop_at_s=5", "sim.battery.drop_to_v=21")),
     Fault("battery just below the limit, noisy", "battery low",
           ("sim.battery.full_v=22.4", "sim.battery.noise_v=0.1")),
     Fault("battery low during the final turn at the goal", "battery low",
-          (*AT_GOAL, "sim.battery.drop_at_s=23.2")),
+          (*AT_GOAL, "sim.battery.drop_at_s=9.5")),
     Fault("start = goal with a heading, battery low from the start", "battery low",
-          ("goal={node: A, heading: S}", "sim.battery.full_v=21")),
+          ("goal={node: A, heading: S}", "sim.battery.full_v=21",
+           "guards.battery_debounce_s=0.3")),
     Fault("collision during the final turn at the goal", "collision",
           (*AT_GOAL, f"sim.obstacles=[{BOX_AT_I}]"), marks=(pytest.mark.slow,)),
     Fault("quit during the final turn at the goal", "quit", AT_GOAL,
-          inject=observers(OperatorScript([(25.5, "quit")])), marks=(pytest.mark.slow,)),
+          inject=observers(OperatorScript([(11.2, "quit")])), marks=(pytest.mark.slow,)),
     Fault("covered camera", "line lost", ("sim.faults.camera_covered=[[4, 100]]",)),
     Fault("lost line (tape missing)", "line lost",
-          ("sim.faults.tape_gaps=[{edge: [A, D], from_mm: 300, to_mm: 1000}]",)),
+          ("sim.faults.tape_gaps=[{edge: [A, D], from_mm: 300, to_mm: 1000}, "
+           "{edge: [D, G], from_mm: 0, to_mm: 1000}]",)),
     Fault("obstacle, way round it", "", mission=mission_path("lab_obstacle_dg"), code=0,
           marks=(pytest.mark.slow,)),
     Fault("obstacle, no way round", "no route", mission=mission_path("lab_boxed_in")),
@@ -288,6 +290,8 @@ def test_fault_ends_named_stopped_and_traced(fault: Fault, tmp_path: Path,
     assert end["status"] == summary["status"] and end.get("reason") == summary["reason"]
     assert end["setpoint"] == [0.0, 0.0, 0.0]
     assert end["t"] == summary["time_s"]
+    if "during the final turn" in fault.name:  # the row's times hold for today's motion
+        assert (records[-2]["active"] or "").startswith("Turn right at I"), records[-2]
 
 
 def test_the_stop_comes_before_the_end_record_and_every_running_skill_is_terminated(
@@ -314,12 +318,23 @@ def test_the_stop_comes_before_the_end_record_and_every_running_skill_is_termina
     assert events == ["failure"]
 
 
+def test_start_at_the_goal_with_a_heading_is_a_success_once_turned(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        sims: list[Simulator]) -> None:
+    """The same mission without the fault: a route of one turn arrives by turning."""
+    fault = Fault("", "", ("goal={node: A, heading: S}",), code=0)
+    code, summary, records, _ = run_fault(fault, tmp_path, monkeypatch, capsys)
+    assert code == 0 and summary["status"] == "SUCCESS" and summary["motions"] == ["U"]
+    assert abs(summary["final_heading_deg"] - 270) < 5 and records[-1]["status"] == "SUCCESS"
+
+
 def test_a_guard_at_the_goal_is_never_a_success_for_the_summary_or_the_trace(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
         sims: list[Simulator]) -> None:
     """start = goal with a heading: the route is one turn; a battery low from the start
     ends it before the turn is done; `At goal A?` asks for the heading too."""
-    fault = Fault("", "battery low", ("goal={node: A, heading: S}", "sim.battery.full_v=21"))
+    fault = Fault("", "battery low", ("goal={node: A, heading: S}", "sim.battery.full_v=21",
+                                      "guards.battery_debounce_s=0.3"))
     code, summary, records, _ = run_fault(fault, tmp_path, monkeypatch, capsys)
     assert code == 1 and summary["status"] == "FAILURE" and summary["reason"] == "battery low"
     assert summary["final_heading_deg"] is not None and abs(summary["final_heading_deg"] - 270) > 5

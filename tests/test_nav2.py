@@ -126,8 +126,10 @@ def test_the_imported_graph_plans_and_runs_like_the_lab_grid(tmp_path, capsys):
     src = write_json(tmp_path / "lab.geojson", nav2_graph())
     assert main(["grid", "import", src, "-o", str(tmp_path / "lab.yaml")]) == 0
     capsys.readouterr()
+    # Nav2's speed_limit is a percentage of the cruise speed: 50 % of 200 mm/s on n6→n7
     (tmp_path / "m.yaml").write_text("name: nav2\ngrid: lab.yaml\n"
-                                     "start: {node: n0, heading: N}\ngoal: {node: n8}\n")
+                                     "start: {node: n0, heading: N}\ngoal: {node: n8}\n"
+                                     "control: {speed_mm_s: 200}\n")
     assert main(["plan", str(tmp_path / "m.yaml"), "--json"]) == 0
     nav2 = json.loads(capsys.readouterr().out)
     assert main(["plan", str(MISSIONS / "lab_a_to_i.yaml"), "--json"]) == 0

@@ -181,11 +181,11 @@ def test_plan_with_another_planner_orders_the_stops_for_it(tmp_path, capsys):
 def test_three_stop_lab_mission_succeeds_in_the_simulator(tmp_path):
     screens: list[str] = []
 
-    def screen_at_20s(ex: Executive) -> None:
-        if not screens and ex.context.clock.now() - ex.start_time >= 20.0:
+    def screen_on_the_way_to_g(ex: Executive) -> None:
+        if not screens and ex.nav.edge == ("F", "I"):
             screens.append(screen_text(ex, 120, 40))
 
-    summary, ex, records, events = run(THREE, tmp_path, observers=[screen_at_20s])
+    summary, ex, records, events = run(THREE, tmp_path, observers=[screen_on_the_way_to_g])
     assert summary.status == "SUCCESS", summary.reason
     assert summary.final_node == "A" and summary.route == list("ABCFIHGDA")
     stops = summary.to_json()["stops"]
@@ -216,7 +216,7 @@ def test_three_stop_lab_mission_succeeds_in_the_simulator(tmp_path):
         "C", "F", "G", 1)
     turning = next(r["progress"] for r in records if r["active"] == "Turn left at I")
     assert (turning["last_node"], turning["next_node"], turning["edge"]) == ("I", "H", None)
-    # the live display at 20 s: on the way from C to G
+    # the live display on F→I: on the way from C to G
     screen = screens[0]
     assert "stops 1 done, 2 left (to G)" in screen and "next " in screen
     assert "Visit G" in screen and "Plan route to G  C F I H G" in screen

@@ -104,20 +104,35 @@ class Paused(Condition):
 
 
 class AtNode(Condition):
-    """At goal I? — the route has brought the robot to the goal node (and, when the goal has
-    a heading, the final turn has brought it to face that way)."""
+    """At goal I? — the robot has arrived at the goal node: the route brought it there, the
+    final turn (when the goal has a heading) made it face that way, and it came to rest
+    within `tolerance_mm` of the node by its own estimate (placed by the node's crossing, or
+    reckoned on odometry: `nav.arrival`). A robot that never moved (start = goal) is there."""
 
-    def __init__(self, node: str, heading: float | None = None, name: str | None = None) -> None:
+    def __init__(self, node: str, heading: float | None = None, name: str | None = None,
+                 tolerance_mm: float = 25.0) -> None:
         super().__init__(name or f"At goal {node}?")
         self.node = node
         self.heading = heading
+        self.tolerance_mm = tolerance_mm
         self.bb = self.attach_blackboard_client(name=self.name)
         self.bb.register_key(NAV, access=Access.READ)
 
     def check(self) -> bool:
         nav = self.bb.get(NAV)
         if nav.node != self.node or nav.edge is not None:
+            self.feedback_message = "not at the node"
             return False
-        if self.heading is None:
-            return True
-        return abs((nav.heading - self.heading + 180.0) % 360.0 - 180.0) < 1e-6
+        if self.heading is not None and \
+                abs((nav.heading - self.heading + 180.0) % 360.0 - 180.0) >= 1e-6:
+            self.feedback_message = "not facing the goal's heading"
+            return False
+        arrival = nav.arrival
+        if arrival is None:  # no edge driven: only turns on the start node, or nothing
+            self.feedback_message = "never left it" if nav.last_node is None else "no arrival"
+            return nav.last_node is None
+        ok = (arrival.node == self.node and arrival.at_rest
+              and abs(arrival.residual_mm) <= self.tolerance_mm)
+        self.feedback_message = (f"arrived ({arrival.how}, {arrival.residual_mm:+.0f} mm)"
+                                 if ok else f"stopped {arrival.residual_mm:+.0f} mm off")
+        return ok
