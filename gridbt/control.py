@@ -546,11 +546,12 @@ class EdgeProgress:
         self.crossings = []
 
     def resume(self, odom_pose: Pose) -> None:
-        """Continue after a pause from `odom_pose`, keeping the distance already done."""
+        """Continue after a pause from `odom_pose`, keeping the distance already done
+        (including what the body coasted while it stopped, which no update saw)."""
         if self._anchor is None:
             self.start(odom_pose)
             return
-        self._done_before = self.travelled_mm
+        self._done_before = self.travelled_mm = self._s(odom_pose)
         self._anchor = Pose(odom_pose.x, odom_pose.y, self._anchor.phi_deg)
 
     def _s(self, pose: Pose) -> float:
@@ -648,6 +649,8 @@ class TurnController:
         if self.phase == "idle":
             self.start(odom_pose, now)
             return
+        if self._last_phi is not None:  # what the body turned while it stopped counts too
+            self._turned += wrap_deg(odom_pose.phi_deg - self._last_phi)
         self._last_phi = odom_pose.phi_deg
         self._last_now = now
         self._w = 0.0

@@ -33,6 +33,7 @@ class FollowLine(Skill):
         self._started = False
         self._lost_since: float | None = None
         self._sweep_start: float | None = None
+        self._interrupted_at: float | None = None
 
     def start(self) -> None:
         odom = self.sensors.odometry
@@ -41,13 +42,25 @@ class FollowLine(Skill):
             self._started = True
             self.progress.start(odom)
             self.context.event("edge started", edge=list(self.edge))
+            self.follower.reset(odom, now)
+            self._lost_since = None
+            self._sweep_start = None
         else:
+            # resume from where the robot stands (a pause, an obstacle that cleared): the
+            # distance done, the relocalised end, the tracked line (held on odometry, so it
+            # is still where the tape is) and the end-zone state stay; only the speeds start
+            # from rest. A loss or a sweep in progress goes on where it was, the time
+            # interrupted not counted.
             self.progress.resume(odom)
             self.context.event("edge resumed", edge=list(self.edge),
                                remaining_mm=round(self.progress.remaining_mm, 1))
-        self.follower.reset(odom, now)
-        self._lost_since = None
-        self._sweep_start = None
+            self.follower.reset(odom, now, keep_line=True)
+            away = 0.0 if self._interrupted_at is None else max(0.0, now - self._interrupted_at)
+            if self._lost_since is not None:
+                self._lost_since += away
+            if self._sweep_start is not None:
+                self._sweep_start += away
+        self._interrupted_at = None
         nav = self.nav
         nav.edge = self.edge
         nav.last_node = self.edge[0]
@@ -114,5 +127,6 @@ class FollowLine(Skill):
 
     def interrupted(self, new_status: Status) -> None:
         self.context.stop()
+        self._interrupted_at = self.context.clock.now()
         if self._started:
             self.nav.edge_travelled_mm = self.progress.travelled_mm
