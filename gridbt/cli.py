@@ -148,9 +148,13 @@ def _add_plan(sub: Any) -> None:
 # ----- gridbt run / gridbt dot --------------------------------------------------------
 def cmd_run(args: argparse.Namespace) -> int:
     """Run a mission on the simulator or the robot; exit 0 on SUCCESS, 1 on FAILURE."""
+    from gridbt.behaviours.context import Operator
+    from gridbt.ctl import ControlServer, check_path
+    from gridbt.keys import KEYS_HELP, KeyReader
     from gridbt.mission import load_mission
-    from gridbt.runner import RunOptions, run_mission
+    from gridbt.runner import RunOptions, check_route, run_mission
 
+    # every output and input is checked before anything is opened or moves
     for flag, path, suffixes in (("--trace", args.trace, ("jsonl", "json", "txt")),
                                  ("--plot", args.plot, PLOT_SUFFIXES),
                                  ("--dot", args.dot, DOT_SUFFIXES)):
@@ -158,35 +162,50 @@ def cmd_run(args: argparse.Namespace) -> int:
             check_output(flag, path, suffixes, devices=flag == "--trace")
     if args.dot:
         _check_graphviz("--dot", args.dot)
+    if args.control:
+        check_path(args.control)
     mission = load_mission(args.mission, args.set)
-    options = RunOptions(trace=args.trace, plot=args.plot, realtime=args.realtime)
+    with _about(mission):
+        check_route(mission)
+    operator = Operator()
+    options = RunOptions(trace=args.trace, plot=args.plot, realtime=args.realtime,
+                         operator=operator)
+    control = ControlServer(operator, args.control)
     recorder = None
-    if args.mcap or args.foxglove:
-        from gridbt.recording import open_recorder
-
-        recorder = open_recorder(args.mcap, args.foxglove)  # checked before anything moves
-        options.observers.append(recorder)
+    keys = KeyReader(operator)
     live = None
-    keys = None
-    if not args.json and sys.stdout.isatty() and not args.no_display:
-        from gridbt.behaviours.context import Operator
-        from gridbt.display import KeyReader, LiveDisplay
-
-        options.operator = Operator()
-        live = LiveDisplay()
-        keys = KeyReader(options.operator)
-        options.observers.append(live)
     try:
+        control.open()
+        if args.mcap or args.foxglove:
+            from gridbt.recording import open_recorder
+
+            recorder = open_recorder(args.mcap, args.foxglove)
+            options.observers.append(recorder)
+        options.observers.append(control)
+        options.first_record["control"] = control.path
+        ctl = f"gridbt ctl {control.path}"
+        # said once the robot is open, just before the first tick
+        options.notes.append(f"keys: {KEYS_HELP}; or {ctl} pause|resume|quit|status"
+                             if keys.available else
+                             f"keys are off (stdin is not a terminal); to pause, resume or "
+                             f"stop: {ctl} pause|resume|quit, or Ctrl-C / kill -TERM "
+                             f"{os.getpid()}")
+        if not args.json and sys.stdout.isatty() and not args.no_display:
+            from gridbt.display import LiveDisplay
+
+            live = LiveDisplay()
+            options.observers.append(live)
+        control.start()
+        keys.start()
         with _about(mission):
-            if live is not None and keys is not None:
-                keys.start()
+            if live is not None:
                 with live:
                     summary, ex = run_mission(mission, options)
             else:
                 summary, ex = run_mission(mission, options)
     finally:
-        if keys is not None:
-            keys.close()
+        keys.close()
+        control.close()
         if recorder is not None:
             recorder.close()
     if args.dot:
@@ -194,8 +213,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(summary.to_json())
     elif summary.status == "SUCCESS":
+        how = (f"({' '.join(summary.motions)})" if not summary.replans else
+               f"({summary.replans} re-plan{'s' if summary.replans > 1 else ''})")
         print(f"sequence finished, robot at destination {summary.final_node}: "
-              f"route {' '.join(summary.route)} ({' '.join(summary.motions)}) in "
+              f"route {' '.join(summary.driven_route)} {how} in "
               f"{summary.time_s:.1f} s, {summary.distance_mm:.0f} mm"
               + (f", cross-track rms {summary.cross_track_rms_mm:.1f} mm"
                  f" max {summary.cross_track_max_mm:.1f} mm"
@@ -220,6 +241,9 @@ def _add_run(sub: Any) -> None:
     p.add_argument("--mcap", metavar="FILE.mcap", help="record the run for Foxglove (MCAP)")
     p.add_argument("--foxglove", metavar="[HOST:]PORT",
                    help="serve the run live to Foxglove (WebSocket; host 127.0.0.1 by default)")
+    p.add_argument("--control", metavar="PATH",
+                   help="listen for gridbt ctl on this Unix socket (default: one in a private "
+                        "temporary folder, printed at start)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     p.set_defaults(func=cmd_run)
 
@@ -848,6 +872,33 @@ def _imwrite(path: str, image: Any) -> bool:
         return False
 
 
+# ----- gridbt ctl -------------------------------------------------------------------------
+def cmd_ctl(args: argparse.Namespace) -> int:
+    """Pause, resume, quit or ask a running `gridbt run` through its control socket."""
+    from gridbt.ctl import describe_status, request
+
+    reply = request(args.socket, args.command)
+    if args.json:
+        emit_json(reply)
+    elif not reply.get("ok"):
+        print(f"gridbt: ctl: the run refused: {reply.get('error')}", file=sys.stderr)
+    elif args.command == "status":
+        print(describe_status(reply))
+    else:
+        print({"pause": "paused", "resume": "resumed", "quit": "quit asked for"}[args.command])
+    return EXIT_OK if reply.get("ok") else EXIT_FAILED
+
+
+def _add_ctl(sub: Any) -> None:
+    from gridbt.ctl import COMMANDS as CTL_COMMANDS
+
+    p = sub.add_parser("ctl", help="pause, resume, quit or ask a running mission (its socket)")
+    p.add_argument("socket", metavar="SOCKET", help="the path `gridbt run` printed at start")
+    p.add_argument("command", choices=CTL_COMMANDS)
+    p.add_argument("--json", action="store_true", help="print the answer as one JSON object")
+    p.set_defaults(func=cmd_ctl)
+
+
 def _add_vision(sub: Any) -> None:
     p = sub.add_parser("vision", help="detect the tape in an image file (BMP, JPEG, PNG)")
     p.add_argument("image")
@@ -858,8 +909,8 @@ def _add_vision(sub: Any) -> None:
 
 
 #: Each entry adds one sub-command to the parser.
-COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_run, _add_replay, _add_dot, _add_hw,
-                                         _add_calib, _add_vision]
+COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_run, _add_ctl, _add_replay, _add_dot,
+                                         _add_hw, _add_calib, _add_vision]
 
 
 def build_parser() -> argparse.ArgumentParser:

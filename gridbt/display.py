@@ -7,16 +7,12 @@ line) when rows are short; the route sketch goes beside the tree when the termin
 wide, below it when there is room, and is left out otherwise. A motion finished before a
 pause stays shown as done (py_trees resets the interrupted branch to INVALID).
 
-Also reads operator keys from the terminal: space or `p` pauses/resumes, `q` quits.
+The operator keys are read by `gridbt.keys.KeyReader` (display or not).
 """
 
 from __future__ import annotations
 
-import os
 import re
-import select
-import sys
-import threading
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -27,11 +23,13 @@ from py_trees.common import Status
 from rich.live import Live
 from rich.text import Text
 
-from gridbt.behaviours.context import Operator
 from gridbt.grid import Grid
+from gridbt.keys import KeyReader
 
 if TYPE_CHECKING:
     from gridbt.executive import Executive
+
+__all__ = ["KeyReader", "LiveDisplay", "render_screen", "screen_text", "tree_lines"]
 
 #: Terminal size used when the real one cannot be read.
 DEFAULT_SIZE = (80, 24)
@@ -493,52 +491,6 @@ def screen_text(ex: Executive, width: int, height: int,
     """The screen as plain text, lines right-stripped (tests and golden files)."""
     plain = render_screen(ex, width, height, memory).plain
     return "\n".join(line.rstrip() for line in plain.split("\n"))
-
-
-class KeyReader:
-    """Reads single keys from a terminal in a background thread and drives the Operator."""
-
-    def __init__(self, operator: Operator, stream: Any = None) -> None:
-        self.operator = operator
-        self.stream = stream or sys.stdin
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._saved: list[Any] | None = None
-
-    def start(self) -> None:
-        if not self.stream.isatty():
-            return
-        import termios
-        import tty
-
-        fd = self.stream.fileno()
-        self._saved = termios.tcgetattr(fd)
-        tty.setcbreak(fd)
-        self._thread = threading.Thread(target=self._loop, name="keys", daemon=True)
-        self._thread.start()
-
-    def _loop(self) -> None:
-        fd = self.stream.fileno()
-        while not self._stop.is_set():
-            ready, _, _ = select.select([fd], [], [], 0.1)
-            if ready:
-                self.handle(os.read(fd, 1).decode(errors="ignore"))
-
-    def handle(self, key: str) -> None:
-        """Apply one key: space or p toggles pause, q quits."""
-        if key in (" ", "p", "P"):
-            self.operator.toggle()
-        elif key in ("q", "Q"):
-            self.operator.quit()
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=1.0)
-        if self._saved is not None:
-            import termios
-
-            termios.tcsetattr(self.stream.fileno(), termios.TCSADRAIN, self._saved)
 
 
 class LiveDisplay:

@@ -17,6 +17,7 @@ the live display) — ends it the same way, in this order:
 
 from __future__ import annotations
 
+import collections
 import json
 import math
 import traceback
@@ -71,7 +72,8 @@ class Summary:
 
     status: str
     reason: str | None
-    route: list[str]
+    route: list[str]          # the last plan (after re-plans, from where it was made)
+    driven_route: list[str]   # every node reached, in order, from the start
     motions: list[str]
     time_s: float
     distance_mm: float
@@ -159,6 +161,12 @@ class Executive:
         self.finished = False
         self._trace_failed = False
         self._recorded_events: list[dict[str, Any]] | None = None
+        #: every node reached, in order (the start first)
+        self.driven_route: list[str] = [mission.start.node]
+        #: events from other threads (the control channel), taken into the next tick
+        self.inbox: collections.deque[dict[str, Any]] = collections.deque()
+        #: keys added to the trace's first record (the control socket's path)
+        self.first_info: dict[str, Any] = {}
         self.bb = py_trees.blackboard.Client(name="Executive")
         for key in RUN_KEYS:
             self.bb.register_key(key, access=py_trees.common.Access.WRITE)
@@ -199,6 +207,12 @@ class Executive:
             self._safe_stop()
         return self.summary()
 
+    def post_event(self, kind: str, **data: Any) -> None:
+        """Record an event from another thread (the control channel): it goes into the
+        next tick's record, stamped with the mission time it was posted at."""
+        t = round(self.context.clock.now() - self.start_time, 4)
+        self.inbox.append({"event": kind, "t": t, **data})
+
     def request_end(self, reason: str, detail: str | None = None) -> None:
         """End the mission at the next tick with `reason` (what a signal handler calls)."""
         if self.end_request is None:
@@ -209,6 +223,8 @@ class Executive:
         if self.finished:
             return self.status
         self.context.events = []
+        while self.inbox:
+            self.context.events.append(self.inbox.popleft())
         try:
             self._sense()
             self.tree.tick()
@@ -320,6 +336,8 @@ class Executive:
             self._measure()
         except Exception as exc:  # noqa: BLE001 - a measurement that cannot be taken
             self._end_here(*self._error(exc, "measuring"))
+        if self.nav.node != self.driven_route[-1]:
+            self.driven_route.append(self.nav.node)
         self._record()
         ended = self.status != Status.RUNNING
         if ended:
@@ -495,6 +513,7 @@ class Executive:
         rec.update(self.tree_trace.keys(self.tree.root))
         if self.ticks == 1:
             rec["map"] = map_info(self.mission, "truth" if self.truth is not None else "odometry")
+            rec.update(self.first_info)
         return rec
 
     # ----- summary ---------------------------------------------------------------------
@@ -515,6 +534,7 @@ class Executive:
             status="SUCCESS" if ok else "FAILURE",
             reason=None if ok else (self.outcome.reason or "failed"),
             route=list(plan.route) if plan is not None else [],
+            driven_route=list(self.driven_route),
             motions=[m.kind for m in motions],
             time_s=_round(self.context.clock.now() - self.start_time, 3),
             distance_mm=_round(distance, 1),

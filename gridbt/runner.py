@@ -18,12 +18,20 @@ from typing import IO, Any
 
 from gridbt.behaviours.context import Operator
 from gridbt.compose import make_simulator, open_robot
-from gridbt.executive import Executive, Interrupted, Observer, Summary, open_trace
+from gridbt.executive import (
+    Executive,
+    Interrupted,
+    Observer,
+    OperatorScript,
+    Summary,
+    open_trace,
+)
 from gridbt.mission import Mission
 from gridbt.routing import plan_route
 from gridbt.tree import build_tree
 
-__all__ = ["RunOptions", "make_simulator", "open_robot", "run_mission", "signals_end"]
+__all__ = ["RunOptions", "check_route", "make_simulator", "open_robot", "run_mission",
+           "signals_end"]
 
 
 @contextlib.contextmanager
@@ -80,15 +88,23 @@ class RunOptions:
     realtime: bool = False
     observers: list[Observer] = field(default_factory=list)
     operator: Operator | None = None
+    #: keys added to the trace's first record (the control socket's path)
+    first_record: dict[str, Any] = field(default_factory=dict)
+    #: lines printed (stderr, after the robot's warnings) once the robot is open
+    notes: list[str] = field(default_factory=list)
+
+
+def check_route(mission: Mission) -> None:
+    """Bad input in the route (a diagonal edge, a heading off the compass) is an InputError
+    (exit 2) before anything moves; an unreachable goal is the tree's to report."""
+    plan_route(mission, mission.start.node, mission.start.heading, ties=False)
 
 
 def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Summary, Executive]:
     """Run a mission to its end; the robot is closed (and stopped) whatever happens."""
     options = options or RunOptions()
     operator = options.operator or Operator()
-    # bad input in the route (a diagonal edge, a heading off the compass) is exit 2 before
-    # anything moves; an unreachable goal is the tree's to report
-    plan_route(mission, mission.start.node, mission.start.heading, ties=False)
+    check_route(mission)
     trace = open_trace(options.trace)
     try:
         robot = open_robot(mission, operator, realtime=options.realtime)
@@ -97,6 +113,8 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
         raise
     for warning in robot.warnings:
         print(f"gridbt: warning: {warning}", file=sys.stderr)
+    for note in options.notes:
+        print(f"gridbt: {note}", file=sys.stderr, flush=True)
     closed = False
 
     def close() -> None:
@@ -113,8 +131,12 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
 
     try:
         tree = build_tree(mission)
+        observers = list(options.observers)
+        if mission.robot == "sim" and mission.sim.operator_script:
+            observers.insert(0, OperatorScript(list(mission.sim.operator_script)))
         ex = Executive(mission, tree, robot.context, trace=trace, truth=robot.truth,
-                       tape_node=robot.tape_node, observers=options.observers)
+                       tape_node=robot.tape_node, observers=observers)
+        ex.first_info.update(options.first_record)
         with signals_end(operator, ex):
             summary = ex.run()
             close()

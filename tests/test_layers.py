@@ -30,8 +30,8 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.replay")),
     (2, ("gridbt.mission", "gridbt.routing", "gridbt.plugins")),
     (3, ("gridbt.behaviours", "gridbt.skills")),
-    (4, ("gridbt.tree", "gridbt.executive", "gridbt.scoring", "gridbt.display")),
-    (5, ("gridbt.compose", "gridbt.runner", "gridbt.recording", "gridbt.testing")),
+    (4, ("gridbt.tree", "gridbt.executive", "gridbt.scoring", "gridbt.display", "gridbt.keys")),
+    (5, ("gridbt.compose", "gridbt.runner", "gridbt.recording", "gridbt.testing", "gridbt.ctl")),
     (6, ("gridbt.cli", "gridbt.__main__", "gridbt.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.

@@ -237,3 +237,10 @@ class SimConfig:
         "true start pose minus nominal: forward mm, left mm, heading deg", (0.0, 0.0, 0.0))
     floor: FloorSpec = field(default_factory=FloorSpec,
                              metadata={"doc": "look of the floor, tape and lamps (gridbt.render)"})
+    operator_script: list[tuple[float, Literal["pause", "resume", "quit"]]] = doc(
+        "operator commands at mission times, [[t_s, pause|resume|quit], …] (tests, demos)", [])
+
+    def __post_init__(self) -> None:
+        for i, (t, _) in enumerate(self.operator_script):
+            if not (math.isfinite(t) and t >= 0):
+                raise ConfigError(f"operator_script[{i}][0]", f"must be at least 0 (got {t:g})")
