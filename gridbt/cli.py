@@ -89,6 +89,10 @@ def check_output(flag: str, path: str, suffixes: tuple[str, ...],
                 raise InputError(f"{flag} {path}: not writable")
             return
     folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise InputError(f"{flag} {path}: is a folder, expected a file name")
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise InputError(f"{flag} {path}: exists and is not writable")
     if not os.path.isdir(folder):
         raise InputError(f"{flag} {path}: folder {os.path.dirname(path) or '.'} does not exist")
     if not os.access(folder, os.W_OK):

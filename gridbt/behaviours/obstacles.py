@@ -55,6 +55,9 @@ from gridbt.routing import RoutePlanner
 from gridbt.skills.base import LineWatcher
 
 FORWARD_SENSORS = (8, 0, 1)  # at -40°, 0°, +40° from forward
+FORWARD_ANGLES_DEG = (-40.0, 0.0, 40.0)
+#: an obstacle nearer than this to the robot's path (beyond its body) is in the way, mm
+PATH_CLEARANCE_MM = 30.0
 
 
 @dataclass
@@ -84,7 +87,9 @@ class ObstacleAhead(RobotBehaviour):
     Each sensor's reading is the median of its last 2·`debounce`−1 readings: the guard
     trips once `debounce` of them are near (a clean approach trips on the `debounce`-th
     near reading), and noise around the threshold cannot hold it off as it would a run
-    of consecutive near readings."""
+    of consecutive near readings. A reading counts when the point it measures (along the
+    sensor's axis, at -40°, 0° or +40°) lies within the robot's radius and
+    `PATH_CLEARANCE_MM` of its way to the end node."""
 
     def __init__(self, grid: Grid, obstacle_m: float, debounce: int, sensor_radius_mm: float,
                  name: str = "Obstacle ahead?") -> None:
@@ -101,29 +106,42 @@ class ObstacleAhead(RobotBehaviour):
         for key in (SENSORS, NAV, OBSTACLE):
             self.bb.register_key(key, access=Access.READ)
 
-    def nearest_m(self) -> float:
-        """Median-filtered distance of the nearest forward sensor, m."""
+    def filtered_m(self) -> tuple[float, ...]:
+        """Take this tick's forward readings in; each sensor's median of its window, m."""
         s: SensorFrame = self.bb.get(SENSORS)
         self._window.append(tuple(s.distances_m[i] for i in FORWARD_SENSORS))
-        per_sensor = zip(*self._window, strict=True)
-        return min(sorted(vals)[len(vals) // 2] for vals in per_sensor)
+        return tuple(sorted(vals)[len(vals) // 2] for vals in zip(*self._window, strict=True))
+
+    def nearest_m(self) -> float:
+        """Median-filtered distance of the nearest forward sensor, m."""
+        return min(self.filtered_m())
 
     def update(self) -> Status:
+        dists = self.filtered_m()  # every tick, so the window is fresh once a latch ends
         state: ObstacleState | None = self.bb.get(OBSTACLE)
         if state is not None:
             return Status.SUCCESS if state.source == "ir" else Status.FAILURE
-        nearest = self.nearest_m()
         nav: NavState = self.bb.get(NAV)
-        if nav.edge is None or nearest >= self.obstacle_m:
+        if nav.edge is None:
             return Status.FAILURE
-        # only what lies on the edge being followed counts; beyond its end node it is on
-        # another edge, which is judged when (and if) the route follows that one
-        ahead_mm = nearest * 1000.0 + self.sensor_radius_mm
+        # only what lies on the robot's way to the end node counts: a sensor's reading is
+        # a point along its axis; beside the tape, or beyond the end node (on another edge,
+        # judged when and if the route follows that one), it is not in the way
         edge = self.grid.edge(*nav.edge)
-        length = edge.length_mm if edge is not None else math.inf
-        if nav.edge_travelled_mm + ahead_mm > length + self.sensor_radius_mm:
+        remaining = (edge.length_mm if edge is not None else math.inf) - nav.edge_travelled_mm
+        ahead = []
+        for d, angle in zip(dists, FORWARD_ANGLES_DEG, strict=True):
+            if d >= self.obstacle_m:
+                continue
+            r = d * 1000.0 + self.sensor_radius_mm
+            forward = r * math.cos(math.radians(angle))
+            side = abs(r * math.sin(math.radians(angle)))
+            off = side if forward <= remaining else math.hypot(forward - remaining, side)
+            if off <= self.sensor_radius_mm + PATH_CLEARANCE_MM:
+                ahead.append(forward)
+        if not ahead:
             return Status.FAILURE
-        self.feedback_message = f"{ahead_mm:.0f} mm ahead"
+        self.feedback_message = f"{min(ahead):.0f} mm ahead"
         return Status.SUCCESS
 
 
