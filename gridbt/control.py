@@ -515,6 +515,11 @@ def speed_factor(config: ControlConfig, heading_deg: float, offset_mm: float) ->
 
 
 # ----- edge progress -------------------------------------------------------------------------
+#: After a pause, what the body coasted while it stopped counts up to these (more is taken
+#: as odometry re-zeroed during the pause): along the edge, beside it, and in a turn.
+COAST_MAX_MM, COAST_SIDE_MM, COAST_MAX_DEG = 150.0, 50.0, 45.0
+
+
 class EdgeProgress:
     """Distance along an edge from odometry, re-localised by the crossing tape near its end.
 
@@ -534,6 +539,7 @@ class EdgeProgress:
         self.end_mm = float(length_mm)
         self.crossings: list[float] = []
         self._anchor: Pose | None = None
+        self._last_pose: Pose | None = None
         self._done_before = 0.0
         self.travelled_mm = 0.0
 
@@ -544,15 +550,27 @@ class EdgeProgress:
         self.travelled_mm = 0.0
         self.end_mm = self.length_mm
         self.crossings = []
+        self._last_pose = odom_pose
 
     def resume(self, odom_pose: Pose) -> None:
-        """Continue after a pause from `odom_pose`, keeping the distance already done
-        (including what the body coasted while it stopped, which no update saw)."""
+        """Continue after a pause from `odom_pose`, keeping the distance already done. What
+        the body coasted while it stopped (no update saw it) counts when it is a coast:
+        forward along the edge, at most COAST_MAX_MM, nearly straight; a bigger jump is
+        odometry re-zeroed during the pause, not distance driven."""
         if self._anchor is None:
             self.start(odom_pose)
             return
-        self._done_before = self.travelled_mm = self._s(odom_pose)
+        last = self._last_pose
+        if last is not None:
+            h = math.radians(self._anchor.phi_deg)
+            dx, dy = odom_pose.x - last.x, odom_pose.y - last.y
+            along = dx * math.cos(h) + dy * math.sin(h)
+            side = -dx * math.sin(h) + dy * math.cos(h)
+            if 0.0 <= along <= COAST_MAX_MM and abs(side) <= COAST_SIDE_MM:
+                self.travelled_mm += along
+        self._done_before = self.travelled_mm
         self._anchor = Pose(odom_pose.x, odom_pose.y, self._anchor.phi_deg)
+        self._last_pose = odom_pose
 
     def _s(self, pose: Pose) -> float:
         a = self._anchor
@@ -572,6 +590,7 @@ class EdgeProgress:
             self.start(odom_pose)
         cfg = self.config
         self.travelled_mm = self._s(odom_pose)
+        self._last_pose = odom_pose
         crossing = observation_crossing_mm(obs)
         if crossing is not None:
             then = odom_pose
@@ -650,7 +669,9 @@ class TurnController:
             self.start(odom_pose, now)
             return
         if self._last_phi is not None:  # what the body turned while it stopped counts too
-            self._turned += wrap_deg(odom_pose.phi_deg - self._last_phi)
+            coast = wrap_deg(odom_pose.phi_deg - self._last_phi)
+            if abs(coast) <= COAST_MAX_DEG:  # more is odometry re-zeroed, not a coast
+                self._turned += coast
         self._last_phi = odom_pose.phi_deg
         self._last_now = now
         self._w = 0.0

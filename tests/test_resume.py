@@ -224,3 +224,26 @@ def test_the_summary_says_which_nodes_were_driven() -> None:
     assert s.route == ["D", "E", "F", "I"]
     assert s.driven_route == ["A", "D", "E", "F", "I"]
     assert s.to_json()["driven_route"] == ["A", "D", "E", "F", "I"]
+
+
+def test_the_coast_while_stopping_counts_a_jump_does_not() -> None:
+    """No update sees what the body coasts after a pause stops it; resume counts it (a
+    forward coast of at most 150 mm, a turn's of at most 45°), and takes a bigger jump
+    for odometry re-zeroed."""
+    from gridbt.control import ControlConfig, EdgeProgress, TurnController
+    from gridbt.hw.interfaces import Pose
+
+    p = EdgeProgress(1000.0)
+    p.start(Pose(0, 0, 90))
+    p.update(Pose(0, 300, 90))
+    p.resume(Pose(1, 330, 90))  # coasted 30 mm before standing still
+    assert p.update(Pose(1, 330, 90))[0] == pytest.approx(670.0)
+    p.resume(Pose(400, 900, 90))  # re-zeroed: not driven
+    assert p.update(Pose(400, 950, 90))[0] == pytest.approx(620.0)
+    turn = TurnController(90.0, ControlConfig(align_after_turn=False))
+    turn.start(Pose(0, 0, 90), 0.0)
+    turn.command(Pose(0, 0, 120), 0.5)
+    turn.resume(Pose(0, 0, 124), 3.0)  # coasted 4°
+    assert turn.remaining_deg == pytest.approx(90 - 34)
+    turn.resume(Pose(0, 0, 250), 5.0)  # odometry re-zeroed
+    assert turn.remaining_deg == pytest.approx(90 - 34)
