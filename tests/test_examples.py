@@ -88,7 +88,9 @@ def test_the_example_mission_from_the_command_line_outside_the_repo(outside):
     assert p.returncode == 0 and "MarkVisit" in p.stdout and "Battery below 23 V?" in p.stdout
     p = gridbt("run", "examples/mylab.yaml", "--set", "sim.battery.full_v=22.8")
     assert p.returncode == 1 and "battery below 23 V" in p.stderr
-    assert p.stderr.count("\n") == 1
+    # one line says why (the other, at the start, that the keys are off without a terminal)
+    lines = [ln for ln in p.stderr.splitlines() if not ln.startswith("gridbt: keys")]
+    assert len(lines) == 1 and lines[0].startswith("gridbt: mission failed: battery below")
 
 
 def test_the_guide_shows_the_example_code_as_it_is():
