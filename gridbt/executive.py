@@ -162,7 +162,7 @@ class Executive:
         self._trace_failed = False
         self._recorded_events: list[dict[str, Any]] | None = None
         #: every node reached, in order (the start first)
-        self.driven_route: list[str] = [mission.start.node]
+        self.nodes_reached: list[str] = [mission.start.node]
         #: events from other threads (the control channel), taken into the next tick
         self.inbox: collections.deque[dict[str, Any]] = collections.deque()
         #: keys added to the trace's first record (the control socket's path)
@@ -336,8 +336,8 @@ class Executive:
             self._measure()
         except Exception as exc:  # noqa: BLE001 - a measurement that cannot be taken
             self._end_here(*self._error(exc, "measuring"))
-        if self.nav.node != self.driven_route[-1]:
-            self.driven_route.append(self.nav.node)
+        if self.nav.node != self.nodes_reached[-1]:
+            self.nodes_reached.append(self.nav.node)
         self._record()
         ended = self.status != Status.RUNNING
         if ended:
@@ -534,7 +534,7 @@ class Executive:
             status="SUCCESS" if ok else "FAILURE",
             reason=None if ok else (self.outcome.reason or "failed"),
             route=list(plan.route) if plan is not None else [],
-            driven_route=list(self.driven_route),
+            driven_route=list(self.nodes_reached),
             motions=[m.kind for m in motions],
             time_s=_round(self.context.clock.now() - self.start_time, 3),
             distance_mm=_round(distance, 1),
