@@ -746,6 +746,11 @@ def speed_factor(config: ControlConfig, heading_deg: float, offset_mm: float) ->
 
 
 # ----- progress along a run ------------------------------------------------------------------
+#: After a pause, what the body coasted while it stopped counts up to these (more is taken
+#: as odometry re-zeroed during the pause): along the run, beside it, and in a turn.
+COAST_MAX_MM, COAST_SIDE_MM, COAST_MAX_DEG = 150.0, 50.0, 45.0
+
+
 class RunProgress:
     """Distance along a straight run of one or more edges (one motion for the controller)
     from odometry, re-localised at every node of the run by its crossing tape.
@@ -776,6 +781,7 @@ class RunProgress:
         self.sightings: list[list[tuple[float, float]]] = [[] for _ in lengths_mm]
         self.crossing_headings: list[list[float]] = [[] for _ in lengths_mm]
         self._anchor: Pose | None = None
+        self._last_pose: Pose | None = None
         self._done_before = 0.0
         self.travelled_mm = 0.0
 
@@ -791,14 +797,27 @@ class RunProgress:
         self.nodes_mm = list(self.nominal_mm)
         self.sightings = [[] for _ in self.nominal_mm]
         self.crossing_headings = [[] for _ in self.nominal_mm]
+        self._last_pose = odom_pose
 
     def resume(self, odom_pose: Pose) -> None:
-        """Continue after a pause from `odom_pose`, keeping the distance already done."""
+        """Continue after a pause from `odom_pose`, keeping the distance already done. What
+        the body coasted while it stopped (no update saw it) counts when it is a coast:
+        forward along the edge, at most COAST_MAX_MM, nearly straight; a bigger jump is
+        odometry re-zeroed during the pause, not distance driven."""
         if self._anchor is None:
             self.start(odom_pose)
             return
+        last = self._last_pose
+        if last is not None:
+            h = math.radians(self._anchor.phi_deg)
+            dx, dy = odom_pose.x - last.x, odom_pose.y - last.y
+            along = dx * math.cos(h) + dy * math.sin(h)
+            side = -dx * math.sin(h) + dy * math.cos(h)
+            if 0.0 <= along <= COAST_MAX_MM and abs(side) <= COAST_SIDE_MM:
+                self.travelled_mm += along
         self._done_before = self.travelled_mm
         self._anchor = Pose(odom_pose.x, odom_pose.y, self._anchor.phi_deg)
+        self._last_pose = odom_pose
 
     def along(self, pose: Pose) -> float:
         """The along-run coordinate of a pose, mm."""
@@ -836,6 +855,7 @@ class RunProgress:
             self.start(odom_pose)
         cfg = self.config
         self.travelled_mm = self.along(odom_pose)
+        self._last_pose = odom_pose
         crossing = observation_crossing_mm(obs)
         if crossing is None:
             return
@@ -989,6 +1009,10 @@ class TurnController:
         if self.phase == "idle":
             self.start(odom_pose, now)
             return
+        if self._last_phi is not None:  # what the body turned while it stopped counts too
+            coast = wrap_deg(odom_pose.phi_deg - self._last_phi)
+            if abs(coast) <= COAST_MAX_DEG:  # more is odometry re-zeroed, not a coast
+                self._turned += coast
         self._last_phi = odom_pose.phi_deg
         self._last_now = now
         self._w = 0.0

@@ -58,6 +58,7 @@ class LineRun:
         self.crawl_from_mm = 0.0
         self.begun_at = -math.inf              # frames exposed before it show something else
         self.crawls = 0
+        self.interrupted_at: float | None = None  # clock time a pause or a guard stopped it
 
     @property
     def last(self) -> int:
@@ -74,13 +75,20 @@ class LineRun:
         self.crawls = 0
 
     def resume(self, odom: Pose, now: float) -> None:
-        """Continue from rest after a pause or a guard: keep the line and the progress."""
+        """Continue from rest after a pause or a guard, from where the robot stands: the
+        progress (what the body coasted while it stopped counts), the tracked line (held on
+        odometry, so still where the tape is) and the end-zone state stay; only the speeds
+        start from rest. A loss or a sweep in progress goes on where it was, the time the
+        run was interrupted not counted (so a pause neither hides nor prolongs a loss)."""
         self.progress.resume(odom)
         self.follower.reset(odom, now, keep_line=True)
         self.moving = False
-        self.sweep_start = None
+        away = 0.0 if self.interrupted_at is None else max(0.0, now - self.interrupted_at)
+        self.interrupted_at = None
         if self.lost_since is not None:
-            self.lost_since, self.lost_at_mm = now, self.progress.travelled_mm
+            self.lost_since += away
+        if self.sweep_start is not None:
+            self.sweep_start += away
         if self.phase == "crawl":
             self.phase = "settle"
         self.phase_since = now
@@ -320,6 +328,7 @@ class FollowLine(Skill):
         self.context.stop()
         self.run.moving = False
         self.run.follower.halt()
+        self.run.interrupted_at = self.context.clock.now()
         if self._started:
             self.nav.edge_travelled_mm = (self.run.progress.travelled_mm
                                           - self.run.progress.start_of(self.k))
