@@ -288,7 +288,7 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     x1 = int((stats[arms, cv2.CC_STAT_LEFT] + stats[arms, cv2.CC_STAT_WIDTH]).max())
     lut = np.zeros(len(stats), np.bool_)
     lut[arms] = True
-    arm = lut[labels[y0 - c0:y1 - c0, x0:x1]]
+    arm = lut[np.asarray(labels[y0 - c0:y1 - c0, x0:x1], np.intp)]   # (OpenCV's stubs type labels loosely)
     blocks = []
     for band in plan.bands:
         r0, r1 = max(band.lo // f, y0), min((band.hi - 1) // f + 1, y1)
@@ -352,7 +352,8 @@ def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: 
     if crossing is not None:
         cross_px = (crossing[0], crossing[1])
         if crossing[2] is not None and len(crossing[2]) >= 3:
-            cross_mm, cross_deg = _crossing_distance(crossing[2], None if lost else points_mm)
+            cross_mm, cross_deg = _crossing_distance(crossing[2], None if lost else points_mm,
+                                                     cfg.tape_width_mm)
     return LineObservation(points_px, points_mm, heading, offset, crossing is not None,
                            cross_mm, quality, lost, reason, thr, cross_px, runs, stamp,
                            cross_deg)
@@ -408,13 +409,27 @@ def _glared_side(rows: np.ndarray, s0: int, e0: int) -> int:
     return 0
 
 
-def _crossing_distance(pts: np.ndarray, line: tuple | None) -> tuple[float, float]:
+#: A crossing's direction is taken when its visible floor patch is at least this many tape
+#: widths long (a square patch, cut by the image border, has no direction to speak of).
+MIN_CROSSING_LENGTH = 3.0
+
+
+def _crossing_distance(pts: np.ndarray, line: tuple | None,
+                       tape_mm: float) -> tuple[float, float | None]:
     """Forward distance where the crossing's centre line meets the followed line, and the
-    crossing's direction (deg, −90..90, robot frame)."""
+    crossing's direction (deg, −90..90, robot frame).
+
+    The direction is the principal axis of the crossing's floor points; a crossing cut by
+    the image's bottom edge to a patch hardly longer than the tape is wide (a corner's arm
+    seen from ~200 mm) has no reliable axis: then no direction, and the distance is the
+    patch's own (its centre, the tape running across)."""
     c = pts.mean(axis=0)
     d = pts - c
     sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
     ang = 0.5 * math.atan2(2.0 * sxy, sxx - syy)       # principal axis: the crossing's direction
+    along = d @ np.array([math.cos(ang), math.sin(ang)])
+    if float(along.max() - along.min()) < MIN_CROSSING_LENGTH * tape_mm:
+        return float(c[0]), None
     deg = math.degrees(ang)
     if line is None:
         return float(c[0]), deg

@@ -164,8 +164,9 @@ def test_an_obstacle_that_clears_before_each_node_resumes_without_a_re_plan() ->
         assert s.status == "SUCCESS", (case, s.reason)
         assert s.replans == 0 and s.driven_route == base.driven_route, (case, s.driven_route)
         assert s.extra["contacts"] == 0, case
-        stopped = {"obstacle", "line lost"} & set(events(ex))  # the IR guard or the camera
-        assert stopped, (case, "the robot never had to stop")
+        # the IR guard or the camera stopped it, or the IR slow-down held it back
+        held = {"obstacle", "line lost"} & set(events(ex)) or s.time_s > base.time_s + 1.0
+        assert held, (case, "the robot never had to wait for it")
 
 
 def test_a_pause_near_g_on_d_g_resumes() -> None:
