@@ -126,7 +126,12 @@ def _as_nobody(path: str) -> subprocess.CompletedProcess[str]:
             f"    s.connect({path!r})\n"
             "except OSError as e:\n"
             "    print(json.dumps({'connect': type(e).__name__})); sys.exit()\n"
-            "s.sendall(b'{\"cmd\": \"quit\"}\\n')\n"
+            # the server may refuse (answer and close) before the request is sent: then
+            # sending fails, and the answer already queued is still there to read
+            "try:\n"
+            "    s.sendall(b'{\"cmd\": \"quit\"}\\n')\n"
+            "except OSError:\n"
+            "    pass\n"
             "print(s.recv(4096).decode().strip())\n")
     # the system's python: another user may not enter this virtualenv's folders
     return subprocess.run([SYSTEM_PYTHON, "-c", code], capture_output=True, text=True,
