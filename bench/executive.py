@@ -39,7 +39,14 @@ def bare_tree_tick_ms(shape: py_trees.behaviour.Behaviour, n: int = 2000) -> flo
     """Median tick of a tree with the same shape made of trivial py_trees behaviours."""
     def clone(node):
         if isinstance(node, py_trees.composites.Composite):
-            copy = type(node)(node.name, memory=getattr(node, "memory", False))
+            # the plain py_trees composite of the same kind (gridbt's own, e.g. Route, add
+            # checks on their children that the trivial copies would not pass)
+            kind = next(k for k in (py_trees.composites.Sequence, py_trees.composites.Selector,
+                                    py_trees.composites.Parallel) if isinstance(node, k))
+            if kind is py_trees.composites.Parallel:
+                copy = kind(node.name, policy=node.policy)
+            else:
+                copy = kind(node.name, memory=getattr(node, "memory", False))
             copy.add_children([clone(c) for c in node.children])
             return copy
         return py_trees.behaviours.Running(node.name) if node.name.startswith(("Follow", "Turn")) \

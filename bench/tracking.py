@@ -11,9 +11,9 @@ latency, several seeds each. Columns: runs that succeeded, simulated time (mean 
 worst), cross-track RMS and max (mm, over every tick of every edge), the final error
 (mm, the robot at rest to the true goal node: mean and worst), turn times (s, worst),
 SUCCESS runs more than 50 mm off their goal, and the same figures of the code before the
-motion work (`bench/baseline_honest_done.json`, recorded with `--record` from the
-`honest-done` tag: `GRIDBT_CODE=/path/to/that/checkout python bench/tracking.py --record
-FILE`) with the ratio of the times.
+motion work (`bench/baseline_honest_done.json`, recorded with `--record` from commit
+a0e466c, the simulator work before the motion work: `GRIDBT_CODE=/path/to/that/checkout
+python bench/tracking.py --record FILE`) with the ratio of the times.
 
 Speeds (`--speeds`): one edge and the lab route at 20 mm/s (the original) up to 400, latency
 compensation on and off: cross-track RMS and max, stop error at the end node (mm along the

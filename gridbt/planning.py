@@ -120,17 +120,23 @@ def _tie_paths(
     seen: set[tuple[int, ...]] = set()
     memo: dict[int, tuple[int, ...]] = {}
 
-    def tight(v: int) -> Iterator[int]:
+    def tight(v: int, depth: int) -> Iterator[int]:
         opts = memo.get(v)
         if opts is None:
             dv = dist(v)
             tol = _tol(dv)
             opts = memo[v] = tuple(sorted(u for u, w in preds(v)
                                           if abs(dist(u) + w - dv) <= tol))
+        if len(opts) > 1:
+            # the first choice turns with the depth, so the first walk zigzags: its tight
+            # alternatives lie a few steps from the source, not hundreds (on a lattice, a
+            # walk down one column and along one row branches only where it turned)
+            k = depth % len(opts)
+            opts = opts[k:] + opts[:k]
         return iter(opts)
 
     for target in targets:
-        path, options = [target], [tight(target)]
+        path, options = [target], [tight(target, 0)]
         while path:
             if path[-1] == source:
                 if node_of is None:
@@ -156,7 +162,7 @@ def _tie_paths(
                 options.pop()
                 continue
             path.append(u)
-            options.append(iter(()) if u == source else tight(u))
+            options.append(iter(()) if u == source else tight(u, len(path)))
     return found, False
 
 

@@ -288,7 +288,8 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     x1 = int((stats[arms, cv2.CC_STAT_LEFT] + stats[arms, cv2.CC_STAT_WIDTH]).max())
     lut = np.zeros(len(stats), np.bool_)
     lut[arms] = True
-    arm = lut[np.asarray(labels[y0 - c0:y1 - c0, x0:x1], np.intp)]   # (OpenCV's stubs type labels loosely)
+    # (as intp: OpenCV's stubs type the label image loosely)
+    arm = lut[np.asarray(labels[y0 - c0:y1 - c0, x0:x1], np.intp)]
     blocks = []
     for band in plan.bands:
         r0, r1 = max(band.lo // f, y0), min((band.hi - 1) // f + 1, y1)
