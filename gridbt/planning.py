@@ -201,6 +201,34 @@ def _quarters(a_deg: float | None, b_deg: float) -> float:
     return abs((b_deg - a_deg + 180.0) % 360.0 - 180.0) / 90.0
 
 
+def _tight_graph(
+    targets: list[int],
+    dist: Callable[[int], float],
+    preds: Callable[[int], list[tuple[int, float]]],
+) -> tuple[dict[int, list[int]], dict[int, list[int]]]:
+    """The tight in-edges (dist[u] + w == dist[v], relative REL_EPS) that lead back from
+    `targets`, as in-lists and out-lists per node (both sorted): exactly the edges of
+    optimal routes to the targets."""
+    into: dict[int, list[int]] = {}
+    stack, queued = list(targets), set(targets)
+    while stack:
+        v = stack.pop()
+        dv = dist(v)
+        tol = _tol(dv)
+        ins = sorted(u for u, w in preds(v) if abs(dist(u) + w - dv) <= tol)
+        into[v] = ins
+        fresh = [u for u in ins if u not in queued]
+        queued.update(fresh)
+        stack.extend(fresh)
+    out: dict[int, list[int]] = {v: [] for v in into}
+    for v, ins in into.items():
+        for u in ins:
+            out[u].append(v)
+    for v in out:
+        out[v].sort()
+    return into, out
+
+
 def _fewest_turns(
     grid: Grid,
     s: int,
@@ -220,25 +248,9 @@ def _fewest_turns(
     grid corner to corner; with random weights optimal routes are nearly unique.
     """
     h = _heading_of(grid)
-    into: dict[int, list[int]] = {}
-    stack, queued = [t], {t}
-    while stack:
-        v = stack.pop()
-        dv = dist(v)
-        tol = _tol(dv)
-        ins = sorted(u for u, w in preds(v) if abs(dist(u) + w - dv) <= tol)
-        into[v] = ins
-        fresh = [u for u in ins if u not in queued]
-        queued.update(fresh)
-        stack.extend(fresh)
+    into, out = _tight_graph([t], dist, preds)
     if s not in into:
         return None
-    out: dict[int, list[int]] = {v: [] for v in into}
-    for v, ins in into.items():
-        for u in ins:
-            out[u].append(v)
-    for v in out:
-        out[v].sort()
     togo: dict[tuple[int, int], float] = {}
     for v in sorted(into, key=dist, reverse=True):  # the goal side first
         for u in into[v]:
@@ -958,23 +970,9 @@ def _fewest_turns_states(
     same node is one quarter turn. Returns the node route with the fewest quarter turns,
     the lowest next node first on a tie; None when the labels do not form such a graph.
     """
-    into: dict[int, list[int]] = {}
-    stack, queued = list(targets), set(targets)
-    while stack:
-        v = stack.pop()
-        dv = dist(v)
-        tol = _tol(dv)
-        ins = sorted(u for u, w in preds(v) if abs(dist(u) + w - dv) <= tol)
-        into[v] = ins
-        fresh = [u for u in ins if u not in queued]
-        queued.update(fresh)
-        stack.extend(fresh)
+    into, out = _tight_graph(list(targets), dist, preds)
     if src not in into:
         return None
-    out: dict[int, list[int]] = {v: [] for v in into}
-    for v, ins in into.items():
-        for u in ins:
-            out[u].append(v)
     togo: dict[int, float] = {}
     for v in sorted(into, key=dist, reverse=True):
         options = [float(u // 4 == v // 4) + togo[u] for u in out[v] if u in togo]
