@@ -109,6 +109,26 @@ def test_a_dying_exchange_thread_is_latched(base: tuple[object, object],
         b.set_velocity(10.0, 0.0, 0.0)  # type: ignore[attr-defined]
 
 
+def test_silence_ends_the_rest_poll_but_not_the_board_exchange(
+        base: tuple[object, object]) -> None:
+    """After a silence latch the board links keep sending zero requests (their thread goes
+    on); the REST poll thread ends (the robot stops by itself without posts)."""
+    b, emu = base
+    try:
+        emu.silent = True  # type: ignore[attr-defined]
+        assert wait_for(lambda: b._error is not None)  # type: ignore[attr-defined]
+        with pytest.raises(BaseError, match="500 ms"):
+            b.read()  # type: ignore[attr-defined]
+        thread = b._thread  # type: ignore[attr-defined]
+        if isinstance(b, RestBase):
+            assert wait_for(lambda: not thread.is_alive())
+        else:
+            time.sleep(5 * b.cycle_s + 0.1)  # type: ignore[attr-defined]
+            assert thread.is_alive()
+    finally:
+        emu.silent = False  # type: ignore[attr-defined]
+
+
 def test_a_stalled_exchange_is_an_error_not_a_stale_reading(
         base: tuple[object, object], monkeypatch: pytest.MonkeyPatch) -> None:
     b, _ = base
