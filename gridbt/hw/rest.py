@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import json
 import math
-import threading
 import time
 from typing import Any
 
@@ -43,7 +42,7 @@ from gridbt.hw.images import (
     read_whole,
 )
 from gridbt.hw.interfaces import Clock, Frame, Pose, SensorFrame, Velocity, WallClock
-from gridbt.hw.liveness import stale_reading
+from gridbt.hw.liveness import BackgroundLink
 from gridbt.hw.setpoints import checked_rpm, checked_velocity
 from gridbt.hw.vapix import short_reason
 from gridbt.kinematics import (
@@ -82,8 +81,16 @@ def _finite_numbers(value: Any, n: int, path: str) -> list[float]:
     return [float(v) for v in value[:n]]
 
 
-class RestBase:
-    """A `Base` on a Robotino 4: set-points posted and sensors polled off the tick thread."""
+class RestBase(BackgroundLink):
+    """A `Base` on a Robotino 4: set-points posted and sensors polled off the tick thread.
+
+    The thread, `read()`, `stop()` and `close()` are BackgroundLink's; this class is the
+    poll and the REST endpoints.
+    """
+
+    _activity = "poll"
+    # latched silence ends the poll thread (the robot stops by itself without posts)
+    _stop_when_silent = True
 
     def __init__(
         self,
@@ -103,50 +110,36 @@ class RestBase:
         if ir_units not in ("volts", "metres"):
             raise BaseError(f"ir_units must be volts or metres, got {ir_units!r}")
         self.url = url.rstrip("/")
-        self.cycle_s = cycle_ms / 1000.0
-        self.power_period_s = power_period_ms / 1000.0
+        cycle_s, silent_s = cycle_ms / 1000.0, silent_ms / 1000.0
         self.timeout_s = timeout_ms / 1000.0
+        # max_age_s: silence plus two cycles plus one request timeout (a poll can be that late)
+        super().__init__(cycle_s=cycle_s, silent_s=silent_s,
+                         max_age_s=silent_s + 2 * cycle_s + self.timeout_s,
+                         first_wait_s=silent_s + 4 * self.timeout_s + 0.5,
+                         join_timeout_s=2.0 + 6 * self.timeout_s, clock=clock)
+        self.power_period_s = power_period_ms / 1000.0
         self.watchdog_s = watchdog_ms / 1000.0
-        self.silent_s = silent_ms / 1000.0
-        #: a reading older than this is an error (the thread latches silence before then)
-        self.max_age_s = self.silent_s + 2 * self.cycle_s + self.timeout_s
         self.ir_units = ir_units
         self.sid = sid
-        self.clock: Clock = clock or WallClock()
         self.geometry = geometry
         self._start_pose = start_pose or Pose()
         self._session = requests.Session()
         self._session.headers["User-Agent"] = "gridbt-rest"
-        self._lock = threading.Lock()
-        self._wake = threading.Event()
-        self._stopping = threading.Event()
-        self._first = threading.Event()
         self._set: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._set_at = -1e9
-        self._error: BaseError | None = None
-        self._frame: SensorFrame | None = None
         self._odom0: tuple[float, float, float] | None = None
         self._odom_last: tuple[float, float, float] | None = None
         self._wheel_ticks = [0.0, 0.0, 0.0]
         self._battery: tuple[float, float, bool] | None = None
         self._power_at = -1e9
-        self._last_ok = 0.0
         self._last_problem = "no answer yet"
         self.polls_ok = 0
         self.polls_failed = 0
         #: the last raw body of each endpoint (what `hw check --raw` prints)
         self.raw: dict[str, str] = {}
         self.versions: dict[str, str] = {}
-        self._closed = False
-        self._thread: threading.Thread | None = None
         self._read_versions()
-        self._last_ok = self.clock.now()
-        self._thread = threading.Thread(target=self._run, name=f"rest {self.url}", daemon=True)
-        self._thread.start()
-        if not self._first.wait(self.silent_s + 4 * self.timeout_s + 0.5) or self._frame is None:
-            err = self._error
-            self.close()
-            raise err or BaseError(self._silent_message())
+        self._start(f"rest {self.url}")
 
     @property
     def link(self) -> str:
@@ -203,20 +196,6 @@ class RestBase:
             self.versions[path.rsplit("/", 1)[-1]] = resp.text.strip()[:200]
 
     # -- Base protocol --
-    def read(self) -> SensorFrame:
-        """The newest sensor frame (never blocks); raises the latched BaseError, and a
-        BaseError when the newest reading is older than `max_age_s` (the poll stalled) or
-        the poll thread is gone."""
-        with self._lock:
-            if self._error is None and self._frame is not None:
-                self._error = stale_reading(f"robot at {self.url}",
-                                            self.clock.now() - self._frame.stamp,
-                                            self.max_age_s, self._thread, self._closed, "poll")
-            if self._error is not None:
-                raise self._error
-            assert self._frame is not None
-            return self._frame
-
     def set_velocity(self, vx: float, vy: float, omega: float) -> None:
         """Command a robot velocity (mm/s, deg/s); must be refreshed within the watchdog.
         A non-finite or out-of-range value raises BaseError and changes nothing."""
@@ -232,45 +211,22 @@ class RestBase:
         rpm = checked_rpm(self.link, rpm0, rpm1, rpm2)
         self.set_velocity(*robot_velocity(*rpm, geom=self.geometry))
 
-    def stop(self) -> None:
-        """Zero velocity now: the next post (at once) asks for zero."""
-        with self._lock:
-            self._set, self._set_at = (0.0, 0.0, 0.0), -1e9
-        self._wake.set()
+    def _zero_setpoint(self) -> None:
+        """No velocity, and no watchdog time left."""
+        self._set, self._set_at = (0.0, 0.0, 0.0), -1e9
 
-    def close(self) -> None:
-        """Stop the poll thread, post a zero set-point, close the session (idempotent)."""
-        if self._closed:
-            return
-        self._closed = True
-        self.stop()
-        self._stopping.set()
-        self._wake.set()
-        if (self._thread is not None and self._thread.is_alive()
-                and threading.current_thread() is not self._thread):
-            self._thread.join(timeout=2.0 + 6 * self.timeout_s)
+    def _finish(self) -> None:
+        """Post a zero set-point (best effort), then close the session."""
         try:
             self._post_velocity((0.0, 0.0, 0.0))
         except (_Transient, BaseError):
             pass
         self._session.close()
 
-    def __enter__(self) -> RestBase:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     # -- the poll thread --
     def _silent_message(self) -> str:
         return (f"robot at {self.url} not answering: no complete poll for "
                 f"{self.silent_s * 1000:.0f} ms (last: {self._last_problem})")
-
-    def _latch(self, error: BaseError) -> None:
-        with self._lock:
-            if self._error is None:
-                self._error = error
-        self._first.set()
 
     def _command(self, now: float) -> tuple[float, float, float]:
         with self._lock:
@@ -282,30 +238,14 @@ class RestBase:
         vx, vy, w = cmd
         self._request("POST", OMNIDRIVE, [vx / 1000.0, vy / 1000.0, math.radians(w)])
 
-    def _run(self) -> None:
-        next_t = self.clock.now()
-        while not self._stopping.is_set():
-            now = self.clock.now()
-            try:
-                self._poll(now)
-            except _Transient as exc:
-                self.polls_failed += 1
-                self._last_problem = str(exc)
-            except BaseError as exc:
-                self._latch(exc)
-                return
-            except Exception as exc:  # noqa: BLE001 - a dying thread must not go unnoticed
-                self._latch(BaseError(f"robot at {self.url}: poll failed: "
-                                      f"{type(exc).__name__}: {exc}"))
-                return
-            if self.clock.now() - self._last_ok > self.silent_s:
-                self._latch(BaseError(self._silent_message()))
-                return
-            next_t = max(next_t + self.cycle_s, self.clock.now())
-            remaining = next_t - self.clock.now()
-            if remaining > 0 and self._wake.wait(remaining):
-                self._wake.clear()
-                next_t = self.clock.now()
+    def _cycle(self, now: float) -> None:
+        """One poll; a transient failure is counted and kept as the last problem (the
+        silence error names it), and the next cycle tries again."""
+        try:
+            self._poll(now)
+        except _Transient as exc:
+            self.polls_failed += 1
+            self._last_problem = str(exc)
 
     def _poll(self, now: float) -> None:
         self._post_velocity(self._command(now))
