@@ -20,11 +20,9 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import threading
 import time
 from collections.abc import Callable, Mapping
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any, Protocol
 from urllib.parse import urlsplit
 
@@ -32,6 +30,7 @@ import cv2
 import numpy as np
 
 from gridbt.hw.emulators.board import ir_volts
+from gridbt.hw.emulators.httpbase import EmulatorHandler, HttpEmulator
 from gridbt.hw.emulators.vapix import synthetic_floor
 
 WATCHDOG_S = 0.2
@@ -89,8 +88,10 @@ class StandaloneRobot:
         return synthetic_floor(*self.size)
 
 
-class RestEmulator:
+class RestEmulator(HttpEmulator):
     """The REST server; `url` is what `hardware.base.url` should say."""
+
+    _thread_name = "rest-emulator"
 
     def __init__(self, robot: RestRobot | None = None, *, ir_units: str = "volts",
                  controller_version: str = "gridbt emulator 1.0") -> None:
@@ -103,9 +104,6 @@ class RestEmulator:
         self.silent = False
         #: seconds between the bytes of a /cam0 frame (0: sent at once)
         self.trickle_s = 0.0
-        self._lock = threading.Lock()
-        self._faults: list[tuple[str, int]] = []
-        self._conns: set[socket.socket] = set()
         self._last_drive = -1e9
         self._moving = False
         self._seq = 0
@@ -113,78 +111,29 @@ class RestEmulator:
         self.log: list[tuple[str, str, int]] = []
         self.frames_served = 0
         self.watchdog_stops = 0
-        self._stopping = threading.Event()
-        self._server = ThreadingHTTPServer(("127.0.0.1", 0), self._handler_class())
-        self._server.daemon_threads = True
-        self._threads: list[threading.Thread] = []
+        super().__init__()  # the socket opens last: nothing above may leave it open
 
-    @property
-    def url(self) -> str:
-        """http://127.0.0.1:PORT"""
-        return f"http://127.0.0.1:{self._server.server_address[1]}"
-
-    # -- life cycle --
-    def start(self) -> RestEmulator:
-        """Serve and run the omnidrive watchdog in background threads."""
-        if not self._threads:
-            for target, name in ((self._serve, "rest-emulator"), (self._watchdog, "rest-wd")):
-                t = threading.Thread(target=target, name=name, daemon=True)
-                t.start()
-                self._threads.append(t)
-        return self
-
-    def _serve(self) -> None:
-        self._server.serve_forever(poll_interval=0.05)
-
-    def close(self) -> None:
-        """Stop serving and drop every connection (idempotent)."""
-        if self._stopping.is_set():
-            return
-        self._stopping.set()
-        if self._threads:
-            self._server.shutdown()
-        with self._lock:
-            conns = list(self._conns)
-        for conn in conns:
-            try:
-                conn.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-        self._server.server_close()
-        for t in self._threads:
-            t.join(timeout=2.0)
-
-    def __enter__(self) -> RestEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def _workers(self) -> list[tuple[Callable[[], None], str]]:
+        """The omnidrive watchdog beside the server."""
+        return [(self._watchdog, "rest-wd")]
 
     # -- faults --
     def fail_next(self, status: int = 500, count: int = 1) -> None:
         """Answer the next `count` requests with this HTTP status."""
-        with self._lock:
-            self._faults.extend([("status", status)] * count)
+        self._add_faults("status", status, count)
 
     def garbage_next(self, count: int = 1) -> None:
         """Answer the next `count` JSON requests with a body that is not JSON."""
-        with self._lock:
-            self._faults.extend([("garbage", 200)] * count)
+        self._add_faults("garbage", 200, count)
 
     def drop_next(self, count: int = 1) -> None:
         """Close the connection instead of answering the next `count` requests."""
-        with self._lock:
-            self._faults.extend([("drop", 0)] * count)
+        self._add_faults("drop", 0, count)
 
     def corrupt_next(self, count: int = 1) -> None:
         """Send the next `count` /cam0 frames with their middle cut out (start and end
         markers intact: a frame that does not decode whole)."""
-        with self._lock:
-            self._faults.extend([("splice", 200)] * count)
-
-    def _take_fault(self) -> tuple[str, int] | None:
-        with self._lock:
-            return self._faults.pop(0) if self._faults else None
+        self._add_faults("splice", 200, count)
 
     # -- the robot's side --
     def _watchdog(self) -> None:
@@ -238,29 +187,11 @@ class RestEmulator:
             return {"name": path.rsplit("/", 1)[-1], "running": True}
         return None
 
-    def _handler_class(self) -> type[BaseHTTPRequestHandler]:
+    def _handler_class(self) -> type[EmulatorHandler]:
         emu = self
 
-        class Handler(BaseHTTPRequestHandler):
-            protocol_version = "HTTP/1.1"
-            timeout = 5.0
-            disable_nagle_algorithm = True
-
-            def setup(self) -> None:
-                super().setup()
-                with emu._lock:
-                    emu._conns.add(self.connection)
-
-            def finish(self) -> None:
-                with emu._lock:
-                    emu._conns.discard(self.connection)
-                try:
-                    super().finish()
-                except OSError:
-                    pass
-
-            def log_message(self, format: str, *args: Any) -> None:  # noqa: A002
-                """Silent: tests read `emu.log`."""
+        class Handler(EmulatorHandler):
+            emulator = emu
 
             def _send(self, status: int, ctype: str, body: bytes, trickle: float = 0.0) -> None:
                 self.send_response(status)
@@ -313,12 +244,6 @@ class RestEmulator:
 
             do_POST = _drive  # noqa: N815
             do_PUT = _drive  # noqa: N815
-
-            def do_GET(self) -> None:  # noqa: N802
-                try:
-                    self._get()
-                except (BrokenPipeError, ConnectionResetError):
-                    self.close_connection = True
 
             def _get(self) -> None:
                 path, fault = self._prelude()

@@ -11,17 +11,16 @@ import base64
 import hashlib
 import re
 import secrets
-import socket
 import struct
-import threading
 from collections.abc import Callable, Mapping, Sequence
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 import cv2
 import numpy as np
+
+from gridbt.hw.emulators.httpbase import EmulatorHandler, HttpEmulator
 
 FrameSource = Callable[[], np.ndarray]
 #: "basic+digest" offers both in two headers, "basic,digest" in one, Basic first either way
@@ -55,13 +54,15 @@ def synthetic_floor(width: int = 160, height: int = 120, offset_px: int = 0) -> 
 
 
 # ----- VAPIX camera ----------------------------------------------------------------------
-class VapixEmulator:
+class VapixEmulator(HttpEmulator):
     """An AXIS camera on 127.0.0.1: jpg, bmp, mjpg, imagesize and param endpoints.
 
     Auth: "digest" (default), "basic" or "none". Faults: `latency_s`, `fail_next(status)`,
     `error_body_next()` (200 with a `# Error` body), `corrupt_next()` (truncated images),
     `force_size` (serve and report a size regardless of the request).
     """
+
+    _thread_name = "vapix-emulator"
 
     def __init__(
         self,
@@ -96,18 +97,11 @@ class VapixEmulator:
         self.forbid = forbid
         #: seconds between the bytes of an image body (0: sent at once); a trickling camera
         self.trickle_s = 0.0
-        self._lock = threading.Lock()
-        self._faults: list[tuple[str, int]] = []
         self._nonces: set[str] = set()
-        self._conns: set[socket.socket] = set()
         self.log: list[tuple[str, str, str]] = []  # (path with query, auth scheme used, status)
         self.schemes_sent: list[str] = []  # the scheme of every Authorization header received
         self.frames_served = 0
-        self.connections = 0
-        self._stopping = threading.Event()
-        self._server = ThreadingHTTPServer(("127.0.0.1", 0), self._handler_class())
-        self._server.daemon_threads = True
-        self._thread: threading.Thread | None = None
+        super().__init__()  # the socket opens last: nothing above may leave it open
 
     @staticmethod
     def _load(item: np.ndarray | str | Path) -> np.ndarray:
@@ -118,66 +112,25 @@ class VapixEmulator:
             raise ValueError(f"cannot read image file {item}")
         return img
 
-    # -- life cycle --
-    @property
-    def url(self) -> str:
-        """Base URL of the emulated camera (loopback)."""
-        return f"http://127.0.0.1:{self._server.server_address[1]}"
-
-    def start(self) -> VapixEmulator:
-        """Serve in a background thread."""
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._server.serve_forever,
-                                            kwargs={"poll_interval": 0.05},
-                                            name="vapix-emulator", daemon=True)
-            self._thread.start()
-        return self
-
-    def close(self) -> None:
-        """Stop serving, end streams and close the socket (idempotent)."""
-        self._stopping.set()
-        if self._thread is not None:
-            self._server.shutdown()
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        with self._lock:
-            conns = list(self._conns)
-        for conn in conns:
-            try:
-                conn.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-        self._server.server_close()
-
-    def __enter__(self) -> VapixEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     # -- fault injection --
     def fail_next(self, status: int = 500, count: int = 1) -> None:
         """Answer the next `count` image requests with this HTTP status."""
-        with self._lock:
-            self._faults.extend([("status", status)] * count)
+        self._add_faults("status", status, count)
 
     def error_body_next(self, count: int = 1) -> None:
         """Answer the next `count` image requests with 200 and a `# Error` text body."""
-        with self._lock:
-            self._faults.extend([("error", 200)] * count)
+        self._add_faults("error", 200, count)
 
     def wrong_type_next(self, count: int = 1) -> None:
         """Answer the next `count` image requests with 200 and an HTML page."""
-        with self._lock:
-            self._faults.extend([("html", 200)] * count)
+        self._add_faults("html", 200, count)
 
     def corrupt_next(self, count: int = 1, how: str = "truncate") -> None:
         """Corrupt the next `count` images: "truncate" cuts them in half; "splice" keeps the
         start and end markers and drops the middle (a frame that does not decode whole)."""
         if how not in ("truncate", "splice"):
             raise ValueError("how must be truncate or splice")
-        with self._lock:
-            self._faults.extend([(f"corrupt-{how}", 200)] * count)
+        self._add_faults(f"corrupt-{how}", 200, count)
 
     def _write_body(self, wfile: Any, body: bytes) -> None:
         """Write an image body, one byte per `trickle_s` when trickling."""
@@ -189,10 +142,6 @@ class VapixEmulator:
                 return
             wfile.write(body[i:i + 1])
             wfile.flush()
-
-    def _take_fault(self) -> tuple[str, int] | None:
-        with self._lock:
-            return self._faults.pop(0) if self._faults else None
 
     # -- content --
     def frame(self, width: int, height: int) -> np.ndarray:
@@ -259,30 +208,11 @@ class VapixEmulator:
             return [("WWW-Authenticate", basic), ("WWW-Authenticate", digest)]
         return [("WWW-Authenticate", f"{basic}, {digest}")]
 
-    def _handler_class(self) -> type[BaseHTTPRequestHandler]:
+    def _handler_class(self) -> type[EmulatorHandler]:
         emu = self
 
-        class Handler(BaseHTTPRequestHandler):
-            protocol_version = "HTTP/1.1"
-            timeout = 5.0
-            disable_nagle_algorithm = True
-
-            def setup(self) -> None:
-                super().setup()
-                with emu._lock:
-                    emu._conns.add(self.connection)
-                    emu.connections += 1
-
-            def finish(self) -> None:
-                with emu._lock:
-                    emu._conns.discard(self.connection)
-                try:
-                    super().finish()
-                except OSError:
-                    pass
-
-            def log_message(self, format: str, *args: Any) -> None:  # noqa: A002
-                """Silent: tests read `emu.log` instead."""
+        class Handler(EmulatorHandler):
+            emulator = emu
 
             def _send(self, status: int, ctype: str, body: bytes,
                       headers: Sequence[tuple[str, str]] = ()) -> None:
@@ -296,12 +226,6 @@ class VapixEmulator:
                     emu._write_body(self.wfile, body)
                 else:
                     self.wfile.write(body)
-
-            def do_GET(self) -> None:  # noqa: N802
-                try:
-                    self._get()
-                except (BrokenPipeError, ConnectionResetError):
-                    self.close_connection = True
 
             def _get(self) -> None:
                 parts = urlsplit(self.path)
