@@ -69,7 +69,7 @@ except ImportError:  # no foxglove-sdk wheel for this platform: runs work, recor
     foxglove = None  # type: ignore[assignment]
 
 from gridbt.errors import GridbtError, InputError
-from gridbt.replay.run import event_level, event_text
+from gridbt.replay.run import event_level, event_text, route_states
 from gridbt.tracing import TreeState
 
 if TYPE_CHECKING:
@@ -219,6 +219,7 @@ class Recorder:
         self.state = TreeState()
         self.map: dict[str, Any] | None = None
         self.routes: list[list[str]] = []
+        self.replanned: list[bool] = []   # per route: made by a re-plan (see route_states)
         self.blocked: list[list[str]] | None = None
         self._scene_key: Any = None
         self._line_stamp: Any = None
@@ -237,6 +238,7 @@ class Recorder:
         for ev in rec.get("events") or []:
             if ev.get("event") in ("planned", "replanned") and ev.get("route"):
                 self.routes.append([str(n) for n in ev["route"]])
+                self.replanned.append(ev["event"] == "replanned")
             if ev.get("event") == "blocked" and isinstance(ev.get("blocked"), list):
                 self.blocked = [list(e) for e in ev["blocked"]]
         self._log_grid(t)
@@ -313,13 +315,14 @@ class Recorder:
         if key == self._scene_key:
             return
         self._scene_key = key
-        self.grid.log(scene(self.map, self.routes, self.blocked or [], active, t),
-                      log_time=_ns(t))
+        self.grid.log(scene(self.map, self.routes, self.blocked or [], active, t,
+                            route_states(self.replanned)), log_time=_ns(t))
 
 
 def scene(m: dict[str, Any], routes: list[list[str]], blocked: list[list[str]],
-          active: tuple[int, ...], t: float) -> Any:
-    """The /grid SceneUpdate: tape, nodes, routes, blocked edges, the obstacles on the floor."""
+          active: tuple[int, ...], t: float, states: list[str]) -> Any:
+    """The /grid SceneUpdate: tape, nodes, routes, blocked edges, the obstacles on the floor;
+    `states` says per route how to draw it (`route_states`: current, abandoned or done)."""
     nodes = m["nodes"]
 
     def p3(name: str, z: float = 0.0) -> Any:
@@ -336,15 +339,16 @@ def scene(m: dict[str, Any], routes: list[list[str]], blocked: list[list[str]],
                             font_size=0.12, text=name, color=Color(r=0.1, g=0.1, b=0.1, a=1.0))
               for name, (x, y) in nodes.items()]
     route_lines = []
-    for k, route in enumerate(routes):
+    colours = {"current": Color(r=0.12, g=0.47, b=0.71, a=0.6),
+               "abandoned": Color(r=1.0, g=0.5, b=0.05, a=0.8),
+               "done": Color(r=0.12, g=0.47, b=0.71, a=0.3)}
+    for route, state in zip(routes, states, strict=True):
         if len(route) < 2:
             continue
-        last = k == len(routes) - 1
+        last = state == "current"
         route_lines.append(LinePrimitive(
             type=LinePrimitiveLineType.LineStrip, thickness=0.06 if last else 0.03,
-            points=[p3(n, 0.01 if last else 0.005) for n in route],
-            color=Color(r=0.12, g=0.47, b=0.71, a=0.6) if last
-            else Color(r=1.0, g=0.5, b=0.05, a=0.8)))
+            points=[p3(n, 0.01 if last else 0.005) for n in route], color=colours[state]))
     cubes, cylinders = [], []
     for i in active:
         ob = m["obstacles"][i]

@@ -196,3 +196,21 @@ def test_on_the_robot_the_pose_is_odometry(dg_run, tmp_path):
     assert poses == [m[3] for m in topics["/robot/odometry"]] and len(poses) == len(records)
     p = wire.pose_in_frame(poses[-1])
     assert p["x"] * 1000 == pytest.approx(records[-1]["sensors"]["odom"][0], abs=0.01)
+
+
+def test_a_stop_missions_finished_legs_are_not_drawn_abandoned(tmp_path, capsys):
+    """lab_three_stops (C, G, A; no re-plan): the last /grid scene draws the first two legs
+    as finished (blue, faint) and the leg being driven as current, none orange.
+
+    Decoded by hand from foxglove's published schemas: SceneUpdate.entities = 2,
+    SceneEntity.id = 3, .lines = 11, LinePrimitive.color = 6, Color r, g, b, a = 1..4."""
+    mcap = tmp_path / "stops.mcap"
+    assert cli.main(["run", str(mission_path("lab_three_stops")), "--mcap", str(mcap),
+                     "--json"]) == 0
+    capsys.readouterr()
+    topics, _, _ = read_mcap(mcap)
+    last = wire.fields(topics["/grid"][-1][3])
+    routes = next(wire.fields(e) for e in last[2] if wire.text(wire.fields(e), 3) == "routes")
+    colours = [wire.fields(wire.fields(line)[6][0]) for line in routes[11]]
+    rgba = [tuple(round(wire.double(c, k), 2) for k in (1, 2, 3, 4)) for c in colours]
+    assert rgba == [(0.12, 0.47, 0.71, 0.3), (0.12, 0.47, 0.71, 0.3), (0.12, 0.47, 0.71, 0.6)]

@@ -11,7 +11,7 @@ from PIL import Image, ImageChops
 from gridbt import cli
 from gridbt.replay.gif import write_gif
 from gridbt.replay.page import page_data, render_page
-from gridbt.replay.run import event_text, load_trace
+from gridbt.replay.run import event_text, load_trace, route_states
 from tests.conftest import mission_path
 
 DG = mission_path("lab_obstacle_dg")
@@ -57,7 +57,9 @@ def test_page_data_follows_the_run_through_the_replan(dg_trace):
     records = [json.loads(line) for line in dg_trace.read_text().splitlines()]
     data = page_data(run)
     assert len(data["ticks"]) == len(records)
-    assert [r for _, r in data["routes"]] == [["A", "D", "G", "H", "I"], ["D", "E", "F", "I"]]
+    assert [r for _, r, _ in data["routes"]] == [["A", "D", "G", "H", "I"], ["D", "E", "F", "I"]]
+    assert [re for _, _, re in data["routes"]] == [False, True]  # the second is a re-plan
+    assert run.route_states_at(len(run.ticks) - 1) == ["abandoned", "current"]
     assert data["blocked"][0][1] == [["D", "G"], ["G", "D"]]
     assert len(data["trees"]) == 2  # the first tree and the one after the re-plan
     for tick in data["ticks"]:
@@ -170,3 +172,30 @@ def test_a_robot_trace_shows_odometry(dg_trace, tmp_path):
     for tick in data["ticks"]:
         assert tick["p"] == tick["o"]
     assert data["ticks"][-1]["p"][:2] != data["ticks"][0]["p"][:2]
+
+
+@pytest.mark.parametrize("replanned,states", [
+    ([], []),
+    ([False], ["current"]),
+    ([False, True], ["abandoned", "current"]),
+    # a stop mission: leg 1 planned, leg 2 planned then re-planned twice, leg 3 planned
+    ([False, False, True, True, False], ["done", "abandoned", "abandoned", "done", "current"]),
+])
+def test_route_states_tell_a_finished_leg_from_an_abandoned_plan(replanned, states):
+    assert route_states(replanned) == states
+
+
+def test_a_stop_missions_earlier_legs_are_done_not_abandoned(tmp_path, capsys):
+    """lab_three_stops: C, then G, then A, no re-plan: its page, GIF and MCAP scene draw the
+    first two legs as done, none as abandoned."""
+    trace = tmp_path / "stops.jsonl"
+    assert cli.main(["run", str(mission_path("lab_three_stops")), "--trace", str(trace),
+                     "--json"]) == 0
+    capsys.readouterr()
+    run = load_trace(trace)
+    assert [r[-1] for _, r in run.routes] == ["C", "G", "A"]
+    assert run.route_states_at(len(run.ticks) - 1) == ["done", "done", "current"]
+    assert [re for _, _, re in page_data(run)["routes"]] == [False, False, False]
+    # mid-way, the leg being driven is current and only the finished one is done
+    second = next(j for j, r in run.routes if r[-1] == "G")
+    assert run.route_states_at(second) == ["done", "current"]

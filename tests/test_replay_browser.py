@@ -102,3 +102,36 @@ def test_page_in_chromium_scrubs_plays_and_shows_the_run(lab_page, tmp_path):
         assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert driver.execute_script("return window.__errors") == []
         assert browser.script_errors(driver) == []
+
+
+def test_a_stop_missions_finished_legs_are_drawn_done_in_chromium(tmp_path):
+    """lab_three_stops (C, G, A; no re-plan): at the end of the timeline the page draws the
+    first two legs as done and the last as current, none as abandoned; mid-way through the
+    second leg, one done and one current."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
+
+    py_trees.blackboard.Blackboard.clear()
+    trace, page = tmp_path / "stops.jsonl", tmp_path / "stops.html"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli.main(["run", mission_path("lab_three_stops"), "--trace", str(trace),
+                         "--json"]) == 0
+    assert cli.main(["replay", str(trace), "-o", str(page)]) == 0
+    count = """return Object.fromEntries(['current', 'done', 'abandoned'].map(
+                   c => [c, document.querySelectorAll('#routes .route.' + c).length]));"""
+    with browser.chromium() as driver:
+        driver.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": CATCH_ERRORS})
+        driver.get(page.resolve().as_uri())
+        slider = driver.find_element(By.ID, "timeline")
+        slider.send_keys(Keys.END)
+        assert driver.execute_script(count) == {"current": 1, "done": 2, "abandoned": 0}
+        # back to the middle of the run: the second leg (to G) is being driven
+        routes = driver.execute_script(
+            "return JSON.parse(document.getElementById('run-data').textContent).routes"
+            ".map(r => r[0])")
+        mid = (routes[1] + routes[2]) // 2
+        driver.execute_script("const s = document.getElementById('timeline');"
+                              f"s.value = {mid}; s.dispatchEvent(new Event('input'));")
+        assert int(driver.execute_script("return Number(document.body.dataset.tick)")) == mid
+        assert driver.execute_script(count) == {"current": 1, "done": 1, "abandoned": 0}
+        assert driver.execute_script("return window.__errors") == []

@@ -14,6 +14,14 @@ from typing import Any
 from gridbt.errors import InputError
 from gridbt.replay.run import ReplayRun
 
+#: how each kind of route is drawn (see `route_states`): the one being driven, one a re-plan
+#: gave up, and an earlier leg of a stop mission, finished
+ROUTE_STYLE: dict[str, dict[str, Any]] = {
+    "current": {"color": "tab:blue", "lw": 5, "alpha": 0.35, "ls": "-"},
+    "abandoned": {"color": "tab:orange", "lw": 3, "alpha": 0.7, "ls": "--"},
+    "done": {"color": "tab:blue", "lw": 2.5, "alpha": 0.25, "ls": "-"},
+}
+
 
 def frame_indices(run: ReplayRun, max_frames: int) -> list[int]:
     """Evenly spaced tick indices, first and last included, at most `max_frames`."""
@@ -83,14 +91,11 @@ def write_gif(run: ReplayRun, path: str | Path, max_frames: int = 90, fps: int =
             for art in routes_art:
                 art.remove()
             routes_art.clear()
-            for k, route in enumerate(routes):
+            for route, state in zip(routes, run.route_states_at(i), strict=True):
                 if len(route) < 2:
                     continue
-                last = k == len(routes) - 1
-                routes_art.extend(ax.plot(*zip(*(nodes[n] for n in route)),
-                                          color="tab:blue" if last else "tab:orange",
-                                          lw=5 if last else 3, alpha=0.35 if last else 0.7,
-                                          ls="-" if last else "--", zorder=2))
+                routes_art.extend(ax.plot(*zip(*(nodes[n] for n in route)), zorder=2,
+                                          **ROUTE_STYLE[state]))
         blocked = run.blocked_at(i)
         if blocked != drawn["blocked"]:
             drawn["blocked"] = blocked

@@ -85,13 +85,16 @@
       const g = $("routes");
       g.textContent = "";
       const span = Number($("map").dataset.span);
+      // the last route is being driven; one that a re-plan of its leg replaced was
+      // abandoned; one that the next leg's first plan followed is done (a stop mission)
       upto.forEach(([, route], k) => {
         if (route.length < 2) return;
-        const last = k === upto.length - 1;
-        el("polyline", { class: "route " + (last ? "current" : "abandoned"),
+        const state = k === upto.length - 1 ? "current" : upto[k + 1][2] ? "abandoned" : "done";
+        el("polyline", { class: "route " + state,
                          points: route.map((n) => P(map.nodes[n])).join(" "),
-                         "stroke-width": span / (last ? 45 : 80),
-                         "stroke-dasharray": last ? "" : span / 40 + " " + span / 60 }, g);
+                         "stroke-width": span / (state === "current" ? 45 : 80),
+                         "stroke-dasharray": state === "abandoned"
+                           ? span / 40 + " " + span / 60 : "" }, g);
       });
     }
     const blocked = lastBefore(D.blocked, i) || map.blocked || [];

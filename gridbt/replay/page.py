@@ -48,7 +48,7 @@ def page_data(run: ReplayRun) -> dict[str, Any]:
         "ticks": ticks,
         "trees": [[{"id": n["id"], "name": n["name"], "kind": n["kind"], "depth": n["depth"]}
                    for n in tree] for tree in run.trees],
-        "routes": [[i, r] for i, r in run.routes],
+        "routes": [[i, r, re] for (i, r), re in zip(run.routes, run.replanned, strict=True)],
         "blocked": [[i, b] for i, b in run.blocked],
         "events": [[i, run.ticks[i].record["t"], event_level(e["event"]), event_text(e)]
                    for i, e in run.events],

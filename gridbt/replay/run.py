@@ -62,6 +62,8 @@ class ReplayRun:
     ticks: list[Tick]
     trees: list[list[dict[str, Any]]] = field(default_factory=list)  # structure versions
     routes: list[tuple[int, list[str]]] = field(default_factory=list)  # (tick index, route)
+    #: per route: made by a re-plan of the leg being driven (True) or a leg's first plan
+    replanned: list[bool] = field(default_factory=list)
     blocked: list[tuple[int, list[list[str]]]] = field(default_factory=list)
     events: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
 
@@ -75,6 +77,11 @@ class ReplayRun:
         """Routes planned up to tick index i (the last is the one being driven)."""
         return [r for j, r in self.routes if j <= i]
 
+    def route_states_at(self, i: int) -> list[str]:
+        """How to draw each route of `routes_at(i)` (see `route_states`)."""
+        return route_states([r for (j, _), r in zip(self.routes, self.replanned, strict=True)
+                             if j <= i])
+
     def blocked_at(self, i: int) -> list[list[str]]:
         out: list[list[str]] = [list(e) for e in self.map.get("blocked") or []]
         for j, edges in self.blocked:
@@ -84,6 +91,15 @@ class ReplayRun:
 
     def duration_s(self) -> float:
         return float(self.ticks[-1].record["t"])
+
+
+def route_states(replanned: list[bool]) -> list[str]:
+    """How to draw the routes planned so far, given per route whether a re-plan made it:
+    the last is "current"; one that a re-plan of its leg replaced is "abandoned"; one that
+    the next leg's first plan followed is "done" (a stop mission's earlier legs)."""
+    n = len(replanned)
+    return ["current" if k == n - 1 else "abandoned" if replanned[k + 1] else "done"
+            for k in range(n)]
 
 
 def read_records(path: str | Path) -> list[dict[str, Any]]:
@@ -155,6 +171,7 @@ def load_trace(path: str | Path, mission: Any = None) -> ReplayRun:
             run.events.append((i, ev))
             if ev["event"] in ("planned", "replanned") and ev.get("route"):
                 run.routes.append((i, [str(n) for n in ev["route"]]))
+                run.replanned.append(ev["event"] == "replanned")
             if ev["event"] == "blocked" and isinstance(ev.get("blocked"), list):
                 run.blocked.append((i, [list(e) for e in ev["blocked"]]))
     return run
