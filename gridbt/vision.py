@@ -13,6 +13,7 @@ and lateral offset. numpy/OpenCV only; no per-pixel Python loops.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -241,11 +242,13 @@ def _edge(prof: list[float], block: list[int], i: int, step: int, level: float,
 
 
 def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
-              plan: _Plan) -> tuple[float, float, np.ndarray | None, list[np.ndarray]] | None:
+              plan: _Plan) -> tuple[float, float, np.ndarray | None,
+                                    list[np.ndarray | None]] | None:
     """The crossing tape: what the opening removed, if a blob of it spans the image.
 
     Works at most 160 pixels wide (large frames are reduced first: the blob is big).
-    Returns (u, v, floor points of its pixels or None, per band the columns it covers).
+    Returns (u, v, floor points of its pixels or None, per band the columns it covers, or
+    None where it covers none).
     """
     # what the opening removed, less a margin beside the kept tape: that drops the thin
     # slivers the opening trims off a slanted tape's jagged edges (a crossing is wide)
@@ -254,65 +257,105 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     if cv2.countNonZero(removed) < plan.min_cross_w:
         return None
     h, w = removed.shape
-    small = removed if f == 1 else cv2.resize(removed, (w // f, h // f),
-                                              interpolation=cv2.INTER_AREA)
-    hs, ws = small.shape
-    min_w = max(2, plan.min_cross_w // f)
-    # a reduced pixel counts when half of its block was removed: a crossing fills its
-    # blocks, scattered specks do not
-    keep = (small > (0 if f == 1 else 127)).view(np.uint8)
-    rows = np.flatnonzero(keep.any(axis=1))
-    if not len(rows):
+    if f == 1:
+        keep = removed
+    else:
+        # a reduced pixel counts when half of its block was removed: a crossing fills its
+        # blocks, scattered specks do not
+        small = cv2.resize(removed, (w // f, h // f), interpolation=cv2.INTER_AREA)
+        keep = cv2.threshold(small, 127, 255, cv2.THRESH_BINARY)[1]
+    hs, ws = keep.shape
+    # labelling only the box around what was removed is cheaper (the labels keep their
+    # order: they are numbered in raster order, which the box does not change)
+    bx, by, bw, bh = cv2.boundingRect(keep)
+    if bw == 0:
         return None
-    c0 = int(rows[0])                          # labelling only the rows in use is cheaper
-    _, labels, stats, cents = cv2.connectedComponentsWithStats(keep[c0:rows[-1] + 1],
-                                                               connectivity=8)
-    stats[:, cv2.CC_STAT_TOP] += c0
-    cents[:, 1] += c0
-    wide = np.flatnonzero(stats[1:, cv2.CC_STAT_WIDTH] >= min_w) + 1
-    if not len(wide):
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(
+        keep[by:by + bh, bx:bx + bw], connectivity=8)
+    # the blobs' figures as plain numbers (a handful of blobs: numpy calls cost more)
+    st = stats.tolist()
+    left_, top_, width_, height_, area_ = (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
+                                           cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT,
+                                           cv2.CC_STAT_AREA)
+    min_w = max(2, plan.min_cross_w // f)
+    big, big_area = 0, -1
+    for i in range(1, n):
+        if st[i][width_] >= min_w and st[i][area_] > big_area:
+            big, big_area = i, st[i][area_]
+    if not big:
         return None
     # the arms either side of the followed tape belong to one crossing: take the widest
     # arm and every other blob (4 px wide or more) whose rows overlap it
-    big = wide[np.argmax(stats[wide, cv2.CC_STAT_AREA])]
-    top, hgt = stats[big, cv2.CC_STAT_TOP], stats[big, cv2.CC_STAT_HEIGHT]
-    tops, hts = stats[1:, cv2.CC_STAT_TOP], stats[1:, cv2.CC_STAT_HEIGHT]
-    arms = np.flatnonzero((tops < top + hgt + 2) & (tops + hts > top - 2)
-                          & (stats[1:, cv2.CC_STAT_WIDTH] >= 4)) + 1
-    area = stats[arms, cv2.CC_STAT_AREA].astype(float)
-    us, vs = (cents[arms] * area[:, None]).sum(axis=0) / area.sum()
+    top, hgt = st[big][top_], st[big][height_]
+    arms = [i for i in range(1, n) if st[i][top_] < top + hgt + 2
+            and st[i][top_] + st[i][height_] > top - 2 and st[i][width_] >= 4]
+    # their centre, area-weighted; each blob's centroid as OpenCV gives it for the whole
+    # width: (sum of its columns + bx * area) / area, the column sum being an integer
+    ce = cents.tolist()
+    area = [float(st[i][area_]) for i in arms]
+    xs = [(round(ce[i][0] * a) + bx * a) / a for i, a in zip(arms, area, strict=True)]
+    us = sum(x * a for x, a in zip(xs, area, strict=True)) / sum(area)
+    vs = sum((ce[i][1] + by) * a for i, a in zip(arms, area, strict=True)) / sum(area)
     sx, sy = w / ws, h / hs
-    y0 = int(stats[arms, cv2.CC_STAT_TOP].min())
-    y1 = int((stats[arms, cv2.CC_STAT_TOP] + stats[arms, cv2.CC_STAT_HEIGHT]).max())
-    x0 = int(stats[arms, cv2.CC_STAT_LEFT].min())
-    x1 = int((stats[arms, cv2.CC_STAT_LEFT] + stats[arms, cv2.CC_STAT_WIDTH]).max())
-    lut = np.zeros(len(stats), np.bool_)
-    lut[arms] = True
-    # (as intp: OpenCV's stubs type the label image loosely)
-    arm = lut[np.asarray(labels[y0 - c0:y1 - c0, x0:x1], np.intp)]
-    blocks = []
+    # the arms' box, in `labels` (x0, y0 ...) and in the reduced image (+ bx, by)
+    x0 = min(st[i][left_] for i in arms)
+    y0 = min(st[i][top_] for i in arms)
+    x1 = max(st[i][left_] + st[i][width_] for i in arms)
+    y1 = max(st[i][top_] + st[i][height_] for i in arms)
+    box = labels[y0:y1, x0:x1]
+    if len(arms) == 1:
+        arm = box == arms[0]
+    else:
+        lut = np.zeros(n, np.bool_)
+        lut[arms] = True
+        # (as intp: OpenCV's stubs type the label image loosely)
+        arm = lut[np.asarray(box, np.intp)]
+    y0, y1, x0, x1 = y0 + by, y1 + by, x0 + bx, x1 + bx
+    blocks: list[np.ndarray | None] = []
     for band in plan.bands:
         r0, r1 = max(band.lo // f, y0), min((band.hi - 1) // f + 1, y1)
-        col = np.zeros(ws, np.bool_)
-        if r1 > r0:
-            col[x0:x1] = arm[r0 - y0:r1 - y0].any(axis=0)
-        for _ in range(2):                 # grow back over the margin beside the kept tape
-            grown = col.copy()
-            grown[1:] |= col[:-1]
-            grown[:-1] |= col[1:]
-            col = grown
+        if r1 <= r0:
+            blocks.append(None)                # the crossing is not in this band
+            continue
+        # its columns, grown back by 2 over the margin beside the kept tape
+        col = np.zeros(ws + 4, np.bool_)
+        col[x0 + 2:x1 + 2] = arm[r0 - y0:r1 - y0].any(axis=0)
+        col = col[:-4] | col[1:-3] | col[2:-2] | col[3:-1] | col[4:]
         full = np.repeat(col, f)[:w] if f > 1 else col
         if len(full) < w:
             full = np.pad(full, (0, w - len(full)), mode="edge")
         blocks.append(full)
     pts = None
     if cam is not None:
-        ys, xs = np.nonzero(arm)
-        step = max(1, len(ys) // 400)
-        grid = cam.scaled_to((ws, hs)).pixel_grid()["floor"]
-        pts = grid[ys[::step] + y0, xs[::step] + x0]
-        pts = pts[np.isfinite(pts[:, 0])]
+        floor = _floor_grid(cam.scaled_to((ws, hs)))
+        pts = floor.grid[y0:y1, x0:x1][arm]               # in raster order
+        step = max(1, len(pts) // 400)
+        if step > 1:
+            pts = pts[::step]
+        if not floor.finite:
+            pts = pts[np.isfinite(pts[:, 0])]
     return float((us + 0.5) * sx - 0.5), float((vs + 0.5) * sy - 0.5), pts, blocks
+
+
+@dataclass(frozen=True)
+class _FloorGrid:
+    """A camera's floor point per pixel, and whether every pixel sees the floor."""
+
+    grid: np.ndarray
+    finite: bool
+
+
+_FLOOR_GRIDS: weakref.WeakKeyDictionary[CameraModel, _FloorGrid] = weakref.WeakKeyDictionary()
+
+
+def _floor_grid(cam: CameraModel) -> _FloorGrid:
+    """`cam.pixel_grid()["floor"]`, cached with its finiteness."""
+    floor = _FLOOR_GRIDS.get(cam)
+    if floor is None:
+        grid = cam.pixel_grid()["floor"]
+        floor = _FloorGrid(grid, bool(np.isfinite(grid[..., 0]).all()))
+        _FLOOR_GRIDS[cam] = floor
+    return floor
 
 
 def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: VisionConfig,
