@@ -68,6 +68,8 @@ class _Plan:
     cross_f: int           # reduction factor for the crossing search
     margin: np.ndarray     # horizontal kernel: the kept tape's neighbourhood
     max_run: float         # a run wider than this is not tape alone
+    near_top: int          # the taller opening works on the rows from here down ...
+    reach: int             # ... the shorter one on the rows above this (h: on all rows)
 
 
 _PLANS: dict[tuple[int, int, VisionConfig], _Plan] = {}
@@ -90,11 +92,18 @@ def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
         k = max(1, int(round(cfg.open_height * sy)))
         k_near = max(1, int(round(cfg.open_height_near * sy)))
         near = min(h, max(0, int(round(cfg.near_from_row * sy))))
+        if near < h and k_near != k:
+            # an opened row depends on the mask rows down to 2 (k - 1 - k // 2) below it
+            # (erosion, then dilation, both with the kernel's anchor at k // 2): the rows
+            # above `near` are opened whole from the rows above `reach`
+            near_top, reach = max(0, near - k_near), min(h, near + 2 * (k - 1 - k // 2))
+        else:
+            near, near_top, reach = h, h, h
         plan = _Plan(tuple(bands), np.ones((k, 1), np.uint8), np.ones((k_near, 1), np.uint8),
                      near, cfg.min_run_px * w / REF_W,
                      max(2, int(round(cfg.crossing_min_width * w))), max(1, w // REF_W),
                      np.ones((1, 4 * max(1, w // REF_W) + 1), np.uint8),
-                     cfg.max_run_px * w / REF_W)
+                     cfg.max_run_px * w / REF_W, near_top, reach)
         if len(_PLANS) > 64:
             _PLANS.clear()
         _PLANS[key] = plan
@@ -142,13 +151,18 @@ def _binarise(img: np.ndarray, cfg: VisionConfig, plan: _Plan
         thr = float(cfg.threshold)
     # Cr >= thr  <=>  Cr > ceil(thr) - 1 on integers
     _, mask = cv2.threshold(cr, math.ceil(thr) - 1, 255, cv2.THRESH_BINARY)
-    opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel)
-    if plan.near < mask.shape[0] and plan.kernel_near.shape[0] != plan.kernel.shape[0]:
+    if plan.near >= mask.shape[0]:
+        opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel)
+    else:
         # below `near` a crossing tape is thicker: open with the taller kernel there (on a
-        # few rows more, so that the kernel sees them whole)
-        top = max(0, plan.near - plan.kernel_near.shape[0])
-        tall = cv2.morphologyEx(mask[top:], cv2.MORPH_OPEN, plan.kernel_near)
-        opened[plan.near:] = tall[plan.near - top:]
+        # few rows more, so that the kernel sees them whole), with the shorter one above
+        # (its rows down to `reach` give the rows above `near` as from the whole mask)
+        opened = np.empty_like(mask)
+        if plan.near > 0:
+            cv2.morphologyEx(mask[:plan.reach], cv2.MORPH_OPEN, plan.kernel,
+                             dst=opened[:plan.reach])
+        tall = cv2.morphologyEx(mask[plan.near_top:], cv2.MORPH_OPEN, plan.kernel_near)
+        opened[plan.near:] = tall[plan.near - plan.near_top:]
     return ycc, cr, mask, opened, thr
 
 
