@@ -187,19 +187,24 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
     idx = np.flatnonzero(above).tolist()
     if not idx:
         return None
+    # the runs of consecutive columns, the narrow ones dropped, the nearest `prev` first
+    min_run = plan.min_run
     runs = []
     start = prev_i = idx[0]
     for i in idx[1:]:
         if i != prev_i + 1:
-            runs.append((start, prev_i + 1))
+            if prev_i + 1 - start >= min_run:
+                runs.append((start, prev_i + 1))
             start = i
         prev_i = i
-    runs.append((start, prev_i + 1))
-    runs = [r for r in runs if r[1] - r[0] >= plan.min_run]
-    runs.sort(key=lambda r: abs(0.5 * (r[0] + r[1] - 1) - prev))
+    if prev_i + 1 - start >= min_run:
+        runs.append((start, prev_i + 1))
+    if len(runs) > 1:
+        runs.sort(key=lambda r: abs(0.5 * (r[0] + r[1] - 1) - prev))
     sub = opened[lo:hi]
     for s0, e0 in runs:
-        if sub[:, s0:e0].any():
+        hit_rows = np.count_nonzero(sub[:, s0:e0].any(axis=1))   # the band's rows with it
+        if hit_rows:
             break
     else:
         return None
@@ -217,10 +222,11 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
             best = min(parts, key=lambda q: abs(s0 + 0.5 * (q[0] + q[-1]) - prev))
             s0, e0 = s0 + int(best[0]), s0 + int(best[-1]) + 1
             thr_n = level_in
+            hit_rows = np.count_nonzero(sub[:, s0:e0].any(axis=1))
     w = prof.shape[0]
     a0, a1 = max(0, s0 - 4), min(w, e0 + 4)
     row = prof[a0:a1].tolist()
-    blk = block[a0:a1].tolist() if block is not None else [0] * (a1 - a0)
+    blk = block[a0:a1].tolist() if block is not None else None
     i0, i1 = s0 - a0, e0 - a0
     inner = row[i0 + 1:i1 - 1] if i1 - i0 > 2 else row[i0:i1]
     plateau = sum(inner) / len(inner)
@@ -229,16 +235,17 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
     level = 0.5 * (plateau + floor)
     left = _edge(row, blk, i0, -1, level, thr_n) + a0
     right = _edge(row, blk, i1 - 1, +1, level, thr_n) + a0
-    coverage = float(np.count_nonzero(sub[:, s0:e0].any(axis=1))) / n
+    coverage = float(hit_rows) / n
     return (0.5 * (left + right), band.v, right - left, (plateau - thr_c) / n, coverage,
             left, right, s0, e0)
 
 
-def _edge(prof: list[float], block: list[int], i: int, step: int, level: float,
+def _edge(prof: list[float], block: list[bool] | None, i: int, step: int, level: float,
           thr: float) -> float:
     """Sub-pixel position where `prof` falls below `level`, walking from pixel i by `step`.
 
-    Stops at the pixel boundary where a crossing arm joins the followed tape.
+    Stops at the pixel boundary where a crossing arm joins the followed tape (`block`:
+    the arm's columns, None without an arm in the band).
     """
     n = len(prof)
     for _ in range(3):
@@ -249,7 +256,7 @@ def _edge(prof: list[float], block: list[int], i: int, step: int, level: float,
         if c < level:
             f = (a - level) / (a - c) if a > c else 0.5
             return i + step * min(max(f, 0.0), 1.0)
-        if c >= thr and block[j]:
+        if c >= thr and block is not None and block[j]:
             return i + 0.5 * step
         i = j
     return i + 0.5 * step
