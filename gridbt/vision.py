@@ -291,8 +291,11 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     bx, by, bw, bh = cv2.boundingRect(keep)
     if bw == 0:
         return None
+    # 16-bit labels when there can be no more blobs than that (apart by a pixel at least):
+    # OpenCV gathers the figures 2-3 times faster for them
+    ltype = cv2.CV_16U if ((bw + 1) // 2) * ((bh + 1) // 2) < 65535 else cv2.CV_32S
     n, labels, stats, cents = cv2.connectedComponentsWithStats(
-        keep[by:by + bh, bx:bx + bw], connectivity=8)
+        keep[by:by + bh, bx:bx + bw], connectivity=8, ltype=ltype)
     # the blobs' figures as plain numbers (a handful of blobs: numpy calls cost more)
     st = stats.tolist()
     left_, top_, width_, height_, area_ = (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
