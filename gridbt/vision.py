@@ -382,36 +382,51 @@ def _floor_grid(cam: CameraModel) -> _FloorGrid:
     return floor
 
 
+_LOG3 = math.log(3.0)      # a run 3x wider or narrower than the tape has quality 0
+
+
 def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: VisionConfig,
              plan: _Plan, thr: float, stamp: float | None, ycc: np.ndarray) -> LineObservation:
     """Assemble the observation: floor points, heading, offset, crossing distance, quality."""
-    hits = [f for f in found if f is not None]
-    points_px = tuple((f[0], f[1]) for f in hits)
-    runs = tuple((f[1], f[5], f[6]) for f in hits)
-    missing = [b.name for b, f in zip(plan.bands, found, strict=True) if f is None]
+    points: list[tuple[float, float]] = []
+    runs: list[tuple[float, float, float]] = []
+    scores: list[float] = []
+    missing: list[int] = []
+    on_floor: list[tuple] = []           # per hit: its (centre, left, right) on the floor
+    for f, band in zip(found, plan.bands, strict=True):
+        if f is None:
+            missing.append(band.name)
+            continue
+        points.append((f[0], f[1]))
+        runs.append((f[1], f[5], f[6]))
+        scores.append(f[4] * min(1.0, max(0.0, f[3] / 20.0)))
+        if cam is not None:
+            on_floor.append(_floor_points(cam, f, band, ycc, cfg.tape_width_mm))
     lost = bool(missing)
     reason = None
     if missing:
         reason = ("no tape in row " if len(missing) == 1 else "no tape in rows ") + \
             " and ".join(str(r) for r in missing)
-    scores = [f[4] * min(1.0, max(0.0, f[3] / 20.0)) for f in hits]
     points_mm = heading = offset = cross_mm = None
-    if cam is not None and hits:
-        pts = [_floor_points(cam, f, band, ycc, cfg.tape_width_mm)
-               for f, band in zip(found, plan.bands, strict=True) if f is not None]
-        if any(p is None for trio in pts for p in trio):
+    if on_floor:
+        if any(p is None for trio in on_floor for p in trio):
             lost, reason = True, reason or "a look-ahead row does not see the floor"
         else:
-            points_mm = tuple(trio[0] for trio in pts)
-            for i, (_, a, z) in enumerate(pts):
-                ratio = max(math.hypot(z[0] - a[0], z[1] - a[1]), 1e-6) / cfg.tape_width_mm
-                scores[i] *= max(0.0, 1.0 - abs(math.log(ratio)) / math.log(3.0))
+            points_mm = tuple(trio[0] for trio in on_floor)
+            tape_mm = cfg.tape_width_mm
+            for i, (_, a, z) in enumerate(on_floor):
+                ratio = max(math.hypot(z[0] - a[0], z[1] - a[1]), 1e-6) / tape_mm
+                scores[i] *= max(0.0, 1.0 - abs(math.log(ratio)) / _LOG3)
     if not lost and min(scores) < cfg.min_quality:
         worst = int(np.argmin(scores))
         lost, reason = True, (f"tape too faint or too narrow in row {plan.bands[worst].name} "
                               f"(quality {scores[worst]:.2f})")
     if cam is not None and not lost and points_mm is not None:
-        (xf, yf), (xn, yn) = sorted(points_mm, key=lambda p: -p[0])[:2]
+        if len(points_mm) == 2:              # the far one first (as sorted, stable)
+            far, near = points_mm if points_mm[0][0] >= points_mm[1][0] else points_mm[::-1]
+        else:
+            far, near = sorted(points_mm, key=lambda p: -p[0])[:2]
+        (xf, yf), (xn, yn) = far, near
         hd = math.atan2(yf - yn, xf - xn)
         heading = math.degrees(hd)
         offset = -math.sin(hd) * xn + math.cos(hd) * yn
@@ -422,8 +437,8 @@ def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: 
         if crossing[2] is not None and len(crossing[2]) >= 3:
             cross_mm, cross_deg = _crossing_distance(crossing[2], None if lost else points_mm,
                                                      cfg.tape_width_mm)
-    return LineObservation(points_px, points_mm, heading, offset, crossing is not None,
-                           cross_mm, quality, lost, reason, thr, cross_px, runs, stamp,
+    return LineObservation(tuple(points), points_mm, heading, offset, crossing is not None,
+                           cross_mm, quality, lost, reason, thr, cross_px, tuple(runs), stamp,
                            cross_deg)
 
 
