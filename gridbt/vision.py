@@ -352,20 +352,25 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     pts = None
     if cam is not None:
         floor = _floor_grid(cam.scaled_to((ws, hs)))
-        pts = floor.grid[y0:y1, x0:x1][arm]               # in raster order
-        step = max(1, len(pts) // 400)
+        z = floor.points[y0:y1, x0:x1][arm]               # in raster order
+        step = max(1, len(z) // 400)
         if step > 1:
-            pts = pts[::step]
+            z = z[::step].copy()
         if not floor.finite:
-            pts = pts[np.isfinite(pts[:, 0])]
+            z = z[np.isfinite(z.real)]
+        pts = z.view(np.float64).reshape(-1, 2)
     return float((us + 0.5) * sx - 0.5), float((vs + 0.5) * sy - 0.5), pts, blocks
 
 
 @dataclass(frozen=True)
 class _FloorGrid:
-    """A camera's floor point per pixel, and whether every pixel sees the floor."""
+    """A camera's floor point per pixel, and whether every pixel sees the floor.
 
-    grid: np.ndarray
+    `points` is `pixel_grid()["floor"]` seen as (h, w) complex numbers x + iy: picking
+    pixels by a mask is ~10 times faster on it than on the (h, w, 2) array.
+    """
+
+    points: np.ndarray
     finite: bool
 
 
@@ -377,7 +382,8 @@ def _floor_grid(cam: CameraModel) -> _FloorGrid:
     floor = _FLOOR_GRIDS.get(cam)
     if floor is None:
         grid = cam.pixel_grid()["floor"]
-        floor = _FloorGrid(grid, bool(np.isfinite(grid[..., 0]).all()))
+        floor = _FloorGrid(np.ascontiguousarray(grid).view(np.complex128)[..., 0],
+                           bool(np.isfinite(grid[..., 0]).all()))
         _FLOOR_GRIDS[cam] = floor
     return floor
 
@@ -506,8 +512,13 @@ def _crossing_distance(pts: np.ndarray, line: tuple | None,
     the image's bottom edge to a patch hardly longer than the tape is wide (a corner's arm
     seen from ~200 mm) has no reliable axis: then no direction, and the distance is the
     patch's own (its centre, the tape running across)."""
-    c = pts.mean(axis=0)
-    d = pts - c
+    # the centre and the points about it, the points seen as complex numbers x + iy (one
+    # fast loop instead of one per point); accumulate adds them one after the other, in
+    # the order pts.mean(axis=0) does, so the figures are those of the plain (n, 2) code
+    z = np.ascontiguousarray(pts).view(np.complex128)[:, 0]
+    total = np.add.accumulate(z)[-1]
+    c = (total.real / len(z), total.imag / len(z))
+    d = (z - complex(c[0], c[1])).view(np.float64).reshape(-1, 2)
     sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
     ang = 0.5 * math.atan2(2.0 * sxy, sxx - syy)       # principal axis: the crossing's direction
     along = d @ np.array([math.cos(ang), math.sin(ang)])
