@@ -144,13 +144,19 @@ def _binarise(img: np.ndarray, cfg: VisionConfig, plan: _Plan
     """YCrCb, its Cr layer, the tape mask (Cr >= threshold), the opened mask, the threshold."""
     ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
     cr = cv2.extractChannel(ycc, 1)
+    otsu: tuple[float, np.ndarray] | None = None
     if cfg.threshold == "auto":
-        t, _ = cv2.threshold(cr, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
-        thr = max(float(t) + 1.0, cfg.auto_min)
+        otsu = cv2.threshold(cr, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+        thr = max(otsu[0] + 1.0, cfg.auto_min)
     else:
         thr = float(cfg.threshold)
-    # Cr >= thr  <=>  Cr > ceil(thr) - 1 on integers
-    _, mask = cv2.threshold(cr, math.ceil(thr) - 1, 255, cv2.THRESH_BINARY)
+    # Cr >= thr  <=>  Cr > ceil(thr) - 1 on integers: Otsu's own mask (Cr > its threshold)
+    # when its threshold is the one used
+    level = math.ceil(thr) - 1
+    if otsu is not None and otsu[0] == level:
+        mask = otsu[1]
+    else:
+        _, mask = cv2.threshold(cr, level, 255, cv2.THRESH_BINARY)
     if plan.near >= mask.shape[0]:
         opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel)
     else:
