@@ -62,7 +62,7 @@ class _Plan:
     bands: tuple[_Band, ...]
     kernel: np.ndarray
     kernel_near: np.ndarray  # taller, for the rows from `near` down (a near crossing)
-    near: int
+    near: int              # (h when the taller opening is not needed)
     min_run: float
     min_cross_w: int
     cross_f: int           # reduction factor for the crossing search
