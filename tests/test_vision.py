@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -12,7 +13,7 @@ from gridbt.camera import load_default
 from gridbt.errors import ConfigError, InputError
 from gridbt.hw.interfaces import Pose
 from gridbt.render import FloorSpec, render_view
-from gridbt.vision import LineObservation, VisionConfig, detect_line
+from gridbt.vision import LineObservation, VisionConfig, detect_line, masks
 
 CAM = load_default()
 NORTH = np.array([[[0.0, -4000.0], [0.0, 4000.0]]])   # the followed tape: world x = 0
@@ -215,6 +216,31 @@ def test_any_resolution_with_the_camera_scaled(size):
     assert not obs.lost
     assert abs(obs.offset_mm + 40.0) <= 5.0 and abs(obs.heading_deg - 8.0) <= 2.0
     assert abs(obs.points_px[0][1] - ((35 + 0.5) * size[1] / 120 - 0.5)) <= 1.0
+
+
+@pytest.mark.parametrize("cfg", [VisionConfig(), VisionConfig(open_height=6, open_height_near=11),
+                                 VisionConfig(open_height=8, open_height_near=3),
+                                 VisionConfig(near_from_row=0.0), VisionConfig(near_from_row=118.0),
+                                 VisionConfig(threshold=174.0, open_height_near=7)])
+def test_opened_mask_is_the_whole_masks_opening_with_the_taller_one_near(cfg):
+    """The shorter opening runs only on the rows above near_from_row and the few below that
+    it needs: the opened mask is that of opening the whole mask, the taller opening's below."""
+    rng = np.random.default_rng(14)
+    segs = np.concatenate([NORTH, [[[-3000.0, 300.0], [3000.0, 300.0]]]])   # a near crossing
+    for size in ((160, 120), (640, 480), (200, 150)):
+        cam = CAM.scaled_to(size)
+        img = render_view(cam, place(20.0, 10.0), FloorSpec(), segs, rng=rng, noise_std=4)
+        mask, opened, _ = masks(img, cfg)
+        h, sy = size[1], size[1] / 120
+        k = max(1, int(round(cfg.open_height * sy)))
+        k_near = max(1, int(round(cfg.open_height_near * sy)))
+        near = min(h, max(0, int(round(cfg.near_from_row * sy))))
+        want = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, 1), np.uint8))
+        if near < h and k_near != k:
+            top = max(0, near - k_near)
+            tall = cv2.morphologyEx(mask[top:], cv2.MORPH_OPEN, np.ones((k_near, 1), np.uint8))
+            want[near:] = tall[near - top:]
+        assert np.array_equal(opened, want), (size, cfg)
 
 
 def test_without_camera_pixels_only():
