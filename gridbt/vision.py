@@ -190,7 +190,7 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
     above = prof >= thr_n
     if block is not None:
         above &= block == 0
-    idx = np.flatnonzero(above).tolist()
+    idx = above.nonzero()[0].tolist()
     if not idx:
         return None
     # the runs of consecutive columns, the narrow ones dropped, the nearest `prev` first
@@ -246,7 +246,7 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
             left, right, s0, e0)
 
 
-def _edge(prof: list[float], block: list[bool] | None, i: int, step: int, level: float,
+def _edge(prof: list[float], block: list[int] | None, i: int, step: int, level: float,
           thr: float) -> float:
     """Sub-pixel position where `prof` falls below `level`, walking from pixel i by `step`.
 
@@ -266,6 +266,9 @@ def _edge(prof: list[float], block: list[bool] | None, i: int, step: int, level:
             return i + 0.5 * step
         i = j
     return i + 0.5 * step
+
+
+_GROW_BACK = np.ones((1, 5), np.uint8)
 
 
 def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
@@ -347,10 +350,10 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
         if r1 <= r0:
             blocks.append(None)                # the crossing is not in this band
             continue
-        # its columns, grown back by 2 over the margin beside the kept tape
-        col = np.zeros(ws + 4, np.bool_)
-        col[x0 + 2:x1 + 2] = arm[r0 - y0:r1 - y0].any(axis=0)
-        col = col[:-4] | col[1:-3] | col[2:-2] | col[3:-1] | col[4:]
+        # its columns (1, else 0), grown back by 2 over the margin beside the kept tape
+        col = np.zeros((1, ws), np.uint8)
+        col[0, x0:x1] = arm[r0 - y0:r1 - y0].any(axis=0)
+        col = cv2.dilate(col, _GROW_BACK)[0]
         full = np.repeat(col, f)[:w] if f > 1 else col
         if len(full) < w:
             full = np.pad(full, (0, w - len(full)), mode="edge")
@@ -528,7 +531,8 @@ def _crossing_distance(pts: np.ndarray, line: tuple | None,
     sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
     ang = 0.5 * math.atan2(2.0 * sxy, sxx - syy)       # principal axis: the crossing's direction
     along = d @ np.array([math.cos(ang), math.sin(ang)])
-    if float(along.max() - along.min()) < MIN_CROSSING_LENGTH * tape_mm:
+    least, most, _, _ = cv2.minMaxLoc(along)           # (one call for both)
+    if float(most - least) < MIN_CROSSING_LENGTH * tape_mm:
         return float(c[0]), None
     deg = math.degrees(ang)
     if line is None:
