@@ -268,7 +268,7 @@ def _edge(prof: list[float], block: list[int] | None, i: int, step: int, level: 
     return i + 0.5 * step
 
 
-_GROW_BACK = np.ones((1, 5), np.uint8)
+_GROW_BACK = np.ones((1, 5), np.uint8)     # a crossing's columns in a band, 2 more each side
 
 
 def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
@@ -300,8 +300,8 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     bx, by, bw, bh = cv2.boundingRect(keep)
     if bw == 0:
         return None
-    # 16-bit labels when there can be no more blobs than that (apart by a pixel at least):
-    # OpenCV gathers the figures 2-3 times faster for them
+    # 16-bit labels when the box cannot hold 65535 blobs (8-connected blobs are 2 pixels
+    # apart at least): OpenCV gathers their figures 2-3 times faster than with 32 bits
     ltype = cv2.CV_16U if ((bw + 1) // 2) * ((bh + 1) // 2) < 65535 else cv2.CV_32S
     n, labels, stats, cents = cv2.connectedComponentsWithStats(
         keep[by:by + bh, bx:bx + bw], connectivity=8, ltype=ltype)
