@@ -13,6 +13,7 @@ and lateral offset. numpy/OpenCV only; no per-pixel Python loops.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,12 +62,14 @@ class _Plan:
     bands: tuple[_Band, ...]
     kernel: np.ndarray
     kernel_near: np.ndarray  # taller, for the rows from `near` down (a near crossing)
-    near: int
+    near: int              # (h when the taller opening is not needed)
     min_run: float
     min_cross_w: int
     cross_f: int           # reduction factor for the crossing search
     margin: np.ndarray     # horizontal kernel: the kept tape's neighbourhood
     max_run: float         # a run wider than this is not tape alone
+    near_top: int          # the taller opening works on the rows from here down ...
+    reach: int             # ... the shorter one on the rows above this (h: on all rows)
 
 
 _PLANS: dict[tuple[int, int, VisionConfig], _Plan] = {}
@@ -89,11 +92,18 @@ def _plan(w: int, h: int, cfg: VisionConfig) -> _Plan:
         k = max(1, int(round(cfg.open_height * sy)))
         k_near = max(1, int(round(cfg.open_height_near * sy)))
         near = min(h, max(0, int(round(cfg.near_from_row * sy))))
+        if near < h and k_near != k:
+            # an opened row depends on the mask rows down to 2 (k - 1 - k // 2) below it
+            # (erosion, then dilation, both with the kernel's anchor at k // 2): the rows
+            # above `near` are opened whole from the rows above `reach`
+            near_top, reach = max(0, near - k_near), min(h, near + 2 * (k - 1 - k // 2))
+        else:
+            near, near_top, reach = h, h, h
         plan = _Plan(tuple(bands), np.ones((k, 1), np.uint8), np.ones((k_near, 1), np.uint8),
                      near, cfg.min_run_px * w / REF_W,
                      max(2, int(round(cfg.crossing_min_width * w))), max(1, w // REF_W),
                      np.ones((1, 4 * max(1, w // REF_W) + 1), np.uint8),
-                     cfg.max_run_px * w / REF_W)
+                     cfg.max_run_px * w / REF_W, near_top, reach)
         if len(_PLANS) > 64:
             _PLANS.clear()
         _PLANS[key] = plan
@@ -134,20 +144,31 @@ def _binarise(img: np.ndarray, cfg: VisionConfig, plan: _Plan
     """YCrCb, its Cr layer, the tape mask (Cr >= threshold), the opened mask, the threshold."""
     ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
     cr = cv2.extractChannel(ycc, 1)
+    otsu: tuple[float, np.ndarray] | None = None
     if cfg.threshold == "auto":
-        t, _ = cv2.threshold(cr, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
-        thr = max(float(t) + 1.0, cfg.auto_min)
+        otsu = cv2.threshold(cr, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+        thr = max(otsu[0] + 1.0, cfg.auto_min)
     else:
         thr = float(cfg.threshold)
-    # Cr >= thr  <=>  Cr > ceil(thr) - 1 on integers
-    _, mask = cv2.threshold(cr, math.ceil(thr) - 1, 255, cv2.THRESH_BINARY)
-    opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel)
-    if plan.near < mask.shape[0] and plan.kernel_near.shape[0] != plan.kernel.shape[0]:
+    # Cr >= thr  <=>  Cr > ceil(thr) - 1 on integers: Otsu's own mask (Cr > its threshold)
+    # when its threshold is the one used
+    level = math.ceil(thr) - 1
+    if otsu is not None and otsu[0] == level:
+        mask = otsu[1]
+    else:
+        _, mask = cv2.threshold(cr, level, 255, cv2.THRESH_BINARY)
+    if plan.near >= mask.shape[0]:
+        opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, plan.kernel)
+    else:
         # below `near` a crossing tape is thicker: open with the taller kernel there (on a
-        # few rows more, so that the kernel sees them whole)
-        top = max(0, plan.near - plan.kernel_near.shape[0])
-        tall = cv2.morphologyEx(mask[top:], cv2.MORPH_OPEN, plan.kernel_near)
-        opened[plan.near:] = tall[plan.near - top:]
+        # few rows more, so that the kernel sees them whole), with the shorter one above
+        # (its rows down to `reach` give the rows above `near` as from the whole mask)
+        opened = np.empty_like(mask)
+        if plan.near > 0:
+            cv2.morphologyEx(mask[:plan.reach], cv2.MORPH_OPEN, plan.kernel,
+                             dst=opened[:plan.reach])
+        tall = cv2.morphologyEx(mask[plan.near_top:], cv2.MORPH_OPEN, plan.kernel_near)
+        opened[plan.near:] = tall[plan.near - plan.near_top:]
     return ycc, cr, mask, opened, thr
 
 
@@ -169,22 +190,27 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
     above = prof >= thr_n
     if block is not None:
         above &= block == 0
-    idx = np.flatnonzero(above).tolist()
+    idx = above.nonzero()[0].tolist()
     if not idx:
         return None
+    # the runs of consecutive columns, the narrow ones dropped, the nearest `prev` first
+    min_run = plan.min_run
     runs = []
     start = prev_i = idx[0]
     for i in idx[1:]:
         if i != prev_i + 1:
-            runs.append((start, prev_i + 1))
+            if prev_i + 1 - start >= min_run:
+                runs.append((start, prev_i + 1))
             start = i
         prev_i = i
-    runs.append((start, prev_i + 1))
-    runs = [r for r in runs if r[1] - r[0] >= plan.min_run]
-    runs.sort(key=lambda r: abs(0.5 * (r[0] + r[1] - 1) - prev))
+    if prev_i + 1 - start >= min_run:
+        runs.append((start, prev_i + 1))
+    if len(runs) > 1:
+        runs.sort(key=lambda r: abs(0.5 * (r[0] + r[1] - 1) - prev))
     sub = opened[lo:hi]
     for s0, e0 in runs:
-        if sub[:, s0:e0].any():
+        hit_rows = np.count_nonzero(sub[:, s0:e0].any(axis=1))   # the band's rows with it
+        if hit_rows:
             break
     else:
         return None
@@ -202,10 +228,11 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
             best = min(parts, key=lambda q: abs(s0 + 0.5 * (q[0] + q[-1]) - prev))
             s0, e0 = s0 + int(best[0]), s0 + int(best[-1]) + 1
             thr_n = level_in
+            hit_rows = np.count_nonzero(sub[:, s0:e0].any(axis=1))
     w = prof.shape[0]
     a0, a1 = max(0, s0 - 4), min(w, e0 + 4)
     row = prof[a0:a1].tolist()
-    blk = block[a0:a1].tolist() if block is not None else [0] * (a1 - a0)
+    blk = block[a0:a1].tolist() if block is not None else None
     i0, i1 = s0 - a0, e0 - a0
     inner = row[i0 + 1:i1 - 1] if i1 - i0 > 2 else row[i0:i1]
     plateau = sum(inner) / len(inner)
@@ -214,16 +241,17 @@ def _scan_band(opened: np.ndarray, block: np.ndarray | None, cr: np.ndarray, thr
     level = 0.5 * (plateau + floor)
     left = _edge(row, blk, i0, -1, level, thr_n) + a0
     right = _edge(row, blk, i1 - 1, +1, level, thr_n) + a0
-    coverage = float(np.count_nonzero(sub[:, s0:e0].any(axis=1))) / n
+    coverage = float(hit_rows) / n
     return (0.5 * (left + right), band.v, right - left, (plateau - thr_c) / n, coverage,
             left, right, s0, e0)
 
 
-def _edge(prof: list[float], block: list[int], i: int, step: int, level: float,
+def _edge(prof: list[float], block: list[int] | None, i: int, step: int, level: float,
           thr: float) -> float:
     """Sub-pixel position where `prof` falls below `level`, walking from pixel i by `step`.
 
-    Stops at the pixel boundary where a crossing arm joins the followed tape.
+    Stops at the pixel boundary where a crossing arm joins the followed tape (`block`:
+    the arm's columns, None without an arm in the band).
     """
     n = len(prof)
     for _ in range(3):
@@ -234,18 +262,23 @@ def _edge(prof: list[float], block: list[int], i: int, step: int, level: float,
         if c < level:
             f = (a - level) / (a - c) if a > c else 0.5
             return i + step * min(max(f, 0.0), 1.0)
-        if c >= thr and block[j]:
+        if c >= thr and block is not None and block[j]:
             return i + 0.5 * step
         i = j
     return i + 0.5 * step
 
 
+_GROW_BACK = np.ones((1, 5), np.uint8)     # a crossing's columns in a band, 2 more each side
+
+
 def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
-              plan: _Plan) -> tuple[float, float, np.ndarray | None, list[np.ndarray]] | None:
+              plan: _Plan) -> tuple[float, float, np.ndarray | None,
+                                    list[np.ndarray | None]] | None:
     """The crossing tape: what the opening removed, if a blob of it spans the image.
 
     Works at most 160 pixels wide (large frames are reduced first: the blob is big).
-    Returns (u, v, floor points of its pixels or None, per band the columns it covers).
+    Returns (u, v, floor points of its pixels or None, per band the columns it covers, or
+    None where it covers none).
     """
     # what the opening removed, less a margin beside the kept tape: that drops the thin
     # slivers the opening trims off a slanted tape's jagged edges (a crossing is wide)
@@ -254,97 +287,161 @@ def _crossing(mask: np.ndarray, opened: np.ndarray, cam: CameraModel | None,
     if cv2.countNonZero(removed) < plan.min_cross_w:
         return None
     h, w = removed.shape
-    small = removed if f == 1 else cv2.resize(removed, (w // f, h // f),
-                                              interpolation=cv2.INTER_AREA)
-    hs, ws = small.shape
-    min_w = max(2, plan.min_cross_w // f)
-    # a reduced pixel counts when half of its block was removed: a crossing fills its
-    # blocks, scattered specks do not
-    keep = (small > (0 if f == 1 else 127)).view(np.uint8)
-    rows = np.flatnonzero(keep.any(axis=1))
-    if not len(rows):
+    if f == 1:
+        keep = removed
+    else:
+        # a reduced pixel counts when half of its block was removed: a crossing fills its
+        # blocks, scattered specks do not
+        small = cv2.resize(removed, (w // f, h // f), interpolation=cv2.INTER_AREA)
+        keep = cv2.threshold(small, 127, 255, cv2.THRESH_BINARY)[1]
+    hs, ws = keep.shape
+    # labelling only the box around what was removed is cheaper (the labels keep their
+    # order: they are numbered in raster order, which the box does not change)
+    bx, by, bw, bh = cv2.boundingRect(keep)
+    if bw == 0:
         return None
-    c0 = int(rows[0])                          # labelling only the rows in use is cheaper
-    _, labels, stats, cents = cv2.connectedComponentsWithStats(keep[c0:rows[-1] + 1],
-                                                               connectivity=8)
-    stats[:, cv2.CC_STAT_TOP] += c0
-    cents[:, 1] += c0
-    wide = np.flatnonzero(stats[1:, cv2.CC_STAT_WIDTH] >= min_w) + 1
-    if not len(wide):
+    # 16-bit labels when the box cannot hold 65535 blobs (8-connected blobs are 2 pixels
+    # apart at least): OpenCV gathers their figures 2-3 times faster than with 32 bits
+    ltype = cv2.CV_16U if ((bw + 1) // 2) * ((bh + 1) // 2) < 65535 else cv2.CV_32S
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(
+        keep[by:by + bh, bx:bx + bw], connectivity=8, ltype=ltype)
+    # the blobs' figures as plain numbers (a handful of blobs: numpy calls cost more)
+    st = stats.tolist()
+    left_, top_, width_, height_, area_ = (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
+                                           cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT,
+                                           cv2.CC_STAT_AREA)
+    min_w = max(2, plan.min_cross_w // f)
+    big, big_area = 0, -1
+    for i in range(1, n):
+        if st[i][width_] >= min_w and st[i][area_] > big_area:
+            big, big_area = i, st[i][area_]
+    if not big:
         return None
     # the arms either side of the followed tape belong to one crossing: take the widest
     # arm and every other blob (4 px wide or more) whose rows overlap it
-    big = wide[np.argmax(stats[wide, cv2.CC_STAT_AREA])]
-    top, hgt = stats[big, cv2.CC_STAT_TOP], stats[big, cv2.CC_STAT_HEIGHT]
-    tops, hts = stats[1:, cv2.CC_STAT_TOP], stats[1:, cv2.CC_STAT_HEIGHT]
-    arms = np.flatnonzero((tops < top + hgt + 2) & (tops + hts > top - 2)
-                          & (stats[1:, cv2.CC_STAT_WIDTH] >= 4)) + 1
-    area = stats[arms, cv2.CC_STAT_AREA].astype(float)
-    us, vs = (cents[arms] * area[:, None]).sum(axis=0) / area.sum()
+    top, hgt = st[big][top_], st[big][height_]
+    arms = [i for i in range(1, n) if st[i][top_] < top + hgt + 2
+            and st[i][top_] + st[i][height_] > top - 2 and st[i][width_] >= 4]
+    # their centre, area-weighted; each blob's centroid as OpenCV gives it for the whole
+    # width: (sum of its columns + bx * area) / area, the column sum being an integer
+    ce = cents.tolist()
+    area = [float(st[i][area_]) for i in arms]
+    xs = [(round(ce[i][0] * a) + bx * a) / a for i, a in zip(arms, area, strict=True)]
+    us = sum(x * a for x, a in zip(xs, area, strict=True)) / sum(area)
+    vs = sum((ce[i][1] + by) * a for i, a in zip(arms, area, strict=True)) / sum(area)
     sx, sy = w / ws, h / hs
-    y0 = int(stats[arms, cv2.CC_STAT_TOP].min())
-    y1 = int((stats[arms, cv2.CC_STAT_TOP] + stats[arms, cv2.CC_STAT_HEIGHT]).max())
-    x0 = int(stats[arms, cv2.CC_STAT_LEFT].min())
-    x1 = int((stats[arms, cv2.CC_STAT_LEFT] + stats[arms, cv2.CC_STAT_WIDTH]).max())
-    lut = np.zeros(len(stats), np.bool_)
-    lut[arms] = True
-    # (as intp: OpenCV's stubs type the label image loosely)
-    arm = lut[np.asarray(labels[y0 - c0:y1 - c0, x0:x1], np.intp)]
-    blocks = []
+    # the arms' box, in `labels` (x0, y0 ...) and in the reduced image (+ bx, by)
+    x0 = min(st[i][left_] for i in arms)
+    y0 = min(st[i][top_] for i in arms)
+    x1 = max(st[i][left_] + st[i][width_] for i in arms)
+    y1 = max(st[i][top_] + st[i][height_] for i in arms)
+    box = labels[y0:y1, x0:x1]
+    if len(arms) == 1:
+        arm = box == arms[0]
+    else:
+        lut = np.zeros(n, np.bool_)
+        lut[arms] = True
+        # (as intp: OpenCV's stubs type the label image loosely)
+        arm = lut[np.asarray(box, np.intp)]
+    y0, y1, x0, x1 = y0 + by, y1 + by, x0 + bx, x1 + bx
+    blocks: list[np.ndarray | None] = []
     for band in plan.bands:
         r0, r1 = max(band.lo // f, y0), min((band.hi - 1) // f + 1, y1)
-        col = np.zeros(ws, np.bool_)
-        if r1 > r0:
-            col[x0:x1] = arm[r0 - y0:r1 - y0].any(axis=0)
-        for _ in range(2):                 # grow back over the margin beside the kept tape
-            grown = col.copy()
-            grown[1:] |= col[:-1]
-            grown[:-1] |= col[1:]
-            col = grown
+        if r1 <= r0:
+            blocks.append(None)                # the crossing is not in this band
+            continue
+        # its columns (1, else 0), grown back by 2 over the margin beside the kept tape
+        col = np.zeros((1, ws), np.uint8)
+        col[0, x0:x1] = arm[r0 - y0:r1 - y0].any(axis=0)
+        col = cv2.dilate(col, _GROW_BACK)[0]
         full = np.repeat(col, f)[:w] if f > 1 else col
         if len(full) < w:
             full = np.pad(full, (0, w - len(full)), mode="edge")
         blocks.append(full)
     pts = None
     if cam is not None:
-        ys, xs = np.nonzero(arm)
-        step = max(1, len(ys) // 400)
-        grid = cam.scaled_to((ws, hs)).pixel_grid()["floor"]
-        pts = grid[ys[::step] + y0, xs[::step] + x0]
-        pts = pts[np.isfinite(pts[:, 0])]
+        floor = _floor_grid(cam.scaled_to((ws, hs)))
+        z = floor.points[y0:y1, x0:x1][arm]               # in raster order
+        step = max(1, len(z) // 400)
+        if step > 1:
+            z = z[::step].copy()
+        if not floor.finite:
+            z = z[np.isfinite(z.real)]
+        pts = z.view(np.float64).reshape(-1, 2)
     return float((us + 0.5) * sx - 0.5), float((vs + 0.5) * sy - 0.5), pts, blocks
+
+
+@dataclass(frozen=True)
+class _FloorGrid:
+    """A camera's floor point per pixel, and whether every pixel sees the floor.
+
+    `points` is `pixel_grid()["floor"]` seen as (h, w) complex numbers x + iy: picking
+    pixels by a mask is ~10 times faster on it than on the (h, w, 2) array.
+    """
+
+    points: np.ndarray
+    finite: bool
+
+
+_FLOOR_GRIDS: weakref.WeakKeyDictionary[CameraModel, _FloorGrid] = weakref.WeakKeyDictionary()
+
+
+def _floor_grid(cam: CameraModel) -> _FloorGrid:
+    """`cam.pixel_grid()["floor"]`, cached with its finiteness."""
+    floor = _FLOOR_GRIDS.get(cam)
+    if floor is None:
+        grid = cam.pixel_grid()["floor"]
+        floor = _FloorGrid(np.ascontiguousarray(grid).view(np.complex128)[..., 0],
+                           bool(np.isfinite(grid[..., 0]).all()))
+        _FLOOR_GRIDS[cam] = floor
+    return floor
+
+
+_LOG3 = math.log(3.0)      # a run 3x wider or narrower than the tape has quality 0
 
 
 def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: VisionConfig,
              plan: _Plan, thr: float, stamp: float | None, ycc: np.ndarray) -> LineObservation:
     """Assemble the observation: floor points, heading, offset, crossing distance, quality."""
-    hits = [f for f in found if f is not None]
-    points_px = tuple((f[0], f[1]) for f in hits)
-    runs = tuple((f[1], f[5], f[6]) for f in hits)
-    missing = [b.name for b, f in zip(plan.bands, found, strict=True) if f is None]
+    points: list[tuple[float, float]] = []
+    runs: list[tuple[float, float, float]] = []
+    scores: list[float] = []
+    missing: list[int] = []
+    on_floor: list[tuple] = []           # per hit: its (centre, left, right) on the floor
+    for f, band in zip(found, plan.bands, strict=True):
+        if f is None:
+            missing.append(band.name)
+            continue
+        points.append((f[0], f[1]))
+        runs.append((f[1], f[5], f[6]))
+        scores.append(f[4] * min(1.0, max(0.0, f[3] / 20.0)))
+        if cam is not None:
+            on_floor.append(_floor_points(cam, f, band, ycc, cfg.tape_width_mm))
     lost = bool(missing)
     reason = None
     if missing:
         reason = ("no tape in row " if len(missing) == 1 else "no tape in rows ") + \
             " and ".join(str(r) for r in missing)
-    scores = [f[4] * min(1.0, max(0.0, f[3] / 20.0)) for f in hits]
     points_mm = heading = offset = cross_mm = None
-    if cam is not None and hits:
-        pts = [_floor_points(cam, f, band, ycc, cfg.tape_width_mm)
-               for f, band in zip(found, plan.bands, strict=True) if f is not None]
-        if any(p is None for trio in pts for p in trio):
+    if on_floor:
+        if any(p is None for trio in on_floor for p in trio):
             lost, reason = True, reason or "a look-ahead row does not see the floor"
         else:
-            points_mm = tuple(trio[0] for trio in pts)
-            for i, (_, a, z) in enumerate(pts):
-                ratio = max(math.hypot(z[0] - a[0], z[1] - a[1]), 1e-6) / cfg.tape_width_mm
-                scores[i] *= max(0.0, 1.0 - abs(math.log(ratio)) / math.log(3.0))
+            points_mm = tuple(trio[0] for trio in on_floor)
+            tape_mm = cfg.tape_width_mm
+            for i, (_, a, z) in enumerate(on_floor):
+                ratio = max(math.hypot(z[0] - a[0], z[1] - a[1]), 1e-6) / tape_mm
+                scores[i] *= max(0.0, 1.0 - abs(math.log(ratio)) / _LOG3)
     if not lost and min(scores) < cfg.min_quality:
         worst = int(np.argmin(scores))
         lost, reason = True, (f"tape too faint or too narrow in row {plan.bands[worst].name} "
                               f"(quality {scores[worst]:.2f})")
     if cam is not None and not lost and points_mm is not None:
-        (xf, yf), (xn, yn) = sorted(points_mm, key=lambda p: -p[0])[:2]
+        if len(points_mm) == 2:              # the far one first (as sorted, stable)
+            far, near = points_mm if points_mm[0][0] >= points_mm[1][0] else points_mm[::-1]
+        else:
+            far, near = sorted(points_mm, key=lambda p: -p[0])[:2]
+        (xf, yf), (xn, yn) = far, near
         hd = math.atan2(yf - yn, xf - xn)
         heading = math.degrees(hd)
         offset = -math.sin(hd) * xn + math.cos(hd) * yn
@@ -355,8 +452,8 @@ def _observe(found: list, crossing: tuple | None, cam: CameraModel | None, cfg: 
         if crossing[2] is not None and len(crossing[2]) >= 3:
             cross_mm, cross_deg = _crossing_distance(crossing[2], None if lost else points_mm,
                                                      cfg.tape_width_mm)
-    return LineObservation(points_px, points_mm, heading, offset, crossing is not None,
-                           cross_mm, quality, lost, reason, thr, cross_px, runs, stamp,
+    return LineObservation(tuple(points), points_mm, heading, offset, crossing is not None,
+                           cross_mm, quality, lost, reason, thr, cross_px, tuple(runs), stamp,
                            cross_deg)
 
 
@@ -424,12 +521,18 @@ def _crossing_distance(pts: np.ndarray, line: tuple | None,
     the image's bottom edge to a patch hardly longer than the tape is wide (a corner's arm
     seen from ~200 mm) has no reliable axis: then no direction, and the distance is the
     patch's own (its centre, the tape running across)."""
-    c = pts.mean(axis=0)
-    d = pts - c
+    # the centre and the points about it, the points seen as complex numbers x + iy (one
+    # fast loop instead of one per point); accumulate adds them one after the other, in
+    # the order pts.mean(axis=0) does, so the figures are those of the plain (n, 2) code
+    z = np.ascontiguousarray(pts).view(np.complex128)[:, 0]
+    total = np.add.accumulate(z)[-1]
+    c = (total.real / len(z), total.imag / len(z))
+    d = (z - complex(c[0], c[1])).view(np.float64).reshape(-1, 2)
     sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
     ang = 0.5 * math.atan2(2.0 * sxy, sxx - syy)       # principal axis: the crossing's direction
     along = d @ np.array([math.cos(ang), math.sin(ang)])
-    if float(along.max() - along.min()) < MIN_CROSSING_LENGTH * tape_mm:
+    least, most, _, _ = cv2.minMaxLoc(along)           # (one call for both)
+    if float(most - least) < MIN_CROSSING_LENGTH * tape_mm:
         return float(c[0]), None
     deg = math.degrees(ang)
     if line is None:
