@@ -521,13 +521,8 @@ def _crossing_distance(pts: np.ndarray, line: tuple | None,
     the image's bottom edge to a patch hardly longer than the tape is wide (a corner's arm
     seen from ~200 mm) has no reliable axis: then no direction, and the distance is the
     patch's own (its centre, the tape running across)."""
-    # the centre and the points about it, the points seen as complex numbers x + iy (one
-    # fast loop instead of one per point); accumulate adds them one after the other, in
-    # the order pts.mean(axis=0) does, so the figures are those of the plain (n, 2) code
-    z = np.ascontiguousarray(pts).view(np.complex128)[:, 0]
-    total = np.add.accumulate(z)[-1]
-    c = (total.real / len(z), total.imag / len(z))
-    d = (z - complex(c[0], c[1])).view(np.float64).reshape(-1, 2)
+    c = pts.mean(axis=0)
+    d = pts - c
     sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
     ang = 0.5 * math.atan2(2.0 * sxy, sxx - syy)       # principal axis: the crossing's direction
     along = d @ np.array([math.cos(ang), math.sin(ang)])
