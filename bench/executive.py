@@ -27,9 +27,9 @@ import py_trees
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gridbt.mission import load_mission  # noqa: E402
-from gridbt.runner import RunOptions, run_mission  # noqa: E402
-from gridbt.vision import detect_line  # noqa: E402
+from gridbt.app.runner import RunOptions, run_mission  # noqa: E402
+from gridbt.mission.loading import load_mission  # noqa: E402
+from gridbt.perception.detector import detect_line  # noqa: E402
 
 LAB = Path(__file__).resolve().parents[1] / "missions" / "lab_a_to_i.yaml"
 DG = LAB.with_name("lab_obstacle_dg.yaml")
@@ -133,7 +133,7 @@ def main() -> int:
 
 def recording_cost() -> tuple[int, float, float, float]:
     """(ticks, step ms, record-building ms, recorder ms), totals over the DG mission."""
-    from gridbt.recording import RunRecorder, Sinks
+    from gridbt.telemetry.recording import RunRecorder, Sinks
 
     py_trees.blackboard.Blackboard.clear()
     mission = load_mission(DG)

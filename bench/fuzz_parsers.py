@@ -43,14 +43,14 @@ def _load() -> dict[str, tuple[Callable[[bytes], None], list[bytes]]]:
 
     import cv2
 
+    from gridbt.config.yamlfile import parse_text
     from gridbt.errors import GridbtError
-    from gridbt.hw import api1, ea09
+    from gridbt.hw.drivers import api1, ea09
+    from gridbt.hw.drivers.images import decode_image
+    from gridbt.hw.drivers.mjpeg import MjpegReader
     from gridbt.hw.emulators import encode_bmp, synthetic_floor
-    from gridbt.hw.emulators.board import BoardModel
-    from gridbt.hw.images import decode_image
-    from gridbt.hw.mjpeg import MjpegReader
-    from gridbt.mission import mission_from_data
-    from gridbt.yamlfile import parse_text
+    from gridbt.hw.emulators.ioboard import BoardModel
+    from gridbt.mission.loading import mission_from_data
 
     reply = BoardModel().reply()
     jpeg = cv2.imencode(".jpg", synthetic_floor(64, 48))[1].tobytes()

@@ -32,9 +32,9 @@ from scipy.sparse.csgraph import dijkstra as sp_dijkstra
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gridbt.control import ControlConfig  # noqa: E402
-from gridbt.grid import Grid  # noqa: E402
-from gridbt.planning import _heuristic, _state_graph, plan_from  # noqa: E402
+from gridbt.control.controllers import ControlConfig  # noqa: E402
+from gridbt.planning.searches import _heuristic, _state_graph, plan_from  # noqa: E402
+from gridbt.world.grid import Grid  # noqa: E402
 
 SEED = 20240611
 CONTROL = ControlConfig(speed_mm_s=200.0, turn_speed_deg_s=90.0)

@@ -1,8 +1,9 @@
 """Tracking benchmark: the mission tree on the simulator, scored against ground truth.
 
-Two tables, both runs of the real executive (`gridbt.runner.run_mission`): the tree's
+Two tables, both runs of the real executive (`gridbt.app.runner.run_mission`): the tree's
 skills do the per-frame work (every camera frame through `detect_line`, the controllers
-of gridbt.control); a `gridbt.scoring.LegScorer` observer scores every edge and turn.
+of gridbt.control.controllers); a `gridbt.executive.scoring.LegScorer` observer scores every
+edge and turn.
 
 Missions (the default): the lab mission at the defaults and on `lab_bad_day.yaml`, the
 10x10 floor corner to corner (`planner: fastest`, at 600 mm/s), 200 mm tape gaps on every
@@ -48,10 +49,10 @@ ROOT = Path(__file__).resolve().parents[1]
 CODE = Path(os.environ.get("GRIDBT_CODE", str(ROOT))).resolve()
 sys.path.insert(0, str(CODE))
 
-from gridbt.control import effective_delay_s, min_stable_lookahead  # noqa: E402
-from gridbt.mission import Mission, load_mission  # noqa: E402
-from gridbt.runner import RunOptions, run_mission  # noqa: E402
-from gridbt.scoring import Leg, LegScorer  # noqa: E402
+from gridbt.app.runner import RunOptions, run_mission  # noqa: E402
+from gridbt.control.controllers import effective_delay_s, min_stable_lookahead  # noqa: E402
+from gridbt.executive.scoring import Leg, LegScorer  # noqa: E402
+from gridbt.mission.loading import Mission, load_mission  # noqa: E402
 
 LAB = ROOT / "missions" / "lab_a_to_i.yaml"
 BAD_DAY = ROOT / "missions" / "lab_bad_day.yaml"

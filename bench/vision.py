@@ -22,10 +22,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gridbt.camera import CameraModel, load_default  # noqa: E402
 from gridbt.hw.interfaces import Pose  # noqa: E402
-from gridbt.render import FloorSpec, render_view  # noqa: E402
-from gridbt.vision import detect_line  # noqa: E402
+from gridbt.hw.sim.render import FloorSpec, render_view  # noqa: E402
+from gridbt.perception.camera import CameraModel, load_default  # noqa: E402
+from gridbt.perception.detector import detect_line  # noqa: E402
 
 TARGET_MS = {(160, 120): 0.2, (640, 480): 2.0}
 MIN_RATIO = 50.0

@@ -10,7 +10,7 @@ from mylab.conditions import FrontCloser
 from mylab.guards import BatteryBelow
 from py_trees.common import Status
 
-from gridbt.behaviours.context import NAV
+from gridbt.bt.context import NAV
 from gridbt.testing import tick, tick_until
 
 

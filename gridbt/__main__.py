@@ -2,6 +2,6 @@
 
 import sys
 
-from gridbt.cli import main
+from gridbt.cli.main import main
 
 sys.exit(main())

@@ -84,8 +84,8 @@ def screenshot(page: Path, out: Path, tick_fraction: float = 0.45) -> None:
 
 
 def main(argv: list[str]) -> int:
-    from gridbt.replay.page import write_page
-    from gridbt.replay.run import load_trace
+    from gridbt.telemetry.replay.page import write_page
+    from gridbt.telemetry.replay.run import load_trace
 
     trace, out = Path(argv[0]), Path(argv[1])
     page = out.with_suffix(".html")

@@ -15,8 +15,8 @@ from typing import Any
 import py_trees
 import pytest
 
-from gridbt.behaviours.context import SENSORS, NavState, RobotContext
-from gridbt.mission import Mission, load_mission
+from gridbt.bt.context import SENSORS, NavState, RobotContext
+from gridbt.mission.loading import Mission, load_mission
 from gridbt.testing import (
     FakeBase,
     VirtualClock,
@@ -121,7 +121,7 @@ def dg_cli_run(tmp_path_factory):
     import io
     import json
 
-    from gridbt import cli
+    from gridbt.cli import main as cli
 
     py_trees.blackboard.Blackboard.clear()
     d = tmp_path_factory.mktemp("dg_run")

@@ -11,8 +11,8 @@ from collections.abc import Iterator
 import pytest
 
 from gridbt.errors import BaseError
-from gridbt.hw import api1
-from gridbt.hw.api1 import Api1Base, MessageReader, ProtocolError
+from gridbt.hw.drivers import api1
+from gridbt.hw.drivers.api1 import Api1Base, MessageReader, ProtocolError
 from gridbt.hw.emulators import Api1Emulator
 from tests.conftest import wait_for
 

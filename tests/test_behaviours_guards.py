@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from py_trees.common import Status
 
-from gridbt.behaviours.actions import HoldStill, SafeStop
-from gridbt.behaviours.context import NAV, OUTCOME
-from gridbt.behaviours.guards import AtNode, BatteryLow, CollisionDetected, Paused, QuitRequested
+from gridbt.bt.actions import HoldStill, SafeStop
+from gridbt.bt.context import NAV, OUTCOME
+from gridbt.bt.guards import AtNode, BatteryLow, CollisionDetected, Paused, QuitRequested
 
 
 @pytest.fixture

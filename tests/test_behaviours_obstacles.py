@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 from py_trees.common import Status
 
-from gridbt.behaviours.config import GuardsConfig, ReplanConfig
-from gridbt.behaviours.context import BLOCKED, NAV, OBSTACLE, OUTCOME, REPLANS, NavState
-from gridbt.behaviours.obstacles import (
+from gridbt.bt.context import BLOCKED, NAV, OBSTACLE, OUTCOME, REPLANS, NavState
+from gridbt.bt.guard_config import GuardsConfig, ReplanConfig
+from gridbt.bt.obstacles import (
     BackOff,
     BlockEdge,
     LatchObstacle,
@@ -17,8 +17,8 @@ from gridbt.behaviours.obstacles import (
     avoid_obstacle,
 )
 from gridbt.hw.interfaces import Pose
-from gridbt.mission import load_mission
-from gridbt.routing import route_planner
+from gridbt.mission.legs import route_planner
+from gridbt.mission.loading import load_mission
 from gridbt.testing import FakeBase, VirtualClock
 from tests.conftest import LAB
 

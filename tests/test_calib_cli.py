@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from gridbt.camera import CameraModel
-from gridbt.cli import main
+from gridbt.cli.main import main
+from gridbt.perception.camera import CameraModel
 
 CALIB = str(Path(__file__).resolve().parents[1] / "calib" / "axis207w_160x120.yaml")
 

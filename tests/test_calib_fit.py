@@ -8,10 +8,10 @@ import cv2
 import numpy as np
 import pytest
 
-from gridbt.calibrate import board_points, find_corners, fit, parse_board
-from gridbt.camera import CameraModel, load_default, rot_z
-from gridbt.cli import main
+from gridbt.cli.main import main
 from gridbt.errors import InputError
+from gridbt.perception.calibrate import board_points, find_corners, fit, parse_board
+from gridbt.perception.camera import CameraModel, load_default, rot_z
 
 BOARD, SQUARE = (8, 5), 20.0
 SIZE = (640, 480)
@@ -82,7 +82,7 @@ def measured_placement(cam: CameraModel, corners: np.ndarray) -> tuple[tuple, fl
     obj = board_points(BOARD, SQUARE)
     pc = obj @ cam.R.T + cam.T
     x, y = pc[:, 0] / pc[:, 2], pc[:, 1] / pc[:, 2]
-    from gridbt.camera import _distort
+    from gridbt.perception.camera import _distort
 
     xd, yd = _distort(x, y, cam._d8)
     uv = np.column_stack([cam.K[0, 0] * xd + cam.K[0, 2], cam.K[1, 1] * yd + cam.K[1, 2]])

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gridbt.camera import CameraModel
-from gridbt.cli import main
+from gridbt.cli.main import main
+from gridbt.perception.camera import CameraModel
 
 ROOT = Path(__file__).resolve().parents[1]
 GUIDE = (ROOT / "docs" / "calibration.md").read_text(encoding="utf-8")

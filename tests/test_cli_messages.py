@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from gridbt.cli import build_parser, main
+from gridbt.cli.main import build_parser, main
 from tests.conftest import mission_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -154,7 +154,7 @@ def test_run_checks_output_paths_before_anything_moves(tmp_path, capsys):
 
 def test_port_error_says_why_once(tmp_path):
     from gridbt.errors import BaseError
-    from gridbt.hw.ea09_serial import EA09Base
+    from gridbt.hw.drivers.ea09_serial import EA09Base
 
     with pytest.raises(BaseError) as info:
         EA09Base(str(tmp_path / "no-such-pty"))
@@ -163,7 +163,7 @@ def test_port_error_says_why_once(tmp_path):
 
 
 def test_mission_refuses_an_uncalibrated_file(tmp_path, capsys):
-    from gridbt.camera import CameraModel, load_default
+    from gridbt.perception.camera import CameraModel, load_default
 
     data = load_default().to_data()
     data["uncalibrated"] = "board position on the floor not measured"

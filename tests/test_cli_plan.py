@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from gridbt.cli import main
+from gridbt.cli.main import main
 from tests.conftest import mission_path
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from gridbt.cli import main
+from gridbt.cli.main import main
 from tests.conftest import mission_path
 
 LAB = mission_path("lab_a_to_i")
@@ -95,7 +95,7 @@ def test_dot_renders_svg_with_graphviz(tmp_path):
 
 
 def test_dot_without_graphviz_says_so(tmp_path, monkeypatch, capsys):
-    from gridbt import cli
+    from gridbt.cli import main as cli
 
     monkeypatch.setattr(shutil, "which", lambda name: None)
     assert cli.main(["dot", LAB, "-o", str(tmp_path / "t.svg")]) == 2

@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gridbt import schema
-from gridbt.control import (
+from gridbt.config import schema
+from gridbt.control.controllers import (
     ControlConfig,
     EdgeProgress,
     LineFollower,
@@ -29,9 +29,9 @@ from gridbt.control import (
     to_current,
     wrap_deg,
 )
+from gridbt.control.kinematics import integrate_pose
 from gridbt.errors import ConfigError
 from gridbt.hw.interfaces import Pose
-from gridbt.kinematics import integrate_pose
 
 
 def obs(points, crossing=None, lost=False, reason=None, crossing_heading=None):

@@ -18,9 +18,11 @@ from typing import Any
 
 import pytest
 
-from gridbt import cli, runner
-from gridbt.behaviours.context import Operator
-from gridbt.ctl import (
+from gridbt.app import runner
+from gridbt.bt.context import Operator
+from gridbt.cli import main as cli
+from gridbt.errors import InputError
+from gridbt.operator.channel import (
     MAX_REQUEST,
     STATUS_KEYS,
     ControlServer,
@@ -28,7 +30,6 @@ from gridbt.ctl import (
     parse_request,
     request,
 )
-from gridbt.errors import InputError
 from tests.conftest import LAB, ROOT
 
 pytestmark = pytest.mark.usefixtures("no_leaked_threads")
@@ -92,9 +93,9 @@ def test_commands_drive_the_operator_and_status_answers(server: ControlServer) -
 def test_garbage_is_refused_logged_and_serving_goes_on(
         server: ControlServer, capsys: pytest.CaptureFixture[str],
         monkeypatch: pytest.MonkeyPatch) -> None:
-    import gridbt.ctl
+    import gridbt.operator.channel
 
-    monkeypatch.setattr(gridbt.ctl, "REQUEST_TIMEOUT_S", 0.2)
+    monkeypatch.setattr(gridbt.operator.channel, "REQUEST_TIMEOUT_S", 0.2)
     path = server.path
     assert path is not None
     for data, why in ((b"hello\n", "not JSON"), (b'{"cmd": "reboot"}\n', "unknown command"),

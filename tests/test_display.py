@@ -15,8 +15,11 @@ import pytest
 from rich.console import Console
 from rich.text import Text
 
-from gridbt.behaviours.context import Operator
-from gridbt.display import (
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.bt.context import Operator
+from gridbt.executive.loop import OperatorScript
+from gridbt.mission.loading import load_mission
+from gridbt.operator.display import (
     KeyReader,
     LiveDisplay,
     StatusMemory,
@@ -24,10 +27,7 @@ from gridbt.display import (
     render_screen,
     screen_text,
 )
-from gridbt.executive import OperatorScript
-from gridbt.grid import Grid
-from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
+from gridbt.world.grid import Grid
 from tests.conftest import mission_path
 
 GOLDEN = Path(__file__).parent / "golden"

@@ -10,7 +10,7 @@ from collections.abc import Iterator
 import pytest
 
 from gridbt.errors import BaseError
-from gridbt.hw.ea09_serial import EA09Base
+from gridbt.hw.drivers.ea09_serial import EA09Base
 from gridbt.hw.emulators import Ea09Emulator
 from gridbt.hw.interfaces import Pose
 from tests.conftest import wait_for

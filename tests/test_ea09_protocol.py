@@ -7,7 +7,7 @@ import struct
 
 import pytest
 
-from gridbt.hw import ea09
+from gridbt.hw.drivers import ea09
 
 ZERO_PID = bytes([0, 0, 0, 0, 0xFF, 0xFF, 0xFF])  # +3..+6 target position 0, +7..+9 KP KI KD
 

@@ -16,14 +16,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gridbt.cli import main
-from gridbt.control import ControlConfig
-from gridbt.edgerules import EdgeRules
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.cli.main import main
+from gridbt.control.controllers import ControlConfig
 from gridbt.errors import ConfigError
-from gridbt.grid import Grid, grid_data
-from gridbt.mission import load_mission
-from gridbt.planning import PLANNERS, plan_from
-from gridbt.runner import RunOptions, run_mission
+from gridbt.mission.loading import load_mission
+from gridbt.planning.searches import PLANNERS, plan_from
+from gridbt.world.edgerules import EdgeRules
+from gridbt.world.grid import Grid, grid_data
 
 OPTIMAL = ("dijkstra", "bfs", "dfs", "astar")
 

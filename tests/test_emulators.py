@@ -14,9 +14,9 @@ import pytest
 import requests
 from requests.auth import HTTPBasicAuth, HTTPDigestAuth
 
-from gridbt.compose import make_simulator
+from gridbt.app.compose import make_simulator
 from gridbt.hw.emulators import Ea09Emulator, SimBridge, VapixEmulator
-from gridbt.mission import load_mission
+from gridbt.mission.loading import load_mission
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LAB = os.path.join(ROOT, "missions", "lab_a_to_i.yaml")
@@ -248,7 +248,7 @@ def test_sim_bridge_moves_the_simulated_robot() -> None:
     bridge = SimBridge(make_simulator(load_mission(LAB)))
     start = bridge.sim.true_pose()
     ticks0 = bridge.sensors()["positions"]
-    from gridbt.kinematics import wheel_rpm
+    from gridbt.control.kinematics import wheel_rpm
 
     t_end = time.monotonic() + 0.6
     while time.monotonic() < t_end:

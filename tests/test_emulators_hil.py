@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
-from gridbt import cli
-from gridbt.compose import make_simulator
+from gridbt.app.compose import make_simulator
+from gridbt.cli import main as cli
 from gridbt.hw.emulators import EmulatedRobot
-from gridbt.mission import load_mission
+from gridbt.mission.loading import load_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 LAB = str(ROOT / "missions" / "lab_a_to_i.yaml")

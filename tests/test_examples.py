@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from gridbt.cli import main
+from gridbt.cli.main import main
 from tests.conftest import ROOT
 
 EXAMPLES = ROOT / "examples"

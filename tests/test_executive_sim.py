@@ -8,10 +8,10 @@ import math
 import py_trees
 import pytest
 
-from gridbt.executive import OperatorScript
-from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
-from gridbt.skills.follow_line import FollowLine
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.bt.skills.follow_line import FollowLine
+from gridbt.executive.loop import OperatorScript
+from gridbt.mission.loading import load_mission
 from tests.conftest import mission_path
 
 LAB = mission_path("lab_a_to_i")

@@ -9,10 +9,10 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from gridbt.behaviours.context import Operator, RobotContext
+from gridbt.bt.context import Operator, RobotContext
 from gridbt.errors import BaseError
-from gridbt.executive import Executive, point_line_distance
-from gridbt.mission import load_mission
+from gridbt.executive.loop import Executive, point_line_distance
+from gridbt.mission.loading import load_mission
 from gridbt.testing import FakeBase, FakeCamera, VirtualClock
 from tests.conftest import LAB
 

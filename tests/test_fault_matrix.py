@@ -25,13 +25,15 @@ from rich.console import Console
 from rich.live import Live
 from rich.text import Text
 
-from gridbt import cli, compose, display
+from gridbt.app import compose
+from gridbt.bt.skills.follow_line import FollowLine
+from gridbt.cli import main as cli
 from gridbt.errors import BaseError
-from gridbt.executive import Executive, OperatorScript
+from gridbt.executive.loop import Executive, OperatorScript
 from gridbt.hw.interfaces import Velocity
-from gridbt.hw.sim import SimBase, SimClock, Simulator
-from gridbt.skills.follow_line import FollowLine
-from gridbt.tracing import TreeTrace
+from gridbt.hw.sim.simulator import SimBase, SimClock, Simulator
+from gridbt.operator import display
+from gridbt.telemetry.trace import TreeTrace
 from tests.conftest import mission_path
 
 LAB = mission_path("lab_a_to_i")
@@ -58,7 +60,8 @@ def send(*signums: int) -> Callable[[Executive], None]:
     def action(ex: Executive) -> None:
         for signum in signums:
             handler = signal.getsignal(signum)
-            assert callable(handler) and getattr(handler, "__module__", "") == "gridbt.runner", \
+            assert callable(handler) and getattr(handler, "__module__", "") \
+                == "gridbt.app.runner", \
                 "the run's signal handlers are not installed"
             os.kill(os.getpid(), signum)
 

@@ -19,11 +19,11 @@ from typing import Any
 
 import pytest
 
-from gridbt import cli
-from gridbt.compose import make_simulator
-from gridbt.executive import Executive
+from gridbt.app.compose import make_simulator
+from gridbt.cli import main as cli
+from gridbt.executive.loop import Executive
 from gridbt.hw.emulators import EmulatedRobot
-from gridbt.mission import load_mission
+from gridbt.mission.loading import load_mission
 from tests.conftest import LAB, ROOT
 
 pytestmark = pytest.mark.hil

@@ -12,10 +12,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gridbt.errors import GridbtError
-from gridbt.hw import api1, ea09
+from gridbt.hw.drivers import api1, ea09
+from gridbt.hw.drivers.images import decode_image
+from gridbt.hw.drivers.mjpeg import MjpegReader
 from gridbt.hw.emulators import encode_bmp, synthetic_floor
-from gridbt.hw.images import decode_image
-from gridbt.hw.mjpeg import MjpegReader
 
 FUZZ = settings(max_examples=500, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

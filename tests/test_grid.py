@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gridbt.errors import ConfigError, InputError
-from gridbt.grid import Grid, layout_names
+from gridbt.world.grid import Grid, layout_names
 
 LAB_GRID = Path(__file__).resolve().parents[1] / "missions" / "grids" / "lab3x3.yaml"
 LAB_MATRIX = [

@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import pytest
 
-from gridbt import cli
+from gridbt.cli import main as cli
 from gridbt.hw.emulators import (
     Api1Emulator,
     BoardModel,
@@ -176,7 +176,7 @@ def test_wheels(sign: int, rc: int, capsys: pytest.CaptureFixture[str],
 def test_check_wheels_judges_each_sign(no_threads_left: None) -> None:
     """The same check, shorter: a board counting the other way fails the position only."""
     from gridbt.hw.check import check_wheels
-    from gridbt.hw.config import Ea09Config
+    from gridbt.hw.hardware import Ea09Config
 
     for sign, ok in ((-1, True), (+1, False)):
         with Ea09Emulator(encoder_sign=sign) as board:
@@ -324,7 +324,7 @@ def test_emulate_then_check_against_it(base: str, tmp_path: Path) -> None:
 def test_check_while_another_client_drives_names_passive_mode(
         camera: tuple[VapixEmulator, str], tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
-    from gridbt.hw.api1 import Api1Base
+    from gridbt.hw.drivers.api1 import Api1Base
 
     cam, _ = camera
     with Api1Emulator() as robot, Api1Base("127.0.0.1", robot.port):

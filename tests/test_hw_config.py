@@ -10,9 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from gridbt import schema
+from gridbt.config import schema
 from gridbt.errors import ConfigError
-from gridbt.hw.config import (
+from gridbt.hw.factory import check_config, open_hardware
+from gridbt.hw.hardware import (
     Api1Config,
     Ea09Config,
     HardwareConfig,
@@ -20,9 +21,8 @@ from gridbt.hw.config import (
     RestConfig,
     VapixConfig,
 )
-from gridbt.hw.factory import check_config, open_hardware
 from gridbt.hw.interfaces import Pose
-from gridbt.mission import load_mission
+from gridbt.mission.loading import load_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -14,12 +14,17 @@ import cv2
 import numpy as np
 import pytest
 
-from gridbt import cli
+from gridbt.cli import main as cli
 from gridbt.errors import BaseError, CameraError
-from gridbt.hw import ea09
-from gridbt.hw.api1 import Api1Base
-from gridbt.hw.auth import challenges, redact_url
-from gridbt.hw.ea09_serial import EA09Base
+from gridbt.hw.drivers import ea09
+from gridbt.hw.drivers.api1 import Api1Base
+from gridbt.hw.drivers.auth import challenges, redact_url
+from gridbt.hw.drivers.ea09_serial import EA09Base
+from gridbt.hw.drivers.images import MAX_FRAME_BYTES, CorruptFrame, FrameMissed, decode_image
+from gridbt.hw.drivers.latest import LatestFrameCamera
+from gridbt.hw.drivers.mjpeg import MjpegReader
+from gridbt.hw.drivers.rest import RestBase, RestCamera
+from gridbt.hw.drivers.vapix import VapixCamera
 from gridbt.hw.emulators import (
     Api1Emulator,
     Ea09Emulator,
@@ -28,11 +33,6 @@ from gridbt.hw.emulators import (
     encode_bmp,
     synthetic_floor,
 )
-from gridbt.hw.images import MAX_FRAME_BYTES, CorruptFrame, FrameMissed, decode_image
-from gridbt.hw.latest import LatestFrameCamera
-from gridbt.hw.mjpeg import MjpegReader
-from gridbt.hw.rest import RestBase, RestCamera
-from gridbt.hw.vapix import VapixCamera
 from tests.conftest import mission_path, wait_for
 
 pytestmark = pytest.mark.usefixtures("no_leaked_threads")
@@ -79,7 +79,7 @@ def test_bad_set_points_are_refused_and_the_base_stays_healthy(
 
 
 def test_the_simulated_base_refuses_them_too() -> None:
-    from gridbt.hw.sim import Simulator
+    from gridbt.hw.sim.simulator import Simulator
 
     sim = Simulator()
     for values, why in BAD_SET_POINTS:

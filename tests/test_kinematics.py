@@ -9,14 +9,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gridbt.hw.interfaces import Pose
-from gridbt.kinematics import (
+from gridbt.control.kinematics import (
     Odometry,
     OmniGeometry,
     integrate_pose,
     robot_velocity,
     wheel_rpm,
 )
+from gridbt.hw.interfaces import Pose
 
 # The Robotino's published kinematics written out by hand: k = 60·16/(2π·0.040),
 # directions v0, v1, v2, rb = 0.132 m.

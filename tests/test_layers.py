@@ -21,28 +21,32 @@ PACKAGE = ROOT / "gridbt"
 
 #: Each module's layer; a module may import its own layer and those below, never above.
 LAYERS: list[tuple[int, tuple[str, ...]]] = [
-    (0, ("gridbt", "gridbt.errors", "gridbt.schema", "gridbt.observation",
-         "gridbt.kinematics", "gridbt.edgerules", "gridbt.grid", "gridbt.camera",
-         "gridbt.hw.interfaces",
-         "gridbt.hw.config", "gridbt.hw.simconfig", "gridbt.behaviours.config",
-         "gridbt.tracing", "gridbt.treedot", "gridbt.yamlfile")),
-    (1, ("gridbt.control", "gridbt.vision", "gridbt.render", "gridbt.motions",
-         "gridbt.planning", "gridbt.calibrate", "gridbt.board", "gridbt.plot", "gridbt.hw",
-         "gridbt.nav2", "gridbt.tour",
-         "gridbt.replay")),
-    (2, ("gridbt.mission", "gridbt.routing", "gridbt.plugins")),
-    (3, ("gridbt.behaviours", "gridbt.skills")),
-    (4, ("gridbt.tree", "gridbt.executive", "gridbt.scoring", "gridbt.display", "gridbt.keys")),
-    (5, ("gridbt.compose", "gridbt.runner", "gridbt.recording", "gridbt.testing", "gridbt.ctl")),
-    (6, ("gridbt.cli", "gridbt.__main__", "gridbt.reference")),
+    (0, ("gridbt", "gridbt.errors", "gridbt.config.schema", "gridbt.perception.observation",
+         "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid",
+         "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
+         "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
+         "gridbt.telemetry.dot", "gridbt.config.yamlfile")),
+    (1, ("gridbt.control.controllers", "gridbt.perception.detector", "gridbt.hw.sim.render",
+         "gridbt.world.motions", "gridbt.planning.searches", "gridbt.perception.calibrate",
+         "gridbt.hw.sim.checkerboard", "gridbt.telemetry.plot", "gridbt.hw",
+         "gridbt.world.nav2", "gridbt.mission.order", "gridbt.telemetry.replay")),
+    (2, ("gridbt.mission.loading", "gridbt.mission.legs", "gridbt.mission.plugins")),
+    (3, ("gridbt.bt", "gridbt.bt.skills")),
+    (4, ("gridbt.bt.tree", "gridbt.executive.loop", "gridbt.executive.scoring",
+         "gridbt.operator.display", "gridbt.operator.keys")),
+    (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.telemetry.recording",
+         "gridbt.testing", "gridbt.operator.channel")),
+    (6, ("gridbt.cli.main", "gridbt.__main__", "gridbt.config.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.
-HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.schema", "gridbt.grid",
-                 "gridbt.kinematics", "gridbt.camera", "gridbt.render")
+HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.config.schema", "gridbt.world.grid",
+                 "gridbt.control.kinematics", "gridbt.perception.camera",
+                 "gridbt.hw.sim.render")
 #: The adapters: only the composition root (and the command line's `hw` commands) may
 #: import one of them together with the mission.
-ADAPTERS = ("gridbt.hw.sim", "gridbt.hw.factory", "gridbt.hw.ea09", "gridbt.hw.ea09_serial",
-            "gridbt.hw.board", "gridbt.hw.api1", "gridbt.hw.rest", "gridbt.hw.vapix",
+ADAPTERS = ("gridbt.hw.sim.simulator", "gridbt.hw.factory", "gridbt.hw.drivers.ea09",
+            "gridbt.hw.drivers.ea09_serial", "gridbt.hw.drivers.boardbase",
+            "gridbt.hw.drivers.api1", "gridbt.hw.drivers.rest", "gridbt.hw.drivers.vapix",
             "gridbt.hw.emulators", "gridbt.hw.check")
 
 
@@ -96,9 +100,9 @@ def layer(module: str) -> int:
 
 
 def test_the_walk_sees_lazy_and_type_only_imports(graph):
-    assert "gridbt.executive" in graph["gridbt.display"]      # under TYPE_CHECKING
-    assert "gridbt.hw.factory" in graph["gridbt.compose"]     # inside a function
-    assert "gridbt.hw.ea09" in graph["gridbt.hw.check"]       # `from gridbt.hw import ea09`
+    assert "gridbt.executive.loop" in graph["gridbt.operator.display"]      # under TYPE_CHECKING
+    assert "gridbt.hw.factory" in graph["gridbt.app.compose"]     # inside a function
+    assert "gridbt.hw.drivers.ea09" in graph["gridbt.hw.check"]       # `from gridbt.hw import ea09`
 
 
 def test_no_import_cycle(graph):
@@ -137,19 +141,20 @@ def test_adapters_know_nothing_above_hw_interfaces(graph):
 
 def test_one_composition_root_knows_mission_and_adapters(graph):
     both = sorted(m for m, deps in graph.items()
-                  if "gridbt.mission" in deps and deps & set(ADAPTERS))
-    assert both == ["gridbt.cli", "gridbt.compose"]
-    builds = sorted(m for m, deps in graph.items() if "gridbt.hw.sim" in deps
+                  if "gridbt.mission.loading" in deps and deps & set(ADAPTERS))
+    assert both == ["gridbt.app.compose", "gridbt.cli.main"]
+    builds = sorted(m for m, deps in graph.items() if "gridbt.hw.sim.simulator" in deps
                     and not m.startswith("gridbt.hw."))
-    assert builds == ["gridbt.compose"]
+    assert builds == ["gridbt.app.compose"]
 
 
 def test_gridbt_plan_loads_neither_opencv_nor_py_trees_nor_the_simulator():
     code = ("import json, sys\n"
-            "from gridbt.cli import main\n"
+            "from gridbt.cli.main import main\n"
             f"code = main(['plan', {str(LAB)!r}, '--json'])\n"
             "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('cv2', 'py_trees')\n"
-            "               or m in ('gridbt.hw.sim', 'gridbt.render', 'gridbt.vision',\n"
+            "               or m in ('gridbt.hw.sim.simulator', 'gridbt.hw.sim.render',\n"
+            "                        'gridbt.perception.detector',\n"
             "                        'matplotlib', 'rich'))\n"
             "print(json.dumps({'code': code, 'heavy': heavy}))\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/",

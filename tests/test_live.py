@@ -13,8 +13,8 @@ import py_trees
 import pytest
 from websockets.sync.client import connect
 
-from gridbt import cli
-from gridbt.recording import TOPICS
+from gridbt.cli import main as cli
+from gridbt.telemetry.recording import TOPICS
 from tests import foxglove_wire as wire
 from tests.conftest import mission_path
 

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from gridbt.errors import ConfigError
-from gridbt.mission import heading_name, load_mission, mission_from_data, parse_heading
+from gridbt.mission.loading import heading_name, load_mission, mission_from_data, parse_heading
 
 ROOT = Path(__file__).resolve().parents[1]
 LAB = ROOT / "missions" / "lab_a_to_i.yaml"

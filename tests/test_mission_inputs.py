@@ -17,10 +17,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gridbt import cli
+from gridbt.cli import main as cli
+from gridbt.config.yamlfile import MAX_DEPTH, MAX_FILE_BYTES, read_yaml
 from gridbt.errors import InputError
-from gridbt.mission import SECTIONS, load_mission, mission_from_data
-from gridbt.yamlfile import MAX_DEPTH, MAX_FILE_BYTES, read_yaml
+from gridbt.mission.loading import SECTIONS, load_mission, mission_from_data
 from tests.conftest import mission_path
 
 GRIDS = Path(mission_path("lab_a_to_i")).parent / "grids"

@@ -14,15 +14,15 @@ import numpy as np
 import py_trees
 import pytest
 
-from gridbt.behaviours.context import NAV, Arrival, NavState
-from gridbt.behaviours.guards import AtNode
-from gridbt.control import ControlConfig, LineFollower, RunProgress
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.bt.context import NAV, Arrival, NavState
+from gridbt.bt.guards import AtNode
+from gridbt.bt.skills.follow_line import FollowLine
+from gridbt.bt.tree import build_tree
+from gridbt.control.controllers import ControlConfig, LineFollower, RunProgress
+from gridbt.executive.scoring import LegScorer
 from gridbt.hw.interfaces import Pose
-from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
-from gridbt.scoring import LegScorer
-from gridbt.skills.follow_line import FollowLine
-from gridbt.tree import build_tree
+from gridbt.mission.loading import load_mission
 from tests.conftest import LAB, MISSIONS
 
 
@@ -60,7 +60,7 @@ def test_run_progress_relocalises_each_node_and_moves_the_rest():
 
 def test_lab_route_is_one_run_with_a_follow_line_per_edge():
     mission = load_mission(LAB)
-    from gridbt.routing import plan_route
+    from gridbt.mission.legs import plan_route
     _, motions = plan_route(mission, "A", 90.0)
     tree = build_tree(mission, motions)
     skills = [n for n in tree.root.iterate() if isinstance(n, FollowLine)]

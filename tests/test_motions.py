@@ -4,8 +4,8 @@ detail, errors."""
 import pytest
 
 from gridbt.errors import InputError, PlanningError
-from gridbt.grid import Grid
-from gridbt.motions import Motion, compass_index, edge_compass, route_motions
+from gridbt.world.grid import Grid
+from gridbt.world.motions import Motion, compass_index, edge_compass, route_motions
 
 N, E, S, W = 90.0, 0.0, 270.0, 180.0
 

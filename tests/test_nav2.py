@@ -14,10 +14,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from gridbt.cli import main
-from gridbt.grid import Grid
-from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.cli.main import main
+from gridbt.mission.loading import load_mission
+from gridbt.world.grid import Grid
 from tests.conftest import MISSIONS
 
 LAB_GRID = MISSIONS / "grids" / "lab3x3.yaml"

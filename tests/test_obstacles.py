@@ -10,9 +10,9 @@ import sys
 import py_trees
 import pytest
 
-from gridbt.behaviours.obstacles import ObstacleAhead
-from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.bt.obstacles import ObstacleAhead
+from gridbt.mission.loading import load_mission
 from tests.conftest import mission_path
 
 
@@ -125,7 +125,7 @@ def test_bumper_policy_stop_is_the_default(tmp_path):
     ("replan.max=-1", "replan.max"),
 ])
 def test_bad_obstacle_sections_are_one_line_errors(bad, needle, capsys):
-    from gridbt.cli import main
+    from gridbt.cli.main import main
 
     code = main(["run", mission_path("lab_a_to_i"), "--set", bad])
     err = capsys.readouterr().err

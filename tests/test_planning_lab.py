@@ -3,13 +3,13 @@ start == goal, failures."""
 
 import pytest
 
-from gridbt.control import ControlConfig
+from gridbt.control.controllers import ControlConfig
 from gridbt.errors import ConfigError, InputError
-from gridbt.grid import Grid
-from gridbt.mission import load_mission
-from gridbt.motions import route_motions
-from gridbt.planning import MAX_TIES, PLANNERS, PlanResult, plan_from, planner_named
-from gridbt.routing import plan_route
+from gridbt.mission.legs import plan_route
+from gridbt.mission.loading import load_mission
+from gridbt.planning.searches import MAX_TIES, PLANNERS, PlanResult, plan_from, planner_named
+from gridbt.world.grid import Grid
+from gridbt.world.motions import route_motions
 from tests.conftest import LAB
 
 OPTIMAL = ("dijkstra", "bfs", "dfs", "astar")
@@ -157,7 +157,7 @@ def test_fastest_rejects_diagonal_edges():
 
 
 def test_dfs_gives_up_on_huge_searches(monkeypatch):
-    import gridbt.planning as planning
+    import gridbt.planning.searches as planning
 
     monkeypatch.setattr(planning, "DFS_MAX_EXPANSIONS", 50)
     r = plan_from(Grid.from_layout(8, 8), "dfs", "r0c0", 90.0, "r7c7")

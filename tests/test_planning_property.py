@@ -12,11 +12,11 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gridbt import planning
-from gridbt.control import ControlConfig
-from gridbt.grid import Grid
-from gridbt.motions import route_motions
-from gridbt.planning import PLANNERS, plan_from
+from gridbt.control.controllers import ControlConfig
+from gridbt.planning import searches as planning
+from gridbt.planning.searches import PLANNERS, plan_from
+from gridbt.world.grid import Grid
+from gridbt.world.motions import route_motions
 
 OPTIMAL = ("dijkstra", "bfs", "dfs", "astar")
 HEADINGS = (0.0, 90.0, 180.0, 270.0)

@@ -10,9 +10,9 @@ import matplotlib.pyplot as plt
 import py_trees
 import pytest
 
-from gridbt.mission import load_mission
-from gridbt.plot import figure_run, time_marks
-from gridbt.runner import RunOptions, run_mission, run_picture
+from gridbt.app.runner import RunOptions, run_mission, run_picture
+from gridbt.mission.loading import load_mission
+from gridbt.telemetry.plot import figure_run, time_marks
 from tests.conftest import mission_path
 
 

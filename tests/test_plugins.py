@@ -11,25 +11,25 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from gridbt.behaviours.context import NavState
-from gridbt.behaviours.node_actions import Signal, Wait
-from gridbt.cli import main
-from gridbt.compose import make_simulator
-from gridbt.executive import OperatorScript
-from gridbt.mission import load_mission
-from gridbt.plugins import ENTRY_POINT_GROUP
-from gridbt.routing import route_planner
-from gridbt.runner import RunOptions, run_mission
-from gridbt.skills.at_node import NodeActions
+from gridbt.app.compose import make_simulator
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.bt.context import NavState
+from gridbt.bt.node_actions import Signal, Wait
+from gridbt.bt.skills.at_node import NodeActions
+from gridbt.bt.tree import Route, build_tree
+from gridbt.cli.main import main
+from gridbt.executive.loop import OperatorScript
+from gridbt.mission.legs import route_planner
+from gridbt.mission.loading import load_mission
+from gridbt.mission.plugins import ENTRY_POINT_GROUP
 from gridbt.testing import FakeBase, robot_context, tick, tick_until
-from gridbt.tree import Route, build_tree
 from tests.conftest import MISSIONS
 
 GRID = str(MISSIONS / "grids" / "lab3x3.yaml")
 
 PLUGIN = '''
 from py_trees.common import Status
-from gridbt.behaviours.context import RobotBehaviour
+from gridbt.bt.context import RobotBehaviour
 
 
 class Always(RobotBehaviour):
@@ -314,7 +314,7 @@ def test_the_live_display_shows_a_plugin_while_it_runs(tmp_path):
 
     from rich.console import Console
 
-    from gridbt.display import LiveDisplay
+    from gridbt.operator.display import LiveDisplay
 
     path = mission_file(tmp_path, "at_nodes: {H: [{use: wait, args: {seconds: 2}}]}")
     display, shots = LiveDisplay(fps=1000.0), []

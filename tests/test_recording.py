@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from gridbt import cli
-from gridbt.recording import TOPICS, parse_listen
-from gridbt.tracing import TreeState
+from gridbt.cli import main as cli
+from gridbt.telemetry.recording import TOPICS, parse_listen
+from gridbt.telemetry.trace import TreeState
 from tests import foxglove_wire as wire
 from tests.conftest import mission_path
 

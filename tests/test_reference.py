@@ -12,10 +12,10 @@ from typing import get_origin
 
 import pytest
 
-from gridbt import reference
-from gridbt.behaviours import node_actions
-from gridbt.hw.simconfig import Obstacle
-from gridbt.mission import CORE_KEYS, SECTIONS, StopEntry
+from gridbt.bt import node_actions
+from gridbt.config import reference
+from gridbt.hw.sim.settings import Obstacle
+from gridbt.mission.loading import CORE_KEYS, SECTIONS, StopEntry
 from tests.conftest import ROOT
 
 DOC = ROOT / "docs" / "mission-reference.md"
@@ -45,7 +45,7 @@ def keys_of(cls: type, prefix: str) -> set[str]:
 def test_the_reference_is_up_to_date():
     assert DOC.read_text(encoding="utf-8") == reference.reference(), (
         "docs/mission-reference.md is stale: run "
-        "`python -m gridbt.reference -o docs/mission-reference.md`")
+        "`python -m gridbt.config.reference -o docs/mission-reference.md`")
 
 
 def test_every_key_is_listed_with_a_doc_string():
@@ -63,7 +63,7 @@ def test_every_key_is_listed_with_a_doc_string():
 
 
 def test_a_changed_doc_string_makes_the_reference_stale(monkeypatch):
-    from gridbt.control import ControlConfig
+    from gridbt.control.controllers import ControlConfig
 
     field = ControlConfig.__dataclass_fields__["speed_mm_s"]
     monkeypatch.setattr(field, "metadata",
@@ -75,8 +75,8 @@ def test_a_changed_doc_string_makes_the_reference_stale(monkeypatch):
 @pytest.mark.parametrize("args", [[], ["-o", "{tmp}/ref.md"]])
 def test_the_generator_runs_as_a_module(tmp_path, args):
     args = [a.format(tmp=tmp_path) for a in args]
-    p = subprocess.run([sys.executable, "-m", "gridbt.reference", *args], capture_output=True,
-                       text=True, check=True, cwd=tmp_path)
+    p = subprocess.run([sys.executable, "-m", "gridbt.config.reference", *args],
+                       capture_output=True, text=True, check=True, cwd=tmp_path)
     text = p.stdout if not args else (tmp_path / "ref.md").read_text(encoding="utf-8")
     assert text == reference.reference()
 

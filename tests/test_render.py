@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from gridbt.camera import load_default
 from gridbt.hw.interfaces import Pose
-from gridbt.render import FloorSpec, render_view
+from gridbt.hw.sim.render import FloorSpec, render_view
+from gridbt.perception.camera import load_default
 
 CAM = load_default()
 NORTH = np.array([[[0.0, -3000.0], [0.0, 3000.0]]])   # one tape along the world y axis
@@ -100,7 +100,7 @@ def test_gaps_and_obstacles_remove_tape():
 
 
 def test_sky_renders_as_wall():
-    from gridbt.camera import CameraModel
+    from gridbt.perception.camera import CameraModel
 
     cam = CameraModel.from_mount((160, 120), CAM.K, (50, 0, 140), pitch_deg=3.0)
     floor = FloorSpec()

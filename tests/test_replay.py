@@ -8,10 +8,10 @@ from html.parser import HTMLParser
 import pytest
 from PIL import Image, ImageChops
 
-from gridbt import cli
-from gridbt.replay.gif import write_gif
-from gridbt.replay.page import page_data, render_page
-from gridbt.replay.run import event_text, load_trace, route_states
+from gridbt.cli import main as cli
+from gridbt.telemetry.replay.gif import write_gif
+from gridbt.telemetry.replay.page import page_data, render_page
+from gridbt.telemetry.replay.run import event_text, load_trace, route_states
 from tests.conftest import mission_path
 
 DG = mission_path("lab_obstacle_dg")
@@ -80,7 +80,7 @@ def test_a_trace_without_tree_keys_still_replays_with_its_mission(dg_trace, tmp_
         json.dumps({k: v for k, v in json.loads(line).items()
                     if k not in ("tree", "tree_added", "tree_removed", "changes", "map")}) + "\n"
         for line in dg_trace.read_text().splitlines()))
-    from gridbt.mission import load_mission
+    from gridbt.mission.loading import load_mission
 
     run = load_trace(old, load_mission(DG))
     data = page_data(run)

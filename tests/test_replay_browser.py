@@ -9,7 +9,7 @@ import time
 import py_trees
 import pytest
 
-from gridbt import cli
+from gridbt.cli import main as cli
 from tests import browser
 from tests.conftest import mission_path
 

@@ -10,9 +10,9 @@ import pytest
 import requests
 
 from gridbt.errors import BaseError, CameraError
+from gridbt.hw.drivers.rest import RestBase, RestCamera
 from gridbt.hw.emulators import RestEmulator, StandaloneRobot, VapixEmulator
 from gridbt.hw.interfaces import Pose
-from gridbt.hw.rest import RestBase, RestCamera
 from tests.conftest import wait_for
 
 pytestmark = pytest.mark.usefixtures("no_leaked_threads")

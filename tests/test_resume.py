@@ -19,9 +19,9 @@ import numpy as np
 import py_trees
 import pytest
 
-from gridbt.executive import Executive, OperatorScript, Summary
-from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.executive.loop import Executive, OperatorScript, Summary
+from gridbt.mission.loading import load_mission
 from tests.conftest import mission_path
 
 LAB = mission_path("lab_a_to_i")
@@ -238,7 +238,7 @@ def test_the_coast_while_stopping_counts_a_jump_does_not() -> None:
     """No update sees what the body coasts after a pause stops it; resume counts it (a
     forward coast of at most 150 mm, a turn's of at most 45°), and takes a bigger jump
     for odometry re-zeroed."""
-    from gridbt.control import ControlConfig, EdgeProgress, TurnController
+    from gridbt.control.controllers import ControlConfig, EdgeProgress, TurnController
     from gridbt.hw.interfaces import Pose
 
     p = EdgeProgress(1000.0)

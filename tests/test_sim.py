@@ -7,13 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from gridbt import schema
-from gridbt.camera import default_calibration_path
-from gridbt.compose import make_simulator, sim_warnings
+from gridbt.app.compose import make_simulator, sim_warnings
+from gridbt.config import schema
 from gridbt.errors import BaseError, CameraError, ConfigError
-from gridbt.grid import Grid
 from gridbt.hw.interfaces import Base, Camera, Clock, Pose
-from gridbt.hw.sim import (
+from gridbt.hw.sim.simulator import (
     IR_CURVE_M,
     IR_CURVE_V,
     Obstacle,
@@ -25,8 +23,10 @@ from gridbt.hw.sim import (
     ir_voltage,
     tape_segments,
 )
-from gridbt.mission import load_mission
-from gridbt.vision import detect_line
+from gridbt.mission.loading import load_mission
+from gridbt.perception.camera import default_calibration_path
+from gridbt.perception.detector import detect_line
+from gridbt.world.grid import Grid
 from tests.conftest import LAB
 
 MISSION = LAB

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from gridbt.executive import OperatorScript
-from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
-from gridbt.scoring import Leg, LegScorer
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.executive.loop import OperatorScript
+from gridbt.executive.scoring import Leg, LegScorer
+from gridbt.mission.loading import load_mission
 from tests.conftest import LAB
 
 

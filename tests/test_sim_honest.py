@@ -14,12 +14,12 @@ import cv2
 import numpy as np
 import pytest
 
-from gridbt.compose import make_simulator
+from gridbt.app.compose import make_simulator
+from gridbt.app.runner import RunOptions, run_mission
 from gridbt.hw.interfaces import Pose
-from gridbt.hw.sim import Simulator
-from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
-from gridbt.vision import detect_line
+from gridbt.hw.sim.simulator import Simulator
+from gridbt.mission.loading import load_mission
+from gridbt.perception.detector import detect_line
 from tests.conftest import LAB, MISSIONS
 
 PERFECT = [
@@ -63,7 +63,7 @@ def test_renderer_and_detector_never_share_a_camera_model():
     assert sim.true_camera is not sim.camera_model
     assert make_simulator(load_mission(LAB)).true_camera is not sim.camera_model
     # the composition root hands the tree the calibration, not the true camera
-    from gridbt.compose import open_robot
+    from gridbt.app.compose import open_robot
     robot = open_robot(load_mission(LAB))
     try:
         assert robot.context.camera_model is not None

@@ -5,16 +5,16 @@ from __future__ import annotations
 import pytest
 from py_trees.common import Status
 
-from gridbt.behaviours.config import GuardsConfig
-from gridbt.behaviours.context import BLOCKED, FRAME, LINE, MOTIONS, NAV, OUTCOME, PLAN, SENSORS
-from gridbt.behaviours.route import PlanRoute
-from gridbt.camera import load_default
-from gridbt.control import ControlConfig
+from gridbt.bt.context import BLOCKED, FRAME, LINE, MOTIONS, NAV, OUTCOME, PLAN, SENSORS
+from gridbt.bt.guard_config import GuardsConfig
+from gridbt.bt.route import PlanRoute
+from gridbt.bt.skills.follow_line import FollowLine
+from gridbt.bt.skills.turn import Turn
+from gridbt.control.controllers import ControlConfig
 from gridbt.hw.interfaces import Pose
-from gridbt.mission import load_mission
-from gridbt.routing import route_planner
-from gridbt.skills.follow_line import FollowLine
-from gridbt.skills.turn import Turn
+from gridbt.mission.legs import route_planner
+from gridbt.mission.loading import load_mission
+from gridbt.perception.camera import load_default
 from gridbt.testing import FakeBase, TapeCamera, VirtualClock
 from tests.conftest import LAB
 

@@ -12,15 +12,15 @@ import math
 import py_trees
 import pytest
 
-from gridbt.cli import main
-from gridbt.display import screen_text
-from gridbt.executive import Executive
-from gridbt.mission import Mission, load_mission
-from gridbt.motions import route_motions
-from gridbt.planning import plan_from
-from gridbt.routing import plan_legs
-from gridbt.runner import RunOptions, run_mission
-from gridbt.tree import build_tree
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.bt.tree import build_tree
+from gridbt.cli.main import main
+from gridbt.executive.loop import Executive
+from gridbt.mission.legs import plan_legs
+from gridbt.mission.loading import Mission, load_mission
+from gridbt.operator.display import screen_text
+from gridbt.planning.searches import plan_from
+from gridbt.world.motions import route_motions
 from tests.conftest import MISSIONS, mission_path
 
 THREE = mission_path("lab_three_stops")
@@ -91,7 +91,7 @@ def test_one_visit_per_stop_each_planned_when_it_starts():
     stop_g = tree.legs[1].route.children
     assert [c.name for c in stop_g] == ["Stop at G"]
     assert [c.name for c in stop_g[0].children] == ["Reached G", "Wait 3 s"]
-    doc = __import__("gridbt.tree").tree.__doc__
+    doc = __import__("gridbt.bt.tree").bt.tree.__doc__
     for text in ("Visit C (Sequence, memory)", "Plan route to C", "At C?", "Stop at C"):
         assert text in doc
 

@@ -9,10 +9,10 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from gridbt.behaviours.context import BLOCKED, FRAME, LINE, NAV, REPLANS, SENSORS
-from gridbt.behaviours.guards import BatteryLow, CollisionDetected
+from gridbt.bt.context import BLOCKED, FRAME, LINE, NAV, REPLANS, SENSORS
+from gridbt.bt.guards import BatteryLow, CollisionDetected
 from gridbt.hw.interfaces import Base, Camera, Clock, DigitalOutputs, Pose
-from gridbt.observation import LineObservation
+from gridbt.perception.observation import LineObservation
 from gridbt.testing import (
     FakeBase,
     FakeCamera,

@@ -7,9 +7,9 @@ import json
 import py_trees
 from py_trees.common import Status
 
-from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
-from gridbt.tracing import TreeState, TreeTrace, walk
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.mission.loading import load_mission
+from gridbt.telemetry.trace import TreeState, TreeTrace, walk
 from tests.conftest import mission_path
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import py_trees
 from py_trees.composites import Selector, Sequence
 
-from gridbt.mission import load_mission
-from gridbt.routing import route_planner
-from gridbt.tree import build_tree
+from gridbt.bt.tree import build_tree
+from gridbt.mission.legs import route_planner
+from gridbt.mission.loading import load_mission
 from tests.conftest import LAB
 
 
@@ -57,10 +57,10 @@ def test_install_replaces_the_route_subtree():
 
 
 def test_the_drawing_in_the_module_doc_is_the_tree():
-    import gridbt.tree
+    import gridbt.bt.tree
 
     mission, tree = lab_tree()
-    doc = gridbt.tree.__doc__ or ""
+    doc = gridbt.bt.tree.__doc__ or ""
     guarded = tree.guarded
     for guard in guarded.children[:5]:
         question, action = (c.name for c in guard.children)

@@ -8,10 +8,10 @@ import shutil
 import py_trees
 import pytest
 
-from gridbt.cli import main
-from gridbt.mission import load_mission
-from gridbt.runner import RunOptions, run_mission
-from gridbt.treedot import STATUS_FILL, tree_dot
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.cli.main import main
+from gridbt.mission.loading import load_mission
+from gridbt.telemetry.dot import STATUS_FILL, tree_dot
 from tests.conftest import mission_path
 
 LAB = mission_path("lab_a_to_i")

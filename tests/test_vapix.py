@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from gridbt.errors import CameraError
+from gridbt.hw.drivers.images import CorruptFrame, FrameMissed, decode_image
+from gridbt.hw.drivers.latest import LatestFrameCamera
+from gridbt.hw.drivers.mjpeg import MjpegReader
+from gridbt.hw.drivers.vapix import VapixCamera
 from gridbt.hw.emulators import VapixEmulator, encode_bmp
-from gridbt.hw.images import CorruptFrame, FrameMissed, decode_image
 from gridbt.hw.interfaces import Frame
-from gridbt.hw.latest import LatestFrameCamera
-from gridbt.hw.mjpeg import MjpegReader
-from gridbt.hw.vapix import VapixCamera
 
 PASSWORD = "pw-" + secrets.token_hex(8)
 

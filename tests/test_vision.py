@@ -8,12 +8,12 @@ import cv2
 import numpy as np
 import pytest
 
-from gridbt import schema
-from gridbt.camera import load_default
+from gridbt.config import schema
 from gridbt.errors import ConfigError, InputError
 from gridbt.hw.interfaces import Pose
-from gridbt.render import FloorSpec, render_view
-from gridbt.vision import LineObservation, VisionConfig, detect_line, masks
+from gridbt.hw.sim.render import FloorSpec, render_view
+from gridbt.perception.camera import load_default
+from gridbt.perception.detector import LineObservation, VisionConfig, detect_line, masks
 
 CAM = load_default()
 NORTH = np.array([[[0.0, -4000.0], [0.0, 4000.0]]])   # the followed tape: world x = 0

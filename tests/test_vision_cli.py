@@ -9,10 +9,10 @@ import cv2
 import numpy as np
 import pytest
 
-from gridbt.camera import load_default
-from gridbt.cli import main
+from gridbt.cli.main import main
 from gridbt.hw.interfaces import Pose
-from gridbt.render import FloorSpec, render_view
+from gridbt.hw.sim.render import FloorSpec, render_view
+from gridbt.perception.camera import load_default
 
 CALIB = str(Path(__file__).resolve().parents[1] / "calib" / "axis207w_160x120.yaml")
 KEYS = {"lost", "reason", "points_px", "points_mm", "heading_deg", "offset_mm", "crossing",
@@ -114,7 +114,7 @@ def test_bad_files_exit_2_with_one_line(frame, tmp_path, capsys):
 
 
 def test_overlay_labels_stay_inside_and_apart():
-    from gridbt.vision import _label
+    from gridbt.perception.detector import _label
 
     img = np.zeros((480, 640, 3), np.uint8)
     taken: list = []

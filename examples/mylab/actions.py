@@ -8,10 +8,10 @@ from pathlib import Path
 
 from py_trees.common import Access, Status
 
-from gridbt.behaviours.context import NAV, SENSORS, NavState, RobotBehaviour
+from gridbt.bt.context import NAV, SENSORS, NavState, RobotBehaviour
+from gridbt.config.schema import doc
 from gridbt.errors import ConfigError
 from gridbt.hw.interfaces import SensorFrame
-from gridbt.schema import doc
 
 
 class MarkVisit(RobotBehaviour):

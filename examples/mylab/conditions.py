@@ -6,9 +6,9 @@ from dataclasses import dataclass
 
 from py_trees.common import Access, Status
 
-from gridbt.behaviours.context import SENSORS, RobotBehaviour
+from gridbt.bt.context import SENSORS, RobotBehaviour
+from gridbt.config.schema import doc
 from gridbt.hw.interfaces import SensorFrame
-from gridbt.schema import doc
 
 FORWARD = (8, 0, 1)  # the IR sensors at -40°, 0° and +40° from forward
 

@@ -6,9 +6,9 @@ from dataclasses import dataclass
 
 from py_trees.common import Access, Status
 
-from gridbt.behaviours.context import SENSORS, RobotBehaviour
+from gridbt.bt.context import SENSORS, RobotBehaviour
+from gridbt.config.schema import doc
 from gridbt.hw.interfaces import SensorFrame
-from gridbt.schema import doc
 
 
 class BatteryBelow(RobotBehaviour):

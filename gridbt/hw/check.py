@@ -16,9 +16,9 @@ from typing import Any
 import cv2
 
 from gridbt.errors import HardwareError
-from gridbt.hw import ea09
-from gridbt.hw.config import BaseConfig, CameraConfig, HardwareConfig
+from gridbt.hw.drivers import ea09
 from gridbt.hw.factory import check_config, open_base, open_camera
+from gridbt.hw.hardware import BaseConfig, CameraConfig, HardwareConfig
 from gridbt.hw.interfaces import Pose
 
 

@@ -13,8 +13,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
+from gridbt.control.kinematics import OmniGeometry
 from gridbt.errors import ConfigError
-from gridbt.hw.config import (
+from gridbt.hw.hardware import (
     Api1Config,
     BaseConfig,
     CameraConfig,
@@ -28,7 +29,6 @@ from gridbt.hw.config import (
     require,
 )
 from gridbt.hw.interfaces import Base, Camera, Clock, Pose, WallClock
-from gridbt.kinematics import OmniGeometry
 
 
 @dataclass
@@ -70,21 +70,21 @@ def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
               clock: Clock | None = None) -> Any:
     """The base for `cfg.driver`, exchanging in its background thread once this returns."""
     if isinstance(cfg, Ea09Config):
-        from gridbt.hw.ea09_serial import EA09Base
+        from gridbt.hw.drivers.ea09_serial import EA09Base
 
         return EA09Base(cfg.port, cfg.cycle_ms, clock, baudrate=cfg.baudrate,
                         watchdog_ms=cfg.watchdog_ms, silent_ms=cfg.silent_ms,
                         geometry=OmniGeometry(base_radius_mm=cfg.base_radius_mm),
                         start_pose=start_pose, digital_outputs=cfg.digital_outputs)
     if isinstance(cfg, Api1Config):
-        from gridbt.hw.api1 import Api1Base
+        from gridbt.hw.drivers.api1 import Api1Base
 
         return Api1Base(cfg.host, cfg.port, cfg.cycle_ms, clock, watchdog_ms=cfg.watchdog_ms,
                         silent_ms=cfg.silent_ms, connect_timeout_ms=cfg.connect_timeout_ms,
                         geometry=OmniGeometry(base_radius_mm=cfg.base_radius_mm),
                         start_pose=start_pose, digital_outputs=cfg.digital_outputs)
     if isinstance(cfg, RestConfig):
-        from gridbt.hw.rest import RestBase
+        from gridbt.hw.drivers.rest import RestBase
 
         return RestBase(cfg.url, cycle_ms=cfg.cycle_ms, power_period_ms=cfg.power_period_ms,
                         timeout_ms=cfg.timeout_ms, watchdog_ms=cfg.watchdog_ms,
@@ -98,7 +98,7 @@ def open_camera(cfg: CameraConfig, *, base: BaseConfig | None, size: tuple[int, 
     """The camera for `cfg.driver` (blocking `grab()`); a VAPIX password comes from the
     environment variable `cfg.password_env`."""
     if isinstance(cfg, VapixConfig):
-        from gridbt.hw.vapix import VapixCamera
+        from gridbt.hw.drivers.vapix import VapixCamera
 
         return VapixCamera(
             cfg.url, user=cfg.user, password=os.environ.get(cfg.password_env),
@@ -109,7 +109,7 @@ def open_camera(cfg: CameraConfig, *, base: BaseConfig | None, size: tuple[int, 
             clock=clock,
         )
     if isinstance(cfg, RestCameraConfig):
-        from gridbt.hw.rest import RestCamera
+        from gridbt.hw.drivers.rest import RestCamera
 
         sid = base.sid if isinstance(base, RestConfig) else "gridbt"
         return RestCamera(camera_url(cfg, base), size=size, timeout_s=cfg.timeout_s,
@@ -129,7 +129,7 @@ def open_hardware(
 ) -> Hardware:
     """Open base and camera; the camera grabs in the background (`latest`) so `grab()`
     returns the newest frame without blocking the tick."""
-    from gridbt.hw.latest import LatestFrameCamera
+    from gridbt.hw.drivers.latest import LatestFrameCamera
 
     base_cfg, cam_cfg = check_config(cfg, camera_resolution, calibration_name)
     clock = clock or WallClock()

@@ -39,7 +39,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
-from gridbt.behaviours.context import (
+from gridbt.bt.context import (
     FRAME,
     LINE,
     RUN_KEYS,
@@ -50,10 +50,10 @@ from gridbt.behaviours.context import (
     RobotContext,
     first_values,
 )
-from gridbt.camera import CameraModel
+from gridbt.control.kinematics import integrate_pose
 from gridbt.hw.interfaces import Frame, Pose, SensorFrame, Velocity
-from gridbt.kinematics import integrate_pose
-from gridbt.observation import LineObservation
+from gridbt.perception.camera import CameraModel
+from gridbt.perception.observation import LineObservation
 
 __all__ = [
     "FakeBase", "FakeCamera", "TapeCamera", "VirtualClock", "blackboard_client",
@@ -254,7 +254,7 @@ class TapeCamera:
         self.seq = 0
 
     def grab(self) -> Frame:
-        from gridbt.render import render_view
+        from gridbt.hw.sim.render import render_view
 
         self.seq += 1
         image = render_view(self.model, self.base.pose, None, self.segments,
@@ -272,7 +272,7 @@ def reset_blackboard() -> None:
 
 
 def blackboard_client(name: str = "test") -> py_trees.blackboard.Client:
-    """A client that may read and write every key of a run (`gridbt.behaviours.context`)."""
+    """A client that may read and write every key of a run (`gridbt.bt.context`)."""
     bb = py_trees.blackboard.Client(name=name)
     for key in RUN_KEYS:
         bb.register_key(key, access=Access.WRITE)

@@ -24,7 +24,7 @@ import pytest
 if TYPE_CHECKING:
     import py_trees
 
-    from gridbt.behaviours.context import RobotContext
+    from gridbt.bt.context import RobotContext
     from gridbt.testing import FakeBase, FakeCamera, VirtualClock
 
 
@@ -64,7 +64,7 @@ def robot(fake_base: FakeBase, fake_camera: FakeCamera,
 
 @pytest.fixture
 def blackboard(robot: RobotContext) -> py_trees.blackboard.Client:
-    """Read and write the run's blackboard keys (`gridbt.behaviours.context`)."""
+    """Read and write the run's blackboard keys (`gridbt.bt.context`)."""
     from gridbt.testing import blackboard_client
 
     return blackboard_client("test")

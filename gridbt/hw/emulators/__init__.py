@@ -9,8 +9,8 @@ to gridbt's simulator.
 """
 
 from gridbt.hw.emulators.api1 import Api1Emulator
-from gridbt.hw.emulators.board import BoardModel, BoardRequest, BoardState
 from gridbt.hw.emulators.ea09 import Ea09Emulator
+from gridbt.hw.emulators.ioboard import BoardModel, BoardRequest, BoardState
 from gridbt.hw.emulators.rest import RestEmulator, StandaloneRobot
 from gridbt.hw.emulators.robot import BASES, EmulatedRobot, SimBridge
 from gridbt.hw.emulators.vapix import VapixEmulator, encode_bmp, synthetic_floor

@@ -21,7 +21,7 @@ import struct
 import threading
 import time
 
-from gridbt.hw.emulators.board import BoardModel
+from gridbt.hw.emulators.ioboard import BoardModel
 
 _HEAD = struct.Struct("<BH")
 

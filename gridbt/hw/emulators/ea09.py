@@ -16,7 +16,7 @@ import threading
 import tty
 from collections.abc import Sequence
 
-from gridbt.hw.emulators.board import (
+from gridbt.hw.emulators.ioboard import (
     BoardModel,
     BoardRequest,
     BoardState,

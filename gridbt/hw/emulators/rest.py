@@ -29,8 +29,8 @@ from urllib.parse import urlsplit
 import cv2
 import numpy as np
 
-from gridbt.hw.emulators.board import ir_volts
 from gridbt.hw.emulators.httpbase import EmulatorHandler, HttpEmulator
+from gridbt.hw.emulators.ioboard import ir_volts
 from gridbt.hw.emulators.vapix import synthetic_floor
 
 WATCHDOG_S = 0.2

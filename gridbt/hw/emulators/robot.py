@@ -17,14 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from gridbt.hw.config import HardwareConfig, RestCameraConfig, VapixConfig
+from gridbt.control.kinematics import robot_velocity
 from gridbt.hw.emulators.api1 import Api1Emulator
-from gridbt.hw.emulators.board import BoardModel
 from gridbt.hw.emulators.ea09 import Ea09Emulator
+from gridbt.hw.emulators.ioboard import BoardModel
 from gridbt.hw.emulators.rest import RestEmulator
 from gridbt.hw.emulators.vapix import VapixEmulator
-from gridbt.hw.sim import Simulator
-from gridbt.kinematics import robot_velocity
+from gridbt.hw.hardware import HardwareConfig, RestCameraConfig, VapixConfig
+from gridbt.hw.sim.simulator import Simulator
 
 BASES = ("ea09", "api1", "rest")
 SIZES = ("640x480", "480x360", "320x240", "240x180", "160x120")

@@ -1,0 +1,190 @@
+"""Run a mission on a robot (simulator or hardware, opened by `gridbt.app.compose`) and write
+the plot.
+
+This is what `gridbt run` calls; tests and benchmarks call it too, with observers (an
+Operator script, a scorer).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from types import FrameType
+from typing import IO, Any
+
+from gridbt.app.compose import make_simulator, open_robot
+from gridbt.bt.context import Operator
+from gridbt.bt.tree import build_tree
+from gridbt.executive.loop import (
+    Executive,
+    Interrupted,
+    Observer,
+    OperatorScript,
+    Summary,
+    open_trace,
+)
+from gridbt.mission.legs import plan_legs
+from gridbt.mission.loading import Mission
+
+__all__ = ["RunOptions", "check_route", "make_simulator", "open_robot", "run_mission",
+           "signals_end"]
+
+
+@contextlib.contextmanager
+def signals_end(operator: Operator, ex: Executive) -> Iterator[None]:
+    """Signals end the mission through the executive's one end path (tree stopped, zero,
+    end record, summary; `gridbt run` exits 1):
+
+    - SIGINT (Ctrl-C): the first asks the tree to quit, as the `q` key does (reason
+      `quit`); a second ends the mission at the next tick whatever the tree is doing;
+    - SIGTERM, SIGHUP: end the mission at the next tick (reason `terminated`);
+    - one more while that end is still waiting for its tick (a call that blocks) raises
+      `Interrupted` to break out of the call; the executive then ends the mission.
+
+    Once the end path has begun, signals are ignored until the run is closed (the robot
+    is stopped by then). Outside the main thread the handlers stay as they are.
+    """
+    wanted = [getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if ex.ending or ex.finished:
+            return
+        if signum == signal.SIGINT and not operator.quit_requested and ex.end_request is None:
+            operator.quit()
+            return
+        if ex.end_request is None:
+            ex.request_end("quit" if signum == signal.SIGINT else "terminated",
+                           signal.Signals(signum).name)
+            return
+        raise Interrupted(ex.end_request[0])
+
+    previous: dict[int, Any] = {}
+    try:
+        for signum in wanted:
+            old = signal.getsignal(signum)
+            if old is None:  # installed outside Python: leave it alone
+                continue
+            previous[signum] = old
+            signal.signal(signum, handler)
+        yield
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
+
+
+@dataclass
+class RunOptions:
+    """Options of one run (the `gridbt run` flags)."""
+
+    trace: str | None = None
+    plot: str | None = None
+    realtime: bool = False
+    observers: list[Observer] = field(default_factory=list)
+    operator: Operator | None = None
+    #: keys added to the trace's first record (the control socket's path)
+    first_record: dict[str, Any] = field(default_factory=dict)
+    #: lines printed (stderr, after the robot's warnings) once the robot is open
+    notes: list[str] = field(default_factory=list)
+
+
+def check_route(mission: Mission) -> None:
+    """Bad input in the route (a diagonal edge, a heading off the compass) on any leg is an
+    InputError (exit 2) before anything moves; an unreachable goal is the tree's to report."""
+    plan_legs(mission, ties=False)
+
+
+def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Summary, Executive]:
+    """Run a mission to its end; the robot is closed (and stopped) whatever happens."""
+    options = options or RunOptions()
+    operator = options.operator or Operator()
+    check_route(mission)
+    trace = open_trace(options.trace)
+    try:
+        robot = open_robot(mission, operator, realtime=options.realtime)
+    except BaseException:
+        _close_trace(trace)
+        raise
+    for warning in robot.warnings:
+        print(f"gridbt: warning: {warning}", file=sys.stderr)
+    for note in options.notes:
+        print(f"gridbt: {note}", file=sys.stderr, flush=True)
+    closed = False
+
+    def close() -> None:
+        nonlocal closed
+        if closed:
+            return
+        closed = True
+        try:
+            robot.context.base.stop()
+        except Exception:  # noqa: BLE001 - closing must go on
+            pass
+        robot.close()
+        _close_trace(trace)
+
+    try:
+        tree = build_tree(mission)
+        observers = list(options.observers)
+        if mission.robot == "sim" and mission.sim.operator_script:
+            observers.insert(0, OperatorScript(list(mission.sim.operator_script)))
+        ex = Executive(mission, tree, robot.context, trace=trace, truth=robot.truth,
+                       tape_node=robot.tape_node, observers=observers,
+                       settle=robot.settle)
+        ex.first_info.update(options.first_record)
+        with signals_end(operator, ex):
+            summary = ex.run()
+            close()
+    finally:
+        close()
+    if options.plot:
+        write_plot(options.plot, mission, ex, robot.truth is not None)
+    return summary, ex
+
+
+def _close_trace(trace: IO[str] | None) -> None:
+    """Close the trace; a trace that cannot be flushed (disk full) has been reported by the
+    executive already."""
+    if trace is None:
+        return
+    try:
+        trace.close()
+    except OSError:
+        pass
+
+
+def write_plot(path: str, mission: Mission, ex: Executive, truth: bool) -> None:
+    """The run's figure: routes planned (and abandoned), the path driven, events, timeline."""
+    from gridbt.telemetry.plot import plot_run
+
+    plot_run(path, run_picture(mission, ex, truth))
+
+
+def run_picture(mission: Mission, ex: Executive, truth: bool) -> Any:
+    """What the plot shows of a finished run, as plain values
+    (a gridbt.telemetry.plot.RunPicture)."""
+    from gridbt.telemetry.plot import RunPicture, Timeline
+
+    t0 = ex.start_time
+    xy = [ex.position_at(e["t"] + t0) for e in ex.event_log]  # events carry mission time
+    routes = [list(r) for r in ex.mtree.routes] or [ex.summary().route]
+    timeline = Timeline([t - t0 for t in ex.times], ex.speed_mm_s, ex.setpoint_mm_s,
+                        ex.cross_track_at if truth else ex.line_offset_mm,
+                        "cross-track (ground truth)" if truth else "line offset (camera)")
+    return RunPicture(
+        mission.grid.with_blocked(ex.blocked_edges), routes,
+        ex.path if truth else ex.odom_path, ex.event_log, xy,
+        title=f"{mission.name}: {ex.status.name}"
+        + (f" ({ex.outcome.reason})" if ex.outcome.reason else ""),
+        driven_label="driven (ground truth)" if truth else "driven (odometry)",
+        obstacles=list(mission.obstacles),
+        last_abandoned=ex.outcome.reason == "no route", start=mission.start.node,
+        goal=mission.goal.node, timeline=timeline,
+        abandoned=ex.mtree.abandoned() if ex.mtree.routes else None,
+        stops=[s.node for s in mission.stops])

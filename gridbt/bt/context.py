@@ -1,0 +1,205 @@
+"""What behaviours share: the blackboard keys and their types, the robot facade, the operator.
+
+Behaviours receive a RobotContext through `setup(context=...)` (py_trees passes setup
+kwargs down the tree) and never touch an adapter directly. Everything a run changes lives
+on the blackboard under the keys below (the executive writes their first values before
+the first tick), never on the mission.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+import py_trees
+
+from gridbt.hw.interfaces import Base, Camera, Clock, Velocity
+from gridbt.perception.camera import CameraModel
+
+#: Blackboard keys (all at the root namespace); `KEY_TYPES` says what each one holds.
+SENSORS = "sensors"      # latest SensorFrame, written before every tick
+FRAME = "frame"          # latest camera Frame or None
+LINE = "line"            # the LineObservation a skill last acted on, or None
+PLAN = "plan"            # PlanResult of the current route, or None before the first plan
+MOTIONS = "motions"      # list[Motion] of the current route
+NAV = "nav"              # NavState: where the robot is on the grid and how far along
+OUTCOME = "outcome"      # Outcome: why the mission ended
+OBSTACLE = "obstacle"    # ObstacleState while an obstacle is being handled, else None
+BLOCKED = "blocked"      # frozenset of directed edges (from, to) blocked in this run
+REPLANS = "replans"      # int: re-plans done in this run
+PROGRESS = "progress"    # Progress: the stops, which one is being visited, how many are done
+
+
+@dataclass(frozen=True)
+class Arrival:
+    """How the robot came to rest at a node at the end of a straight run.
+
+    `how`: "crossing" when the node's crossing tape was seen on the way and placed the
+    stop, "odometry" when it was reckoned only (no crossing there, or none seen).
+    `residual_mm`: where the robot thinks it stopped, + = short of the node. The
+    directions (odometry frame, deg) are those of the node's crossing tape and of the tape
+    it arrived on, for a turn at the node.
+    """
+
+    node: str
+    how: str
+    residual_mm: float
+    at_rest: bool
+    crossing_heading_deg: float | None = None
+    line_heading_deg: float | None = None
+
+
+@dataclass
+class NavState:
+    """Where the robot stands on the grid, and which motions of the route are done."""
+
+    node: str
+    heading: float
+    done: set[int] = field(default_factory=set)
+    edge: tuple[str, str] | None = None     # the edge being followed, if any
+    edge_travelled_mm: float = 0.0          # how far along it (kept across a pause)
+    last_node: str | None = None            # the node most recently left
+    arrival: Arrival | None = None          # the last stop at a node (None while moving)
+
+
+@dataclass
+class Progress:
+    """The mission's stops and how far along it is (the trace and the live display show it).
+
+    `stops` are the stop nodes in the order they are visited; `current` is the index of the
+    one the robot is on its way to (or at), `done` how many it has reached; `replans_then`
+    is the run's re-plan count when the current leg was planned (more now: it was re-planned).
+    """
+
+    stops: tuple[str, ...] = ()
+    current: int = 0
+    done: int = 0
+    replans_then: int = 0
+
+
+@dataclass
+class Outcome:
+    """The mission's end reason, set by whichever behaviour ended it first."""
+
+    reason: str | None = None
+    detail: str | None = None
+
+    def set(self, reason: str, detail: str | None = None) -> None:
+        if self.reason is None:
+            self.reason, self.detail = reason, detail
+
+
+class Operator:
+    """Pause / resume / quit commands from keys, signals or a script (thread-safe)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._paused = False
+        self._quit = False
+        self.history: list[str] = []
+
+    def pause(self) -> None:
+        with self._lock:
+            self._paused = True
+            self.history.append("pause")
+
+    def resume(self) -> None:
+        with self._lock:
+            self._paused = False
+            self.history.append("resume")
+
+    def toggle(self) -> None:
+        with self._lock:
+            self._paused = not self._paused
+            self.history.append("pause" if self._paused else "resume")
+
+    def quit(self) -> None:
+        with self._lock:
+            self._quit = True
+            self.history.append("quit")
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    @property
+    def quit_requested(self) -> bool:
+        return self._quit
+
+
+@dataclass
+class RobotContext:
+    """The robot as behaviours see it: base, camera, clock, the last set-point and events."""
+
+    base: Base
+    camera: Camera
+    clock: Clock
+    operator: Operator = field(default_factory=Operator)
+    setpoint: Velocity = field(default_factory=Velocity)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    camera_model: CameraModel | None = None  # the camera's calibration: pixel -> floor point
+    t0: float = 0.0  # clock time of mission time 0 (the executive sets it at the start)
+
+    def command(self, vx: float, vy: float, omega: float) -> None:
+        """Send a velocity set-point (mm/s, deg/s) and remember it for the trace."""
+        self.setpoint = Velocity(vx, vy, omega)
+        self.base.set_velocity(vx, vy, omega)
+
+    def stop(self) -> None:
+        """Zero velocity now."""
+        self.setpoint = Velocity()
+        self.base.stop()
+
+    def event(self, kind: str, **data: Any) -> None:
+        """Record an event for this tick's trace record, at mission time (s since the start,
+        as the records' `t`)."""
+        self.events.append({"event": kind, "t": round(self.clock.now() - self.t0, 4), **data})
+
+
+class RobotBehaviour(py_trees.behaviour.Behaviour):
+    """A behaviour that acts through the RobotContext handed down by `setup(context=...)`."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self._context: RobotContext | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        """Take the RobotContext from `setup(context=...)` (py_trees passes it down the tree)."""
+        context = kwargs.get("context")
+        if context is not None:
+            self._context = context
+
+    @property
+    def context(self) -> RobotContext:
+        """The robot; a behaviour ticked without `setup(context=...)` is a programming error."""
+        if self._context is None:
+            raise RuntimeError(f"{self.name}: no RobotContext; call setup(context=...) first")
+        return self._context
+
+    @property
+    def has_context(self) -> bool:
+        """Was `setup(context=...)` called? (terminate() may run on a tree never set up.)"""
+        return self._context is not None
+
+
+#: The blackboard keys a run owns, in the order the executive writes them before the first tick.
+RUN_KEYS = (SENSORS, FRAME, LINE, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE, BLOCKED, REPLANS,
+            PROGRESS)
+
+
+def first_values(nav: NavState, outcome: Outcome | None = None,
+                 progress: Progress | None = None) -> dict[str, Any]:
+    """The value each run key starts with: nothing sensed, planned, blocked or done yet."""
+    return {SENSORS: None, FRAME: None, LINE: None, NAV: nav, OUTCOME: outcome or Outcome(),
+            PLAN: None, MOTIONS: [], OBSTACLE: None, BLOCKED: frozenset(), REPLANS: 0,
+            PROGRESS: progress or Progress()}
+
+
+#: What each blackboard key holds (for readers of the trace and of plugins).
+KEY_TYPES: dict[str, str] = {
+    SENSORS: "SensorFrame", FRAME: "Frame | None", LINE: "LineObservation | None",
+    PLAN: "PlanResult | None", MOTIONS: "list[Motion]", NAV: "NavState",
+    OUTCOME: "Outcome", OBSTACLE: "ObstacleState | None",
+    BLOCKED: "frozenset[tuple[str, str]]", REPLANS: "int", PROGRESS: "Progress",
+}

@@ -1,0 +1,341 @@
+"""FollowLine: follow the tape along one edge; the edges of a straight run are one motion.
+
+Consecutive straight edges of a route form a *run* (`LineRun`): one line follower, one
+progress along the run (re-localised by the crossing at every node it passes) and one
+speed profile that brakes only for the run's end (a turn, the goal, a stop with actions).
+The tree still has one `Follow line` per edge: each is done when the robot passes (or,
+for the run's last edge, stops at) its end node.
+"""
+
+from __future__ import annotations
+
+import math
+
+from py_trees.common import Status
+
+from gridbt.bt.context import Arrival
+from gridbt.bt.guard_config import GuardsConfig
+from gridbt.bt.skills.base import LineWatcher, Skill
+from gridbt.control.controllers import ControlConfig, LineFollower, OdometryHistory, RunProgress
+from gridbt.hw.interfaces import Pose
+from gridbt.perception.observation import LineObservation, VisionConfig
+
+#: The IR sensors that look ahead (0° and ±40°), and the reading that means "nothing seen".
+FORWARD_SENSORS = (0, 1, 8)
+IR_CLEAR_M = 0.40
+
+
+class LineRun:
+    """What the Follow line skills of one straight run share (built by the tree builder).
+
+    State kept across a pause (the skills' `start()` resumes from it): the progress along
+    the run (distance done, node estimates and crossing sightings), the follower's line in
+    the odometry frame and its history, the detector's column tracking, the lost-line
+    bookkeeping (where and when the line was lost, the sweep), and the stop phase of the
+    run's last edge (settling, the creeps already made).
+    """
+
+    def __init__(self, edges: list[tuple[str, str]], lengths_mm: list[float],
+                 control: ControlConfig, guards: GuardsConfig,
+                 vision: VisionConfig | None = None,
+                 limits_mm_s: list[float | None] | None = None) -> None:
+        self.edges = list(edges)
+        #: per edge, its speed limit (an edge rule), mm/s; None: the cruise speed
+        self.limits_mm_s: list[float | None] = list(limits_mm_s or [None] * len(edges))
+        self.control = control
+        self.guards = guards
+        self.history = OdometryHistory(control.history_s)
+        self.follower = LineFollower(control, self.history)
+        self.progress = RunProgress(lengths_mm, control, self.history)
+        self.watcher = LineWatcher(vision)
+        self.moving = False                   # handed from one edge to the next at speed
+        self.lost_since: float | None = None  # clock time the line was lost
+        self.lost_at_mm: float | None = None  # distance along the run then
+        self.sweep_start: float | None = None
+        self.phase: str | None = None         # None (driving), "settle", "crawl", "done"
+        self.phase_since = 0.0
+        self.crawl_to_mm = 0.0
+        self.crawl_from_mm = 0.0
+        self.begun_at = -math.inf              # frames exposed before it show something else
+        self.crawls = 0
+        self.interrupted_at: float | None = None  # clock time a pause or a guard stopped it
+
+    @property
+    def last(self) -> int:
+        return len(self.edges) - 1
+
+    def begin(self, odom: Pose, now: float) -> None:
+        """Start the run from rest here: the line is the robot's heading until tape is seen."""
+        self.progress.start(odom)
+        self.follower.reset(odom, now)
+        self.follower.hold_heading(odom, now)
+        self.begun_at = now
+        self.lost_since = self.lost_at_mm = self.sweep_start = None
+        self.phase = None
+        self.crawls = 0
+
+    def resume(self, odom: Pose, now: float) -> None:
+        """Continue from rest after a pause or a guard, from where the robot stands: the
+        progress (what the body coasted while it stopped counts), the tracked line (held on
+        odometry, so still where the tape is) and the end-zone state stay; only the speeds
+        start from rest. A loss or a sweep in progress goes on where it was, the time the
+        run was interrupted not counted (so a pause neither hides nor prolongs a loss)."""
+        self.progress.resume(odom)
+        self.follower.reset(odom, now, keep_line=True)
+        self.moving = False
+        away = 0.0 if self.interrupted_at is None else max(0.0, now - self.interrupted_at)
+        self.interrupted_at = None
+        if self.lost_since is not None:
+            self.lost_since += away
+        if self.sweep_start is not None:
+            self.sweep_start += away
+        if self.phase == "crawl":
+            self.phase = "settle"
+        self.phase_since = now
+
+
+class FollowLine(Skill):
+    """Follow line A→D — camera → detect_line → pure pursuit → set_velocity, until the edge is done.
+
+    A lost line (a gap, glare, an edge that starts where no tape is in view) is coasted on
+    odometry and the last line for `guards.line_coast_mm`; then the robot stops and sweeps
+    slowly left and right to re-acquire the tape; still lost after `guards.recovery_s` →
+    FAILURE "line lost". The run's last edge ends at rest on its node (confirmed by the
+    node's crossing when one was seen: `arrival`), creeping the rest of the way when it
+    stopped more than `control.arrive_tolerance_mm` off. After a pause the edge continues
+    with what remains. On an edge with a
+    speed limit (an edge rule) the set-point's speed, lateral correction included, never
+    exceeds it, and the run brakes for it before it enters that edge.
+    """
+
+    def __init__(self, index: int, edge: tuple[str, str], length_mm: float,
+                 control: ControlConfig, guards: GuardsConfig,
+                 vision: VisionConfig | None = None, name: str | None = None,
+                 run: LineRun | None = None, k: int = 0) -> None:
+        super().__init__(name or f"Follow line {edge[0]}→{edge[1]}", index, vision)
+        self.edge = edge
+        self.length_mm = length_mm
+        self.control = control
+        self.guards = guards
+        self.run = run if run is not None else LineRun([edge], [length_mm], control, guards,
+                                                       vision)
+        self.k = k if run is not None else 0
+        self.watcher = self.run.watcher       # the column tracking goes on along the run
+        self._started = False
+
+    # the run's parts, for tests and the trace
+    @property
+    def follower(self) -> LineFollower:
+        return self.run.follower
+
+    @property
+    def progress(self) -> RunProgress:
+        return self.run.progress
+
+    @property
+    def is_last(self) -> bool:
+        """Does the run stop at this edge's end node?"""
+        return self.k == self.run.last
+
+    def start(self) -> None:
+        odom = self.sensors.odometry
+        now = self.context.clock.now()
+        run = self.run
+        if not run.progress.started:
+            run.begin(odom, now)
+            self.context.event("edge started", edge=list(self.edge))
+        elif run.moving and not self._started:
+            self.context.event("edge started", edge=list(self.edge), through=True)
+        else:
+            run.resume(odom, now)
+            self.context.event("edge resumed", edge=list(self.edge),
+                               remaining_mm=round(run.progress.remaining_mm(self.k), 1))
+        self._started = True
+        nav = self.nav
+        nav.edge = self.edge
+        nav.last_node = self.edge[0]
+        nav.arrival = None
+
+    def step(self) -> Status:
+        odom = self.sensors.odometry
+        now = self.context.clock.now()
+        run = self.run
+        obs = self.observe_line()
+        self._sense(obs, odom, now)
+        progress = run.progress
+        self.nav.edge_travelled_mm = progress.travelled_mm - progress.start_of(self.k)
+        if not self.is_last:
+            if progress.travelled_mm >= progress.nodes_mm[self.k]:
+                return Status.SUCCESS          # through the node at speed
+        elif run.phase is not None or progress.remaining_mm() <= self.control.stop_margin_mm:
+            return self._stop(odom, now)
+        if run.lost_since is not None:
+            coasted = progress.travelled_mm - (run.lost_at_mm or 0.0)
+            lost_for = now - run.lost_since
+            if coasted >= self.guards.line_coast_mm or lost_for >= self.guards.line_lost_s:
+                if run.sweep_start is None:
+                    run.sweep_start = now
+                    run.follower.halt()
+                    self.context.event("recovery sweep", coasted_mm=round(coasted, 1))
+                run.follower.ungate()            # the sweep takes whatever tape it finds
+                if now - run.sweep_start >= self.guards.recovery_s:
+                    return self.fail("line lost", f"no tape on {self.edge[0]}→{self.edge[1]} "
+                                     f"for {lost_for:.1f} s ({coasted:.0f} mm) after a "
+                                     "recovery sweep")
+                return self._sweep(now)
+        cmd = run.follower.command(odom, now, progress.remaining_mm(),
+                                   speed_limit_mm_s=_least(self._ir_limit(), self._edge_limit()),
+                                   measured_mm_s=self.sensors.velocity.vx)
+        vx, vy = cmd.vx, cmd.vy
+        limit = run.limits_mm_s[self.k]
+        speed = math.hypot(vx, vy)
+        if limit is not None and speed > limit:
+            vx, vy = vx * limit / speed, vy * limit / speed
+        self.context.command(vx, vy, cmd.omega)
+        return Status.RUNNING
+
+    def _sense(self, obs: LineObservation | None, odom: Pose, now: float) -> None:
+        """A new frame: the line to the follower, the crossing to the progress, and the
+        lost-line bookkeeping (a lost line in the end zone is expected: the camera looks
+        past the node, where a border edge's tape ends)."""
+        run = self.run
+        stamp = obs.stamp if obs is not None else None
+        exposed = run.follower.exposed_at(stamp) if stamp is not None else None
+        early = exposed is not None and exposed < run.begun_at
+        run.progress.update(odom, None if early else obs, stamp, exposed)
+        if obs is None or stamp is None or (exposed is not None and exposed < run.begun_at):
+            if run.follower.in_end_zone:
+                run.lost_since = run.lost_at_mm = None
+            return                  # no new frame, or one taken before the run (in a turn)
+        if run.follower.observe(obs, stamp):      # tape in view (both rows, or one)
+            if run.lost_since is not None:
+                self.context.event("line found", after_s=round(now - run.lost_since, 2))
+                if run.sweep_start is not None:
+                    run.follower.reset(odom, now, keep_line=True)
+            run.lost_since = run.lost_at_mm = run.sweep_start = None
+        elif run.follower.in_end_zone:
+            run.lost_since = run.lost_at_mm = None
+        elif run.lost_since is None:
+            run.lost_since, run.lost_at_mm = now, run.progress.travelled_mm
+            self.context.event("line lost", reason=obs.reason)
+
+    def _edge_limit(self) -> float | None:
+        """The speed the edge limits allow here: this edge's own, and for each limited edge
+        further along the run the speed that still brakes to its limit before it begins
+        (control.decel_mm_s2, less the body's lag at cruise speed)."""
+        run, cfg = self.run, self.control
+        progress = run.progress
+        out: float | None = None
+        for j in range(self.k, len(run.edges)):
+            lim = run.limits_mm_s[j]
+            if lim is None:
+                continue
+            v = lim
+            if j > self.k:
+                room = progress.start_of(j) - progress.travelled_mm \
+                    - cfg.body_lag_s * cfg.speed_mm_s
+                v = math.sqrt(lim * lim + 2.0 * cfg.decel_mm_s2 * max(0.0, room))
+            out = _least(out, v)
+        return out
+
+    def _ir_limit(self) -> float | None:
+        """Slow enough to stop short of what the forward IR sensors see: they read up to
+        ~0.4 m, the obstacle guard trips at `guards.obstacle_m`; between the two the speed
+        is the one that brakes (control.decel_mm_s2, less the body's lag) in what is left."""
+        d = self.sensors.distances_m
+        if not d:
+            return None
+        near = min(d[i] for i in FORWARD_SENSORS if i < len(d))
+        if near >= IR_CLEAR_M:
+            return None
+        room = max(0.0, (near - self.guards.obstacle_m) * 1000.0)
+        cfg = self.control
+        lag = cfg.body_lag_s + 0.15       # the lag, and the guard's few readings
+        v = cfg.decel_mm_s2 * (math.sqrt(lag * lag + 2.0 * room / cfg.decel_mm_s2) - lag)
+        return max(cfg.min_speed_mm_s, v)
+
+    def _stop(self, odom: Pose, now: float) -> Status:
+        """The run's end: zero, wait for the body to come to rest, creep the rest of the way
+        if it stopped off the node, then done."""
+        run, cfg = self.run, self.control
+        if run.phase is None:
+            run.phase, run.phase_since = "settle", now
+            run.follower.halt()
+        if run.phase == "crawl":
+            left = run.crawl_to_mm - run.progress.travelled_mm
+            coast = abs(self.sensors.velocity.vx) * cfg.body_lag_s   # the lag still to come
+            if abs(left) <= max(1.0, coast) or left * (run.crawl_to_mm - run.crawl_from_mm) < 0 \
+                    or now - run.phase_since > 3.0:
+                run.phase, run.phase_since = "settle", now
+                run.follower.halt()
+            else:
+                cmd = run.follower.crawl(odom, now, left)
+                self.context.command(cmd.vx, cmd.vy, cmd.omega)
+                return Status.RUNNING
+        self.context.stop()
+        v = self.sensors.velocity
+        resting = math.hypot(v.vx, v.vy) <= cfg.rest_speed_mm_s and abs(v.omega) <= 2.0
+        if not resting and now - run.phase_since < cfg.rest_timeout_s:
+            return Status.RUNNING
+        residual = run.progress.remaining_mm()
+        if abs(residual) > cfg.arrive_tolerance_mm and run.crawls < 2:
+            run.crawls += 1
+            run.phase, run.phase_since = "crawl", now
+            run.crawl_from_mm = run.progress.travelled_mm
+            run.crawl_to_mm = run.progress.travelled_mm + residual
+            self.context.event("creep", distance_mm=round(residual, 1))
+            return Status.RUNNING
+        run.phase = "done"
+        return Status.SUCCESS
+
+    def _sweep(self, now: float) -> Status:
+        """Recovery: stand still and turn slowly left and right of the heading at the loss."""
+        run = self.run
+        assert run.sweep_start is not None
+        amp = self.guards.recovery_sweep_deg
+        rate = min(self.control.turn_speed_deg_s, 30.0)
+        period = 4.0 * amp / rate
+        phase = ((now - run.sweep_start) / period) % 1.0
+        # triangle: 0→+amp→0→−amp→0 as phase goes 0→1; omega is its derivative
+        omega = rate if phase < 0.25 or phase >= 0.75 else -rate
+        self.context.command(0.0, 0.0, omega)
+        return Status.RUNNING
+
+    def finish(self) -> None:
+        nav = self.nav
+        run = self.run
+        nav.node = self.edge[1]
+        nav.edge = None
+        nav.edge_travelled_mm = 0.0
+        confirmed = run.progress.confirmed(self.k)
+        how = "crossing" if confirmed else "odometry"
+        if self.is_last:
+            run.moving = False
+            line = run.follower.current_line(self.sensors.odometry)
+            line_deg = None if line is None else self.sensors.odometry.phi_deg + line[0]
+            nav.arrival = Arrival(self.edge[1], how, round(run.progress.remaining_mm(), 1),
+                                  True, run.progress.crossing_heading_deg(self.k), line_deg)
+            self.context.event("edge done", edge=list(self.edge), arrival=how,
+                               residual_mm=nav.arrival.residual_mm,
+                               relocalised=len(run.progress.sightings[self.k]))
+        else:
+            run.moving = True
+            self.context.event("edge done", edge=list(self.edge), through=True,
+                               relocalised=len(run.progress.sightings[self.k]),
+                               crossing=how == "crossing")
+
+    def interrupted(self, new_status: Status) -> None:
+        self.context.stop()
+        self.run.moving = False
+        self.run.follower.halt()
+        self.run.interrupted_at = self.context.clock.now()
+        if self._started:
+            self.nav.edge_travelled_mm = (self.run.progress.travelled_mm
+                                          - self.run.progress.start_of(self.k))
+
+
+def _least(a: float | None, b: float | None) -> float | None:
+    """The smaller of two limits (None: no limit)."""
+    if a is None:
+        return b
+    return a if b is None else min(a, b)
