@@ -36,7 +36,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.operator.display", "gridbt.operator.keys")),
     (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.telemetry.recording",
          "gridbt.testing", "gridbt.operator.channel")),
-    (6, ("gridbt.cli.main", "gridbt.__main__", "gridbt.config.reference")),
+    (6, ("gridbt.cli", "gridbt.__main__", "gridbt.config.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.
 HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.config.schema", "gridbt.world.grid",
@@ -142,7 +142,7 @@ def test_adapters_know_nothing_above_hw_interfaces(graph):
 def test_one_composition_root_knows_mission_and_adapters(graph):
     both = sorted(m for m, deps in graph.items()
                   if "gridbt.mission.loading" in deps and deps & set(ADAPTERS))
-    assert both == ["gridbt.app.compose", "gridbt.cli.main"]
+    assert both == ["gridbt.app.compose", "gridbt.cli.cmd_hw"]
     builds = sorted(m for m, deps in graph.items() if "gridbt.hw.sim.simulator" in deps
                     and not m.startswith("gridbt.hw."))
     assert builds == ["gridbt.app.compose"]

@@ -18,6 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gridbt.cli import main as cli
+from gridbt.cli.common import MAX_MESSAGE
 from gridbt.config.yamlfile import MAX_DEPTH, MAX_FILE_BYTES, read_yaml
 from gridbt.errors import InputError
 from gridbt.mission.loading import SECTIONS, load_mission, mission_from_data
@@ -117,7 +118,7 @@ def test_malformed_missions_exit_2_with_one_bounded_line(
     assert code == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("gridbt: error: "), err
-    assert len(lines[0]) <= len("gridbt: error: ") + cli.MAX_MESSAGE
+    assert len(lines[0]) <= len("gridbt: error: ") + MAX_MESSAGE
     assert needle in lines[0], lines[0]
     assert "Traceback" not in err and "internal error" not in err
     assert peak < 64 * 1024 * 1024, f"{peak / 1e6:.0f} MB"  # bounded memory

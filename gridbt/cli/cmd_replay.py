@@ -1,0 +1,62 @@
+"""`gridbt replay`: a recorded trace as a page, a GIF or an MCAP file."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from gridbt.cli.common import EXIT_OK
+from gridbt.errors import InputError
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """A recorded trace as an HTML page, an animated GIF and/or an MCAP file."""
+    from pathlib import Path
+
+    from gridbt.telemetry.replay.run import load_trace
+
+    if not args.output and not args.mcap:
+        raise InputError("replay: nothing to write (give -o RUN.html, -o RUN.gif or --mcap "
+                         "RUN.mcap)")
+    for out in [*(args.output or []), *([args.mcap] if args.mcap else [])]:
+        suffix = Path(out).suffix.lower()
+        if out != args.mcap and suffix not in (".html", ".htm", ".gif"):
+            raise InputError(f"-o {out}: unknown format {suffix or '(none)'} "
+                             "(use .html or .gif; --mcap for MCAP)")
+        if not Path(out).resolve().parent.is_dir():
+            raise InputError(f"{out}: cannot write: no such directory")
+    mission = None
+    if args.mission:
+        from gridbt.mission.loading import load_mission
+
+        mission = load_mission(args.mission)
+    run = load_trace(args.trace, mission)
+    for out in args.output or []:
+        if Path(out).suffix.lower() == ".gif":
+            from gridbt.telemetry.replay.gif import write_gif
+
+            frames = write_gif(run, out)
+            print(f"wrote {out} ({frames} frames)", file=sys.stderr)
+        else:
+            from gridbt.telemetry.replay.page import write_page
+
+            write_page(run, out)
+            print(f"wrote {out} ({len(run.ticks)} ticks)", file=sys.stderr)
+    if args.mcap:
+        from gridbt.telemetry.recording import trace_to_mcap
+
+        ticks = trace_to_mcap(run, args.mcap)
+        print(f"wrote {args.mcap} ({ticks} ticks)", file=sys.stderr)
+    return EXIT_OK
+
+
+def add_replay(sub: Any) -> None:
+    p = sub.add_parser("replay", help="a recorded trace as an HTML page, a GIF or MCAP")
+    p.add_argument("trace", metavar="TRACE.jsonl")
+    p.add_argument("-o", "--output", action="append", metavar="RUN.html|RUN.gif",
+                   help="write a self-contained page (.html) or an animation (.gif)")
+    p.add_argument("--mcap", metavar="RUN.mcap", help="write the trace as MCAP for Foxglove")
+    p.add_argument("--mission", metavar="MISSION",
+                   help="the mission, for the map of a trace from an older gridbt")
+    p.set_defaults(func=cmd_replay)
