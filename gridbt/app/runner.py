@@ -174,9 +174,9 @@ def run_picture(mission: Mission, ex: Executive, truth: bool) -> Any:
     t0 = ex.start_time
     xy = [ex.position_at(e["t"] + t0) for e in ex.event_log]  # events carry mission time
     routes = [list(r) for r in ex.mtree.routes] or [ex.summary().route]
+    name, source = ("cross-track", "ground truth") if truth else ("line offset", "camera")
     timeline = Timeline([t - t0 for t in ex.times], ex.speed_mm_s, ex.setpoint_mm_s,
-                        ex.cross_track_at if truth else ex.line_offset_mm,
-                        "cross-track (ground truth)" if truth else "line offset (camera)")
+                        ex.cross_track_at if truth else ex.line_offset_mm, name, source)
     return RunPicture(
         mission.grid.with_blocked(ex.blocked_edges), routes,
         ex.path if truth else ex.odom_path, ex.event_log, xy,

@@ -20,9 +20,10 @@ def cmd_grid_import(args: argparse.Namespace) -> int:
 
     check_output("-o", args.output, ("yaml", "yml"))
     obj = read_geojson(args.geojson)
+    # the collection's name (Nav2's sample graphs say "graph", `grid export` the grid's) so
+    # that export then import keeps it; the output file's stem only when it has none
     named = obj.get("name") if isinstance(obj, dict) else None
-    name = named if isinstance(named, str) and named and named != "graph" \
-        else Path(args.output).stem
+    name = named if isinstance(named, str) and named.strip() else Path(args.output).stem
     try:
         data, dropped = import_graph(obj, name)
         grid = Grid.from_data(data)

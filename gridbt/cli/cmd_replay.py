@@ -6,8 +6,11 @@ import argparse
 import sys
 from typing import Any
 
-from gridbt.cli.common import EXIT_OK
+from gridbt.cli.common import EXIT_OK, check_output, progress_printer
 from gridbt.errors import InputError
+
+#: What `-o` writes: a page or an animation (MCAP has its own flag).
+REPLAY_SUFFIXES = ("html", "htm", "gif")
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -19,13 +22,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if not args.output and not args.mcap:
         raise InputError("replay: nothing to write (give -o RUN.html, -o RUN.gif or --mcap "
                          "RUN.mcap)")
-    for out in [*(args.output or []), *([args.mcap] if args.mcap else [])]:
-        suffix = Path(out).suffix.lower()
-        if out != args.mcap and suffix not in (".html", ".htm", ".gif"):
-            raise InputError(f"-o {out}: unknown format {suffix or '(none)'} "
-                             "(use .html or .gif; --mcap for MCAP)")
-        if not Path(out).resolve().parent.is_dir():
-            raise InputError(f"{out}: cannot write: no such directory")
+    # every output is checked as `run` and `dot` check theirs, before the trace is read
+    for out in args.output or []:
+        if out.lower().endswith(".mcap"):
+            raise InputError(f"-o {out}: MCAP is written with --mcap {out}")
+        check_output("-o", out, REPLAY_SUFFIXES)
+    if args.mcap:
+        check_output("--mcap", args.mcap, ("mcap",))
     mission = None
     if args.mission:
         from gridbt.mission.loading import load_mission
@@ -36,7 +39,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         if Path(out).suffix.lower() == ".gif":
             from gridbt.telemetry.replay.gif import write_gif
 
-            frames = write_gif(run, out)
+            frames = write_gif(run, out, progress=progress_printer(f"-o {out}", "frames"))
             print(f"wrote {out} ({frames} frames)", file=sys.stderr)
         else:
             from gridbt.telemetry.replay.page import write_page

@@ -117,3 +117,26 @@ def one_line(message: str) -> str:
     """The message on one line of at most MAX_MESSAGE characters."""
     text = " ".join(message.split())
     return text if len(text) <= MAX_MESSAGE else text[:MAX_MESSAGE - 1] + "…"
+
+
+def progress_printer(label: str, unit: str, stream: Any = None) -> Callable[[int, int], None]:
+    """A `progress(done, total)` callback for slow writes (a GIF of a long run): on a
+    terminal one line rewritten in place (`-o run.gif: 45/90 frames`) and wiped at the end;
+    otherwise (a log, a pipe) a line at each quarter, so that a log shows it is moving."""
+    import sys
+
+    out = stream if stream is not None else sys.stderr
+    tty = bool(getattr(out, "isatty", lambda: False)())
+    shown = [0]
+
+    def progress(done: int, total: int) -> None:
+        text = f"{label}: {done}/{total} {unit}"
+        if tty:
+            end = done >= total
+            out.write("\r" + (" " * len(text) + "\r" if end else text))
+            out.flush()
+        elif total > 0 and done < total and done * 4 // total > shown[0]:
+            shown[0] = done * 4 // total
+            print(text, file=out, flush=True)
+
+    return progress

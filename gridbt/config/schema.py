@@ -32,6 +32,52 @@ def describe(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+#: How long the list of known keys in an unknown-key message may be, characters: a longer
+#: list is given closest first and ends with how many more (so that a cut never hides the
+#: key meant, and the line stays within the CLI's one-line bound).
+KNOWN_KEYS_BUDGET = 220
+
+
+def _plain(name: str) -> str:
+    """A key as typed carelessly: case, `-` and spaces do not matter (`Speed-MM-s`)."""
+    return name.lower().replace("-", "_").replace(" ", "_")
+
+
+def closest_key(given: str, known: typing.Sequence[str]) -> str | None:
+    """The known key `given` is most likely a misspelling of (difflib's ratio on the plain
+    forms, at least 0.6), or None when nothing is close."""
+    import difflib
+
+    plain = {_plain(k): k for k in known}
+    hits = difflib.get_close_matches(_plain(given), list(plain), n=1, cutoff=0.6)
+    return plain[hits[0]] if hits else None
+
+
+def unknown_key(key: str, given: Any, known: typing.Sequence[str],
+                listed_in: str = "docs/mission-reference.md") -> ConfigError:
+    """The error for a key that is not one of `known`: `control.sped_mm_s: unknown key; did
+    you mean speed_mm_s? (known: …)`. The list is complete when it is short; a long one
+    (control has 48 keys) is given closest first, as much as fits, with how many more and
+    where all of them are listed."""
+    import difflib
+
+    target = _plain(str(given))
+    near = closest_key(str(given), known)
+    hint = f"; did you mean {near}?" if near else ""
+    listed = ", ".join(known)
+    if len(listed) <= KNOWN_KEYS_BUDGET:
+        return ConfigError(key, f"unknown key{hint} (known: {listed})")
+    ranked = sorted(known, key=lambda k: -difflib.SequenceMatcher(None, target,
+                                                                   _plain(k)).ratio())
+    shown: list[str] = []
+    for k in ranked:
+        if len(", ".join([*shown, k])) > KNOWN_KEYS_BUDGET:
+            break
+        shown.append(k)
+    return ConfigError(key, f"unknown key{hint} (known, closest first: {', '.join(shown)} "
+                       f"and {len(known) - len(shown)} more; {listed_in} lists them all)")
+
+
 def _check_bounds(value: float, meta: typing.Mapping[str, Any], key: str) -> None:
     for name, ok, word in (
         ("gt", lambda v, b: v > b, "greater than"),
@@ -156,7 +202,7 @@ def load(cls: type[T], data: Any, key: str = "") -> T:
     if unknown:
         k = unknown[0]
         sub = f"{key}.{k}" if key else str(k)
-        raise ConfigError(sub, f"unknown key (known: {', '.join(fields)})")
+        raise unknown_key(sub, k, list(fields))
     kwargs = {}
     for name, f in fields.items():
         sub = f"{key}.{name}" if key else name

@@ -20,6 +20,7 @@ from gridbt.control.controllers import ControlConfig
 from gridbt.errors import ConfigError, InputError
 from gridbt.hw.hardware import HardwareConfig
 from gridbt.hw.sim.settings import Obstacle, SimConfig
+from gridbt.mission.hints import grid_file_hint
 from gridbt.mission.order import MAX_BEST_STOPS, Place, best_order, leg_costs
 from gridbt.mission.plugins import (
     ActionEntry,
@@ -85,7 +86,7 @@ def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
                           f"{schema.describe(data)}")
     for k in data:
         if k not in ("node", "heading"):
-            raise ConfigError(f"{key}.{k}", "unknown key (known: node, heading)")
+            raise schema.unknown_key(f"{key}.{k}", k, ("node", "heading"))
     if "node" not in data:
         raise ConfigError(f"{key}.node", "missing required key")
     node = data["node"]
@@ -243,6 +244,9 @@ def load_mission(path: str | Path, overrides: list[str] | None = None) -> Missio
         if not isinstance(data, dict):
             raise ConfigError("", f"a mission must be a mapping at the top level, got "
                               f"{schema.describe(data)}")
+        hint = grid_file_hint(data, path)
+        if hint is not None:
+            raise hint
         data = apply_overrides(data, overrides)
         return mission_from_data(data, path)
     except ConfigError as exc:
@@ -255,7 +259,7 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     known = _CORE + tuple(SECTIONS)
     for k in data:
         if k not in known:
-            raise ConfigError(str(k), f"unknown key (known: {', '.join(known)})")
+            raise schema.unknown_key(str(k), k, known)
     for k in ("grid", "start"):
         if k not in data:
             raise ConfigError(k, "missing required key")

@@ -347,10 +347,12 @@ def request(path: str, cmd: str, timeout_s: float = 3.0) -> dict[str, Any]:
 
 def describe_status(s: dict[str, Any]) -> str:
     """One line for a person: `running: Follow line D→G, D→G (last D, next G), 12.3 s,
-    battery 24.4 V, 0 re-plans`."""
-    where = (f"{s['edge'][0]}→{s['edge'][1]}" if s.get("edge") else f"at {s.get('last_node')}")
-    parts = [f"{s.get('state')}: {s.get('active') or '-'}", f"{where} (last "
-             f"{s.get('last_node') or '-'}, next {s.get('next_node') or '-'})"]
+    battery 24.4 V, 0 re-plans`; what is not known yet (before the first tick) is `-`, never
+    Python's None: `starting: -, last -, next -`."""
+    edge, last, nxt = s.get("edge"), s.get("last_node"), s.get("next_node") or "-"
+    where = (f"{edge[0]}→{edge[1]} (last {last or '-'}, next {nxt})" if edge
+             else f"at {last} (last {last}, next {nxt})" if last else f"last -, next {nxt}")
+    parts = [f"{s.get('state') or '-'}: {s.get('active') or '-'}", where]
     if s.get("time_s") is not None:
         parts.append(f"{s['time_s']:.1f} s")
     if s.get("battery_v") is not None:

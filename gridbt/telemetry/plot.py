@@ -36,7 +36,15 @@ class Timeline:
     speed_mm_s: list[float]
     setpoint_mm_s: list[float]
     cross_track_mm: list[float]
-    cross_track_label: str = "cross-track (ground truth)"
+    #: what the red series is, one name on its axis and in the legend: the simulator's
+    #: ground-truth cross-track error, or on the robot the camera's line offset
+    cross_track_name: str = "cross-track"
+    cross_track_source: str = "ground truth"
+
+    @property
+    def cross_track_label(self) -> str:
+        """The legend's entry: `cross-track (ground truth)`, `line offset (camera)`."""
+        return f"{self.cross_track_name} ({self.cross_track_source})"
 
 
 @dataclass
@@ -251,7 +259,8 @@ def figure_run(pic: RunPicture) -> Any:
 
 
 def _time_panel(tx: Any, pic: RunPicture) -> None:
-    """Speed (left axis) and cross-track (right axis) against time, events as lines."""
+    """Speed (left axis) and cross-track or line offset (right axis, named as in the
+    legend) against time, events as lines."""
     tl = pic.timeline
     assert tl is not None
     tx.plot(tl.t_s, tl.speed_mm_s, color="tab:blue", lw=1.2, label="speed, measured")
@@ -262,7 +271,7 @@ def _time_panel(tx: Any, pic: RunPicture) -> None:
     tx.grid(alpha=0.2)
     ct = tx.twinx()
     ct.plot(tl.t_s, tl.cross_track_mm, color="tab:red", lw=1.0, label=tl.cross_track_label)
-    ct.set_ylabel("cross-track (mm)", color="tab:red")
+    ct.set_ylabel(f"{tl.cross_track_name} (mm)", color="tab:red")
     for t, _ in time_marks(pic):
         tx.axvline(t, color="crimson", lw=0.8, ls=":", alpha=0.8)
     lines = tx.get_lines()[:2] + ct.get_lines()[:1]

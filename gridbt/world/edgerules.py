@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from gridbt.config.schema import describe
+from gridbt.config.schema import describe, unknown_key
 from gridbt.errors import ConfigError
 
 #: What each rule key means (the grid-file documentation and error messages use this).
@@ -71,8 +71,8 @@ def parse_classes(data: Any, key: str = "edge_classes") -> dict[str, dict[str, A
             raise ConfigError(sub, f"expected a mapping of rules, got {describe(rules)}")
         for k in rules:
             if k not in RULE_KEYS or k == "class":
-                known = ", ".join(k for k in RULE_KEYS if k != "class")
-                raise ConfigError(f"{sub}.{k}", f"unknown key (known: {known})")
+                raise unknown_key(f"{sub}.{k}", k, [r for r in RULE_KEYS if r != "class"],
+                                  "docs/grids.md")
         out[name] = parse_rule(rules, sub)
     return out
 

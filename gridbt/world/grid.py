@@ -19,7 +19,7 @@ from typing import Any, overload
 
 import numpy as np
 
-from gridbt.config.schema import describe
+from gridbt.config.schema import describe, unknown_key
 from gridbt.config.yamlfile import read_yaml
 from gridbt.errors import ConfigError, InputError
 from gridbt.world.edgerules import RULE_KEYS, EdgeRule, EdgeRules, parse_classes, parse_rule
@@ -514,7 +514,7 @@ def _check_keys(data: dict, form: tuple[str, ...]) -> None:
     known = COMMON_KEYS + form
     for k in data:
         if k not in known:
-            raise ConfigError(str(k), f"unknown key (known: {', '.join(sorted(known))})")
+            raise unknown_key(str(k), k, sorted(known), "docs/grids.md")
 
 
 def _parse_layout(data: dict, name: str) -> Grid:
@@ -524,7 +524,7 @@ def _parse_layout(data: dict, name: str) -> Grid:
         raise ConfigError("layout", f"expected a mapping, got {describe(layout)}")
     for k in layout:
         if k not in ("rows", "cols", "spacing_mm"):
-            raise ConfigError(f"layout.{k}", "unknown key (known: rows, cols, spacing_mm)")
+            raise unknown_key(f"layout.{k}", k, ("rows", "cols", "spacing_mm"), "docs/grids.md")
     for k in ("rows", "cols"):
         if k not in layout:
             raise ConfigError(f"layout.{k}", "missing required key")
@@ -577,8 +577,8 @@ def _with_layout_rules(grid: Grid, data: dict) -> Grid:
                               f"speed_limit_mm_s: 100}}, got {describe(entry)}")
         for opt in entry:
             if opt not in _LAYOUT_RULE_KEYS and opt not in RULE_KEYS:
-                known = ", ".join((*_LAYOUT_RULE_KEYS, *RULE_KEYS))
-                raise ConfigError(f"{key}.{opt}", f"unknown key (known: {known})")
+                raise unknown_key(f"{key}.{opt}", opt, (*_LAYOUT_RULE_KEYS, *RULE_KEYS),
+                                  "docs/grids.md")
         pair = entry.get("edge")
         if not (isinstance(pair, list) and len(pair) == 2):
             raise ConfigError(f"{key}.edge", f"expected [from, to], got {describe(pair)}")
@@ -734,8 +734,8 @@ def _parse_nodes(data: dict, name: str) -> Grid:
             raise ConfigError(key, f"expected [from, to, weight], got {describe(row)}")
         for opt in opts:
             if opt not in _EDGE_OPTION_KEYS and opt not in RULE_KEYS:
-                known = ", ".join((*_EDGE_OPTION_KEYS, *RULE_KEYS))
-                raise ConfigError(f"{key}.{opt}", f"unknown key (known: {known})")
+                raise unknown_key(f"{key}.{opt}", opt, (*_EDGE_OPTION_KEYS, *RULE_KEYS),
+                                  "docs/grids.md")
         a, b, w = row
         for end, label in ((a, "from"), (b, "to")):
             if not isinstance(end, str) or end not in index:

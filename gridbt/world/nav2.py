@@ -118,8 +118,9 @@ def _operations(props: Mapping[str, Any], key: str) -> list[tuple[str, dict]]:
     return out
 
 
-def _node_action(op: dict, where: str, report: Report) -> dict[str, Any] | None:
-    """The gridbt action for a node operation, or None (reported) when there is none."""
+def _node_action(op: dict, name: str, where: str, report: Report) -> dict[str, Any] | None:
+    """The gridbt action for node operation `name`, or None (reported, saying where it was
+    looked for) when there is none."""
     kind, trigger = op["type"], op.get("trigger", "NODE")
     meta = op.get("metadata") or {}
     if trigger != "NODE":
@@ -136,7 +137,10 @@ def _node_action(op: dict, where: str, report: Report) -> dict[str, Any] | None:
             if rest:
                 report.add(f"stop metadata {', '.join(rest)}", where)
             return {"use": "wait", "args": {"seconds": float(wait)}}
-        report.add("stop operation without a wait_for of 0 s or more", where)
+        got = (f"is {describe(wait)}" if "wait_for" in meta else "is missing"
+               + (" (a wait_for beside metadata is not read)" if "wait_for" in op else ""))
+        report.add(f"stop operation without a wait: operations.{name}.metadata.wait_for "
+                   f"(seconds, 0 or more) {got}", where)
         return None
     if kind in SAME_NAME_ACTIONS or ":" in kind:
         return {"use": kind, "args": dict(meta)}
@@ -233,8 +237,8 @@ def _read_node(geometry: dict, props: dict, key: str, fid: int,
     if props.get("frame", "map") != "map":
         report.add(f"frame {props['frame']!r} (gridbt grids have one frame)", where)
     actions = []
-    for _, op in _operations(props, f"{key}.properties"):
-        action = _node_action(op, where, report)
+    for op_name, op in _operations(props, f"{key}.properties"):
+        action = _node_action(op, op_name, where, report)
         if action is not None:
             actions.append(action)
     return name, x, y, actions

@@ -8,6 +8,7 @@ written by Pillow).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +34,10 @@ def frame_indices(run: ReplayRun, max_frames: int) -> list[int]:
 
 
 def write_gif(run: ReplayRun, path: str | Path, max_frames: int = 90, fps: int = 8,
-              size_in: float = 4.6, dpi: int = 80) -> int:
-    """Write the animation; returns the number of frames."""
+              size_in: float = 4.6, dpi: int = 80,
+              progress: Callable[[int, int], None] | None = None) -> int:
+    """Write the animation; returns the number of frames. `progress(done, total)` is called
+    after each frame is drawn (a GIF of a long run takes many seconds)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -124,7 +127,8 @@ def write_gif(run: ReplayRun, path: str | Path, max_frames: int = 90, fps: int =
 
     anim = FuncAnimation(fig, draw, frames=indices, blit=False, repeat=False)
     try:
-        anim.save(str(path), writer=PillowWriter(fps=fps))
+        anim.save(str(path), writer=PillowWriter(fps=fps), progress_callback=None
+                  if progress is None else lambda done, _: progress(done + 1, len(indices)))
     except (OSError, ValueError) as exc:
         raise InputError(f"-o {path}: cannot write: {getattr(exc, 'strerror', None) or exc}") \
             from None
