@@ -35,7 +35,7 @@ def describe(value: Any) -> str:
 #: How long the list of known keys in an unknown-key message may be, characters: a longer
 #: list is given closest first and ends with how many more (so that a cut never hides the
 #: key meant, and the line stays within the CLI's one-line bound).
-KNOWN_KEYS_BUDGET = 220
+KNOWN_KEYS_BUDGET = 180
 
 
 def _plain(name: str) -> str:
@@ -45,11 +45,11 @@ def _plain(name: str) -> str:
 
 def closest_key(given: str, known: typing.Sequence[str]) -> str | None:
     """The known key `given` is most likely a misspelling of (difflib's ratio on the plain
-    forms, at least 0.6), or None when nothing is close."""
+    forms, at least 0.7: `nodes` is not taken for `order`), or None when nothing is close."""
     import difflib
 
     plain = {_plain(k): k for k in known}
-    hits = difflib.get_close_matches(_plain(given), list(plain), n=1, cutoff=0.6)
+    hits = difflib.get_close_matches(_plain(given), list(plain), n=1, cutoff=0.7)
     return plain[hits[0]] if hits else None
 
 

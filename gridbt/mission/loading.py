@@ -20,7 +20,7 @@ from gridbt.control.controllers import ControlConfig
 from gridbt.errors import ConfigError, InputError
 from gridbt.hw.hardware import HardwareConfig
 from gridbt.hw.sim.settings import Obstacle, SimConfig
-from gridbt.mission.hints import grid_file_hint
+from gridbt.mission.hints import GRID_KEYS, grid_file_hint
 from gridbt.mission.order import MAX_BEST_STOPS, Place, best_order, leg_costs
 from gridbt.mission.plugins import (
     ActionEntry,
@@ -259,6 +259,9 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     known = _CORE + tuple(SECTIONS)
     for k in data:
         if k not in known:
+            if k in GRID_KEYS:
+                raise ConfigError(str(k), "a grid key: a mission's grid goes under `grid:` "
+                                  "(a grid file's path, or the grid's keys below it)")
             raise schema.unknown_key(str(k), k, known)
     for k in ("grid", "start"):
         if k not in data:

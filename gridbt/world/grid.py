@@ -19,7 +19,7 @@ from typing import Any, overload
 
 import numpy as np
 
-from gridbt.config.schema import describe, unknown_key
+from gridbt.config.schema import closest_key, describe, unknown_key
 from gridbt.config.yamlfile import read_yaml
 from gridbt.errors import ConfigError, InputError
 from gridbt.world.edgerules import RULE_KEYS, EdgeRule, EdgeRules, parse_classes, parse_rule
@@ -503,6 +503,9 @@ def _parse_grid(data: Any) -> Grid:
         return _parse_layout(data, name)
     if "nodes" in data:
         return _parse_nodes(data, name)
+    for k in data:  # `layuot:` is a misspelt form, not a missing one
+        if closest_key(str(k), ("layout", "nodes")):
+            raise unknown_key(str(k), k, ("layout", "nodes", *COMMON_KEYS), "docs/grids.md")
     raise ConfigError("", "a grid needs either `layout` or `nodes`")
 
 
