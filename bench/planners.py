@@ -33,7 +33,9 @@ from scipy.sparse.csgraph import dijkstra as sp_dijkstra
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gridbt.control.controllers import ControlConfig  # noqa: E402
-from gridbt.planning.searches import _heuristic, _state_graph, plan_from  # noqa: E402
+from gridbt.planning.fastest import _state_graph  # noqa: E402
+from gridbt.planning.graph import _heuristic  # noqa: E402
+from gridbt.planning.registry import plan_from  # noqa: E402
 from gridbt.world.grid import Grid  # noqa: E402
 
 SEED = 20240611

@@ -21,7 +21,7 @@ from gridbt.cli.main import main
 from gridbt.control.controllers import ControlConfig
 from gridbt.errors import ConfigError
 from gridbt.mission.loading import load_mission
-from gridbt.planning.searches import PLANNERS, plan_from
+from gridbt.planning.registry import PLANNERS, plan_from
 from gridbt.world.edgerules import EdgeRules
 from gridbt.world.grid import Grid, grid_data
 

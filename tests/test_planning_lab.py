@@ -7,7 +7,8 @@ from gridbt.control.controllers import ControlConfig
 from gridbt.errors import ConfigError, InputError
 from gridbt.mission.legs import plan_route
 from gridbt.mission.loading import load_mission
-from gridbt.planning.searches import MAX_TIES, PLANNERS, PlanResult, plan_from, planner_named
+from gridbt.planning.graph import MAX_TIES, PlanResult
+from gridbt.planning.registry import PLANNERS, plan_from, planner_named
 from gridbt.world.grid import Grid
 from gridbt.world.motions import route_motions
 from tests.conftest import LAB

@@ -13,8 +13,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gridbt.control.controllers import ControlConfig
-from gridbt.planning import searches as planning
-from gridbt.planning.searches import PLANNERS, plan_from
+from gridbt.planning import graph, searches, ties
+from gridbt.planning.graph import MAX_TIES
+from gridbt.planning.registry import PLANNERS, plan_from
 from gridbt.world.grid import Grid
 from gridbt.world.motions import route_motions
 
@@ -120,14 +121,14 @@ def test_greedy_matches_a_reference_walk(case, h0):
 def test_astar_heap_and_reduced_cost_searches_agree(case, heap):
     grid, s, t = case
     names = ("ASTAR_HEAP_BUDGET_MAX", "ASTAR_HEAP_BUDGET_DIV", "ASTAR_HEAP_BUDGET_MIN")
-    saved = [getattr(planning, k) for k in names]
+    saved = [getattr(searches, k) for k in names]
     for k, v in zip(names, (10**9, 1, 0) if heap else (0, 1, 1), strict=True):
-        setattr(planning, k, v)
+        setattr(searches, k, v)
     try:
         r = plan_from(grid, "astar", s, 90.0, t)
     finally:
         for k, v in zip(names, saved, strict=True):
-            setattr(planning, k, v)
+            setattr(searches, k, v)
     d = plan_from(grid, "dijkstra", s, 90.0, t)
     assert r.ok == d.ok
     if r.ok:
@@ -218,10 +219,10 @@ def _three_tie_breaks(grid: Grid, s: int, t: int, h0, hg, budget: int = 20_000):
 
     dist = dijkstra(grid.csr(), directed=True, indices=s)
     label = lambda v: float(dist[v])  # noqa: E731
-    preds = planning._csr_preds(grid.csr(reverse=True))
-    return (planning._fewest_turns(grid, s, t, label, preds, h0, hg),
-            planning._fewest_turns_search(grid, s, t, label, preds, h0, hg, budget),
-            planning._fewest_turns_levels(grid, s, t, dist, h0, hg))
+    preds = graph._csr_preds(grid.csr(reverse=True))
+    return (ties._fewest_turns(grid, s, t, label, preds, h0, hg),
+            ties._fewest_turns_search(grid, s, t, label, preds, h0, hg, budget),
+            ties._fewest_turns_levels(grid, s, t, dist, h0, hg))
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -242,7 +243,7 @@ def test_when_the_search_gives_up_the_level_sweep_gives_the_same_route():
     s, t = grid.index["r0c0"], grid.index["r39c39"]
     walk, search, levels = _three_tie_breaks(grid, s, t, 270.0, 0.0, budget=50)
     assert search is None and levels == walk and walk is not None
-    assert planning.plan_from(grid, "dijkstra", "r0c0", 270.0, "r39c39", 0.0).route == \
+    assert plan_from(grid, "dijkstra", "r0c0", 270.0, "r39c39", 0.0).route == \
         grid.names_of(walk)
 
 
@@ -257,7 +258,7 @@ def test_open_grid_corner_to_corner_takes_one_turn():
                 grid, tuple(r.route[:2]), h0, None)
             assert corners <= 1, (name, h0, motions)
             if name not in ("greedy", "fastest"):
-                assert len(r.ties) == planning.MAX_TIES and r.ties_truncated
+                assert len(r.ties) == MAX_TIES and r.ties_truncated
 
 
 def test_every_planner_is_registered():

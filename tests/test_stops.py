@@ -19,7 +19,7 @@ from gridbt.executive.loop import Executive
 from gridbt.mission.legs import plan_legs
 from gridbt.mission.loading import Mission, load_mission
 from gridbt.operator.display import screen_text
-from gridbt.planning.searches import plan_from
+from gridbt.planning.registry import plan_from
 from gridbt.world.motions import route_motions
 from tests.conftest import MISSIONS, mission_path
 

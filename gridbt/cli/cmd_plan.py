@@ -16,7 +16,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     and ties; a route over a diagonal edge is printed with why it cannot be driven."""
     from gridbt.mission.legs import plan_legs
     from gridbt.mission.loading import heading_name, load_mission
-    from gridbt.planning.searches import planner_named
+    from gridbt.planning.registry import planner_named
 
     if args.planner is not None:
         planner_named(args.planner, "--planner")
@@ -96,7 +96,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def add_plan(sub: Any) -> None:
     p = sub.add_parser("plan", help="plan a route and print it")
     p.add_argument("mission")
-    from gridbt.planning.searches import PLANNERS
+    from gridbt.planning.registry import PLANNERS
 
     p.add_argument("--planner", choices=list(PLANNERS),
                    help="override the mission's planner: " + ", ".join(PLANNERS))

@@ -14,7 +14,8 @@ from typing import NamedTuple
 from gridbt.errors import InputError
 from gridbt.mission.loading import Mission, Pose2, Stop, visit_order
 from gridbt.mission.order import arrival_heading
-from gridbt.planning.searches import PLANNERS, PlanResult, plan_from
+from gridbt.planning.graph import PlanResult
+from gridbt.planning.registry import PLANNERS, plan_from
 from gridbt.world.motions import Motion, route_motions
 
 

@@ -30,7 +30,7 @@ from gridbt.mission.plugins import (
     resolve_actions,
 )
 from gridbt.perception.observation import VisionConfig, rows_outside
-from gridbt.planning.searches import PLANNERS, planner_named
+from gridbt.planning.registry import PLANNERS, planner_named
 from gridbt.world.grid import Grid
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}

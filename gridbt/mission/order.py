@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 from gridbt.control.controllers import ControlConfig
 from gridbt.errors import InputError
-from gridbt.planning.searches import REL_EPS, Planner, PlanResult, plan_from
+from gridbt.planning.graph import REL_EPS, PlanResult
+from gridbt.planning.registry import Planner, plan_from
 from gridbt.world.grid import Grid
 from gridbt.world.motions import route_motions
 
