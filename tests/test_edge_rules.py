@@ -23,7 +23,8 @@ from gridbt.errors import ConfigError
 from gridbt.mission.loading import load_mission
 from gridbt.planning.registry import PLANNERS, plan_from
 from gridbt.world.edgerules import EdgeRules
-from gridbt.world.grid import Grid, grid_data
+from gridbt.world.grid import Grid
+from gridbt.world.gridfile import grid_data, grid_from_data
 
 OPTIMAL = ("dijkstra", "bfs", "dfs", "astar")
 
@@ -31,12 +32,12 @@ OPTIMAL = ("dijkstra", "bfs", "dfs", "astar")
 def layout(extra: str = "") -> Grid:
     import yaml
 
-    return Grid.from_data(yaml.safe_load("name: g\nlayout: {rows: 3, cols: 3}\n" + extra))
+    return grid_from_data(yaml.safe_load("name: g\nlayout: {rows: 3, cols: 3}\n" + extra))
 
 
 # ----- the two forms ---------------------------------------------------------------------
 def test_rules_in_the_edges_form():
-    grid = Grid.from_data({
+    grid = grid_from_data({
         "name": "g", "nodes": {"A": [0, 0], "D": [0, 1000], "G": [0, 2000]},
         "edge_classes": {"door": {"speed_limit_mm_s": 80, "penalty": 1}},
         "edges": [["A", "D", 1, {"both": True, "speed_limit_mm_s": 100}],
@@ -62,7 +63,7 @@ def test_rules_in_the_layout_form_with_one_way_edges():
     assert grid.rule("E", "H").edge_class == "ramp" and grid.rule("H", "E").edge_class is None
     assert len(grid.src) == 23
     # written back as data, the grid reads in the same
-    again = Grid.from_data(grid_data(grid))
+    again = grid_from_data(grid_data(grid))
     assert sorted((e.src, e.dst, e.weight, e.length_mm) for e in again.edges()) == \
         sorted((e.src, e.dst, e.weight, e.length_mm) for e in grid.edges())
     assert all(again.rule(e.src, e.dst) == grid.rule(e.src, e.dst) for e in grid.edges())

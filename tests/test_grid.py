@@ -7,6 +7,7 @@ import pytest
 
 from gridbt.errors import ConfigError, InputError
 from gridbt.world.grid import Grid, layout_names
+from gridbt.world.gridfile import grid_from_data, load_grid
 
 LAB_GRID = Path(__file__).resolve().parents[1] / "missions" / "grids" / "lab3x3.yaml"
 LAB_MATRIX = [
@@ -23,7 +24,7 @@ LAB_MATRIX = [
 
 
 def test_lab_file_has_the_spec_matrix():
-    g = Grid.load(LAB_GRID)
+    g = load_grid(LAB_GRID)
     assert g.name == "lab3x3" and g.names == list("ABCDEFGHI")
     m = np.zeros((9, 9))
     for e in g.edges():
@@ -45,7 +46,7 @@ def test_layout_names():
 
 
 def test_default_weights_are_metres_both_ways():
-    g = Grid.from_data({"name": "u", "layout": {"rows": 2, "cols": 3, "spacing_mm": 500}})
+    g = grid_from_data({"name": "u", "layout": {"rows": 2, "cols": 3, "spacing_mm": 500}})
     assert len(g.edges()) == 2 * (2 * 2 + 3)
     for e in g.edges():
         assert e.length_mm == 500 and e.weight == pytest.approx(0.5)
@@ -54,14 +55,14 @@ def test_default_weights_are_metres_both_ways():
 
 
 def test_names_override():
-    g = Grid.from_data({"layout": {"rows": 1, "cols": 3}, "names": ["west", "mid", "east"]})
+    g = grid_from_data({"layout": {"rows": 1, "cols": 3}, "names": ["west", "mid", "east"]})
     assert g.position("east") == (2000, 0) and g.name == "grid"
     assert {(e.src, e.dst) for e in g.edges()} == {("west", "mid"), ("mid", "west"),
                                                     ("mid", "east"), ("east", "mid")}
 
 
 def test_nodes_and_edges_form():
-    g = Grid.from_data({"name": "c", "nodes": {"A": [0, 0], "B": [1000, 0], "C": [1000, 1000]},
+    g = grid_from_data({"name": "c", "nodes": {"A": [0, 0], "B": [1000, 0], "C": [1000, 1000]},
                         "edges": [["A", "B", 2], ["B", "A", 9],
                                   ["B", "C", 1.5, {"both": True, "length_mm": 1100}],
                                   {"from": "C", "to": "A", "weight": 4}]})
@@ -96,7 +97,7 @@ def test_nodes_and_edges_form():
 ])
 def test_bad_grids_name_the_key(data, key, text):
     with pytest.raises(ConfigError) as info:
-        Grid.from_data(data, "g.yaml")
+        grid_from_data(data, "g.yaml")
     assert info.value.key == key and text in info.value.message
     assert str(info.value).startswith("g.yaml: ") and "\n" not in str(info.value)
 
@@ -135,7 +136,7 @@ def test_layout_names_are_made_on_demand():
 
 
 def test_reverse_csr_is_the_transpose():
-    g = Grid.from_data({"nodes": {"A": [0, 0], "B": [1, 0], "C": [2, 0]},
+    g = grid_from_data({"nodes": {"A": [0, 0], "B": [1, 0], "C": [2, 0]},
                         "edges": [["A", "B", 2], ["B", "C", 3], ["C", "B", 4]]})
     assert (g.csr(reverse=True).toarray() == g.csr().toarray().T).all()
     assert g.csr().toarray()[0, 1] == 2
@@ -149,8 +150,8 @@ def test_block_unknown_node_is_input_error():
 
 def test_missing_and_broken_files(tmp_path):
     with pytest.raises(ConfigError, match="file not found"):
-        Grid.load(tmp_path / "nope.yaml")
+        load_grid(tmp_path / "nope.yaml")
     bad = tmp_path / "bad.yaml"
     bad.write_text("layout: {rows: 2\n", encoding="utf-8")
     with pytest.raises(ConfigError, match="YAML syntax error at line"):
-        Grid.load(bad)
+        load_grid(bad)

@@ -5,6 +5,7 @@ import pytest
 
 from gridbt.errors import InputError, PlanningError
 from gridbt.world.grid import Grid
+from gridbt.world.gridfile import grid_from_data
 from gridbt.world.motions import Motion, compass_index, edge_compass, route_motions
 
 N, E, S, W = 90.0, 0.0, 270.0, 180.0
@@ -56,7 +57,7 @@ def test_empty_route_only_turns_to_goal_heading(lab):
 
 
 def test_headings_in_degrees_and_hand_laid_grids():
-    g = Grid.from_data({"name": "taped", "nodes": {"A": [0, 0], "B": [1020, 40],
+    g = grid_from_data({"name": "taped", "nodes": {"A": [0, 0], "B": [1020, 40],
                                                    "C": [1000, 1030]},
                         "edges": [["A", "B", 1, {"both": True}], ["B", "C", 1]]})
     assert route_motions(g, list("ABC"), 92.0, 180).motions == ["R", "S", "L", "S", "L"]
@@ -64,7 +65,7 @@ def test_headings_in_degrees_and_hand_laid_grids():
 
 
 def test_diagonal_edge_is_a_clear_error():
-    g = Grid.from_data({"name": "diag", "nodes": {"A": [0, 0], "B": [1000, 1000]},
+    g = grid_from_data({"name": "diag", "nodes": {"A": [0, 0], "B": [1000, 1000]},
                         "edges": [["A", "B", 1]]})
     with pytest.raises(InputError, match=r"edge A→B runs at 45°.*diagonal"):
         route_motions(g, ["A", "B"], N)

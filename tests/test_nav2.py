@@ -18,6 +18,7 @@ from gridbt.app.runner import RunOptions, run_mission
 from gridbt.cli.main import main
 from gridbt.mission.loading import load_mission
 from gridbt.world.grid import Grid
+from gridbt.world.gridfile import load_grid
 from tests.conftest import MISSIONS
 
 LAB_GRID = MISSIONS / "grids" / "lab3x3.yaml"
@@ -82,8 +83,8 @@ def test_a_nav2_graph_imports_into_the_lab_grid(tmp_path, capsys):
     assert "left out: node metadata 'region': node 0" in text
     assert "left out: edge property 'overridable': edge 9, edge 10" in text and "24 in all" in text
     assert "left out: edge operation 'open_door'" in text
-    grid = Grid.load(out)
-    lab = Grid.load(LAB_GRID)
+    grid = load_grid(out)
+    lab = load_grid(LAB_GRID)
     names = [f"n{i}" for i in range(9)]
     assert list(grid.names) == names
     assert grid.xy.tolist() == lab.xy.tolist()               # metres → mm
@@ -112,7 +113,7 @@ def test_names_lengths_and_defaults(tmp_path, capsys):
                  "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == {"output": str(out), "nodes": 2, "edges": 2,
                                                    "dropped": []}
-    grid = Grid.load(out)
+    grid = load_grid(out)
     assert list(grid.names) == ["home", "n7"] and grid.position("n7") == (0.0, 2500.0)
     # no cost (or 0): the length in metres, as Nav2's distance scorer
     assert float(grid.cost[0]) == 2.5 == float(grid.cost[1])
@@ -174,7 +175,7 @@ def test_export_then_import_is_the_identity(tmp_path, capsys):
         assert main(["grid", "import", str(geo), "-o", str(again)]) == 0
         out = capsys.readouterr().out
         assert "left out" not in out, out
-        a, b = Grid.load(path), Grid.load(again)
+        a, b = load_grid(path), load_grid(again)
         assert list(a.names) == list(b.names) and a.xy.tolist() == b.xy.tolist()
         assert edges_of(a) == edges_of(b)
         assert a.node_actions == b.node_actions

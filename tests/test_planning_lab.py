@@ -10,6 +10,7 @@ from gridbt.mission.loading import load_mission
 from gridbt.planning.graph import MAX_TIES, PlanResult
 from gridbt.planning.registry import PLANNERS, plan_from, planner_named
 from gridbt.world.grid import Grid
+from gridbt.world.gridfile import grid_from_data
 from gridbt.world.motions import route_motions
 from tests.conftest import LAB
 
@@ -91,7 +92,7 @@ def test_start_equals_goal_with_final_turn():
 
 
 def test_greedy_dead_end():
-    g = Grid.from_data({"name": "t", "nodes": {"A": [0, 0], "B": [1000, 0], "C": [0, 1000]},
+    g = grid_from_data({"name": "t", "nodes": {"A": [0, 0], "B": [1000, 0], "C": [0, 1000]},
                         "edges": [["A", "B", 1], ["A", "C", 2], ["C", "A", 1]]})
     r = plan_from(g, "greedy", "A", 0.0, "C")
     assert not r.ok and "dead end at B" in r.reason
@@ -151,7 +152,7 @@ def test_unknown_planner_and_node_are_input_errors(lab):
 
 
 def test_fastest_rejects_diagonal_edges():
-    g = Grid.from_data({"name": "diag", "nodes": {"A": [0, 0], "B": [1000, 1000]},
+    g = grid_from_data({"name": "diag", "nodes": {"A": [0, 0], "B": [1000, 1000]},
                         "edges": [["A", "B", 1]]})
     with pytest.raises(InputError, match="diagonal"):
         plan_from(g, "fastest", "A", 90.0, "B")

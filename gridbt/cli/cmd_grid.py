@@ -15,7 +15,7 @@ def cmd_grid_import(args: argparse.Namespace) -> int:
     """A Nav2 route graph (GeoJSON) to a grid file; prints what was left out."""
     from pathlib import Path
 
-    from gridbt.world.grid import Grid, grid_data
+    from gridbt.world.gridfile import grid_data, grid_from_data
     from gridbt.world.nav2 import grid_yaml, import_graph, read_geojson
 
     check_output("-o", args.output, ("yaml", "yml"))
@@ -25,7 +25,7 @@ def cmd_grid_import(args: argparse.Namespace) -> int:
         else Path(args.output).stem
     try:
         data, dropped = import_graph(obj, name)
-        grid = Grid.from_data(data)
+        grid = grid_from_data(data)
     except ConfigError as exc:
         raise exc.with_source(args.geojson) from None
     out = grid_data(grid)
@@ -46,11 +46,11 @@ def cmd_grid_import(args: argparse.Namespace) -> int:
 
 def cmd_grid_export(args: argparse.Namespace) -> int:
     """A grid file to a Nav2 route graph (GeoJSON, metres)."""
-    from gridbt.world.grid import Grid
+    from gridbt.world.gridfile import load_grid
     from gridbt.world.nav2 import export_graph
 
     check_output("-o", args.output, ("geojson", "json"))
-    grid = Grid.load(args.grid)
+    grid = load_grid(args.grid)
     obj, dropped = export_graph(grid)
     _write_text("-o", args.output, json.dumps(obj, indent=2, ensure_ascii=False) + "\n")
     edges = len(grid.src)

@@ -21,7 +21,7 @@ from gridbt.config.yamlfile import MAX_DEPTH, MAX_FILE_BYTES, MAX_INT_DIGITS, MA
 from gridbt.hw.sim.settings import Obstacle
 from gridbt.mission.loading import CORE_KEYS, SECTIONS, StopEntry
 from gridbt.mission.plugins import BUILTINS
-from gridbt.world.grid import MAX_LAYOUT_NODES
+from gridbt.world.gridfile import MAX_LAYOUT_NODES
 
 HEADER = f"""# Mission reference
 

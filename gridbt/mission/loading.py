@@ -32,6 +32,7 @@ from gridbt.mission.plugins import (
 from gridbt.perception.observation import VisionConfig, rows_outside
 from gridbt.planning.registry import PLANNERS, planner_named
 from gridbt.world.grid import Grid
+from gridbt.world.gridfile import grid_from_data
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 ROBOTS = ("sim", "robotino")
@@ -430,12 +431,12 @@ def _load_grid(value: Any, base: Path) -> Grid:
         except ConfigError as exc:
             raise ConfigError("grid", f"{value}: {exc.message}") from None
         try:
-            return Grid.from_data(data, str(base / value))
+            return grid_from_data(data, str(base / value))
         except ConfigError as exc:
             raise ConfigError(f"grid ({value}) {exc.key}".rstrip(), exc.message) from None
     if isinstance(value, dict):
         try:
-            return Grid.from_data(value)
+            return grid_from_data(value)
         except ConfigError as exc:
             raise exc.under("grid") from None
     raise ConfigError("grid", f"expected a grid file path or a grid mapping, got "

@@ -32,7 +32,8 @@ from gridbt.config.schema import describe
 from gridbt.config.yamlfile import read_text
 from gridbt.errors import ConfigError
 from gridbt.world.edgerules import parse_rule
-from gridbt.world.grid import Grid, grid_data
+from gridbt.world.grid import Grid
+from gridbt.world.gridfile import grid_data
 
 #: The coordinate reference Nav2's own graph saver writes (gridbt's metres are local).
 CRS = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::3857"}}
