@@ -33,7 +33,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.world.nav2", "gridbt.mission.order", "gridbt.telemetry.replay")),
     (2, ("gridbt.mission.loading", "gridbt.mission.legs", "gridbt.mission.plugins")),
     (3, ("gridbt.bt", "gridbt.bt.skills")),
-    (4, ("gridbt.bt.tree", "gridbt.executive.loop", "gridbt.executive.scoring",
+    (4, ("gridbt.bt.tree", "gridbt.executive", "gridbt.executive.scoring",
          "gridbt.operator.display", "gridbt.operator.keys")),
     (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.telemetry.recording",
          "gridbt.testing", "gridbt.operator.channel")),

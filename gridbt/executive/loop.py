@@ -17,39 +17,30 @@ the live display) — ends it the same way, in this order:
 
 from __future__ import annotations
 
-import collections
 import json
 import math
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
-import py_trees
 from py_trees.common import Status
 
 from gridbt.bt.context import (
-    BLOCKED,
     FRAME,
-    LINE,
-    MOTIONS,
-    PLAN,
-    PROGRESS,
-    REPLANS,
     RUN_KEYS,
     SENSORS,
-    NavState,
-    Outcome,
     Progress,
     RobotContext,
     first_values,
 )
 from gridbt.errors import GridbtError
-from gridbt.hw.interfaces import Pose, SensorFrame
+from gridbt.executive.record import TickRecords
+from gridbt.executive.state import _round
+from gridbt.executive.summary import RunSummaries, Summary
+from gridbt.hw.interfaces import Pose
 from gridbt.mission.loading import Mission
-from gridbt.perception.observation import LineObservation
-from gridbt.telemetry.trace import TreeTrace, map_info, walk
+from gridbt.telemetry.trace import walk
 
 if TYPE_CHECKING:
     from gridbt.bt.tree import MissionTree
@@ -68,31 +59,6 @@ class Interrupted(KeyboardInterrupt):
         self.reason = reason
 
 
-@dataclass
-class Summary:
-    """What `gridbt run --json` prints."""
-
-    status: str
-    reason: str | None
-    route: list[str]          # the last plan (after re-plans, from where it was made)
-    driven_route: list[str]   # every node reached, in order, from the start
-    motions: list[str]
-    time_s: float
-    distance_mm: float
-    cross_track_rms_mm: float | None
-    cross_track_max_mm: float | None
-    replans: int
-    ticks: int
-    final_node: str | None
-    final_heading_deg: float | None
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    def to_json(self) -> dict[str, Any]:
-        out = {k: v for k, v in self.__dict__.items() if k != "extra"}
-        out.update(self.extra)
-        return out
-
-
 def point_line_distance(p: tuple[float, float], a: tuple[float, float],
                         b: tuple[float, float]) -> float:
     """Distance from p to the infinite line through a and b (mm)."""
@@ -104,11 +70,7 @@ def point_line_distance(p: tuple[float, float], a: tuple[float, float],
     return abs(dx * (py - ay) - dy * (px - ax)) / norm
 
 
-def _round(v: float, nd: int = 2) -> float:
-    return round(float(v), nd)
-
-
-class Executive:
+class Executive(TickRecords, RunSummaries):
     """Runs a mission tree against a RobotContext until it leaves RUNNING."""
 
     def __init__(
@@ -122,68 +84,8 @@ class Executive:
         tape_node: Callable[[str], tuple[float, float]] | None = None,
         settle: Callable[[], Pose] | None = None,
     ) -> None:
-        self.mission = mission
-        self.mtree = tree
-        self.context = context
-        self.trace = trace
-        self.truth = truth
-        self.tape_node = tape_node or mission.grid.position  # where the tape really is
+        super().__init__(mission, tree, context, trace, truth, tape_node, settle)
         self.observers = list(observers or [])
-        #: the simulator's "let the robot come to rest, give its true pose" (None on
-        #: hardware): ground truth at the end of a run
-        self.settle = settle
-        #: `final_error_mm` and `final_heading_error_deg`, once measured at rest, and when
-        #: and where the robot came to rest
-        self.final_truth: dict[str, float] = {}
-        self.rest: dict[str, Any] = {}
-        self.tree = py_trees.trees.BehaviourTree(tree.root)
-        self.ticks = 0
-        self.status = Status.INVALID
-        self.outcome = Outcome()
-        self.nav = NavState(node=mission.start.node, heading=float(mission.start.heading))
-        self.error: str | None = None
-        self.cross_track: list[float] = []
-        self.path: list[tuple[float, float]] = []
-        self.times: list[float] = []
-        # per tick, aligned with `times` (the plot's time panel): measured and commanded
-        # speed (mm/s), cross-track to the tape (truth, mm; NaN off an edge) and the
-        # camera's line offset (mm; NaN when there is none)
-        self.speed_mm_s: list[float] = []
-        self.setpoint_mm_s: list[float] = []
-        self.cross_track_at: list[float] = []
-        self.line_offset_mm: list[float] = []
-        self.odom_path: list[tuple[float, float]] = []
-        self.event_log: list[dict[str, Any]] = []
-        self.start_time = 0.0
-        self.end_time: float | None = None    # when the tree left RUNNING
-        self.sensors: SensorFrame | None = None
-        self.contacts = 0
-        self._bumper = False
-        self.truth_phi_deg: float | None = None
-        self.tree_trace = TreeTrace()
-        #: per stop reached: its number, node, mission time and how far from the node the
-        #: robot stood (ground truth in the simulator, else odometry)
-        self.arrivals: list[dict[str, Any]] = []
-        #: this tick's trace record (built whether or not a trace is written; recorders
-        #: such as the MCAP writer read it from a tick observer)
-        self.record: dict[str, Any] | None = None
-        #: an end asked for from outside the tree (a signal): (reason, detail)
-        self.end_request: tuple[str, str | None] | None = None
-        #: the end path has begun (the tree is being or has been stopped)
-        self.ending = False
-        #: the end record has been built (and written, unless the trace failed)
-        self.finished = False
-        self._trace_failed = False
-        self._recorded_events: list[dict[str, Any]] | None = None
-        #: every node reached, in order (the start first)
-        self.nodes_reached: list[str] = [mission.start.node]
-        #: events from other threads (the control channel), taken into the next tick
-        self.inbox: collections.deque[dict[str, Any]] = collections.deque()
-        #: keys added to the trace's first record (the control socket's path)
-        self.first_info: dict[str, Any] = {}
-        self.bb = py_trees.blackboard.Client(name="Executive")
-        for key in RUN_KEYS:
-            self.bb.register_key(key, access=py_trees.common.Access.WRITE)
 
     # ----- set-up ----------------------------------------------------------------------
     def setup(self) -> None:
@@ -509,43 +411,6 @@ class Executive:
                 arrival["measured_by"] = "truth" if self.truth is not None else "odometry"
             self.arrivals.append(arrival)
 
-    def progress(self) -> dict[str, Any]:
-        """Where the mission stands: last node passed, next node, edge, stops done and left,
-        and whether the leg being driven was re-planned (the trace's `progress`)."""
-        nav = self.nav
-        prog: Progress = self.bb.get(PROGRESS)
-        plan = self.bb.get(PLAN)
-        route = list(plan.route) if plan is not None else []
-        nxt: str | None
-        if nav.edge is not None:
-            last, nxt = nav.edge
-        else:
-            last = nav.node
-            nxt = route[route.index(last) + 1] if last in route[:-1] else None
-        done = prog.done if self.mission.stops else int(self.status == Status.SUCCESS)
-        total = len(prog.stops)
-        return {"last_node": last, "next_node": nxt,
-                "edge": list(nav.edge) if nav.edge else None,
-                "stop": prog.stops[min(prog.current, total - 1)] if total else None,
-                "stops_done": done, "stops_left": total - done,
-                "replanned": int(self.bb.get(REPLANS)) > prog.replans_then}
-
-    def active_name(self) -> str | None:
-        """Name of the behaviour that is running now (the tree's tip)."""
-        tip = self.tree.root.tip()
-        return tip.name if tip is not None else None
-
-    @property
-    def line(self) -> LineObservation | None:
-        """The line observation a behaviour last acted on (blackboard `line`)."""
-        obs: LineObservation | None = self.bb.get(LINE)
-        return obs
-
-    @property
-    def blocked_edges(self) -> list[tuple[str, str]]:
-        """Edges blocked in this run that exist on the grid, sorted."""
-        return self.mission.grid.with_blocked(self.bb.get(BLOCKED)).blocked
-
     def _record(self) -> None:
         """This tick's record: built (recorders read `self.record`) and written to the trace.
         A record that cannot be built ends the mission with a plain end record instead; one
@@ -566,136 +431,6 @@ class Executive:
             self.trace.flush()
         except Exception as exc:  # noqa: BLE001 - disk full, a closed file, ...
             self._trace_broke(exc)
-
-    def _plain_record(self) -> dict[str, Any]:
-        """The few keys every record has, from plain values (nothing that can fail)."""
-        sp = self.context.setpoint
-        now = self.end_time if self.end_time is not None else self.context.clock.now()
-        return {"t": _round(now - self.start_time, 3), "tick": self.ticks,
-                "status": self.status.name, "setpoint": [sp.vx, sp.vy, sp.omega],
-                "node": self.nav.node, "reason": self.outcome.reason, "error": self.error}
-
-    def _build_record(self) -> dict[str, Any]:
-        ctx = self.context
-        now = self.end_time if self.end_time is not None else ctx.clock.now()
-        rec: dict[str, Any] = {
-            "t": _round(now - self.start_time, 3),
-            "tick": self.ticks,
-            "status": self.status.name,
-            "active": self.active_name(),
-            "setpoint": [_round(ctx.setpoint.vx), _round(ctx.setpoint.vy),
-                         _round(ctx.setpoint.omega)],
-            "node": self.nav.node,
-            "edge": list(self.nav.edge) if self.nav.edge else None,
-            "progress": self.progress(),
-        }
-        s = self.sensors
-        if s is not None:
-            rec["sensors"] = {
-                "odom": [_round(s.odometry.x), _round(s.odometry.y), _round(s.odometry.phi_deg)],
-                "vel": [_round(s.velocity.vx), _round(s.velocity.vy), _round(s.velocity.omega)],
-                "bumper": s.bumper,
-                "battery_v": _round(s.battery_v, 3),
-                "min_distance_m": _round(min(s.distances_m), 3) if s.distances_m else None,
-            }
-        if self.truth is not None and self.path:
-            rec["truth"] = [_round(self.path[-1][0]), _round(self.path[-1][1])]
-            if self.truth_phi_deg is not None:
-                rec["truth_phi_deg"] = _round(self.truth_phi_deg)
-        obs = self.line
-        if obs is not None:
-            rec["line"] = {
-                "lost": obs.lost,
-                "offset_mm": None if obs.offset_mm is None else _round(obs.offset_mm),
-                "heading_deg": None if obs.heading_deg is None else _round(obs.heading_deg),
-                "crossing": obs.crossing_seen,
-                "quality": _round(obs.quality, 3),
-                "points_px": [[_round(u), _round(v)] for u, v in obs.points_px],
-                "stamp": None if obs.stamp is None else _round(obs.stamp - self.start_time, 4),
-            }
-        if ctx.events:
-            rec["events"] = ctx.events
-        if self.status != Status.RUNNING:
-            rec["reason"] = self.outcome.reason
-            if self.error:
-                rec["error"] = self.error
-        if self.final_truth:     # the last record: ground truth once at rest
-            rec.update(self.final_truth)
-            rec["rest"] = self.rest
-        rec.update(self.tree_trace.keys(self.tree.root))
-        if self.ticks == 1:
-            rec["map"] = map_info(self.mission, "truth" if self.truth is not None else "odometry")
-            rec.update(self.first_info)
-        return rec
-
-    # ----- summary ---------------------------------------------------------------------
-    def summary(self) -> Summary:
-        ok = self.status == Status.SUCCESS
-        plan = self.bb.get(PLAN)
-        motions = self.bb.get(MOTIONS) or []
-        path = self.path if self.truth is not None else self.odom_path
-        distance = sum(math.dist(a, b) for a, b in zip(path, path[1:]))
-        ct = self.cross_track
-        rms = math.sqrt(sum(d * d for d in ct) / len(ct)) if ct else None
-        heading = None
-        if self.truth is not None:
-            heading = None if self.truth_phi_deg is None else self.truth_phi_deg % 360.0
-        elif self.sensors is not None:
-            heading = self.sensors.odometry.phi_deg % 360.0
-        extra: dict[str, Any] = {"detail": None if ok else self.outcome.detail,
-                                 "blocked_edges": [list(e) for e in self.blocked_edges],
-                                 "contacts": self.contacts}
-        route = list(plan.route) if plan is not None else []
-        kinds = [m.kind for m in motions]
-        if self.mission.stops:
-            extra["stops"] = self.stop_summary()
-            route, kinds = self.driven_route()
-            route = route or (list(plan.route) if plan is not None else [])
-        return Summary(
-            status="SUCCESS" if ok else "FAILURE",
-            reason=None if ok else (self.outcome.reason or "failed"),
-            route=route,
-            driven_route=list(self.nodes_reached),
-            motions=kinds,
-            time_s=_round((self.end_time if self.end_time is not None
-                           else self.context.clock.now()) - self.start_time, 3),
-            distance_mm=_round(distance, 1),
-            cross_track_rms_mm=None if rms is None else _round(rms, 2),
-            cross_track_max_mm=None if not ct else _round(max(ct), 2),
-            replans=int(self.bb.get(REPLANS)),
-            ticks=self.ticks,
-            final_node=self.nav.node if self.nav.edge is None else None,
-            final_heading_deg=None if heading is None else _round(heading, 2),
-            extra={**extra,
-                   "arrival": self.nav.arrival.how if self.nav.arrival is not None else None,
-                   **self.final_truth},
-        )
-
-    def stop_summary(self) -> list[dict[str, Any]]:
-        """Per stop, in visit order: its node, whether and when it was reached, the error."""
-        reached = {a["stop"]: a for a in self.arrivals}
-        out = []
-        for i, stop in enumerate(self.mission.destinations, start=1):
-            got = reached.get(i)
-            out.append({"stop": i, "node": stop.node, "reached": got is not None,
-                        **({k: v for k, v in got.items() if k not in ("stop", "node")}
-                           if got else {})})
-        return out
-
-    def driven_route(self) -> tuple[list[str], list[str]]:
-        """The legs' last routes joined, and their motions (re-plans applied)."""
-        last: dict[int, tuple[list[str], list[str]]] = {}
-        for leg, route, kinds in zip(getattr(self.mtree, "route_legs", []),
-                                     getattr(self.mtree, "routes", []),
-                                     getattr(self.mtree, "route_motions", []), strict=False):
-            last[leg] = (list(route), list(kinds))
-        nodes: list[str] = []
-        letters: list[str] = []
-        for leg in sorted(last):
-            route, kinds = last[leg]
-            nodes += [n for i, n in enumerate(route) if not (i == 0 and nodes and nodes[-1] == n)]
-            letters += kinds
-        return nodes, letters
 
 
 class OperatorScript:
