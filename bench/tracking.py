@@ -51,7 +51,7 @@ sys.path.insert(0, str(CODE))
 
 from gridbt.app.runner import RunOptions, run_mission  # noqa: E402
 from gridbt.control.controllers import effective_delay_s, min_stable_lookahead  # noqa: E402
-from gridbt.executive.scoring import Leg, LegScorer  # noqa: E402
+from gridbt.executive.scoring import LegScorer, ScoredMotion  # noqa: E402
 from gridbt.mission.loading import Mission, load_mission  # noqa: E402
 
 LAB = ROOT / "missions" / "lab_a_to_i.yaml"
@@ -190,18 +190,18 @@ class Run:
     """One scored run."""
 
     ok: bool
-    legs: list[Leg]
+    legs: list[ScoredMotion]
     status: str
     wall_s: float
     virtual_s: float
     final_error_mm: float = math.nan
 
     @property
-    def edges(self) -> list[Leg]:
+    def edges(self) -> list[ScoredMotion]:
         return [leg for leg in self.legs if leg.kind == "edge"]
 
     @property
-    def turns(self) -> list[Leg]:
+    def turns(self) -> list[ScoredMotion]:
         return [leg for leg in self.legs if leg.kind == "turn"]
 
 

@@ -7,13 +7,14 @@ import pytest
 
 from gridbt.app.runner import RunOptions, run_mission
 from gridbt.executive.loop import OperatorScript
-from gridbt.executive.scoring import Leg, LegScorer
+from gridbt.executive.scoring import LegScorer, ScoredMotion
 from gridbt.mission.loading import load_mission
 from tests.conftest import LAB
 
 
 def drive(*overrides: str, speed: float = 300.0, compensate: bool = True,
-          script: list[tuple[float, str]] | None = None) -> tuple[list[Leg], LegScorer, object]:
+          script: list[tuple[float, str]] | None = None,
+          ) -> tuple[list[ScoredMotion], LegScorer, object]:
     """Run the lab mission with `overrides` through the executive; the scored legs."""
     mission = load_mission(LAB, [f"control.speed_mm_s={speed}",
                                  f"control.latency_compensation={str(compensate).lower()}",

@@ -168,7 +168,7 @@ def build_route(motions: list[Motion], mission: Mission, stop: Stop | None = Non
     return Route(steps)
 
 
-class Leg:
+class LegBranch:
     """One destination's part of the tree: its planner, its guarded selector (the guards,
     then its Route) and the routes installed for it."""
 
@@ -220,7 +220,7 @@ class MissionTree:
         tolerance = 2.0 * mission.control.arrive_tolerance_mm
         if not mission.stops:
             first = motions or (leg_motions[0] if leg_motions else [])
-            leg = Leg(self, 0, None, planner or route_planner(mission), first)
+            leg = LegBranch(self, 0, None, planner or route_planner(mission), first)
             self.legs = [leg]
             at_goal = AtNode(mission.goal.node, mission.goal.heading, tolerance_mm=tolerance)
             self.root: py_trees.behaviour.Behaviour = Sequence(
@@ -231,7 +231,7 @@ class MissionTree:
         visits = []
         expanded = list(leg_motions or [motions or []])
         for i, stop in enumerate(mission.stops):
-            leg = Leg(self, i + 1, stop, route_planner(mission, stop.pose),
+            leg = LegBranch(self, i + 1, stop, route_planner(mission, stop.pose),
                       expanded[i] if i < len(expanded) else [])
             self.legs.append(leg)
             visits.append(Sequence(f"Visit {stop.node}", memory=True, children=[
@@ -259,7 +259,7 @@ class MissionTree:
         """Replace the Route subtree of the leg being driven (first plan or a re-plan)."""
         self.legs[self.current].install(motions, route)
 
-    def _installed(self, leg: Leg, route: list[str], motions: list[Motion]) -> None:
+    def _installed(self, leg: LegBranch, route: list[str], motions: list[Motion]) -> None:
         self.current = self.legs.index(leg)
         self.installs += 1
         self.routes.append(route)
@@ -271,7 +271,7 @@ class MissionTree:
         return [any(j == leg for j in self.route_legs[i + 1:])
                 for i, leg in enumerate(self.route_legs)]
 
-    def _guards(self, leg: Leg) -> list[py_trees.behaviour.Behaviour]:
+    def _guards(self, leg: LegBranch) -> list[py_trees.behaviour.Behaviour]:
         m = self.mission
         guards = m.guards
 

@@ -2,7 +2,7 @@
 
 `LegScorer` watches the events the skills emit ("edge started", "edge done", "turn
 started", "turn done", ...) and, between them, where the simulated robot really is. Each
-driven edge and each turn becomes a `Leg`: cross-track error on every tick (signed
+driven edge and each turn becomes a `ScoredMotion`: cross-track error on every tick (signed
 distance from the true tape, + = left of it), stop error at the end node (along the
 edge, + = past it), heading error after a turn (against the true tape leaving the node
 in the new heading, else the nominal heading), frames seen and observed. Benchmarks and
@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 
 
 @dataclass
-class Leg:
+class ScoredMotion:
     """One driven edge or turn of a run, measured against ground truth."""
 
     kind: str                               # "edge" or "turn"
@@ -80,15 +80,15 @@ def signed_offset(p: tuple[float, float], a: tuple[float, float],
 
 
 class LegScorer:
-    """A tick observer that turns a simulated run into scored `Leg`s (module doc).
+    """A tick observer that turns a simulated run into scored `ScoredMotion`s (module doc).
 
     `samples` holds one row per tick: (t, true x, y, heading, set-point vx, vy, omega).
     """
 
     def __init__(self) -> None:
-        self.legs: list[Leg] = []
+        self.legs: list[ScoredMotion] = []
         self.samples: list[tuple[float, ...]] = []
-        self._open: Leg | None = None
+        self._open: ScoredMotion | None = None
         self._frame_seq: int | None = None
         self._line: Any = None
 
@@ -113,7 +113,7 @@ class LegScorer:
             if ex.status != Status.RUNNING:
                 self._close(ex, leg, now, ok=False, reason=ex.outcome.reason or "failed")
 
-    def _count_frames(self, ex: Executive, leg: Leg) -> None:
+    def _count_frames(self, ex: Executive, leg: ScoredMotion) -> None:
         frame = ex.bb.get(FRAME)
         if frame is not None and frame.seq != self._frame_seq:
             self._frame_seq = frame.seq
@@ -127,9 +127,9 @@ class LegScorer:
         kind = event["event"]
         if kind == "edge started":
             a, b = event["edge"]
-            self._start(ex, Leg("edge", f"{a}->{b}", now, edge=(a, b)))
+            self._start(ex, ScoredMotion("edge", f"{a}->{b}", now, edge=(a, b)))
         elif kind == "turn started":
-            self._start(ex, Leg("turn", f"{event['turn']} at {event['node']}", now,
+            self._start(ex, ScoredMotion("turn", f"{event['turn']} at {event['node']}", now,
                                 node=event["node"]))
         elif kind == "edge done" and self._open is not None and self._open.kind == "edge":
             self._open.relocalised = int(event.get("relocalised", 0))
@@ -138,14 +138,14 @@ class LegScorer:
             self._open.aligned = event.get("aligned")
             self._close(ex, self._open, now, ok=True, heading_deg=event.get("heading_deg"))
 
-    def _start(self, ex: Executive, leg: Leg) -> None:
+    def _start(self, ex: Executive, leg: ScoredMotion) -> None:
         if self._open is not None:
             self._close(ex, self._open, leg.t_start, ok=False, reason="interrupted")
         self._open = leg
         self._frame_seq = None  # the leg's skill sees the frame already there as new
         self.legs.append(leg)
 
-    def _close(self, ex: Executive, leg: Leg, now: float, ok: bool,
+    def _close(self, ex: Executive, leg: ScoredMotion, now: float, ok: bool,
                reason: str | None = None, heading_deg: float | None = None) -> None:
         assert ex.truth is not None
         pose = ex.truth()
