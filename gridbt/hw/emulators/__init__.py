@@ -8,12 +8,12 @@ descriptions, not from gridbt's adapters. `EmulatedRobot` couples one base and o
 to gridbt's simulator.
 """
 
-from gridbt.hw.emulators.api1 import Api1Emulator
-from gridbt.hw.emulators.ea09 import Ea09Emulator
+from gridbt.hw.emulators.api1_server import Api1Emulator
+from gridbt.hw.emulators.ea09_pty import Ea09Emulator
 from gridbt.hw.emulators.ioboard import BoardModel, BoardRequest, BoardState
-from gridbt.hw.emulators.rest import RestEmulator, StandaloneRobot
+from gridbt.hw.emulators.rest_server import RestEmulator, StandaloneRobot
 from gridbt.hw.emulators.robot import BASES, EmulatedRobot, SimBridge
-from gridbt.hw.emulators.vapix import VapixEmulator, encode_bmp, synthetic_floor
+from gridbt.hw.emulators.vapix_server import VapixEmulator, encode_bmp, synthetic_floor
 
 __all__ = [
     "BASES", "Api1Emulator", "BoardModel", "BoardRequest", "BoardState", "Ea09Emulator",

@@ -18,11 +18,11 @@ from typing import Any
 import numpy as np
 
 from gridbt.control.kinematics import robot_velocity
-from gridbt.hw.emulators.api1 import Api1Emulator
-from gridbt.hw.emulators.ea09 import Ea09Emulator
+from gridbt.hw.emulators.api1_server import Api1Emulator
+from gridbt.hw.emulators.ea09_pty import Ea09Emulator
 from gridbt.hw.emulators.ioboard import BoardModel
-from gridbt.hw.emulators.rest import RestEmulator
-from gridbt.hw.emulators.vapix import VapixEmulator
+from gridbt.hw.emulators.rest_server import RestEmulator
+from gridbt.hw.emulators.vapix_server import VapixEmulator
 from gridbt.hw.hardware import HardwareConfig, RestCameraConfig, VapixConfig
 from gridbt.hw.sim.simulator import Simulator
 

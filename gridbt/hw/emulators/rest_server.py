@@ -31,7 +31,7 @@ import numpy as np
 
 from gridbt.hw.emulators.httpbase import EmulatorHandler, HttpEmulator
 from gridbt.hw.emulators.ioboard import ir_volts
-from gridbt.hw.emulators.vapix import synthetic_floor
+from gridbt.hw.emulators.vapix_server import synthetic_floor
 
 WATCHDOG_S = 0.2
 
