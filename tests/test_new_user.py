@@ -42,7 +42,7 @@ from gridbt.errors import ConfigError
 from gridbt.mission.loading import SECTIONS, load_mission
 from gridbt.operator.channel import ControlServer
 from gridbt.telemetry.plot import figure_run
-from gridbt.world.grid import Grid
+from gridbt.world.gridfile import load_grid
 from tests.conftest import LAB, MISSIONS, ROOT
 
 LAB_GRID = MISSIONS / "grids" / "lab3x3.yaml"
@@ -148,7 +148,7 @@ def test_export_then_import_keeps_the_grid_name(
     assert json.loads(geo.read_text())["name"] == name
     assert cli.main(["grid", "import", str(geo), "-o", str(back)]) == 0
     assert f"{back}: grid {name}, 9 nodes, 24 edges" in capsys.readouterr().out
-    assert Grid.load(back).name == name
+    assert load_grid(back).name == name
 
 
 def test_a_collection_without_a_name_is_named_after_the_output(
@@ -163,7 +163,7 @@ def test_a_collection_without_a_name_is_named_after_the_output(
             obj["name"] = unnamed
         geo.write_text(json.dumps(obj))
         assert cli.main(["grid", "import", str(geo), "-o", str(back)]) == 0
-        assert Grid.load(back).name == "hall"
+        assert load_grid(back).name == "hall"
     capsys.readouterr()
 
 
@@ -292,7 +292,7 @@ def test_a_misspelt_key_on_the_command_line_and_in_the_file(
              "edge_classes.door.penalti: unknown key; did you mean penalty?")):
         (tmp_path / "g.yaml").write_text(grid)
         with pytest.raises(ConfigError, match=re.escape(needle)):
-            Grid.load(tmp_path / "g.yaml")
+            load_grid(tmp_path / "g.yaml")
 
 
 # ----- item 9: one name on the plot; a guard's FAILURE -------------------------------------------
@@ -356,7 +356,7 @@ def test_the_nav2_feature_in_docs_grids_imports_as_a_wait(
     geo.write_text(json.dumps({"type": "FeatureCollection", "features": [node, other, edge]}))
     assert cli.main(["grid", "import", str(geo), "-o", str(tmp_path / "doc.yaml")]) == 0
     assert "left out" not in capsys.readouterr().out
-    grid = Grid.load(tmp_path / "doc.yaml")
+    grid = load_grid(tmp_path / "doc.yaml")
     assert grid.node_actions == {"G": [{"use": "wait", "args": {"seconds": 1.5}}]}
     assert grid.rule("G", "n7").speed_limit_pct == 50
 

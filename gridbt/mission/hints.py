@@ -42,10 +42,10 @@ def grid_file_hint(data: Any, path: Path) -> ConfigError | None:
 def _ends(data: dict) -> tuple[str, str]:
     """The grid's first and last node (for the example), or placeholders when the grid
     itself does not load."""
-    from gridbt.world.grid import Grid
+    from gridbt.world.gridfile import grid_from_data
 
     try:
-        names = list(Grid.from_data(data).names)
+        names = list(grid_from_data(data).names)
     except Exception:  # noqa: BLE001 - a broken grid still gets the hint
         return "START", "GOAL"
     return names[0], names[-1]
