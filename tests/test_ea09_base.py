@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+import signal
 import threading
 import time
 from collections.abc import Iterator
@@ -213,9 +215,62 @@ def test_missing_port() -> None:
 def test_port_vanishing_is_reported(emu: Ea09Emulator) -> None:
     base = EA09Base(emu.port)
     try:
-        base._serial.close()  # the cable is pulled: the next exchange fails
+        os.kill(base.keeper_pid, signal.SIGKILL)  # the port's holder dies: exchanges fail
         assert wait_for(lambda: base._error is not None)
         with pytest.raises(BaseError, match=emu.port):
             base.read()
     finally:
         base.close()
+
+
+# ----- the link keeper (the board has no stop on silence: the keeper is the stop) -----
+def moving_request() -> bytes:
+    """47 bytes by hand: 'REC', master 0x08, blocks at 4/14/24 with +0 0x01 brake off, +1
+    0x02 positive, +2 speed 10, +7..+9 PID 255; block 3 at 34; 'rec' at 44."""
+    frame = bytearray(47)
+    frame[0:3], frame[3], frame[44:47] = b"REC", 0x08, b"rec"
+    for o in (4, 14, 24):
+        frame[o], frame[o + 1], frame[o + 2] = 0x01, 0x02, 10
+        frame[o + 7:o + 10] = b"\xff\xff\xff"
+    return bytes(frame)
+
+
+def test_the_keeper_repeats_then_zeroes_after_hold_and_exits(emu: Ea09Emulator) -> None:
+    from gridbt.hw.drivers.ea09_serial import _start_keeper
+
+    proc = _start_keeper(emu.port, 115200, 20.0, 300.0, 15.0)
+    try:
+        assert proc.stdin is not None
+        t0 = time.monotonic()
+        os.write(proc.stdin.fileno(), moving_request())
+        assert proc.wait(timeout=3.0) == 0
+        reqs = list(zip(emu.request_times, emu.requests))
+        moving = [t for t, r in reqs if not r.is_zero]
+        zeros = [t for t, r in reqs if r.is_zero]
+        assert len(moving) >= 10        # repeated every 20 ms while the set-point was fresh
+        assert len(zeros) == 1 and zeros[0] > moving[-1]
+        assert 0.28 < zeros[0] - t0 < 0.45   # hold_ms 300 and a cycle
+        assert emu.model.rpm == (0.0, 0.0, 0.0)
+    finally:
+        proc.kill()
+        proc.wait()
+        for stream in (proc.stdin, proc.stdout):
+            if stream is not None:
+                stream.close()
+
+
+def test_the_keeper_zeroes_at_once_when_its_pipe_closes(emu: Ea09Emulator) -> None:
+    from gridbt.hw.drivers.ea09_serial import _start_keeper
+
+    proc = _start_keeper(emu.port, 115200, 20.0, 500.0, 15.0)
+    assert proc.stdin is not None and proc.stdout is not None
+    os.write(proc.stdin.fileno(), moving_request())
+    assert wait_for(lambda: emu.requests and not emu.requests[-1].is_zero)
+    t0 = time.monotonic()
+    proc.stdin.close()            # what a SIGKILL of gridbt does to the pipe
+    assert proc.wait(timeout=3.0) == 0
+    proc.stdout.close()
+    assert emu.requests[-1].is_zero and emu.request_times[-1] - t0 < 0.1
+    # the zero keeps the outputs and PID bytes; only +0 bit 0 and +2 change
+    assert emu.raw_requests[-1][4:7] == b"\x00\x02\x00"
+    assert emu.raw_requests[-1][11:14] == b"\xff\xff\xff"

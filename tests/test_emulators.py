@@ -100,8 +100,10 @@ def test_board_answers_each_request_at_once(board: tuple[Ea09Emulator, Wire]) ->
     assert emu.requests[-1].is_zero and emu.raw_requests[-1] == request(0)
 
 
-def test_board_integrates_encoders_and_stops_without_refresh(
+def test_board_integrates_encoders_and_keeps_the_set_point_without_refresh(
         board: tuple[Ea09Emulator, Wire]) -> None:
+    """As the published firmware: no stop on serial silence (its 200 ms stop is
+    commented out), the motors keep turning at the last set-point."""
     emu, wire = board
     wire.send(request(10))  # 270 rpm = 9000 ticks/s
     first = wire.read(101)
@@ -112,10 +114,28 @@ def test_board_integrates_encoders_and_stops_without_refresh(
     assert [velocity(second, m) for m in range(3)] == [10, 10, 10]
     # turning positive, the encoder counts down
     assert position(first, 0) - position(second, 0) == pytest.approx(9000 * dt, rel=0.1, abs=30)
-    time.sleep(0.5)  # no refresh: the firmware stops the motors after 200 ms
+    time.sleep(0.5)  # no refresh: the board keeps the set-point
     wire.send(request(0))
     third = wire.read(101)
+    dt = (board_time(third) - board_time(second)) / 1000.0
+    assert dt > 0.45
     moved = position(second, 0) - position(third, 0)
+    assert moved == pytest.approx(9000 * dt, rel=0.15)
+
+
+def test_a_board_with_a_silence_stop_stops_after_it() -> None:
+    """`board_stop_ms`: a board that does stop on silence (not the published firmware)."""
+    with Ea09Emulator(board_stop_ms=200) as emu:
+        wire = Wire(emu.port)
+        try:
+            wire.send(request(10))
+            first = wire.read(101)
+            time.sleep(0.6)
+            wire.send(request(0))
+            second = wire.read(101)
+        finally:
+            wire.close()
+    moved = position(first, 0) - position(second, 0)
     assert moved == pytest.approx(9000 * 0.2, rel=0.15)
 
 

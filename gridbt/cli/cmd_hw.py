@@ -192,7 +192,8 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     password = os.environ.get(env) if args.base != "rest" else None
     latency = None if args.latency_ms is None else args.latency_ms / 1000.0
     with EmulatedRobot(make_simulator(mission), base=args.base, user=args.user, password=password,
-                       auth=args.auth, latency_s=latency, ir_units=args.ir_units) as robot:
+                       auth=args.auth, latency_s=latency, ir_units=args.ir_units,
+                       board_stop_ms=args.board_stop_ms) as robot:
         b = robot.base_section()
         where = b.get("url") or (f"{b['host']}:{b['port']}" if "host" in b else b["port"])
         print(f"base        {args.base} {where}")
@@ -265,5 +266,8 @@ def add_hw(sub: Any) -> None:
                    "figures)")
     e.add_argument("--ir-units", choices=("volts", "metres"), default="volts",
                    help="what the rest emulator's distance sensors report (volts)")
+    e.add_argument("--board-stop-ms", type=number_arg(1, 10000, "ms"), metavar="MS",
+                   help="ea09: stop the motors after MS ms without a request (a board with a "
+                   "silence stop; the published firmware has none, the default)")
     e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     e.set_defaults(func=cmd_hw_emulate)

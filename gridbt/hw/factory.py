@@ -74,6 +74,7 @@ def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
 
         return EA09Base(cfg.port, cfg.cycle_ms, clock, baudrate=cfg.baudrate,
                         watchdog_ms=cfg.watchdog_ms, silent_ms=cfg.silent_ms,
+                        hold_ms=cfg.hold_ms,
                         geometry=OmniGeometry(base_radius_mm=cfg.base_radius_mm),
                         start_pose=start_pose, digital_outputs=cfg.digital_outputs)
     if isinstance(cfg, Api1Config):

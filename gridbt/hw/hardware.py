@@ -79,11 +79,17 @@ class Ea09Config:
                              250.0, gt=0, le=2000)
     silent_ms: float = doc("fail when no valid reply came for this long, ms", 500.0, gt=0,
                            le=10000)
+    hold_ms: float = doc("the link keeper sends zero and lets go of the port when no fresh "
+                         "set-point came for this long, or gridbt is gone (the board has no "
+                         "stop of its own; REC's daemon: 500), ms", 500.0, gt=0, le=2000)
     base_radius_mm: float = doc("robot centre to wheel, mm (older firmware: 125)", 132.0, gt=0)
     digital_outputs: int = doc("digital outputs 0-7 as a bit mask", 0, ge=0, le=255)
 
     def __post_init__(self) -> None:
         _nonempty(self.port, "port", "serial port name")
+        if self.hold_ms < 2 * self.cycle_ms:
+            raise ConfigError("hold_ms",
+                              f"must be at least two cycles ({2 * self.cycle_ms:g} ms)")
         if self.silent_ms < 2 * self.cycle_ms:
             raise ConfigError("silent_ms",
                               f"must be at least two cycles ({2 * self.cycle_ms:g} ms)")

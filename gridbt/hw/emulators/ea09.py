@@ -1,6 +1,8 @@
 """The I/O board on a pseudo-terminal: the serial link a PC wired to the board sees.
 
-Answers each complete request at once with the board model's reply. Faults for tests:
+Answers each complete request at once with the board model's reply, and, like the
+published firmware, keeps the last set-point for as long as no request comes (no stop on
+silence unless `board_stop_ms` is given). Faults for tests:
 `silent` (requests read, nothing answered), `garbage_replies` (random bytes instead of
 every reply), `inject_garbage(bytes)`, `drop_bytes(n)` (a shortened reply), and `close()`
 (the cable pulled: the pty goes away).
@@ -55,8 +57,9 @@ class _RequestSplitter:
 class Ea09Emulator:
     """Plays the I/O board on a pty; `port` is the device path to hand to EA09Base.
 
-    Like the firmware, motors stop when requests are not refreshed within
-    `firmware_timeout_ms`.
+    Like the published firmware, the motors keep the last set-point when requests stop
+    (its 200 ms silence stop is commented out in every published branch);
+    `board_stop_ms` emulates a board that has one.
     """
 
     def __init__(
@@ -71,13 +74,13 @@ class Ea09Emulator:
         encoder_sign: int = -1,
         on_wheels: WheelsCallback | None = None,
         sensors: SensorsProvider | None = None,
-        firmware_timeout_ms: float = 200.0,
+        board_stop_ms: float | None = None,
     ) -> None:
         self.model = BoardModel(
             BoardState(firmware=firmware, battery_v=battery_v, current_a=current_a,
                        bumper=bumper, digital_inputs=digital_inputs,
                        encoder_sign=encoder_sign),
-            on_wheels=on_wheels, sensors=sensors, motor_timeout_ms=firmware_timeout_ms)
+            on_wheels=on_wheels, sensors=sensors, motor_timeout_ms=board_stop_ms)
         if distances_m is not None:
             self.set_distances_m(distances_m)
         self.silent = False

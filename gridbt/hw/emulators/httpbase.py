@@ -58,6 +58,18 @@ class EmulatorHandler(BaseHTTPRequestHandler):
         raise NotImplementedError
 
 
+class _QuietServer(ThreadingHTTPServer):
+    """A client that went away mid-request (killed, timed out) is the client's business:
+    no traceback on the emulator's terminal; anything else is reported as before."""
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        import sys
+
+        if isinstance(sys.exc_info()[1], ConnectionError | TimeoutError):
+            return
+        super().handle_error(request, client_address)
+
+
 class HttpEmulator:
     """An HTTP server on 127.0.0.1 (a free port) for an emulator; `url` is where it serves.
 
@@ -77,7 +89,7 @@ class HttpEmulator:
         self.connections = 0
         self._stopping = threading.Event()
         self._threads: list[threading.Thread] = []
-        self._server = ThreadingHTTPServer(("127.0.0.1", 0), self._handler_class())
+        self._server = _QuietServer(("127.0.0.1", 0), self._handler_class())
         self._server.daemon_threads = True
 
     def _handler_class(self) -> type[EmulatorHandler]:

@@ -23,6 +23,7 @@ motor current ·156; slaves 0/1 ch3-6 = AIN0-7 ·1024/10; distance sensors 0-8 o
 from __future__ import annotations
 
 import collections
+import math
 import struct
 import threading
 import time
@@ -150,7 +151,8 @@ def write_reply(state: BoardState, speed: Sequence[int], ticks: Sequence[float],
 
 class BoardModel:
     """The board's behaviour: motors follow requests and stop when they are not refreshed
-    within `motor_timeout_ms`; encoders integrate the motor speeds (or come from `sensors`);
+    within `motor_timeout_ms` (None: never, like the published EA09 firmware, whose
+    silence stop is commented out; 200: the OpenRobotinoAPI 1 server); encoders integrate the motor speeds (or come from `sensors`);
     every request is recorded. Thread-safe.
 
     Coupling: `on_wheels(rpm0, rpm1, rpm2)` hears every change of the motor speeds (zero on
@@ -161,11 +163,11 @@ class BoardModel:
     def __init__(self, state: BoardState | None = None, *,
                  on_wheels: WheelsCallback | None = None,
                  sensors: SensorsProvider | None = None,
-                 motor_timeout_ms: float = 200.0, history: int = 100000) -> None:
+                 motor_timeout_ms: float | None = 200.0, history: int = 100000) -> None:
         self.state = state or BoardState()
         self.on_wheels = on_wheels
         self.sensors = sensors
-        self.motor_timeout_s = motor_timeout_ms / 1000.0
+        self.motor_timeout_s = math.inf if motor_timeout_ms is None else motor_timeout_ms / 1000.0
         self._lock = threading.Lock()
         self._requests: collections.deque[BoardRequest] = collections.deque(maxlen=history)
         self._raw: collections.deque[bytes] = collections.deque(maxlen=history)

@@ -33,8 +33,12 @@ SIZES = ("640x480", "480x360", "320x240", "240x180", "160x120")
 class SimBridge:
     """The simulator, advanced to the wall-clock time since start on every call."""
 
-    def __init__(self, sim: Simulator) -> None:
+    def __init__(self, sim: Simulator, *, hold: bool = False) -> None:
         self.sim = sim
+        #: the robot keeps the last set-point however long no new one comes (a board on a
+        #: direct serial link); else the simulator's own `body.watchdog_s` stops it
+        self.hold = hold
+        self._held: tuple[float, float, float] | None = None
         self._lock = threading.Lock()
         self._wall0 = time.monotonic()
         self._rng = np.random.default_rng(sim.config.seed)
@@ -46,6 +50,9 @@ class SimBridge:
         """Advance the simulation to the wall-clock time since start; returns it."""
         with self._lock:
             t = time.monotonic() - self._wall0
+            while self._held is not None and self.sim.clock.now() < t:
+                self.sim.command(*self._held)   # the board repeats it: so does the body
+                self.sim.clock.advance_to(min(t, self.sim.clock.now() + 0.05))
             self.sim.clock.advance_to(t)
             return t
 
@@ -54,6 +61,8 @@ class SimBridge:
         with self._lock:
             self.sim.command(vx, vy, omega)
             self.commands += 1
+            if self.hold:
+                self._held = (vx, vy, omega) if (vx, vy, omega) != (0.0, 0.0, 0.0) else None
 
     def on_wheels(self, rpm0: float, rpm1: float, rpm2: float) -> None:
         """The board was asked for these motor speeds: command the simulated body."""
@@ -101,22 +110,25 @@ class SimBridge:
 class EmulatedRobot:
     """A base emulator (`ea09` on a pty, `api1` or `rest` on 127.0.0.1) and a camera
     emulator (VAPIX beside ea09/api1, the REST robot's own `/cam0` beside rest), coupled
-    to a simulator. The VAPIX camera asks for credentials when a password is given."""
+    to a simulator. The VAPIX camera asks for credentials when a password is given. The
+    ea09 board keeps its last set-point on silence, as published, unless `board_stop_ms`."""
 
     def __init__(self, sim: Simulator, *, base: str = "ea09", user: str = "root",
                  password: str | None = None, auth: str = "digest",
-                 latency_s: float | None = None, ir_units: str = "volts") -> None:
+                 latency_s: float | None = None, ir_units: str = "volts",
+                 board_stop_ms: float | None = None) -> None:
         if base not in BASES:
             raise ValueError(f"base must be one of {', '.join(BASES)}, got {base!r}")
         self.kind = base
-        self.bridge = SimBridge(sim)
+        self.bridge = SimBridge(sim, hold=base == "ea09" and board_stop_ms is None)
         self.board: Ea09Emulator | None = None
         self.api1: Api1Emulator | None = None
         self.rest: RestEmulator | None = None
         self.camera: VapixEmulator | None = None
         b = self.bridge
         if base == "ea09":
-            self.board = Ea09Emulator(on_wheels=b.on_wheels, sensors=b.sensors)
+            self.board = Ea09Emulator(on_wheels=b.on_wheels, sensors=b.sensors,
+                                      board_stop_ms=board_stop_ms)
         elif base == "api1":
             self.api1 = Api1Emulator(BoardModel(on_wheels=b.on_wheels, sensors=b.sensors))
         else:
