@@ -152,8 +152,9 @@ def write_reply(state: BoardState, speed: Sequence[int], ticks: Sequence[float],
 class BoardModel:
     """The board's behaviour: motors follow requests and stop when they are not refreshed
     within `motor_timeout_ms` (None: never, like the published EA09 firmware, whose
-    silence stop is commented out; 200: the OpenRobotinoAPI 1 server); encoders integrate the motor speeds (or come from `sensors`);
-    every request is recorded. Thread-safe.
+    silence stop is commented out; 200: the OpenRobotinoAPI 1 server); encoders
+    integrate the motor speeds (or come from `sensors`); every request is recorded.
+    Thread-safe.
 
     Coupling: `on_wheels(rpm0, rpm1, rpm2)` hears every change of the motor speeds (zero on
     the timeout); `sensors()` may supply bumper, ir_voltage (or distances_m), battery_v and
