@@ -101,7 +101,7 @@ def test_a_dying_exchange_thread_is_latched(base: tuple[object, object],
     def boom(*args: object) -> None:
         raise RuntimeError("simulated bug")
 
-    monkeypatch.setattr(b, "_poll" if isinstance(b, RestBase) else "_exchange", boom)
+    monkeypatch.setattr(b, "_post_velocity" if isinstance(b, RestBase) else "_exchange", boom)
     assert wait_for(lambda: not b._thread.is_alive())  # type: ignore[attr-defined]
     with pytest.raises(BaseError, match="failed: RuntimeError: simulated bug"):
         b.read()  # type: ignore[attr-defined]
@@ -138,7 +138,7 @@ def test_a_stalled_exchange_is_an_error_not_a_stale_reading(
         release.wait(5.0)
 
     try:
-        monkeypatch.setattr(b, "_poll" if isinstance(b, RestBase) else "_exchange", hang)
+        monkeypatch.setattr(b, "_post_velocity" if isinstance(b, RestBase) else "_exchange", hang)
         t0 = time.monotonic()
         with pytest.raises(BaseError, match=r"newest reading is \d+ ms old .*stalled"):
             while time.monotonic() - t0 < 3.0:

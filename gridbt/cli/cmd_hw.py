@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from typing import Any
@@ -194,6 +195,9 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     with EmulatedRobot(make_simulator(mission), base=args.base, user=args.user, password=password,
                        auth=args.auth, latency_s=latency, ir_units=args.ir_units,
                        board_stop_ms=args.board_stop_ms) as robot:
+        if robot.rest is not None:
+            for slow in args.slow or []:
+                robot.rest.slow.update(slow)
         b = robot.base_section()
         where = b.get("url") or (f"{b['host']}:{b['port']}" if "host" in b else b["port"])
         print(f"base        {args.base} {where}")
@@ -224,6 +228,19 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
         print(f"served {served} drive requests and {frames} camera frames; robot at "
               f"({pose.x:.0f}, {pose.y:.0f}) mm heading {pose.phi_deg % 360:.1f}°", flush=True)
     return EXIT_OK
+
+
+def _slow_arg(text: str) -> dict[str, float]:
+    """'/data/bumper=350' → {'/data/bumper': 0.35} (an argparse type)."""
+    path, sep, ms = text.partition("=")
+    try:
+        value = float(ms)
+    except ValueError:
+        value = math.nan
+    if not sep or not path.startswith("/") or not 0 <= value <= 10000:
+        raise argparse.ArgumentTypeError(f"expected PATH=MS like /data/bumper=350 (MS 0-10000), "
+                                         f"got {text!r}")
+    return {path: value / 1000.0}
 
 
 def add_hw(sub: Any) -> None:
@@ -266,6 +283,8 @@ def add_hw(sub: Any) -> None:
                    "figures)")
     e.add_argument("--ir-units", choices=("volts", "metres"), default="volts",
                    help="what the rest emulator's distance sensors report (volts)")
+    e.add_argument("--slow", action="append", type=_slow_arg, metavar="PATH=MS",
+                   help="rest: answer PATH (e.g. /data/bumper) MS ms late (repeatable)")
     e.add_argument("--board-stop-ms", type=number_arg(1, 10000, "ms"), metavar="MS",
                    help="ea09: stop the motors after MS ms without a request (a board with a "
                    "silence stop; the published firmware has none, the default)")

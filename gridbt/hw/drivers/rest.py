@@ -11,14 +11,18 @@ Endpoints (`?sid=NAME` names the client):
 - `GET /cam0` → one `image/jpeg` frame; `/data/controllerinfo`, `/data/imageversion` for
   versions.
 
-`RestBase` runs one background thread with one kept-alive `requests.Session`: every cycle
-it posts the set-point, then polls bumper, distances and odometry; power every
-`power_period_ms`. `read()` never blocks. Timeouts, 5xx answers, refused connections and
-malformed JSON are retried every cycle; when no complete poll succeeded for `silent_ms`
-the error is latched (named, with the last cause) and raised by the next `read()`.
-An answer 4xx (no such endpoint, not allowed) is latched at once: it will not get better.
-The robot's odometry starts wherever the robot was switched on; gridbt takes its changes
-from the first reading on, placed at the mission's start pose.
+`RestBase` posts the set-point every cycle from its link thread on a kept-alive session of
+its own, so the drive never waits behind a sensor; bumper, distances and odometry are
+each read by a thread and session of their own (`restpoll.Reader`) every cycle, power
+every `power_period_ms`, each request with its own timeout; each cycle makes a frame of
+the newest readings. `read()` never blocks. Timeouts, 5xx answers, refused connections
+and malformed JSON are retried; when no complete cycle (drive posted, every reading
+fresh) came for `silent_ms` the error is latched (named, with the last cause) and raised
+by the next `read()`. An answer 4xx (no such endpoint, not allowed) is latched at once:
+it will not get better; so is odometry no robot can report (huge, too fast, or a jump
+farther than it can drive). The robot's odometry starts wherever the robot was switched
+on and wraps its heading at ±π; gridbt unwraps it and takes its changes from the first
+reading on, placed at the mission's start pose.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ from gridbt.hw.drivers.images import (
     read_whole,
 )
 from gridbt.hw.drivers.liveness import BackgroundLink
+from gridbt.hw.drivers.restpoll import Reader, Transient, finite_numbers, request, snippet
 from gridbt.hw.drivers.setpoints import checked_rpm, checked_velocity
 from gridbt.hw.drivers.vapix import short_reason
 from gridbt.hw.interfaces import Clock, Frame, Pose, SensorFrame, Velocity, WallClock
@@ -62,23 +67,18 @@ CAMERA = "/cam0"
 VERSIONS = ("/data/controllerinfo", "/data/imageversion")
 
 
-class _Transient(Exception):
-    """A failed poll worth trying again next cycle (timeout, 5xx, refused, bad JSON)."""
+#: what a Robotino's odometry can never report: farther than this from where it was
+#: switched on (m), faster than this (m/s, rad/s), or a jump between two readings farther
+#: than it can drive (MAX_SPEED_M_S over the time between them, plus JUMP_SLACK_M)
+MAX_ODOMETRY_M = 1.0e4
+MAX_SPEED_M_S = 3.0
+MAX_OMEGA_RAD_S = 12.0
+JUMP_SLACK_M = 0.05
 
 
-def _snippet(body: bytes | str, n: int = 60) -> str:
-    text = body.decode("latin-1") if isinstance(body, bytes) else body
-    text = text.strip().replace("\n", " ")
-    return repr(text[:n] + ("…" if len(text) > n else ""))
-
-
-def _finite_numbers(value: Any, n: int, path: str) -> list[float]:
-    if (not isinstance(value, list) or len(value) < n
-            or not all(isinstance(v, int | float) and not isinstance(v, bool)
-                       and math.isfinite(v) for v in value[:n])):
-        raise _Transient(f"GET {path} answered {_snippet(json.dumps(value))}, expected "
-                         f"{n} numbers")
-    return [float(v) for v in value[:n]]
+def wrap_pi(angle: float) -> float:
+    """An angle in [-π, π)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class RestBase(BackgroundLink):
@@ -123,15 +123,19 @@ class RestBase(BackgroundLink):
         self.sid = sid
         self.geometry = geometry
         self._start_pose = start_pose or Pose()
+        #: the drive's own connection: posts never wait behind a sensor read
         self._session = requests.Session()
         self._session.headers["User-Agent"] = "gridbt-rest"
         self._set: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._set_at = -1e9
         self._odom0: tuple[float, float, float] | None = None
         self._odom_last: tuple[float, float, float] | None = None
+        self._odom_seen = 0            # readings of /data/odometry taken in
+        self._odom_at = 0.0            # when the last of them came
+        self._rot: float | None = None  # the heading unwrapped (the robot wraps it at ±π)
+        self._rot_raw = 0.0
         self._wheel_ticks = [0.0, 0.0, 0.0]
         self._battery: tuple[float, float, bool] | None = None
-        self._power_at = -1e9
         self._last_problem = "no answer yet"
         self.polls_ok = 0
         self.polls_failed = 0
@@ -139,6 +143,14 @@ class RestBase(BackgroundLink):
         self.raw: dict[str, str] = {}
         self.versions: dict[str, str] = {}
         self._read_versions()
+        self._readers = {path: Reader(path, period, fetch, self.clock, self._latch, self.link)
+                         for path, period, fetch in (
+                             (BUMPER, cycle_s, self._read_bumper),
+                             (DISTANCES, cycle_s, self._read_distances),
+                             (ODOMETRY, cycle_s, self._read_odometry),
+                             (POWER, self.power_period_s, self._read_power))}
+        for reader in self._readers.values():
+            reader.start()
         self._start(f"rest {self.url}")
 
     @property
@@ -153,45 +165,35 @@ class RestBase(BackgroundLink):
 
     @property
     def bad_frames(self) -> int:
-        """Polls that failed (timeouts, HTTP errors, malformed JSON)."""
-        return self.polls_failed
+        """Requests that failed (timeouts, HTTP errors, malformed JSON): drive posts and
+        sensor reads."""
+        return self.polls_failed + sum(r.failures for r in getattr(self, "_readers", {}).values())
 
     # -- HTTP --
-    def _request(self, method: str, path: str, body: Any = None) -> requests.Response:
+    def _request(self, method: str, path: str, body: Any = None,
+                 session: requests.Session | None = None) -> requests.Response:
         # never wait past the moment the link counts as silent: the error is due then
         timeout = self.timeout_s
         if self._thread is not None and not self._stopping.is_set():
             timeout = min(timeout, max(0.02, self._last_ok + self.silent_s - self.clock.now()))
-        try:
-            resp = self._session.request(method, f"{self.url}{path}", params={"sid": self.sid},
-                                         json=body, timeout=timeout)
-        except requests.Timeout:
-            raise _Transient(f"{method} {path}: no answer within "
-                             f"{timeout * 1000:.0f} ms") from None
-        except requests.RequestException as exc:
-            raise _Transient(f"{method} {path}: {short_reason(exc)}") from None
-        if resp.status_code >= 500:
-            raise _Transient(f"{method} {path} answered HTTP {resp.status_code}")
-        if resp.status_code >= 300:
-            raise BaseError(f"robot at {self.url}: {method} {path} answered HTTP "
-                            f"{resp.status_code} (is this a Robotino 4 with the REST API?)")
-        return resp
+        return request(session or self._session, method, self.url, path, self.sid, timeout,
+                       body)
 
-    def _get_json(self, path: str) -> Any:
-        resp = self._request("GET", path)
+    def _get_json(self, path: str, session: requests.Session | None = None) -> Any:
+        resp = self._request("GET", path, session=session)
         text = resp.text
         self.raw[path] = text
         try:
             return json.loads(text)
         except ValueError:
-            raise _Transient(f"GET {path} answered {_snippet(text)}, not JSON") from None
+            raise Transient(f"GET {path} answered {snippet(text)}, not JSON") from None
 
     def _read_versions(self) -> None:
         """Controller and image versions, best effort (shown by `hw check`)."""
         for path in VERSIONS:
             try:
                 resp = self._request("GET", path)
-            except (_Transient, BaseError):
+            except (Transient, BaseError):
                 continue
             self.versions[path.rsplit("/", 1)[-1]] = resp.text.strip()[:200]
 
@@ -216,12 +218,16 @@ class RestBase(BackgroundLink):
         self._set, self._set_at = (0.0, 0.0, 0.0), -1e9
 
     def _finish(self) -> None:
-        """Post a zero set-point (best effort), then close the session."""
+        """Stop the readers, post a zero set-point (best effort), close the sessions."""
+        for reader in self._readers.values():
+            reader.stop()
         try:
             self._post_velocity((0.0, 0.0, 0.0))
-        except (_Transient, BaseError):
+        except (Transient, BaseError):
             pass
         self._session.close()
+        for reader in self._readers.values():
+            reader.join(self.timeout_s + 1.0)
 
     # -- the poll thread --
     def _silent_message(self) -> str:
@@ -239,40 +245,88 @@ class RestBase(BackgroundLink):
         self._request("POST", OMNIDRIVE, [vx / 1000.0, vy / 1000.0, math.radians(w)])
 
     def _cycle(self, now: float) -> None:
-        """One poll; a transient failure is counted and kept as the last problem (the
-        silence error names it), and the next cycle tries again."""
+        """One cycle: the drive post (on its own connection), then a frame from the
+        readers' newest readings. A cycle is complete when the post went through and every
+        reading is fresh (within `silent_s`, power within its period more); a failure is
+        counted and kept as the last problem (the silence error names it)."""
         try:
-            self._poll(now)
-        except _Transient as exc:
+            self._post_velocity(self._command(now))
+        except Transient as exc:
             self.polls_failed += 1
             self._last_problem = str(exc)
-
-    def _poll(self, now: float) -> None:
-        self._post_velocity(self._command(now))
-        bumper = self._get_json(BUMPER)
-        if not isinstance(bumper, dict) or not isinstance(bumper.get("value"), bool):
-            raise _Transient(f"GET {BUMPER} answered {_snippet(json.dumps(bumper))}, expected "
-                             '{"value": true|false}')
-        raw = _finite_numbers(self._get_json(DISTANCES), 9, DISTANCES)
-        odo = _finite_numbers(self._get_json(ODOMETRY), 6, ODOMETRY)
-        if self._battery is None or now - self._power_at >= self.power_period_s:
-            self._battery = self._power()
-            self._power_at = now
+            return
+        readings = {}
+        fresh = now   # the link counts as good as its oldest reading (power: a period more)
+        for path, reader in self._readers.items():
+            got = reader.newest()
+            if got is None:
+                self._last_problem = f"{reader.problem} (no {path} reading yet)"
+                return
+            allowed = max(0.0, reader.period_s - self.cycle_s)
+            if got[1] + allowed < fresh:
+                fresh = got[1] + allowed
+                age = (now - got[1]) * 1000
+                self._last_problem = f"{reader.problem} (newest {path}: {age:.0f} ms old)"
+            readings[path] = got
+        odo, _, seen = readings[ODOMETRY]
+        if seen != self._odom_seen:
+            self._take_odometry(odo, readings[ODOMETRY][1])
+            self._odom_seen = seen
+        raw = readings[DISTANCES][0]
         distances = tuple(voltage_to_distance(v) if self.ir_units == "volts" else v
                           for v in raw)
-        self._accept(bumper["value"], raw, distances, odo)
+        self._battery = readings[POWER][0]
+        self._accept(readings[BUMPER][0], raw, distances, odo, min(fresh, now))
 
-    def _power(self) -> tuple[float, float, bool]:
-        p = self._get_json(POWER)
+    # -- the readers (each on its own thread and session) --
+    def _read_bumper(self, session: requests.Session) -> bool:
+        bumper = self._get_json(BUMPER, session)
+        if not isinstance(bumper, dict) or not isinstance(bumper.get("value"), bool):
+            raise Transient(f"GET {BUMPER} answered {snippet(json.dumps(bumper))}, expected "
+                            '{"value": true|false}')
+        return bumper["value"]
+
+    def _read_distances(self, session: requests.Session) -> list[float]:
+        return finite_numbers(self._get_json(DISTANCES, session), 9, DISTANCES)
+
+    def _read_odometry(self, session: requests.Session) -> list[float]:
+        return finite_numbers(self._get_json(ODOMETRY, session), 6, ODOMETRY)
+
+    def _read_power(self, session: requests.Session) -> tuple[float, float, bool]:
+        p = self._get_json(POWER, session)
         volts = p.get("voltage") if isinstance(p, dict) else None
         if not isinstance(volts, int | float) or isinstance(volts, bool) \
                 or not math.isfinite(volts):
-            raise _Transient(f"GET {POWER} answered {_snippet(json.dumps(p))}, expected an "
-                             "object with a numeric voltage")
+            raise Transient(f"GET {POWER} answered {snippet(json.dumps(p))}, expected an "
+                            "object with a numeric voltage")
         current = p.get("current")
         current = float(current) if isinstance(current, int | float) \
             and not isinstance(current, bool) and math.isfinite(current) else float("nan")
         return float(volts), current, bool(p.get("batteryLow", False))
+
+    def _take_odometry(self, odo: list[float], at: float) -> None:
+        """A new odometry reading: refuse what no robot reports (an error naming the
+        link), unwrap its heading, count the wheel travel it means."""
+        x, y, rot, vx, vy, w = odo[:6]
+        if (max(abs(x), abs(y)) > MAX_ODOMETRY_M or abs(rot) > 4 * math.pi
+                or math.hypot(vx, vy) > MAX_SPEED_M_S or abs(w) > MAX_OMEGA_RAD_S):
+            raise BaseError(f"{self.link}: impossible odometry {[x, y, rot, vx, vy, w]} from "
+                            f"{ODOMETRY} (no Robotino is there or moves that fast)")
+        if self._odom_last is not None:
+            x1, y1, _ = self._odom_last
+            jump = math.hypot(x - x1, y - y1)
+            reach = MAX_SPEED_M_S * max(at - self._odom_at, self.cycle_s) + JUMP_SLACK_M
+            if jump > reach:
+                raise BaseError(f"{self.link}: odometry jumped {jump:.3f} m in "
+                                f"{(at - self._odom_at) * 1000:.0f} ms (farther than the "
+                                f"robot can drive: at most {reach:.3f} m)")
+        if self._rot is None:
+            self._rot = rot
+        else:   # the robot wraps its heading to [-π, π): take the shortest change
+            self._rot += wrap_pi(rot - self._rot_raw)
+        self._rot_raw = rot
+        self._odom_at = at
+        self._wheels_from(x, y, self._rot)
 
     def _pose(self, x: float, y: float, rot: float) -> Pose:
         """The robot's odometry (m, rad) since the first reading, placed at the start pose."""
@@ -299,25 +353,24 @@ class RestBase(BackgroundLink):
         self._odom_last = (x, y, rot)
 
     def _accept(self, bumper: bool, raw: list[float], distances: tuple[float, ...],
-                odo: list[float]) -> None:
-        assert self._battery is not None
+                odo: list[float], fresh: float) -> None:
+        assert self._battery is not None and self._rot is not None
         now = self.clock.now()
         volts, current, low = self._battery
-        pose = self._pose(odo[0], odo[1], odo[2])
-        self._wheels_from(odo[0], odo[1], odo[2])
+        pose = self._pose(odo[0], odo[1], self._rot)
         vel = Velocity(odo[3] * 1000.0, odo[4] * 1000.0, math.degrees(odo[5]))
         # the REST API reports no wheels: the motor speeds the measured velocity means
         rpm = wheel_rpm(vel.vx, vel.vy, vel.omega, self.geometry)
         with self._lock:
             self.polls_ok += 1
-            self._last_ok = now
+            self._last_ok = max(self._last_ok, fresh)
             self._frame = SensorFrame(
                 stamp=now, odometry=pose, velocity=vel, bumper=bumper,
                 distances_m=distances, battery_v=volts,
                 extra={"current_a": current, "battery_low": low, "distances_raw": tuple(raw),
                        "ir_units": self.ir_units, "motor_rpm": rpm,
                        "motor_ticks": tuple(self._wheel_ticks),
-                       "frames_ok": self.polls_ok, "frames_bad": self.polls_failed,
+                       "frames_ok": self.polls_ok, "frames_bad": self.bad_frames,
                        **({"versions": dict(self.versions)} if self.versions else {})},
             )
         self._first.set()

@@ -9,8 +9,9 @@ on), `/cam0` → `image/jpeg`, `/data/controllerinfo`, `/data/imageversion`,
 `/data/servicestatus/NAME`. `?sid=` is accepted and ignored.
 
 The robot is `StandaloneRobot` (integrates the commanded velocity) unless a `RestRobot`
-is given (the simulator bridge). Faults: `latency_s`, `silent` (requests held unanswered),
-`fail_next(status)`, `garbage_next()` (malformed JSON, a truncated frame),
+is given (the simulator bridge). Faults: `latency_s`, `slow` (per path), `silent`
+(requests held unanswered), `fail_next(status)`, `garbage_next()` (malformed JSON, a
+truncated frame),
 `corrupt_next()` (a frame that does not decode whole), `trickle_s` (a camera that sends
 one byte at a time), `drop_next()` (the connection closed without an answer), and
 `close()` (the robot gone).
@@ -101,6 +102,8 @@ class RestEmulator(HttpEmulator):
         self.ir_units = ir_units
         self.controller_version = controller_version
         self.latency_s: float | Callable[[], float] = 0.0
+        #: extra seconds before answering a path ("/data/bumper": 0.35): a slow endpoint
+        self.slow: dict[str, float] = {}
         self.silent = False
         #: seconds between the bytes of a /cam0 frame (0: sent at once)
         self.trickle_s = 0.0
@@ -215,6 +218,7 @@ class RestEmulator(HttpEmulator):
                     self.close_connection = True
                     return path, None
                 lat = emu.latency_s() if callable(emu.latency_s) else emu.latency_s
+                lat += emu.slow.get(path, 0.0)
                 if lat > 0:
                     emu._stopping.wait(lat)
                 fault = emu._take_fault()
