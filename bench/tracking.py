@@ -2,7 +2,7 @@
 
 Two tables, both runs of the real executive (`gridbt.app.runner.run_mission`): the tree's
 skills do the per-frame work (every camera frame through `detect_line`, the controllers
-of gridbt.control.controllers); a `gridbt.executive.scoring.LegScorer` observer scores every
+of gridbt.control.line_follower); a `gridbt.executive.scoring.LegScorer` observer scores every
 edge and turn.
 
 Missions (the default): the lab mission at the defaults and on `lab_bad_day.yaml`, the
@@ -50,7 +50,7 @@ CODE = Path(os.environ.get("GRIDBT_CODE", str(ROOT))).resolve()
 sys.path.insert(0, str(CODE))
 
 from gridbt.app.runner import RunOptions, run_mission  # noqa: E402
-from gridbt.control.controllers import effective_delay_s, min_stable_lookahead  # noqa: E402
+from gridbt.control.line_follower import effective_delay_s, min_stable_lookahead  # noqa: E402
 from gridbt.executive.scoring import Leg, LegScorer  # noqa: E402
 from gridbt.mission.loading import Mission, load_mission  # noqa: E402
 

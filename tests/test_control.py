@@ -12,7 +12,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from gridbt.config import schema
-from gridbt.control.controllers import (
+from gridbt.control.line_follower import (
     ControlConfig,
     EdgeProgress,
     LineFollower,

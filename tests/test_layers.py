@@ -26,7 +26,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
          "gridbt.telemetry.dot", "gridbt.config.yamlfile")),
-    (1, ("gridbt.control.controllers", "gridbt.perception.detector", "gridbt.hw.sim.render",
+    (1, ("gridbt.control.line_follower", "gridbt.perception.detector", "gridbt.hw.sim.render",
          "gridbt.world.motions", "gridbt.planning.searches", "gridbt.perception.calibrate",
          "gridbt.hw.sim.checkerboard", "gridbt.telemetry.plot", "gridbt.hw",
          "gridbt.world.nav2", "gridbt.mission.order", "gridbt.telemetry.replay")),

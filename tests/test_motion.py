@@ -19,7 +19,7 @@ from gridbt.bt.context import NAV, Arrival, NavState
 from gridbt.bt.guards import AtNode
 from gridbt.bt.skills.follow_line import FollowLine
 from gridbt.bt.tree import build_tree
-from gridbt.control.controllers import ControlConfig, LineFollower, RunProgress
+from gridbt.control.line_follower import ControlConfig, LineFollower, RunProgress
 from gridbt.executive.scoring import LegScorer
 from gridbt.hw.interfaces import Pose
 from gridbt.mission.loading import load_mission

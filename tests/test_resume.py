@@ -238,7 +238,7 @@ def test_the_coast_while_stopping_counts_a_jump_does_not() -> None:
     """No update sees what the body coasts after a pause stops it; resume counts it (a
     forward coast of at most 150 mm, a turn's of at most 45°), and takes a bigger jump
     for odometry re-zeroed."""
-    from gridbt.control.controllers import ControlConfig, EdgeProgress, TurnController
+    from gridbt.control.line_follower import ControlConfig, EdgeProgress, TurnController
     from gridbt.hw.interfaces import Pose
 
     p = EdgeProgress(1000.0)

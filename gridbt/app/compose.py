@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gridbt.bt.context import Operator, RobotContext
-from gridbt.control.controllers import lookahead_warning
+from gridbt.control.line_follower import lookahead_warning
 from gridbt.errors import ConfigError
 from gridbt.hw.interfaces import Pose
 from gridbt.hw.sim.simulator import Simulator

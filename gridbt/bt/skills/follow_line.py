@@ -16,7 +16,7 @@ from py_trees.common import Status
 from gridbt.bt.context import Arrival
 from gridbt.bt.guard_config import GuardsConfig
 from gridbt.bt.skills.base import LineWatcher, Skill
-from gridbt.control.controllers import ControlConfig, LineFollower, OdometryHistory, RunProgress
+from gridbt.control.line_follower import ControlConfig, LineFollower, OdometryHistory, RunProgress
 from gridbt.hw.interfaces import Pose
 from gridbt.perception.observation import LineObservation, VisionConfig
 
