@@ -32,7 +32,7 @@ from scipy.sparse.csgraph import dijkstra as sp_dijkstra
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gridbt.control.line_follower import ControlConfig  # noqa: E402
+from gridbt.control.config import ControlConfig  # noqa: E402
 from gridbt.planning.searches import _heuristic, _state_graph, plan_from  # noqa: E402
 from gridbt.world.grid import Grid  # noqa: E402
 

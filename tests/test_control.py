@@ -12,24 +12,20 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from gridbt.config import schema
-from gridbt.control.line_follower import (
-    ControlConfig,
-    EdgeProgress,
-    LineFollower,
+from gridbt.control.config import ControlConfig
+from gridbt.control.geometry import (
     OdometryHistory,
-    TurnController,
-    age_speed,
     fit_line,
     line_geometry,
-    lookahead_warning,
-    min_stable_lookahead,
     pure_pursuit_curvature,
-    speed_factor,
-    stop_speed,
     to_current,
     wrap_deg,
 )
 from gridbt.control.kinematics import integrate_pose
+from gridbt.control.line_follower import LineFollower, lookahead_warning, min_stable_lookahead
+from gridbt.control.progress import EdgeProgress
+from gridbt.control.regulation import age_speed, speed_factor, stop_speed
+from gridbt.control.turns import TurnController
 from gridbt.errors import ConfigError
 from gridbt.hw.interfaces import Pose
 

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from gridbt.app.runner import RunOptions, run_mission
 from gridbt.cli.main import main
-from gridbt.control.line_follower import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.errors import ConfigError
 from gridbt.mission.loading import load_mission
 from gridbt.planning.searches import PLANNERS, plan_from

@@ -22,11 +22,13 @@ PACKAGE = ROOT / "gridbt"
 #: Each module's layer; a module may import its own layer and those below, never above.
 LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (0, ("gridbt", "gridbt.errors", "gridbt.config.schema", "gridbt.perception.observation",
+         "gridbt.control.config", "gridbt.control.geometry", "gridbt.control.regulation",
          "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid",
          "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
          "gridbt.telemetry.dot", "gridbt.config.yamlfile")),
-    (1, ("gridbt.control.line_follower", "gridbt.perception.detector", "gridbt.hw.sim.render",
+    (1, ("gridbt.control.line_follower", "gridbt.control.progress", "gridbt.control.turns",
+         "gridbt.perception.detector", "gridbt.hw.sim.render",
          "gridbt.world.motions", "gridbt.planning.searches", "gridbt.perception.calibrate",
          "gridbt.hw.sim.checkerboard", "gridbt.telemetry.plot", "gridbt.hw",
          "gridbt.world.nav2", "gridbt.mission.order", "gridbt.telemetry.replay")),

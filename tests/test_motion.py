@@ -19,7 +19,9 @@ from gridbt.bt.context import NAV, Arrival, NavState
 from gridbt.bt.guards import AtNode
 from gridbt.bt.skills.follow_line import FollowLine
 from gridbt.bt.tree import build_tree
-from gridbt.control.line_follower import ControlConfig, LineFollower, RunProgress
+from gridbt.control.config import ControlConfig
+from gridbt.control.line_follower import LineFollower
+from gridbt.control.progress import RunProgress
 from gridbt.executive.scoring import LegScorer
 from gridbt.hw.interfaces import Pose
 from gridbt.mission.loading import load_mission

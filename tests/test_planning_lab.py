@@ -3,7 +3,7 @@ start == goal, failures."""
 
 import pytest
 
-from gridbt.control.line_follower import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.errors import ConfigError, InputError
 from gridbt.mission.legs import plan_route
 from gridbt.mission.loading import load_mission

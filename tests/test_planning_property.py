@@ -12,7 +12,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gridbt.control.line_follower import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.planning import searches as planning
 from gridbt.planning.searches import PLANNERS, plan_from
 from gridbt.world.grid import Grid

@@ -63,7 +63,7 @@ def test_every_key_is_listed_with_a_doc_string():
 
 
 def test_a_changed_doc_string_makes_the_reference_stale(monkeypatch):
-    from gridbt.control.line_follower import ControlConfig
+    from gridbt.control.config import ControlConfig
 
     field = ControlConfig.__dataclass_fields__["speed_mm_s"]
     monkeypatch.setattr(field, "metadata",

@@ -238,7 +238,9 @@ def test_the_coast_while_stopping_counts_a_jump_does_not() -> None:
     """No update sees what the body coasts after a pause stops it; resume counts it (a
     forward coast of at most 150 mm, a turn's of at most 45°), and takes a bigger jump
     for odometry re-zeroed."""
-    from gridbt.control.line_follower import ControlConfig, EdgeProgress, TurnController
+    from gridbt.control.config import ControlConfig
+    from gridbt.control.progress import EdgeProgress
+    from gridbt.control.turns import TurnController
     from gridbt.hw.interfaces import Pose
 
     p = EdgeProgress(1000.0)

@@ -10,7 +10,7 @@ from gridbt.bt.guard_config import GuardsConfig
 from gridbt.bt.route import PlanRoute
 from gridbt.bt.skills.follow_line import FollowLine
 from gridbt.bt.skills.turn import Turn
-from gridbt.control.line_follower import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.hw.interfaces import Pose
 from gridbt.mission.legs import route_planner
 from gridbt.mission.loading import load_mission

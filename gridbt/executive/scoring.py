@@ -23,7 +23,7 @@ import numpy as np
 from py_trees.common import Status
 
 from gridbt.bt.context import FRAME, LINE
-from gridbt.control.line_follower import wrap_deg
+from gridbt.control.geometry import wrap_deg
 from gridbt.world.motions import edge_compass
 
 if TYPE_CHECKING:

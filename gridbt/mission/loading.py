@@ -16,7 +16,7 @@ from typing import Any
 from gridbt.bt.guard_config import GuardsConfig, ReplanConfig
 from gridbt.config import schema
 from gridbt.config.yamlfile import parse_value, read_yaml
-from gridbt.control.line_follower import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.errors import ConfigError, InputError
 from gridbt.hw.hardware import HardwareConfig
 from gridbt.hw.sim.settings import Obstacle, SimConfig

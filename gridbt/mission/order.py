@@ -14,7 +14,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from gridbt.control.line_follower import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.errors import InputError
 from gridbt.planning.searches import REL_EPS, Planner, PlanResult, plan_from
 from gridbt.world.grid import Grid

@@ -32,7 +32,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from gridbt.config.schema import describe
-from gridbt.control.line_follower import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.errors import ConfigError, InputError
 from gridbt.world.grid import Grid
 from gridbt.world.motions import AXIS_TOL_DEG, compass_index, diagonal_error, edge_compass

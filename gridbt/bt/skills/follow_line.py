@@ -16,7 +16,10 @@ from py_trees.common import Status
 from gridbt.bt.context import Arrival
 from gridbt.bt.guard_config import GuardsConfig
 from gridbt.bt.skills.base import LineWatcher, Skill
-from gridbt.control.line_follower import ControlConfig, LineFollower, OdometryHistory, RunProgress
+from gridbt.control.config import ControlConfig
+from gridbt.control.geometry import OdometryHistory
+from gridbt.control.line_follower import LineFollower
+from gridbt.control.progress import RunProgress
 from gridbt.hw.interfaces import Pose
 from gridbt.perception.observation import LineObservation, VisionConfig
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 from py_trees.common import Status
 
 from gridbt.bt.skills.base import Skill
-from gridbt.control.line_follower import ControlConfig, TurnController
+from gridbt.control.config import ControlConfig
+from gridbt.control.turns import TurnController
 from gridbt.perception.observation import VisionConfig
 from gridbt.world.motions import TURN_DEG
 

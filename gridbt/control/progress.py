@@ -1,0 +1,194 @@
+"""Progress along a straight run of edges: odometry re-localised by the crossings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gridbt.control.config import ControlConfig
+from gridbt.control.geometry import OdometryHistory, observation_crossing_mm
+from gridbt.hw.interfaces import Pose
+from gridbt.perception.observation import LineObservation
+
+#: After a pause, what the body coasted while it stopped counts up to these (more is taken
+#: as odometry re-zeroed during the pause): along the run, beside it, and in a turn.
+COAST_MAX_MM, COAST_SIDE_MM, COAST_MAX_DEG = 150.0, 50.0, 45.0
+
+
+class RunProgress:
+    """Distance along a straight run of one or more edges (one motion for the controller)
+    from odometry, re-localised at every node of the run by its crossing tape.
+
+    The along-run coordinate is the odometry displacement projected on the heading at the
+    start. Node j (the end of edge j) lies at `nodes_mm[j]`, nominally the sum of the edge
+    lengths. A crossing seen d mm ahead in a frame exposed at pose P puts a node at
+    s(P) + d: accepted for the next node not yet passed when it lies within
+    `relocalise_window_mm` of where that node is expected, and when seen no further than
+    `relocalise_from_mm`. The node is placed by its nearest `relocalise_last` sightings
+    (weighted toward the nearest: the camera's range error grows with the square of the
+    distance; the odometry's only acts on the distance still to go), and the nodes after
+    it move with it: the grid's distances between nodes hold, the odometry's error is what
+    drifts. The crossing's
+    direction is kept too (odometry frame), for a turn at the node.
+    `pause()`/`resume(pose)` keep the distance done so far.
+    """
+
+    def __init__(self, lengths_mm: list[float] | tuple[float, ...],
+                 config: ControlConfig | None = None,
+                 history: OdometryHistory | None = None) -> None:
+        if not lengths_mm or not all(v > 0 for v in lengths_mm):
+            raise ValueError(f"edge lengths must be positive, got {list(lengths_mm)}")
+        self.config = config or ControlConfig()
+        self.history = history
+        self.nominal_mm = [float(v) for v in np.cumsum(lengths_mm)]
+        self.nodes_mm = list(self.nominal_mm)
+        self.sightings: list[list[tuple[float, float]]] = [[] for _ in lengths_mm]
+        self.crossing_headings: list[list[float]] = [[] for _ in lengths_mm]
+        self._anchor: Pose | None = None
+        self._last_pose: Pose | None = None
+        self._done_before = 0.0
+        self.travelled_mm = 0.0
+
+    @property
+    def started(self) -> bool:
+        return self._anchor is not None
+
+    def start(self, odom_pose: Pose) -> None:
+        """Begin the run here: nothing travelled yet."""
+        self._anchor = odom_pose
+        self._done_before = 0.0
+        self.travelled_mm = 0.0
+        self.nodes_mm = list(self.nominal_mm)
+        self.sightings = [[] for _ in self.nominal_mm]
+        self.crossing_headings = [[] for _ in self.nominal_mm]
+        self._last_pose = odom_pose
+
+    def resume(self, odom_pose: Pose) -> None:
+        """Continue after a pause from `odom_pose`, keeping the distance already done. What
+        the body coasted while it stopped (no update saw it) counts when it is a coast:
+        forward along the edge, at most COAST_MAX_MM, nearly straight; a bigger jump is
+        odometry re-zeroed during the pause, not distance driven."""
+        if self._anchor is None:
+            self.start(odom_pose)
+            return
+        last = self._last_pose
+        if last is not None:
+            h = math.radians(self._anchor.phi_deg)
+            dx, dy = odom_pose.x - last.x, odom_pose.y - last.y
+            along = dx * math.cos(h) + dy * math.sin(h)
+            side = -dx * math.sin(h) + dy * math.cos(h)
+            if 0.0 <= along <= COAST_MAX_MM and abs(side) <= COAST_SIDE_MM:
+                self.travelled_mm += along
+        self._done_before = self.travelled_mm
+        self._anchor = Pose(odom_pose.x, odom_pose.y, self._anchor.phi_deg)
+        self._last_pose = odom_pose
+
+    def along(self, pose: Pose) -> float:
+        """The along-run coordinate of a pose, mm."""
+        a = self._anchor
+        assert a is not None
+        h = math.radians(a.phi_deg)
+        return self._done_before + (pose.x - a.x) * math.cos(h) + (pose.y - a.y) * math.sin(h)
+
+    def remaining_mm(self, j: int = -1) -> float:
+        """Distance left to node j (default: the run's end), mm."""
+        return self.nodes_mm[j] - self.travelled_mm
+
+    def start_of(self, j: int) -> float:
+        """Where edge j begins along the run (its start node's estimate), mm."""
+        return 0.0 if j == 0 else self.nodes_mm[j - 1]
+
+    def confirmed(self, j: int) -> bool:
+        """Was node j seen (its crossing), or only reckoned on odometry?"""
+        return bool(self.sightings[j])
+
+    def crossing_heading_deg(self, j: int) -> float | None:
+        """Direction of node j's crossing tape in the odometry frame (circular mean of the
+        sightings, 0-180°), or None when it was not seen."""
+        hs = self.crossing_headings[j]
+        if not hs:
+            return None
+        a = np.radians(np.asarray(hs) * 2.0)               # axial data: double the angles
+        return float(math.degrees(math.atan2(np.sin(a).mean(), np.cos(a).mean())) / 2.0)
+
+    def update(self, odom_pose: Pose, obs: LineObservation | None = None,
+               stamp: float | None = None, exposed: float | None = None) -> None:
+        """Advance to this pose; `obs` may carry a crossing seen in a frame exposed at
+        `exposed` (default: its stamp) on the clock."""
+        if self._anchor is None:
+            self.start(odom_pose)
+        cfg = self.config
+        self.travelled_mm = self.along(odom_pose)
+        self._last_pose = odom_pose
+        crossing = observation_crossing_mm(obs)
+        if crossing is None:
+            return
+        then = odom_pose
+        t = exposed if exposed is not None else stamp
+        if cfg.latency_compensation and t is not None and self.history is not None:
+            then = self.history.at(t) or odom_pose
+        s_then = self.along(then)
+        node_s = s_then + crossing
+        # the nodes ahead that the camera can see (not passed, not under it, not too far);
+        # the crossing is the one nearest to where it was seen
+        if crossing > cfg.relocalise_from_mm:
+            return                          # too far: the calibration's range error is large
+        ahead = [j for j, n in enumerate(self.nodes_mm)
+                 if 150.0 <= n - s_then <= cfg.relocalise_from_mm + cfg.relocalise_window_mm]
+        if not ahead:
+            return
+        j = min(ahead, key=lambda i: abs(node_s - self.nodes_mm[i]))
+        if abs(node_s - self.nodes_mm[j]) <= cfg.relocalise_window_mm:
+            self.sightings[j].append((node_s, crossing))
+            self._place()
+            heading = getattr(obs, "crossing_heading_deg", None)
+            if heading is not None:
+                self.crossing_headings[j].append(then.phi_deg + heading)
+
+    def _place(self) -> None:
+        """Every sighted node from its nearest sightings, weighted by 1/distance⁴ (a
+        calibration's range error grows with the square of the distance: the crossing seen
+        at the bottom of the view, ~200 mm ahead, is off by a few mm where one 500 mm ahead
+        is off by 20-60), and each node not seen from the last one before it."""
+        cfg = self.config
+        for j, seen in enumerate(self.sightings):
+            if not seen:
+                continue
+            nearest = sorted(seen, key=lambda sd: sd[1])[:cfg.relocalise_last]
+            node = np.array([n for n, _ in nearest])
+            w = (cfg.look_ahead_mm / np.maximum([d for _, d in nearest], 100.0)) ** 4
+            self.nodes_mm[j] = float(np.sum(w * node) / np.sum(w))
+        shift = 0.0
+        for j in range(len(self.nodes_mm)):
+            if self.sightings[j]:
+                shift = self.nodes_mm[j] - self.nominal_mm[j]
+            else:
+                self.nodes_mm[j] = self.nominal_mm[j] + shift
+
+
+class EdgeProgress(RunProgress):
+    """Progress along a single edge: a run of one (kept for the single-edge callers)."""
+
+    def __init__(self, length_mm: float, config: ControlConfig | None = None,
+                 history: OdometryHistory | None = None) -> None:
+        if not length_mm > 0:
+            raise ValueError(f"edge length must be positive, got {length_mm}")
+        super().__init__([length_mm], config, history)
+        self.length_mm = float(length_mm)
+
+    @property
+    def end_mm(self) -> float:
+        return self.nodes_mm[0]
+
+    @property
+    def crossings(self) -> list[float]:
+        return [s for s, _ in self.sightings[0]]
+
+    def update(self, odom_pose: Pose, obs: LineObservation | None = None,  # type: ignore[override]
+               stamp: float | None = None, exposed: float | None = None
+               ) -> tuple[float, bool]:
+        """(remaining_mm, done) after this tick."""
+        super().update(odom_pose, obs, stamp, exposed)
+        remaining = self.remaining_mm()
+        return remaining, remaining <= self.config.stop_margin_mm
