@@ -23,6 +23,7 @@ PACKAGE = ROOT / "gridbt"
 LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (0, ("gridbt", "gridbt.errors", "gridbt.config.schema", "gridbt.perception.observation",
          "gridbt.control.config", "gridbt.control.geometry", "gridbt.control.regulation",
+         "gridbt.control.collision",
          "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid",
          "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",

@@ -49,13 +49,12 @@ from gridbt.bt.context import (
 from gridbt.bt.guard_config import GuardsConfig, ReplanConfig
 from gridbt.bt.route import Installer
 from gridbt.bt.skills.base import LineWatcher
+from gridbt.control.collision import FORWARD_ANGLES_DEG, FORWARD_SENSORS
 from gridbt.hw.interfaces import Pose, SensorFrame
 from gridbt.mission.legs import RoutePlanner
 from gridbt.perception.observation import VisionConfig
 from gridbt.world.grid import Grid
 
-FORWARD_SENSORS = (8, 0, 1)  # at -40°, 0°, +40° from forward
-FORWARD_ANGLES_DEG = (-40.0, 0.0, 40.0)
 #: an obstacle nearer than this to the robot's path (beyond its body) is in the way, mm
 PATH_CLEARANCE_MM = 30.0
 

@@ -27,7 +27,7 @@ from gridbt.control.geometry import (
     world_to_pose,
     wrap_deg,
 )
-from gridbt.control.regulation import age_speed, landing_speed, speed_factor, toward
+from gridbt.control.regulation import target_speed, toward
 from gridbt.hw.interfaces import Pose, Velocity
 from gridbt.perception.observation import LineObservation
 
@@ -356,14 +356,11 @@ class LineFollower:
             stale = self._obs_lost or (line_age is not None and line_age > cfg.raw_hold_s)
             if stale and not cfg.latency_compensation:
                 heading = offset = 0.0  # stale raw geometry would keep steering: go straight
-            v_t = cfg.speed_mm_s * speed_factor(cfg, heading, offset)
-            v_t = min(v_t, age_speed(cfg, frame_age))
-            if speed_limit_mm_s is not None:
-                v_t = min(v_t, speed_limit_mm_s)
-            if remaining_mm is not None:
-                # the body's own speed (it lags the set-point), for the lag still to come
-                body = self._v if measured_mm_s is None else max(self._v, measured_mm_s)
-                v_t = min(v_t, landing_speed(cfg, remaining_mm, body, dt))
+            # the body's own speed (it lags the set-point), for the lag still to come
+            body = self._v if measured_mm_s is None else max(self._v, measured_mm_s)
+            v_t = target_speed(cfg, heading_deg=heading, offset_mm=offset,
+                               frame_age_s=frame_age, limit_mm_s=speed_limit_mm_s,
+                               remaining_mm=remaining_mm, body_mm_s=body, tick_s=dt)
             gamma = pure_pursuit_curvature(offset, heading, cfg.lookahead_mm)
             w_t = math.degrees(v_t * gamma)
             w_t = max(-cfg.max_omega_deg_s, min(cfg.max_omega_deg_s, w_t))

@@ -2,13 +2,18 @@
 
 The ramps toward a set-point (`toward`), the stop profile (`stop_speed`, `landing_speed`
 with its approach zone), the limit for an old frame (`age_speed`) and for being off the
-line (`speed_factor`).
+line (`speed_factor`), the edge rules (`edge_limit`) and the collision slow-down
+(`gridbt.control.collision`). The skills call `speed_cap` once per tick for the limits
+from outside the follower; the follower composes its target with `target_speed`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 
+from gridbt.control.collision import ir_limit
 from gridbt.control.config import ControlConfig
 
 
@@ -70,3 +75,78 @@ def speed_factor(config: ControlConfig, heading_deg: float, offset_mm: float) ->
     h = max(0.0, abs(heading_deg) - config.heading_deadband_deg) / config.heading_half_deg
     e = max(0.0, abs(offset_mm) - config.offset_deadband_mm) / config.offset_half_mm
     return 1.0 / (1.0 + h + e)
+
+
+def least(a: float | None, b: float | None) -> float | None:
+    """The smaller of two limits (None: no limit)."""
+    if a is None:
+        return b
+    return a if b is None else min(a, b)
+
+
+def edge_limit(config: ControlConfig, limits_mm_s: Sequence[float | None],
+               starts_mm: Sequence[float], k: int, travelled_mm: float) -> float | None:
+    """The speed the edge limits of a run allow on its edge k, mm/s (None: no limit).
+
+    This edge's own limit, and for each limited edge j further along the run (starting at
+    `starts_mm[j]` along it) the speed that still brakes to its limit before it begins
+    (`decel_mm_s2`, less the body's lag at cruise speed).
+    """
+    cfg = config
+    out: float | None = None
+    for j in range(k, len(limits_mm_s)):
+        lim = limits_mm_s[j]
+        if lim is None:
+            continue
+        v = lim
+        if j > k:
+            room = starts_mm[j] - travelled_mm - cfg.body_lag_s * cfg.speed_mm_s
+            v = math.sqrt(lim * lim + 2.0 * cfg.decel_mm_s2 * max(0.0, room))
+        out = least(out, v)
+    return out
+
+
+@dataclass(frozen=True)
+class SpeedCap:
+    """What limits a skill's speed this tick, composed once (`speed_cap`).
+
+    `forward_mm_s` caps the follower's forward speed (the IR slow-down and the braking for
+    the edges ahead: the follower adds its own landing, frame-age and off-line limits);
+    `planar_mm_s` caps the whole set-point's speed, lateral correction included (the
+    current edge's own rule).
+    """
+
+    forward_mm_s: float | None = None
+    planar_mm_s: float | None = None
+
+    def apply(self, vx: float, vy: float) -> tuple[float, float]:
+        """(vx, vy) scaled down to `planar_mm_s` when faster."""
+        speed = math.hypot(vx, vy)
+        if self.planar_mm_s is not None and speed > self.planar_mm_s:
+            return vx * self.planar_mm_s / speed, vy * self.planar_mm_s / speed
+        return vx, vy
+
+
+def speed_cap(config: ControlConfig, *, limits_mm_s: Sequence[float | None],
+              starts_mm: Sequence[float], k: int, travelled_mm: float,
+              distances_m: Sequence[float], obstacle_m: float) -> SpeedCap:
+    """Every limit from outside the follower on edge k of a run: edge rules (this edge and
+    the braking for those ahead) and the collision slow-down."""
+    forward = least(ir_limit(config, distances_m, obstacle_m),
+                    edge_limit(config, limits_mm_s, starts_mm, k, travelled_mm))
+    return SpeedCap(forward, limits_mm_s[k])
+
+
+def target_speed(config: ControlConfig, *, heading_deg: float, offset_mm: float,
+                 frame_age_s: float | None, limit_mm_s: float | None,
+                 remaining_mm: float | None, body_mm_s: float, tick_s: float) -> float:
+    """The follower's forward speed target: the least of cruise (reduced off the line),
+    the limit for the newest frame's age, `limit_mm_s` (a `SpeedCap.forward_mm_s`) and the
+    landing profile for a stop `remaining_mm` ahead (None: no stop planned)."""
+    v = config.speed_mm_s * speed_factor(config, heading_deg, offset_mm)
+    v = min(v, age_speed(config, frame_age_s))
+    if limit_mm_s is not None:
+        v = min(v, limit_mm_s)
+    if remaining_mm is not None:
+        v = min(v, landing_speed(config, remaining_mm, body_mm_s, tick_s))
+    return v

@@ -20,12 +20,9 @@ from gridbt.control.config import ControlConfig
 from gridbt.control.geometry import OdometryHistory
 from gridbt.control.line_follower import LineFollower
 from gridbt.control.progress import RunProgress
+from gridbt.control.regulation import speed_cap
 from gridbt.hw.interfaces import Pose
 from gridbt.perception.observation import LineObservation, VisionConfig
-
-#: The IR sensors that look ahead (0° and ±40°), and the reading that means "nothing seen".
-FORWARD_SENSORS = (0, 1, 8)
-IR_CLEAR_M = 0.40
 
 
 class LineRun:
@@ -186,14 +183,15 @@ class FollowLine(Skill):
                                      f"for {lost_for:.1f} s ({coasted:.0f} mm) after a "
                                      "recovery sweep")
                 return self._sweep(now)
+        cap = speed_cap(self.control, limits_mm_s=run.limits_mm_s,
+                        starts_mm=[progress.start_of(j) for j in range(len(run.edges))],
+                        k=self.k, travelled_mm=progress.travelled_mm,
+                        distances_m=self.sensors.distances_m,
+                        obstacle_m=self.guards.obstacle_m)
         cmd = run.follower.command(odom, now, progress.remaining_mm(),
-                                   speed_limit_mm_s=_least(self._ir_limit(), self._edge_limit()),
+                                   speed_limit_mm_s=cap.forward_mm_s,
                                    measured_mm_s=self.sensors.velocity.vx)
-        vx, vy = cmd.vx, cmd.vy
-        limit = run.limits_mm_s[self.k]
-        speed = math.hypot(vx, vy)
-        if limit is not None and speed > limit:
-            vx, vy = vx * limit / speed, vy * limit / speed
+        vx, vy = cap.apply(cmd.vx, cmd.vy)
         self.context.command(vx, vy, cmd.omega)
         return Status.RUNNING
 
@@ -221,41 +219,6 @@ class FollowLine(Skill):
         elif run.lost_since is None:
             run.lost_since, run.lost_at_mm = now, run.progress.travelled_mm
             self.context.event("line lost", reason=obs.reason)
-
-    def _edge_limit(self) -> float | None:
-        """The speed the edge limits allow here: this edge's own, and for each limited edge
-        further along the run the speed that still brakes to its limit before it begins
-        (control.decel_mm_s2, less the body's lag at cruise speed)."""
-        run, cfg = self.run, self.control
-        progress = run.progress
-        out: float | None = None
-        for j in range(self.k, len(run.edges)):
-            lim = run.limits_mm_s[j]
-            if lim is None:
-                continue
-            v = lim
-            if j > self.k:
-                room = progress.start_of(j) - progress.travelled_mm \
-                    - cfg.body_lag_s * cfg.speed_mm_s
-                v = math.sqrt(lim * lim + 2.0 * cfg.decel_mm_s2 * max(0.0, room))
-            out = _least(out, v)
-        return out
-
-    def _ir_limit(self) -> float | None:
-        """Slow enough to stop short of what the forward IR sensors see: they read up to
-        ~0.4 m, the obstacle guard trips at `guards.obstacle_m`; between the two the speed
-        is the one that brakes (control.decel_mm_s2, less the body's lag) in what is left."""
-        d = self.sensors.distances_m
-        if not d:
-            return None
-        near = min(d[i] for i in FORWARD_SENSORS if i < len(d))
-        if near >= IR_CLEAR_M:
-            return None
-        room = max(0.0, (near - self.guards.obstacle_m) * 1000.0)
-        cfg = self.control
-        lag = cfg.body_lag_s + 0.15       # the lag, and the guard's few readings
-        v = cfg.decel_mm_s2 * (math.sqrt(lag * lag + 2.0 * room / cfg.decel_mm_s2) - lag)
-        return max(cfg.min_speed_mm_s, v)
 
     def _stop(self, odom: Pose, now: float) -> Status:
         """The run's end: zero, wait for the body to come to rest, creep the rest of the way
@@ -336,9 +299,3 @@ class FollowLine(Skill):
             self.nav.edge_travelled_mm = (self.run.progress.travelled_mm
                                           - self.run.progress.start_of(self.k))
 
-
-def _least(a: float | None, b: float | None) -> float | None:
-    """The smaller of two limits (None: no limit)."""
-    if a is None:
-        return b
-    return a if b is None else min(a, b)
