@@ -114,7 +114,7 @@ def test_bad_files_exit_2_with_one_line(frame, tmp_path, capsys):
 
 
 def test_overlay_labels_stay_inside_and_apart():
-    from gridbt.perception.detector import _label
+    from gridbt.perception.overlay import _label
 
     img = np.zeros((480, 640, 3), np.uint8)
     taken: list = []

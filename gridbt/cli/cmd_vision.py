@@ -12,7 +12,9 @@ from gridbt.errors import InputError
 def cmd_vision(args: argparse.Namespace) -> int:
     """Tape detection on one image file."""
     from gridbt.perception.camera import CameraModel
-    from gridbt.perception.detector import detect_line, draw_overlay, load_image
+    from gridbt.perception.detector import detect_line
+    from gridbt.perception.imagefile import load_image
+    from gridbt.perception.overlay import draw_overlay
 
     if args.output:
         check_output("-o", args.output, ("png", "jpg", "jpeg", "bmp"))

@@ -24,7 +24,7 @@ from gridbt.errors import InputError
 from gridbt.perception.camera import CameraModel
 from gridbt.perception.observation import REF_H, REF_W, LineObservation, VisionConfig, row_centre
 
-__all__ = ["LineObservation", "VisionConfig", "detect_line", "draw_overlay", "load_image", "masks"]
+__all__ = ["LineObservation", "VisionConfig", "check_image", "detect_line", "masks"]
 
 #: Rows, widths and kernel sizes in VisionConfig are given for this resolution and scaled.
 
@@ -542,83 +542,6 @@ def _crossing_distance(pts: np.ndarray, line: tuple | None,
     return float(px + t * ex), deg
 
 
-# ----- files and overlays (the `gridbt vision` command) -----------------------------------
-def _truncation(data: bytes) -> str | None:
-    """Why an encoded BMP/JPEG/PNG is incomplete, or None when it looks whole."""
-    if data[:2] == b"BM":
-        if len(data) < 54:
-            return "BMP header is truncated"
-        offset = int.from_bytes(data[10:14], "little")
-        width = int.from_bytes(data[18:22], "little", signed=True)
-        height = int.from_bytes(data[22:26], "little", signed=True)
-        bits = int.from_bytes(data[28:30], "little")
-        compression = int.from_bytes(data[30:34], "little")
-        if compression == 0 and width > 0 and bits in (1, 4, 8, 16, 24, 32):
-            stride = ((width * bits + 31) // 32) * 4
-            need = offset + stride * abs(height)
-            if len(data) < need:
-                return f"BMP pixel data is truncated ({len(data)} of {need} bytes)"
-    elif data[:2] == b"\xff\xd8":
-        if b"\xff\xd9" not in data[-64:]:
-            return "JPEG data is truncated (no end-of-image marker)"
-    elif data[:8] == b"\x89PNG\r\n\x1a\n":
-        if b"IEND" not in data[-16:]:
-            return "PNG data is truncated (no IEND chunk)"
-    else:
-        return "not a BMP, JPEG or PNG file"
-    return None
-
-
-def _decode_quietly(data: np.ndarray) -> tuple[np.ndarray | None, str]:
-    """cv2.imdecode with the C library's warnings on fd 2 captured instead of printed."""
-    import os
-    import tempfile
-
-    with tempfile.TemporaryFile() as tmp:
-        saved = os.dup(2)
-        try:
-            os.dup2(tmp.fileno(), 2)
-            img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-        tmp.seek(0)
-        noise = tmp.read().decode("utf-8", "replace").strip()
-    return img, noise
-
-
-def load_image(path: str) -> np.ndarray:
-    """Read a BMP/JPEG/PNG frame as HxWx3 uint8 BGR; anything else is a one-line InputError."""
-    from pathlib import Path
-
-    p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{p}: file not found") from None
-    except OSError as exc:
-        raise InputError(f"{p}: cannot read ({exc.strerror or exc})") from None
-    if not data:
-        raise InputError(f"{p}: empty file")
-    why = _truncation(data)
-    if why:
-        raise InputError(f"{p}: {why}")
-    img, noise = _decode_quietly(np.frombuffer(data, np.uint8))
-    if img is None:
-        raise InputError(f"{p}: cannot decode the image (corrupt data)")
-    if "corrupt" in noise.lower() or "premature" in noise.lower():
-        raise InputError(f"{p}: corrupt image data ({noise.splitlines()[0]})")
-    if img.ndim == 2 or (img.ndim == 3 and img.shape[2] != 3):
-        n = 1 if img.ndim == 2 else img.shape[2]
-        raise InputError(f"{p}: has {n} channel(s); expected a colour image with 3 (BGR)")
-    if img.dtype != np.uint8:
-        raise InputError(f"{p}: {img.dtype} pixels; expected 8 bits per channel")
-    try:
-        return check_image(img)
-    except InputError as exc:
-        raise InputError(f"{p}: {exc}") from None
-
-
 def masks(image: np.ndarray, config: VisionConfig | None = None
           ) -> tuple[np.ndarray, np.ndarray, float]:
     """The thresholded and opened masks detect_line works on, and the threshold used."""
@@ -626,90 +549,3 @@ def masks(image: np.ndarray, config: VisionConfig | None = None
     img = check_image(image)
     _, _, mask, opened, thr = _binarise(img, cfg, _plan(img.shape[1], img.shape[0], cfg))
     return mask, opened, thr
-
-
-ORANGE = (0, 140, 255)
-
-
-_FONT, _SCALE = cv2.FONT_HERSHEY_SIMPLEX, 0.45
-
-
-def _label(img: np.ndarray, text: str, at: tuple[int, int], colour: tuple[int, int, int],
-           taken: list[tuple[int, int, int, int]]) -> None:
-    """Text on a dark box beside the point `at`: right of it, else left, above or below,
-    kept inside the image and off the boxes already drawn (`taken`, updated)."""
-    (tw, th), base = cv2.getTextSize(text, _FONT, _SCALE, 1)
-    bw, bh = tw + 6, th + base + 4
-    h, w = img.shape[:2]
-    x, y = at
-    options = [(x + 8, y - bh // 2), (x - 8 - bw, y - bh // 2), (x - bw // 2, y - 10 - bh),
-               (x - bw // 2, y + 10), (x + 8, y - bh - 6), (x + 8, y + 6)]
-    box = None
-    for ox, oy in options:
-        ox, oy = min(max(0, ox), w - bw), min(max(0, oy), h - bh)
-        cand = (ox, oy, ox + bw, oy + bh)
-        if not any(cand[0] < t[2] and t[0] < cand[2] and cand[1] < t[3] and t[1] < cand[3]
-                   for t in taken):
-            box = cand
-            break
-    if box is None:  # everything taken: first choice, clamped
-        ox, oy = min(max(0, options[0][0]), w - bw), min(max(0, options[0][1]), h - bh)
-        box = (ox, oy, ox + bw, oy + bh)
-    taken.append(box)
-    cv2.rectangle(img, box[:2], (box[2] - 1, box[3] - 1), (0, 0, 0), cv2.FILLED)
-    cv2.putText(img, text, (box[0] + 3, box[3] - base - 2), _FONT, _SCALE, colour, 1,
-                cv2.LINE_AA)
-
-
-def _status_bar(img: np.ndarray, text: str, colour: tuple[int, int, int]) -> None:
-    """One line of text on a black band across the bottom of the image."""
-    (_, th), base = cv2.getTextSize(text, _FONT, _SCALE, 1)
-    h = img.shape[0]
-    top = h - th - base - 8
-    cv2.rectangle(img, (0, top), (img.shape[1] - 1, h - 1), (0, 0, 0), cv2.FILLED)
-    cv2.putText(img, text, (6, h - base - 4), _FONT, _SCALE, colour, 1, cv2.LINE_AA)
-
-
-def draw_overlay(image: np.ndarray, obs: LineObservation,
-                 config: VisionConfig | None = None) -> np.ndarray:
-    """A picture of the detection: tape mask, runs in orange, crossing, floor points in mm."""
-    mask, opened, _ = masks(image, config)
-    h, w = image.shape[:2]
-    s = max(1, int(round(640 / w)))
-    big = cv2.resize(image, (w * s, h * s), interpolation=cv2.INTER_NEAREST)
-    up = cv2.resize(opened, (w * s, h * s), interpolation=cv2.INTER_NEAREST) > 0
-    removed = cv2.resize(cv2.subtract(mask, opened), (w * s, h * s),
-                         interpolation=cv2.INTER_NEAREST) > 0
-    out = big.astype(np.float32)
-    out[up] = 0.45 * out[up] + 0.55 * np.array([255.0, 255.0, 255.0])
-    out[removed] = 0.45 * out[removed] + 0.55 * np.array([255.0, 0.0, 255.0])
-    out = out.astype(np.uint8)
-    for v, left, right in obs.runs_px:
-        y = int(round((v + 0.5) * s))
-        cv2.line(out, (int(round((left + 0.5) * s)), y), (int(round((right + 0.5) * s)), y),
-                 ORANGE, max(1, s // 2))
-    status = f"LOST: {obs.reason}" if obs.lost else (
-        f"quality {obs.quality:.2f}" + ("" if obs.heading_deg is None else
-                                        f"  heading {obs.heading_deg:+.1f} deg"
-                                        f"  offset {obs.offset_mm:+.1f} mm"))
-    _status_bar(out, status, (80, 80, 255) if obs.lost else (0, 255, 0))
-    (_, th), base = cv2.getTextSize(status, _FONT, _SCALE, 1)
-    taken = [(0, h * s - th - base - 8, w * s, h * s)]       # labels stay off the bar
-    marks = []
-    for i, (u, v) in enumerate(obs.points_px):
-        c = (int(round((u + 0.5) * s)), int(round((v + 0.5) * s)))
-        cv2.circle(out, c, 2 * s, (0, 255, 0), 1, cv2.LINE_AA)
-        taken.append((c[0] - 2 * s, c[1] - 2 * s, c[0] + 2 * s, c[1] + 2 * s))
-        if obs.points_mm is not None and i < len(obs.points_mm):
-            x_mm, y_mm = obs.points_mm[i]
-            marks.append((f"{x_mm:.0f}, {y_mm:.0f} mm", c, (0, 255, 0)))
-    if obs.crossing_px is not None:
-        c = (int(round((obs.crossing_px[0] + 0.5) * s)), int(round((obs.crossing_px[1] + 0.5) * s)))
-        cv2.drawMarker(out, c, (255, 255, 0), cv2.MARKER_CROSS, 6 * s, 2)
-        taken.append((c[0] - 3 * s, c[1] - 3 * s, c[0] + 3 * s, c[1] + 3 * s))
-        label = "crossing" if obs.crossing_distance_mm is None \
-            else f"crossing {obs.crossing_distance_mm:.0f} mm"
-        marks.append((label, c, (255, 255, 0)))
-    for text, c, colour in marks:
-        _label(out, text, c, colour, taken)
-    return out
