@@ -108,7 +108,67 @@ MISSIONS: dict[str, MissionCase] = {
     "small": MissionCase("missions/small_4x4.yaml", (), 5, "4x4 grid, 300 mm edges, A→P"),
     "latency": MissionCase("missions/lab_a_to_i.yaml", ("sim.camera.latency_ms=2000",), 5,
                            "lab A→I with 2 s of camera latency"),
+    "fast900": MissionCase("missions/lab_a_to_i.yaml", ("control.speed_mm_s=900",), 5,
+                           "lab A→I at 900 mm/s"),
 }
+
+_LAB = "missions/lab_a_to_i.yaml"
+#: The disturbed scenarios (issue #24's sweep classes): the lab's errors turned up one at a
+#: time, 4 seeds each (`--disturbed`). SUCCESS more than 50 mm off must never happen.
+DISTURBED: dict[str, MissionCase] = {
+    "high40": MissionCase(_LAB, ("sim.camera.height_error_mm=40",), 4, "camera 40 mm higher"),
+    "low40": MissionCase(_LAB, ("sim.camera.height_error_mm=-40",), 4, "camera 40 mm lower"),
+    "pitch8": MissionCase(_LAB, ("sim.camera.pitch_error_deg=8",), 4, "camera 8° further down"),
+    "pitch-8": MissionCase(_LAB, ("sim.camera.pitch_error_deg=-8",), 4, "camera 8° further up"),
+    "yaw8": MissionCase(_LAB, ("sim.camera.yaw_error_deg=8",), 4, "camera turned 8° left"),
+    "arrive230": MissionCase(_LAB, ("sim.camera.stamp=arrival",), 4,
+                             "frames stamped on arrival, 230 ms latency"),
+    "arrive1s": MissionCase(_LAB, ("sim.camera.stamp=arrival", "sim.camera.latency_ms=1000"),
+                            4, "frames stamped on arrival, 1 s latency"),
+    "slip400": MissionCase(_LAB, ("sim.body.traction_mm_s2=400",), 4,
+                           "wheels slip beyond 400 mm/s² (a dusty floor)"),
+    "dark035": MissionCase(_LAB, ("sim.camera.brightness=0.35",), 4, "0.35 of the light"),
+    "dark030": MissionCase(_LAB, ("sim.camera.brightness=0.3",), 4, "0.3 of the light"),
+    "noise80": MissionCase(_LAB, ("sim.camera.noise_std=80",), 4, "pixel noise std 80"),
+    "badday900": MissionCase("missions/lab_bad_day.yaml", ("control.speed_mm_s=900",), 4,
+                             "the bad day at 900 mm/s"),
+}
+
+
+#: Every row either table can run.
+ALL: dict[str, MissionCase] = {**MISSIONS, **DISTURBED}
+
+
+def trapezoid_s(distance: float, top: float, accel: float, decel: float) -> float:
+    """Least time over `distance` from rest to rest under a speed and acceleration limit."""
+    if distance <= 0:
+        return 0.0
+    ramp = top * top / 2.0 * (1.0 / accel + 1.0 / decel)
+    if distance >= ramp:
+        return distance / top + top / (2.0 * accel) + top / (2.0 * decel)
+    peak = math.sqrt(2.0 * distance / (1.0 / accel + 1.0 / decel))
+    return peak / accel + peak / decel
+
+
+def kinematic_bound_s(mission: Mission, route: list[str]) -> float:
+    """The least time the route takes under the mission's own limits: every straight run
+    from rest to rest at `control.speed_mm_s`, accelerating at `accel_mm_s2` and braking at
+    `decel_mm_s2`, every turn in place at `turn_speed_deg_s` and `turn_accel_deg_s2` (the
+    lab mission at the defaults: 9.03 s). Nothing for seeing or settling."""
+    cfg, grid = mission.control, mission.grid
+    heading, run, total = float(mission.start.heading), 0.0, 0.0
+    for a, b in zip(route, route[1:]):
+        (xa, ya), (xb, yb) = grid.position(a), grid.position(b)
+        h = math.degrees(math.atan2(yb - ya, xb - xa))
+        turn = abs((h - heading + 180.0) % 360.0 - 180.0)
+        if turn > 1.0:
+            total += trapezoid_s(run, cfg.speed_mm_s, cfg.accel_mm_s2, cfg.decel_mm_s2)
+            total += trapezoid_s(turn, cfg.turn_speed_deg_s, cfg.turn_accel_deg_s2,
+                                 cfg.turn_accel_deg_s2)
+            run = 0.0
+        heading = h
+        run += math.hypot(xb - xa, yb - ya)
+    return total + trapezoid_s(run, cfg.speed_mm_s, cfg.accel_mm_s2, cfg.decel_mm_s2)
 
 
 def mission_runs(case: MissionCase, seeds: int | None = None) -> list[dict]:
@@ -130,7 +190,9 @@ def mission_runs(case: MissionCase, seeds: int | None = None) -> list[dict]:
             "final_mm": j.get("final_error_mm", math.nan),
             "turn_s": max((leg.duration_s for leg in scorer.legs if leg.kind == "turn"),
                           default=math.nan),
-            "arrival": j.get("arrival")})
+            "arrival": j.get("arrival"),
+            "bound_s": kinematic_bound_s(mission, list(summary.route or []))
+            if summary.status == "SUCCESS" else math.nan})
     return out
 
 
@@ -150,25 +212,29 @@ def mission_row(runs: list[dict]) -> dict:
         else math.nan,
         "success_off_50mm": sum(1 for r in ok if r["final_mm"] > 50.0),
         "unconfirmed": sum(1 for r in ok if r["arrival"] == "odometry"),
+        "within_50mm": sum(1 for r in ok if r["final_mm"] <= 50.0),
+        "time_vs_bound": float(np.nanmean([r["time_s"] / r["bound_s"] for r in ok]))
+        if any(math.isfinite(r["bound_s"]) for r in ok) else math.nan,
         "wall_s": float(np.sum(col("wall_s"))),
     }
 
 
 def missions_table(names: list[str], seeds: int | None, baseline: dict) -> dict[str, dict]:
     """Run and print the missions table beside the baseline's figures."""
-    rows = {name: mission_row(mission_runs(MISSIONS[name], seeds)) for name in names}
+    rows = {name: mission_row(mission_runs(ALL[name], seeds)) for name in names}
     print("tracking bench, missions: the mission tree on the simulator (default lab day unless "
           "the mission says otherwise); beside: the code before the motion work "
           f"({baseline.get('code', 'no baseline recorded')})")
     for name in names:
-        print(f"  {name}: {MISSIONS[name].about} ({MISSIONS[name].seeds} seeds)")
+        print(f"  {name}: {ALL[name].about} ({ALL[name].seeds} seeds)")
 
     def f(v: float | None, spec: str) -> str:
         return format(v, spec) if v is not None and math.isfinite(v) else " " * len(
             format(0.0, spec))
 
     head = (f"{'mission':8} {'ok':>5} {'time s':>6} {'max':>6} {'rms mm':>6} {'max mm':>6} "
-            f"{'final':>6} {'worst':>6} {'turn s':>6} {'>50mm':>5} | {'before':>6} "
+            f"{'final':>6} {'worst':>6} {'turn s':>6} {'<50mm':>5} {'>50mm':>5} {'bound×':>6} | "
+            f"{'before':>6} "
             f"{'ok':>5} {'final':>6} {'worst':>6} {'time ×':>6}")
     print(head)
     print("-" * len(head))
@@ -181,7 +247,8 @@ def missions_table(names: list[str], seeds: int | None, baseline: dict) -> dict[
         print(f"{name:8} {r['ok']:>2}/{r['runs']:<2} {f(r['time_s_mean'], '6.2f')} "
               f"{f(r['time_s_max'], '6.2f')} {f(r['rms_mm'], '6.2f')} {f(r['max_mm'], '6.1f')} "
               f"{f(r['final_mm_mean'], '6.1f')} {f(r['final_mm_worst'], '6.1f')} "
-              f"{f(r['turn_s_max'], '6.2f')} {r['success_off_50mm']:>5} | {before}")
+              f"{f(r['turn_s_max'], '6.2f')} {r['within_50mm']:>5} {r['success_off_50mm']:>5} "
+              f"{f(r['time_vs_bound'], '6.2f')} | {before}")
     return rows
 
 
@@ -334,8 +401,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="speeds: fewer speeds, one seed")
     ap.add_argument("--seeds", type=int, default=None,
                     help="seeds per row (default: the mission's, 3 for the speeds)")
-    ap.add_argument("--mission", action="append", choices=list(MISSIONS),
-                    help="run only these missions (default: all)")
+    ap.add_argument("--mission", action="append", choices=list(ALL),
+                    help="run only these missions (default: all of the missions table)")
+    ap.add_argument("--disturbed", action="store_true",
+                    help="the disturbed scenarios (issue #24's sweep classes) instead")
     ap.add_argument("--scenario", action="append", choices=list(SCENARIOS),
                     help="speeds: run only these scenarios (default: all)")
     ap.add_argument("--speed", type=float, action="append",
@@ -349,7 +418,7 @@ def main(argv: list[str] | None = None) -> int:
         base_path = Path(args.baseline)
         baseline = json.loads(base_path.read_text()) if base_path.is_file() else {}
         t0 = time.perf_counter()
-        names = args.mission or list(MISSIONS)
+        names = args.mission or list(DISTURBED if args.disturbed else MISSIONS)
         if args.json:
             import contextlib
             import io

@@ -53,6 +53,7 @@ from gridbt.control.collision import FORWARD_ANGLES_DEG, FORWARD_SENSORS
 from gridbt.hw.interfaces import Pose, SensorFrame
 from gridbt.mission.legs import RoutePlanner
 from gridbt.perception.observation import VisionConfig
+from gridbt.planning.searches import failure_name
 from gridbt.world.grid import Grid
 
 #: an obstacle nearer than this to the robot's path (beyond its body) is in the way, mm
@@ -362,7 +363,8 @@ class Replan(_ObstacleLeaf):
         result, motions = self.planner(nav.node, nav.heading, blocked_set)
         if not result.ok:
             return self._no_route(result.reason or "no route",
-                                  f"{result.reason} (blocked: {blocked})", blocked)
+                                  f"{result.reason} (blocked: {blocked})", blocked,
+                                  failure_name(result))
         nav.done.clear()
         self.bb.set(PLAN, result)
         self.bb.set(MOTIONS, motions)
@@ -374,9 +376,10 @@ class Replan(_ObstacleLeaf):
         self.feedback_message = " ".join(result.route)
         return Status.RUNNING
 
-    def _no_route(self, why: str, detail: str, blocked: str) -> Status:
+    def _no_route(self, why: str, detail: str, blocked: str, name: str = "no route"
+                  ) -> Status:
         self.context.stop()
-        self.bb.get(OUTCOME).set("no route", detail)
+        self.bb.get(OUTCOME).set(name, detail)
         self.context.event("no route", reason=why, blocked=blocked)
         self.feedback_message = "no route"
         return Status.FAILURE

@@ -19,6 +19,7 @@ from gridbt.bt.context import (
     RobotBehaviour,
 )
 from gridbt.mission.legs import RoutePlanner
+from gridbt.planning.searches import failure_name
 from gridbt.world.motions import Motion
 
 #: install(motions, route) puts a fresh route subtree into the running tree.
@@ -54,9 +55,10 @@ class PlanRoute(RobotBehaviour):
             progress.replans_then = int(self.bb.get(REPLANS))
         result, motions = self.planner(nav.node, nav.heading, self.bb.get(BLOCKED))
         if not result.ok:
-            self.bb.get(OUTCOME).set("no route", result.reason)
+            name = failure_name(result)
+            self.bb.get(OUTCOME).set(name, result.reason)
             self.context.event("no route", reason=result.reason)
-            self.feedback_message = result.reason or "no route"
+            self.feedback_message = result.reason or name
             return Status.FAILURE
         self.bb.set(PLAN, result)
         self.bb.set(MOTIONS, motions)

@@ -16,7 +16,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     and ties; a route over a diagonal edge is printed with why it cannot be driven."""
     from gridbt.mission.legs import plan_legs
     from gridbt.mission.loading import heading_name, load_mission
-    from gridbt.planning.searches import planner_named
+    from gridbt.planning.searches import failure_name, planner_named
 
     if args.planner is not None:
         planner_named(args.planner, "--planner")
@@ -77,7 +77,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             head = f"leg {n} {leg.node} → {stop.node}" + (f" ({', '.join(extras)})"
                                                            if extras else "")
             if not leg.result.ok:
-                print(f"{head}: no route")
+                print(f"{head}: {failure_name(leg.result)}")
                 continue
             kinds = " ".join(m.kind for m in leg.motions) or "(none)"
             print(f"{head}: route {' '.join(leg.result.route) or '(already there)'}  cost "
@@ -89,7 +89,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if why:
             print(f"the route cannot be driven: {why}")
     if failed is not None and not args.json:
-        print(f"gridbt: error: {mission.source}: no route: {failed.reason}", file=sys.stderr)
+        why = failed.reason if failure_name(failed) != "no route" else \
+            f"no route: {failed.reason}"
+        print(f"gridbt: error: {mission.source}: {why}", file=sys.stderr)
     return EXIT_OK if ok else EXIT_FAILED
 
 

@@ -585,6 +585,13 @@ def _finish(
 
 
 # ----- greedy ---------------------------------------------------------------------------
+def failure_name(result: PlanResult) -> str:
+    """The mission's reason for a failed plan: `dead end at NODE` when greedy walked into
+    one (there may well be a route: greedy does not look back), else `no route`."""
+    why = result.reason or ""
+    return why.split(":", 1)[0] if why.startswith("dead end at ") else "no route"
+
+
 def greedy(grid: Grid, start: str, goal: str, *, start_heading: float | None = None,
            **_: Any) -> PlanResult:
     """From each node take the cheapest unblocked edge to an unvisited node; a dead end fails.
