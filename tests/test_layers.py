@@ -27,6 +27,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid",
          "gridbt.world.gridfile",
          "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
+         "gridbt.hw.shaping",
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
          "gridbt.telemetry.dot", "gridbt.config.yamlfile")),
     (1, ("gridbt.control.line_follower", "gridbt.control.progress", "gridbt.control.turns",

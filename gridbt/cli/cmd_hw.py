@@ -194,7 +194,8 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     latency = None if args.latency_ms is None else args.latency_ms / 1000.0
     with EmulatedRobot(make_simulator(mission), base=args.base, user=args.user, password=password,
                        auth=args.auth, latency_s=latency, ir_units=args.ir_units,
-                       board_stop_ms=args.board_stop_ms) as robot:
+                       board_stop_ms=args.board_stop_ms,
+                       speed_setting=args.speed_setting) as robot:
         if robot.rest is not None:
             for slow in args.slow or []:
                 robot.rest.slow.update(slow)
@@ -285,6 +286,9 @@ def add_hw(sub: Any) -> None:
                    help="what the rest emulator's distance sensors report (volts)")
     e.add_argument("--slow", action="append", type=_slow_arg, metavar="PATH=MS",
                    help="rest: answer PATH (e.g. /data/bumper) MS ms late (repeatable)")
+    e.add_argument("--speed-setting", choices=("normal", "medium", "slow", "snake"),
+                   default="normal", help="rest: the robot's speed setting, which scales every "
+                   "command (controld3: 1, 0.75, 0.5, 0.25; normal)")
     e.add_argument("--board-stop-ms", type=number_arg(1, 10000, "ms"), metavar="MS",
                    help="ea09: stop the motors after MS ms without a request (a board with a "
                    "silence stop; the published firmware has none, the default)")

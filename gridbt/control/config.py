@@ -6,9 +6,10 @@ planner, the reference generator) does not import the controllers.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from gridbt.config.schema import doc
+from gridbt.hw.interfaces import MotionLimits
 
 
 @dataclass(frozen=True)
@@ -133,3 +134,18 @@ class ControlConfig:
                                  2.0, gt=0)
     odometry_fixes: int = doc("rotations to correct what odometry says was turned (beyond "
                               "turn_tolerance_deg)", 1, ge=0, le=10)
+
+
+def within(cfg: ControlConfig, limits: MotionLimits | None) -> ControlConfig:
+    """The control config kept within what the robot itself allows (its daemon's ramp and
+    clamp): a stop profile never asks for more deceleration than the robot's ramp gives,
+    and turns never ask for more than its clamp. Unchanged without limits."""
+    if limits is None:
+        return cfg
+    return replace(
+        cfg, speed_mm_s=min(cfg.speed_mm_s, limits.speed_mm_s),
+        accel_mm_s2=min(cfg.accel_mm_s2, limits.accel_mm_s2),
+        decel_mm_s2=min(cfg.decel_mm_s2, limits.accel_mm_s2),
+        turn_accel_deg_s2=min(cfg.turn_accel_deg_s2, limits.alpha_deg_s2),
+        turn_speed_deg_s=min(cfg.turn_speed_deg_s, limits.omega_deg_s),
+        max_omega_deg_s=min(cfg.max_omega_deg_s, limits.omega_deg_s))

@@ -21,6 +21,8 @@ from urllib.parse import urlsplit
 
 from gridbt.config.schema import doc
 from gridbt.errors import ConfigError
+from gridbt.hw.interfaces import MotionLimits
+from gridbt.hw.shaping import ROBOTINO4_LIMITS
 
 _RESOLUTION = re.compile(r"^\s*(\d+)\s*x\s*(\d+)\s*$")
 _ENV_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -149,6 +151,10 @@ class RestConfig:
         "what /data/distancesensorarray returns (not documented: `hw check` shows the raw "
         "numbers); volts go through the IR sensor curve", "volts")
     sid: str = doc("client name sent as ?sid=", "gridbt")
+    shaping: Literal["robotino4", "none"] = doc(
+        "what the robot's daemon does to a command: robotino4 (controld3's defaults: ramp "
+        "0.4 m/s² and 180 deg/s², clamp 0.8 m/s and 180 deg/s; gridbt's motion stays "
+        "within them) or none", "robotino4")
 
     def __post_init__(self) -> None:
         check_http_url(self.url, "url")
@@ -162,6 +168,11 @@ class RestConfig:
     def link(self) -> str:
         """Where the robot is, for messages."""
         return self.url.rstrip("/")
+
+    @property
+    def limits(self) -> MotionLimits | None:
+        """The robot's own ramp and clamp, which gridbt's motion must stay within."""
+        return ROBOTINO4_LIMITS if self.shaping == "robotino4" else None
 
 
 BaseConfig = Ea09Config | Api1Config | RestConfig

@@ -102,3 +102,15 @@ class Camera(Protocol):
     def grab(self) -> Frame: ...
 
     def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """What the robot itself lets a command do: its own ramp and clamp (a Robotino 3/4's
+    `controld3`: 400 mm/s², 800 mm/s, 180 deg/s², 180 deg/s). gridbt's motion stays within
+    them, so a stop never asks for more deceleration than the robot will give."""
+
+    accel_mm_s2: float
+    speed_mm_s: float
+    alpha_deg_s2: float
+    omega_deg_s: float

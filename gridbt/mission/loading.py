@@ -16,9 +16,11 @@ from typing import Any
 from gridbt.bt.guard_config import GuardsConfig, ReplanConfig
 from gridbt.config import schema
 from gridbt.config.yamlfile import parse_value, read_yaml
-from gridbt.control.config import ControlConfig
+from gridbt.control.config import ControlConfig, within
 from gridbt.errors import ConfigError, InputError
-from gridbt.hw.hardware import HardwareConfig
+from gridbt.hw.hardware import HardwareConfig, RestConfig
+from gridbt.hw.interfaces import MotionLimits
+from gridbt.hw.shaping import ROBOTINO4_LIMITS
 from gridbt.hw.sim.settings import Obstacle, SimConfig
 from gridbt.mission.order import MAX_BEST_STOPS, Place, best_order, leg_costs
 from gridbt.mission.plugins import (
@@ -293,6 +295,8 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
         _check_calibration(calibration, written)
     sections: dict[str, Any] = {k: schema.load(cls, data.get(k), k)
                                 for k, cls in SECTIONS.items()}
+    sections["control"] = within(sections["control"], robot_limits(
+        robot, sections["sim"], sections["hardware"]))
     sections["obstacles"] = schema.convert(list[Obstacle], data.get("obstacles") or [],
                                            "obstacles")
     sections["behaviours"] = _with_grid_actions(resolve(sections["behaviours"], base, grid),
@@ -317,6 +321,14 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     return Mission(name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
                    stops=tuple(stops), order=order, ends_at_goal=ends_at_goal,
                    calibration=calibration, source=source, **sections)
+
+
+def robot_limits(robot: str, sim: SimConfig, hardware: HardwareConfig) -> MotionLimits | None:
+    """The ramp and clamp of the robot the mission drives (a Robotino 3/4's daemon, real on
+    REST or simulated with `sim.body.robot_shaping`), or None when it obeys as commanded."""
+    if robot == "sim":
+        return ROBOTINO4_LIMITS if sim.body.robot_shaping == "robotino4" else None
+    return hardware.base.limits if isinstance(hardware.base, RestConfig) else None
 
 
 def _parse_stops(data: Any, grid: Grid, base: Path) -> list[Stop]:

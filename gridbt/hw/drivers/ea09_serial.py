@@ -124,9 +124,9 @@ class EA09Base(BoardBase):
 def _start_keeper(port: str, baudrate: int, cycle_ms: float, hold_ms: float,
                   ready_timeout_s: float) -> subprocess.Popen[bytes]:
     """Start the link keeper on `port` and wait for its `ready` (or its reason)."""
-    import gridbt
-
-    root = os.path.dirname(os.path.dirname(os.path.abspath(gridbt.__file__)))
+    # the folder holding the gridbt package (gridbt/hw/drivers/ea09_serial.py: three up)
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__)))))
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
     proc = subprocess.Popen(

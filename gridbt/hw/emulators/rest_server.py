@@ -8,6 +8,8 @@ Written from the API's description: `POST|PUT /data/omnidrive` with `[vx, vy, om
 on), `/cam0` → `image/jpeg`, `/data/controllerinfo`, `/data/imageversion`,
 `/data/servicestatus/NAME`. `?sid=` is accepted and ignored.
 
+With a `speed_setting` the command goes through `controld3`'s shaping first (scaled by
+the setting, clamped, ramped at 50 Hz: gridbt/hw/shaping.py), as on the robot.
 The robot is `StandaloneRobot` (integrates the commanded velocity) unless a `RestRobot`
 is given (the simulator bridge). Faults: `latency_s`, `slow` (per path), `silent`
 (requests held unanswered), `fail_next(status)`, `garbage_next()` (malformed JSON, a
@@ -33,6 +35,7 @@ import numpy as np
 from gridbt.hw.emulators.httpbase import EmulatorHandler, HttpEmulator
 from gridbt.hw.emulators.ioboard import ir_volts
 from gridbt.hw.emulators.vapix_server import synthetic_floor
+from gridbt.hw.shaping import Controld3Shaper
 
 WATCHDOG_S = 0.2
 
@@ -95,10 +98,14 @@ class RestEmulator(HttpEmulator):
     _thread_name = "rest-emulator"
 
     def __init__(self, robot: RestRobot | None = None, *, ir_units: str = "volts",
-                 controller_version: str = "gridbt emulator 1.0") -> None:
+                 controller_version: str = "gridbt emulator 1.0",
+                 speed_setting: str | None = None) -> None:
         if ir_units not in ("volts", "metres"):
             raise ValueError("ir_units must be volts or metres")
         self.robot: RestRobot = robot or StandaloneRobot()
+        #: the robot-side shaping (`controld3`: speed setting, clamp, ramp); None: the
+        #: command goes to the robot as it came (a bare test robot)
+        self.shaper = Controld3Shaper(speed_setting) if speed_setting is not None else None
         self.ir_units = ir_units
         self.controller_version = controller_version
         self.latency_s: float | Callable[[], float] = 0.0
@@ -117,8 +124,26 @@ class RestEmulator(HttpEmulator):
         super().__init__()  # the socket opens last: nothing above may leave it open
 
     def _workers(self) -> list[tuple[Callable[[], None], str]]:
-        """The omnidrive watchdog beside the server."""
-        return [(self._watchdog, "rest-wd")]
+        """The omnidrive watchdog beside the server, and the shaping at 50 Hz."""
+        out = [(self._watchdog, "rest-wd")]
+        if self.shaper is not None:
+            out.append((self._shape, "rest-shaper"))
+        return out
+
+    def _shape(self) -> None:
+        """controld3's 50 Hz loop: the shaped velocity goes to the robot every step."""
+        assert self.shaper is not None
+        while not self._stopping.wait(1.0 / 50.0):
+            with self._lock:
+                v = self.shaper.advance_to(time.monotonic())
+            self.robot.command(*v)
+
+    def _to_robot(self, vx: float, vy: float, omega: float) -> None:
+        if self.shaper is None:
+            self.robot.command(vx, vy, omega)
+        else:
+            with self._lock:
+                self.shaper.command(vx, vy, omega)
 
     # -- faults --
     def fail_next(self, status: int = 500, count: int = 1) -> None:
@@ -147,7 +172,7 @@ class RestEmulator(HttpEmulator):
                     self._moving = False
                     self.watchdog_stops += 1
             if stale:
-                self.robot.command(0.0, 0.0, 0.0)
+                self._to_robot(0.0, 0.0, 0.0)
 
     def _drive(self, body: bytes) -> int:
         try:
@@ -163,7 +188,7 @@ class RestEmulator(HttpEmulator):
             self._last_drive = time.monotonic()
             self._moving = any(cmd)
             self.drives.append((self._last_drive, cmd))
-        self.robot.command(*cmd)
+        self._to_robot(*cmd)
         return 200
 
     def _data(self, path: str) -> Any:

@@ -33,8 +33,12 @@ SIZES = ("640x480", "480x360", "320x240", "240x180", "160x120")
 class SimBridge:
     """The simulator, advanced to the wall-clock time since start on every call."""
 
-    def __init__(self, sim: Simulator, *, hold: bool = False) -> None:
+    def __init__(self, sim: Simulator, *, hold: bool = False,
+                 odometry_start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         self.sim = sim
+        #: where a Robotino 4's odometry stood at the mission's start (m, m, rad): it counts
+        #: from where the robot was switched on, and wraps its heading to [-π, π)
+        self.odometry_start = odometry_start
         #: the robot keeps the last set-point however long no new one comes (a board on a
         #: direct serial link); else the simulator's own `body.watchdog_s` stops it
         self.hold = hold
@@ -81,9 +85,13 @@ class SimBridge:
         o, o0 = f.odometry, self._odom0
         c, s = math.cos(math.radians(-o0.phi_deg)), math.sin(math.radians(-o0.phi_deg))
         dx, dy = o.x - o0.x, o.y - o0.y
+        fx, fy = (c * dx - s * dy) / 1000.0, (s * dx + c * dy) / 1000.0  # from the start
+        x0, y0, r0 = self.odometry_start
+        c0, s0 = math.cos(r0), math.sin(r0)
+        rot = r0 + math.radians(o.phi_deg - o0.phi_deg)
         v = f.velocity
-        odo = [(c * dx - s * dy) / 1000.0, (s * dx + c * dy) / 1000.0,
-               math.radians(o.phi_deg - o0.phi_deg), v.vx / 1000.0, v.vy / 1000.0,
+        odo = [x0 + c0 * fx - s0 * fy, y0 + s0 * fx + c0 * fy,
+               (rot + math.pi) % (2 * math.pi) - math.pi, v.vx / 1000.0, v.vy / 1000.0,
                math.radians(v.omega)]
         return {"bumper": f.bumper, "distances_m": f.distances_m,
                 "ir_voltage": f.extra["ir_voltage"], "battery_v": f.battery_v,
@@ -111,16 +119,20 @@ class EmulatedRobot:
     """A base emulator (`ea09` on a pty, `api1` or `rest` on 127.0.0.1) and a camera
     emulator (VAPIX beside ea09/api1, the REST robot's own `/cam0` beside rest), coupled
     to a simulator. The VAPIX camera asks for credentials when a password is given. The
-    ea09 board keeps its last set-point on silence, as published, unless `board_stop_ms`."""
+    ea09 board keeps its last set-point on silence, as published, unless `board_stop_ms`;
+    the rest robot shapes its commands as `controld3` does, at `speed_setting`, and its
+    odometry starts at `odometry_start` (m, m, rad), as if switched on elsewhere."""
 
     def __init__(self, sim: Simulator, *, base: str = "ea09", user: str = "root",
                  password: str | None = None, auth: str = "digest",
                  latency_s: float | None = None, ir_units: str = "volts",
-                 board_stop_ms: float | None = None) -> None:
+                 board_stop_ms: float | None = None, speed_setting: str = "normal",
+                 odometry_start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         if base not in BASES:
             raise ValueError(f"base must be one of {', '.join(BASES)}, got {base!r}")
         self.kind = base
-        self.bridge = SimBridge(sim, hold=base == "ea09" and board_stop_ms is None)
+        self.bridge = SimBridge(sim, hold=base == "ea09" and board_stop_ms is None,
+                                odometry_start=odometry_start)
         self.board: Ea09Emulator | None = None
         self.api1: Api1Emulator | None = None
         self.rest: RestEmulator | None = None
@@ -132,7 +144,7 @@ class EmulatedRobot:
         elif base == "api1":
             self.api1 = Api1Emulator(BoardModel(on_wheels=b.on_wheels, sensors=b.sensors))
         else:
-            self.rest = RestEmulator(b, ir_units=ir_units)
+            self.rest = RestEmulator(b, ir_units=ir_units, speed_setting=speed_setting)
         if base != "rest":
             w, h = sim.camera_model.resolution
             try:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
@@ -18,8 +18,9 @@ from gridbt.hw.interfaces import Frame, Pose
 from gridbt.hw.sim.settings import SimCameraConfig
 from gridbt.perception.camera import CameraModel
 
-if TYPE_CHECKING:
-    from gridbt.hw.sim.simulator import Simulator
+#: the simulator the camera belongs to (`gridbt.hw.sim.simulator.Simulator`; not imported:
+#: it imports this module)
+Simulator = Any
 
 
 @functools.lru_cache(maxsize=16)

@@ -231,6 +231,14 @@ class BodyConfig:
     disturbance_length_mm: float = doc("distance over which the path disturbances change, mm",
                                        400.0, gt=0)
     substep_s: float = doc("physics step, s", 0.01, ge=0.0005, le=0.05)
+    robot_shaping: Literal["none", "robotino4"] = doc(
+        "what the robot does to a command before its motors: none (the old Robotino's I/O "
+        "board), or robotino4 (REC's controld3 on a Robotino 3/4: scaled by the speed "
+        "setting, clamped to 0.8 m/s and 180 deg/s, ramped at 0.4 m/s² and 180 deg/s²)",
+        "none")
+    speed_setting: Literal["normal", "medium", "slow", "snake"] = doc(
+        "with robot_shaping robotino4: the robot's speed setting (scales every command by "
+        "1, 0.75, 0.5, 0.25)", "normal")
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,7 @@ from gridbt.control.kinematics import (
 from gridbt.errors import BaseError, ConfigError
 from gridbt.hw.drivers.setpoints import checked_velocity
 from gridbt.hw.interfaces import Pose, SensorFrame, Velocity
+from gridbt.hw.shaping import Controld3Shaper
 from gridbt.hw.sim.camera import SimCamera, true_camera
 from gridbt.hw.sim.settings import (
     BatteryConfig,
@@ -246,6 +247,8 @@ class Simulator:
         self._body = np.zeros(3)       # the body's over the floor (differs while slipping)
         self._cmd = np.zeros(3)
         self._cmd_t = -math.inf
+        self._shaper = Controld3Shaper(cfg.body.speed_setting) \
+            if cfg.body.robot_shaping == "robotino4" else None
         self.odometry = Odometry(pose=nominal)
         self._odo_vel = Velocity()
         self._ticks = np.zeros(3)
@@ -321,6 +324,11 @@ class Simulator:
             target = np.zeros(3)
         else:
             target = self._cmd.copy()
+        if self._shaper is not None:   # the robot's own daemon between command and motors
+            self._shaper.command(target[0] / 1000.0, target[1] / 1000.0,
+                                 math.radians(target[2]))
+            vx, vy, w = self._shaper.advance_to(self._t + dt)
+            target = np.array([vx * 1000.0, vy * 1000.0, math.degrees(w)])
         sp = math.hypot(target[0], target[1])
         if sp > b.max_speed_mm_s:
             target[:2] *= b.max_speed_mm_s / sp
