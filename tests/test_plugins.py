@@ -202,7 +202,7 @@ def test_guards_go_where_their_priority_says(tmp_path, priority, after):
     names = [c.name for c in build_tree(load_mission(path)).guarded.children]
     i = names.index("Never guard")
     assert (names[i - 1] if i else None) == after
-    assert names[-1] == "Route" and len(names) == 7
+    assert names[-1] == "Route" and len(names) == 8
 
 
 def test_a_guard_that_trips_stops_the_mission_with_its_reason(tmp_path):

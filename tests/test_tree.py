@@ -26,13 +26,15 @@ def test_tree_shape_follows_the_design():
     guarded = root.children[1]
     assert isinstance(guarded, Selector) and not guarded.memory
     assert [c.name for c in guarded.children] == [
-        "Collision guard", "Battery guard", "Quit guard", "Pause", "Obstacle guard", "Route"]
-    for guard, (question, action) in zip(guarded.children[:5], [
+        "Start guard", "Collision guard", "Battery guard", "Quit guard", "Pause",
+        "Obstacle guard", "Route"]
+    for guard, (question, action) in zip(guarded.children[:6], [
+            ("Bumper pressed at the start?", "Safe stop (bumper pressed at the start)"),
             ("Collision?", "Safe stop (collision)"), ("Battery low?", "Safe stop (battery low)"),
             ("Quit requested?", "Safe stop (quit)"), ("Paused?", "Hold still"),
             ("Obstacle ahead?", "Avoid obstacle")]):
         assert [c.name for c in guard.children] == [question, action]
-    avoid = guarded.children[4].children[1]
+    avoid = guarded.children[5].children[1]
     assert isinstance(avoid, Sequence) and avoid.memory
     assert [c.name for c in avoid.children] == [
         "Latch obstacle", "Wait for the way to clear", "Block edge", "Back off to the node",

@@ -15,7 +15,13 @@ from gridbt.config.schema import doc
 class GuardsConfig:
     """Mission section `guards:`: thresholds of the guards and of line-loss recovery."""
 
-    battery_min_v: float = doc("battery low below this (Festo motor sleep 22.5 V)", 22.5, gt=0)
+    battery_type: Literal["lead", "nimh", "auto"] = doc(
+        "the battery's chemistry, which sets the limit when battery_min_v is not given: "
+        "lead (two 12 V lead batteries: motor sleep 22.5 V), nimh (REC's NiMH packs: full "
+        "21.6 V, sleep 21.0 V) or auto (the robot's own batteryType where it reports one, "
+        "else lead)", "lead")
+    battery_min_v: float | None = doc("battery low below this, V (default: the sleep "
+                                      "voltage of battery_type)", None, gt=0)
     battery_debounce_s: float = doc("battery low when the median of the last 2× this time is "
                                     "below battery_min_v (a clean drop trips after this "
                                     "long)", 2.0, ge=0, le=600)
@@ -54,3 +60,18 @@ class ReplanConfig:
                                   40.0, ge=0)
     back_heading_gain_per_s: float = doc("backing off: ω = −gain·heading change since the "
                                          "back-off began, 1/s", 2.0, ge=0)
+
+
+#: the motor sleep voltage of each chemistry (Festo's lead limit; REC's daemon for NiMH)
+SLEEP_V = {"lead": 22.5, "nimh": 21.0}
+
+
+def battery_limit_v(guards: GuardsConfig, reported: str | None = None) -> float:
+    """The battery-low limit: `battery_min_v` when given, else the sleep voltage of the
+    chemistry (`auto`: the robot's reported `batteryType` when it names NiMH, else lead)."""
+    if guards.battery_min_v is not None:
+        return guards.battery_min_v
+    kind = guards.battery_type
+    if kind == "auto":
+        kind = "nimh" if reported is not None and "nimh" in reported.lower() else "lead"
+    return SLEEP_V[kind]

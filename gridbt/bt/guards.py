@@ -10,6 +10,7 @@ from collections import deque
 from py_trees.common import Access, Status
 
 from gridbt.bt.context import NAV, SENSORS, RobotBehaviour
+from gridbt.bt.guard_config import SLEEP_V, GuardsConfig, battery_limit_v
 
 
 class Condition(RobotBehaviour):
@@ -44,22 +45,44 @@ class CollisionDetected(SensorCondition):
         return bool(self.bb.get(SENSORS).bumper)
 
 
+class BumperAtStart(SensorCondition):
+    """Bumper pressed at the start? — true only on the first tick, when the bumper is
+    already pressed: the mission is refused before anything moves."""
+
+    def __init__(self, name: str = "Bumper pressed at the start?") -> None:
+        super().__init__(name)
+        self._first_tick = True
+
+    def check(self) -> bool:
+        first, self._first_tick = self._first_tick, False
+        return first and bool(self.bb.get(SENSORS).bumper)
+
+
 class BatteryLow(SensorCondition):
-    """Battery low? — the median of the readings of the last 2·`debounce_s` seconds is below
-    the threshold (once `debounce_s` of readings are in).
+    """Battery low? — the very first reading is below the limit (a battery already low
+    when the mission starts is refused before anything moves), or the median of the
+    readings of the last 2·`debounce_s` seconds is (once `debounce_s` of readings are in).
 
     A filtered value, not a run of consecutive low readings: with the voltage just below
     the threshold and noise around it, most readings are low but a run never lasts, and
     the guard must still trip. A clean drop trips after `debounce_s` (the median turns
     once half the window is low), a few low readings never do.
+
+    The limit is `min_v`, or (None) the sleep voltage of `battery_type` (lead 22.5 V,
+    NiMH 21.0 V; auto: the robot's reported `battery_type`, else lead), fixed at the first
+    reading.
     """
 
-    def __init__(self, min_v: float, debounce_s: float, name: str = "Battery low?") -> None:
+    def __init__(self, min_v: float | None, debounce_s: float, name: str = "Battery low?",
+                 battery_type: str = "lead") -> None:
         super().__init__(name)
-        self.min_v = min_v
+        self.given_v = min_v
+        self.battery_type = battery_type
+        self.min_v = min_v if min_v is not None else SLEEP_V.get(battery_type, SLEEP_V["lead"])
         self.debounce_s = debounce_s
         self._readings: deque[tuple[float, float]] = deque()
         self._first: float | None = None
+        self._refused = False
 
     def filtered_v(self) -> float | None:
         """Take this tick's reading in; the median of the window, None until it is full."""
@@ -72,6 +95,10 @@ class BatteryLow(SensorCondition):
             self._readings.append((t, v))
         if self._first is None:
             self._first = t
+            self.min_v = battery_limit_v(
+                GuardsConfig(battery_type=self.battery_type,  # type: ignore[arg-type]
+                             battery_min_v=self.given_v), frame.extra.get("battery_type"))
+            self._refused = math.isfinite(v) and v < self.min_v
         while self._readings and self._readings[0][0] < t - 2.0 * self.debounce_s:
             self._readings.popleft()
         if not self._readings or t - self._first < self.debounce_s:
@@ -80,6 +107,9 @@ class BatteryLow(SensorCondition):
 
     def check(self) -> bool:
         v = self.filtered_v()
+        if self._refused:
+            self.feedback_message = f"below {self.min_v:g} V at the start"
+            return True
         return v is not None and v < self.min_v
 
 

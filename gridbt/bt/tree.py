@@ -3,6 +3,7 @@
 Mission (Sequence, memory)
 ├── Plan route
 ├── Guarded execution (Selector, no memory)
+│   ├── Start guard:     Bumper pressed at the start? → Safe stop (bumper pressed at the start)
 │   ├── Collision guard: Collision? → Safe stop (collision)
 │   ├── Battery guard:   Battery low? → Safe stop (battery low)
 │   ├── Quit guard:      Quit requested? → Safe stop (quit)
@@ -39,7 +40,14 @@ from py_trees.composites import Selector, Sequence
 
 from gridbt.bt.actions import HoldStill, SafeStop
 from gridbt.bt.context import RobotContext
-from gridbt.bt.guards import AtNode, BatteryLow, CollisionDetected, Paused, QuitRequested
+from gridbt.bt.guards import (
+    AtNode,
+    BatteryLow,
+    BumperAtStart,
+    CollisionDetected,
+    Paused,
+    QuitRequested,
+)
 from gridbt.bt.obstacles import BumperContact, ObstacleAhead, avoid_obstacle
 from gridbt.bt.route import PlanRoute
 from gridbt.bt.skills.at_node import NodeActions
@@ -286,9 +294,13 @@ class MissionTree:
             collision = Sequence("Collision guard", memory=False,
                                  children=[CollisionDetected(), SafeStop("collision")])
         builtin: list[tuple[str, py_trees.behaviour.Behaviour]] = [
+            # refused before anything moves: a bumper already pressed at the start
+            ("start", Sequence("Start guard", memory=False, children=[
+                BumperAtStart(), SafeStop("bumper pressed at the start")])),
             ("collision", collision),
             ("battery", Sequence("Battery guard", memory=False, children=[
-                BatteryLow(guards.battery_min_v, guards.battery_debounce_s),
+                BatteryLow(guards.battery_min_v, guards.battery_debounce_s,
+                           battery_type=guards.battery_type),
                 SafeStop("battery low")])),
             ("quit", Sequence("Quit guard", memory=False,
                               children=[QuitRequested(), SafeStop("quit")])),

@@ -24,6 +24,7 @@ from py_trees.common import Status
 from rich.live import Live
 from rich.text import Text
 
+from gridbt.bt.guard_config import battery_limit_v
 from gridbt.operator.keys import KeyReader
 from gridbt.world.grid import Grid
 
@@ -381,7 +382,7 @@ def _fields(ex: Executive) -> list[Text]:
     if prog["replanned"]:
         fields.append(Text("re-planned", style="bold yellow"))
     if s is not None:
-        low = s.battery_v < ex.mission.guards.battery_min_v
+        low = s.battery_v < battery_limit_v(ex.mission.guards, s.extra.get("battery_type"))
         fields.append(Text(f"battery {s.battery_v:.2f} V " + ("LOW" if low else "OK"),
                            style="bold red" if low else "green"))
     sp = ctx.setpoint

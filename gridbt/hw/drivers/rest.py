@@ -135,7 +135,7 @@ class RestBase(BackgroundLink):
         self._rot: float | None = None  # the heading unwrapped (the robot wraps it at ±π)
         self._rot_raw = 0.0
         self._wheel_ticks = [0.0, 0.0, 0.0]
-        self._battery: tuple[float, float, bool] | None = None
+        self._battery: tuple[float, float, bool, str | None] | None = None
         self._last_problem = "no answer yet"
         self.polls_ok = 0
         self.polls_failed = 0
@@ -292,7 +292,8 @@ class RestBase(BackgroundLink):
     def _read_odometry(self, session: requests.Session) -> list[float]:
         return finite_numbers(self._get_json(ODOMETRY, session), 6, ODOMETRY)
 
-    def _read_power(self, session: requests.Session) -> tuple[float, float, bool]:
+    def _read_power(self, session: requests.Session
+                    ) -> tuple[float, float, bool, str | None]:
         p = self._get_json(POWER, session)
         volts = p.get("voltage") if isinstance(p, dict) else None
         if not isinstance(volts, int | float) or isinstance(volts, bool) \
@@ -302,7 +303,9 @@ class RestBase(BackgroundLink):
         current = p.get("current")
         current = float(current) if isinstance(current, int | float) \
             and not isinstance(current, bool) and math.isfinite(current) else float("nan")
-        return float(volts), current, bool(p.get("batteryLow", False))
+        kind = p.get("batteryType")
+        return (float(volts), current, bool(p.get("batteryLow", False)),
+                kind[:40] if isinstance(kind, str) else None)
 
     def _take_odometry(self, odo: list[float], at: float) -> None:
         """A new odometry reading: refuse what no robot reports (an error naming the
@@ -356,7 +359,7 @@ class RestBase(BackgroundLink):
                 odo: list[float], fresh: float) -> None:
         assert self._battery is not None and self._rot is not None
         now = self.clock.now()
-        volts, current, low = self._battery
+        volts, current, low, kind = self._battery
         pose = self._pose(odo[0], odo[1], self._rot)
         vel = Velocity(odo[3] * 1000.0, odo[4] * 1000.0, math.degrees(odo[5]))
         # the REST API reports no wheels: the motor speeds the measured velocity means
@@ -367,7 +370,8 @@ class RestBase(BackgroundLink):
             self._frame = SensorFrame(
                 stamp=now, odometry=pose, velocity=vel, bumper=bumper,
                 distances_m=distances, battery_v=volts,
-                extra={"current_a": current, "battery_low": low, "distances_raw": tuple(raw),
+                extra={"current_a": current, "battery_low": low, "battery_type": kind,
+                       "distances_raw": tuple(raw),
                        "ir_units": self.ir_units, "motor_rpm": rpm,
                        "motor_ticks": tuple(self._wheel_ticks),
                        "frames_ok": self.polls_ok, "frames_bad": self.bad_frames,

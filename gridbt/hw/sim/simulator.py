@@ -262,6 +262,8 @@ class Simulator:
         self.collided = False
         self.digital_outputs = 0                              # bit n = output n on
         self.output_log: list[tuple[float, int, bool]] = []   # (t, output, on) as switched
+        # an obstacle already touching the robot presses the bumper from the first reading
+        self.bumper = self._contact(self._pose, 0.0) <= cfg.sensors.contact_mm
         self.clock.attach(self._advance)
         self.camera = SimCamera(self)
         self.base = SimBase(self)
