@@ -274,3 +274,24 @@ def test_the_keeper_zeroes_at_once_when_its_pipe_closes(emu: Ea09Emulator) -> No
     # the zero keeps the outputs and PID bytes; only +0 bit 0 and +2 change
     assert emu.raw_requests[-1][4:7] == b"\x00\x02\x00"
     assert emu.raw_requests[-1][11:14] == b"\xff\xff\xff"
+
+
+def test_an_encoder_jump_no_motor_can_turn_is_an_error_naming_the_board(
+        emu: Ea09Emulator) -> None:
+    """#29.1: positions (reply bytes 26-29 for slave 0, +12..+15) that jump by a million
+    ticks between two replies: no motor turns that fast (255·27 rpm is ~230 000 ticks/s)."""
+    base = EA09Base(emu.port, cycle_ms=20)
+    try:
+        base.set_velocity(100.0, 0.0, 0.0)
+        time.sleep(0.1)
+        with emu.model._lock:
+            emu.model._ticks[0] += 1_000_000
+        with pytest.raises(BaseError, match=f"I/O board on {emu.port}: encoder 0 jumped"):
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 2.0:
+                base.read()
+                base.set_velocity(100.0, 0.0, 0.0)
+                time.sleep(0.01)
+    finally:
+        base.close()
+    assert emu.requests[-1].is_zero

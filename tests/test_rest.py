@@ -173,3 +173,56 @@ def test_camera_not_found_is_not_retried(emu: RestEmulator) -> None:
     with pytest.raises(CameraError, match="answered /cam0 with HTTP 404"):
         RestCamera(emu.url + "/nothing", size=(160, 120))
     assert [p for _, p, _ in emu.log] == ["/nothing/cam0"]
+
+
+# ----- readings no robot can produce (#29.1) -----
+@pytest.mark.parametrize("pose,message", [
+    ((1e308, 0.0, 0.0), "impossible odometry"),        # finite, and overflows once scaled
+    ((3.0, 0.0, 0.0), "odometry jumped"),              # 3 m between two 50 ms readings
+])
+def test_odometry_no_robot_can_report_is_an_error_naming_the_link(
+        pose: tuple[float, float, float], message: str) -> None:
+    robot = StandaloneRobot()
+    with RestEmulator(robot) as emu:
+        base = RestBase(emu.url, cycle_ms=50)
+        try:
+            base.set_velocity(100.0, 0.0, 0.0)
+            time.sleep(0.1)
+            with robot._lock:
+                robot._pose[:] = pose
+            with pytest.raises(BaseError, match=f"robot at {emu.url}: {message}"):
+                t0 = time.monotonic()
+                while time.monotonic() - t0 < 2.0:
+                    f = base.read()
+                    assert math.isfinite(f.odometry.x)   # never handed out
+                    base.set_velocity(100.0, 0.0, 0.0)
+                    time.sleep(0.01)
+        finally:
+            base.close()
+        assert emu.drives[-1][1] == (0.0, 0.0, 0.0)   # zero on the wire last
+
+
+def test_a_heading_wrapping_at_pi_is_unwrapped() -> None:
+    """The robot wraps its odometry heading to [-π, π): a turn through π is one turn."""
+    robot = StandaloneRobot()
+    with RestEmulator(robot) as emu:
+        with robot._lock:
+            robot._pose[:] = (0.0, 0.0, math.pi - 0.05)
+        real = robot.sensors
+
+        def wrapped() -> dict:
+            s = real()
+            s["odometry"][2] = (s["odometry"][2] + math.pi) % (2 * math.pi) - math.pi
+            return s
+
+        robot.sensors = wrapped  # type: ignore[method-assign]
+        with RestBase(emu.url, start_pose=Pose(0.0, 0.0, 0.0)) as base:
+            t_end = time.monotonic() + 0.6
+            seen = []
+            while time.monotonic() < t_end:
+                base.set_velocity(0.0, 0.0, 30.0)    # 30 deg/s through +π
+                seen.append(base.read().odometry.phi_deg)
+                time.sleep(0.02)
+    steps = [b - a for a, b in zip(seen, seen[1:])]
+    assert max(abs(s) for s in steps) < 5.0
+    assert seen[-1] > 10.0   # turned on past π, no 360° jump back

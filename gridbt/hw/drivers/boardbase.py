@@ -17,10 +17,16 @@ from gridbt.control.kinematics import (
     robot_velocity,
     wheel_rpm,
 )
+from gridbt.errors import BaseError
 from gridbt.hw.drivers.ea09 import Reply, decode_reply, encode_request
 from gridbt.hw.drivers.liveness import BackgroundLink
 from gridbt.hw.drivers.setpoints import checked_rpm, checked_velocity
 from gridbt.hw.interfaces import Clock, Pose, SensorFrame, Velocity
+
+#: the fastest a request can ask a motor to turn (speed byte 255 × 27 rpm) and the slack
+#: allowed on top of it between two replies, encoder ticks
+MAX_RPM = 255 * 27.0
+MAX_TICK_SLACK = 200
 
 
 class BoardBase(BackgroundLink):
@@ -67,6 +73,7 @@ class BoardBase(BackgroundLink):
         self.last_reply: Reply | None = None
         self.last_reply_bytes: bytes | None = None
         self._frames_ok = 0
+        self._last_ticks: tuple[tuple[int, int, int], float] | None = None
 
     # -- for subclasses (and `link`, see BackgroundLink) --
     def _exchange(self, request: bytes, deadline: float) -> bytes | None:
@@ -146,9 +153,27 @@ class BoardBase(BackgroundLink):
         if frame is not None:
             self._accept(frame)
 
+    def _check_encoders(self, ticks: tuple[int, int, int], now: float) -> None:
+        """A jump no motor can turn between two replies is an error naming the link (a
+        wheel at the fastest speed the request can ask, 255·27 rpm, over the time since the
+        last reply, with MAX_TICK_SLACK to spare)."""
+        last = self._last_ticks
+        self._last_ticks = (ticks, now)
+        if last is None:
+            return
+        before, at = last
+        dt = max(now - at, self.cycle_s)
+        reach = MAX_RPM / 60.0 * self.geometry.ticks_per_rev * dt + MAX_TICK_SLACK
+        for i, (a, b) in enumerate(zip(before, ticks)):
+            if abs(b - a) > reach:
+                raise BaseError(f"{self.link}: encoder {i} jumped {b - a:+d} ticks in "
+                                f"{dt * 1000:.0f} ms (farther than a motor turns: at most "
+                                f"{reach:.0f})")
+
     def _accept(self, frame: bytes) -> None:
         reply = decode_reply(frame)
         now = self.clock.now()
+        self._check_encoders(reply.motor_ticks, now)
         vx, vy, w = robot_velocity(*reply.rpm, geom=self.geometry)
         with self._lock:
             pose = self._odom.update_ticks(reply.motor_ticks)
