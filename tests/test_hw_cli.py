@@ -336,3 +336,34 @@ def test_check_while_another_client_drives_names_passive_mode(
     assert (f"FAILED: robot at 127.0.0.1:{robot.port} serves this client in passive mode: "
             "another client is in control") in out.out
     assert robot.passive_clients == 1
+
+
+def test_check_saves_a_frame_only_when_asked(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                            capsys: pytest.CaptureFixture[str],
+                                            no_threads_left: None) -> None:
+    """#28.3: nothing is written into the current folder unless --save names a file."""
+    monkeypatch.chdir(tmp_path)
+    with RestEmulator() as robot:
+        assert cli.main(["hw", "check", REST, "--url", robot.url, "--frames", "1"]) == 0
+        assert list(tmp_path.iterdir()) == []
+        assert "saved" not in capsys.readouterr().out
+        assert cli.main(["hw", "check", REST, "--url", robot.url, "--frames", "1",
+                         "--save", "one.png"]) == 0
+    assert [p.name for p in tmp_path.iterdir()] == ["one.png"]
+    assert "saved      one.png" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("mission,extra,key", [
+    (SERIAL, [], "hardware.base.port"),
+    (REST, [], "hardware.base.url"),
+    (SERIAL, ["--port", "/dev/null", "--camera-url", "http://127.0.0.1:9",
+              "--set", "hardware.camera.resolution=320x240"], "hardware.camera.resolution"),
+])
+def test_check_errors_name_the_file(mission: str, extra: list[str], key: str,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """#28.4: `FILE: key: …` like every other command."""
+    assert cli.main(["hw", "check", mission, *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"gridbt: error: {mission}: {key}: "), err
+    assert cli.main(["hw", "check", mission, "--wheels", "--yes", *extra]) == 2
+    assert capsys.readouterr().err.strip().startswith(f"gridbt: error: {mission}: {key}: ")

@@ -8,7 +8,14 @@ import os
 import sys
 from typing import Any
 
-from gridbt.cli.common import EXIT_FAILED, EXIT_OK, Parser, emit_json, number_arg
+from gridbt.cli.common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    Parser,
+    about_mission,
+    emit_json,
+    number_arg,
+)
 from gridbt.errors import InputError
 
 # ----- gridbt hw ------------------------------------------------------------------------
@@ -50,13 +57,14 @@ def cmd_hw_check(args: argparse.Namespace) -> int:
     from gridbt.hw.factory import check_config
 
     mission = _hw_mission(args)
-    size, calib = _calibration(mission)
-    if args.wheels:
+    with about_mission(mission):   # a bad hardware section names the file, as elsewhere
+        size, calib = _calibration(mission)
         check_config(mission.hardware, size, calib)
-        return _hw_wheels(args, mission)
-    result = check_hardware(mission.hardware, start_pose=_start_pose(mission),
-                            camera_resolution=size, calibration_name=calib,
-                            frames=args.frames, save=args.save, raw=args.raw)
+        if args.wheels:
+            return _hw_wheels(args, mission)
+        result = check_hardware(mission.hardware, start_pose=_start_pose(mission),
+                                camera_resolution=size, calibration_name=calib,
+                                frames=args.frames, save=args.save, raw=args.raw)
     if args.json:
         emit_json(result.to_json())
         return EXIT_OK if result.ok else EXIT_FAILED
@@ -258,8 +266,8 @@ def add_hw(sub: Any) -> None:
                    help="environment variable with the camera password")
     c.add_argument("--frames", type=number_arg(1, 1000, integer=True), default=10,
                    help="frames to time, 1-1000 (10)")
-    c.add_argument("--save", metavar="FILE.png", default="hw_check.png",
-                   help="where to save one frame (hw_check.png)")
+    c.add_argument("--save", metavar="FILE.png", default=None,
+                   help="save one frame there (nothing is written without it)")
     c.add_argument("--raw", action="store_true",
                    help="print one reply with every decoded field beside its offset")
     c.add_argument("--wheels", action="store_true",
