@@ -16,15 +16,22 @@ def cmd_dot(args: argparse.Namespace) -> int:
     from gridbt.mission.legs import plan_legs
     from gridbt.mission.loading import load_mission
 
+    xml = bool(args.output) and args.output.lower().endswith(".xml")
     if args.output:
-        check_output("-o", args.output, DOT_SUFFIXES)
-        check_graphviz("-o", args.output)
+        check_output("-o", args.output, (*DOT_SUFFIXES, "xml"))
+        if not xml:
+            check_graphviz("-o", args.output)
     mission = load_mission(args.mission, args.set)
     with about_mission(mission):
         legs = plan_legs(mission, ties=False)
     root = build_tree(mission, leg_motions=[leg.motions for leg in legs]).root
     if not args.output:
         sys.stdout.write(tree_dot(root).to_string())
+        return EXIT_OK
+    if xml:
+        from gridbt.telemetry.groot.export import write_tree_xml
+
+        write_tree_xml(root, args.output)
         return EXIT_OK
     write_dot(root, args.output)
     return EXIT_OK
@@ -71,6 +78,7 @@ def write_dot(root: Any, out: str, statuses: bool = False) -> None:
 def add_dot(sub: Any) -> None:
     p = sub.add_parser("dot", help="render the mission tree as Graphviz dot")
     p.add_argument("mission")
-    p.add_argument("-o", "--output", metavar="FILE", help=".dot (default stdout), .svg or .png")
+    p.add_argument("-o", "--output", metavar="FILE", help=".dot (default stdout), .svg or .png; .xml: "
+                   "BehaviorTree.CPP v4 XML for Groot2")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     p.set_defaults(func=cmd_dot)

@@ -16,12 +16,15 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     from gridbt.telemetry.replay.run import load_trace
 
-    if not args.output and not args.mcap:
-        raise InputError("replay: nothing to write (give -o RUN.html, -o RUN.gif or --mcap "
-                         "RUN.mcap)")
-    for out in [*(args.output or []), *([args.mcap] if args.mcap else [])]:
+    if not args.output and not args.mcap and not args.btlog:
+        raise InputError("replay: nothing to write (give -o RUN.html, -o RUN.gif, --mcap "
+                         "RUN.mcap or --btlog RUN.btlog)")
+    extra = [p for p in (args.mcap, args.btlog) if p]
+    for out in [*(args.output or []), *extra]:
         suffix = Path(out).suffix.lower()
-        if out != args.mcap and suffix not in (".html", ".htm", ".gif"):
+        if out == args.btlog and suffix != ".btlog":
+            raise InputError(f"--btlog {out}: Groot2 opens only .btlog files")
+        if out not in extra and suffix not in (".html", ".htm", ".gif"):
             raise InputError(f"-o {out}: unknown format {suffix or '(none)'} "
                              "(use .html or .gif; --mcap for MCAP)")
         if not Path(out).resolve().parent.is_dir():
@@ -32,6 +35,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
         mission = load_mission(args.mission)
     run = load_trace(args.trace, mission)
+    if args.btlog:
+        from gridbt.telemetry.groot.recorder import replay_btlog
+
+        for path in replay_btlog(args.trace, args.btlog):
+            print(f"wrote {path}", file=sys.stderr)
     for out in args.output or []:
         if Path(out).suffix.lower() == ".gif":
             from gridbt.telemetry.replay.gif import write_gif
@@ -57,6 +65,8 @@ def add_replay(sub: Any) -> None:
     p.add_argument("-o", "--output", action="append", metavar="RUN.html|RUN.gif",
                    help="write a self-contained page (.html) or an animation (.gif)")
     p.add_argument("--mcap", metavar="RUN.mcap", help="write the trace as MCAP for Foxglove")
+    p.add_argument("--btlog", metavar="RUN.btlog",
+                   help="write the trace as Groot2's log (BT.CPP FileLogger2)")
     p.add_argument("--mission", metavar="MISSION",
                    help="the mission, for the map of a trace from an older gridbt")
     p.set_defaults(func=cmd_replay)

@@ -23,7 +23,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     # every output and input is checked before anything is opened or moves
     for flag, path, suffixes in (("--trace", args.trace, ("jsonl", "json", "txt")),
                                  ("--plot", args.plot, PLOT_SUFFIXES),
-                                 ("--dot", args.dot, DOT_SUFFIXES)):
+                                 ("--dot", args.dot, DOT_SUFFIXES),
+                                 ("--btlog", args.btlog, ("btlog",))):
         if path:
             check_output(flag, path, suffixes, devices=flag == "--trace")
     if args.dot:
@@ -40,8 +41,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     recorder = None
     keys = KeyReader(operator)
     live = None
+    btlog = groot = None
     try:
         control.open()
+        if args.btlog:
+            from gridbt.telemetry.groot.recorder import BtlogRecorder
+
+            btlog = BtlogRecorder(args.btlog)
+            options.observers.append(btlog)
+        if args.groot:
+            from gridbt.telemetry.groot.server import open_groot  # noqa: F401
+
+            groot = open_groot(args.groot)
+            options.observers.append(groot)
+            options.notes.append(f"Groot2: connect to {groot.address}")
         if args.mcap or args.foxglove:
             from gridbt.telemetry.recording import open_recorder
 
@@ -74,6 +87,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         control.close()
         if recorder is not None:
             recorder.close()
+        if groot is not None:
+            groot.close()
+        if btlog is not None:
+            for path in btlog.close():
+                print(f"wrote {path}", file=sys.stderr)
     if args.dot:
         write_dot(ex.tree.root, args.dot, statuses=True)
     if args.json:
@@ -107,6 +125,10 @@ def add_run(sub: Any) -> None:
     p.add_argument("--mcap", metavar="FILE.mcap", help="record the run for Foxglove (MCAP)")
     p.add_argument("--foxglove", metavar="[HOST:]PORT",
                    help="serve the run live to Foxglove (WebSocket; host 127.0.0.1 by default)")
+    p.add_argument("--btlog", metavar="FILE.btlog", help="write Groot2's log (BT.CPP FileLogger2)")
+    p.add_argument("--groot", metavar="[HOST:]PORT",
+                   help="serve the run live to Groot2 (ZMQ, port 1667 by default in Groot2; "
+                        "host 127.0.0.1 unless named; needs gridbt[groot])")
     p.add_argument("--control", metavar="PATH",
                    help="listen for gridbt ctl on this Unix socket (default: one in a private "
                         "temporary folder, printed at start)")

@@ -8,7 +8,8 @@ older ones (a reader that ignores them still sees one record per tick):
   ``{"id", "name", "kind", "parent", "index"}``; ``id`` is a small integer stable for
   the run, ``kind`` the behaviour's class (``Sequence``, ``FollowLine``, …), ``parent``
   the parent's id (``null`` for the root) and ``index`` the node's place among its
-  parent's children.
+  parent's children; ``bt`` is what BehaviorTree.CPP would call it (``{"tag", "kind",
+  "ports"}``, gridbt.telemetry.groot.model), so a replay can write Groot2's files.
 - ``tree_added`` / ``tree_removed``: nodes new since the last record (the Route subtree a
   re-plan installs) and the ids of nodes gone from the tree.
 - ``changes``: ``{"id": "STATUS"}`` for every node whose status differs from the last
@@ -27,6 +28,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import py_trees
+
+from gridbt.telemetry.groot.model import describe
 
 #: The statuses a node can have, as the trace spells them.
 STATUSES = ("INVALID", "RUNNING", "SUCCESS", "FAILURE")
@@ -68,7 +71,7 @@ class TreeTrace:
                 nid = self._ids[node.id] = len(self._ids)
                 added.append({"id": nid, "name": node.name, "kind": type(node).__name__,
                               "parent": None if parent is None else self._ids[parent.id],
-                              "index": index})
+                              "index": index, "bt": describe(node)})
             seen.add(nid)
             status = node.status.name
             if self._status.get(nid, "INVALID") != status:
@@ -109,6 +112,8 @@ class TreeState:
         self.nodes: dict[int, TreeNode] = {}
         self.children: dict[int | None, list[int]] = {None: []}
         self.status: dict[int, str] = {}
+        #: per node, its BehaviorTree.CPP description (``bt``) when the trace has one
+        self.bt: dict[int, dict[str, Any]] = {}
         self.version = 0  # bumps whenever the structure changes
         self._order: tuple[int, list[tuple[TreeNode, int]]] = (-1, [])
 
@@ -121,6 +126,8 @@ class TreeState:
             self._add(TreeNode(int(raw["id"]), str(raw["name"]), str(raw.get("kind", "")),
                                None if raw.get("parent") is None else int(raw["parent"]),
                                int(raw.get("index", 0))))
+            if isinstance(raw.get("bt"), dict):
+                self.bt[int(raw["id"])] = raw["bt"]
             changed = True
         for key, status in (rec.get("changes") or {}).items():
             nid = int(key)
@@ -151,6 +158,7 @@ class TreeState:
     def _drop(self, nid: int) -> None:
         self.nodes.pop(nid, None)
         self.status.pop(nid, None)
+        self.bt.pop(nid, None)
         for child in self.children.pop(nid, []):
             self._drop(child)
 
