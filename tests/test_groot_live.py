@@ -31,10 +31,10 @@ zmq = pytest.importorskip("zmq")
 msgpack = pytest.importorskip("msgpack")
 
 from gridbt.app.runner import RunOptions, run_mission  # noqa: E402
+from gridbt.errors import InputError  # noqa: E402
 from gridbt.mission.loading import load_mission  # noqa: E402
 from gridbt.telemetry.groot.model import STATUS_CODE  # noqa: E402
 from gridbt.telemetry.groot.server import GrootServer, open_groot  # noqa: E402
-from gridbt.errors import InputError  # noqa: E402
 
 LAB = str(Path(__file__).resolve().parent.parent / "missions" / "lab_a_to_i.yaml")
 

@@ -78,7 +78,8 @@ def write_dot(root: Any, out: str, statuses: bool = False) -> None:
 def add_dot(sub: Any) -> None:
     p = sub.add_parser("dot", help="render the mission tree as Graphviz dot")
     p.add_argument("mission")
-    p.add_argument("-o", "--output", metavar="FILE", help=".dot (default stdout), .svg or .png; .xml: "
-                   "BehaviorTree.CPP v4 XML for Groot2")
+    p.add_argument("-o", "--output", metavar="FILE",
+                   help=".dot (default stdout), .svg or .png; .xml: BehaviorTree.CPP v4 XML "
+                        "for Groot2")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     p.set_defaults(func=cmd_dot)

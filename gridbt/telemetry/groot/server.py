@@ -30,7 +30,7 @@ from the last snapshot and never touches the tree.
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import struct
 import threading
 import time
@@ -46,8 +46,10 @@ from gridbt.telemetry.groot.xml import tree_xml
 
 PROTOCOL = 2
 REQUEST_HEADER = 6
-#: seconds a BLACKBOARD request keeps the blackboard being copied each tick
+#: seconds a BLACKBOARD request keeps the blackboard being copied
 BB_INTEREST_S = 5.0
+#: at most one blackboard copy per this many seconds (Groot2 asks a few times a second)
+BB_EVERY_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -80,6 +82,7 @@ class Snapshotter:
         self._last: list[int] = []
         self._tree_id = b""
         self._xml = ""
+        self._bb_at = 0.0
         self._lock = threading.Lock()           # guards `recording` only
 
     def __call__(self, ex: Any) -> None:
@@ -98,7 +101,10 @@ class Snapshotter:
             self._record(codes)
         self._last = codes
         status = b"".join(u + bytes((c,)) for u, c in zip(self._uid_bytes, codes))
-        bb = blackboard_json(self._tree_id_name) if time.monotonic() < self.bb_until else None
+        bb = self.snapshot.blackboard if self.snapshot is not None else None
+        now = time.monotonic()
+        if now < self.bb_until and now >= self._bb_at + BB_EVERY_S:
+            bb, self._bb_at = blackboard_json(), now
         self.snapshot = Snapshot(self._tree_id, self._xml, status, bb, len(self._nodes))
 
     _tree_id_name = "MainTree"
@@ -124,25 +130,31 @@ class Snapshotter:
             del out[:-1000]                     # BT.CPP keeps the last 1000
 
 
-def blackboard_json(tree_id: str) -> dict[str, Any]:
+def blackboard_json() -> dict[str, Any]:
     """The py_trees blackboard as BT.CPP's `ExportBlackboardToJSON` would give it: key ->
-    a JSON value (dataclasses as objects, anything else JSON cannot hold as text)."""
-    out: dict[str, Any] = {}
-    for key, value in list(py_trees.blackboard.Blackboard.storage.items()):
-        out[key.lstrip("/")] = json.loads(json.dumps(_plain(value), default=str))
-    return out
+    a JSON value (dataclasses as objects, arrays such as the camera image by their shape,
+    anything else JSON cannot hold as its text)."""
+    return {key.lstrip("/"): _plain(value)
+            for key, value in list(py_trees.blackboard.Blackboard.storage.items())}
 
 
-def _plain(value: Any) -> Any:
-    import dataclasses
-
+def _plain(value: Any, depth: int = 0) -> Any:
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if depth > 4:
+        return str(value)
+    if hasattr(value, "shape") and hasattr(value, "dtype"):          # numpy, no copy
+        return f"<array {'x'.join(str(n) for n in value.shape)} {value.dtype}>"
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {f.name: _plain(getattr(value, f.name), depth + 1)
+                for f in dataclasses.fields(value)}
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): _plain(v, depth + 1) for k, v in value.items()}
     if isinstance(value, (list, tuple, set, frozenset)):
-        return [_plain(v) for v in value]
-    return value
+        return [_plain(v, depth + 1) for v in value]
+    if hasattr(value, "name") and hasattr(value, "value"):            # an Enum
+        return str(value.name)
+    return str(value)
 
 
 class GrootServer(Snapshotter):
