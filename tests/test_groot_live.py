@@ -249,3 +249,28 @@ def test_btcpp_groot2_publisher_replies_have_the_same_shape(tmp_path: Path) -> N
         assert shape(kind, theirs[kind])[:2] == ours[kind][:2], kind
         assert shape(kind, theirs[kind])[3:] == ours[kind][3:], kind
     assert theirs["S"][1] and len(theirs["S"][1]) == 3 * len(uid_names(theirs["T"][1]))
+
+
+def test_btview_shows_the_running_tree() -> None:
+    """btview (PyPI), a third-party Groot2-protocol monitor, draws the running mission."""
+    btview = shutil.which("btview") or str(Path(sys.executable).with_name("btview"))
+    if not Path(btview).exists():
+        pytest.skip("btview is not installed")
+    server = open_groot("127.0.0.1:0")
+    shown: dict[str, str] = {}
+    try:
+        def check(ex: object) -> None:
+            done = subprocess.run([btview, "snapshot", "--host", "127.0.0.1", "-p",
+                                   str(server.port), "--uid", "--ascii", "--no-legend"],
+                                  capture_output=True, text=True, timeout=60,
+                                  env={**os.environ, "COLUMNS": "160", "NO_COLOR": "1"})
+            shown["out"], shown["err"] = done.stdout, done.stderr
+
+        assert run_paused_at(40, server, check) == "SUCCESS"
+    finally:
+        server.close()
+    out = shown["out"]
+    lines = out.splitlines()
+    assert any("Mission [Sequence] #1" in ln and "RUNNING" in ln for ln in lines), shown
+    assert any("Guarded execution [ReactiveFallback] #3" in ln for ln in lines), out
+    assert any("[FollowLine]" in ln and "RUNNING" in ln for ln in lines), out
