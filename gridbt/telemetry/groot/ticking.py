@@ -82,8 +82,13 @@ class BtTicker:
         return status
 
     def halt(self) -> None:
-        """`tree.haltTree()`: the root halted (every running node reset to IDLE)."""
+        """`Tree::haltTree()`: the root halted, then (BT.CPP's "just in case") every node
+        halted in pre-order, which resets to IDLE even the finished children a memory
+        sequence kept; then the root reset."""
         self._halt(self.tree.root)
+        for node in self.tree.nodes:
+            self._halt(node)
+        self._reset(self.tree.root)
 
     def _execute(self, node: BtNode) -> int:
         """TreeNode::executeTick: tick, then set the status (a SKIPPED one stays)."""
