@@ -140,25 +140,32 @@ def lab_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return trace, log
 
 
-def btcpp_transitions(trace: Path, tmp_path: Path) -> list[tuple[int, int]]:
+def btcpp_transitions(trace: Path, tmp_path: Path) -> list[list[tuple[int, int]]]:
     """BT.CPP's own FileLogger2 on a BT.CPP tree built from the exported XML of the run's
     tree, ticked once per trace record, each leaf returning the status gridbt recorded
     for it after that tick (INVALID: RUNNING); a record with the root INVALID is
-    `haltTree()`, a record that repeats a finished tree is no tick."""
+    `haltTree()`, a record that repeats a finished tree is no tick. When the tree changes
+    shape (a re-plan, the next stop's leg), that tree is halted and a new one is built:
+    one list of (uid, status) per tree."""
     state = TreeState()
     records = [json.loads(line) for line in trace.read_text().splitlines()]
-    state.apply(records[0])
-    tree_view = from_state(state)
-    assert tree_view is not None
-    xml = tree_xml(tree_view)
     returns: dict[int, int] = {}
-    tree = factory_for(xml, returns).create_tree_from_text(without_ports(xml))  # type: ignore[attr-defined]
-    path = tmp_path / "btcpp.btlog"
-    logger = bt.FileLogger(tree, str(path))
+    paths: list[Path] = []
+    tree = logger = tree_view = None
     done = False
-    for i, rec in enumerate(records):
-        if i:
-            assert not state.apply(rec), "the lab run re-plans: one tree expected"
+    for rec in records:
+        if state.apply(rec):
+            if tree is not None:
+                tree.halt_tree()
+                del logger
+            tree_view = from_state(state)
+            assert tree_view is not None
+            xml = tree_xml(tree_view)
+            tree = factory_for(xml, returns).create_tree_from_text(without_ports(xml))  # type: ignore[attr-defined]
+            paths.append(tmp_path / f"btcpp{len(paths)}.btlog")
+            logger = bt.FileLogger(tree, str(paths[-1]))
+            done = False
+        assert tree is not None and tree_view is not None
         root = state.status[tree_view.root.key]
         if root == "INVALID":
             tree.halt_tree()
@@ -168,20 +175,20 @@ def btcpp_transitions(trace: Path, tmp_path: Path) -> list[tuple[int, int]]:
             continue
         returns.clear()
         for node in tree_view.nodes:
-            if not node.children:
+            if node.kind in ("Action", "Condition"):
                 st = state.status[node.key]
                 returns[node.uid] = CODES["RUNNING"] if st == "INVALID" else CODES[st]
         tree.tick_once()
         done = root in ("SUCCESS", "FAILURE")
-    del logger
-    return [(t.uid, t.status) for t in btlog.read(str(path)).transitions]
+    del logger, tree
+    return [[(t.uid, t.status) for t in btlog.read(str(p)).transitions] for p in paths]
 
 
 def test_btlog_has_btcpp_fileloggers_transitions(lab_run: tuple[Path, Path],
                                                  tmp_path: Path) -> None:
     trace, log = lab_run
     ours = btlog.read(str(log))
-    theirs = btcpp_transitions(trace, tmp_path)
+    (theirs,) = btcpp_transitions(trace, tmp_path)        # the lab run keeps one tree
     assert len(theirs) > 1000
     assert [(t.uid, t.status) for t in ours.transitions] == theirs
     # the IDLE resets are there: every guard's condition goes FAILURE -> IDLE each tick
@@ -214,3 +221,21 @@ def test_replay_of_the_trace_feeds_the_same_recorder(lab_run: tuple[Path, Path],
         rec.feed(json.loads(line))
     assert rec.close() == [str(tmp_path / "by_hand.btlog")]
     assert (tmp_path / "by_hand.btlog").read_bytes() == log.read_bytes()
+
+
+@pytest.mark.parametrize("name", ["lab_three_stops", "lab_obstacle_dg"])
+def test_btlog_files_of_a_changing_tree_match_btcpp(name: str, tmp_path: Path) -> None:
+    """A mission with stops (each leg planned when it starts) and one that re-plans around
+    an obstacle: one .btlog per tree, each with BT.CPP's transitions for it."""
+    from gridbt.cli.main import main
+
+    path = str(Path(MISSIONS[0]).parent / f"{name}.yaml")
+    trace, log = tmp_path / "run.jsonl", tmp_path / "run.btlog"
+    main(["run", path, "--trace", str(trace), "--btlog", str(log), "--no-display"])
+    theirs = btcpp_transitions(trace, tmp_path)
+    assert len(theirs) >= 2
+    ours = [btlog.read(str(tmp_path / ("run.btlog" if i == 0 else f"run-{i + 1}.btlog")))
+            for i in range(len(theirs))]
+    assert not (tmp_path / f"run-{len(theirs) + 1}.btlog").exists()
+    for mine, bts in zip(ours, theirs):
+        assert [(t.uid, t.status) for t in mine.transitions] == bts

@@ -274,3 +274,56 @@ def test_btview_shows_the_running_tree() -> None:
     assert any("Mission [Sequence] #1" in ln and "RUNNING" in ln for ln in lines), shown
     assert any("Guarded execution [ReactiveFallback] #3" in ln for ln in lines), out
     assert any("[FollowLine]" in ln and "RUNNING" in ln for ln in lines), out
+
+
+def _free_pair() -> int:
+    """A port p with p and p + 1 free on 127.0.0.1 (the command binds both)."""
+    import socket
+
+    for _ in range(50):
+        with socket.socket() as a:
+            a.bind(("127.0.0.1", 0))
+            port = a.getsockname()[1]
+            with socket.socket() as b:
+                try:
+                    b.bind(("127.0.0.1", port + 1))
+                except OSError:
+                    continue
+        return port
+    raise AssertionError("no free pair of ports")
+
+
+def test_gridbt_run_groot_serves_a_running_mission() -> None:
+    """`gridbt run LAB --groot 127.0.0.1:PORT` in its own process; the raw client polls it
+    while the mission runs and sees the skills take their turns."""
+    port = _free_pair()
+    proc = subprocess.Popen([sys.executable, "-m", "gridbt", "run", LAB, "--no-display",
+                             "--groot", f"127.0.0.1:{port}"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    client = RawClient(port)
+    client.sock.setsockopt(zmq.RCVTIMEO, 200)
+    names: dict[int, tuple[str, str]] = {}
+    running: list[set[int]] = []
+    try:
+        while proc.poll() is None:
+            try:
+                if not names:
+                    reply = client.ask("T")
+                    if reply[0] != b"error":
+                        names = uid_names(reply[1])
+                    continue
+                st = client.statuses()
+                running.append({u for u, s in st.items() if s == 1})
+            except zmq.Again:                     # not listening yet, or gone: a new socket
+                client.close()
+                client = RawClient(port)
+                client.sock.setsockopt(zmq.RCVTIMEO, 200)
+    finally:
+        client.close()
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert f"Groot2: connect to 127.0.0.1:{port}" in err
+    assert names and names[1] == ("Sequence", "Mission")
+    skills = {u for seen in running for u in seen if names[u][0] in ("FollowLine", "Turn")}
+    assert len(skills) >= 2, (len(running), skills)       # more than one skill seen driving
+    assert all(1 in seen for seen in running if seen)      # the Mission runs while anything does

@@ -55,7 +55,10 @@ def every_kind() -> BtNode:
 
     return ctl("Sequence",
                ctl("ReactiveFallback", _leaf("C1", "Condition"),
-                   ctl("ReactiveSequence", _leaf("C2", "Condition"), _leaf("A1"))),
+                   ctl("ReactiveSequence", _leaf("C2", "Condition"), _leaf("A1")),
+                   # yields after a child done from IDLE: the reactive parent halts the
+                   # others and the tree is ticked again at once (the wake-up signal)
+                   ctl("SequenceWithMemory", _leaf("D1"), _leaf("D2"), _leaf("D3"))),
                ctl("Fallback", ctl("Inverter", _leaf("A2")), _leaf("A3")),
                ctl("SequenceWithMemory", _leaf("A4"), ctl("ForceSuccess", _leaf("A5")),
                    _leaf("A6")),
@@ -64,7 +67,7 @@ def every_kind() -> BtNode:
                ctl("Parallel", _leaf("B1"), _leaf("B2"), success_count="-1", failure_count="1"))
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+@pytest.mark.parametrize("seed", range(1, 9))
 def test_ticker_makes_btcpps_transitions(seed: int, tmp_path: Path) -> None:
     """Random leaf returns for 300 ticks, with a halt now and then: the same transitions
     from gridbt's ticker and from BT.CPP's FileLogger2 on the same XML."""

@@ -23,7 +23,7 @@ from typing import Any
 
 from gridbt.telemetry.groot.btlog import BtlogFile
 from gridbt.telemetry.groot.model import BtTree, from_state
-from gridbt.telemetry.groot.ticking import BtTicker, replay_code
+from gridbt.telemetry.groot.ticking import LEAVES, BtTicker, replay_code
 from gridbt.telemetry.groot.xml import tree_xml
 from gridbt.telemetry.trace import TreeState
 
@@ -72,7 +72,7 @@ class BtlogRecorder:
             return
         else:
             returns = {n.uid: replay_code(self.state.status.get(n.key, "INVALID"))
-                       for n in self.tree.nodes if not n.children}
+                       for n in self.tree.nodes if n.kind in LEAVES}
             self.ticker.tick(returns)
             self._root_done = root in ("SUCCESS", "FAILURE")
         self.file.write(usec, self.ticker.transitions)

@@ -5,7 +5,9 @@ Groot2 expects a log of BT.CPP's statuses, which are not py_trees': BT.CPP sets 
 node RUNNING *before* it ticks its children, resets children to IDLE when a sequence or
 fallback completes (`resetChildren`), halts every other child of a reactive node when one
 is RUNNING (`haltChild`), and resets the root to IDLE when the tree completes
-(`Tree::tickRoot`). A status change is reported at the moment it happens (`setStatus`,
+(`Tree::tickRoot`), and ticks the tree again within one `tickOnce()` when a node emitted
+the wake-up signal (a `SequenceWithMemory` does after a child done from IDLE). A status
+change is reported at the moment it happens (`setStatus`,
 `resetStatus` notify the `StatusChangeLogger` only when the status really changes). The
 rules here are those of BT.CPP 4's `src/controls/*.cpp`, `src/decorators/*.cpp`,
 `TreeNode::executeTick` and `StatefulActionNode::tick`, written out in Python.
@@ -21,6 +23,9 @@ from __future__ import annotations
 from gridbt.telemetry.groot.model import STATUS_CODE, BtNode, BtTree
 
 IDLE, RUNNING, SUCCESS, FAILURE, SKIPPED = 0, 1, 2, 3, 4
+#: The kinds whose status is replayed (a control without children is still a control:
+#: a Route not planned yet is an empty Sequence, which BT.CPP ticks to SUCCESS)
+LEAVES = ("Action", "Condition")
 
 
 def replay_code(status: str) -> int:
@@ -40,6 +45,8 @@ class BtTicker:
         self.running = [-1] * (len(tree.nodes) + 1)     # Reactive*: running child
         self.done: list[set[int]] = [set() for _ in range(len(tree.nodes) + 1)]  # Parallel
         self.transitions: list[tuple[int, int]] = []
+        #: the tree's WakeUpSignal (a SequenceWithMemory emits it when it yields)
+        self.woken = False
         self._returns: dict[int, int] = {}
 
     # ----- the status signal (TreeNode::setStatus / resetStatus) -----------------------
@@ -74,9 +81,17 @@ class BtTicker:
     # ----- ticking ---------------------------------------------------------------------
     def tick(self, returns: dict[int, int]) -> int:
         """One `tree.tickOnce()`: `returns` is each leaf's return by uid; the root's
-        status comes back (the root itself is reset to IDLE once it completes)."""
+        status comes back (the root itself is reset to IDLE once it completes).
+
+        As `Tree::tickRoot(ONCE_UNLESS_WOKEN_UP)`: while the root is RUNNING and a node
+        has emitted the tree's wake-up signal, the root is ticked again at once (the
+        leaves return the same); a signal left when the root was not RUNNING stays set
+        for the next tick."""
         self._returns = returns
         status = self._execute(self.tree.root)
+        while status == RUNNING and self.woken:
+            self.woken = False
+            status = self._execute(self.tree.root)
         if status in (SUCCESS, FAILURE):
             self._reset(self.tree.root)
         return status
@@ -98,7 +113,7 @@ class BtTicker:
         return status
 
     def _tick(self, node: BtNode) -> int:
-        if not node.children:
+        if node.kind in LEAVES:
             ret = self._returns.get(node.uid, RUNNING)
             if node.kind == "Condition" or self.status[node.uid] in (IDLE, RUNNING):
                 return ret
@@ -108,18 +123,22 @@ class BtTicker:
             return self._reactive(node, tag == "ReactiveSequence")
         if tag == "Parallel":
             return self._parallel(node)
-        if node.kind == "Decorator":
+        if node.kind == "Decorator" and node.children:
             return self._decorator(node)
         return self._sequential(node, tag)
 
     def _sequential(self, node: BtNode, tag: str) -> int:
-        """Sequence, Fallback and SequenceWithMemory (any other control: a Sequence)."""
+        """Sequence, Fallback and SequenceWithMemory (any other control: a Sequence).
+        A SequenceWithMemory whose child succeeded straight from IDLE, with children left,
+        returns RUNNING and emits the wake-up signal (`SequenceWithMemory::tick`)."""
         fallback = tag == "Fallback"
         stop_on = SUCCESS if fallback else FAILURE
         self._set(node, RUNNING)
         kids = node.children
         while self.index[node.uid] < len(kids):
-            status = self._execute(kids[self.index[node.uid]])
+            child = kids[self.index[node.uid]]
+            before = self.status[child.uid]
+            status = self._execute(child)
             if status == RUNNING:
                 return RUNNING
             if status == stop_on:
@@ -131,6 +150,12 @@ class BtTicker:
                     self.index[node.uid] = 0
                 return status
             self.index[node.uid] += 1
+            if (tag == "SequenceWithMemory" and before == IDLE
+                    and self.index[node.uid] < len(kids)):
+                # "return the execution flow ... to make this interruptible": every node
+                # of a BT.CPP tree has the wake-up instance, so this always yields
+                self.woken = True
+                return RUNNING
         self._reset_children(node)
         self.index[node.uid] = 0
         return FAILURE if fallback else SUCCESS
