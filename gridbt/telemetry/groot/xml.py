@@ -27,7 +27,9 @@ from gridbt.telemetry.groot.model import BUILTIN_IDS, BtNode, BtTree
 def tree_xml(tree: BtTree, uids: bool = True) -> str:
     """The tree as BT.CPP v4 XML text (module doc); `uids` adds the `_uid` attributes."""
     root = ET.Element("root", {"BTCPP_format": "4", "main_tree_to_execute": tree.tree_id})
-    bt = ET.SubElement(root, "BehaviorTree", {"ID": tree.tree_id})
+    # `_fullpath` "" marks the main tree, as WriteTreeToXML's metadata does
+    bt = ET.SubElement(root, "BehaviorTree",
+                       {"ID": tree.tree_id, **({"_fullpath": ""} if uids else {})})
 
     def add(node: BtNode, parent: ET.Element) -> None:
         attrs = {"name": node.name}
