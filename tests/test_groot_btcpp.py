@@ -223,7 +223,8 @@ def test_replay_of_the_trace_feeds_the_same_recorder(lab_run: tuple[Path, Path],
     assert (tmp_path / "by_hand.btlog").read_bytes() == log.read_bytes()
 
 
-@pytest.mark.parametrize("name", ["lab_three_stops", "lab_obstacle_dg"])
+@pytest.mark.parametrize("name", [pytest.param("lab_three_stops", marks=pytest.mark.slow),
+                                  "lab_obstacle_dg"])
 def test_btlog_files_of_a_changing_tree_match_btcpp(name: str, tmp_path: Path) -> None:
     """A mission with stops (each leg planned when it starts) and one that re-plans around
     an obstacle: one .btlog per tree, each with BT.CPP's transitions for it."""
@@ -239,3 +240,9 @@ def test_btlog_files_of_a_changing_tree_match_btcpp(name: str, tmp_path: Path) -
     assert not (tmp_path / f"run-{len(theirs) + 1}.btlog").exists()
     for mine, bts in zip(ours, theirs):
         assert [(t.uid, t.status) for t in mine.transitions] == bts
+    # each file but the last ends with the tree halted: every node's last status is IDLE
+    for mine in ours[:-1]:
+        last = {t.uid: t.status for t in mine.transitions}
+        assert set(last.values()) == {0}
+    assert all(a.xml != b.xml for a, b in zip(ours, ours[1:]))
+    assert ours[1].transitions[0].usec >= ours[0].transitions[-1].usec

@@ -113,22 +113,3 @@ def test_btlog_bad_paths_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixt
     err = capsys.readouterr().err
     assert err.count("\n") == 2 and "gridbt: error: --btlog" in err
     assert struct.calcsize("<HB") == 3   # the transition's uid + status, as BT.CPP packs them
-
-
-def test_replan_continues_in_a_second_file(tmp_path: Path) -> None:
-    """A re-plan changes the tree's shape: the first log ends with the tree halted, the
-    second has the tree with its new route."""
-    from gridbt.cli.main import main
-
-    dg = str(Path(__file__).resolve().parent.parent / "missions" / "lab_obstacle_dg.yaml")
-    out = tmp_path / "dg.btlog"
-    main(["run", dg, "--btlog", str(out), "--no-display"])
-    first, second = btlog.read(str(out)), btlog.read(str(tmp_path / "dg-2.btlog"))
-    assert first.xml != second.xml
-    # the first ends with every active node back to IDLE (haltTree): the last status of
-    # each uid in the first file is IDLE
-    last: dict[int, int] = {}
-    for t in first.transitions:
-        last[t.uid] = t.status
-    assert set(last.values()) == {0}
-    assert second.transitions[0].usec >= first.transitions[-1].usec
