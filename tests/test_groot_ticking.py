@@ -112,4 +112,12 @@ def test_btlog_bad_paths_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["replay", str(trace), "--btlog", str(tmp_path / "x.log")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 2 and "gridbt: error: --btlog" in err
+    # a trace without the tree (an older gridbt): one line, no file
+    assert main(["replay", str(trace), "--btlog", str(tmp_path / "x.btlog")]) == 2
+    err = capsys.readouterr().err
+    assert "no tree" in err and err.count("\n") == 1 and not (tmp_path / "x.btlog").exists()
+    old = '{"t": 0, "tick": 1, "status": "RUNNING", "tree": [{"id": 0, "name": "M", '
+    trace.write_text(old + '"kind": "Sequence", "parent": null, "index": 0}]}\n')
+    assert main(["replay", str(trace), "--btlog", str(tmp_path / "x.btlog")]) == 2
+    assert "older gridbt" in capsys.readouterr().err
     assert struct.calcsize("<HB") == 3   # the transition's uid + status, as BT.CPP packs them

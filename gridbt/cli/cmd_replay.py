@@ -34,12 +34,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
         from gridbt.mission.loading import load_mission
 
         mission = load_mission(args.mission)
-    run = load_trace(args.trace, mission)
-    if args.btlog:
+    if args.btlog:  # from the trace's tree keys alone (no map needed)
         from gridbt.telemetry.groot.recorder import replay_btlog
 
         for path in replay_btlog(args.trace, args.btlog):
             print(f"wrote {path}", file=sys.stderr)
+        if not args.output and not args.mcap:
+            return EXIT_OK
+    run = load_trace(args.trace, mission)
     for out in args.output or []:
         if Path(out).suffix.lower() == ".gif":
             from gridbt.telemetry.replay.gif import write_gif

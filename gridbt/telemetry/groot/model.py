@@ -167,8 +167,8 @@ def from_behaviour(root: py_trees.behaviour.Behaviour, tree_id: str = "MainTree"
 
 def from_state(state: Any, tree_id: str = "MainTree") -> BtTree | None:
     """The BT.CPP view of a `TreeState` (a tree rebuilt from trace records; keys: trace
-    ids). A node recorded without ``bt`` (a trace from an older gridbt) is described by its
-    class name alone. None while the state has no tree."""
+    ids). A node recorded without ``bt`` (a trace from an older gridbt; `replay_btlog`
+    refuses those) is taken as a leaf named by its class. None while there is no tree."""
     roots = state.children.get(None) or []
     if not roots:
         return None

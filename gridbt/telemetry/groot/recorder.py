@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from gridbt.errors import InputError
 from gridbt.telemetry.groot.btlog import BtlogFile
 from gridbt.telemetry.groot.model import BtTree, from_state
 from gridbt.telemetry.groot.ticking import LEAVES, BtTicker, replay_code
@@ -110,6 +111,14 @@ def replay_btlog(trace: str, out: str) -> list[str]:
     from gridbt.telemetry.replay.run import read_records
 
     records = read_records(trace)
+    tree = [n for rec in records[:1] for n in rec.get("tree") or []]
+    if not tree:
+        raise InputError(f"{trace}: the trace has no tree (written by an older gridbt): "
+                         "no Groot2 log can be made from it")
+    if not all(isinstance(n.get("bt"), dict) for n in tree):
+        raise InputError(f"{trace}: the trace's tree does not say what BehaviorTree.CPP "
+                         "would call its nodes (written by an older gridbt): run the "
+                         "mission again with --btlog")
     last = float(records[-1].get("t") or 0.0)
     recorder = BtlogRecorder(out, first_usec=int((os.path.getmtime(trace) - last) * 1e6))
     try:
