@@ -8,12 +8,17 @@ Runs the lab mission A→I on the simulator three times in the same process:
    tick (the snapshot) is timed apart;
 3. server with a client polling like Groot2 does (STATUS every 20 ms, the BLACKBOARD
    every 200 ms, the tree once): the snapshot now includes the blackboard copy, and the
-   server thread competes for the interpreter with the tick.
+   server thread competes for the interpreter with the tick. The blackboard is copied
+   in every tick here (the server's limit of one copy per 0.1 s is lifted): the
+   simulator runs faster than wall time, and a real run at 20 Hz copies every other
+   tick, so this is the worst case.
 
 Each is run `N` times (default 3, interleaved; `python bench/groot.py N`) and the run
 with the least total step time is kept. Printed: per run the median and total step
-time, the observer's share of the step (target ≤ 10 %), and the step time of runs 2 and
-3 against run 1 (the whole cost of the server to a tick, the thread included).
+time, the observer's share of the step (its total against the steps' total and its
+median against the median step; the larger is held to the target, ≤ 10 %), and the
+step time of runs 2 and 3 against run 1 (the whole cost of the server to a tick, the
+thread included).
 Run: `.venv/bin/python bench/groot.py`.
 """
 
@@ -32,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from gridbt.app.runner import RunOptions, run_mission  # noqa: E402
 from gridbt.executive.loop import Executive  # noqa: E402
 from gridbt.mission.loading import load_mission  # noqa: E402
+from gridbt.telemetry.groot import server as groot_server  # noqa: E402
 from gridbt.telemetry.groot.server import GrootServer  # noqa: E402
 
 LAB = Path(__file__).resolve().parents[1] / "missions" / "lab_a_to_i.yaml"
@@ -109,7 +115,9 @@ def report(name: str, steps: list[float], base: list[float] | None,
     if observer:
         share = sum(observer) / sum(steps)
         obs = statistics.median(observer) * 1e3
-        line += f"  observer {obs:6.3f} ms median, {share:5.1%} of step"
+        share = max(share, obs / med)
+        line += (f"  observer {obs:6.3f} ms median, {sum(observer) / sum(steps):5.1%} of "
+                 f"the steps' total, {obs / med:5.1%} of the median step")
     if base:
         ratio, mratio = sum(steps) / sum(base), med / (statistics.median(base) * 1e3)
         line += f"  step / baseline {ratio:5.2f}x (median {mratio:4.2f}x)"
@@ -127,6 +135,7 @@ def quiet_run() -> tuple[list[float], list[float]]:
 
 
 def busy_run(counts: dict[str, int]) -> tuple[list[float], list[float]]:
+    groot_server.BB_EVERY_S = 0.0               # the worst case: a copy in every tick
     server = Timed("127.0.0.1", 0)
     server.times = []
     stop = threading.Event()

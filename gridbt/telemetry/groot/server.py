@@ -24,8 +24,9 @@ honour: a two-part reply "error", reason.
 The statuses are py_trees', as they stand after each tick (a node py_trees stopped shows
 as Groot2's "idle after X"). Nothing here runs in the tick but `Snapshotter.__call__`,
 a tick observer: it reads every node's status into a ready-made byte string (and, only
-while Groot2 asks for blackboards, copies the blackboard); the server thread answers
-from the last snapshot and never touches the tree.
+while Groot2 asks for blackboards and at most every 0.1 s, copies the blackboard's
+values one level deep); the server thread answers from the last snapshot (turning the
+copy into JSON itself) and never touches the tree.
 """
 
 from __future__ import annotations
@@ -104,7 +105,7 @@ class Snapshotter:
         bb = self.snapshot.blackboard if self.snapshot is not None else None
         now = time.monotonic()
         if now < self.bb_until and now >= self._bb_at + BB_EVERY_S:
-            bb, self._bb_at = blackboard_json(), now
+            bb, self._bb_at = blackboard_copy(), now
         self.snapshot = Snapshot(self._tree_id, self._xml, status, bb, len(self._nodes))
 
     _tree_id_name = "MainTree"
@@ -130,12 +131,29 @@ class Snapshotter:
             del out[:-1000]                     # BT.CPP keeps the last 1000
 
 
-def blackboard_json() -> dict[str, Any]:
-    """The py_trees blackboard as BT.CPP's `ExportBlackboardToJSON` would give it: key ->
-    a JSON value (dataclasses as objects, arrays such as the camera image by their shape,
+def blackboard_copy() -> dict[str, Any]:
+    """The py_trees blackboard as it stands (in the tick): every key's value copied one
+    level deep (a dataclass, list or dict the next tick changes in place keeps this
+    tick's fields), so the server thread can turn it into JSON later (`blackboard_json`)."""
+    out: dict[str, Any] = {}
+    for key, value in list(py_trees.blackboard.Blackboard.storage.items()):
+        if isinstance(value, (list, dict, set)):
+            value = value.copy()
+        elif (dataclasses.is_dataclass(value) and not isinstance(value, type)
+              and not value.__dataclass_params__.frozen  # type: ignore[attr-defined]
+              and hasattr(value, "__dict__")):
+            new = object.__new__(type(value))    # a frozen one is kept as it is
+            new.__dict__.update(value.__dict__)
+            value = new
+        out[key.lstrip("/")] = value
+    return out
+
+
+def blackboard_json(values: dict[str, Any]) -> dict[str, Any]:
+    """A blackboard copy as BT.CPP's `ExportBlackboardToJSON` would give it: key -> a JSON
+    value (dataclasses as objects, arrays such as the camera image by their shape,
     anything else JSON cannot hold as its text)."""
-    return {key.lstrip("/"): _plain(value)
-            for key, value in list(py_trees.blackboard.Blackboard.storage.items())}
+    return {key: _plain(value) for key, value in values.items()}
 
 
 def _plain(value: Any, depth: int = 0) -> Any:
@@ -174,6 +192,7 @@ class GrootServer(Snapshotter):
         self.port = self._bind(host, port)
         self.address = f"{host}:{self.port}"
         self._stop = threading.Event()
+        self._bb_json: tuple[dict[str, Any] | None, dict[str, Any]] | None = None
         self._thread = threading.Thread(target=self._serve, name="groot2", daemon=True)
         self._thread.start()
 
@@ -253,7 +272,12 @@ class GrootServer(Snapshotter):
         if len(parts) != 2:
             return [b"error", b"must be 2 parts message"]
         self.bb_until = time.monotonic() + BB_INTEREST_S
-        bb = snap.blackboard or {}      # filled from the next tick on (the tick's thread)
+        # copied in a tick from the next one on; turned into JSON here, off the tick
+        # (once per copy: Groot2 asks again before the next one)
+        cached = self._bb_json
+        if cached is None or cached[0] is not snap.blackboard:
+            cached = self._bb_json = (snap.blackboard, blackboard_json(snap.blackboard or {}))
+        bb = cached[1]
         names = parts[1].decode("utf-8", "replace").split(";")
         out = {name: bb for name in names if name == self._tree_id_name}
         return reply + [msgpack.packb(out)]
