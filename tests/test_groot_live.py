@@ -327,3 +327,28 @@ def test_gridbt_run_groot_serves_a_running_mission() -> None:
     skills = {u for seen in running for u in seen if names[u][0] in ("FollowLine", "Turn")}
     assert len(skills) >= 2, (len(running), skills)       # more than one skill seen driving
     assert all(1 in seen for seen in running if seen)      # the Mission runs while anything does
+
+
+def test_a_replan_gives_the_tree_a_new_id() -> None:
+    """Groot2 asks for the tree again when the reply's tree id changes: it changes when a
+    re-plan installs a new route, and only then."""
+    from gridbt.telemetry.groot.server import Snapshotter
+
+    snap = Snapshotter()
+    seen: list[tuple[bytes, str, int]] = []
+
+    def keep(ex: object) -> None:
+        s = snap.snapshot
+        assert s is not None and len(s.status) == 3 * s.nodes
+        seen.append((s.tree_id, s.xml, ex.ticks))  # type: ignore[attr-defined]
+
+    options = RunOptions()
+    options.observers += [snap, keep]
+    dg = str(Path(LAB).with_name("lab_obstacle_dg.yaml"))
+    summary, ex = run_mission(load_mission(dg, None), options)
+    ids = [tid for tid, _, _ in seen]
+    changes = [i for i in range(1, len(ids)) if ids[i] != ids[i - 1]]
+    replans = [e for e in ex.event_log if e.get("event") == "replanned"]
+    assert replans and len(changes) == len(replans)
+    for i in changes:
+        assert seen[i][1] != seen[i - 1][1]            # a new XML with the new route
