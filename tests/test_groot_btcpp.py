@@ -246,3 +246,15 @@ def test_btlog_files_of_a_changing_tree_match_btcpp(name: str, tmp_path: Path) -
         assert set(last.values()) == {0}
     assert all(a.xml != b.xml for a, b in zip(ours, ours[1:]))
     assert ours[1].transitions[0].usec >= ours[0].transitions[-1].usec
+
+
+def test_gridbt_dot_writes_the_xml(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from gridbt.cli.main import main
+
+    lab = str(Path(MISSIONS[0]).parent / "lab_a_to_i.yaml")
+    out = tmp_path / "tree.xml"
+    assert main(["dot", lab, "-o", str(out)]) == 0
+    assert out.read_text() == mission_xml(lab)
+    assert f"wrote {out}" in capsys.readouterr().err
+    assert main(["dot", lab, "-o", str(tmp_path / "tree.json")]) == 2
+    assert ".xml" in capsys.readouterr().err              # the choices include .xml
