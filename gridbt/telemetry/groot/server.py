@@ -74,6 +74,9 @@ class _Recording:
 class Snapshotter:
     """The tick observer half: turns the live tree into a `Snapshot` after each tick."""
 
+    #: the one BehaviorTree's ID (Groot2 names it in BLACKBOARD requests)
+    _tree_id_name = "MainTree"
+
     def __init__(self) -> None:
         self.snapshot: Snapshot | None = None
         self.bb_until = 0.0                     # monotonic time the blackboard is wanted till
@@ -107,8 +110,6 @@ class Snapshotter:
         if now < self.bb_until and now >= self._bb_at + BB_EVERY_S:
             bb, self._bb_at = blackboard_copy(), now
         self.snapshot = Snapshot(self._tree_id, self._xml, status, bb, len(self._nodes))
-
-    _tree_id_name = "MainTree"
 
     def _reshape(self, root: py_trees.behaviour.Behaviour) -> None:
         tree = from_behaviour(root, self._tree_id_name)
@@ -279,7 +280,7 @@ class GrootServer(Snapshotter):
             cached = self._bb_json = (snap.blackboard, blackboard_json(snap.blackboard or {}))
         bb = cached[1]
         names = parts[1].decode("utf-8", "replace").split(";")
-        out = {name: bb for name in names if name == self._tree_id_name}
+        out = {name: bb for name in names if name == self._tree_id_name}  # others: none
         return reply + [msgpack.packb(out)]
 
     def _toggle(self, parts: list[bytes], reply: list[bytes]) -> list[bytes]:
