@@ -342,3 +342,169 @@ def test_a_guard_at_the_goal_is_never_a_success_for_the_summary_or_the_trace(
     assert code == 1 and summary["status"] == "FAILURE" and summary["reason"] == "battery low"
     assert summary["final_heading_deg"] is not None and abs(summary["final_heading_deg"] - 270) > 5
     assert records[-1]["status"] == "FAILURE" and records[-1]["reason"] == "battery low"
+
+
+# ----- #29 item 3: signals until the summary ------------------------------------------------
+def test_signals_after_the_end_keep_the_summary_and_exit_1(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        sims: list[Simulator]) -> None:
+    """SIGTERM ends the mission; then SIGTERM, SIGHUP and SIGINT arrive while the plot is
+    being written (after `run_mission`'s own handlers are gone): they are ignored until
+    the summary is printed; exit 1, reason `terminated`. (Before, the previous handlers
+    were back by then: the default SIGTERM killed the process with 143, no summary.)"""
+    from gridbt.telemetry import plot
+
+    escaped: list[int] = []
+    real = plot.plot_run
+
+    def plot_run(path: Any, pic: Any) -> None:
+        for signum in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT, signal.SIGTERM):
+            os.kill(os.getpid(), signum)
+        real(path, pic)
+
+    monkeypatch.setattr(plot, "plot_run", plot_run)
+    before = {s: signal.signal(s, lambda n, f: escaped.append(n))
+              for s in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)}
+    try:
+        add_observers(monkeypatch, [after(2.0, send(signal.SIGTERM))])
+        code = cli.main(["run", LAB, "--json", "--plot", str(tmp_path / "run.png")])
+        handlers = {s: signal.getsignal(s) for s in before}
+    finally:
+        for s, h in before.items():
+            signal.signal(s, h)
+    out = capsys.readouterr()
+    assert escaped == [], "a signal reached the handler gridbt found before the run"
+    assert code == 1, out.err
+    assert json.loads(out.out)["reason"] == "terminated"
+    assert (tmp_path / "run.png").stat().st_size > 0
+    assert "Traceback" not in out.err and "error" not in out.err
+    # the handlers found before the command are back after it
+    assert all(getattr(h, "__module__", "") == __name__ for h in handlers.values())
+    assert sims[0].commanded == Velocity(0.0, 0.0, 0.0)
+
+
+def test_a_signal_before_the_run_begins_interrupts_with_exit_1(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """A signal while the mission is being loaded (nothing moves yet): one line, exit 1."""
+    from gridbt.mission import loading
+
+    real = loading.load_mission
+
+    def load(*a: Any, **kw: Any) -> Any:
+        os.kill(os.getpid(), signal.SIGTERM)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(loading, "load_mission", load)
+    escaped: list[int] = []
+    before = signal.signal(signal.SIGTERM, lambda n, f: escaped.append(n))
+    try:
+        code = cli.main(["run", LAB, "--json"])
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    err = capsys.readouterr().err
+    assert escaped == []
+    assert code == 1 and err.strip().splitlines()[-1] == "gridbt: error: interrupted", err
+
+
+RHYTHMS = [((signal.SIGTERM, signal.SIGTERM), 0.06), ((signal.SIGTERM, signal.SIGTERM), 0.2),
+           ((signal.SIGHUP, signal.SIGHUP), 0.4), ((signal.SIGINT, signal.SIGTERM), 0.1),
+           ((signal.SIGTERM, signal.SIGHUP, signal.SIGINT), 0.15)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signums,gap_s", RHYTHMS,
+                         ids=["-".join(signal.Signals(s).name for s in r) + f"@{g}"
+                              for r, g in RHYTHMS])
+def test_any_rhythm_of_signals_to_a_process_is_exit_1_with_the_summary(
+        signums: tuple[int, ...], gap_s: float, tmp_path: Path) -> None:
+    """The issue's reproducer, in wall time: `gridbt run --realtime --plot` gets a first
+    signal once it is driving, then more `gap_s` apart (they land in the end path, the
+    plot and the summary): exit 1, one JSON summary, no traceback."""
+    import subprocess
+    import sys
+    import time
+
+    trace = tmp_path / "trace.jsonl"
+    p = subprocess.Popen([sys.executable, "-m", "gridbt", "run", LAB, "--realtime", "--json",
+                          "--trace", str(trace), "--plot", str(tmp_path / "run.png")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (
+                not trace.exists() or trace.read_text().count("\n") < 20):
+            time.sleep(0.05)
+        for signum in signums:
+            p.send_signal(signum)
+            time.sleep(gap_s)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 1, (p.returncode, err)
+    summary = json.loads(out)
+    assert summary["reason"] in ("terminated", "quit")
+    assert "Traceback" not in err
+
+
+# ----- #29 item 4: an output that cannot be written never loses the mission ---------------
+def _full(*a: Any, **kw: Any) -> Any:
+    raise OSError(28, "No space left on device")
+
+
+def fill_plot(mp: pytest.MonkeyPatch) -> None:
+    import matplotlib.figure
+
+    mp.setattr(matplotlib.figure.Figure, "savefig", _full)
+
+
+class _FullFile(io.StringIO):
+    def write(self, text: str) -> int:
+        raise OSError(28, "No space left on device")
+
+
+def fill_dot(mp: pytest.MonkeyPatch) -> None:
+    from gridbt.cli import cmd_dot
+
+    mp.setattr(cmd_dot, "open", lambda *a, **kw: _FullFile(), raising=False)
+
+
+OUTPUT_FAULTS = [
+    pytest.param("--plot", "run.png", fill_plot, id="--plot, disk full"),
+    pytest.param("--dot", "tree.dot", fill_dot, id="--dot, disk full"),
+    pytest.param("--mcap", "/dev/full", None, id="--mcap, disk full (/dev/full)"),
+    pytest.param("--plot", "/proc/run.png", None, id="--plot in /proc (root)",
+                 marks=pytest.mark.skipif(os.geteuid() != 0, reason="as root only")),
+    pytest.param("--dot", "/proc/tree.dot", None, id="--dot in /proc (root)",
+                 marks=pytest.mark.skipif(os.geteuid() != 0, reason="as root only")),
+]
+
+
+@pytest.mark.parametrize("flag,name,fill", OUTPUT_FAULTS)
+def test_an_output_that_fails_after_the_mission_is_one_warning(
+        flag: str, name: str, fill: Callable[[pytest.MonkeyPatch], None] | None,
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        sims: list[Simulator]) -> None:
+    """The disk is full (or the folder is /proc) once the mission is done: the summary is
+    printed, the exit code is the mission's (0), and the output is one warning line."""
+    if flag == "--mcap":
+        pytest.importorskip("foxglove")
+    if flag == "--dot":
+        from gridbt.cli.cmd_dot import check_graphviz
+
+        try:
+            check_graphviz("--dot", name)
+        except Exception:  # noqa: BLE001
+            pytest.skip("no Graphviz")
+    if fill is not None:
+        fill(monkeypatch)
+    path = name if name.startswith("/") else str(tmp_path / name)
+    code = cli.main(["run", LAB, "--json", flag, path])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert json.loads(out.out)["status"] == "SUCCESS"
+    warnings = [line for line in out.err.splitlines() if path in line]
+    assert len(warnings) == 1, out.err
+    assert warnings[0].startswith(f"gridbt: warning: {flag} {path}: "), warnings
+    assert "error" not in out.err.replace(warnings[0], "") and "Traceback" not in out.err
+    assert sims[0].commanded == Velocity(0.0, 0.0, 0.0)

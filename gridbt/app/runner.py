@@ -29,9 +29,65 @@ from gridbt.executive.loop import (
 )
 from gridbt.mission.legs import plan_legs
 from gridbt.mission.loading import Mission
+from gridbt.telemetry import warn_output
 
 __all__ = ["RunOptions", "check_route", "make_simulator", "open_robot", "run_mission",
-           "signals_end"]
+           "signals_end", "signals_held"]
+
+_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+
+
+class _Held:
+    """What `signals_held` keeps: the handlers found before it, and whether a run has begun
+    (before it a signal interrupts the command; after it, signals are taken as already
+    answered: the mission has ended and its summary is on its way)."""
+
+    def __init__(self) -> None:
+        self.previous: dict[int, Any] = {}
+        self.run_begun = False
+        self.interrupted = False
+
+    def handler(self, signum: int, frame: FrameType | None) -> None:
+        if self.run_begun or self.interrupted:
+            return
+        self.interrupted = True  # once: a second signal must not break the clean-up
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+#: the `signals_held` in force (the main thread's command), if any
+_held: list[_Held] = []
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """Keep SIGINT, SIGTERM and SIGHUP in gridbt's hands for a whole command (`gridbt run`:
+    loading, the run, the plot, the summary), not only while the executive ticks.
+
+    Before the run, the first signal interrupts the command (exit 1, nothing moved); while
+    the run ticks `signals_end` handles them; once the run has ended they are ignored, so
+    that no rhythm of signals kills the process between the end of the mission and its
+    summary. The previous handlers come back when the block is left.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = _Held()
+    for name in _SIGNALS:
+        signum = getattr(signal, name, None)
+        if signum is None:
+            continue
+        old = signal.getsignal(signum)
+        if old is None:  # installed outside Python: leave it alone
+            continue
+        held.previous[signum] = old
+        signal.signal(signum, held.handler)
+    _held.append(held)
+    try:
+        yield
+    finally:
+        _held.remove(held)
+        for signum, old in held.previous.items():
+            signal.signal(signum, old)
 
 
 @contextlib.contextmanager
@@ -46,9 +102,11 @@ def signals_end(operator: Operator, ex: Executive) -> Iterator[None]:
       `Interrupted` to break out of the call; the executive then ends the mission.
 
     Once the end path has begun, signals are ignored until the run is closed (the robot
-    is stopped by then). Outside the main thread the handlers stay as they are.
+    is stopped by then); inside `signals_held` they stay ignored until the command is
+    done, else the previous handlers come back. Outside the main thread the handlers stay
+    as they are.
     """
-    wanted = [getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    wanted = [getattr(signal, n) for n in _SIGNALS if hasattr(signal, n)]
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -66,6 +124,9 @@ def signals_end(operator: Operator, ex: Executive) -> Iterator[None]:
         raise Interrupted(ex.end_request[0])
 
     previous: dict[int, Any] = {}
+    held = _held[-1] if _held else None
+    if held is not None:
+        held.run_begun = True
     try:
         for signum in wanted:
             old = signal.getsignal(signum)
@@ -76,7 +137,8 @@ def signals_end(operator: Operator, ex: Executive) -> Iterator[None]:
         yield
     finally:
         for signum, old in previous.items():
-            signal.signal(signum, old)
+            # within signals_held its handler (now ignoring) stays until the summary
+            signal.signal(signum, held.handler if held is not None else old)
 
 
 @dataclass
@@ -111,10 +173,6 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
     except BaseException:
         _close_trace(trace)
         raise
-    for warning in robot.warnings:
-        print(f"gridbt: warning: {warning}", file=sys.stderr)
-    for note in options.notes:
-        print(f"gridbt: {note}", file=sys.stderr, flush=True)
     closed = False
 
     def close() -> None:
@@ -130,6 +188,10 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
         _close_trace(trace)
 
     try:
+        for warning in robot.warnings:
+            print(f"gridbt: warning: {warning}", file=sys.stderr)
+        for note in options.notes:
+            print(f"gridbt: {note}", file=sys.stderr, flush=True)
         tree = build_tree(mission)
         observers = list(options.observers)
         if mission.robot == "sim" and mission.sim.operator_script:
@@ -144,7 +206,10 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
     finally:
         close()
     if options.plot:
-        write_plot(options.plot, mission, ex, robot.truth is not None)
+        try:
+            write_plot(options.plot, mission, ex, robot.truth is not None)
+        except Exception as exc:  # noqa: BLE001 - an output never loses the mission
+            warn_output("--plot", options.plot, exc)
     return summary, ex
 
 

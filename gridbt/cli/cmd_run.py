@@ -8,12 +8,30 @@ import sys
 from typing import Any
 
 from gridbt.cli.cmd_dot import DOT_SUFFIXES, PLOT_SUFFIXES, check_graphviz, write_dot
-from gridbt.cli.common import EXIT_FAILED, EXIT_OK, about_mission, check_output, emit_json
+from gridbt.cli.common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    about_mission,
+    check_output,
+    emit_json,
+)
+from gridbt.telemetry import warn_output
 
 
 # ----- gridbt run / gridbt dot --------------------------------------------------------
 def cmd_run(args: argparse.Namespace) -> int:
-    """Run a mission on the simulator or the robot; exit 0 on SUCCESS, 1 on FAILURE."""
+    """Run a mission on the simulator or the robot; exit 0 on SUCCESS, 1 on FAILURE.
+
+    SIGINT, SIGTERM and SIGHUP stay in gridbt's hands until the summary is printed
+    (`signals_held`): whatever their rhythm, a run that began ends with its summary and
+    exit 1."""
+    from gridbt.app.runner import signals_held
+
+    with signals_held():
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from gridbt.app.runner import RunOptions, check_route, run_mission
     from gridbt.bt.context import Operator
     from gridbt.mission.loading import load_mission
@@ -75,7 +93,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         if recorder is not None:
             recorder.close()
     if args.dot:
-        write_dot(ex.tree.root, args.dot, statuses=True)
+        try:
+            write_dot(ex.tree.root, args.dot, statuses=True)
+        except Exception as exc:  # noqa: BLE001 - an output never loses the mission
+            warn_output("--dot", args.dot, exc)
     if args.json:
         emit_json(summary.to_json())
     elif summary.status == "SUCCESS":

@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import ipaddress
 import json
+import logging
 import math
+import stat
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -69,6 +71,7 @@ except ImportError:  # no foxglove-sdk wheel for this platform: runs work, recor
     foxglove = None  # type: ignore[assignment]
 
 from gridbt.errors import GridbtError, InputError
+from gridbt.telemetry import warn_output
 from gridbt.telemetry.replay.run import event_level, event_text, route_states
 from gridbt.telemetry.trace import TreeState
 
@@ -148,8 +151,30 @@ def _pose(x_mm: float, y_mm: float, phi_deg: float, z_m: float = 0.0) -> Any:
                 orientation=_quat(phi_deg))
 
 
+class _WriteErrors(logging.Handler):
+    """Catches what the foxglove-sdk logs (through Python logging, logger ``foxglove``)
+    when a message cannot be written to the MCAP file (a full disk: one error per message
+    from then on): the first error is said once, as one warning line, the rest dropped."""
+
+    def __init__(self, flag: str, path: Path) -> None:
+        super().__init__(logging.WARNING)  # the sdk logs write errors as warnings
+        self.flag, self.path = flag, path
+        self.first: str | None = None
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if self.first is not None:
+            return
+        text = record.getMessage()
+        self.first = "No space left on device" if "StorageFull" in text else text
+        warn_output(self.flag, str(self.path), self.first, "recording stopped")
+
+
 class Sinks:
-    """A foxglove Context with its sinks: an MCAP writer and/or a WebSocket server."""
+    """A foxglove Context with its sinks: an MCAP writer and/or a WebSocket server.
+
+    A file that cannot be written to any more (a full disk) stops being written with one
+    warning line; the run and the live view go on.
+    """
 
     def __init__(self, mcap: str | Path | None = None, listen: tuple[str, int] | None = None,
                  flag: str = "--mcap") -> None:
@@ -162,6 +187,8 @@ class Sinks:
         self.host = None if listen is None else listen[0]
         self.writer = None
         self.server = None
+        self.flag = flag
+        self._errors: _WriteErrors | None = None
         if self.path is not None:
             if self.path.is_dir():
                 raise InputError(f"{flag} {mcap}: is a directory")
@@ -172,6 +199,10 @@ class Sinks:
                                                  context=self.context)
             except OSError as exc:
                 raise InputError(f"{flag} {mcap}: cannot write: {exc.strerror or exc}") from None
+            self._errors = _WriteErrors(flag, self.path)
+            logger = logging.getLogger("foxglove")
+            logger.addHandler(self._errors)
+            logger.propagate = False
         if listen is not None:
             host, port = listen
             try:
@@ -190,13 +221,30 @@ class Sinks:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"ws://{host}:{self.server.port}"
 
+    @property
+    def failed(self) -> bool:
+        """Whether writing the file has failed (nothing more reaches it)."""
+        return self._errors is not None and self._errors.first is not None
+
     def close(self, keep: bool = True) -> None:
-        """Finish the MCAP file (or remove it when `keep` is False) and stop the server."""
+        """Finish the MCAP file (or remove it when `keep` is False: a regular file only,
+        never a device) and stop the server. A file that cannot be finished is one warning."""
         if self.writer is not None:
-            self.writer.close()
-            self.writer = None
+            writer, self.writer = self.writer, None
+            try:
+                writer.close()
+            except (RuntimeError, OSError) as exc:
+                if not self.failed:
+                    warn_output(self.flag, str(self.path), exc)
             if not keep and self.path is not None:
-                self.path.unlink(missing_ok=True)
+                with _suppress_os():
+                    if stat.S_ISREG(self.path.lstat().st_mode):
+                        self.path.unlink()
+        if self._errors is not None:
+            logger = logging.getLogger("foxglove")
+            logger.removeHandler(self._errors)
+            logger.propagate = True
+            self._errors = None
         if self.server is not None:
             self.server.stop()
             self.server = None
@@ -390,7 +438,7 @@ class RunRecorder:
 
     def __call__(self, ex: Executive) -> None:
         rec = ex.record
-        if rec is None:
+        if rec is None or (self.sinks.failed and self.sinks.server is None):
             return
         image = None
         obs = ex.line
@@ -404,6 +452,12 @@ class RunRecorder:
     def close(self) -> None:
         """Finish the file and stop the server (a run that never ticked leaves no file)."""
         self.sinks.close(keep=self.recorder.records > 0)
+
+
+def _suppress_os() -> Any:
+    import contextlib
+
+    return contextlib.suppress(OSError)
 
 
 def open_recorder(mcap: str | None, listen: str | None) -> RunRecorder:
