@@ -32,6 +32,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
         mission = load_mission(args.mission)
     run = load_trace(args.trace, mission)
+    for warning in run.warnings:
+        print(f"gridbt: warning: {warning}", file=sys.stderr)
     for out in args.output or []:
         if Path(out).suffix.lower() == ".gif":
             from gridbt.telemetry.replay.gif import write_gif

@@ -160,14 +160,18 @@ def parse_value(text: str, key: str) -> Any:
             from None
 
 
-def read_text(path: Path, what: str = "a YAML file") -> str:
-    """A regular file of at most MAX_FILE_BYTES as text; anything else is a ConfigError."""
-    src = str(path)
+def read_bytes(path: str | Path, what: str = "a YAML file",
+               max_bytes: int = MAX_FILE_BYTES) -> bytes:
+    """The one gate every input file goes through (missions, grids, calibrations, traces,
+    images): a regular file of at most `max_bytes`, read without blocking; anything else
+    (a FIFO, /dev/zero, a directory, a name too long, a symlink loop) is a ConfigError
+    (exit 2) naming the file, before a byte is read."""
+    src = shown_path(path)
     try:
         st = os.stat(path)
     except FileNotFoundError:
         raise ConfigError("", "file not found", src) from None
-    except (OSError, RuntimeError) as exc:  # a symlink loop, a name too long, ...
+    except (OSError, RuntimeError, ValueError) as exc:  # a symlink loop, a name too long, ...
         raise ConfigError("", f"cannot read: {getattr(exc, 'strerror', None) or exc}",
                           src) from None
     if stat.S_ISDIR(st.st_mode):
@@ -175,22 +179,56 @@ def read_text(path: Path, what: str = "a YAML file") -> str:
     if not stat.S_ISREG(st.st_mode):
         raise ConfigError("", f"is not a regular file (a device, pipe or socket), expected "
                           f"{what}", src)
-    if st.st_size > MAX_FILE_BYTES:
+    if st.st_size > max_bytes:
         raise ConfigError("", f"is {st.st_size} bytes; files are read up to "
-                          f"{MAX_FILE_BYTES} bytes", src)
+                          f"{max_bytes} bytes", src)
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
         with os.fdopen(fd, "rb") as f:
-            raw = f.read(MAX_FILE_BYTES + 1)
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):  # swapped since the stat
+                raise ConfigError("", f"is not a regular file, expected {what}", src)
+            raw = f.read(max_bytes + 1)
     except OSError as exc:
         raise ConfigError("", f"cannot read: {exc.strerror or exc}", src) from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise ConfigError("", f"is more than {MAX_FILE_BYTES} bytes; files are read up to "
-                          f"{MAX_FILE_BYTES} bytes", src)
+    if len(raw) > max_bytes:
+        raise ConfigError("", f"is more than {max_bytes} bytes; files are read up to "
+                          f"{max_bytes} bytes", src)
+    return raw
+
+
+def shown_path(path: str | Path, longest: int = 160) -> str:
+    """The path as a message shows it: a name too long for the filesystem is cut in the
+    middle, so that the message still fits on its line and says why."""
+    text = str(path)
+    return text if len(text) <= longest else f"{text[:longest // 2]}…{text[-longest // 2:]}"
+
+
+def is_file(path: Path, key: str, what: str = "a YAML file") -> bool:
+    """Whether `path` names an existing file, for a key that names one (`calibration:`):
+    False when nothing is there; a FIFO, a device or a directory, or a name the
+    filesystem cannot take (too long, a symlink loop) is a ConfigError on `key`, never an
+    OSError."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return False
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise ConfigError(key, f"cannot read ({getattr(exc, 'strerror', None) or exc}): "
+                          f"{shown_path(path)}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(key, f"{path}: is not a regular file (a device, pipe, socket or "
+                          f"directory), expected {what}")
+    return True
+
+
+def read_text(path: Path, what: str = "a YAML file") -> str:
+    """A regular file of at most MAX_FILE_BYTES as UTF-8 text (`read_bytes`)."""
+    raw = read_bytes(path, what)
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ConfigError("", f"is not UTF-8 text (byte {exc.start})", src) from None
+        raise ConfigError("", f"is not UTF-8 text (byte {exc.start})", shown_path(path)) \
+            from None
 
 
 def read_yaml(path: Path) -> Any:

@@ -15,7 +15,7 @@ from typing import Any
 
 from gridbt.bt.guard_config import GuardsConfig, ReplanConfig
 from gridbt.config import schema
-from gridbt.config.yamlfile import parse_value, read_yaml
+from gridbt.config.yamlfile import is_file, parse_value, read_yaml
 from gridbt.control.controllers import ControlConfig
 from gridbt.errors import ConfigError, InputError
 from gridbt.hw.hardware import HardwareConfig
@@ -287,7 +287,7 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
             raise ConfigError("calibration", "expected a path to a calibration file")
         written = calibration
         calibration = _resolve(base / calibration, "calibration")
-        if not calibration.is_file():
+        if not is_file(calibration, "calibration", "a calibration file"):
             raise ConfigError("calibration", f"file not found: {calibration}")
         _check_calibration(calibration, written)
     sections: dict[str, Any] = {k: schema.load(cls, data.get(k), k)

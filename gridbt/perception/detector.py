@@ -587,17 +587,18 @@ def _decode_quietly(data: np.ndarray) -> tuple[np.ndarray | None, str]:
     return img, noise
 
 
+#: Largest image file `load_image` reads, bytes (a 4K BMP is 25 MB).
+MAX_IMAGE_BYTES = 64 << 20
+
+
 def load_image(path: str) -> np.ndarray:
     """Read a BMP/JPEG/PNG frame as HxWx3 uint8 BGR; anything else is a one-line InputError."""
     from pathlib import Path
 
+    from gridbt.config.yamlfile import read_bytes
+
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{p}: file not found") from None
-    except OSError as exc:
-        raise InputError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    data = read_bytes(p, "an image file", MAX_IMAGE_BYTES)
     if not data:
         raise InputError(f"{p}: empty file")
     why = _truncation(data)

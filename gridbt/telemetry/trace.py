@@ -21,6 +21,7 @@ record by record, the tree and every node's status. `map_info` is the first reco
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -113,7 +114,11 @@ class TreeState:
         self._order: tuple[int, list[tuple[TreeNode, int]]] = (-1, [])
 
     def apply(self, rec: dict[str, Any]) -> bool:
-        """Take one record's tree keys in; True when the structure changed."""
+        """Take one record's tree keys in; True when the structure changed.
+
+        A structure no tree has (an id given twice, a parent not yet known, a second root,
+        more than `max_nodes` nodes) is a ValueError: a trace read back is untrusted input,
+        and a node that is its own ancestor would make `order` walk forever."""
         changed = False
         for nid in rec.get("tree_removed") or []:
             changed |= self._remove(int(nid))
@@ -130,12 +135,23 @@ class TreeState:
             self.version += 1
         return changed
 
+    #: most nodes a tree may have (gridbt's trees have dozens)
+    max_nodes = 20_000
+
     def _add(self, node: TreeNode) -> None:
+        if node.id in self.nodes:
+            raise ValueError(f"tree node id {node.id} is given twice")
+        if node.parent is None and self.children[None]:
+            raise ValueError(f"tree node {node.id} is a second root")
+        if node.parent is not None and node.parent not in self.nodes:
+            raise ValueError(f"tree node {node.id}: its parent {node.parent} is not in the tree")
+        if len(self.nodes) >= self.max_nodes:
+            raise ValueError(f"more than {self.max_nodes} tree nodes")
         self.nodes[node.id] = node
         self.status.setdefault(node.id, "INVALID")
         self.children.setdefault(node.id, [])
         siblings = self.children.setdefault(node.parent, [])
-        at = sum(1 for s in siblings if self.nodes[s].index < node.index)
+        at = bisect.bisect_left(siblings, node.index, key=lambda s: self.nodes[s].index)
         siblings.insert(at, node.id)
 
     def _remove(self, nid: int) -> bool:
@@ -149,10 +165,12 @@ class TreeState:
         return True
 
     def _drop(self, nid: int) -> None:
-        self.nodes.pop(nid, None)
-        self.status.pop(nid, None)
-        for child in self.children.pop(nid, []):
-            self._drop(child)
+        stack = [nid]  # a loop, not recursion: a chain of thousands of nodes is fine
+        while stack:
+            n = stack.pop()
+            self.nodes.pop(n, None)
+            self.status.pop(n, None)
+            stack.extend(self.children.pop(n, []))
 
     def order(self) -> list[tuple[TreeNode, int]]:
         """Every node with its depth, parents first, children in order."""

@@ -6,12 +6,12 @@ needs the mission for its map (`load_trace(path, mission=...)`).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from gridbt.errors import InputError
+from gridbt.telemetry.replay.records import Bad, check_map, check_on_map, read_trace
 from gridbt.telemetry.trace import TreeState, map_info
 
 #: Events a viewer lists (with their level: info, warning, error).
@@ -66,6 +66,8 @@ class ReplayRun:
     replanned: list[bool] = field(default_factory=list)
     blocked: list[tuple[int, list[list[str]]]] = field(default_factory=list)
     events: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
+    #: what a viewer should say before drawing (a torn last record)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def title(self) -> str:
@@ -103,29 +105,9 @@ def route_states(replanned: list[bool]) -> list[str]:
 
 
 def read_records(path: str | Path) -> list[dict[str, Any]]:
-    """The trace's records; a missing file, a broken line or a non-trace is one clear error."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
-    records = []
-    for n, line in enumerate(text.splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"{path}:{n}: not a JSON record ({exc.msg})") from None
-        if not isinstance(rec, dict) or not isinstance(rec.get("t"), (int, float)) \
-                or "tick" not in rec:
-            raise InputError(f"{path}:{n}: not a gridbt trace record (no 't' and 'tick')")
-        records.append(rec)
-    if not records:
-        raise InputError(f"{path}: empty trace")
-    return records
+    """The trace's records, each checked for its types (`records.read_trace`); a missing
+    file, a FIFO, a broken line or a non-trace is one clear error."""
+    return [rec for _, rec in read_trace(path)[0]]
 
 
 def _pose(rec: dict[str, Any], source: str) -> tuple[float, float, float | None] | None:
@@ -142,23 +124,36 @@ def _pose(rec: dict[str, Any], source: str) -> tuple[float, float, float | None]
 
 
 def load_trace(path: str | Path, mission: Any = None) -> ReplayRun:
-    """Read a trace into a ReplayRun; `mission` gives the map of a trace that has none."""
-    records = read_records(path)
-    first = records[0]
+    """Read a trace into a ReplayRun; `mission` gives the map of a trace that has none.
+
+    The trace is untrusted input (`gridbt.telemetry.replay.records`): anything malformed is
+    one InputError `FILE:LINE: ...`; a last record cut short is dropped with a warning
+    (`ReplayRun.warnings`)."""
+    numbered, warnings = read_trace(path)
+    first_line, first = numbered[0]
     if "map" in first:
         mapping = first["map"]
+        where = f"{path}:{first_line}"
     elif mission is not None:
         mapping = map_info(mission, "truth" if "truth" in first else "odometry")
+        where = f"{path} (map from the mission)"
     else:
         raise InputError(f"{path}: this trace has no map (written by an older gridbt): "
                          "give the mission with --mission MISSION")
-    if not isinstance(mapping, dict) or not isinstance(mapping.get("nodes"), dict):
-        raise InputError(f"{path}: the first record's 'map' is not a gridbt map")
+    try:
+        check_map(mapping)
+    except Bad as exc:
+        raise InputError(f"{where}: {exc}") from None
     source = str(mapping.get("pose", "truth"))
-    run = ReplayRun(source=str(path), map=mapping, ticks=[])
+    run = ReplayRun(source=str(path), map=mapping, ticks=[], warnings=warnings)
     state = TreeState()
-    for i, rec in enumerate(records):
-        if state.apply(rec) or not run.trees:
+    for i, (n, rec) in enumerate(numbered):
+        try:
+            check_on_map(rec, mapping["nodes"])
+            changed = state.apply(rec)
+        except (Bad, ValueError) as exc:
+            raise InputError(f"{path}:{n}: {exc}") from None
+        if changed or not run.trees:
             run.trees.append(state.snapshot() if state.nodes else [])
         odom = (rec.get("sensors") or {}).get("odom")
         run.ticks.append(Tick(index=i, record=rec, pose=_pose(rec, source),
@@ -166,8 +161,6 @@ def load_trace(path: str | Path, mission: Any = None) -> ReplayRun:
                                                           float(odom[2])),
                               tree_version=len(run.trees) - 1, statuses=dict(state.status)))
         for ev in rec.get("events") or []:
-            if not isinstance(ev, dict) or "event" not in ev:
-                continue
             run.events.append((i, ev))
             if ev["event"] in ("planned", "replanned") and ev.get("route"):
                 run.routes.append((i, [str(n) for n in ev["route"]]))
@@ -175,4 +168,3 @@ def load_trace(path: str | Path, mission: Any = None) -> ReplayRun:
             if ev["event"] == "blocked" and isinstance(ev.get("blocked"), list):
                 run.blocked.append((i, [list(e) for e in ev["blocked"]]))
     return run
-
