@@ -3,6 +3,7 @@ display, and the run's inputs checked before anything moves."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import pty
@@ -11,6 +12,7 @@ import socket
 import stat
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -340,3 +342,250 @@ def test_keys_work_on_a_terminal_without_the_display(tmp_path: Path) -> None:
     assert json.loads(out)["reason"] == "quit"
     assert "gridbt: keys: space or p pause/resume, q quit" in err
     assert "keys are off" not in err
+
+
+# ----- #29 item 8: not starved, not taken over, the answer untrusted ---------------------------
+def _idle(path: str, n: int) -> list[socket.socket]:
+    out = []
+    for _ in range(n):
+        s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        s.connect(path)
+        out.append(s)
+    return out
+
+
+@contextlib.contextmanager
+def _trickler(path: str, every_s: float) -> Iterator[list[int]]:
+    """A client sending one byte of a request every `every_s` (and reconnecting when cut
+    off); yields how many times it was cut off."""
+    stop = threading.Event()
+    cut: list[int] = [0]
+
+    def run() -> None:
+        while not stop.is_set():
+            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+                try:
+                    s.connect(path)
+                    for byte in b'{"cmd": "status"}':
+                        if stop.wait(every_s):
+                            return
+                        s.sendall(bytes([byte]))
+                except OSError:
+                    cut[0] += 1
+                    continue
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    try:
+        yield cut
+    finally:
+        stop.set()
+        thread.join()
+
+
+@pytest.mark.parametrize("idle", [20, 40], ids=["20 idle", "40 idle (over the limit)"])
+def test_quit_gets_through_idle_and_trickling_clients(server: ControlServer,
+                                                      idle: int) -> None:
+    """The issue's clients: idle ones holding connections, one sending a byte every 0.8 s.
+    Before, the server took one connection at a time with 1 s per recv: `quit` waited
+    behind them for the whole mission."""
+    assert server.path is not None
+    sockets = _idle(server.path, idle)
+    try:
+        with _trickler(server.path, 0.8):
+            time.sleep(0.1)
+            t0 = time.monotonic()
+            assert request(server.path, "quit", timeout_s=2.0) == {"ok": True, "cmd": "quit"}
+            assert time.monotonic() - t0 < 1.0
+            assert server.operator.quit_requested
+            assert request(server.path, "pause", timeout_s=2.0)["ok"]
+    finally:
+        for s in sockets:
+            s.close()
+
+
+def test_a_trickling_client_is_cut_off_at_the_whole_request_deadline(
+        server: ControlServer, monkeypatch: pytest.MonkeyPatch) -> None:
+    import gridbt.operator.channel as channel
+
+    monkeypatch.setattr(channel, "REQUEST_TIMEOUT_S", 0.3)
+    assert server.path is not None
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.connect(server.path)
+        s.settimeout(2.0)
+        t0 = time.monotonic()
+        for byte in b'{"cmd": ':  # one byte every 0.1 s: each recv is quick, the whole not
+            try:
+                s.sendall(bytes([byte]))
+            except OSError:  # cut off (the answer is waiting to be read)
+                break
+            time.sleep(0.1)
+            if time.monotonic() - t0 > 0.5:
+                break
+        reply = json.loads(s.recv(4096).partition(b"\n")[0])
+    assert reply["ok"] is False and "not complete within 0.3 s" in reply["error"]
+
+
+@pytest.mark.slow
+def test_ctl_quit_ends_a_run_whose_socket_holds_20_idle_and_a_trickling_client(
+        tmp_path: Path) -> None:
+    """Must show (#29): `gridbt ctl SOCKET quit` ends a live run (simulator in wall time)
+    whose socket holds 20 idle connections and one trickling a byte every 0.8 s."""
+    sock = str(tmp_path / "c.sock")
+    trace = tmp_path / "t.jsonl"
+    run = subprocess.Popen([sys.executable, "-m", "gridbt", "run", str(LAB), "--realtime",
+                            "--json", "--control", sock, "--trace", str(trace)], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sockets: list[socket.socket] = []
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not (
+                trace.exists() and trace.read_text().count("\n") > 10):
+            time.sleep(0.05)
+        sockets = _idle(sock, 20)
+        with _trickler(sock, 0.8):
+            time.sleep(0.5)
+            ctl = subprocess.run([sys.executable, "-m", "gridbt", "ctl", sock, "quit"],
+                                 cwd=ROOT, capture_output=True, text=True, timeout=30)
+            out, err = run.communicate(timeout=30)
+    finally:
+        for s in sockets:
+            s.close()
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert ctl.returncode == 0, ctl.stderr
+    assert ctl.stdout.strip() == "quit asked for"
+    assert run.returncode == 1, err
+    summary = json.loads(out)
+    assert summary["reason"] == "quit" and summary["time_s"] < 20
+
+
+def _socket_at(path: str, listening: bool) -> socket.socket | None:
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.bind(path)
+    if listening:
+        s.listen(1)
+        return s
+    s.close()
+    return None
+
+
+@pytest.mark.parametrize("listening", [True, False], ids=["live", "stale"])
+def test_another_users_socket_is_never_unlinked(listening: bool, tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """A socket that is not ours (here: the run believes it is another uid) is exit 2
+    naming its owner, live or stale, and stays where it is."""
+    import gridbt.operator.channel as channel
+
+    path = str(tmp_path / "c.sock")
+    live = _socket_at(path, listening)
+    monkeypatch.setattr(channel, "_my_uid", lambda: os.geteuid() + 1)
+    try:
+        code = cli.main(["run", str(LAB), "--control", path])
+    finally:
+        if live is not None:
+            live.close()
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"a socket of uid {os.geteuid()}" in err or "(uid " in err, err
+    assert stat.S_ISSOCK(os.lstat(path).st_mode)  # not removed
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to make another user's socket")
+@pytest.mark.parametrize("listening", [True, False], ids=["live", "stale"])
+def test_a_socket_of_nobody_in_a_sticky_folder_is_exit_2(
+        listening: bool, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The issue's case: /tmp-like folder (mode 1777), a socket owned by nobody. A live one
+    could not even be connected to (mode 0600) and was taken for stale and unlinked."""
+    folder = tmp_path / "shared"
+    folder.mkdir()
+    os.chmod(folder, 0o1777)
+    path = str(folder / "c.sock")
+    live = _socket_at(path, listening)
+    os.chown(path, 65534, 65534)
+    os.chmod(path, 0o600)
+    try:
+        code = cli.main(["run", str(LAB), "--control", path])
+    finally:
+        if live is not None:
+            live.close()
+    err = capsys.readouterr().err
+    assert code == 2 and "(uid 65534)" in err and len(err.strip().splitlines()) == 1, err
+    assert "PermissionError" not in err and os.lstat(path).st_uid == 65534
+
+
+def test_close_leaves_a_socket_that_replaced_ours(tmp_path: Path) -> None:
+    path = str(tmp_path / "c.sock")
+    srv = ControlServer(Operator(), path)
+    srv.start()
+    os.unlink(path)
+    other = _socket_at(path, True)  # someone else's socket now at the path
+    try:
+        srv.close()
+        assert os.path.exists(path)
+    finally:
+        assert other is not None
+        other.close()
+
+
+@contextlib.contextmanager
+def _fake_run(path: str, answer: bytes) -> Iterator[None]:
+    """A listener that answers every request with `answer` (what a hostile or broken
+    process at the socket could say)."""
+    lst = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    lst.bind(path)
+    lst.listen(4)
+    lst.settimeout(5.0)
+
+    def serve() -> None:
+        with contextlib.suppress(OSError):
+            conn, _ = lst.accept()
+            with conn:
+                conn.recv(4096)
+                conn.sendall(answer)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        thread.join(timeout=6)
+        lst.close()
+
+
+GOOD = {"ok": True, "cmd": "status", "state": "running", "active": "Follow line A→D",
+        "last_node": "A", "next_node": "D", "edge": ["A", "D"], "time_s": 1.5,
+        "battery_v": 24.1, "replans": 0}
+
+
+@pytest.mark.parametrize("answer,why", [
+    (json.dumps(GOOD | {"time_s": "12"}).encode(), "time_s: expected a number"),
+    (json.dumps(GOOD | {"edge": 5}).encode(), "edge: expected two node names"),
+    (json.dumps(GOOD | {"battery_v": [1]}).encode(), "battery_v"),
+    (json.dumps(GOOD | {"replans": 1.5}).encode(), "replans"),
+    (json.dumps(GOOD | {"state": {"x": 1}}).encode(), "state"),
+    (json.dumps(GOOD | {"ok": "yes"}).encode(), "ok: expected true or false"),
+    (json.dumps({"cmd": "status"}).encode(), "no 'ok'"),
+    (b'{"ok": true, "time_s": ' + b"9" * 5000 + b"}", "no answer"),
+    (b"[" * 100000, "no answer"),
+    (b'{"ok": false, "error": ["x"]}', "error: expected a string"),
+], ids=["time_s a string", "edge a number", "battery a list", "replans a fraction",
+        "state an object", "ok a string", "no ok", "5000 digits", "deep", "error a list"])
+def test_ctl_takes_the_answer_as_untrusted(answer: bytes, why: str, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    path = str(tmp_path / "c.sock")
+    with _fake_run(path, answer + b"\n"):
+        code = cli.main(["ctl", path, "status"])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("gridbt: error: ") and why in err, err
+    assert "Traceback" not in err and "internal error" not in err
+
+
+def test_ctl_shows_a_good_answer(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = str(tmp_path / "c.sock")
+    with _fake_run(path, json.dumps(GOOD).encode() + b"\n"):
+        assert cli.main(["ctl", path, "status"]) == 0
+    assert capsys.readouterr().out.startswith("running: Follow line A→D, A→D")

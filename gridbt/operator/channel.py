@@ -1,6 +1,8 @@
 """The local control channel: `gridbt run` listens on a Unix socket, `gridbt ctl` talks to it.
 
-A request is one line of JSON, at most `MAX_REQUEST` bytes, one per connection:
+A request is one line of JSON, at most `MAX_REQUEST` bytes, one per connection, sent whole
+within `REQUEST_TIMEOUT_S` of connecting (a client trickling bytes is cut off then, not
+at each byte):
 `{"cmd": "pause" | "resume" | "quit" | "status"}`. The answer is one line of JSON:
 `{"ok": true, "cmd": ...}`, for `status` with the run's state (the keys of `STATUS_KEYS`),
 or `{"ok": false, "error": "..."}`. Anything else (not JSON, not an object, an unknown
@@ -8,23 +10,33 @@ command or key, too long, nothing within a second, another user) is refused with
 answer, and logged (a line on stderr, a `control refused` event in the trace); the run
 goes on.
 
+Connections are served together (one selector loop, no thread per client): idle or
+trickling clients cannot keep `quit` waiting; at most `MAX_CLIENTS` are open at once and a
+new one pushes out the oldest, so the newest request always gets in.
+
 Only the user who started the run can connect: the socket is created with mode 0600 (in a
-private 0700 folder by default) and, on Linux, a peer of another uid is refused. The
-socket is removed when the run ends.
+private 0700 folder by default) and, on Linux, a peer of another uid is refused. A path
+where a socket of another user lies is refused (exit 2, naming the owner), live or stale:
+gridbt only removes sockets it owns, and removes its own when the run ends.
+
+`gridbt ctl` takes the run's answer as untrusted too (`check_answer`): every key it
+shows has its type, or the answer is one error line (exit 2).
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
-import select
+import selectors
 import socket
 import stat
 import struct
 import sys
 import tempfile
 import threading
+import time
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
@@ -36,8 +48,12 @@ if TYPE_CHECKING:  # (`gridbt ctl` and `gridbt plan` load no py_trees)
 
 #: Longest request line, bytes.
 MAX_REQUEST = 1024
-#: How long a client has to send its request, s.
+#: How long a client has, from connecting, to send its whole request, s.
 REQUEST_TIMEOUT_S = 1.0
+#: Most connections open at once (a new one beyond them closes the oldest).
+MAX_CLIENTS = 16
+#: Connections the kernel queues before they are accepted.
+BACKLOG = 64
 COMMANDS = ("pause", "resume", "quit", "status")
 #: What `status` answers besides ok and cmd.
 STATUS_KEYS = ("state", "active", "last_node", "next_node", "edge", "time_s", "battery_v",
@@ -103,20 +119,55 @@ def check_path(path: str) -> str:
         raise InputError(f"--control {path}: folder {os.path.dirname(path) or '.'} "
                          "is not writable")
     try:
-        mode = os.lstat(full).st_mode
+        st = os.lstat(full)
     except FileNotFoundError:
         return full
-    if not stat.S_ISSOCK(mode):
+    if not stat.S_ISSOCK(st.st_mode):
         raise InputError(f"--control {path}: exists and is not a socket")
+    if st.st_uid != _my_uid():
+        # never ours to remove, live or stale (and in a sticky folder we could not)
+        raise InputError(f"--control {path}: a socket of {_user(st.st_uid)} is there "
+                         f"(another user's run, or one it left); choose another path")
     probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
         probe.connect(full)
-    except OSError:
-        os.unlink(full)  # a socket left by a run that was killed
+    except ConnectionRefusedError:  # nobody listens: a socket left by a run that was killed
+        try:
+            os.unlink(full)
+        except OSError as exc:
+            raise InputError(f"--control {path}: a socket left by an earlier run cannot be "
+                             f"removed: {exc.strerror or exc}") from None
         return full
+    except OSError as exc:
+        raise InputError(f"--control {path}: a socket is there and cannot be probed "
+                         f"({exc.strerror or exc}); choose another path") from None
     finally:
         probe.close()
     raise InputError(f"--control {path}: another run is listening on it")
+
+
+def _my_uid() -> int:
+    """The uid whose sockets this process may remove."""
+    return os.geteuid()
+
+
+def _user(uid: int) -> str:
+    """`user NAME (uid N)`, or `uid N` where the name is not known."""
+    try:
+        import pwd
+
+        return f"user {pwd.getpwuid(uid).pw_name} (uid {uid})"
+    except (ImportError, KeyError):
+        return f"uid {uid}"
+
+
+class _Client:
+    """One connection being served: what it sent so far and when its time is up."""
+
+    def __init__(self, conn: socket.socket, deadline: float) -> None:
+        self.conn = conn
+        self.buf = b""
+        self.deadline = deadline
 
 
 class ControlServer:
@@ -134,6 +185,7 @@ class ControlServer:
         self.refused: list[str] = []     # why each refused request was refused
         self.served = 0
         self._own_dir: str | None = None
+        self._bound: tuple[int, int] | None = None  # (device, inode) of the socket we made
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -164,7 +216,9 @@ class ControlServer:
         finally:
             os.umask(old)
         os.chmod(full, 0o600)
-        sock.listen(8)
+        st = os.lstat(full)
+        self._bound = (st.st_dev, st.st_ino)
+        sock.listen(BACKLOG)
         sock.setblocking(False)
         self._sock, self.path = sock, full
         return full
@@ -184,9 +238,11 @@ class ControlServer:
         if self._sock is not None:
             self._sock.close()
             self._sock = None
-        if self.path is not None:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(self.path)
+        if self.path is not None and self._bound is not None:
+            with contextlib.suppress(OSError):
+                st = os.lstat(self.path)
+                if (st.st_dev, st.st_ino) == self._bound:  # still the socket we made
+                    os.unlink(self.path)
         if self._own_dir is not None:
             with contextlib.suppress(OSError):
                 os.rmdir(self._own_dir)
@@ -224,49 +280,95 @@ class ControlServer:
 
     # ----- serving ----------------------------------------------------------------------
     def _serve(self) -> None:
+        """Accept and read every connection in one selector loop; a request is answered as
+        soon as its line is in, whatever the other clients do."""
         assert self._sock is not None
-        while not self._stop.is_set():
-            try:
-                ready, _, _ = select.select([self._sock], [], [], 0.1)
-            except (OSError, ValueError):
-                return
-            if not ready:
-                continue
+        clock = time.monotonic
+        sel = selectors.DefaultSelector()
+        sel.register(self._sock, selectors.EVENT_READ, None)
+        clients: dict[socket.socket, _Client] = {}  # in the order they connected
+        try:
+            while not self._stop.is_set():
+                now = clock()
+                wait = min([0.1, *(c.deadline - now for c in clients.values())])
+                try:
+                    events = sel.select(max(0.0, wait))
+                except (OSError, ValueError):
+                    return
+                for key, _ in events:
+                    if key.data is None:
+                        self._accept(sel, clients, clock() + REQUEST_TIMEOUT_S)
+                    else:
+                        self._read(sel, clients, key.data)
+                now = clock()
+                for client in [c for c in clients.values() if c.deadline <= now]:
+                    self._drop(sel, clients, client, "no request within "
+                               f"{REQUEST_TIMEOUT_S:g} s" if not client.buf else
+                               f"the request was not complete within {REQUEST_TIMEOUT_S:g} s")
+        finally:
+            for client in list(clients.values()):
+                self._drop(sel, clients, client, None)
+            sel.close()
+
+    def _accept(self, sel: selectors.BaseSelector, clients: dict[socket.socket, _Client],
+                deadline: float) -> None:
+        assert self._sock is not None
+        while True:
             try:
                 conn, _ = self._sock.accept()
-            except (BlockingIOError, OSError):
-                continue
-            with conn:
-                try:
-                    self._handle(conn)
-                except Exception as exc:  # noqa: BLE001 - one bad client, never the run
-                    self._refuse(conn, f"{type(exc).__name__}: {exc}")
-
-    def _handle(self, conn: socket.socket) -> None:
-        conn.setblocking(True)
-        conn.settimeout(REQUEST_TIMEOUT_S)
-        uid = _peer_uid(conn)
-        if uid is not None and uid != os.getuid():
-            self._refuse(conn, f"a process of uid {uid} (the run is uid {os.getuid()})")
-            return
-        buf = b""
-        try:
-            while b"\n" not in buf and len(buf) <= MAX_REQUEST:
-                chunk = conn.recv(MAX_REQUEST + 1 - len(buf))
-                if not chunk:
-                    break
-                buf += chunk
-        except TimeoutError:
-            if not buf:
-                self._refuse(conn, f"no request within {REQUEST_TIMEOUT_S:g} s")
+            except OSError:  # BlockingIOError: none left to accept
                 return
-        line, newline, _ = buf.partition(b"\n")
-        if not newline and len(buf) > MAX_REQUEST:
-            self._refuse(conn, f"a request longer than {MAX_REQUEST} bytes")
+            uid = _peer_uid(conn)
+            if uid is not None and uid != os.getuid():
+                self._answer(conn, None, f"a process of uid {uid} (the run is uid "
+                                         f"{os.getuid()})")
+                continue
+            if len(clients) >= MAX_CLIENTS:
+                oldest = next(iter(clients.values()))
+                self._drop(sel, clients, oldest, f"more than {MAX_CLIENTS} connections at "
+                                                 "once: the oldest is closed")
+            conn.setblocking(False)
+            client = _Client(conn, deadline)
+            clients[conn] = client
+            sel.register(conn, selectors.EVENT_READ, client)
+
+    def _read(self, sel: selectors.BaseSelector, clients: dict[socket.socket, _Client],
+              client: _Client) -> None:
+        try:
+            chunk = client.conn.recv(MAX_REQUEST + 1 - len(client.buf))
+        except BlockingIOError:
             return
+        except OSError:
+            chunk = b""
+        client.buf += chunk
+        if chunk and b"\n" not in client.buf and len(client.buf) <= MAX_REQUEST:
+            return  # more to come
+        sel.unregister(client.conn)
+        del clients[client.conn]
+        line, newline, _ = client.buf.partition(b"\n")
+        if not newline and len(client.buf) > MAX_REQUEST:
+            self._answer(client.conn, None, f"a request longer than {MAX_REQUEST} bytes")
+            return
+        try:
+            self._handle(client.conn, line)
+        except Exception as exc:  # noqa: BLE001 - one bad client, never the run
+            self._answer(client.conn, None, f"{type(exc).__name__}: {exc}")
+
+    def _drop(self, sel: selectors.BaseSelector, clients: dict[socket.socket, _Client],
+              client: _Client, why: str | None) -> None:
+        """Stop serving a client; `why` it was refused (None: the run is closing)."""
+        with contextlib.suppress(KeyError, ValueError):
+            sel.unregister(client.conn)
+        clients.pop(client.conn, None)
+        if why is None:
+            client.conn.close()
+        else:
+            self._answer(client.conn, None, why)
+
+    def _handle(self, conn: socket.socket, line: bytes) -> None:
         cmd, why = parse_request(line)
         if cmd is None:
-            self._refuse(conn, why)
+            self._answer(conn, None, why)
             return
         self.served += 1
         if cmd == "status":
@@ -275,13 +377,24 @@ class ControlServer:
             getattr(self.operator, cmd)()
             self._event("control", cmd=cmd)
             reply = {"ok": True, "cmd": cmd}
-        _send(conn, reply)
+        self._answer(conn, reply, "")
+
+    def _answer(self, conn: socket.socket, reply: dict[str, Any] | None, why: str) -> None:
+        """Send the answer (or the refusal, logged) and close the connection."""
+        with conn:
+            if reply is None:
+                self._refuse(conn, why)
+                return
+            with contextlib.suppress(OSError):
+                conn.settimeout(0.2)  # a client that does not read its answer is left
+                _send(conn, reply)
 
     def _refuse(self, conn: socket.socket, why: str) -> None:
         self.refused.append(why)
         print(f"gridbt: control: refused a request: {why}", file=sys.stderr, flush=True)
         self._event("control refused", error=why)
         with contextlib.suppress(OSError):
+            conn.settimeout(0.2)
             _send(conn, {"ok": False, "error": why})
 
 
@@ -337,12 +450,64 @@ def request(path: str, cmd: str, timeout_s: float = 3.0) -> dict[str, Any]:
     finally:
         sock.close()
     try:
-        reply = json.loads(data.partition(b"\n")[0] or b"null")
-    except ValueError:
+        reply = json.loads(data.partition(b"\n")[0] or b"null",
+                           parse_constant=lambda c: None, parse_int=_small_int)
+    except (ValueError, RecursionError):
         reply = None
     if not isinstance(reply, dict):
         raise InputError(f"{path}: no answer from the run")
+    why = check_answer(reply)
+    if why:
+        raise InputError(f"{path}: not an answer gridbt gives: {why}")
     return reply
+
+
+def _small_int(text: str) -> int:
+    if len(text) > 18:
+        raise ValueError("a number too long")
+    return int(text)
+
+
+def _kind(value: Any) -> str:
+    return {bool: "true/false", int: "a number", float: "a number", str: "a string",
+            list: "a list", dict: "an object", type(None): "null"}.get(type(value), "?")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) \
+        and math.isfinite(value)
+
+
+#: What each key of an answer must be, as (test, what is expected).
+_ANSWER: dict[str, tuple[Any, str]] = {
+    "ok": (lambda v: isinstance(v, bool), "true or false"),
+    "cmd": (lambda v: v in COMMANDS, "a command"),
+    "error": (lambda v: isinstance(v, str), "a string"),
+    "state": (lambda v: v in (None, "starting", "running", "paused", "finished"),
+              "starting, running, paused or finished"),
+    "active": (lambda v: v is None or isinstance(v, str), "a string or null"),
+    "last_node": (lambda v: v is None or isinstance(v, str), "a node name or null"),
+    "next_node": (lambda v: v is None or isinstance(v, str), "a node name or null"),
+    "edge": (lambda v: v is None or (isinstance(v, list) and len(v) == 2
+                                     and all(isinstance(n, str) for n in v)),
+             "two node names or null"),
+    "time_s": (lambda v: v is None or _is_number(v), "a number or null"),
+    "battery_v": (lambda v: v is None or _is_number(v), "a number or null"),
+    "replans": (lambda v: v is None or (isinstance(v, int) and not isinstance(v, bool)),
+                "a whole number or null"),
+}
+
+
+def check_answer(reply: dict[str, Any]) -> str:
+    """Why an answer from a run is not one gridbt gives ("" when it is): `ok` present and
+    every key `gridbt ctl` shows of the type the run writes. Keys it does not know are
+    left alone (a newer run may say more)."""
+    if "ok" not in reply:
+        return "no 'ok'"
+    for key, (test, expected) in _ANSWER.items():
+        if key in reply and not test(reply[key]):
+            return f"{key}: expected {expected}, got {_kind(reply[key])}"
+    return ""
 
 
 def describe_status(s: dict[str, Any]) -> str:
@@ -371,5 +536,5 @@ def serving(operator: Operator, path: str | None) -> Iterator[ControlServer]:
         server.close()
 
 
-__all__ = ["COMMANDS", "ControlServer", "check_path", "describe_status", "parse_request",
-           "request", "serving", "status_of"]
+__all__ = ["COMMANDS", "ControlServer", "check_answer", "check_path", "describe_status",
+           "parse_request", "request", "serving", "status_of"]
