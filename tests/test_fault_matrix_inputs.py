@@ -245,3 +245,47 @@ def test_a_calibration_name_too_long_for_the_filesystem_is_a_bad_input_line(
                  ["replay", str(tmp_path / NAME_TOO_LONG), "-o", str(tmp_path / "r.html")]):
         code, err, cpu = run_cli(argv, capsys)
         one_error(code, err, cpu, "File name too long")
+
+
+# ----- item 9: a secret typed in the wrong place is never echoed -------------------------------
+SECRET = "Zq7-hunter2-Secret"
+SECRETS = [
+    ("the password typed as password_env", f"hardware.camera.password_env='{SECRET}'",
+     "password_env: expected the name of an environment variable", "got text"),
+    ("a mapping as password_env", f"hardware.camera.password_env={{pw: {SECRET}}}",
+     "password_env: expected the name of an environment variable", "got a mapping"),
+    ("a mapping as user", f"hardware.camera.user={{name: root, password: {SECRET}}}",
+     "user: expected a user name (text) or null", "got a mapping"),
+    ("a list as user", f"hardware.camera.user=[root, {SECRET}]", "user: expected a user name",
+     "got a list"),
+    ("broken YAML as password_env", f"hardware.camera.password_env='{SECRET}", "not valid YAML",
+     "--set hardware.camera.password_env"),
+]
+
+
+@pytest.mark.parametrize("where", ["--set", "file"])
+@pytest.mark.parametrize("setting,expected,got", [pytest.param(s, e, g, id=n)
+                                                  for n, s, e, g in SECRETS])
+def test_a_secret_in_the_wrong_place_is_never_echoed(
+        setting: str, expected: str, got: str, where: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The message says what kind of value was expected and came, never the value."""
+    import yaml
+
+    mission = mission_path("lab_robotino_serial")
+    if where == "file":
+        if "not valid YAML" in expected:
+            pytest.skip("a --set value only")
+        data = yaml.safe_load(Path(mission).read_text())
+        key, _, value = setting.partition("=")
+        data["hardware"]["camera"][key.rsplit(".", 1)[1]] = yaml.safe_load(value)
+        data["grid"] = str(Path(mission).parent / data["grid"])
+        data["calibration"] = str((Path(mission).parent / data["calibration"]).resolve())
+        mission = str(tmp_path / "m.yaml")
+        Path(mission).write_text(yaml.safe_dump(data))
+        argv = ["run", mission]
+    else:
+        argv = ["run", mission, "--set", setting]
+    code, err, cpu = run_cli([*argv, "--json"], capsys)
+    one_error(code, err, cpu, expected, got)
+    assert SECRET not in err and "Zq7" not in err

@@ -32,6 +32,25 @@ def describe(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+def kind_of(value: Any) -> str:
+    """What a value is, without showing it: `a mapping`, `a list`, `text`, `a number`."""
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list | tuple):
+        return "a list"
+    if isinstance(value, bool):
+        return "true/false"
+    if isinstance(value, int | float):
+        return "a number"
+    return "text" if isinstance(value, str) else type(value).__name__
+
+
+def secret_message(expected: str, value: Any) -> str:
+    """The message for a field next to a secret (`doc(..., secret="...")`): what kind of
+    value was expected and what kind came, never the value (it may be the password)."""
+    return f"expected {expected}, got {kind_of(value)} (not shown: it may hold a secret)"
+
+
 def _check_bounds(value: float, meta: typing.Mapping[str, Any], key: str) -> None:
     for name, ok, word in (
         ("gt", lambda v, b: v > b, "greater than"),
@@ -164,7 +183,12 @@ def load(cls: type[T], data: Any, key: str = "") -> T:
             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
                 raise ConfigError(sub, "missing required key")
             continue
-        value = convert(hints[name], data[name], sub)
+        try:
+            value = convert(hints[name], data[name], sub)
+        except ConfigError:
+            if "secret" not in f.metadata:
+                raise
+            raise ConfigError(sub, secret_message(f.metadata["secret"], data[name])) from None
         if isinstance(value, int | float) and not isinstance(value, bool):
             _check_bounds(value, f.metadata, sub)
         kwargs[name] = value
@@ -194,7 +218,9 @@ def set_dotted(data: dict, dotted: str, value: Any) -> None:
 
 
 def doc(meta_doc: str, default: Any = dataclasses.MISSING, **bounds: Any) -> Any:
-    """A dataclass field with a default, a doc string and bounds: `doc("cruise", 200.0, gt=0)`."""
+    """A dataclass field with a default, a doc string and bounds: `doc("cruise", 200.0, gt=0)`.
+    `secret="what is expected"` marks a field where a secret may be typed by mistake (a
+    user name, the name of a password's variable): its errors never show the value."""
     meta = {"doc": meta_doc, **bounds}
     if isinstance(default, list | dict | set):
         value = default

@@ -149,15 +149,19 @@ def parse_yaml(text: str) -> Any:
     return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a safe loader
 
 
+#: Keys whose `--set` value is never shown in a message (a secret may be typed there).
+SECRET_KEYS = ("user", "password_env", "password")
+
+
 def parse_value(text: str, key: str) -> Any:
     """One `--set KEY=VALUE` value, under the same rules as a file."""
+    shown = "(not shown)" if key.rsplit(".", 1)[-1] in SECRET_KEYS else _describe_key(text)
     try:
         return parse_yaml(text)
     except Refused as exc:
-        raise ConfigError(f"--set {key}", f"value {_describe_key(text)}: {exc.message}") from None
+        raise ConfigError(f"--set {key}", f"value {shown}: {exc.message}") from None
     except yaml.YAMLError:
-        raise ConfigError(f"--set {key}", f"value {_describe_key(text)} is not valid YAML") \
-            from None
+        raise ConfigError(f"--set {key}", f"value {shown} is not valid YAML") from None
 
 
 def read_bytes(path: str | Path, what: str = "a YAML file",

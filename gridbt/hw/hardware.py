@@ -19,11 +19,13 @@ from dataclasses import dataclass
 from typing import Literal
 from urllib.parse import urlsplit
 
-from gridbt.config.schema import doc
+from gridbt.config.schema import doc, secret_message
 from gridbt.errors import ConfigError
 
 _RESOLUTION = re.compile(r"^\s*(\d+)\s*x\s*(\d+)\s*$")
 _ENV_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_ENV_EXPECTED = ("the name of an environment variable (letters, digits and _, such as "
+                 "GRIDBT_CAMERA_PASSWORD) that holds the password, not the password")
 
 #: Stand-ins for an address in the example missions; gridbt refuses them until replaced.
 PLACEHOLDERS = ("ROBOT", "CAMERA")
@@ -168,9 +170,10 @@ class VapixConfig:
 
     driver: Literal["vapix"] = doc("the camera: vapix or rest")
     url: str = doc("camera base URL, http://ADDRESS (no default, no credentials)")
-    user: str | None = doc("user name for Basic/Digest auth (null: no credentials)", "root")
+    user: str | None = doc("user name for Basic/Digest auth (null: no credentials)", "root",
+                           secret="a user name (text) or null")
     password_env: str = doc("environment variable holding the camera password",
-                            "GRIDBT_CAMERA_PASSWORD")
+                            "GRIDBT_CAMERA_PASSWORD", secret=_ENV_EXPECTED)
     resolution: str = doc("image size asked for; must match the calibration", "160x120")
     mode: Literal["bmp", "jpeg", "mjpeg"] = doc("snapshot format or stream", "bmp")
     compression: int | None = doc("JPEG/MJPEG compression 0-100 (camera default if unset)",
@@ -192,9 +195,8 @@ class VapixConfig:
     def __post_init__(self) -> None:
         parse_resolution(self.resolution)
         check_http_url(self.url, "url")
-        if not _ENV_NAME.match(self.password_env):
-            raise ConfigError("password_env", f"{self.password_env!r} is not an environment "
-                              "variable name")
+        if not _ENV_NAME.match(self.password_env):  # the password itself, typed here?
+            raise ConfigError("password_env", secret_message(_ENV_EXPECTED, self.password_env))
 
     @property
     def size(self) -> tuple[int, int]:
