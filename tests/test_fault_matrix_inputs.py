@@ -289,3 +289,23 @@ def test_a_secret_in_the_wrong_place_is_never_echoed(
     code, err, cpu = run_cli([*argv, "--json"], capsys)
     one_error(code, err, cpu, expected, got)
     assert SECRET not in err and "Zq7" not in err
+
+
+# ----- item 10: --foxglove on an address this machine does not have ------------------------------
+@pytest.mark.parametrize("listen,expect", [
+    ("192.0.2.1:8765", "this machine has no address 192.0.2.1"),  # TEST-NET-1 (RFC 5737)
+    ("[2001:db8::1]:8765", "2001:db8::1"),                         # documentation (RFC 3849)
+    ("224.0.0.1:8765", "is a multicast or broadcast address"),
+])
+def test_foxglove_on_an_address_not_ours_is_exit_2_before_anything_opens(
+        listen: str, expect: str, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Checked with a bind (port 0), no packet sent: no live view is announced."""
+    pytest.importorskip("foxglove")
+    from gridbt.app import runner
+
+    opened: list[bool] = []
+    monkeypatch.setattr(runner, "open_robot", lambda *a, **k: opened.append(True))
+    code, err, cpu = run_cli(["run", mission_path("lab_a_to_i"), "--foxglove", listen], capsys)
+    one_error(code, err, cpu, f"--foxglove {listen}: ", expect)
+    assert "live view" not in err and not opened

@@ -48,6 +48,10 @@ def _run(args: argparse.Namespace) -> int:
         check_graphviz("--dot", args.dot)
     if args.control:
         check_path(args.control)
+    if args.foxglove:
+        from gridbt.telemetry.recording import parse_listen
+
+        parse_listen(args.foxglove)  # an address of this machine, before anything opens
     mission = load_mission(args.mission, args.set)
     with about_mission(mission):
         check_route(mission)

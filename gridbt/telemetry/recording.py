@@ -129,7 +129,30 @@ def parse_listen(text: str) -> tuple[str, int]:
                          "(use [HOST:]PORT, e.g. 8765 or 127.0.0.1:8765)") from None
     if not port.isdigit() or not 0 <= int(port) <= 65535:
         raise InputError(f"--foxglove {text}: {port!r} is not a port (0-65535)")
+    check_own_address(host, f"--foxglove {text}")
     return host, int(port)
+
+
+def check_own_address(host: str, what: str) -> None:
+    """Refuse (InputError) an address this machine cannot listen on: not one of its own
+    (found by binding a socket to it, port 0: nothing is sent, no other host contacted),
+    or a multicast or broadcast address (which a bind may take, but nobody can reach)."""
+    import errno
+    import socket
+
+    ip = ipaddress.ip_address(host)
+    if ip.is_multicast or (ip.version == 4 and ip == ipaddress.IPv4Address("255.255.255.255")):
+        raise InputError(f"{what}: {host} is a multicast or broadcast address, not one this "
+                         "machine can serve on (use 127.0.0.1)")
+    family = socket.AF_INET6 if ip.version == 6 else socket.AF_INET
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as probe:
+            probe.bind((host, 0))
+    except OSError as exc:
+        if exc.errno == errno.EADDRNOTAVAIL:
+            raise InputError(f"{what}: this machine has no address {host} (give one of its "
+                             "own, such as 127.0.0.1)") from None
+        raise InputError(f"{what}: cannot listen on {host}: {exc.strerror or exc}") from None
 
 
 def _ns(t: float) -> int:
