@@ -309,3 +309,108 @@ def test_foxglove_on_an_address_not_ours_is_exit_2_before_anything_opens(
     code, err, cpu = run_cli(["run", mission_path("lab_a_to_i"), "--foxglove", listen], capsys)
     one_error(code, err, cpu, f"--foxglove {listen}: ", expect)
     assert "live view" not in err and not opened
+
+
+# ----- item 7: route graphs --------------------------------------------------------------------
+def graph(n: int = 2, at_one_place: bool = False, **edge: Any) -> dict[str, Any]:
+    """A Nav2 route graph: n nodes 1 m apart on a line (or all at one place but the first),
+    one edge 0→1."""
+    feats: list[dict[str, Any]] = [
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates":
+                                         [0.0 if at_one_place and i else float(i), 0.0]},
+         "properties": {"id": i}} for i in range(n)]
+    if at_one_place:
+        feats[0]["geometry"]["coordinates"] = [1.0, 0.0]
+    feats.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates":
+                                                  [[0, 0], [1, 0]]},
+                  "properties": {"id": 10**6, "startid": 0, "endid": 1, **edge}})
+    return {"type": "FeatureCollection", "features": feats}
+
+
+def named(name: str) -> dict[str, Any]:
+    g = graph()
+    g["features"][0]["properties"]["metadata"] = {"name": name}
+    return g
+
+
+def raw_number(where: str, digits: str) -> Callable[[], str]:
+    def text() -> str:
+        g = graph()
+        if where == "id":
+            g["features"][0]["properties"]["id"] = "@@"
+        else:
+            g["features"][0]["geometry"]["coordinates"] = ["@@", 0]
+        return json.dumps(g).replace('"@@"', digits)
+    return text
+
+
+def with_action_arg(value: Any) -> dict[str, Any]:
+    g = graph()
+    g["features"][1]["properties"]["operations"] = {
+        "s": {"type": "signal", "trigger": "NODE", "metadata": {"code": value}}}
+    return g
+
+
+BAD_GRAPHS = [
+    ("a 5,000-digit id", raw_number("id", DIGITS), "features[0]: a number of 5000 characters"),
+    ("a 5,000-digit coordinate", raw_number("xy", DIGITS),
+     "features[0]: a number of 5000 characters"),
+    ("a 5,000-digit coordinate with a point", raw_number("xy", DIGITS + ".5"),
+     "features[0]: a number of 5002 characters"),
+    ("a coordinate of 1e300 m", lambda: json.dumps(graph() | {"features": [
+        {**graph()["features"][0], "geometry": {"type": "Point", "coordinates": [1e300, 0]}},
+        *graph()["features"][1:]]}), "features[0].geometry.coordinates: 1e+300 is beyond"),
+    ("a name with a newline and YAML", lambda: json.dumps(named("a\nb: [1, 2]\nc")),
+     "features[0].properties.metadata.name: node 0: a node name is one line"),
+    ("a name with a line separator", lambda: json.dumps(named("a\u2028b")),
+     "features[0].properties.metadata.name"),
+    ("9,500 nodes at one place, an edge between two", lambda: json.dumps(
+        graph(9500, at_one_place=True) | {"features": [
+            *graph(9500, at_one_place=True)["features"][:-1],
+            {**graph()["features"][-1], "properties": {"id": 10**6, "startid": 2,
+                                                         "endid": 3}}]},
+        separators=(",", ":")), "features[9500]: edge 1000000: nodes 2 and 3 are at the "
+     "same place"),
+    ("a 30-digit action argument (the loader takes 18)", lambda: json.dumps(
+        with_action_arg(10**29)), "would not load again, so it is not written"),
+]
+
+
+@pytest.mark.parametrize("make,expect", [pytest.param(m, e, id=n) for n, m, e in BAD_GRAPHS])
+def test_a_bad_route_graph_is_refused_naming_the_feature(
+        make: Callable[[], str], expect: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    src, out = tmp_path / "g.geojson", tmp_path / "g.yaml"
+    src.write_text(make())
+    code, err, cpu = run_cli(["grid", "import", str(src), "-o", str(out)], capsys)
+    one_error(code, err, cpu, f"{src}: ", expect)
+    assert not out.exists()  # nothing written that the loader would refuse
+
+
+def test_9500_nodes_at_one_place_import_in_bounded_time(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Quadratic name counting took 4 s here; the names are counted in one pass now and the
+    file written loads again."""
+    from gridbt.config.yamlfile import read_yaml
+    from gridbt.world.grid import Grid
+
+    src, out = tmp_path / "g.geojson", tmp_path / "g.yaml"
+    src.write_text(json.dumps(graph(9500, at_one_place=True), separators=(",", ":")))
+    code, err, cpu = run_cli(["grid", "import", str(src), "-o", str(out)], capsys)
+    assert code == 0, err
+    assert cpu < CPU_S, f"{cpu:.2f} s of CPU"
+    assert len(Grid.from_data(read_yaml(out))) == 9500
+
+
+@pytest.mark.parametrize("name", ["x: y", "- z", "#c", "&a", "*x", "[1, 2]", "{a: b}", "yes",
+                                  "null", "007", "1e3", "~"])
+def test_yaml_in_a_node_name_is_kept_as_the_name(name: str, tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    from gridbt.config.yamlfile import read_yaml
+    from gridbt.world.grid import Grid
+
+    src, out = tmp_path / "g.geojson", tmp_path / "g.yaml"
+    src.write_text(json.dumps(named(name)))
+    code, err, _ = run_cli(["grid", "import", str(src), "-o", str(out)], capsys)
+    assert code == 0, err
+    assert Grid.from_data(read_yaml(out)).names[0] == name

@@ -16,7 +16,7 @@ def cmd_grid_import(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from gridbt.world.grid import Grid, grid_data
-    from gridbt.world.nav2 import grid_yaml, import_graph, read_geojson
+    from gridbt.world.nav2 import import_graph, loadable_yaml, read_geojson
 
     check_output("-o", args.output, ("yaml", "yml"))
     obj = read_geojson(args.geojson)
@@ -31,7 +31,7 @@ def cmd_grid_import(args: argparse.Namespace) -> int:
     out = grid_data(grid)
     header = [f"Imported from {Path(args.geojson).name} (a Nav2 route graph) by gridbt grid "
               "import.", *(["Left out:"] + [f"  {d}" for d in dropped] if dropped else [])]
-    _write_text("-o", args.output, grid_yaml(out, header))
+    _write_text("-o", args.output, loadable_yaml(out, header, args.geojson))
     edges = len(grid.src)
     if args.json:
         emit_json({"output": args.output, "nodes": len(grid), "edges": edges,

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from gridbt.config.schema import describe
-from gridbt.config.yamlfile import read_text
+from gridbt.config.yamlfile import parse_text, read_text
 from gridbt.errors import ConfigError
 from gridbt.world.edgerules import parse_rule
 from gridbt.world.grid import Grid, grid_data
@@ -61,13 +61,45 @@ class Report:
 
 
 # ----- reading ------------------------------------------------------------------------------
+#: Longest number read, characters (a float's repr has at most 24).
+MAX_NUMBER_CHARS = 40
+#: Largest coordinate or cost, metres (a floor, or a city in EPSG:3857, fits).
+MAX_METRES = 1e9
+#: Longest node name, characters.
+MAX_NAME_CHARS = 100
+
+
+class _Huge(str):
+    """A number too long to convert (5,000 digits): kept as its text so that the error can
+    name the feature it is in."""
+
+
+def _bounded(text: str, make: type) -> Any:
+    return _Huge(text) if len(text) > MAX_NUMBER_CHARS else make(text)
+
+
+def _huge_in(value: Any) -> _Huge | None:
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, _Huge):
+            return v
+        if isinstance(v, dict):
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
+    return None
+
+
 def read_geojson(path: str | Path) -> Any:
     """The parsed JSON of a file; unreadable files (not a regular file, larger than the
-    loader's limit) and syntax errors are one-line errors."""
+    loader's limit) and syntax errors are one-line errors. Numbers longer than
+    `MAX_NUMBER_CHARS` are not converted (the import refuses them, naming the feature)."""
     p = Path(path)
     text = read_text(p, "a GeoJSON file")
     try:
-        return json.loads(text)
+        return json.loads(text, parse_int=lambda t: _bounded(t, int),
+                          parse_float=lambda t: _bounded(t, float))
     except json.JSONDecodeError as exc:
         raise ConfigError("", f"not JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}",
                           str(p)) from None
@@ -86,6 +118,8 @@ def _id(value: Any, key: str, what: str) -> int:
 def _number(value: Any, key: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ConfigError(key, f"expected a number, got {describe(value)}")
+    if abs(value) > MAX_METRES:
+        raise ConfigError(key, f"{float(value):g} is beyond {MAX_METRES:g} (metres)")
     return float(value)
 
 
@@ -165,6 +199,10 @@ def import_graph(obj: Any, name: str) -> tuple[dict[str, Any], list[str]]:
     for i, f in enumerate(features):
         key = f"features[{i}]"
         f = _mapping(f, key, "a feature")
+        huge = _huge_in(f)
+        if huge is not None:
+            raise ConfigError(key, f"a number of {len(huge)} characters (at most "
+                              f"{MAX_NUMBER_CHARS})")
         geometry = _mapping(f.get("geometry"), f"{key}.geometry", "the geometry")
         props = _mapping(f.get("properties"), f"{key}.properties", "the properties")
         kind = geometry.get("type")
@@ -186,10 +224,11 @@ def import_graph(obj: Any, name: str) -> tuple[dict[str, Any], list[str]]:
             edges.append((key, fid, props))
     if not nodes:
         raise ConfigError("features", "no nodes (Point features)")
-    names = [n for n, *_ in nodes.values()]
-    dup = next((n for n in names if names.count(n) > 1), None)
-    if dup is not None:
-        raise ConfigError("features", f"two nodes are named {dup!r}")
+    named: dict[str, int] = {}  # name -> node id (one pass: 9,500 nodes are quick)
+    for fid, (n, *_) in nodes.items():
+        if n in named:
+            raise ConfigError(ids[fid], f"node {fid} is named {n!r} like node {named[n]}")
+        named[n] = fid
     data_nodes = {n: [round(x * 1000.0, 6), round(y * 1000.0, 6)] for n, x, y, _ in
                   nodes.values()}
     at_nodes = {n: acts for n, _, _, acts in nodes.values() if acts}
@@ -224,6 +263,10 @@ def _read_node(geometry: dict, props: dict, key: str, fid: int,
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{key}.properties.metadata.name", f"expected text, got "
                           f"{describe(name)}")
+    if not name.isprintable() or name != name.strip() or len(name) > MAX_NAME_CHARS:
+        raise ConfigError(f"{key}.properties.metadata.name", f"node {fid}: a node name is "
+                          f"one line of at most {MAX_NAME_CHARS} printable characters, no "
+                          f"space at either end (got {describe(name)})")
     for k in meta:
         if k != "name":
             report.add(f"node metadata {k!r}", where)
@@ -298,6 +341,9 @@ def _read_edge(props: dict, key: str, fid: int, nodes: Mapping[int, tuple],
     for _, op in _operations(props, f"{key}.properties"):
         report.add(f"edge operation {op['type']!r} (gridbt has no actions on edges)", where)
     length_m = math.hypot(xb - xa, yb - ya)
+    if length_m <= 0 and "length_mm" not in opts:
+        raise ConfigError(key, f"edge {fid}: nodes {ends[0]} and {ends[1]} are at the same "
+                          "place (a grid's edges have a length; give metadata.length_mm)")
     weight = cost if cost > 0 else length_m
     if weight <= 0:
         raise ConfigError(key, f"edge {fid}: no cost and its nodes are at the same place")
@@ -313,10 +359,12 @@ def grid_yaml(data: Mapping[str, Any], header: list[str]) -> str:
     """Grid-file data as YAML, one node and one edge a line, `header` as comments on top."""
     import yaml
 
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's: 9,500 nodes in 0.2 s
+
     def flow(value: Any) -> str:
         # in a list, so that a plain scalar comes without YAML's document end marker
-        text = yaml.safe_dump([value], default_flow_style=True, sort_keys=False,
-                              allow_unicode=True, width=10**6).strip()
+        text = yaml.dump([value], Dumper=dumper, default_flow_style=True, sort_keys=False,
+                         allow_unicode=True, width=10**6).strip()
         return text[1:-1]
 
     lines = [f"# {h}" for h in header]
@@ -330,6 +378,21 @@ def grid_yaml(data: Mapping[str, Any], header: list[str]) -> str:
         for n, acts in data["at_nodes"].items():
             lines.append(f"  {flow(n)}: {flow(acts)}")
     return "\n".join(lines) + "\n"
+
+
+def loadable_yaml(data: Mapping[str, Any], header: list[str], source: str) -> str:
+    """`grid_yaml`, read back by the loader before it is written: the importer never
+    writes a grid file gridbt would then refuse (a ConfigError on `source` says why)."""
+    text = grid_yaml(data, header)
+    try:
+        back = Grid.from_data(parse_text(text, source))
+    except ConfigError as exc:
+        raise ConfigError("", f"the grid file would not load again, so it is not written: "
+                          f"{exc.key + ': ' if exc.key else ''}{exc.message}", source) from None
+    if back.names != list(data["nodes"]):
+        raise ConfigError("", "the grid file would not load the same node names, so it is "
+                          "not written", source)
+    return text
 
 
 def export_graph(grid: Grid) -> tuple[dict[str, Any], list[str]]:
