@@ -392,14 +392,14 @@ def test_9500_nodes_at_one_place_import_in_bounded_time(
     """Quadratic name counting took 4 s here; the names are counted in one pass now and the
     file written loads again."""
     from gridbt.config.yamlfile import read_yaml
-    from gridbt.world.grid import Grid
+    from gridbt.world.gridfile import grid_from_data
 
     src, out = tmp_path / "g.geojson", tmp_path / "g.yaml"
     src.write_text(json.dumps(graph(9500, at_one_place=True), separators=(",", ":")))
     code, err, cpu = run_cli(["grid", "import", str(src), "-o", str(out)], capsys)
     assert code == 0, err
     assert cpu < CPU_S, f"{cpu:.2f} s of CPU"
-    assert len(Grid.from_data(read_yaml(out))) == 9500
+    assert len(grid_from_data(read_yaml(out))) == 9500
 
 
 @pytest.mark.parametrize("name", ["x: y", "- z", "#c", "&a", "*x", "[1, 2]", "{a: b}", "yes",
@@ -407,10 +407,10 @@ def test_9500_nodes_at_one_place_import_in_bounded_time(
 def test_yaml_in_a_node_name_is_kept_as_the_name(name: str, tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
     from gridbt.config.yamlfile import read_yaml
-    from gridbt.world.grid import Grid
+    from gridbt.world.gridfile import grid_from_data
 
     src, out = tmp_path / "g.geojson", tmp_path / "g.yaml"
     src.write_text(json.dumps(named(name)))
     code, err, _ = run_cli(["grid", "import", str(src), "-o", str(out)], capsys)
     assert code == 0, err
-    assert Grid.from_data(read_yaml(out)).names[0] == name
+    assert grid_from_data(read_yaml(out)).names[0] == name

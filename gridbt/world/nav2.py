@@ -32,7 +32,8 @@ from gridbt.config.schema import describe
 from gridbt.config.yamlfile import parse_text, read_text
 from gridbt.errors import ConfigError
 from gridbt.world.edgerules import parse_rule
-from gridbt.world.grid import Grid, grid_data
+from gridbt.world.grid import Grid
+from gridbt.world.gridfile import grid_data, grid_from_data
 
 #: The coordinate reference Nav2's own graph saver writes (gridbt's metres are local).
 CRS = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::3857"}}
@@ -385,7 +386,7 @@ def loadable_yaml(data: Mapping[str, Any], header: list[str], source: str) -> st
     writes a grid file gridbt would then refuse (a ConfigError on `source` says why)."""
     text = grid_yaml(data, header)
     try:
-        back = Grid.from_data(parse_text(text, source))
+        back = grid_from_data(parse_text(text, source))
     except ConfigError as exc:
         raise ConfigError("", f"the grid file would not load again, so it is not written: "
                           f"{exc.key + ': ' if exc.key else ''}{exc.message}", source) from None
