@@ -5,7 +5,10 @@
 Targets: board (I/O-board frame splitter, reply decoder, field listing), api1 (the
 OpenRobotinoAPI 1 message reader and payload decoders), mjpeg (the MJPEG part reader),
 images (JPEG and BMP decoding), mission (the mission loader: YAML text → a validated
-Mission). An exception that is not one of gridbt's own errors is a
+Mission), and what comes after a mission (bench/fuzz_untrusted.py): trace (the replay
+reader → the page's data), geojson (the Nav2 importer → a grid file read back), rest (the
+Robotino 4 REST readers: one poll's JSON bodies) and ctl (the `gridbt ctl` answer
+parser). An exception that is not one of gridbt's own errors is a
 finding: the input is saved to fuzz-crash-TARGET-N.bin and the run goes on.
 
 With atheris installed (`pip install atheris`, not a gridbt dependency) each target runs
@@ -26,7 +29,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-TARGETS = ("board", "api1", "mjpeg", "images", "mission")
+TARGETS = ("board", "api1", "mjpeg", "images", "mission", "trace", "geojson", "rest", "ctl")
 
 
 class _Clock0:
@@ -116,7 +119,11 @@ def _load() -> dict[str, tuple[Callable[[bytes], None], list[bytes]]]:
     status = struct.pack("<BHH", 1, 141, 55) + reply + bytes(39)
     info = struct.pack("<BH", 6, 2001) + b"firmware: 670".ljust(2001, b"\0")
     part = b"--b\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(jpeg)
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from fuzz_untrusted import TARGETS as UNTRUSTED
+
     return {
+        **{name: make() for name, make in UNTRUSTED.items()},
         "board": (board, [reply, reply * 2, b"xxREC" + reply]),
         "api1": (api1_target, [info + status, status * 2]),
         "mjpeg": (mjpeg, [part + jpeg + b"\r\n" + part + jpeg + b"\r\n--b--\r\n",
@@ -144,23 +151,33 @@ def _mutate(rng: random.Random, data: bytes) -> bytes:
     return bytes(out[:300000])
 
 
-def run_loop(name: str, seconds: float) -> tuple[int, int]:
-    """A mutation loop without atheris: (executions, findings)."""
+def run_loop(name: str, seconds: float, save: bool = True) -> tuple[int, int]:
+    """A mutation loop without atheris: (executions, findings); each finding's input is
+    saved to fuzz-crash-NAME-N.bin (unless `save` is False) and its exception printed."""
     target, seeds = _load()[name]
+    structured = name in ("trace", "geojson", "rest", "ctl")  # JSON: mutate values too
+    if structured:
+        from fuzz_untrusted import json_mutation
     rng = random.Random(17)
     corpus = list(seeds)
     n = found = 0
     end = time.monotonic() + seconds
     while time.monotonic() < end:
-        data = _mutate(rng, rng.choice(corpus)) if rng.random() < 0.9 else rng.randbytes(
-            rng.randint(0, 400))
+        pick = rng.random()
+        if structured and pick < 0.6:
+            data = json_mutation(rng, rng.choice(corpus))
+        elif pick < 0.9:
+            data = _mutate(rng, rng.choice(corpus))
+        else:
+            data = rng.randbytes(rng.randint(0, 400))
         n += 1
         try:
             target(data)
         except Exception as exc:  # noqa: BLE001 - a finding
             found += 1
-            with open(f"fuzz-crash-{name}-{found}.bin", "wb") as fh:
-                fh.write(data)
+            if save:
+                with open(f"fuzz-crash-{name}-{found}.bin", "wb") as fh:
+                    fh.write(data)
             print(f"{name}: {type(exc).__name__}: {exc}", file=sys.stderr)
         if len(corpus) < 200 and rng.random() < 0.01:
             corpus.append(data)

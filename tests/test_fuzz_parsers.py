@@ -4,7 +4,10 @@ comes, only gridbt's own errors (or a value) come out. Bounded in examples and t
 from __future__ import annotations
 
 import io
+import os
 import struct
+from pathlib import Path
+from typing import Any
 
 import cv2
 import pytest
@@ -140,3 +143,43 @@ def test_bmp_header_extremes(w: int, h: int, bits: int, offset: int) -> None:
     struct.pack_into("<H", data, 28, bits)
     with pytest.raises(GridbtError):
         decode_image(bytes(data), "bmp")
+
+
+# ----- #29 item 11: what reaches gridbt after a mission (bench/fuzz_untrusted.py) -------------
+UNTRUSTED = ("trace", "geojson", "rest", "ctl")
+#: Seconds per fuzzer in the slow run. The issue asks 60 s each; 4 x 60 s is a fifth of
+#: CI's 20-minute budget on 2 cores, so CI gives them 60 s together (15 s each, 25-150 k
+#: executions per target); GRIDBT_FUZZ_SECONDS=60 runs the full minute each.
+FUZZ_SECONDS = float(os.environ.get("GRIDBT_FUZZ_SECONDS", "15"))
+
+
+def _bench_fuzz() -> Any:
+    import importlib
+    import sys
+
+    bench = str(Path(__file__).resolve().parents[1] / "bench")
+    if bench not in sys.path:
+        sys.path.insert(0, bench)
+    return importlib.import_module("fuzz_parsers")
+
+
+@pytest.mark.parametrize("name", UNTRUSTED)
+def test_untrusted_targets_take_their_seeds(name: str) -> None:
+    """Each target runs its seeds through to the end (page data, grid file, sensor frame,
+    status line) without an error: the fuzzers start from inputs that reach the checks."""
+    target, seeds = _bench_fuzz()._load()[name]
+    for seed in seeds:
+        target(seed)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", UNTRUSTED)
+def test_untrusted_fuzzers_find_nothing(name: str, tmp_path: Path,
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The mutation loop of bench/fuzz_parsers.py (byte and JSON-value mutations) for
+    FUZZ_SECONDS: no exception but gridbt's own (0 crash signatures)."""
+    monkeypatch.chdir(tmp_path)  # where a finding's input would be saved
+    runs, found = _bench_fuzz().run_loop(name, FUZZ_SECONDS)
+    print(f"{name}: {runs} executions in {FUZZ_SECONDS:g} s, {found} findings")
+    assert runs > 1000
+    assert found == 0, sorted(p.name for p in tmp_path.glob("fuzz-crash-*"))

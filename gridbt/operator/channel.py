@@ -449,6 +449,12 @@ def request(path: str, cmd: str, timeout_s: float = 3.0) -> dict[str, Any]:
                 data += chunk
     finally:
         sock.close()
+    return parse_answer(data, path)
+
+
+def parse_answer(data: bytes, path: str) -> dict[str, Any]:
+    """The run's answer (its first line) as checked values; InputError (exit 2) naming
+    `path` when it is not an answer gridbt gives (`check_answer`)."""
     try:
         reply = json.loads(data.partition(b"\n")[0] or b"null",
                            parse_constant=lambda c: None, parse_int=_small_int)
@@ -537,4 +543,4 @@ def serving(operator: Operator, path: str | None) -> Iterator[ControlServer]:
 
 
 __all__ = ["COMMANDS", "ControlServer", "check_answer", "check_path", "describe_status",
-           "parse_request", "request", "serving", "status_of"]
+           "parse_answer", "parse_request", "request", "serving", "status_of"]

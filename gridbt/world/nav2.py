@@ -97,7 +97,12 @@ def read_geojson(path: str | Path) -> Any:
     loader's limit) and syntax errors are one-line errors. Numbers longer than
     `MAX_NUMBER_CHARS` are not converted (the import refuses them, naming the feature)."""
     p = Path(path)
-    text = read_text(p, "a GeoJSON file")
+    return parse_geojson(read_text(p, "a GeoJSON file"), str(p))
+
+
+def parse_geojson(text: str, source: str) -> Any:
+    """`read_geojson` on text already read (`source` names it in messages)."""
+    p = source
     try:
         return json.loads(text, parse_int=lambda t: _bounded(t, int),
                           parse_float=lambda t: _bounded(t, float))

@@ -269,7 +269,11 @@ def check_on_map(rec: dict[str, Any], nodes: dict[str, Any]) -> None:
 def read_trace(path: str | Path) -> tuple[list[tuple[int, dict[str, Any]]], list[str]]:
     """The trace's records with their line numbers, and warnings (a torn last record).
     Every malformed input is one InputError naming the file and line."""
-    raw = read_bytes(path, "a trace (.jsonl)", MAX_TRACE_BYTES)
+    return parse_trace(read_bytes(path, "a trace (.jsonl)", MAX_TRACE_BYTES), str(path))
+
+
+def parse_trace(raw: bytes, path: str) -> tuple[list[tuple[int, dict[str, Any]]], list[str]]:
+    """`read_trace` on bytes already read (`path` names them in messages)."""
     torn_tail = bool(raw) and not raw.endswith(b"\n")
     lines = raw.split(b"\n")
     last = max((n for n, line in enumerate(lines, 1) if line.strip()), default=0)
@@ -298,4 +302,5 @@ def read_trace(path: str | Path) -> tuple[list[tuple[int, dict[str, Any]]], list
 
 
 __all__ = ["MAX_DEPTH", "MAX_NUMBER_CHARS", "MAX_TRACE_BYTES", "MAX_TREE_NODES", "Bad",
-           "check_map", "check_on_map", "check_record", "parse_line", "read_trace"]
+           "check_map", "check_on_map", "check_record", "parse_line", "parse_trace",
+           "read_trace"]

@@ -130,6 +130,12 @@ def load_trace(path: str | Path, mission: Any = None) -> ReplayRun:
     one InputError `FILE:LINE: ...`; a last record cut short is dropped with a warning
     (`ReplayRun.warnings`)."""
     numbered, warnings = read_trace(path)
+    return replay_run(numbered, warnings, str(path), mission)
+
+
+def replay_run(numbered: list[tuple[int, dict[str, Any]]], warnings: list[str], path: str,
+               mission: Any = None) -> ReplayRun:
+    """A ReplayRun from checked records with their line numbers (`records.parse_trace`)."""
     first_line, first = numbered[0]
     if "map" in first:
         mapping = first["map"]
