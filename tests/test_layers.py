@@ -28,7 +28,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.world.gridfile",
          "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
-         "gridbt.telemetry.dot", "gridbt.config.yamlfile")),
+         "gridbt.telemetry.dot", "gridbt.config.yamlfile", "gridbt.telemetry.outputs")),
     (1, ("gridbt.control.line_follower", "gridbt.control.progress", "gridbt.control.turns",
          "gridbt.perception.detector", "gridbt.perception.imagefile",
          "gridbt.perception.overlay", "gridbt.hw.sim.render",

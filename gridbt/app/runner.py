@@ -29,7 +29,7 @@ from gridbt.executive.loop import (
 )
 from gridbt.mission.legs import plan_legs
 from gridbt.mission.loading import Mission
-from gridbt.telemetry import warn_output
+from gridbt.telemetry.outputs import warn_output
 
 __all__ = ["RunOptions", "check_route", "make_simulator", "open_robot", "run_mission",
            "signals_end", "signals_held"]

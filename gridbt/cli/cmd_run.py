@@ -15,7 +15,7 @@ from gridbt.cli.common import (
     check_output,
     emit_json,
 )
-from gridbt.telemetry import warn_output
+from gridbt.telemetry.outputs import warn_output
 
 
 # ----- gridbt run / gridbt dot --------------------------------------------------------

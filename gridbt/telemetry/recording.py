@@ -71,7 +71,7 @@ except ImportError:  # no foxglove-sdk wheel for this platform: runs work, recor
     foxglove = None  # type: ignore[assignment]
 
 from gridbt.errors import GridbtError, InputError
-from gridbt.telemetry import warn_output
+from gridbt.telemetry.outputs import warn_output
 from gridbt.telemetry.replay.run import event_level, event_text, route_states
 from gridbt.telemetry.trace import TreeState
 
