@@ -42,6 +42,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         if not args.output and not args.mcap:
             return EXIT_OK
     run = load_trace(args.trace, mission)
+    for warning in run.warnings:
+        print(f"gridbt: warning: {warning}", file=sys.stderr)
     for out in args.output or []:
         if Path(out).suffix.lower() == ".gif":
             from gridbt.telemetry.replay.gif import write_gif
