@@ -32,7 +32,7 @@ from scipy.sparse.csgraph import dijkstra as sp_dijkstra
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gridbt.control.controllers import ControlConfig  # noqa: E402
+from gridbt.control.config import ControlConfig  # noqa: E402
 from gridbt.planning.fastest import _state_graph  # noqa: E402
 from gridbt.planning.graph import _heuristic  # noqa: E402
 from gridbt.planning.registry import plan_from  # noqa: E402

@@ -19,9 +19,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     from gridbt.telemetry.replay.run import load_trace
 
-    if not args.output and not args.mcap:
-        raise InputError("replay: nothing to write (give -o RUN.html, -o RUN.gif or --mcap "
-                         "RUN.mcap)")
+    if not args.output and not args.mcap and not args.btlog:
+        raise InputError("replay: nothing to write (give -o RUN.html, -o RUN.gif, --mcap "
+                         "RUN.mcap or --btlog RUN.btlog)")
     # every output is checked as `run` and `dot` check theirs, before the trace is read
     for out in args.output or []:
         if out.lower().endswith(".mcap"):
@@ -29,12 +29,25 @@ def cmd_replay(args: argparse.Namespace) -> int:
         check_output("-o", out, REPLAY_SUFFIXES)
     if args.mcap:
         check_output("--mcap", args.mcap, ("mcap",))
+    if args.btlog:
+        if Path(args.btlog).suffix.lower() != ".btlog":
+            raise InputError(f"--btlog {args.btlog}: Groot2 opens only .btlog files")
+        check_output("--btlog", args.btlog, ("btlog",))
     mission = None
     if args.mission:
         from gridbt.mission.loading import load_mission
 
         mission = load_mission(args.mission)
+    if args.btlog:  # from the trace's tree keys alone (no map needed)
+        from gridbt.telemetry.groot.recorder import replay_btlog
+
+        for path in replay_btlog(args.trace, args.btlog):
+            print(f"wrote {path}", file=sys.stderr)
+        if not args.output and not args.mcap:
+            return EXIT_OK
     run = load_trace(args.trace, mission)
+    for warning in run.warnings:
+        print(f"gridbt: warning: {warning}", file=sys.stderr)
     for out in args.output or []:
         if Path(out).suffix.lower() == ".gif":
             from gridbt.telemetry.replay.gif import write_gif
@@ -60,6 +73,8 @@ def add_replay(sub: Any) -> None:
     p.add_argument("-o", "--output", action="append", metavar="RUN.html|RUN.gif",
                    help="write a self-contained page (.html) or an animation (.gif)")
     p.add_argument("--mcap", metavar="RUN.mcap", help="write the trace as MCAP for Foxglove")
+    p.add_argument("--btlog", metavar="RUN.btlog",
+                   help="write the trace as Groot2's log (BT.CPP FileLogger2)")
     p.add_argument("--mission", metavar="MISSION",
                    help="the mission, for the map of a trace from an older gridbt")
     p.set_defaults(func=cmd_replay)

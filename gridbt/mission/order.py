@@ -14,7 +14,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from gridbt.control.controllers import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.errors import InputError
 from gridbt.planning.graph import REL_EPS, PlanResult
 from gridbt.planning.registry import Planner, plan_from

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from gridbt.control.controllers import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.errors import InputError
 from gridbt.planning.graph import (
     _STATIC,

@@ -6,7 +6,7 @@ from collections.abc import Iterable
 from typing import Protocol
 
 from gridbt.config.schema import describe
-from gridbt.control.controllers import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.errors import ConfigError, InputError
 from gridbt.planning.fastest import fastest
 from gridbt.planning.graph import (
