@@ -260,10 +260,10 @@ def test_a_misspelt_key_on_the_command_line_and_in_the_file(
     assert "…" not in line                                   # nothing cut by the one-line bound
     # a short list is given whole, in its own order
     assert cli.main(["plan", str(LAB), "--set", "guards.batery_min_v=20"]) == 2
+    guards = [f.name for f in dataclasses.fields(SECTION_KEYS["guards"])]
     assert error_line(capsys).endswith(
-        "guards.batery_min_v: unknown key; did you mean battery_min_v? (known: battery_min_v, "
-        "battery_debounce_s, line_coast_mm, line_lost_s, recovery_s, recovery_sweep_deg, "
-        "obstacle_m, obstacle_wait_s, obstacle_debounce, sensor_radius_mm, on_collision)")
+        "guards.batery_min_v: unknown key; did you mean battery_min_v? (known: "
+        f"{', '.join(guards)})")
     # nothing close: no guess, the list alone
     assert cli.main(["plan", str(LAB), "--set", "sim.qqq=1"]) == 2
     assert error_line(capsys).endswith("sim.qqq: unknown key (known: seed, body, camera, "
@@ -372,10 +372,12 @@ def test_the_nav2_feature_in_docs_grids_imports_as_a_wait(
 ])
 def test_a_stop_without_its_wait_says_where_the_import_looked(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], op: dict, said: str) -> None:
-    node, *_ = docs_features()
+    node, edge = docs_features()
     node["properties"]["operations"] = {"stop": op}
+    other = {"type": "Feature", "geometry": {"type": "Point", "coordinates": [1.0, 2.0]},
+             "properties": {"id": 7}}
     geo = tmp_path / "doc.geojson"
-    geo.write_text(json.dumps({"type": "FeatureCollection", "features": [node]}))
+    geo.write_text(json.dumps({"type": "FeatureCollection", "features": [node, other, edge]}))
     assert cli.main(["grid", "import", str(geo), "-o", str(tmp_path / "doc.yaml")]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[1:] == [f"left out: stop operation without a wait: {said}: node 6"]

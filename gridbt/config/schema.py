@@ -35,7 +35,7 @@ def describe(value: Any) -> str:
 #: How long the list of known keys in an unknown-key message may be, characters: a longer
 #: list is given closest first and ends with how many more (so that a cut never hides the
 #: key meant, and the line stays within the CLI's one-line bound).
-KNOWN_KEYS_BUDGET = 180
+KNOWN_KEYS_BUDGET = 160
 
 
 def _plain(name: str) -> str:
@@ -56,17 +56,15 @@ def closest_key(given: str, known: typing.Sequence[str]) -> str | None:
 def unknown_key(key: str, given: Any, known: typing.Sequence[str],
                 listed_in: str = "docs/mission-reference.md") -> ConfigError:
     """The error for a key that is not one of `known`: `control.sped_mm_s: unknown key; did
-    you mean speed_mm_s? (known: …)`. The list is complete when it is short; a long one
-    (control has 48 keys) is given closest first, as much as fits, with how many more and
-    where all of them are listed."""
+    you mean speed_mm_s? (known: …)`. The list is whole when it is short (or no longer than
+    its cut form); a long one (control has 48 keys) is given closest first, as much as fits,
+    with how many more and where all of them are listed."""
     import difflib
 
-    target = _plain(str(given))
     near = closest_key(str(given), known)
     hint = f"; did you mean {near}?" if near else ""
-    listed = ", ".join(known)
-    if len(listed) <= KNOWN_KEYS_BUDGET:
-        return ConfigError(key, f"unknown key{hint} (known: {listed})")
+    whole = f"known: {', '.join(known)}"
+    target = _plain(str(given))
     ranked = sorted(known, key=lambda k: -difflib.SequenceMatcher(None, target,
                                                                    _plain(k)).ratio())
     shown: list[str] = []
@@ -74,8 +72,10 @@ def unknown_key(key: str, given: Any, known: typing.Sequence[str],
         if len(", ".join([*shown, k])) > KNOWN_KEYS_BUDGET:
             break
         shown.append(k)
-    return ConfigError(key, f"unknown key{hint} (known, closest first: {', '.join(shown)} "
-                       f"and {len(known) - len(shown)} more; {listed_in} lists them all)")
+    cut = (f"known, closest first: {', '.join(shown)} and {len(known) - len(shown)} more; "
+           f"{listed_in} lists them all")
+    listed = whole if len(shown) == len(known) or len(whole) <= len(cut) else cut
+    return ConfigError(key, f"unknown key{hint} ({listed})")
 
 
 def kind_of(value: Any) -> str:
