@@ -26,10 +26,10 @@ def test_tree_shape_follows_the_design():
     guarded = root.children[1]
     assert isinstance(guarded, Selector) and not guarded.memory
     assert [c.name for c in guarded.children] == [
-        "Start guard", "Collision guard", "Battery guard", "Quit guard", "Pause",
+        "Robot guard", "Collision guard", "Battery guard", "Quit guard", "Pause",
         "Obstacle guard", "Route"]
     for guard, (question, action) in zip(guarded.children[:6], [
-            ("Bumper pressed at the start?", "Safe stop (bumper pressed at the start)"),
+            ("Refused or stalled?", "Safe stop (refused or stalled)"),
             ("Collision?", "Safe stop (collision)"), ("Battery low?", "Safe stop (battery low)"),
             ("Quit requested?", "Safe stop (quit)"), ("Paused?", "Hold still"),
             ("Obstacle ahead?", "Avoid obstacle")]):

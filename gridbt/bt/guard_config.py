@@ -39,6 +39,10 @@ class GuardsConfig:
                                  "before the guard trips", 3, ge=1, le=50)
     sensor_radius_mm: float = doc("the IR sensors sit this far from the robot centre, mm", 185.0,
                                   ge=0)
+    stall_s: float = doc(
+        "a motion is stalled when it is commanded (over 20 mm/s or 5 deg/s) this long "
+        "while the robot's odometry (its encoders) moved under 5 mm and 1.5 deg, s; 0: "
+        "never", 2.0, ge=0, le=60)
     on_collision: Literal["stop", "replan"] = doc(
         "on a bumper contact: stop the mission, or back off, block the edge and re-plan",
         "stop")

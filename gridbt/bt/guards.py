@@ -8,9 +8,12 @@ import statistics
 from collections import deque
 
 from py_trees.common import Access, Status
+from py_trees.composites import Sequence
 
+from gridbt.bt.actions import SafeStop
 from gridbt.bt.context import NAV, SENSORS, RobotBehaviour
 from gridbt.bt.guard_config import SLEEP_V, GuardsConfig, battery_limit_v
+from gridbt.hw.interfaces import SensorFrame
 
 
 class Condition(RobotBehaviour):
@@ -45,17 +48,66 @@ class CollisionDetected(SensorCondition):
         return bool(self.bb.get(SENSORS).bumper)
 
 
-class BumperAtStart(SensorCondition):
-    """Bumper pressed at the start? — true only on the first tick, when the bumper is
-    already pressed: the mission is refused before anything moves."""
+class RobotFault(SensorCondition):
+    """Refused or stalled? — the bumper is already pressed on the first tick (the mission
+    is refused before anything moves), or a commanded motion shows no measured motion:
+    the set-point asked for more than 20 mm/s or 5 deg/s for `stall_s` on end while the
+    odometry (the encoders on the I/O board, the robot's own on REST) moved under 5 mm
+    and 1.5 deg. `reason` says which, naming what stopped counting."""
 
-    def __init__(self, name: str = "Bumper pressed at the start?") -> None:
+    MOVING_MM_S, MOVING_DEG_S = 20.0, 5.0
+    STILL_MM, STILL_DEG = 5.0, 1.5
+
+    def __init__(self, stall_s: float, name: str = "Refused or stalled?") -> None:
         super().__init__(name)
+        self.stall_s = stall_s
+        self.reason = "robot fault"
         self._first_tick = True
+        self._since: tuple[float, float, float, float] | None = None  # t, x, y, phi
 
     def check(self) -> bool:
+        frame = self.bb.get(SENSORS)
         first, self._first_tick = self._first_tick, False
-        return first and bool(self.bb.get(SENSORS).bumper)
+        if first and frame.bumper:
+            self.reason = "bumper pressed at the start"
+            return True
+        return self.stall_s > 0 and self._stalled(frame)
+
+    def _stalled(self, frame: SensorFrame) -> bool:
+        sp = self.context.setpoint
+        o, t = frame.odometry, float(frame.stamp)
+        if math.hypot(sp.vx, sp.vy) < self.MOVING_MM_S and abs(sp.omega) < self.MOVING_DEG_S:
+            self._since = None
+            return False
+        if self._since is None:
+            self._since = (t, o.x, o.y, o.phi_deg)
+            return False
+        t0, x0, y0, p0 = self._since
+        if (math.hypot(o.x - x0, o.y - y0) >= self.STILL_MM
+                or abs(o.phi_deg - p0) >= self.STILL_DEG):
+            self._since = (t, o.x, o.y, o.phi_deg)   # it moves: watch from here
+            return False
+        if t - t0 < self.stall_s:
+            return False
+        what = "the encoders" if "encoders" in frame.extra or "ticks" in frame.extra \
+            else "the odometry"
+        self.reason = (f"stalled: {what} stopped counting for {t - t0:.1f} s while "
+                       f"commanded to move ({sp.vx:.0f}, {sp.vy:.0f} mm/s, "
+                       f"{sp.omega:.0f} deg/s)")
+        self.feedback_message = self.reason
+        return True
+
+
+class StopForFault(SafeStop):
+    """Safe stop with the reason its `RobotFault` found."""
+
+    def __init__(self, fault: RobotFault, name: str = "Safe stop (refused or stalled)") -> None:
+        super().__init__(fault.reason, name=name)
+        self.fault = fault
+
+    def update(self) -> Status:
+        self.reason = self.fault.reason
+        return super().update()
 
 
 class BatteryLow(SensorCondition):
@@ -166,3 +218,10 @@ class AtNode(Condition):
         self.feedback_message = (f"arrived ({arrival.how}, {arrival.residual_mm:+.0f} mm)"
                                  if ok else f"stopped {arrival.residual_mm:+.0f} mm off")
         return ok
+
+
+def robot_guard(stall_s: float) -> Sequence:
+    """`Robot guard: Refused or stalled? → Safe stop (…)`: a bumper pressed at the start,
+    or a stalled motion, ends the mission with the reason the condition found."""
+    fault = RobotFault(stall_s)
+    return Sequence("Robot guard", memory=False, children=[fault, StopForFault(fault)])

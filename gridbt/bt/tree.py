@@ -3,7 +3,7 @@
 Mission (Sequence, memory)
 ├── Plan route
 ├── Guarded execution (Selector, no memory)
-│   ├── Start guard:     Bumper pressed at the start? → Safe stop (bumper pressed at the start)
+│   ├── Robot guard:     Refused or stalled? → Safe stop (refused or stalled)
 │   ├── Collision guard: Collision? → Safe stop (collision)
 │   ├── Battery guard:   Battery low? → Safe stop (battery low)
 │   ├── Quit guard:      Quit requested? → Safe stop (quit)
@@ -43,10 +43,10 @@ from gridbt.bt.context import RobotContext
 from gridbt.bt.guards import (
     AtNode,
     BatteryLow,
-    BumperAtStart,
     CollisionDetected,
     Paused,
     QuitRequested,
+    robot_guard,
 )
 from gridbt.bt.obstacles import BumperContact, ObstacleAhead, avoid_obstacle
 from gridbt.bt.route import PlanRoute
@@ -294,9 +294,8 @@ class MissionTree:
             collision = Sequence("Collision guard", memory=False,
                                  children=[CollisionDetected(), SafeStop("collision")])
         builtin: list[tuple[str, py_trees.behaviour.Behaviour]] = [
-            # refused before anything moves: a bumper already pressed at the start
-            ("start", Sequence("Start guard", memory=False, children=[
-                BumperAtStart(), SafeStop("bumper pressed at the start")])),
+            # refused before anything moves (a bumper already pressed), or stalled
+            ("robot", robot_guard(guards.stall_s)),
             ("collision", collision),
             ("battery", Sequence("Battery guard", memory=False, children=[
                 BatteryLow(guards.battery_min_v, guards.battery_debounce_s,

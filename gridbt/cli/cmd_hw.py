@@ -203,7 +203,9 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     with EmulatedRobot(make_simulator(mission), base=args.base, user=args.user, password=password,
                        auth=args.auth, latency_s=latency, ir_units=args.ir_units,
                        board_stop_ms=args.board_stop_ms,
-                       speed_setting=args.speed_setting) as robot:
+                       speed_setting=args.speed_setting,
+                       fresh=None if args.keep_pose else (lambda: make_simulator(mission)),
+                       on_reset=_say_reset) as robot:
         if robot.rest is not None:
             for slow in args.slow or []:
                 robot.rest.slow.update(slow)
@@ -252,6 +254,12 @@ def _slow_arg(text: str) -> dict[str, float]:
     return {path: value / 1000.0}
 
 
+def _say_reset(pose: Any) -> None:
+    print(f"new client: the robot is back at the mission's start ({pose.x:.0f}, {pose.y:.0f}) "
+          f"mm heading {pose.phi_deg % 360:.1f}° (--keep-pose keeps it where it was)",
+          flush=True)
+
+
 def add_hw(sub: Any) -> None:
     p = sub.add_parser("hw", help="check the real robot, or emulate it on this machine")
     hw = p.add_subparsers(dest="hw_command", required=True, parser_class=Parser)
@@ -297,6 +305,9 @@ def add_hw(sub: Any) -> None:
     e.add_argument("--speed-setting", choices=("normal", "medium", "slow", "snake"),
                    default="normal", help="rest: the robot's speed setting, which scales every "
                    "command (controld3: 1, 0.75, 0.5, 0.25; normal)")
+    e.add_argument("--keep-pose", action="store_true",
+                   help="leave the robot where the last run left it for the next client "
+                   "(default: put it back at the mission's start)")
     e.add_argument("--board-stop-ms", type=number_arg(1, 10000, "ms"), metavar="MS",
                    help="ea09: stop the motors after MS ms without a request (a board with a "
                    "silence stop; the published firmware has none, the default)")

@@ -42,7 +42,7 @@ BUILTINS: dict[str, str] = {
 #: Entry-point group under which packages register behaviours by name.
 ENTRY_POINT_GROUP = "gridbt.bt"
 #: The built-in guards a plugin guard is placed before or after (`priority:`).
-GUARD_NAMES = ("collision", "battery", "quit", "pause", "obstacle")
+GUARD_NAMES = ("robot", "collision", "battery", "quit", "pause", "obstacle")
 _PRIORITY = re.compile(r"^\s*(?:(first|last)|(before|after)\s+(\w+))\s*$")
 
 

@@ -13,6 +13,7 @@ import math
 import shlex
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,7 @@ from gridbt.hw.emulators.ioboard import BoardModel
 from gridbt.hw.emulators.rest_server import RestEmulator
 from gridbt.hw.emulators.vapix_server import VapixEmulator
 from gridbt.hw.hardware import HardwareConfig, RestCameraConfig, VapixConfig
+from gridbt.hw.interfaces import Pose
 from gridbt.hw.sim.simulator import Simulator
 
 BASES = ("ea09", "api1", "rest")
@@ -34,8 +36,19 @@ class SimBridge:
     """The simulator, advanced to the wall-clock time since start on every call."""
 
     def __init__(self, sim: Simulator, *, hold: bool = False,
-                 odometry_start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+                 odometry_start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 fresh: Callable[[], Simulator] | None = None,
+                 on_reset: Callable[[Pose], None] | None = None,
+                 new_client_gap_s: float = 1.0) -> None:
         self.sim = sim
+        #: a new simulator at the mission's start for the next client (None: the robot
+        #: stays where the last run left it); a client is new when the base heard nothing
+        #: for `new_client_gap_s` (the board and the REST API know no sessions)
+        self.fresh = fresh
+        self.on_reset = on_reset
+        self.new_client_gap_s = new_client_gap_s
+        self._heard = -math.inf
+        self.resets = 0
         #: where a Robotino 4's odometry stood at the mission's start (m, m, rad): it counts
         #: from where the robot was switched on, and wraps its heading to [-π, π)
         self.odometry_start = odometry_start
@@ -60,7 +73,27 @@ class SimBridge:
             self.sim.clock.advance_to(t)
             return t
 
+    def _touch(self) -> None:
+        """The base heard its client: after a silence a new client has come, and gets the
+        robot back at the mission's start (when `fresh`)."""
+        now = time.monotonic()
+        with self._lock:
+            gap, self._heard = now - self._heard, now
+            reset = (self.fresh is not None and gap > self.new_client_gap_s
+                     and math.isfinite(gap) and self.commands > 0)
+            if reset:
+                assert self.fresh is not None
+                self.sim = self.fresh()
+                self._wall0 = now
+                self._odom0 = self.sim.odometry.pose
+                self._held = None
+                self.commands = 0
+                self.resets += 1
+        if reset and self.on_reset is not None:
+            self.on_reset(self.sim.true_pose())
+
     def _command(self, vx: float, vy: float, omega: float) -> None:
+        self._touch()
         self.sync()
         with self._lock:
             self.sim.command(vx, vy, omega)
@@ -79,6 +112,7 @@ class SimBridge:
     def sensors(self) -> dict[str, Any]:
         """Bumper, IR voltages and distances, battery, encoder ticks and the odometry a
         Robotino 4 reports ([x, y, rot, vx, vy, omega] in m, rad, m/s, rad/s from start)."""
+        self._touch()
         self.sync()
         with self._lock:
             f = self.sim.read()
@@ -121,18 +155,22 @@ class EmulatedRobot:
     to a simulator. The VAPIX camera asks for credentials when a password is given. The
     ea09 board keeps its last set-point on silence, as published, unless `board_stop_ms`;
     the rest robot shapes its commands as `controld3` does, at `speed_setting`, and its
-    odometry starts at `odometry_start` (m, m, rad), as if switched on elsewhere."""
+    odometry starts at `odometry_start` (m, m, rad), as if switched on elsewhere. With
+    `fresh`, every new client (after a second of silence) finds the robot back at the
+    mission's start (`on_reset` hears of it)."""
 
     def __init__(self, sim: Simulator, *, base: str = "ea09", user: str = "root",
                  password: str | None = None, auth: str = "digest",
                  latency_s: float | None = None, ir_units: str = "volts",
                  board_stop_ms: float | None = None, speed_setting: str = "normal",
-                 odometry_start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+                 odometry_start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 fresh: Callable[[], Simulator] | None = None,
+                 on_reset: Callable[[Pose], None] | None = None) -> None:
         if base not in BASES:
             raise ValueError(f"base must be one of {', '.join(BASES)}, got {base!r}")
         self.kind = base
         self.bridge = SimBridge(sim, hold=base == "ea09" and board_stop_ms is None,
-                                odometry_start=odometry_start)
+                                odometry_start=odometry_start, fresh=fresh, on_reset=on_reset)
         self.board: Ea09Emulator | None = None
         self.api1: Api1Emulator | None = None
         self.rest: RestEmulator | None = None

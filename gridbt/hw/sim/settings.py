@@ -342,6 +342,9 @@ class FaultsConfig:
                                                       "changed brightness", [])
     camera_glare: list[tuple[float, float]] = doc("windows [from_s, to_s] with glare spots", [])
     tape_gaps: list[TapeGap] = doc("missing stretches of tape", [])
+    encoders_stop_s: float | None = doc("from this time on the wheel encoders stop counting "
+                                        "(a cable pulled): odometry stands still, s", None,
+                                        ge=0)
 
 
 @dataclass(frozen=True)

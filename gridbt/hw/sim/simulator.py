@@ -394,6 +394,10 @@ class Simulator:
 
     def _odometry_step(self, mean: np.ndarray, dt: float) -> None:
         b = self.config.body
+        stop = self.config.faults.encoders_stop_s
+        if stop is not None and self._t >= stop:   # the encoders count no more
+            self._odo_vel = Velocity()
+            return
         if self._t >= self._slip_next:
             self._slip = self._rng_body.normal(0.0, b.slip_sigma, 3)
             self._slip_next = self._t + b.slip_period_s
