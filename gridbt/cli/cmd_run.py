@@ -8,12 +8,30 @@ import sys
 from typing import Any
 
 from gridbt.cli.cmd_dot import DOT_SUFFIXES, PLOT_SUFFIXES, check_graphviz, write_dot
-from gridbt.cli.common import EXIT_FAILED, EXIT_OK, about_mission, check_output, emit_json
+from gridbt.cli.common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    about_mission,
+    check_output,
+    emit_json,
+)
+from gridbt.telemetry.outputs import warn_output
 
 
 # ----- gridbt run / gridbt dot --------------------------------------------------------
 def cmd_run(args: argparse.Namespace) -> int:
-    """Run a mission on the simulator or the robot; exit 0 on SUCCESS, 1 on FAILURE."""
+    """Run a mission on the simulator or the robot; exit 0 on SUCCESS, 1 on FAILURE.
+
+    SIGINT, SIGTERM and SIGHUP stay in gridbt's hands until the summary is printed
+    (`signals_held`): whatever their rhythm, a run that began ends with its summary and
+    exit 1."""
+    from gridbt.app.runner import signals_held
+
+    with signals_held():
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from gridbt.app.runner import RunOptions, check_route, run_mission
     from gridbt.bt.context import Operator
     from gridbt.mission.loading import load_mission
@@ -23,13 +41,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     # every output and input is checked before anything is opened or moves
     for flag, path, suffixes in (("--trace", args.trace, ("jsonl", "json", "txt")),
                                  ("--plot", args.plot, PLOT_SUFFIXES),
-                                 ("--dot", args.dot, DOT_SUFFIXES)):
+                                 ("--dot", args.dot, DOT_SUFFIXES),
+                                 ("--btlog", args.btlog, ("btlog",))):
         if path:
             check_output(flag, path, suffixes, devices=flag == "--trace")
     if args.dot:
         check_graphviz("--dot", args.dot)
     if args.control:
         check_path(args.control)
+    if args.foxglove:
+        from gridbt.telemetry.recording import parse_listen
+
+        parse_listen(args.foxglove)  # an address of this machine, before anything opens
     mission = load_mission(args.mission, args.set)
     with about_mission(mission):
         check_route(mission)
@@ -40,8 +63,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     recorder = None
     keys = KeyReader(operator)
     live = None
+    btlog = groot = None
     try:
         control.open()
+        if args.btlog:
+            from gridbt.telemetry.groot.recorder import BtlogRecorder
+
+            btlog = BtlogRecorder(args.btlog)
+            options.observers.append(btlog)
+        if args.groot:
+            from gridbt.telemetry.groot.server import open_groot  # noqa: F401
+
+            groot = open_groot(args.groot)
+            options.observers.append(groot)
+            options.notes.append(f"Groot2: connect to {groot.address}")
         if args.mcap or args.foxglove:
             from gridbt.telemetry.recording import open_recorder
 
@@ -74,8 +109,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         control.close()
         if recorder is not None:
             recorder.close()
+        if groot is not None:
+            groot.close()
+        if btlog is not None:
+            for path in btlog.close():
+                print(f"wrote {path}", file=sys.stderr)
     if args.dot:
-        write_dot(ex.tree.root, args.dot, statuses=True)
+        try:
+            write_dot(ex.tree.root, args.dot, statuses=True)
+        except Exception as exc:  # noqa: BLE001 - an output never loses the mission
+            warn_output("--dot", args.dot, exc)
     if args.json:
         emit_json(summary.to_json())
     elif summary.status == "SUCCESS":
@@ -107,6 +150,10 @@ def add_run(sub: Any) -> None:
     p.add_argument("--mcap", metavar="FILE.mcap", help="record the run for Foxglove (MCAP)")
     p.add_argument("--foxglove", metavar="[HOST:]PORT",
                    help="serve the run live to Foxglove (WebSocket; host 127.0.0.1 by default)")
+    p.add_argument("--btlog", metavar="FILE.btlog", help="write Groot2's log (BT.CPP FileLogger2)")
+    p.add_argument("--groot", metavar="[HOST:]PORT",
+                   help="serve the run live to Groot2 (ZMQ, port 1667 by default in Groot2; "
+                        "host 127.0.0.1 unless named; needs gridbt[groot])")
     p.add_argument("--control", metavar="PATH",
                    help="listen for gridbt ctl on this Unix socket (default: one in a private "
                         "temporary folder, printed at start)")
