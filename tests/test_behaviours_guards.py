@@ -46,9 +46,10 @@ def battery_trip_time(world, volts, dt=0.05):
     return None
 
 
-def test_battery_low_is_debounced(world):
-    # low from the start: trips once 2 s of readings are in, not before
-    assert battery_trip_time(world, [22.0] * 100) == pytest.approx(2.0)
+def test_battery_low_from_the_start_is_refused_at_once(world):
+    # low at the first reading: the mission is refused before anything moves (#23.6);
+    # a battery that drops later is debounced (below)
+    assert battery_trip_time(world, [22.0] * 100) == 0.0
 
 
 def test_battery_low_trips_two_seconds_after_a_clean_drop(world):

@@ -85,8 +85,9 @@ def test_one_visit_per_stop_each_planned_when_it_starts():
         assert [c.name for c in visit.children] == [
             f"Plan route to {node}", "Guarded execution", f"At {node}?"]
         guarded = visit.children[1]
-        assert [c.name for c in guarded.children][:5] == [
-            "Collision guard", "Battery guard", "Quit guard", "Pause", "Obstacle guard"]
+        assert [c.name for c in guarded.children][:6] == [
+            "Robot guard", "Collision guard", "Battery guard", "Quit guard", "Pause",
+            "Obstacle guard"]
     # before it is planned a stop's route is only its stop step
     stop_g = tree.legs[1].route.children
     assert [c.name for c in stop_g] == ["Stop at G"]

@@ -89,9 +89,12 @@ def test_robot_context_starts_the_blackboard_like_a_run():
 
 
 def test_tick_until_ticks_on_the_virtual_clock_and_says_what_ran():
-    ctx = robot_context(base=FakeBase(battery_v=22.0))
+    base = FakeBase(battery_v=24.0)
+    ctx = robot_context(base=base)
     guard = BatteryLow(22.5, 2.0)
     guard.setup(context=ctx)
+    tick(guard, ctx)        # a good battery at the start (one low from the start is refused)
+    base.battery_v = 22.0   # then it drops: the guard trips once 2 s of readings are in
     n = tick_until(guard, lambda b: b.status == Status.SUCCESS, max_ticks=100)
     assert n == 41 and ctx.clock.now() == pytest.approx(2.0)
     never = CollisionDetected()

@@ -10,7 +10,8 @@ timeout the same way.
 Protocol on its pipes: the parent writes 47-byte request frames to the keeper's stdin; the
 keeper writes each to the port at once and passes every byte the board sends back on
 stdout as it came (the parent frames the replies and counts what is bad). Between
-requests it repeats the newest one every cycle, so the board always has a fresh frame.
+requests it repeats the newest one every cycle (once the parent is half a cycle late), so
+the board always has a fresh frame.
 It sends a zero request (the newest request with the three motors braked and at speed 0;
 outputs kept) and exits when:
 
@@ -95,7 +96,9 @@ class Keeper:
                 for frame in self._requests.feed(data):
                     self._last, last_t = frame, now
                     self._write(frame)
-                    next_send = now + self.cycle_s
+                    # repeat only when the parent's next request is late (half a cycle
+                    # of slack), so a punctual parent alone sets the pace on the wire
+                    next_send = now + 1.5 * self.cycle_s
             if port_fd in ready:
                 data = self.port.read(max(1, self.port.in_waiting))  # type: ignore[attr-defined]
                 try:   # the sink is non-blocking: a parent that stopped reading loses bytes
