@@ -367,3 +367,34 @@ def test_check_errors_name_the_file(mission: str, extra: list[str], key: str,
     assert err.startswith(f"gridbt: error: {mission}: {key}: "), err
     assert cli.main(["hw", "check", mission, "--wheels", "--yes", *extra]) == 2
     assert capsys.readouterr().err.strip().startswith(f"gridbt: error: {mission}: {key}: ")
+
+
+@pytest.mark.parametrize("setting,rc,verdict", [
+    ("normal", 0, "agrees"), ("slow", 1, "speed setting looks like slow (0.5)")])
+def test_wheels_on_rest_drives_body_motions_and_names_the_speed_setting(
+        setting: str, rc: int, verdict: str, capsys: pytest.CaptureFixture[str],
+        no_threads_left: None) -> None:
+    """#23.3: on REST, forward / sideways / rotate against the robot's own odometry; a
+    robot whose speed setting is not normal (controld3 scales every command) fails."""
+    with RestEmulator(speed_setting=setting) as robot:
+        assert cli.main(["hw", "check", REST, "--url", robot.url, "--wheels", "--yes",
+                         "--json"]) == rc
+    data = json.loads(capsys.readouterr().out)
+    assert [m["motion"] for m in data["motions"]] == ["forward", "sideways", "rotate"]
+    assert {m["verdict"] for m in data["motions"]} == {verdict}, data
+
+
+def test_wheels_on_rest_finds_a_sign_error(capsys: pytest.CaptureFixture[str],
+                                           no_threads_left: None) -> None:
+    """A robot whose y axis runs the other way (what a wrong sign looks like)."""
+    from gridbt.hw.emulators import StandaloneRobot
+
+    class Mirrored(StandaloneRobot):
+        def command(self, vx: float, vy: float, omega: float) -> None:
+            super().command(vx, -vy, omega)
+
+    with RestEmulator(Mirrored(), speed_setting="normal") as robot:
+        assert cli.main(["hw", "check", REST, "--url", robot.url, "--wheels", "--yes"]) == 1
+    out = capsys.readouterr()
+    assert "sideways  command +100 mm/s  odometry -100 mm/s" in out.out, out.out
+    assert "gridbt: error: hw check --wheels: sideways: wrong sign" in out.err

@@ -115,8 +115,10 @@ def _print_camera(c: dict[str, Any]) -> None:
 
 
 def _hw_wheels(args: argparse.Namespace, mission: Any) -> int:
-    """Drive each wheel alone (after the operator agrees), report and judge the signs."""
+    """Drive each wheel alone (after the operator agrees), report and judge the signs; on
+    a REST robot, body motions judged by its odometry."""
     from gridbt.hw.check import check_wheels
+    from gridbt.hw.hardware import RestConfig
 
     base = mission.hardware.base
     if not args.yes:
@@ -129,6 +131,8 @@ def _hw_wheels(args: argparse.Namespace, mission: Any) -> int:
         if answer.strip().lower() not in ("y", "yes"):
             print("hw check --wheels: nothing moved")
             return EXIT_FAILED
+    if isinstance(base, RestConfig):
+        return _hw_body_motions(args, mission)
     with _AnyKey() as key:
         results = check_wheels(base, _start_pose(mission), should_stop=key.pressed)
     if args.json:
@@ -152,6 +156,33 @@ def _hw_wheels(args: argparse.Namespace, mission: Any) -> int:
                w for w, ok in (("velocity", r.velocity_agrees), ("position", r.position_agrees))
                if not ok) + " disagree" + ("s" if r.velocity_agrees != r.position_agrees else "")
                for r in bad))
+    print(f"gridbt: error: hw check --wheels: {why}", file=sys.stderr)
+    return EXIT_FAILED
+
+
+def _hw_body_motions(args: argparse.Namespace, mission: Any) -> int:
+    """REST: forward, sideways and rotating, judged against the robot's own odometry."""
+    from gridbt.hw.bodycheck import check_motions
+
+    with _AnyKey() as key:
+        results = check_motions(mission.hardware.base, _start_pose(mission),
+                                should_stop=key.pressed)
+    ok = len(results) == 3 and all(r.ok for r in results)
+    if args.json:
+        emit_json({"ok": ok, "motions": [r.to_json() for r in results]})
+    else:
+        unit = {"rotate": "deg/s"}
+        for r in results:
+            u = unit.get(r.motion, "mm/s")
+            print(f"{r.motion:<9} command {r.command:+.0f} {u}  odometry {r.measured:+.0f} {u}"
+                  f" ({r.ratio:.2f})  {r.verdict}"
+                  + (f"  stopped by the {r.stopped}" if r.stopped else ""))
+    if ok:
+        if not args.json:
+            print("hw check --wheels: the robot moves the way it is commanded")
+        return EXIT_OK
+    bad = [r for r in results if not r.ok]
+    why = ", ".join(f"{r.motion}: {r.verdict}" for r in bad) or "not every motion ran"
     print(f"gridbt: error: hw check --wheels: {why}", file=sys.stderr)
     return EXIT_FAILED
 
