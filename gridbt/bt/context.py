@@ -14,6 +14,7 @@ from typing import Any
 
 import py_trees
 
+from gridbt.control.evidence import NodeEvidence
 from gridbt.hw.interfaces import Base, Camera, Clock, Velocity
 from gridbt.perception.camera import CameraModel
 
@@ -48,6 +49,13 @@ class Arrival:
     at_rest: bool
     crossing_heading_deg: float | None = None
     line_heading_deg: float | None = None
+    #: what the camera saw of the node against what was driven (None: not judged)
+    evidence: NodeEvidence | None = None
+
+    @property
+    def unsure(self) -> str | None:
+        """Why the arrival cannot be trusted, or None."""
+        return None if self.evidence is None else self.evidence.unsure
 
 
 @dataclass

@@ -9,7 +9,7 @@ from collections import deque
 
 from py_trees.common import Access, Status
 
-from gridbt.bt.context import NAV, SENSORS, RobotBehaviour
+from gridbt.bt.context import NAV, SENSORS, NavState, RobotBehaviour
 
 
 class Condition(RobotBehaviour):
@@ -133,6 +133,22 @@ class AtNode(Condition):
             return nav.last_node is None
         ok = (arrival.node == self.node and arrival.at_rest
               and abs(arrival.residual_mm) <= self.tolerance_mm)
+        if ok and arrival.unsure is not None:
+            self.feedback_message = f"arrival unsure: {arrival.unsure}"
+            return False
         self.feedback_message = (f"arrived ({arrival.how}, {arrival.residual_mm:+.0f} mm)"
                                  if ok else f"stopped {arrival.residual_mm:+.0f} mm off")
         return ok
+
+
+def arrival_unsure(nav: NavState) -> str | None:
+    """The figures of an arrival at rest on the node it stands on that cannot be trusted
+    (what the camera saw of the node against what was driven), or None. The end path asks
+    when the tree failed without naming a reason (`At goal I?` refused the arrival): the
+    mission then ends with `arrival unsure` and these figures, never SUCCESS."""
+    arrival = nav.arrival
+    if arrival is None or arrival.node != nav.node or nav.edge is not None:
+        return None
+    if arrival.evidence is not None and arrival.unsure is not None:
+        return arrival.evidence.detail()
+    return None

@@ -102,6 +102,20 @@ class ControlConfig:
         "crossings seen further ahead than this do not count, mm (a calibration's range "
         "error grows with the square of the distance: +35 mm at 600 mm for 1° of pitch)",
         600.0, ge=0)
+    evidence_sightings: int = doc(
+        "a stop is placed by its crossing only when seen at least this often within "
+        "relocalise_from_mm; at the goal, fewer ends the mission with `arrival unsure`", 2,
+        ge=1, le=20)
+    evidence_spread_mm: float = doc(
+        "…and when that many of them agree with the placement within this, mm (a sound "
+        "camera: a few mm; a sagged or tilted mount or wrong frame stamps: tens)", 25.0,
+        gt=0)
+    evidence_odometry_mm: float = doc(
+        "…and when it agrees with dead reckoning from the run's previous node within this, "
+        "mm, plus evidence_odometry_frac of the edge", 40.0, ge=0)
+    evidence_odometry_frac: float = doc(
+        "the part of dead reckoning's tolerance that grows with the edge (odometry's scale, "
+        "slip and nodes laid off the grid)", 0.05, ge=0, le=1)
     relocalise_last: int = doc("a node is placed by this many nearest crossings (weighted by "
                                "1/distance⁴)", 4, ge=1, le=50)
     turn_tolerance_deg: float = doc(

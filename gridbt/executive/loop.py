@@ -45,6 +45,7 @@ from gridbt.bt.context import (
     RobotContext,
     first_values,
 )
+from gridbt.bt.guards import arrival_unsure
 from gridbt.errors import GridbtError
 from gridbt.hw.interfaces import Pose, SensorFrame
 from gridbt.mission.loading import Mission
@@ -341,7 +342,10 @@ class Executive:
             return
         self.ending = True
         if self.outcome.reason is not None or self.status != Status.SUCCESS:
-            if self.outcome.reason is None:
+            unsure = arrival_unsure(self.nav) if self.outcome.reason is None else None
+            if unsure is not None:
+                self._fail("arrival unsure", unsure)
+            elif self.outcome.reason is None:
                 self._fail("failed", "the tree failed without naming a reason")
             self.status = Status.FAILURE
         self._stop_tree()

@@ -17,6 +17,7 @@ from gridbt.bt.context import Arrival
 from gridbt.bt.guard_config import GuardsConfig
 from gridbt.bt.skills.base import LineWatcher, Skill
 from gridbt.control.config import ControlConfig
+from gridbt.control.evidence import node_evidence
 from gridbt.control.geometry import OdometryHistory
 from gridbt.control.line_follower import LineFollower
 from gridbt.control.progress import RunProgress
@@ -279,11 +280,14 @@ class FollowLine(Skill):
             run.moving = False
             line = run.follower.current_line(self.sensors.odometry)
             line_deg = None if line is None else self.sensors.odometry.phi_deg + line[0]
+            evidence = node_evidence(run.progress, self.k, self.edge[1], self.control)
             nav.arrival = Arrival(self.edge[1], how, round(run.progress.remaining_mm(), 1),
-                                  True, run.progress.crossing_heading_deg(self.k), line_deg)
+                                  True, run.progress.crossing_heading_deg(self.k), line_deg,
+                                  evidence)
             self.context.event("edge done", edge=list(self.edge), arrival=how,
                                residual_mm=nav.arrival.residual_mm,
-                               relocalised=len(run.progress.sightings[self.k]))
+                               relocalised=len(run.progress.sightings[self.k]),
+                               evidence=evidence.to_json())
         else:
             run.moving = True
             self.context.event("edge done", edge=list(self.edge), through=True,

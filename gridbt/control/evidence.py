@@ -1,0 +1,94 @@
+"""Arrival evidence: does what the camera saw of a node agree with what was driven?
+
+A run's stop is placed by the crossing tape at its end node, seen a few times on the way
+(`RunProgress.sightings`: where each sighting put the node along the run, and how far
+ahead it was seen). That placement is trusted only when
+
+- the node's crossing was seen at least `evidence_sightings` times within
+  `relocalise_from_mm` (one sighting, far ahead, is one sample of a range error that grows
+  with the square of the distance);
+- at least `evidence_sightings` of them agree with the placement within
+  `evidence_spread_mm` (a wrong calibration or a wrong frame stamp puts every sighting off
+  by an amount that grows with the distance and the speed, so they scatter; sightings of
+  a sound camera agree within a few mm, and a false crossing in a noisy frame is one
+  outlier among them);
+- the placement agrees with dead reckoning since the run's previous node (that node's
+  placement plus the grid's edge length) within `evidence_odometry_mm` plus
+  `evidence_odometry_frac` of the edge (odometry's scale and slip, nodes laid off the grid).
+
+`node_evidence` gathers the figures; `NodeEvidence.unsure` says which test failed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from gridbt.control.config import ControlConfig
+from gridbt.control.progress import RunProgress
+
+
+@dataclass(frozen=True)
+class NodeEvidence:
+    """The figures for one node of a run (mm along the run unless said otherwise)."""
+
+    node: str
+    placed_mm: float                 # where the crossings put the node
+    reckoned_mm: float               # where dead reckoning from the previous node puts it
+    edge_mm: float                   # the grid's length of the edge ending at the node
+    sightings: int                   # crossings seen within relocalise_from_mm
+    agreeing: int                    # …of them within evidence_spread_mm of the placement
+    spread_mm: float | None          # the two nearest sightings' disagreement
+    nearest_mm: float | None         # how far ahead the nearest sighting was
+    unsure: str | None = None        # None: sound; else which test failed, in words
+
+    @property
+    def disagreement_mm(self) -> float:
+        """Camera against dead reckoning, + = the camera puts the node further along."""
+        return self.placed_mm - self.reckoned_mm
+
+    def to_json(self) -> dict[str, Any]:
+        def r(v: float | None) -> float | None:
+            return None if v is None else round(v, 1)
+        return {"node": self.node, "placed_mm": r(self.placed_mm),
+                "reckoned_mm": r(self.reckoned_mm), "edge_mm": r(self.edge_mm),
+                "sightings": self.sightings, "agreeing": self.agreeing,
+                "spread_mm": r(self.spread_mm),
+                "nearest_mm": r(self.nearest_mm), "unsure": self.unsure}
+
+    def detail(self) -> str:
+        """One line with the figures, for the mission's `detail`."""
+        spread = "-" if self.spread_mm is None else f"{self.spread_mm:.0f} mm"
+        return (f"at {self.node}: {self.unsure}; crossing seen {self.sightings}× "
+                f"({self.agreeing} agreeing), nearest "
+                f"{'-' if self.nearest_mm is None else f'{self.nearest_mm:.0f} mm'} ahead, "
+                f"the two nearest {spread} apart; camera {self.disagreement_mm:+.0f} mm "
+                f"against dead reckoning over {self.edge_mm:.0f} mm")
+
+
+def node_evidence(progress: RunProgress, j: int, node: str,
+                  config: ControlConfig | None = None) -> NodeEvidence:
+    """The evidence for node j of a run (the end of its edge j), judged by `config`."""
+    cfg = config or progress.config
+    edge = progress.nominal_mm[j] - (progress.nominal_mm[j - 1] if j > 0 else 0.0)
+    reckoned = progress.start_of(j) + edge
+    seen = sorted((d, s) for s, d in progress.sightings[j] if d <= cfg.relocalise_from_mm)
+    spread = abs(seen[0][1] - seen[1][1]) if len(seen) >= 2 else None
+    nearest = seen[0][0] if seen else None
+    placed = progress.nodes_mm[j]
+    agreeing = sum(1 for _, s in seen if abs(s - placed) <= cfg.evidence_spread_mm)
+    unsure: str | None = None
+    if len(seen) < cfg.evidence_sightings:
+        unsure = ("crossing not seen" if not seen else
+                  f"crossing seen {len(seen)}× (at least {cfg.evidence_sightings} needed)")
+    elif agreeing < cfg.evidence_sightings:
+        unsure = (f"sightings disagree: {agreeing} of {len(seen)} within "
+                  f"{cfg.evidence_spread_mm:g} mm of the placement (calibration or frame "
+                  "stamps off)")
+    else:
+        tol = cfg.evidence_odometry_mm + cfg.evidence_odometry_frac * edge
+        if abs(placed - reckoned) > tol:
+            unsure = (f"camera and dead reckoning disagree by {placed - reckoned:+.0f} mm "
+                      f"(> {tol:.0f})")
+    return NodeEvidence(node, placed, reckoned, edge, len(seen), agreeing, spread, nearest,
+                        unsure)
