@@ -141,12 +141,14 @@ def test_at_goal_checks_the_arrival_not_only_the_bookkeeping():
 
 
 def test_an_arrival_without_a_crossing_says_so():
-    # a line of three nodes: C at the end has no crossing tape to confirm the stop
+    # a line of three nodes: C at the end has no crossing tape to confirm the stop; dead
+    # reckoning alone is not evidence of arrival (issue #24.1): never SUCCESS
     grid = "grid={name: line, layout: {rows: 1, cols: 3, spacing_mm: 1000}}"
     summary, ex = run(LAB, grid, "start={node: A, heading: E}", "goal={node: C}")
     j = summary.to_json()
-    assert summary.status == "SUCCESS" and j["arrival"] == "odometry"
-    assert j["final_error_mm"] <= 50.0
+    assert summary.status == "FAILURE" and summary.reason == "arrival unsure"
+    assert j["arrival"] == "odometry" and j["detail"].startswith("at C: crossing not seen")
+    assert j["final_error_mm"] <= 50.0       # it got there, but could not tell
 
 
 # ----- turns -------------------------------------------------------------------------------------

@@ -13,7 +13,8 @@ from tests.conftest import LAB
 
 
 def drive(*overrides: str, speed: float = 300.0, compensate: bool = True,
-          script: list[tuple[float, str]] | None = None) -> tuple[list[Leg], LegScorer, object]:
+          script: list[tuple[float, str]] | None = None, unsure_ok: bool = False
+          ) -> tuple[list[Leg], LegScorer, object]:
     """Run the lab mission with `overrides` through the executive; the scored legs."""
     mission = load_mission(LAB, [f"control.speed_mm_s={speed}",
                                  f"control.latency_compensation={str(compensate).lower()}",
@@ -21,7 +22,8 @@ def drive(*overrides: str, speed: float = 300.0, compensate: bool = True,
     scorer = LegScorer()
     observers = [scorer] + ([OperatorScript(script)] if script else [])
     summary, ex = run_mission(mission, RunOptions(observers=observers))
-    assert summary.status == "SUCCESS", summary
+    assert summary.status == "SUCCESS" or (unsure_ok and summary.reason == "arrival unsure"), \
+        summary
     return scorer.legs, scorer, ex
 
 
@@ -48,9 +50,10 @@ def test_edge_recovers_from_a_bad_start():
 
 def test_without_compensation_is_measurably_worse():
     [on], _, _ = drive("goal.node=D", compensate=True)
-    [off], _, _ = drive("goal.node=D", compensate=False)
+    [off], _, _ = drive("goal.node=D", compensate=False, unsure_ok=True)
     assert on.ok and off.ok
-    # the crossing seen 230 ms ago is taken as now: the robot overshoots the node
+    # the crossing seen 230 ms ago is taken as now: the robot overshoots the node (and
+    # its sightings disagree: the arrival ends `arrival unsure`, not SUCCESS)
     assert abs(off.stop_error_mm) > abs(on.stop_error_mm) + 30.0
 
 
