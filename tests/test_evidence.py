@@ -54,6 +54,26 @@ def test_sightings_that_drift_with_distance_are_not_evidence():
     assert "calibration" in ev.detail()
 
 
+def test_sightings_that_agree_but_drift_with_distance_are_not_evidence():
+    # a camera lower than calibrated: estimates 2120, 2070, 2025, 2004 as it nears, the
+    # nearest two agreeing, but ~0.35 mm of node per mm of distance
+    p = _progress([(1560, 560), (1630, 440), (1703, 322), (1800, 204)])
+    ev = node_evidence(p, 1, "G")
+    assert ev.agreeing >= 2 and ev.slope is not None and 0.3 < ev.slope < 0.45
+    assert ev.unsure is not None and "drift" in ev.unsure
+
+
+def test_driving_crabwise_is_a_turned_camera():
+    # the body points 5° left of where it goes, all the way (a camera yawed on its mount)
+    p = RunProgress([1000.0, 1000.0], ControlConfig())
+    p.start(Pose(0.0, 0.0, 5.0))
+    for x, d in [(500, 499), (650, 352), (780, 222), (1500, 501), (1650, 348), (1780, 221)]:
+        p.update(Pose(float(x), 0.0, 5.0), SimpleNamespace(crossing_distance_mm=d))
+    ev = node_evidence(p, 1, "G")
+    assert ev.crab_deg is not None and round(ev.crab_deg) == -5
+    assert ev.unsure is not None and "crabwise" in ev.unsure
+
+
 def test_camera_against_dead_reckoning():
     # node 0 placed at 1000; node 1 seen consistently 150 mm further than the grid's 1000
     p = _progress([(500, 500), (700, 300), (1500, 650), (1700, 450), (1850, 300)])

@@ -192,6 +192,8 @@ FAULTS = [
     Fault("obstacle, no way round", "no route", mission=mission_path("lab_boxed_in")),
     Fault("no route", "no route", ("grid={nodes: {A: [0,0], D: [0,1000], I: [2000, 2000]}, "
                                    "edges: [[A, D, 1]]}",)),
+    Fault("arrival unsure (tilted camera)", "arrival unsure",
+          ("goal.node=D", "sim.camera.pitch_error_deg=-8")),
     Fault("timeout", "timeout", ("executive.max_time_s=3",)),
     Fault("operator quit", "quit", inject=observers(OperatorScript([(2.0, "quit")]))),
     Fault("operator quit while paused", "quit",

@@ -107,9 +107,17 @@ class ControlConfig:
         "relocalise_from_mm; at the goal, fewer ends the mission with `arrival unsure`", 2,
         ge=1, le=20)
     evidence_spread_mm: float = doc(
-        "…and when that many of them agree with the placement within this, mm (a sound "
+        "…and when that many of them agree with the placement within this (plus half "
+        "evidence_slope of how much further than the nearest they were seen), mm (a sound "
         "camera: a few mm; a sagged or tilted mount or wrong frame stamps: tens)", 25.0,
         gt=0)
+    evidence_slope: float = doc(
+        "…and when their node estimates drift with the distance seen at by at most this, "
+        "mm per mm (a sound camera: ~0.1; 40 mm lower or 8° off: 0.4 and more)", 0.3, gt=0)
+    evidence_crab_deg: float = doc(
+        "…and when the body went where it pointed within this over the run, by odometry, "
+        "deg (a camera turned 8° on its mount: 4-5° crabwise; the bad day's slip and "
+        "clutter: up to ~3.6°)", 4.0, gt=0)
     evidence_odometry_mm: float = doc(
         "…and when it agrees with dead reckoning from the run's previous node within this, "
         "mm, plus evidence_odometry_frac of the edge", 40.0, ge=0)

@@ -8,13 +8,20 @@ ahead it was seen). That placement is trusted only when
   `relocalise_from_mm` (one sighting, far ahead, is one sample of a range error that grows
   with the square of the distance);
 - at least `evidence_sightings` of them agree with the placement within
-  `evidence_spread_mm` (a wrong calibration or a wrong frame stamp puts every sighting off
+  `evidence_spread_mm`, plus half `evidence_slope` of how much further than the nearest
+  they were seen (a wrong calibration or a wrong frame stamp puts every sighting off
   by an amount that grows with the distance and the speed, so they scatter; sightings of
   a sound camera agree within a few mm, and a false crossing in a noisy frame is one
   outlier among them);
+- they do not drift with the distance they were seen at by more than `evidence_slope`
+  (mm of node per mm of distance: a camera that sits lower or looks further down than
+  calibrated, or frames stamped late, sees the node further off the further it is);
 - the placement agrees with dead reckoning since the run's previous node (that node's
   placement plus the grid's edge length) within `evidence_odometry_mm` plus
-  `evidence_odometry_frac` of the edge (odometry's scale and slip, nodes laid off the grid).
+  `evidence_odometry_frac` of the edge (odometry's scale and slip, nodes laid off the grid);
+- the body went where it pointed, within `evidence_crab_deg` over the run, by odometry
+  (`RunProgress.crab_deg`: a camera turned on its mount makes the robot follow the tape
+  turned by that angle, sliding sideways, and stop beside the node).
 
 `node_evidence` gathers the figures; `NodeEvidence.unsure` says which test failed.
 """
@@ -23,6 +30,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from gridbt.control.config import ControlConfig
 from gridbt.control.progress import RunProgress
@@ -40,6 +49,8 @@ class NodeEvidence:
     agreeing: int                    # …of them within evidence_spread_mm of the placement
     spread_mm: float | None          # the two nearest sightings' disagreement
     nearest_mm: float | None         # how far ahead the nearest sighting was
+    slope: float | None = None       # node estimate against distance seen, mm/mm
+    crab_deg: float | None = None    # body heading against direction driven over the run
     unsure: str | None = None        # None: sound; else which test failed, in words
 
     @property
@@ -54,7 +65,10 @@ class NodeEvidence:
                 "reckoned_mm": r(self.reckoned_mm), "edge_mm": r(self.edge_mm),
                 "sightings": self.sightings, "agreeing": self.agreeing,
                 "spread_mm": r(self.spread_mm),
-                "nearest_mm": r(self.nearest_mm), "unsure": self.unsure}
+                "nearest_mm": r(self.nearest_mm),
+                "slope": None if self.slope is None else round(self.slope, 3),
+                "crab_deg": None if self.crab_deg is None else round(self.crab_deg, 2),
+                "unsure": self.unsure}
 
     def detail(self) -> str:
         """One line with the figures, for the mission's `detail`."""
@@ -62,8 +76,11 @@ class NodeEvidence:
         return (f"at {self.node}: {self.unsure}; crossing seen {self.sightings}× "
                 f"({self.agreeing} agreeing), nearest "
                 f"{'-' if self.nearest_mm is None else f'{self.nearest_mm:.0f} mm'} ahead, "
-                f"the two nearest {spread} apart; camera {self.disagreement_mm:+.0f} mm "
-                f"against dead reckoning over {self.edge_mm:.0f} mm")
+                f"the two nearest {spread} apart, drift "
+                f"{'-' if self.slope is None else f'{self.slope:+.2f}'} mm/mm; camera "
+                f"{self.disagreement_mm:+.0f} mm against dead reckoning over "
+                f"{self.edge_mm:.0f} mm; crab "
+                f"{'-' if self.crab_deg is None else f'{self.crab_deg:+.1f}°'}")
 
 
 def node_evidence(progress: RunProgress, j: int, node: str,
@@ -76,19 +93,40 @@ def node_evidence(progress: RunProgress, j: int, node: str,
     spread = abs(seen[0][1] - seen[1][1]) if len(seen) >= 2 else None
     nearest = seen[0][0] if seen else None
     placed = progress.nodes_mm[j]
-    agreeing = sum(1 for _, s in seen if abs(s - placed) <= cfg.evidence_spread_mm)
+    # a sighting agrees within the spread, and further out within half the drift allowed
+    # (a sound camera's range error grows with the distance)
+    agreeing = sum(1 for d, s in seen if abs(s - placed) <= cfg.evidence_spread_mm
+                   + 0.5 * cfg.evidence_slope * (d - seen[0][0]))
     unsure: str | None = None
     if len(seen) < cfg.evidence_sightings:
         unsure = ("crossing not seen" if not seen else
                   f"crossing seen {len(seen)}× (at least {cfg.evidence_sightings} needed)")
     elif agreeing < cfg.evidence_sightings:
-        unsure = (f"sightings disagree: {agreeing} of {len(seen)} within "
-                  f"{cfg.evidence_spread_mm:g} mm of the placement (calibration or frame "
-                  "stamps off)")
-    else:
-        tol = cfg.evidence_odometry_mm + cfg.evidence_odometry_frac * edge
-        if abs(placed - reckoned) > tol:
-            unsure = (f"camera and dead reckoning disagree by {placed - reckoned:+.0f} mm "
-                      f"(> {tol:.0f})")
+        unsure = (f"sightings disagree: {agreeing} of {len(seen)} agree with the placement "
+                  "(calibration or frame stamps off)")
+    slope = _slope(seen)
+    crab = progress.crab_deg
+    tol = cfg.evidence_odometry_mm + cfg.evidence_odometry_frac * edge
+    if unsure is not None:
+        pass
+    elif slope is not None and abs(slope) > cfg.evidence_slope:
+        unsure = (f"sightings drift {slope:+.2f} mm per mm of distance (> "
+                  f"{cfg.evidence_slope:g}): camera height or pitch off")
+    elif abs(placed - reckoned) > tol:
+        unsure = (f"camera and dead reckoning disagree by {placed - reckoned:+.0f} mm "
+                  f"(> {tol:.0f})")
+    elif crab is not None and abs(crab) > cfg.evidence_crab_deg:
+        unsure = (f"driven {crab:+.1f}° crabwise (> {cfg.evidence_crab_deg:g}°): camera "
+                  "yaw off")
     return NodeEvidence(node, placed, reckoned, edge, len(seen), agreeing, spread, nearest,
-                        unsure)
+                        slope, crab, unsure)
+
+
+def _slope(seen: list[tuple[float, float]]) -> float | None:
+    """How the node estimates drift with the distance they were seen at (`seen`:
+    (distance, estimate)), mm/mm: the median of the slopes between every two sightings at
+    least 30 mm of distance apart (Theil-Sen: one false crossing is not a trend); None
+    without such a pair."""
+    slopes = [(s2 - s1) / (d2 - d1) for i, (d1, s1) in enumerate(seen)
+              for d2, s2 in seen[i + 1:] if abs(d2 - d1) >= 30.0]
+    return float(np.median(slopes)) if slopes else None

@@ -49,6 +49,7 @@ class RunProgress:
         self._last_pose: Pose | None = None
         self._done_before = 0.0
         self.travelled_mm = 0.0
+        self._body_mm = [0.0, 0.0]   # odometry's steps in the body frame: forward, left
 
     @property
     def started(self) -> bool:
@@ -59,10 +60,21 @@ class RunProgress:
         self._anchor = odom_pose
         self._done_before = 0.0
         self.travelled_mm = 0.0
+        self._body_mm = [0.0, 0.0]
         self.nodes_mm = list(self.nominal_mm)
         self.sightings = [[] for _ in self.nominal_mm]
         self.crossing_headings = [[] for _ in self.nominal_mm]
         self._last_pose = odom_pose
+
+    @property
+    def crab_deg(self) -> float | None:
+        """The angle between where the body pointed and where it went over the run, by
+        odometry (None before 200 mm): following the tape with a camera turned by some
+        angle the body points that much off the tape and slides sideways the whole way."""
+        fwd, side = self._body_mm
+        if fwd < 200.0:
+            return None
+        return math.degrees(math.atan2(side, fwd))
 
     def resume(self, odom_pose: Pose) -> None:
         """Continue after a pause from `odom_pose`, keeping the distance already done. What
@@ -120,6 +132,12 @@ class RunProgress:
             self.start(odom_pose)
         cfg = self.config
         self.travelled_mm = self.along(odom_pose)
+        last = self._last_pose
+        if last is not None:                  # the step in the body frame, for crab_deg
+            dx, dy = odom_pose.x - last.x, odom_pose.y - last.y
+            a = math.radians(odom_pose.phi_deg)
+            self._body_mm[0] += dx * math.cos(a) + dy * math.sin(a)
+            self._body_mm[1] += -dx * math.sin(a) + dy * math.cos(a)
         self._last_pose = odom_pose
         crossing = observation_crossing_mm(obs)
         if crossing is None:
