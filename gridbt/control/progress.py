@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from gridbt.control.config import ControlConfig
-from gridbt.control.geometry import OdometryHistory, observation_crossing_mm
+from gridbt.control.geometry import OdometryHistory, observation_crossing_mm, wrap_deg
 from gridbt.hw.interfaces import Pose
 from gridbt.perception.observation import LineObservation
 
@@ -20,18 +20,21 @@ class RunProgress:
     """Distance along a straight run of one or more edges (one motion for the controller)
     from odometry, re-localised at every node of the run by its crossing tape.
 
-    The along-run coordinate is the odometry displacement projected on the heading at the
-    start. Node j (the end of edge j) lies at `nodes_mm[j]`, nominally the sum of the edge
-    lengths. A crossing seen d mm ahead in a frame exposed at pose P puts a node at
-    s(P) + d: accepted for the next node not yet passed when it lies within
-    `relocalise_window_mm` of where that node is expected, and when seen no further than
-    `relocalise_from_mm`. The node is placed by its nearest `relocalise_last` sightings
-    (weighted toward the nearest: the camera's range error grows with the square of the
-    distance; the odometry's only acts on the distance still to go), and the nodes after
-    it move with it: the grid's distances between nodes hold, the odometry's error is what
-    drifts. The crossing's
-    direction is kept too (odometry frame), for a turn at the node.
-    `pause()`/`resume(pose)` keep the distance done so far.
+    The along-run coordinate is the sum of odometry's steps along the body's heading (the
+    follower holds the body on the tape, so this is the distance along the tape; a
+    projection on the heading at the start would lose count as odometry's heading drifts,
+    0.3°/m: 1.7 m short after a 49 m run). Node j (the end of edge j) lies at
+    `nodes_mm[j]`, nominally the sum of the edge lengths. A crossing seen d mm ahead in a
+    frame exposed at pose P puts a node at s(P) + d: accepted for the next node not yet
+    passed when it lies within `relocalise_window_mm` of where that node is expected, and
+    when seen no further than `relocalise_from_mm`. The node is placed by its nearest
+    `relocalise_last` sightings (weighted toward the nearest: the camera's range error
+    grows with the square of the distance; the odometry's only acts on the distance still
+    to go), and the nodes after it move with it: the grid's distances between nodes hold,
+    the odometry's error is what drifts. The crossing's direction is kept too (odometry
+    frame), for a turn at the node.
+    `pause()`/`resume(pose)` keep the distance done so far; `relocalise(j, along_mm)` puts
+    node j where another sensor (a floor marker) says it is.
     """
 
     def __init__(self, lengths_mm: list[float] | tuple[float, ...],
@@ -45,9 +48,9 @@ class RunProgress:
         self.nodes_mm = list(self.nominal_mm)
         self.sightings: list[list[tuple[float, float]]] = [[] for _ in lengths_mm]
         self.crossing_headings: list[list[float]] = [[] for _ in lengths_mm]
+        self.fixes: dict[int, float] = {}          # nodes placed by relocalise()
         self._anchor: Pose | None = None
         self._last_pose: Pose | None = None
-        self._done_before = 0.0
         self.travelled_mm = 0.0
         self._body_mm = [0.0, 0.0]   # odometry's steps in the body frame: forward, left
 
@@ -58,12 +61,12 @@ class RunProgress:
     def start(self, odom_pose: Pose) -> None:
         """Begin the run here: nothing travelled yet."""
         self._anchor = odom_pose
-        self._done_before = 0.0
         self.travelled_mm = 0.0
         self._body_mm = [0.0, 0.0]
         self.nodes_mm = list(self.nominal_mm)
         self.sightings = [[] for _ in self.nominal_mm]
         self.crossing_headings = [[] for _ in self.nominal_mm]
+        self.fixes = {}
         self._last_pose = odom_pose
 
     @property
@@ -86,22 +89,22 @@ class RunProgress:
             return
         last = self._last_pose
         if last is not None:
-            h = math.radians(self._anchor.phi_deg)
+            h = math.radians(last.phi_deg)
             dx, dy = odom_pose.x - last.x, odom_pose.y - last.y
             along = dx * math.cos(h) + dy * math.sin(h)
             side = -dx * math.sin(h) + dy * math.cos(h)
             if 0.0 <= along <= COAST_MAX_MM and abs(side) <= COAST_SIDE_MM:
                 self.travelled_mm += along
-        self._done_before = self.travelled_mm
-        self._anchor = Pose(odom_pose.x, odom_pose.y, self._anchor.phi_deg)
         self._last_pose = odom_pose
 
     def along(self, pose: Pose) -> float:
-        """The along-run coordinate of a pose, mm."""
-        a = self._anchor
-        assert a is not None
-        h = math.radians(a.phi_deg)
-        return self._done_before + (pose.x - a.x) * math.cos(h) + (pose.y - a.y) * math.sin(h)
+        """The along-run coordinate of a recent pose, mm: the distance done now less the
+        way from that pose to here along the current heading (the tape's direction, as
+        the follower holds the body on it)."""
+        now = self._last_pose
+        assert now is not None
+        h = math.radians(now.phi_deg)
+        return self.travelled_mm - ((now.x - pose.x) * math.cos(h) + (now.y - pose.y) * math.sin(h))
 
     def remaining_mm(self, j: int = -1) -> float:
         """Distance left to node j (default: the run's end), mm."""
@@ -131,13 +134,14 @@ class RunProgress:
         if self._anchor is None:
             self.start(odom_pose)
         cfg = self.config
-        self.travelled_mm = self.along(odom_pose)
         last = self._last_pose
-        if last is not None:                  # the step in the body frame, for crab_deg
+        if last is not None:                  # the step in the body frame
             dx, dy = odom_pose.x - last.x, odom_pose.y - last.y
-            a = math.radians(odom_pose.phi_deg)
-            self._body_mm[0] += dx * math.cos(a) + dy * math.sin(a)
+            a = math.radians(last.phi_deg + 0.5 * wrap_deg(odom_pose.phi_deg - last.phi_deg))
+            fwd = dx * math.cos(a) + dy * math.sin(a)
+            self._body_mm[0] += fwd
             self._body_mm[1] += -dx * math.sin(a) + dy * math.cos(a)
+            self.travelled_mm += fwd          # along the tape, not along the start heading
         self._last_pose = odom_pose
         crossing = observation_crossing_mm(obs)
         if crossing is None:
@@ -164,6 +168,15 @@ class RunProgress:
             if heading is not None:
                 self.crossing_headings[j].append(then.phi_deg + heading)
 
+    def relocalise(self, j: int, along_mm: float) -> None:
+        """Node j is at `along_mm` along the run (another sensor says so: a floor marker
+        seen under the robot); it overrides the crossings' placement, and the nodes after
+        it that were not seen move with it."""
+        if not 0 <= j < len(self.nodes_mm):
+            raise IndexError(f"the run has nodes 0..{len(self.nodes_mm) - 1}, not {j}")
+        self.fixes[j] = float(along_mm)
+        self._place()
+
     def _place(self) -> None:
         """Every sighted node from its nearest sightings, weighted by 1/distance⁴ (a
         calibration's range error grows with the square of the distance: the crossing seen
@@ -177,9 +190,11 @@ class RunProgress:
             node = np.array([n for n, _ in nearest])
             w = (cfg.look_ahead_mm / np.maximum([d for _, d in nearest], 100.0)) ** 4
             self.nodes_mm[j] = float(np.sum(w * node) / np.sum(w))
+        for j, at in self.fixes.items():
+            self.nodes_mm[j] = at
         shift = 0.0
         for j in range(len(self.nodes_mm)):
-            if self.sightings[j]:
+            if self.sightings[j] or j in self.fixes:
                 shift = self.nodes_mm[j] - self.nominal_mm[j]
             else:
                 self.nodes_mm[j] = self.nominal_mm[j] + shift
