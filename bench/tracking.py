@@ -132,6 +132,8 @@ DISTURBED: dict[str, MissionCase] = {
     "noise80": MissionCase(_LAB, ("sim.camera.noise_std=80",), 4, "pixel noise std 80"),
     "badday900": MissionCase("missions/lab_bad_day.yaml", ("control.speed_mm_s=900",), 4,
                              "the bad day at 900 mm/s"),
+    "long98": MissionCase("missions/floor50x50.yaml", (), 1,
+                          "50x50 floor corner to corner: 98 m, one turn (~3 min wall)"),
 }
 
 

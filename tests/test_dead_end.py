@@ -38,7 +38,7 @@ def test_a_run_ends_with_the_dead_end_and_its_node(tmp_path):
 
 def test_dijkstra_finds_the_route_greedy_missed(tmp_path):
     summary, _ = run_mission(load_mission(_mission(tmp_path, "dijkstra")), RunOptions())
-    assert summary.status == "SUCCESS" and summary.route == ["A", "C"]
+    assert summary.status == "SUCCESS" and summary.route == ["A", "C"], summary.reason
 
 
 def test_plan_names_the_dead_end(tmp_path, capsys):

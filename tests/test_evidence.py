@@ -39,6 +39,24 @@ def test_a_false_crossing_among_sound_sightings_is_an_outlier():
     assert ev.unsure is None and ev.agreeing == 3 and ev.sightings == 4
 
 
+def test_an_unseen_crossing_is_not_evidence_but_the_end_of_a_line_has_none():
+    p = _progress([])
+    assert node_evidence(p, 1, "G").unsure == "crossing not seen"
+    ev = node_evidence(p, 1, "G", crossing=False)      # the grid has no tape across there
+    assert ev.unsure is None and ev.sightings == 0
+
+
+def test_tape_crosses_at_a_tee_not_at_the_end_of_a_line():
+    from gridbt.bt.tree import tape_crosses
+    from gridbt.world.gridfile import grid_from_data
+    g = grid_from_data({"name": "tee", "nodes": {"A": [0, 0], "B": [1000, 0], "C": [2000, 0],
+                                                 "N": [1000, 1000]},
+                        "edges": [["A", "B", 1], ["B", "C", 1], ["N", "B", 1]]})
+    assert tape_crosses(g, "B", "A")          # N–B runs across A–B–C at B
+    assert not tape_crosses(g, "C", "B")      # the line ends at C
+    assert not tape_crosses(g, "N", "B")
+
+
 def test_one_far_sighting_is_not_evidence():
     p = _progress([(1500, 560)])
     ev = node_evidence(p, 1, "G")

@@ -30,6 +30,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
          "gridbt.telemetry.dot", "gridbt.config.yamlfile")),
     (1, ("gridbt.control.line_follower", "gridbt.control.progress", "gridbt.control.turns",
+         "gridbt.control.evidence",
          "gridbt.perception.detector", "gridbt.perception.imagefile",
          "gridbt.perception.overlay", "gridbt.hw.sim.render",
          "gridbt.world.motions", "gridbt.planning", "gridbt.perception.calibrate",

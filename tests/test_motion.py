@@ -141,14 +141,15 @@ def test_at_goal_checks_the_arrival_not_only_the_bookkeeping():
 
 
 def test_an_arrival_without_a_crossing_says_so():
-    # a line of three nodes: C at the end has no crossing tape to confirm the stop; dead
-    # reckoning alone is not evidence of arrival (issue #24.1): never SUCCESS
+    # a line of three nodes: C at the end has no crossing tape to confirm the stop; the
+    # grid says so, and the stop is dead reckoning's (the camera has nothing to see there)
     grid = "grid={name: line, layout: {rows: 1, cols: 3, spacing_mm: 1000}}"
     summary, ex = run(LAB, grid, "start={node: A, heading: E}", "goal={node: C}")
     j = summary.to_json()
-    assert summary.status == "FAILURE" and summary.reason == "arrival unsure"
-    assert j["arrival"] == "odometry" and j["detail"].startswith("at C: crossing not seen")
-    assert j["final_error_mm"] <= 50.0       # it got there, but could not tell
+    assert summary.status == "SUCCESS" and j["arrival"] == "odometry"
+    assert j["final_error_mm"] <= 50.0
+    done = [e for e in ex.event_log if e["event"] == "edge done" and "arrival" in e][-1]
+    assert done["evidence"]["sightings"] == 0 and done["evidence"]["unsure"] is None
 
 
 # ----- turns -------------------------------------------------------------------------------------

@@ -32,8 +32,10 @@ Mission (Sequence, memory)
 
 from __future__ import annotations
 
+import math
 import uuid
 
+import numpy as np
 import py_trees
 from py_trees.composites import Selector, Sequence
 
@@ -50,9 +52,27 @@ from gridbt.bt.stops import stop_actions
 from gridbt.mission.legs import RoutePlanner, route_planner
 from gridbt.mission.loading import Mission, Stop
 from gridbt.mission.plugins import GuardSpec
+from gridbt.world.grid import Grid
 from gridbt.world.motions import Motion
 
 TURN_WORDS = {"L": "Turn left", "R": "Turn right", "U": "U-turn"}
+
+
+def tape_crosses(grid: Grid, node: str, came_from: str) -> bool:
+    """Is there tape across the line at `node` for a robot arriving from `came_from` (an
+    edge at the node more than 10° off that line), i.e. a crossing the camera can see? The
+    end of a line of tape has none."""
+    i, j = grid.index[node], grid.index[came_from]
+    (x, y), (xa, ya) = grid.position(node), grid.position(came_from)
+    u = np.array([x - xa, y - ya]) / max(math.hypot(x - xa, y - ya), 1e-9)
+    src, dst = np.asarray(grid.src), np.asarray(grid.dst)
+    others = set(dst[src == i].tolist()) | set(src[dst == i].tolist())
+    for k in others - {i, j}:
+        xk, yk = grid.position(grid.names[k])
+        v = np.array([xk - x, yk - y]) / max(math.hypot(xk - x, yk - y), 1e-9)
+        if abs(u[0] * v[1] - u[1] * v[0]) > math.sin(math.radians(10.0)):
+            return True
+    return False
 
 
 def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
@@ -67,7 +87,8 @@ def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
         cruise = mission.control.speed_mm_s
         speed = mission.grid.edge_speed_mm_s(a, b, cruise)
         run = LineRun([(a, b)], [edge.length_mm], mission.control, mission.guards,
-                      mission.vision, limits_mm_s=[speed if speed < cruise else None])
+                      mission.vision, limits_mm_s=[speed if speed < cruise else None],
+                      crossings=[tape_crosses(mission.grid, b, a)])
         return FollowLine(index, (a, b), edge.length_mm, mission.control, mission.guards,
                           mission.vision, name=f"Follow line {a}→{b}", run=run)
     assert motion.node is not None
@@ -153,7 +174,8 @@ def build_route(motions: list[Motion], mission: Mission, stop: Stop | None = Non
             speed = mission.grid.edge_speed_mm_s(a, b, cruise)
             limits.append(speed if speed < cruise else None)
         run = LineRun(edges, lengths, mission.control, mission.guards, mission.vision,
-                      limits_mm_s=limits)
+                      limits_mm_s=limits,
+                      crossings=[tape_crosses(mission.grid, b, a) for a, b in edges])
         for k, (a, b) in enumerate(edges):
             steps.append(FollowLine(len(steps), (a, b), lengths[k], mission.control,
                                     mission.guards, mission.vision,

@@ -84,8 +84,13 @@ class NodeEvidence:
 
 
 def node_evidence(progress: RunProgress, j: int, node: str,
-                  config: ControlConfig | None = None) -> NodeEvidence:
-    """The evidence for node j of a run (the end of its edge j), judged by `config`."""
+                  config: ControlConfig | None = None, crossing: bool = True) -> NodeEvidence:
+    """The evidence for node j of a run (the end of its edge j), judged by `config`.
+
+    `crossing`: is there tape across the line at the node? Where there is none (the end of
+    a line of tape) the camera has nothing to place the node by: the stop is dead
+    reckoning's, held against nothing, and is not refused for that (the crossing tests
+    do not apply; the crab angle does)."""
     cfg = config or progress.config
     edge = progress.nominal_mm[j] - (progress.nominal_mm[j - 1] if j > 0 else 0.0)
     reckoned = progress.start_of(j) + edge
@@ -98,6 +103,13 @@ def node_evidence(progress: RunProgress, j: int, node: str,
     agreeing = sum(1 for d, s in seen if abs(s - placed) <= cfg.evidence_spread_mm
                    + 0.5 * cfg.evidence_slope * (d - seen[0][0]))
     unsure: str | None = None
+    if not crossing and not seen:
+        crab = progress.crab_deg
+        if crab is not None and abs(crab) > cfg.evidence_crab_deg:
+            unsure = (f"driven {crab:+.1f}° crabwise (> {cfg.evidence_crab_deg:g}°): camera "
+                      "yaw off")
+        return NodeEvidence(node, placed, reckoned, edge, 0, 0, None, None, None, crab,
+                            unsure)
     if len(seen) < cfg.evidence_sightings:
         unsure = ("crossing not seen" if not seen else
                   f"crossing seen {len(seen)}× (at least {cfg.evidence_sightings} needed)")

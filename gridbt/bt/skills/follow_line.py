@@ -39,8 +39,12 @@ class LineRun:
     def __init__(self, edges: list[tuple[str, str]], lengths_mm: list[float],
                  control: ControlConfig, guards: GuardsConfig,
                  vision: VisionConfig | None = None,
-                 limits_mm_s: list[float | None] | None = None) -> None:
+                 limits_mm_s: list[float | None] | None = None,
+                 crossings: list[bool] | None = None) -> None:
         self.edges = list(edges)
+        #: per edge, is there tape across the line at its end node (the camera can see a
+        #: crossing there)? The end of a line of tape has none.
+        self.crossings: list[bool] = list(crossings or [True] * len(edges))
         #: per edge, its speed limit (an edge rule), mm/s; None: the cruise speed
         self.limits_mm_s: list[float | None] = list(limits_mm_s or [None] * len(edges))
         self.control = control
@@ -280,7 +284,8 @@ class FollowLine(Skill):
             run.moving = False
             line = run.follower.current_line(self.sensors.odometry)
             line_deg = None if line is None else self.sensors.odometry.phi_deg + line[0]
-            evidence = node_evidence(run.progress, self.k, self.edge[1], self.control)
+            evidence = node_evidence(run.progress, self.k, self.edge[1], self.control,
+                                     crossing=run.crossings[self.k])
             nav.arrival = Arrival(self.edge[1], how, round(run.progress.remaining_mm(), 1),
                                   True, run.progress.crossing_heading_deg(self.k), line_deg,
                                   evidence)
