@@ -19,11 +19,15 @@ from dataclasses import dataclass
 from typing import Literal
 from urllib.parse import urlsplit
 
-from gridbt.config.schema import doc
+from gridbt.config.schema import doc, secret_message
 from gridbt.errors import ConfigError
+from gridbt.hw.interfaces import MotionLimits
+from gridbt.hw.shaping import ROBOTINO4_LIMITS
 
 _RESOLUTION = re.compile(r"^\s*(\d+)\s*x\s*(\d+)\s*$")
 _ENV_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_ENV_EXPECTED = ("the name of an environment variable (letters, digits and _, such as "
+                 "GRIDBT_CAMERA_PASSWORD) that holds the password, not the password")
 
 #: Stand-ins for an address in the example missions; gridbt refuses them until replaced.
 PLACEHOLDERS = ("ROBOT", "CAMERA")
@@ -79,11 +83,17 @@ class Ea09Config:
                              250.0, gt=0, le=2000)
     silent_ms: float = doc("fail when no valid reply came for this long, ms", 500.0, gt=0,
                            le=10000)
+    hold_ms: float = doc("the link keeper sends zero and lets go of the port when no fresh "
+                         "set-point came for this long, or gridbt is gone (the board has no "
+                         "stop of its own; REC's daemon: 500), ms", 500.0, gt=0, le=2000)
     base_radius_mm: float = doc("robot centre to wheel, mm (older firmware: 125)", 132.0, gt=0)
     digital_outputs: int = doc("digital outputs 0-7 as a bit mask", 0, ge=0, le=255)
 
     def __post_init__(self) -> None:
         _nonempty(self.port, "port", "serial port name")
+        if self.hold_ms < 2 * self.cycle_ms:
+            raise ConfigError("hold_ms",
+                              f"must be at least two cycles ({2 * self.cycle_ms:g} ms)")
         if self.silent_ms < 2 * self.cycle_ms:
             raise ConfigError("silent_ms",
                               f"must be at least two cycles ({2 * self.cycle_ms:g} ms)")
@@ -143,6 +153,10 @@ class RestConfig:
         "what /data/distancesensorarray returns (not documented: `hw check` shows the raw "
         "numbers); volts go through the IR sensor curve", "volts")
     sid: str = doc("client name sent as ?sid=", "gridbt")
+    shaping: Literal["robotino4", "none"] = doc(
+        "what the robot's daemon does to a command: robotino4 (controld3's defaults: ramp "
+        "0.4 m/s² and 180 deg/s², clamp 0.8 m/s and 180 deg/s; gridbt's motion stays "
+        "within them) or none", "robotino4")
 
     def __post_init__(self) -> None:
         check_http_url(self.url, "url")
@@ -157,6 +171,11 @@ class RestConfig:
         """Where the robot is, for messages."""
         return self.url.rstrip("/")
 
+    @property
+    def limits(self) -> MotionLimits | None:
+        """The robot's own ramp and clamp, which gridbt's motion must stay within."""
+        return ROBOTINO4_LIMITS if self.shaping == "robotino4" else None
+
 
 BaseConfig = Ea09Config | Api1Config | RestConfig
 
@@ -168,9 +187,10 @@ class VapixConfig:
 
     driver: Literal["vapix"] = doc("the camera: vapix or rest")
     url: str = doc("camera base URL, http://ADDRESS (no default, no credentials)")
-    user: str | None = doc("user name for Basic/Digest auth (null: no credentials)", "root")
+    user: str | None = doc("user name for Basic/Digest auth (null: no credentials)", "root",
+                           secret="a user name (text) or null")
     password_env: str = doc("environment variable holding the camera password",
-                            "GRIDBT_CAMERA_PASSWORD")
+                            "GRIDBT_CAMERA_PASSWORD", secret=_ENV_EXPECTED)
     resolution: str = doc("image size asked for; must match the calibration", "160x120")
     mode: Literal["bmp", "jpeg", "mjpeg"] = doc("snapshot format or stream", "bmp")
     compression: int | None = doc("JPEG/MJPEG compression 0-100 (camera default if unset)",
@@ -192,9 +212,8 @@ class VapixConfig:
     def __post_init__(self) -> None:
         parse_resolution(self.resolution)
         check_http_url(self.url, "url")
-        if not _ENV_NAME.match(self.password_env):
-            raise ConfigError("password_env", f"{self.password_env!r} is not an environment "
-                              "variable name")
+        if not _ENV_NAME.match(self.password_env):  # the password itself, typed here?
+            raise ConfigError("password_env", secret_message(_ENV_EXPECTED, self.password_env))
 
     @property
     def size(self) -> tuple[int, int]:
