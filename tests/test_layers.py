@@ -32,6 +32,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.telemetry.dot", "gridbt.config.yamlfile", "gridbt.telemetry.groot",
          "gridbt.telemetry.outputs")),
     (1, ("gridbt.control.line_follower", "gridbt.control.progress", "gridbt.control.turns",
+         "gridbt.control.evidence",
          "gridbt.perception.detector", "gridbt.perception.imagefile",
          "gridbt.perception.overlay", "gridbt.hw.sim.render",
          "gridbt.world.motions", "gridbt.planning", "gridbt.perception.calibrate",

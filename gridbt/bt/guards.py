@@ -11,7 +11,7 @@ from py_trees.common import Access, Status
 from py_trees.composites import Sequence
 
 from gridbt.bt.actions import SafeStop
-from gridbt.bt.context import NAV, SENSORS, RobotBehaviour
+from gridbt.bt.context import NAV, SENSORS, NavState, RobotBehaviour
 from gridbt.bt.guard_config import SLEEP_V, GuardsConfig, battery_limit_v
 from gridbt.hw.interfaces import SensorFrame
 
@@ -215,6 +215,9 @@ class AtNode(Condition):
             return nav.last_node is None
         ok = (arrival.node == self.node and arrival.at_rest
               and abs(arrival.residual_mm) <= self.tolerance_mm)
+        if ok and arrival.unsure is not None:
+            self.feedback_message = f"arrival unsure: {arrival.unsure}"
+            return False
         self.feedback_message = (f"arrived ({arrival.how}, {arrival.residual_mm:+.0f} mm)"
                                  if ok else f"stopped {arrival.residual_mm:+.0f} mm off")
         return ok
@@ -225,3 +228,16 @@ def robot_guard(stall_s: float) -> Sequence:
     or a stalled motion, ends the mission with the reason the condition found."""
     fault = RobotFault(stall_s)
     return Sequence("Robot guard", memory=False, children=[fault, StopForFault(fault)])
+
+
+def arrival_unsure(nav: NavState) -> str | None:
+    """The figures of an arrival at rest on the node it stands on that cannot be trusted
+    (what the camera saw of the node against what was driven), or None. The end path asks
+    when the tree failed without naming a reason (`At goal I?` refused the arrival): the
+    mission then ends with `arrival unsure` and these figures, never SUCCESS."""
+    arrival = nav.arrival
+    if arrival is None or arrival.node != nav.node or nav.edge is not None:
+        return None
+    if arrival.evidence is not None and arrival.unsure is not None:
+        return arrival.evidence.detail()
+    return None
