@@ -186,11 +186,18 @@ def test_hardware_fault_ends_named_stopped_and_traced(
 @pytest.mark.parametrize("robot,signals,reason", [
     ("ea09", (signal.SIGTERM,), "terminated"), ("ea09", (signal.SIGHUP,), "terminated"),
     ("ea09", (signal.SIGINT, signal.SIGINT), "quit"), ("api1", (signal.SIGTERM,), "terminated"),
-    ("rest", (signal.SIGTERM,), "terminated")],
+    ("rest", (signal.SIGTERM,), "terminated"),
+    # #29 item 3: a second signal while the run ends, stops and prints (a float: a pause, s)
+    ("ea09", (signal.SIGTERM, 0.2, signal.SIGTERM), "terminated"),
+    ("ea09", (signal.SIGINT, 0.1, signal.SIGTERM), "quit"),
+    ("ea09", (signal.SIGHUP, 0.06, signal.SIGHUP, 0.3, signal.SIGINT), "terminated")],
     ids=["serial SIGTERM", "serial SIGHUP", "serial SIGINT twice", "TCP SIGTERM",
-         "HTTP SIGTERM"], indirect=["robot"])
+         "HTTP SIGTERM", "serial SIGTERM, SIGTERM 0.2 s later",
+         "serial SIGINT, SIGTERM 0.1 s later", "serial SIGHUP, SIGHUP, SIGINT"],
+    indirect=["robot"])
 def test_signals_end_a_run_with_zero_on_the_wire(
-        signals: tuple[int, ...], reason: str, robot: EmulatedRobot, tmp_path: Path) -> None:
+        signals: tuple[int | float, ...], reason: str, robot: EmulatedRobot,
+        tmp_path: Path) -> None:
     """SIGTERM (or SIGHUP, or Ctrl-C twice) to `gridbt run` on the serial emulator (and
     SIGTERM on the TCP and HTTP robots): the last drive command on the link has zero speed;
     exit 1; the summary printed; the trace complete."""
@@ -201,8 +208,12 @@ def test_signals_end_a_run_with_zero_on_the_wire(
 
     def kill() -> None:
         for s in signals:
+            if isinstance(s, float):
+                time.sleep(s)
+                continue
             p.send_signal(s)
-        sent.append(time.monotonic())
+            if not sent:
+                sent.append(time.monotonic())
 
     thread, stop, at = when_along(robot, kill)
     try:

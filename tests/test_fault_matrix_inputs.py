@@ -387,6 +387,7 @@ def test_a_bad_route_graph_is_refused_naming_the_feature(
     assert not out.exists()  # nothing written that the loader would refuse
 
 
+@pytest.mark.slow  # ~1.2 s of CPU alone: the 2 s bound is for a machine not shared 15 ways
 def test_9500_nodes_at_one_place_import_in_bounded_time(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """Quadratic name counting took 4 s here; the names are counted in one pass now and the

@@ -59,14 +59,16 @@ _held: list[_Held] = []
 
 
 @contextlib.contextmanager
-def signals_held() -> Iterator[None]:
+def signals_held(ignore_after: bool = False) -> Iterator[None]:
     """Keep SIGINT, SIGTERM and SIGHUP in gridbt's hands for a whole command (`gridbt run`:
     loading, the run, the plot, the summary), not only while the executive ticks.
 
     Before the run, the first signal interrupts the command (exit 1, nothing moved); while
     the run ticks `signals_end` handles them; once the run has ended they are ignored, so
     that no rhythm of signals kills the process between the end of the mission and its
-    summary. The previous handlers come back when the block is left.
+    summary. The previous handlers come back when the block is left; with `ignore_after`
+    (the process ends with the command: `gridbt run` from the shell) the signals stay
+    ignored instead, so that one landing between the summary and the exit changes nothing.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -87,7 +89,7 @@ def signals_held() -> Iterator[None]:
     finally:
         _held.remove(held)
         for signum, old in held.previous.items():
-            signal.signal(signum, old)
+            signal.signal(signum, signal.SIG_IGN if ignore_after else old)
 
 
 @contextlib.contextmanager

@@ -27,7 +27,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     exit 1."""
     from gridbt.app.runner import signals_held
 
-    with signals_held():
+    with signals_held(ignore_after=getattr(args, "whole_process", False)):
         return _run(args)
 
 

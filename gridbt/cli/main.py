@@ -54,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     (unless the command already printed its object).
     """
     reset_emitted()
+    whole_process = argv is None  # the console script: the process ends when main returns
     argv = sys.argv[1:] if argv is None else list(argv)
     wants_json = "--json" in argv
 
@@ -66,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         args = build_parser().parse_args(argv)
+        args.whole_process = whole_process
         return int(args.func(args))
     except InputError as exc:
         return fail(str(exc), EXIT_INPUT)

@@ -141,7 +141,7 @@ def check_own_address(host: str, what: str) -> None:
     import socket
 
     ip = ipaddress.ip_address(host)
-    if ip.is_multicast or (ip.version == 4 and ip == ipaddress.IPv4Address("255.255.255.255")):
+    if ip.is_multicast or (ip.version == 4 and int(ip) == 0xFFFFFFFF):  # the broadcast one
         raise InputError(f"{what}: {host} is a multicast or broadcast address, not one this "
                          "machine can serve on (use 127.0.0.1)")
     family = socket.AF_INET6 if ip.version == 6 else socket.AF_INET
