@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from typing import Any
 
-from gridbt.cli.common import EXIT_FAILED, EXIT_OK, Parser, emit_json, number_arg
+from gridbt.cli.common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    Parser,
+    about_mission,
+    emit_json,
+    number_arg,
+)
 from gridbt.errors import InputError
 
 # ----- gridbt hw ------------------------------------------------------------------------
@@ -49,13 +57,14 @@ def cmd_hw_check(args: argparse.Namespace) -> int:
     from gridbt.hw.factory import check_config
 
     mission = _hw_mission(args)
-    size, calib = _calibration(mission)
-    if args.wheels:
+    with about_mission(mission):   # a bad hardware section names the file, as elsewhere
+        size, calib = _calibration(mission)
         check_config(mission.hardware, size, calib)
-        return _hw_wheels(args, mission)
-    result = check_hardware(mission.hardware, start_pose=_start_pose(mission),
-                            camera_resolution=size, calibration_name=calib,
-                            frames=args.frames, save=args.save, raw=args.raw)
+        if args.wheels:
+            return _hw_wheels(args, mission)
+        result = check_hardware(mission.hardware, start_pose=_start_pose(mission),
+                                camera_resolution=size, calibration_name=calib,
+                                frames=args.frames, save=args.save, raw=args.raw)
     if args.json:
         emit_json(result.to_json())
         return EXIT_OK if result.ok else EXIT_FAILED
@@ -192,7 +201,12 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     password = os.environ.get(env) if args.base != "rest" else None
     latency = None if args.latency_ms is None else args.latency_ms / 1000.0
     with EmulatedRobot(make_simulator(mission), base=args.base, user=args.user, password=password,
-                       auth=args.auth, latency_s=latency, ir_units=args.ir_units) as robot:
+                       auth=args.auth, latency_s=latency, ir_units=args.ir_units,
+                       board_stop_ms=args.board_stop_ms,
+                       speed_setting=args.speed_setting) as robot:
+        if robot.rest is not None:
+            for slow in args.slow or []:
+                robot.rest.slow.update(slow)
         b = robot.base_section()
         where = b.get("url") or (f"{b['host']}:{b['port']}" if "host" in b else b["port"])
         print(f"base        {args.base} {where}")
@@ -225,6 +239,19 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _slow_arg(text: str) -> dict[str, float]:
+    """'/data/bumper=350' → {'/data/bumper': 0.35} (an argparse type)."""
+    path, sep, ms = text.partition("=")
+    try:
+        value = float(ms)
+    except ValueError:
+        value = math.nan
+    if not sep or not path.startswith("/") or not 0 <= value <= 10000:
+        raise argparse.ArgumentTypeError(f"expected PATH=MS like /data/bumper=350 (MS 0-10000), "
+                                         f"got {text!r}")
+    return {path: value / 1000.0}
+
+
 def add_hw(sub: Any) -> None:
     p = sub.add_parser("hw", help="check the real robot, or emulate it on this machine")
     hw = p.add_subparsers(dest="hw_command", required=True, parser_class=Parser)
@@ -239,8 +266,8 @@ def add_hw(sub: Any) -> None:
                    help="environment variable with the camera password")
     c.add_argument("--frames", type=number_arg(1, 1000, integer=True), default=10,
                    help="frames to time, 1-1000 (10)")
-    c.add_argument("--save", metavar="FILE.png", default="hw_check.png",
-                   help="where to save one frame (hw_check.png)")
+    c.add_argument("--save", metavar="FILE.png", default=None,
+                   help="save one frame there (nothing is written without it)")
     c.add_argument("--raw", action="store_true",
                    help="print one reply with every decoded field beside its offset")
     c.add_argument("--wheels", action="store_true",
@@ -265,5 +292,13 @@ def add_hw(sub: Any) -> None:
                    "figures)")
     e.add_argument("--ir-units", choices=("volts", "metres"), default="volts",
                    help="what the rest emulator's distance sensors report (volts)")
+    e.add_argument("--slow", action="append", type=_slow_arg, metavar="PATH=MS",
+                   help="rest: answer PATH (e.g. /data/bumper) MS ms late (repeatable)")
+    e.add_argument("--speed-setting", choices=("normal", "medium", "slow", "snake"),
+                   default="normal", help="rest: the robot's speed setting, which scales every "
+                   "command (controld3: 1, 0.75, 0.5, 0.25; normal)")
+    e.add_argument("--board-stop-ms", type=number_arg(1, 10000, "ms"), metavar="MS",
+                   help="ea09: stop the motors after MS ms without a request (a board with a "
+                   "silence stop; the published firmware has none, the default)")
     e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     e.set_defaults(func=cmd_hw_emulate)
