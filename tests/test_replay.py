@@ -105,9 +105,9 @@ def test_bad_traces_are_one_line_exit_2(tmp_path, capsys, content, needle):
 
 @pytest.mark.parametrize("args,needle", [
     ([], "nothing to write"),
-    (["-o", "run.png"], "unknown format .png"),
-    (["-o", "/nonexistent-dir/run.html"], "no such directory"),
-    (["--mcap", "/nonexistent-dir/run.mcap"], "no such directory"),
+    (["-o", "run.png"], "-o run.png: cannot write .png files (use .html, .htm, .gif)"),
+    (["-o", "/nonexistent-dir/run.html"], "folder /nonexistent-dir does not exist"),
+    (["--mcap", "/nonexistent-dir/run.mcap"], "folder /nonexistent-dir does not exist"),
 ])
 def test_bad_outputs_are_exit_2(dg_trace, capsys, args, needle):
     assert cli.main(["replay", str(dg_trace), *args]) == 2
