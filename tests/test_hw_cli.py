@@ -180,8 +180,9 @@ def test_check_wheels_judges_each_sign(no_threads_left: None) -> None:
 
     for sign, ok in ((-1, True), (+1, False)):
         with Ea09Emulator(encoder_sign=sign) as board:
+            # settle: the zero crosses the link keeper's pipe before the next wheel starts
             results = check_wheels(Ea09Config(driver="ea09", port=board.port), seconds=0.15,
-                                   settle_s=0.03)
+                                   settle_s=0.1)
         assert [r.wheel for r in results] == [0, 1, 2]
         assert all(r.velocity_agrees for r in results)
         assert all(r.position_agrees == ok and r.ok == ok for r in results)

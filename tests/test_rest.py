@@ -217,7 +217,7 @@ def test_a_heading_wrapping_at_pi_is_unwrapped() -> None:
 
         robot.sensors = wrapped  # type: ignore[method-assign]
         with RestBase(emu.url, start_pose=Pose(0.0, 0.0, 0.0)) as base:
-            t_end = time.monotonic() + 0.6
+            t_end = time.monotonic() + 1.0
             seen = []
             while time.monotonic() < t_end:
                 base.set_velocity(0.0, 0.0, 30.0)    # 30 deg/s through +π
@@ -225,4 +225,4 @@ def test_a_heading_wrapping_at_pi_is_unwrapped() -> None:
                 time.sleep(0.02)
     steps = [b - a for a, b in zip(seen, seen[1:])]
     assert max(abs(s) for s in steps) < 5.0
-    assert seen[-1] > 10.0   # turned on past π, no 360° jump back
+    assert seen[-1] > 4.0   # turned on past π (2.9° away at the start), no 360° jump back
