@@ -3,7 +3,7 @@
 Mission (Sequence, memory)
 ├── Plan route
 ├── Guarded execution (Selector, no memory)
-│   ├── Start guard:     Bumper pressed at the start? → Safe stop (bumper pressed at the start)
+│   ├── Robot guard:     Refused or stalled? → Safe stop (refused or stalled)
 │   ├── Collision guard: Collision? → Safe stop (collision)
 │   ├── Battery guard:   Battery low? → Safe stop (battery low)
 │   ├── Quit guard:      Quit requested? → Safe stop (quit)
@@ -33,8 +33,10 @@ Mission (Sequence, memory)
 
 from __future__ import annotations
 
+import math
 import uuid
 
+import numpy as np
 import py_trees
 from py_trees.composites import Selector, Sequence
 
@@ -43,10 +45,10 @@ from gridbt.bt.context import RobotContext
 from gridbt.bt.guards import (
     AtNode,
     BatteryLow,
-    BumperAtStart,
     CollisionDetected,
     Paused,
     QuitRequested,
+    robot_guard,
 )
 from gridbt.bt.obstacles import BumperContact, ObstacleAhead, avoid_obstacle
 from gridbt.bt.route import PlanRoute
@@ -58,9 +60,27 @@ from gridbt.bt.stops import stop_actions
 from gridbt.mission.legs import RoutePlanner, route_planner
 from gridbt.mission.loading import Mission, Stop
 from gridbt.mission.plugins import GuardSpec
+from gridbt.world.grid import Grid
 from gridbt.world.motions import Motion
 
 TURN_WORDS = {"L": "Turn left", "R": "Turn right", "U": "U-turn"}
+
+
+def tape_crosses(grid: Grid, node: str, came_from: str) -> bool:
+    """Is there tape across the line at `node` for a robot arriving from `came_from` (an
+    edge at the node more than 10° off that line), i.e. a crossing the camera can see? The
+    end of a line of tape has none."""
+    i, j = grid.index[node], grid.index[came_from]
+    (x, y), (xa, ya) = grid.position(node), grid.position(came_from)
+    u = np.array([x - xa, y - ya]) / max(math.hypot(x - xa, y - ya), 1e-9)
+    src, dst = np.asarray(grid.src), np.asarray(grid.dst)
+    others = set(dst[src == i].tolist()) | set(src[dst == i].tolist())
+    for k in others - {i, j}:
+        xk, yk = grid.position(grid.names[k])
+        v = np.array([xk - x, yk - y]) / max(math.hypot(xk - x, yk - y), 1e-9)
+        if abs(u[0] * v[1] - u[1] * v[0]) > math.sin(math.radians(10.0)):
+            return True
+    return False
 
 
 def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
@@ -75,7 +95,8 @@ def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
         cruise = mission.control.speed_mm_s
         speed = mission.grid.edge_speed_mm_s(a, b, cruise)
         run = LineRun([(a, b)], [edge.length_mm], mission.control, mission.guards,
-                      mission.vision, limits_mm_s=[speed if speed < cruise else None])
+                      mission.vision, limits_mm_s=[speed if speed < cruise else None],
+                      crossings=[tape_crosses(mission.grid, b, a)])
         return FollowLine(index, (a, b), edge.length_mm, mission.control, mission.guards,
                           mission.vision, name=f"Follow line {a}→{b}", run=run)
     assert motion.node is not None
@@ -161,7 +182,8 @@ def build_route(motions: list[Motion], mission: Mission, stop: Stop | None = Non
             speed = mission.grid.edge_speed_mm_s(a, b, cruise)
             limits.append(speed if speed < cruise else None)
         run = LineRun(edges, lengths, mission.control, mission.guards, mission.vision,
-                      limits_mm_s=limits)
+                      limits_mm_s=limits,
+                      crossings=[tape_crosses(mission.grid, b, a) for a, b in edges])
         for k, (a, b) in enumerate(edges):
             steps.append(FollowLine(len(steps), (a, b), lengths[k], mission.control,
                                     mission.guards, mission.vision,
@@ -294,9 +316,8 @@ class MissionTree:
             collision = Sequence("Collision guard", memory=False,
                                  children=[CollisionDetected(), SafeStop("collision")])
         builtin: list[tuple[str, py_trees.behaviour.Behaviour]] = [
-            # refused before anything moves: a bumper already pressed at the start
-            ("start", Sequence("Start guard", memory=False, children=[
-                BumperAtStart(), SafeStop("bumper pressed at the start")])),
+            # refused before anything moves (a bumper already pressed), or stalled
+            ("robot", robot_guard(guards.stall_s)),
             ("collision", collision),
             ("battery", Sequence("Battery guard", memory=False, children=[
                 BatteryLow(guards.battery_min_v, guards.battery_debounce_s,

@@ -115,8 +115,10 @@ def _print_camera(c: dict[str, Any]) -> None:
 
 
 def _hw_wheels(args: argparse.Namespace, mission: Any) -> int:
-    """Drive each wheel alone (after the operator agrees), report and judge the signs."""
+    """Drive each wheel alone (after the operator agrees), report and judge the signs; on
+    a REST robot, body motions judged by its odometry."""
     from gridbt.hw.check import check_wheels
+    from gridbt.hw.hardware import RestConfig
 
     base = mission.hardware.base
     if not args.yes:
@@ -129,6 +131,8 @@ def _hw_wheels(args: argparse.Namespace, mission: Any) -> int:
         if answer.strip().lower() not in ("y", "yes"):
             print("hw check --wheels: nothing moved")
             return EXIT_FAILED
+    if isinstance(base, RestConfig):
+        return _hw_body_motions(args, mission)
     with _AnyKey() as key:
         results = check_wheels(base, _start_pose(mission), should_stop=key.pressed)
     if args.json:
@@ -152,6 +156,33 @@ def _hw_wheels(args: argparse.Namespace, mission: Any) -> int:
                w for w, ok in (("velocity", r.velocity_agrees), ("position", r.position_agrees))
                if not ok) + " disagree" + ("s" if r.velocity_agrees != r.position_agrees else "")
                for r in bad))
+    print(f"gridbt: error: hw check --wheels: {why}", file=sys.stderr)
+    return EXIT_FAILED
+
+
+def _hw_body_motions(args: argparse.Namespace, mission: Any) -> int:
+    """REST: forward, sideways and rotating, judged against the robot's own odometry."""
+    from gridbt.hw.bodycheck import check_motions
+
+    with _AnyKey() as key:
+        results = check_motions(mission.hardware.base, _start_pose(mission),
+                                should_stop=key.pressed)
+    ok = len(results) == 3 and all(r.ok for r in results)
+    if args.json:
+        emit_json({"ok": ok, "motions": [r.to_json() for r in results]})
+    else:
+        unit = {"rotate": "deg/s"}
+        for r in results:
+            u = unit.get(r.motion, "mm/s")
+            print(f"{r.motion:<9} command {r.command:+.0f} {u}  odometry {r.measured:+.0f} {u}"
+                  f" ({r.ratio:.2f})  {r.verdict}"
+                  + (f"  stopped by the {r.stopped}" if r.stopped else ""))
+    if ok:
+        if not args.json:
+            print("hw check --wheels: the robot moves the way it is commanded")
+        return EXIT_OK
+    bad = [r for r in results if not r.ok]
+    why = ", ".join(f"{r.motion}: {r.verdict}" for r in bad) or "not every motion ran"
     print(f"gridbt: error: hw check --wheels: {why}", file=sys.stderr)
     return EXIT_FAILED
 
@@ -203,7 +234,9 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     with EmulatedRobot(make_simulator(mission), base=args.base, user=args.user, password=password,
                        auth=args.auth, latency_s=latency, ir_units=args.ir_units,
                        board_stop_ms=args.board_stop_ms,
-                       speed_setting=args.speed_setting) as robot:
+                       speed_setting=args.speed_setting,
+                       fresh=None if args.keep_pose else (lambda: make_simulator(mission)),
+                       on_reset=_say_reset) as robot:
         if robot.rest is not None:
             for slow in args.slow or []:
                 robot.rest.slow.update(slow)
@@ -252,6 +285,12 @@ def _slow_arg(text: str) -> dict[str, float]:
     return {path: value / 1000.0}
 
 
+def _say_reset(pose: Any) -> None:
+    print(f"new client: the robot is back at the mission's start ({pose.x:.0f}, {pose.y:.0f}) "
+          f"mm heading {pose.phi_deg % 360:.1f}° (--keep-pose keeps it where it was)",
+          flush=True)
+
+
 def add_hw(sub: Any) -> None:
     p = sub.add_parser("hw", help="check the real robot, or emulate it on this machine")
     hw = p.add_subparsers(dest="hw_command", required=True, parser_class=Parser)
@@ -297,6 +336,9 @@ def add_hw(sub: Any) -> None:
     e.add_argument("--speed-setting", choices=("normal", "medium", "slow", "snake"),
                    default="normal", help="rest: the robot's speed setting, which scales every "
                    "command (controld3: 1, 0.75, 0.5, 0.25; normal)")
+    e.add_argument("--keep-pose", action="store_true",
+                   help="leave the robot where the last run left it for the next client "
+                   "(default: put it back at the mission's start)")
     e.add_argument("--board-stop-ms", type=number_arg(1, 10000, "ms"), metavar="MS",
                    help="ea09: stop the motors after MS ms without a request (a board with a "
                    "silence stop; the published firmware has none, the default)")
