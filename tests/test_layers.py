@@ -25,7 +25,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid",
          "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
-         "gridbt.telemetry.dot", "gridbt.config.yamlfile")),
+         "gridbt.telemetry.dot", "gridbt.config.yamlfile", "gridbt.fleet.settings")),
     (1, ("gridbt.control.controllers", "gridbt.perception.detector", "gridbt.hw.sim.render",
          "gridbt.world.motions", "gridbt.planning.searches", "gridbt.perception.calibrate",
          "gridbt.hw.sim.checkerboard", "gridbt.telemetry.plot", "gridbt.hw",
@@ -35,7 +35,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (4, ("gridbt.bt.tree", "gridbt.executive.loop", "gridbt.executive.scoring",
          "gridbt.operator.display", "gridbt.operator.keys")),
     (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.telemetry.recording",
-         "gridbt.testing", "gridbt.operator.channel")),
+         "gridbt.testing", "gridbt.operator.channel", "gridbt.fleet")),
     (6, ("gridbt.cli", "gridbt.__main__", "gridbt.config.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.

@@ -10,6 +10,7 @@ from typing import Any
 
 from gridbt import __version__
 from gridbt.cli import (
+    cmd_agv,
     cmd_calib,
     cmd_ctl,
     cmd_dot,
@@ -35,7 +36,7 @@ from gridbt.errors import GridbtError, InputError
 
 COMMANDS: list[Callable[[Any], None]] = [
     cmd_plan.add_plan, cmd_run.add_run, cmd_ctl.add_ctl, cmd_replay.add_replay, cmd_dot.add_dot,
-    cmd_hw.add_hw, cmd_calib.add_calib, cmd_vision.add_vision, cmd_grid.add_grid]
+    cmd_hw.add_hw, cmd_calib.add_calib, cmd_vision.add_vision, cmd_grid.add_grid, cmd_agv.add_agv]
 
 
 def build_parser() -> argparse.ArgumentParser:

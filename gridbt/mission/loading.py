@@ -18,6 +18,7 @@ from gridbt.config import schema
 from gridbt.config.yamlfile import parse_value, read_yaml
 from gridbt.control.controllers import ControlConfig
 from gridbt.errors import ConfigError, InputError
+from gridbt.fleet.settings import Vda5050Config
 from gridbt.hw.hardware import HardwareConfig
 from gridbt.hw.sim.settings import Obstacle, SimConfig
 from gridbt.mission.order import MAX_BEST_STOPS, Place, best_order, leg_costs
@@ -169,6 +170,7 @@ class Mission:
     vision: VisionConfig = field(default_factory=VisionConfig)
     replan: ReplanConfig = field(default_factory=ReplanConfig)
     behaviours: Behaviours = field(default_factory=Behaviours)
+    vda5050: Vda5050Config = field(default_factory=Vda5050Config)
     obstacles: list[Obstacle] = field(default_factory=list)
     calibration: Path | None = None
     source: Path | None = None
@@ -194,6 +196,7 @@ SECTIONS: dict[str, type] = {
     "vision": VisionConfig,
     "replan": ReplanConfig,
     "behaviours": BehavioursConfig,
+    "vda5050": Vda5050Config,
 }
 
 #: The keys outside the sections: key -> (type, default, doc), for the mission reference.

@@ -1,0 +1,88 @@
+"""`gridbt agv`: run the mission's robot as a VDA 5050 vehicle over MQTT until SIGTERM or
+SIGINT (exit 0 after OFFLINE)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from dataclasses import replace
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from gridbt.cli.common import EXIT_OK, about_mission
+from gridbt.errors import ConfigError, InputError
+
+
+def load_agv_mission(path: str, overrides: list[str] | None) -> Any:
+    """The mission, its goal and stops optional (a vehicle goes where orders send it)."""
+    from gridbt.config import schema
+    from gridbt.config.yamlfile import read_yaml
+    from gridbt.mission.loading import apply_overrides, mission_from_data
+
+    data = read_yaml(Path(path))
+    try:
+        if not isinstance(data, dict):
+            raise ConfigError("", f"a mission must be a mapping at the top level, got "
+                              f"{schema.describe(data)}")
+        data = apply_overrides(data, overrides)
+        if "goal" not in data and not data.get("stops") and isinstance(data.get("start"), dict):
+            data["goal"] = {"node": data["start"].get("node")}
+        return mission_from_data(data, Path(path))
+    except ConfigError as exc:
+        raise exc.with_source(str(path)) from None
+
+
+def cmd_agv(args: argparse.Namespace) -> int:
+    from gridbt.fleet.settings import VERSIONS
+    from gridbt.fleet.topics import parse_broker
+    from gridbt.fleet.vehicle import Vehicle, VehicleOptions
+
+    mission = load_agv_mission(args.mission, args.set)
+    cfg = mission.vda5050
+    changes: dict[str, Any] = {}
+    if args.broker:
+        changes["broker"] = args.broker
+    if args.manufacturer:
+        changes["manufacturer"] = args.manufacturer
+    if args.vda_version:
+        if args.vda_version not in VERSIONS:
+            raise InputError(f"--vda-version: {args.vda_version!r} is not one of "
+                             f"{', '.join(VERSIONS)}")
+        changes["version"] = args.vda_version
+    cfg = replace(cfg, **changes)
+    parse_broker(cfg.broker)
+    serial = args.serial_number or cfg.serial_number or "r1"
+    stop = threading.Event()
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, handler)
+    with about_mission(mission):
+        vehicle = Vehicle(mission, VehicleOptions(serial, cfg, realtime=True))
+        try:
+            vehicle.open()
+            print(f"gridbt: vehicle {vehicle.ident.topic('')[:-1]} on {cfg.broker} "
+                  f"(VDA 5050 {cfg.version}); stop with Ctrl-C or kill -TERM", file=sys.stderr,
+                  flush=True)
+            vehicle.run(stop)
+        finally:
+            vehicle.close()
+    return EXIT_OK
+
+
+def add_agv(sub: Any) -> None:
+    p = sub.add_parser("agv", help="run the robot as a VDA 5050 vehicle (MQTT)")
+    p.add_argument("mission")
+    p.add_argument("--broker", metavar="mqtt://HOST:PORT",
+                   help="MQTT broker (default: vda5050.broker, mqtt://127.0.0.1:1883)")
+    p.add_argument("--manufacturer", help="manufacturer in topics (default: gridbt)")
+    p.add_argument("--serial-number", help="serial number in topics (default: r1)")
+    p.add_argument("--vda-version", metavar="2.0|2.1|3.0",
+                   help="protocol version (default: vda5050.version, 2.1)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
+    p.set_defaults(func=cmd_agv)

@@ -1,0 +1,344 @@
+"""The vehicle loop: one robot (simulator or hardware, opened as `gridbt run` opens it)
+driven by a VDA 5050 master over MQTT.
+
+One thread owns everything that changes (the record, the held order, the robot): inbound
+messages wait in the link's inbox and are taken in that thread, between ticks while
+driving (an executive observer) and at the idle rate otherwise. Each released base is one
+gridbt mission (`gridbt.fleet.segment`) run by the executive on the same robot; the tree's
+events become order progress, action states and errors; a state message goes out on every
+event and at least every `state_interval_s`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from gridbt.app.compose import Robot, open_robot
+from gridbt.bt.context import Operator
+from gridbt.bt.tree import build_tree
+from gridbt.executive.loop import Executive
+from gridbt.fleet.factsheet import factsheet_body
+from gridbt.fleet.instant import InstantActions
+from gridbt.fleet.intake import take_order
+from gridbt.fleet.link import Link
+from gridbt.fleet.messages import ErrorRecord, VehicleRecord, state_body, visualization_body
+from gridbt.fleet.orders import OrderRefusal, check_order
+from gridbt.fleet.segment import Segment, action_types, build_segment, pending
+from gridbt.fleet.settings import Vda5050Config
+from gridbt.fleet.topics import Identity, parse_broker
+from gridbt.hw.interfaces import SensorFrame
+from gridbt.mission.loading import Mission
+
+#: the idle loop's period (instant actions and orders are taken at this rate), s
+IDLE_PERIOD_S = 0.05
+#: an IR distance below this is a field violation (the tree's obstacle guard), m
+FIELD_M = 0.25
+#: how the executive's end reasons become state errors: reason word -> error type
+ERROR_TYPES = {"collision": "collision", "bumper": "collision", "battery": "batteryLow",
+               "line lost": "lineLost", "no route": "noRouteError", "blocked": "blocked"}
+
+
+@dataclass
+class VehicleOptions:
+    """Who the vehicle is and how it runs."""
+
+    serial_number: str
+    config: Vda5050Config
+    realtime: bool = True
+
+
+def identity(mission: Mission, options: VehicleOptions) -> Identity:
+    cfg = options.config
+    major = int(cfg.version.split(".")[0])
+    iface = cfg.interface_name or ("vda5050" if major >= 3 else "uagv")
+    return Identity(cfg.manufacturer, options.serial_number, cfg.version, iface)
+
+
+class Vehicle:
+    """A VDA 5050 vehicle: `open()`, `run(stop)` until `stop` is set, `close()`."""
+
+    def __init__(self, mission: Mission, options: VehicleOptions,
+                 sent: Any = None, robot: Robot | None = None) -> None:
+        self.mission = mission
+        self.options = options
+        self.cfg = options.config
+        self.ident = identity(mission, options)
+        host, port = parse_broker(self.cfg.broker)
+        self.link = Link(self.ident, host, port, sent=sent)
+        self.rec = VehicleRecord(map_id=self.cfg.map_id or mission.grid.name)
+        self.operator = Operator()
+        self.robot = robot
+        self.instant = InstantActions(self)
+        self.at_node: str | None = mission.start.node
+        self.heading = float(mission.start.heading)
+        self.rec.last_node_id = mission.start.node
+        self._types = action_types(dict(self.cfg.actions))
+        self._dirty = True
+        self._last_state = -math.inf
+        self._last_vis = -math.inf
+        self.ex: Executive | None = None
+        self.cancel_requested: str | None = None    # the cancelOrder's actionId
+        self._stop: threading.Event = threading.Event()
+
+    # ----- life ---------------------------------------------------------------------------
+    def open(self) -> None:
+        """Open the robot, then the link (ONLINE), then the first state."""
+        if self.robot is None:
+            self.robot = open_robot(self.mission, self.operator, realtime=self.options.realtime)
+        self.robot.context.operator = self.operator
+        self._sense(self.robot.context.base.read())
+        self.link.open()
+        self.publish_state()
+
+    def run(self, stop: threading.Event) -> None:
+        """Serve orders until `stop` is set; the robot is stopped on every way out."""
+        self._stop = stop
+        assert self.robot is not None
+        try:
+            while not stop.is_set():
+                self.take_inbox()
+                held = self.rec.held
+                if pending(held, self.rec) and not self.operator.paused:
+                    self._drive()
+                else:
+                    self._idle()
+                self._periodic()
+        finally:
+            self.robot.context.stop()
+
+    def close(self, clean: bool = True) -> None:
+        """Stop and close the robot; OFFLINE and disconnect."""
+        try:
+            if self.robot is not None:
+                self.robot.context.stop()
+                self.robot.close()
+        finally:
+            self.link.close(clean=clean)
+
+    # ----- messages -----------------------------------------------------------------------
+    def now(self) -> float:
+        return time.monotonic()
+
+    def publish_state(self) -> None:
+        self.rec.paused = self.operator.paused
+        self.link.publish("state", state_body(self.rec, self.ident.major))
+        self._last_state = self.now()
+        self._dirty = False
+
+    def publish_factsheet(self) -> None:
+        assert self.robot is not None
+        self.link.publish("factsheet", factsheet_body(self.mission, self.ident,
+                                                      sorted(self._types)))
+
+    def changed(self) -> None:
+        """Something the state says has changed: a state goes out at the end of this turn."""
+        self._dirty = True
+
+    def _periodic(self) -> None:
+        now = self.now()
+        if self._dirty or now - self._last_state >= self.cfg.state_interval_s:
+            self.publish_state()
+        vis = self.cfg.visualization_interval_s
+        if vis > 0 and now - self._last_vis >= vis:
+            self.link.publish("visualization", visualization_body(self.rec, self.ident.major))
+            self._last_vis = now
+
+    def take_inbox(self) -> None:
+        """Handle every message waiting (orders, instant actions), in order."""
+        while True:
+            try:
+                name, data, problem = self.link.inbox.get_nowait()
+            except Exception:  # noqa: BLE001 - queue.Empty
+                return
+            if data is None:
+                self.error("validationError", "WARNING", f"{name}: {problem}")
+            elif name == "order":
+                self.take_order(data)
+            elif name == "instantActions":
+                self.instant.take(data)
+
+    def error(self, error_type: str, level: str, text: str,
+              references: list[tuple[str, str]] | None = None) -> None:
+        self.rec.drop_errors(error_type)
+        self.rec.errors.append(ErrorRecord(error_type, level, text, list(references or [])))
+        self.changed()
+
+    def take_order(self, data: dict[str, Any]) -> None:
+        try:
+            order = check_order(data, self.mission.grid, self.rec.map_id, self._types)
+            taken = take_order(self.rec, order, self.at_node)
+        except OrderRefusal as exc:
+            self.error(exc.error_type, "WARNING", exc.description, exc.references)
+            return
+        if taken != "ignored":
+            self.changed()
+
+    # ----- sensing ------------------------------------------------------------------------
+    def _sense(self, frame: SensorFrame | None) -> None:
+        if frame is None:
+            return
+        pose = frame.odometry
+        x, y = pose.x / 1000.0, pose.y / 1000.0
+        self.rec.pose = (x, y, math.radians(pose.phi_deg))
+        v = frame.velocity
+        self.rec.velocity = (v.vx / 1000.0, v.vy / 1000.0, math.radians(v.omega))
+        self.rec.battery_v = frame.battery_v
+        near = min(frame.distances_m) if frame.distances_m else math.inf
+        violation = near < FIELD_M
+        if violation != self.rec.field_violation or frame.bumper != self.rec.bumper:
+            self.rec.field_violation, self.rec.bumper = violation, frame.bumper
+            self.changed()
+        if self.rec.last_node_id in self.mission.grid:
+            nx, ny = self.mission.grid.position(self.rec.last_node_id)
+            self.rec.distance_since_last_node_m = math.hypot(x - nx / 1000.0, y - ny / 1000.0)
+
+    def _idle(self) -> None:
+        """Stand: sense, keep the (simulated) clock going, wait a period."""
+        assert self.robot is not None
+        ctx = self.robot.context
+        ctx.stop()
+        if self.rec.driving:
+            self.rec.driving = False
+            self.changed()
+        self._sense(ctx.base.read())
+        ctx.clock.sleep_until(ctx.clock.now() + IDLE_PERIOD_S)
+        if not self.options.realtime or not hasattr(ctx.clock, "advance_to"):
+            time.sleep(IDLE_PERIOD_S)
+
+    # ----- driving ------------------------------------------------------------------------
+    def _drive(self) -> None:
+        """Run the released base as one gridbt mission, taking messages between ticks."""
+        assert self.robot is not None and self.rec.held is not None
+        try:
+            seg = build_segment(self.mission, self.rec.held, self.rec, self.heading,
+                                dict(self.cfg.actions))
+        except OrderRefusal as exc:
+            self._fail_order(exc.error_type, exc.description)
+            return
+        robot = self.robot
+        tree = build_tree(seg.mission)
+        tracker = _Tracker(self, seg)
+        ex = Executive(seg.mission, tree, robot.context, truth=robot.truth,
+                       tape_node=robot.tape_node, observers=[tracker], settle=None)
+        self.ex = ex
+        self.cancel_requested = None
+        try:
+            summary = ex.run()
+        finally:
+            self.ex = None
+            robot.context.stop()
+        nav = ex.nav
+        self.heading = float(nav.heading)
+        self.at_node = nav.node if nav.edge is None else None
+        self.rec.driving = False
+        self._sense(robot.context.base.read())
+        if summary.status == "SUCCESS":
+            tracker.finish_running("FINISHED")
+            held = self.rec.held
+            if held is not None and len(held.nodes) <= 1:
+                pass  # the base is done and nothing more: wait for the next order or update
+        elif self.cancel_requested is not None:
+            self.instant.cancelled(self.cancel_requested)
+        elif self._stop.is_set():
+            tracker.finish_running("FAILED")
+        else:
+            reason = summary.reason or "failed"
+            detail = summary.extra.get("detail")
+            kind = next((t for w, t in ERROR_TYPES.items() if w in reason), "orderFailed")
+            self._fail_order(kind, f"{reason}" + (f": {detail}" if detail else ""))
+        self.changed()
+
+    def _fail_order(self, kind: str, text: str) -> None:
+        """A guard or a failure ended the base: the order is dropped with its error, the
+        robot stays stopped and takes the next order."""
+        for a in self.rec.actions:
+            if not a.instant and a.status not in ("FINISHED", "FAILED"):
+                a.status = "FAILED"
+        self.rec.held = None
+        self.error(kind, "FATAL" if kind in ("collision", "batteryLow") else "WARNING", text,
+                   [("orderId", self.rec.order_id)])
+
+    def request_cancel(self, action_id: str) -> bool:
+        """cancelOrder: end the running base at the next tick (the executive stops the
+        robot at once, where it is on the tape). False when there is no order."""
+        if self.rec.held is None and not any(
+                not a.instant and a.status not in ("FINISHED", "FAILED")
+                for a in self.rec.actions):
+            return False
+        self.cancel_requested = action_id
+        if self.ex is not None:
+            self.ex.request_end("cancelled", f"cancelOrder {action_id}")
+        else:
+            self.instant.cancelled(action_id)
+        return True
+
+
+class _Tracker:
+    """Executive observer: messages between ticks, and the tree's events as order progress
+    (node reached, edge started, actions RUNNING / FINISHED, pause, guards)."""
+
+    def __init__(self, vehicle: Vehicle, seg: Segment) -> None:
+        self.v = vehicle
+        self.seg = seg
+        self.running: list[str] = []
+
+    def finish_running(self, status: str) -> None:
+        for aid in self.running:
+            a = self.v.rec.action(aid)
+            if a is not None and a.status == "RUNNING":
+                a.status = status
+        self.running = []
+        self.v.changed()
+
+    def __call__(self, ex: Executive) -> None:
+        v, rec = self.v, self.v.rec
+        if v._stop.is_set():
+            ex.request_end("terminated", "the vehicle was stopped")
+        for ev in ex.context.events:
+            kind = ev.get("event")
+            if kind == "stop reached":
+                self._reached(int(ev["stop"]))
+            elif kind in ("edge started", "edge resumed"):
+                self.finish_running("FINISHED")
+                rec.driving = True
+                v.at_node = None
+                v.changed()
+            elif kind in ("paused", "resumed", "obstacle", "obstacle cleared", "contact"):
+                v.changed()
+            elif kind == "line lost":
+                v.error("lineLost", "WARNING", "the camera lost the tape")
+            elif kind == "line found":
+                rec.drop_errors("lineLost")
+                v.changed()
+        if ex.sensors is not None:
+            v._sense(ex.sensors)
+        sp = ex.context.setpoint
+        driving = bool(sp.vx or sp.vy or sp.omega)
+        if driving != rec.driving:
+            rec.driving = driving
+            v.changed()
+        v.take_inbox()
+        v._periodic()
+
+    def _reached(self, number: int) -> None:
+        v, rec = self.v, self.v.rec
+        node = self.seg.stop_nodes[number - 1]
+        held = rec.held
+        if held is not None:
+            idx = next((i for i, n in enumerate(held.nodes) if n is node), None)
+            if idx is not None:
+                held.nodes = held.nodes[idx:]
+                held.edges = held.edges[idx:]
+        rec.last_node_id, rec.last_node_seq = node.node_id, node.sequence_id
+        v.at_node = node.node_id
+        self.finish_running("FINISHED")
+        for aid in self.seg.stop_actions[number - 1]:
+            a = rec.action(aid)
+            if a is not None:
+                a.status = "RUNNING"
+                self.running.append(aid)
+        v.changed()
