@@ -143,6 +143,12 @@ def test_bad_position_and_unknown_action_are_validation_errors(run: Run) -> None
         {"actionId": "x1", "actionType": "pick", "blockingType": "HARD"}]}))
     bad = run.state(lambda m: any("pick" in e.get("errorDescription", "") for e in m["errors"]))
     assert bad["orderId"] == "" and not bad["driving"]
+    edge_action = order("o6", ["A", "D"])
+    edge_action["edges"][0]["actions"] = [{"actionId": "e1", "actionType": "wait",
+                                           "blockingType": "NONE"}]
+    run.send_order(edge_action)
+    bad = run.state(lambda m: any(e["errorType"] == "orderError" for e in m["errors"]))
+    assert bad["orderId"] == "" and bad["actionStates"] == []
 
 
 def test_hard_wait_at_node_finished_while_standing(run: Run) -> None:

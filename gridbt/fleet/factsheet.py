@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from gridbt.fleet.instant import SUPPORTED
+from gridbt.fleet.settings import INSTANT_ACTIONS as SUPPORTED
 from gridbt.fleet.topics import Identity
 from gridbt.mission.loading import Mission
 

@@ -12,15 +12,32 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-from gridbt.fleet.messages import ActionRecord
+from gridbt.bt.context import Operator
+from gridbt.fleet.messages import ActionRecord, VehicleRecord
+from gridbt.fleet.settings import INSTANT_ACTIONS as SUPPORTED
+from gridbt.mission.loading import Mission
 
-if TYPE_CHECKING:
-    from gridbt.fleet.vehicle import Vehicle
 
-SUPPORTED = ("startPause", "stopPause", "cancelOrder", "stateRequest", "factsheetRequest",
-             "initPosition")
+class Vehicle(Protocol):
+    """What instant actions need of the vehicle (`gridbt.fleet.vehicle.Vehicle`)."""
+
+    rec: VehicleRecord
+    operator: Operator
+    mission: Mission
+    ex: Any
+    at_node: str | None
+    heading: float
+
+    def error(self, error_type: str, level: str, text: str,
+              references: list[tuple[str, str]] | None = None) -> None: ...
+
+    def changed(self) -> None: ...
+
+    def publish_factsheet(self) -> None: ...
+
+    def request_cancel(self, action_id: str) -> bool: ...
 
 
 class InstantActions:

@@ -154,9 +154,11 @@ def check_order(msg: dict[str, Any], grid: Grid, map_id: str,
                                   or speed <= 0):
             raise OrderRefusal("validationError", f"{where}maxSpeed must be a positive number",
                                [("edgeId", eid)])
+        if e.get("actions"):
+            raise OrderRefusal("orderError", f"edge {eid}: this vehicle runs actions at nodes "
+                               "only (none on edges)", [("edgeId", eid)])
         edges.append(OrderEdge(eid, seq, released, a, b,
-                               None if speed is None else float(speed),
-                               _actions(e.get("actions"), where, action_types)))
+                               None if speed is None else float(speed)))
     _check_sequence(nodes, edges, order_id)
     closed = set(grid.closed)
     for edge in edges:

@@ -8,6 +8,9 @@ from typing import Literal
 from gridbt.config.schema import doc
 
 VERSIONS = ("2.0", "2.1", "3.0")
+#: the instant actions a gridbt vehicle carries out
+INSTANT_ACTIONS = ("startPause", "stopPause", "cancelOrder", "stateRequest",
+                   "factsheetRequest", "initPosition")
 
 
 @dataclass(frozen=True)
