@@ -61,6 +61,7 @@ class Link:
         will = self.connection(self.broken_word)
         client.will_set(self.ident.topic("connection"), json.dumps(will), qos=1, retain=True)
         client.on_connect = self._on_connect
+        client.on_subscribe = self._on_subscribe
         client.on_message = self._on_message
         self._client = client
         try:
@@ -79,8 +80,12 @@ class Link:
                     properties: Any) -> None:
         if getattr(reason, "is_failure", False):
             return
-        for name in SUBSCRIBED:
-            client.subscribe(self.ident.topic(name), qos=0)
+        client.subscribe([(self.ident.topic(name), 0) for name in SUBSCRIBED])
+
+    def _on_subscribe(self, client: Any, userdata: Any, mid: Any, reasons: Any,
+                      properties: Any) -> None:
+        # ONLINE only once the broker has the subscriptions: an order sent on seeing
+        # ONLINE is never lost
         self._connected.set()
 
     def _on_message(self, client: Any, userdata: Any, msg: Any) -> None:
