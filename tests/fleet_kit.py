@@ -171,3 +171,55 @@ def instant(actions: list[tuple[str, str]], serial: str = "r1",
     return {**header(0, serial), "actions": [
         {"actionId": aid, "actionType": kind, "blockingType": "HARD",
          "actionParameters": (params or {}).get(aid, [])} for aid, kind in actions]}
+
+
+class Run:
+    """A vehicle served in a thread and a peer on its broker."""
+
+    def __init__(self, vehicle: Any, peer: Peer, prefix: str) -> None:
+        self.vehicle, self.peer, self.prefix = vehicle, peer, prefix
+
+    def send_order(self, body: dict[str, Any]) -> None:
+        self.peer.send(self.prefix + "order", body)
+
+    def send_instant(self, body: dict[str, Any]) -> None:
+        self.peer.send(self.prefix + "instantActions", body)
+
+    def state(self, pred: Any, timeout: float = 20.0) -> dict[str, Any]:
+        return self.peer.wait_for("state", pred, timeout)
+
+
+@contextlib.contextmanager
+def running_vehicle(version: str, judge: Callable[[str, dict[str, Any]], list[str]],
+                    realtime: bool = False) -> Iterator[Run]:
+    """The lab mission's robot (simulator, virtual time unless `realtime`) as vehicle r1 on
+    an amqtt broker; at the end OFFLINE is awaited and every message it published is
+    handed to `judge` (a list of complaints, empty when valid)."""
+    from gridbt.fleet.settings import Vda5050Config
+    from gridbt.fleet.vehicle import Vehicle, VehicleOptions
+    from gridbt.mission.loading import load_mission
+    from tests.conftest import LAB
+
+    prefix = ("vda5050/v3" if version.startswith("3") else "uagv/v2") + "/gridbt/r1/"
+    with amqtt_broker() as port:
+        peer = Peer(port)
+        cfg = Vda5050Config(broker=f"mqtt://127.0.0.1:{port}", state_interval_s=0.5,
+                            visualization_interval_s=0.5, version=version)  # type: ignore[arg-type]
+        vehicle = Vehicle(load_mission(LAB), VehicleOptions("r1", cfg, realtime=realtime))
+        stop = threading.Event()
+        vehicle.open()
+        thread = threading.Thread(target=vehicle.run, args=(stop,), daemon=True)
+        thread.start()
+        try:
+            yield Run(vehicle, peer, prefix)
+        finally:
+            stop.set()
+            thread.join(30)
+            vehicle.close()
+            peer.wait_for("connection", lambda m: m["connectionState"] == "OFFLINE", 5)
+            for topic, message, _ in peer.messages:
+                name = topic.rsplit("/", 1)[-1]
+                if topic.startswith(prefix) and name in ("state", "connection",
+                                                         "visualization", "factsheet"):
+                    assert judge(name, message) == [], (name, message)
+            peer.close()

@@ -6,63 +6,20 @@ by the state messages and by the simulator's ground truth."""
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Iterator
-from typing import Any
 
 import pytest
 
-from tests.conftest import LAB
-from tests.fleet_kit import Peer, amqtt_broker, instant, order, schema_errors
+from tests.fleet_kit import Peer, Run, instant, order, running_vehicle, schema_errors
 
 pytest.importorskip("vda5050")
 
-from gridbt.fleet.settings import Vda5050Config  # noqa: E402
-from gridbt.fleet.vehicle import Vehicle, VehicleOptions  # noqa: E402
-from gridbt.mission.loading import load_mission  # noqa: E402
-
-PREFIX = "uagv/v2/gridbt/r1/"
-
-
-class Run:
-    def __init__(self, vehicle: Vehicle, peer: Peer) -> None:
-        self.vehicle, self.peer = vehicle, peer
-
-    def send_order(self, body: dict[str, Any]) -> None:
-        self.peer.send(PREFIX + "order", body)
-
-    def send_instant(self, body: dict[str, Any]) -> None:
-        self.peer.send(PREFIX + "instantActions", body)
-
-    def state(self, pred: Any, timeout: float = 20.0) -> dict[str, Any]:
-        return self.peer.wait_for("state", pred, timeout)
 
 
 @pytest.fixture
 def run() -> Iterator[Run]:
-    with amqtt_broker() as port:
-        peer = Peer(port)
-        mission = load_mission(LAB)
-        cfg = Vda5050Config(broker=f"mqtt://127.0.0.1:{port}", state_interval_s=0.5,
-                            visualization_interval_s=0.5)
-        vehicle = Vehicle(mission, VehicleOptions("r1", cfg, realtime=False))
-        stop = threading.Event()
-        vehicle.open()
-        thread = threading.Thread(target=vehicle.run, args=(stop,), daemon=True)
-        thread.start()
-        try:
-            yield Run(vehicle, peer)
-        finally:
-            stop.set()
-            thread.join(30)
-            vehicle.close()
-            peer.wait_for("connection", lambda m: m["connectionState"] == "OFFLINE", 5)
-            for topic, message, _ in peer.messages:
-                name = topic.rsplit("/", 1)[-1]
-                if topic.startswith(PREFIX) and name in ("state", "connection", "visualization",
-                                                         "factsheet"):
-                    assert schema_errors(name, message) == [], (name, message)
-            peer.close()
+    with running_vehicle("2.1", schema_errors) as r:
+        yield r
 
 
 def truth_mm(run: Run, node: str) -> float:
@@ -77,7 +34,7 @@ def test_online_retained_then_state_and_headers(run: Run) -> None:
     conn = run.peer.wait_for("connection", lambda m: m["connectionState"] == "ONLINE")
     assert conn["serialNumber"] == "r1" and conn["version"] == "2.1.0"
     # a client that comes later is handed the retained ONLINE at once
-    late = Peer(run.peer.port, PREFIX + "connection")
+    late = Peer(run.peer.port, run.prefix + "connection")
     try:
         late.wait_for("connection", lambda m: m["connectionState"] == "ONLINE", 3.0)
         assert all(r for _, _, r in late.messages)

@@ -107,20 +107,30 @@ def test_agv_pause_cancel_sigterm(broker: int) -> None:
         peer.close()
 
 
-def test_agv_sigkill_last_will(broker: int) -> None:
+@pytest.mark.parametrize("version, prefix, word", [
+    ("2.1", PREFIX, "CONNECTIONBROKEN"), ("3.0", "vda5050/v3/gridbt/r1/", "CONNECTION_BROKEN")])
+def test_agv_sigkill_last_will(broker: int, version: str, prefix: str, word: str) -> None:
     peer = Peer(broker)
-    proc = start_agv(broker)
+    proc = start_agv(broker, "--vda-version", version)
     try:
         peer.wait_for("connection", lambda m: m["connectionState"] == "ONLINE", 15)
+        peer.wait_for("state", lambda m: True, 5)
         proc.send_signal(signal.SIGKILL)
         proc.wait(5)
-        will = peer.wait_for("connection", lambda m: m["connectionState"] == "CONNECTIONBROKEN",
-                             10)
-        assert will["serialNumber"] == "r1"
-        late = Peer(broker, PREFIX + "connection")
-        late.wait_for("connection", lambda m: m["connectionState"] == "CONNECTIONBROKEN", 3)
+        will = peer.wait_for("connection", lambda m: m["connectionState"] == word, 10)
+        assert will["serialNumber"] == "r1" and will["version"] == f"{version}.0"
+        late = Peer(broker, prefix + "connection")
+        late.wait_for("connection", lambda m: m["connectionState"] == word, 3)
         late.close()
-        all_valid(peer)
+        if version == "2.1":
+            all_valid(peer)
+        else:
+            from tests.vda5050_v3 import v3_errors
+
+            for topic, message, _ in peer.messages:
+                name = topic.rsplit("/", 1)[-1]
+                if name in ("state", "connection", "visualization"):
+                    assert v3_errors(name, message) == [], (name, message)
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -25,7 +25,7 @@ ACTION_PARAMETERS: dict[str, list[tuple[str, str, str]]] = {
 }
 
 
-def _action(kind: str, scopes: list[str], description: str) -> dict[str, Any]:
+def _action(kind: str, scopes: list[str], description: str, major: int) -> dict[str, Any]:
     out: dict[str, Any] = {"actionType": kind, "actionScopes": scopes,
                            "actionDescription": description}
     params = ACTION_PARAMETERS.get(kind)
@@ -34,6 +34,14 @@ def _action(kind: str, scopes: list[str], description: str) -> dict[str, Any]:
                                     "isOptional": False} for k, t, d in params]
     # 2.x's published schema declares blockingTypes an array whose value must be one of
     # the strings NONE/SOFT/HARD, which no value can be: the field (optional) is left out
+    if major >= 3:
+        for p in out.get("actionParameters", []):
+            if p["valueDataType"] == "FLOAT":   # 3.0 has NUMBER, not FLOAT
+                p["valueDataType"] = "NUMBER"
+        if "NODE" in scopes:
+            out["blockingTypes"] = ["HARD"]
+        out["pauseAllowed"] = kind == "wait"
+        out["cancelAllowed"] = "NODE" in scopes
     return out
 
 
@@ -41,9 +49,12 @@ def factsheet_body(mission: Mission, ident: Identity, order_actions: list[str]) 
     """The factsheet message without its header."""
     c = mission.control
     diameter = 2 * mission.sim.body.radius_mm / 1000.0
-    actions = [_action(k, ["NODE"], "gridbt node action, run while the robot stands")
+    major = ident.major
+    actions = [_action(k, ["NODE"], "gridbt node action, run while the robot stands", major)
                for k in order_actions]
-    actions += [_action(k, ["INSTANT"], "instant action") for k in SUPPORTED]
+    actions += [_action(k, ["INSTANT"], "instant action", major) for k in SUPPORTED]
+    if major >= 3:
+        return factsheet_v3(mission, c, diameter, actions)
     return {
         "typeSpecification": {
             "seriesName": "gridbt", "seriesDescription": "camera-guided omni robot on taped "
@@ -67,5 +78,37 @@ def factsheet_body(mission: Mission, ident: Identity, order_actions: list[str]) 
                 {"parameter": "order.nodes.nodePosition", "support": "SUPPORTED"}],
             "agvActions": actions},
         "agvGeometry": {},
+        "loadSpecification": {},
+    }
+
+
+def factsheet_v3(mission: Mission, c: Any, diameter: float,
+                 actions: list[dict[str, Any]]) -> dict[str, Any]:
+    """The 3.0 factsheet (§7.10 of 3.0: the 2.x fields renamed and a few more)."""
+    return {
+        "typeSpecification": {
+            "seriesName": "gridbt", "seriesDescription": "camera-guided omni robot on taped "
+            "floor grids (Festo Robotino)",
+            "mobileRobotKinematics": "OMNIDIRECTIONAL", "mobileRobotClass": "CARRIER",
+            "maximumLoadMass": 0.0, "localizationTypes": ["GRID"],
+            "navigationTypes": ["PHYSICAL_LINE_GUIDED"]},
+        "physicalParameters": {
+            "minimumSpeed": round(c.min_speed_mm_s / 1000.0, 3),
+            "maximumSpeed": round(c.speed_mm_s / 1000.0, 3),
+            "maximumAcceleration": round(c.accel_mm_s2 / 1000.0, 3),
+            "maximumDeceleration": round(c.decel_mm_s2 / 1000.0, 3),
+            "minimumHeight": HEIGHT_M, "maximumHeight": HEIGHT_M,
+            "width": round(diameter, 3), "length": round(diameter, 3)},
+        "protocolLimits": {
+            "maximumStringLengths": {}, "maximumArrayLengths": {},
+            "timing": {"minimumOrderInterval": 0.05, "minimumStateInterval": 0.05,
+                       "defaultStateInterval": 30.0,
+                       "visualizationInterval": mission.vda5050.visualization_interval_s}},
+        "protocolFeatures": {
+            "optionalParameters": [
+                {"parameter": "order.edges.maximumSpeed", "support": "SUPPORTED"},
+                {"parameter": "order.nodes.nodePosition", "support": "SUPPORTED"}],
+            "mobileRobotActions": actions},
+        "mobileRobotGeometry": {},
         "loadSpecification": {},
     }

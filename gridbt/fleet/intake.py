@@ -26,12 +26,14 @@ def take_order(rec: VehicleRecord, order: CheckedOrder, at_node: str | None) -> 
     if order.order_id != rec.order_id or not rec.order_id:
         if rec.busy():
             raise OrderRefusal("orderUpdateError", f"still busy with order {rec.order_id}: a "
-                               "new order is taken once it is done or cancelled", _refs(order))
+                               "new order is taken once it is done or cancelled", _refs(order),
+                               v3_type="OTHER_ORDER_ACTIVE")
         here = at_node or rec.last_node_id
         if first.node_id != here:
             raise OrderRefusal("noRouteError", f"the order starts at {first.node_id}, but the "
                                f"robot stands at {here or 'no known node'}",
-                               [("nodeId", first.node_id), *_refs(order)])
+                               [("nodeId", first.node_id), *_refs(order)],
+                               v3_type="START_NODE_OUT_OF_RANGE")
         _start(rec, order)
         return "new"
     if order.update_id < rec.update_id:

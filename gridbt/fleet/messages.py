@@ -29,13 +29,13 @@ class ActionRecord:
     result: str | None = None
     instant: bool = False
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self, major: int = 2) -> dict[str, Any]:
         out: dict[str, Any] = {"actionId": self.action_id, "actionType": self.action_type,
                                "actionStatus": self.status}
         if self.description:
-            out["actionDescription"] = self.description
+            out["actionDescriptor" if major >= 3 else "actionDescription"] = self.description
         if self.result:
-            out["resultDescription"] = self.result
+            out["actionResult" if major >= 3 else "resultDescription"] = self.result
         return out
 
 
@@ -47,14 +47,30 @@ class ErrorRecord:
     level: str
     description: str
     references: list[tuple[str, str]] = field(default_factory=list)
+    #: the 3.0 type when it is not the 2.x one in 3.0's spelling (§6.1.4 of 3.0)
+    v3_type: str | None = None
 
-    def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"errorType": self.error_type, "errorLevel": self.level,
+    def to_json(self, major: int = 2) -> dict[str, Any]:
+        kind = self.error_type if major < 3 else self.v3_type or v3_error_type(self.error_type)
+        out: dict[str, Any] = {"errorType": kind, "errorLevel": self.level,
                                "errorDescription": self.description}
         if self.references:
             out["errorReferences"] = [{"referenceKey": k, "referenceValue": v}
                                       for k, v in self.references]
         return out
+
+
+#: 2.x error types and their 3.0 names (3.0 §6.1.4; the rest: camelCase to UPPER_SNAKE)
+V3_ERROR_TYPES = {"validationError": "VALIDATION_FAILURE", "noRouteError": "NO_ROUTE_TO_TARGET",
+                  "orderError": "INVALID_ORDER_ACTION",
+                  "orderUpdateError": "OUTDATED_ORDER_UPDATE",
+                  "noOrderToCancel": "NO_ORDER_TO_CANCEL"}
+
+
+def v3_error_type(kind: str) -> str:
+    if kind in V3_ERROR_TYPES:
+        return V3_ERROR_TYPES[kind]
+    return "".join("_" + c if c.isupper() else c.upper() for c in kind).lstrip("_")
 
 
 @dataclass
@@ -140,13 +156,17 @@ def state_body(rec: VehicleRecord, major: int) -> dict[str, Any]:
         "driving": rec.driving, "paused": rec.paused, "newBaseRequest": False,
         "distanceSinceLastNode": round(rec.distance_since_last_node_m, 3),
         "operatingMode": "AUTOMATIC",
-        "errors": [e.to_json() for e in rec.errors],
+        "errors": [e.to_json(major) for e in rec.errors],
         "velocity": {"vx": round(vx, 4), "vy": round(vy, 4), "omega": round(omega, 4)},
-        "safetyState": {"eStop": "AUTOACK" if rec.bumper else "NONE",
-                        "fieldViolation": rec.field_violation},
     }
-    order_actions = [a.to_json() for a in rec.actions if not a.instant]
-    instant = [a.to_json() for a in rec.actions if a.instant]
+    if major >= 3:   # a bumper is a protective field in 3.0; it needs no acknowledgement
+        body["safetyState"] = {"activeEmergencyStop": "NONE",
+                               "fieldViolation": rec.field_violation or rec.bumper}
+    else:
+        body["safetyState"] = {"eStop": "AUTOACK" if rec.bumper else "NONE",
+                               "fieldViolation": rec.field_violation}
+    order_actions = [a.to_json(major) for a in rec.actions if not a.instant]
+    instant = [a.to_json(major) for a in rec.actions if a.instant]
     charge = battery_charge(rec.battery_v)
     if major >= 3:
         body["actionStates"] = order_actions
@@ -155,21 +175,24 @@ def state_body(rec: VehicleRecord, major: int) -> dict[str, Any]:
                                "batteryVoltage": round(rec.battery_v, 2), "charging": False}
         body["mobileRobotPosition"] = {**position(rec, major), "localized": True,
                                        "localizationScore": 1.0}
-        body["loads"] = []
     else:
         body["actionStates"] = order_actions + instant
         body["batteryState"] = {"batteryCharge": charge,
                                 "batteryVoltage": round(rec.battery_v, 2), "charging": False}
         body["agvPosition"] = position(rec, major)
-        body["loads"] = []
     return body
 
 
-def visualization_body(rec: VehicleRecord, major: int) -> dict[str, Any]:
+def visualization_body(rec: VehicleRecord, major: int, state_header: int) -> dict[str, Any]:
+    """The visualization message without its header (3.0: with the headerId of the last
+    state it belongs to)."""
     vx, vy, omega = rec.velocity
     key = "mobileRobotPosition" if major >= 3 else "agvPosition"
     pos = position(rec, major)
     if major >= 3:
         pos.update({"localized": True, "localizationScore": 1.0})
-    return {key: pos, "velocity": {"vx": round(vx, 4), "vy": round(vy, 4),
-                                   "omega": round(omega, 4)}}
+    out: dict[str, Any] = {key: pos, "velocity": {"vx": round(vx, 4), "vy": round(vy, 4),
+                                                  "omega": round(omega, 4)}}
+    if major >= 3:
+        out["referenceStateHeaderId"] = state_header
+    return out

@@ -22,9 +22,11 @@ class OrderRefusal(Exception):
     (validationError, noRouteError, orderError, orderUpdateError)."""
 
     def __init__(self, error_type: str, description: str,
-                 references: list[tuple[str, str]] | None = None) -> None:
+                 references: list[tuple[str, str]] | None = None,
+                 v3_type: str | None = None) -> None:
         super().__init__(description)
         self.error_type = error_type
+        self.v3_type = v3_type          # the 3.0 name when it is not 2.x's in 3.0 spelling
         self.description = description
         self.references = list(references or [])
 
@@ -90,9 +92,9 @@ def _actions(raw: Any, where: str, known: set[str]) -> list[OrderAction]:
         aid = _need(a, "actionId", str, here)
         atype = _need(a, "actionType", str, here)
         blocking = a.get("blockingType", "HARD")
-        if blocking not in ("NONE", "SOFT", "HARD"):
+        if blocking not in ("NONE", "SINGLE", "SOFT", "HARD"):
             raise OrderRefusal("validationError", f"{here}blockingType {blocking!r} is not "
-                               "NONE, SOFT or HARD", [("actionId", aid)])
+                               "NONE, SINGLE (3.0), SOFT or HARD", [("actionId", aid)])
         if atype not in known:
             raise OrderRefusal("validationError", f"{here}actionType {atype!r} is not an action "
                                f"of this vehicle (it has: {', '.join(sorted(known))})",
@@ -149,14 +151,15 @@ def check_order(msg: dict[str, Any], grid: Grid, map_id: str,
         released = _need(e, "released", bool, where)
         a = _need(e, "startNodeId", str, where)
         b = _need(e, "endNodeId", str, where)
-        speed = e.get("maxSpeed")
+        speed = e.get("maxSpeed", e.get("maximumSpeed"))   # 2.x, 3.0
         if speed is not None and (not isinstance(speed, int | float) or isinstance(speed, bool)
                                   or speed <= 0):
             raise OrderRefusal("validationError", f"{where}maxSpeed must be a positive number",
                                [("edgeId", eid)])
         if e.get("actions"):
             raise OrderRefusal("orderError", f"edge {eid}: this vehicle runs actions at nodes "
-                               "only (none on edges)", [("edgeId", eid)])
+                               "only (none on edges)", [("edgeId", eid)],
+                               v3_type="INVALID_ORDER_ACTION")
         edges.append(OrderEdge(eid, seq, released, a, b,
                                None if speed is None else float(speed)))
     _check_sequence(nodes, edges, order_id)

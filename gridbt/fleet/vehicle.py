@@ -79,6 +79,7 @@ class Vehicle:
         self._types = action_types(dict(self.cfg.actions))
         self._dirty = True
         self._last_state = -math.inf
+        self._state_header = 0
         self._last_vis = -math.inf
         self.ex: Executive | None = None
         self.cancel_requested: str | None = None    # the cancelOrder's actionId
@@ -125,7 +126,8 @@ class Vehicle:
 
     def publish_state(self) -> None:
         self.rec.paused = self.operator.paused
-        self.link.publish("state", state_body(self.rec, self.ident.major))
+        sent = self.link.publish("state", state_body(self.rec, self.ident.major))
+        self._state_header = int(sent["headerId"])
         self._last_state = self.now()
         self._dirty = False
 
@@ -144,7 +146,8 @@ class Vehicle:
             self.publish_state()
         vis = self.cfg.visualization_interval_s
         if vis > 0 and now - self._last_vis >= vis:
-            self.link.publish("visualization", visualization_body(self.rec, self.ident.major))
+            self.link.publish("visualization", visualization_body(self.rec, self.ident.major,
+                                                                  self._state_header))
             self._last_vis = now
 
     def take_inbox(self) -> None:
@@ -162,9 +165,10 @@ class Vehicle:
                 self.instant.take(data)
 
     def error(self, error_type: str, level: str, text: str,
-              references: list[tuple[str, str]] | None = None) -> None:
+              references: list[tuple[str, str]] | None = None, v3_type: str | None = None) -> None:
         self.rec.drop_errors(error_type)
-        self.rec.errors.append(ErrorRecord(error_type, level, text, list(references or [])))
+        self.rec.errors.append(ErrorRecord(error_type, level, text, list(references or []),
+                                           v3_type))
         self.changed()
 
     def take_order(self, data: dict[str, Any]) -> None:
@@ -172,7 +176,7 @@ class Vehicle:
             order = check_order(data, self.mission.grid, self.rec.map_id, self._types)
             taken = take_order(self.rec, order, self.at_node)
         except OrderRefusal as exc:
-            self.error(exc.error_type, "WARNING", exc.description, exc.references)
+            self.error(exc.error_type, "WARNING", exc.description, exc.references, exc.v3_type)
             return
         if taken != "ignored":
             self.changed()
@@ -265,9 +269,7 @@ class Vehicle:
     def request_cancel(self, action_id: str) -> bool:
         """cancelOrder: end the running base at the next tick (the executive stops the
         robot at once, where it is on the tape). False when there is no order."""
-        if self.rec.held is None and not any(
-                not a.instant and a.status not in ("FINISHED", "FAILED")
-                for a in self.rec.actions):
+        if not self.rec.busy() and self.ex is None:   # idle: done, cancelled or none
             return False
         self.cancel_requested = action_id
         if self.ex is not None:
