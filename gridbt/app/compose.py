@@ -65,11 +65,18 @@ class Robot:
 
 
 def open_robot(mission: Mission, operator: Operator | None = None,
-               realtime: bool = False) -> Robot:
-    """The simulator (`robot: sim`) or the hardware the mission's `hardware:` section names."""
+               realtime: bool = False, floor: tuple[Any, int, int] | None = None) -> Robot:
+    """The simulator (`robot: sim`) or the hardware the mission's `hardware:` section names.
+
+    `floor` (simulator only): (shared table, this robot's slot, robots on the floor) puts
+    the simulator on a floor shared with other robots (`gridbt.hw.sim.floor`)."""
     operator = operator or Operator()
     if mission.robot == "sim":
         sim = make_simulator(mission, realtime=realtime)
+        if floor is not None:
+            from gridbt.hw.sim.floor import join_floor
+
+            join_floor(sim, *floor)
         ctx = RobotContext(base=sim.base, camera=sim.camera, clock=sim.clock, operator=operator,
                            camera_model=sim.camera_model)
         return Robot(ctx, close=sim.close, truth=sim.true_pose, tape_node=sim.node_position,

@@ -49,6 +49,8 @@ class VehicleOptions:
     serial_number: str
     config: Vda5050Config
     realtime: bool = True
+    #: simulator on a shared floor: (pose table, this robot's slot, robots on the floor)
+    floor: tuple[Any, int, int] | None = None
 
 
 def identity(mission: Mission, options: VehicleOptions) -> Identity:
@@ -89,7 +91,8 @@ class Vehicle:
     def open(self) -> None:
         """Open the robot, then the link (ONLINE), then the first state."""
         if self.robot is None:
-            self.robot = open_robot(self.mission, self.operator, realtime=self.options.realtime)
+            self.robot = open_robot(self.mission, self.operator, realtime=self.options.realtime,
+                                    floor=self.options.floor)
         self.robot.context.operator = self.operator
         self._sense(self.robot.context.base.read())
         self.link.open()
@@ -263,6 +266,7 @@ class Vehicle:
             if not a.instant and a.status not in ("FINISHED", "FAILED"):
                 a.status = "FAILED"
         self.rec.held = None
+        self.rec.drop_errors("obstacleAhead")
         self.error(kind, "FATAL" if kind in ("collision", "batteryLow") else "WARNING", text,
                    [("orderId", self.rec.order_id)])
 
@@ -309,7 +313,19 @@ class _Tracker:
                 rec.driving = True
                 v.at_node = None
                 v.changed()
-            elif kind in ("paused", "resumed", "obstacle", "obstacle cleared", "contact"):
+            elif kind == "obstacle":
+                edge = "→".join(ev.get("edge") or [])
+                v.error("obstacleAhead", "WARNING", f"stopped on {edge}: the IR sensors see "
+                        f"something {float(ev.get('distance_mm', 0)) / 1000:.2f} m ahead "
+                        "(another robot or an obstacle); waiting for the way to clear",
+                        [("edgeId", edge)])
+            elif kind == "obstacle cleared":
+                rec.drop_errors("obstacleAhead")
+                v.changed()
+            elif kind == "contact":
+                v.error("collision", "FATAL", "the bumper touched something",
+                        [("edgeId", "→".join(ev.get("edge") or []))])
+            elif kind in ("paused", "resumed"):
                 v.changed()
             elif kind == "line lost":
                 v.error("lineLost", "WARNING", "the camera lost the tape")
