@@ -8,39 +8,26 @@ import signal
 import sys
 import threading
 from dataclasses import replace
-from pathlib import Path
 from types import FrameType
 from typing import Any
 
 from gridbt.cli.common import EXIT_OK, about_mission
-from gridbt.errors import ConfigError, InputError
-
-
-def load_agv_mission(path: str, overrides: list[str] | None) -> Any:
-    """The mission, its goal and stops optional (a vehicle goes where orders send it)."""
-    from gridbt.config import schema
-    from gridbt.config.yamlfile import read_yaml
-    from gridbt.mission.loading import apply_overrides, mission_from_data
-
-    data = read_yaml(Path(path))
-    try:
-        if not isinstance(data, dict):
-            raise ConfigError("", f"a mission must be a mapping at the top level, got "
-                              f"{schema.describe(data)}")
-        data = apply_overrides(data, overrides)
-        if "goal" not in data and not data.get("stops") and isinstance(data.get("start"), dict):
-            data["goal"] = {"node": data["start"].get("node")}
-        return mission_from_data(data, Path(path))
-    except ConfigError as exc:
-        raise exc.with_source(str(path)) from None
+from gridbt.errors import InputError
 
 
 def cmd_agv(args: argparse.Namespace) -> int:
+    from gridbt.fleet.floorrun import (
+        Seat,
+        check_seats,
+        load_vehicle_mission,
+        parse_seat,
+        serve_floor,
+    )
     from gridbt.fleet.settings import VERSIONS
     from gridbt.fleet.topics import parse_broker
     from gridbt.fleet.vehicle import Vehicle, VehicleOptions
 
-    mission = load_agv_mission(args.mission, args.set)
+    mission = load_vehicle_mission(args.mission, args.set)
     cfg = mission.vda5050
     changes: dict[str, Any] = {}
     if args.broker:
@@ -55,6 +42,14 @@ def cmd_agv(args: argparse.Namespace) -> int:
     cfg = replace(cfg, **changes)
     parse_broker(cfg.broker)
     serial = args.serial_number or cfg.serial_number or "r1"
+    if args.robot:
+        if mission.robot != "sim":
+            raise InputError("--robot puts several robots on one simulated floor: it needs "
+                             "`robot: sim`")
+        seats = [Seat(serial, mission.start.node, float(mission.start.heading))]
+        seats += [parse_seat(text, mission) for text in args.robot]
+        check_seats(seats)
+        return serve_floor(args.mission, args.set, cfg, seats)
     stop = threading.Event()
 
     def handler(signum: int, frame: FrameType | None) -> None:
@@ -84,5 +79,8 @@ def add_agv(sub: Any) -> None:
     p.add_argument("--serial-number", help="serial number in topics (default: r1)")
     p.add_argument("--vda-version", metavar="2.0|2.1|3.0",
                    help="protocol version (default: vda5050.version, 2.1)")
+    p.add_argument("--robot", action="append", metavar="ID@NODE:HEADING",
+                   help="one more robot on the same simulated floor, its own vehicle "
+                        "(repeatable; e.g. r2@B:N)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     p.set_defaults(func=cmd_agv)
