@@ -42,6 +42,8 @@ class Link:
         self.inbox: queue.Queue[Inbound] = queue.Queue()
         self.sent = sent
         self._connected = threading.Event()
+        #: set whenever a message is put on the inbox (wakes the vehicle's idle wait)
+        self.arrived = threading.Event()
         self._client: Any = None
         self._lock = threading.Lock()
 
@@ -94,11 +96,10 @@ class Link:
             data = json.loads(msg.payload)
         except (ValueError, UnicodeDecodeError) as exc:
             self.inbox.put((name, None, f"not JSON: {exc}"))
-            return
-        if not isinstance(data, dict):
-            self.inbox.put((name, None, "not a JSON object"))
-            return
-        self.inbox.put((name, data, ""))
+        else:
+            self.inbox.put((name, data, "") if isinstance(data, dict)
+                           else (name, None, "not a JSON object"))
+        self.arrived.set()
 
     def publish(self, name: str, body: dict[str, Any], retain: bool = False,
                 header: bool = True, wait: bool = False) -> dict[str, Any]:

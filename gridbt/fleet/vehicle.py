@@ -109,6 +109,7 @@ class Vehicle:
                 if pending(held, self.rec) and not self.operator.paused:
                     self._drive()
                 else:
+                    self._periodic()      # an event just taken goes out before the wait
                     self._idle()
                 self._periodic()
         finally:
@@ -166,6 +167,8 @@ class Vehicle:
                 self.take_order(data)
             elif name == "instantActions":
                 self.instant.take(data)
+            if self._dirty:      # one state per event, not one for a burst of them
+                self.publish_state()
 
     def error(self, error_type: str, level: str, text: str,
               references: list[tuple[str, str]] | None = None, v3_type: str | None = None) -> None:
@@ -212,9 +215,13 @@ class Vehicle:
             self.rec.driving = False
             self.changed()
         self._sense(ctx.base.read())
-        ctx.clock.sleep_until(ctx.clock.now() + IDLE_PERIOD_S)
-        if not self.options.realtime or not hasattr(ctx.clock, "advance_to"):
-            time.sleep(IDLE_PERIOD_S)
+        # wait for a message or a period, whichever comes first, then bring the simulated
+        # world up to the time that passed (a wall clock has passed it already)
+        t0 = time.monotonic()
+        self.link.arrived.wait(IDLE_PERIOD_S)
+        self.link.arrived.clear()
+        if hasattr(ctx.clock, "advance_to"):
+            ctx.clock.sleep_until(ctx.clock.now() + (time.monotonic() - t0))
 
     # ----- driving ------------------------------------------------------------------------
     def _drive(self) -> None:
