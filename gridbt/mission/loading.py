@@ -16,7 +16,7 @@ from typing import Any
 from gridbt.bt.guard_config import GuardsConfig, ReplanConfig
 from gridbt.config import schema
 from gridbt.config.yamlfile import parse_value, read_yaml
-from gridbt.control.controllers import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.errors import ConfigError, InputError
 from gridbt.fleet.settings import Vda5050Config
 from gridbt.hw.hardware import HardwareConfig
