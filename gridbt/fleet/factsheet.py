@@ -53,9 +53,7 @@ def factsheet_body(mission: Mission, ident: Identity, order_actions: list[str]) 
     actions = [_action(k, ["NODE"], "gridbt node action, run while the robot stands", major)
                for k in order_actions]
     actions += [_action(k, ["INSTANT"], "instant action", major) for k in SUPPORTED]
-    if major >= 3:
-        return factsheet_v3(mission, c, diameter, actions)
-    return {
+    body: dict[str, Any] = {
         "typeSpecification": {
             "seriesName": "gridbt", "seriesDescription": "camera-guided omni robot on taped "
             "floor grids (Festo Robotino)",
@@ -80,35 +78,30 @@ def factsheet_body(mission: Mission, ident: Identity, order_actions: list[str]) 
         "agvGeometry": {},
         "loadSpecification": {},
     }
+    if major < 3:
+        return body
+    body["protocolLimits"]["timing"]["visualizationInterval"] = \
+        mission.vda5050.visualization_interval_s
+    body["protocolFeatures"]["optionalParameters"][0]["parameter"] = "order.edges.maximumSpeed"
+    body["typeSpecification"].update(agvKinematic="OMNIDIRECTIONAL")
+    return _renamed(body)
 
 
-def factsheet_v3(mission: Mission, c: Any, diameter: float,
-                 actions: list[dict[str, Any]]) -> dict[str, Any]:
-    """The 3.0 factsheet (§7.10 of 3.0: the 2.x fields renamed and a few more)."""
-    return {
-        "typeSpecification": {
-            "seriesName": "gridbt", "seriesDescription": "camera-guided omni robot on taped "
-            "floor grids (Festo Robotino)",
-            "mobileRobotKinematics": "OMNIDIRECTIONAL", "mobileRobotClass": "CARRIER",
-            "maximumLoadMass": 0.0, "localizationTypes": ["GRID"],
-            "navigationTypes": ["PHYSICAL_LINE_GUIDED"]},
-        "physicalParameters": {
-            "minimumSpeed": round(c.min_speed_mm_s / 1000.0, 3),
-            "maximumSpeed": round(c.speed_mm_s / 1000.0, 3),
-            "maximumAcceleration": round(c.accel_mm_s2 / 1000.0, 3),
-            "maximumDeceleration": round(c.decel_mm_s2 / 1000.0, 3),
-            "minimumHeight": HEIGHT_M, "maximumHeight": HEIGHT_M,
-            "width": round(diameter, 3), "length": round(diameter, 3)},
-        "protocolLimits": {
-            "maximumStringLengths": {}, "maximumArrayLengths": {},
-            "timing": {"minimumOrderInterval": 0.05, "minimumStateInterval": 0.05,
-                       "defaultStateInterval": 30.0,
-                       "visualizationInterval": mission.vda5050.visualization_interval_s}},
-        "protocolFeatures": {
-            "optionalParameters": [
-                {"parameter": "order.edges.maximumSpeed", "support": "SUPPORTED"},
-                {"parameter": "order.nodes.nodePosition", "support": "SUPPORTED"}],
-            "mobileRobotActions": actions},
-        "mobileRobotGeometry": {},
-        "loadSpecification": {},
-    }
+#: 2.x factsheet keys and their 3.0 names (§7.10 of 3.0)
+V3_KEYS = {
+    "agvKinematic": "mobileRobotKinematics", "agvClass": "mobileRobotClass",
+    "maxLoadMass": "maximumLoadMass", "speedMin": "minimumSpeed", "speedMax": "maximumSpeed",
+    "accelerationMax": "maximumAcceleration", "decelerationMax": "maximumDeceleration",
+    "heightMin": "minimumHeight", "heightMax": "maximumHeight",
+    "maxStringLens": "maximumStringLengths", "maxArrayLens": "maximumArrayLengths",
+    "minOrderInterval": "minimumOrderInterval", "minStateInterval": "minimumStateInterval",
+    "agvActions": "mobileRobotActions", "agvGeometry": "mobileRobotGeometry"}
+
+
+def _renamed(value: Any) -> Any:
+    """`value` with every 2.x key that 3.0 renamed under its 3.0 name (keys only)."""
+    if isinstance(value, dict):
+        return {V3_KEYS.get(k, k): _renamed(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_renamed(v) for v in value]
+    return value
