@@ -53,9 +53,9 @@ def test_sdk_master_dispatches_updates_pauses_cancels() -> None:
             assert any(s["paused"] for s in states)
             last = states[-1]
             assert last["nodeStates"] == [] and last["orderId"] == "demo"
-            # the reported position is odometry (it drifts a few cm over 4 m in the simulator)
+            # the reported position: the node last passed (G), then odometry from there
             assert math.hypot(last["agvPosition"]["x"] - pose.x / 1000,
-                              last["agvPosition"]["y"] - pose.y / 1000) < 0.1
+                              last["agvPosition"]["y"] - pose.y / 1000) < 0.05
         finally:
             stop.set()
             thread.join(30)

@@ -39,6 +39,8 @@ class Vehicle(Protocol):
 
     def request_cancel(self, action_id: str) -> bool: ...
 
+    def anchor(self, node: str) -> None: ...
+
 
 class InstantActions:
     """Carries out the instant actions of one vehicle (in its own thread)."""
@@ -109,6 +111,7 @@ class InstantActions:
                         f"lastNodeId must be a node of the map ({v.mission.grid.describe_nodes()})")
             return
         v.at_node = node
+        v.anchor(node)
         v.rec.last_node_id, v.rec.last_node_seq = node, 0
         theta = params.get("theta")
         if isinstance(theta, int | float):

@@ -86,6 +86,10 @@ class Vehicle:
         self.ex: Executive | None = None
         self.cancel_requested: str | None = None    # the cancelOrder's actionId
         self._stop: threading.Event = threading.Event()
+        #: odometry (mm) at the last read, and what is added to it to report the position:
+        #: a line-guided robot knows where it is at a node (`anchor`), odometry in between
+        self._odometry = (0.0, 0.0)
+        self._offset = (0.0, 0.0)
 
     # ----- life ---------------------------------------------------------------------------
     def open(self) -> None:
@@ -192,7 +196,9 @@ class Vehicle:
         if frame is None:
             return
         pose = frame.odometry
-        x, y = pose.x / 1000.0, pose.y / 1000.0
+        self._odometry = (pose.x, pose.y)
+        x = (pose.x + self._offset[0]) / 1000.0
+        y = (pose.y + self._offset[1]) / 1000.0
         self.rec.pose = (x, y, math.radians(pose.phi_deg))
         v = frame.velocity
         self.rec.velocity = (v.vx / 1000.0, v.vy / 1000.0, math.radians(v.omega))
@@ -205,6 +211,14 @@ class Vehicle:
         if self.rec.last_node_id in self.mission.grid:
             nx, ny = self.mission.grid.position(self.rec.last_node_id)
             self.rec.distance_since_last_node_m = math.hypot(x - nx / 1000.0, y - ny / 1000.0)
+
+    def anchor(self, node: str) -> None:
+        """The robot stands on `node`: the reported position is the node's from here on
+        (odometry's drift up to now dropped)."""
+        nx, ny = self.mission.grid.position(node)
+        self._offset = (nx - self._odometry[0], ny - self._odometry[1])
+        self.rec.pose = (nx / 1000.0, ny / 1000.0, self.rec.pose[2])
+        self.rec.distance_since_last_node_m = 0.0
 
     def _idle(self) -> None:
         """Stand: sense, keep the (simulated) clock going, wait a period."""
@@ -311,6 +325,8 @@ class _Tracker:
         v, rec = self.v, self.v.rec
         if v._stop.is_set():
             ex.request_end("terminated", "the vehicle was stopped")
+        if ex.sensors is not None:
+            v._sense(ex.sensors)
         for ev in ex.context.events:
             kind = ev.get("event")
             if kind == "stop reached":
@@ -339,8 +355,6 @@ class _Tracker:
             elif kind == "line found":
                 rec.drop_errors("lineLost")
                 v.changed()
-        if ex.sensors is not None:
-            v._sense(ex.sensors)
         sp = ex.context.setpoint
         driving = bool(sp.vx or sp.vy or sp.omega)
         if driving != rec.driving:
@@ -360,6 +374,7 @@ class _Tracker:
                 held.edges = held.edges[idx:]
         rec.last_node_id, rec.last_node_seq = node.node_id, node.sequence_id
         v.at_node = node.node_id
+        v.anchor(node.node_id)
         self.finish_running("FINISHED")
         for aid in self.seg.stop_actions[number - 1]:
             a = rec.action(aid)
