@@ -90,6 +90,8 @@ class Vehicle:
         #: a line-guided robot knows where it is at a node (`anchor`), odometry in between
         self._odometry = (0.0, 0.0)
         self._offset = (0.0, 0.0)
+        self._edge: tuple[str, str] | None = None       # the edge being driven
+        self._anchor_odometry = (0.0, 0.0)              # odometry where it was entered
 
     # ----- life ---------------------------------------------------------------------------
     def open(self) -> None:
@@ -197,8 +199,8 @@ class Vehicle:
             return
         pose = frame.odometry
         self._odometry = (pose.x, pose.y)
-        x = (pose.x + self._offset[0]) / 1000.0
-        y = (pose.y + self._offset[1]) / 1000.0
+        x, y = self._position_mm(pose.x, pose.y)
+        x, y = x / 1000.0, y / 1000.0
         self.rec.pose = (x, y, math.radians(pose.phi_deg))
         v = frame.velocity
         self.rec.velocity = (v.vx / 1000.0, v.vy / 1000.0, math.radians(v.omega))
@@ -212,11 +214,32 @@ class Vehicle:
             nx, ny = self.mission.grid.position(self.rec.last_node_id)
             self.rec.distance_since_last_node_m = math.hypot(x - nx / 1000.0, y - ny / 1000.0)
 
+    def _position_mm(self, ox: float, oy: float) -> tuple[float, float]:
+        """Where the robot is (mm): on an edge, the distance driven since the node it left
+        laid along the edge (the robot follows the tape; odometry's heading drift does not
+        move it off it); else odometry shifted to the last node."""
+        if self._edge is None:
+            return ox + self._offset[0], oy + self._offset[1]
+        grid = self.mission.grid
+        (ax, ay), (bx, by) = grid.position(self._edge[0]), grid.position(self._edge[1])
+        length = math.hypot(bx - ax, by - ay) or 1.0
+        ux, uy = (bx - ax) / length, (by - ay) / length
+        sx, sy = self._anchor_odometry
+        d = min(math.hypot(ox - sx, oy - sy), length)
+        return ax + ux * d, ay + uy * d
+
+    def on_edge(self, edge: tuple[str, str]) -> None:
+        """The robot has left node edge[0] along the tape to edge[1]."""
+        if self._edge != edge:
+            self._edge = edge
+            self._anchor_odometry = self._odometry
+
     def anchor(self, node: str) -> None:
         """The robot stands on `node`: the reported position is the node's from here on
         (odometry's drift up to now dropped)."""
         nx, ny = self.mission.grid.position(node)
         self._offset = (nx - self._odometry[0], ny - self._odometry[1])
+        self._edge = None
         self.rec.pose = (nx / 1000.0, ny / 1000.0, self.rec.pose[2])
         self.rec.distance_since_last_node_m = 0.0
 
@@ -332,6 +355,9 @@ class _Tracker:
             if kind == "stop reached":
                 self._reached(int(ev["stop"]))
             elif kind in ("edge started", "edge resumed"):
+                edge = ev.get("edge") or []
+                if len(edge) == 2:
+                    v.on_edge((str(edge[0]), str(edge[1])))
                 self.finish_running("FINISHED")
                 rec.driving = True
                 v.at_node = None
