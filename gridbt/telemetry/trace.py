@@ -8,7 +8,8 @@ older ones (a reader that ignores them still sees one record per tick):
   ``{"id", "name", "kind", "parent", "index"}``; ``id`` is a small integer stable for
   the run, ``kind`` the behaviour's class (``Sequence``, ``FollowLine``, …), ``parent``
   the parent's id (``null`` for the root) and ``index`` the node's place among its
-  parent's children.
+  parent's children; ``bt`` is what BehaviorTree.CPP would call it (``{"tag", "kind",
+  "ports"}``, gridbt.telemetry.groot.model), so a replay can write Groot2's files.
 - ``tree_added`` / ``tree_removed``: nodes new since the last record (the Route subtree a
   re-plan installs) and the ids of nodes gone from the tree.
 - ``changes``: ``{"id": "STATUS"}`` for every node whose status differs from the last
@@ -21,12 +22,15 @@ record by record, the tree and every node's status. `map_info` is the first reco
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import py_trees
+
+from gridbt.telemetry.groot.model import describe
 
 #: The statuses a node can have, as the trace spells them.
 STATUSES = ("INVALID", "RUNNING", "SUCCESS", "FAILURE")
@@ -68,7 +72,7 @@ class TreeTrace:
                 nid = self._ids[node.id] = len(self._ids)
                 added.append({"id": nid, "name": node.name, "kind": type(node).__name__,
                               "parent": None if parent is None else self._ids[parent.id],
-                              "index": index})
+                              "index": index, "bt": describe(node)})
             seen.add(nid)
             status = node.status.name
             if self._status.get(nid, "INVALID") != status:
@@ -109,11 +113,17 @@ class TreeState:
         self.nodes: dict[int, TreeNode] = {}
         self.children: dict[int | None, list[int]] = {None: []}
         self.status: dict[int, str] = {}
+        #: per node, its BehaviorTree.CPP description (``bt``) when the trace has one
+        self.bt: dict[int, dict[str, Any]] = {}
         self.version = 0  # bumps whenever the structure changes
         self._order: tuple[int, list[tuple[TreeNode, int]]] = (-1, [])
 
     def apply(self, rec: dict[str, Any]) -> bool:
-        """Take one record's tree keys in; True when the structure changed."""
+        """Take one record's tree keys in; True when the structure changed.
+
+        A structure no tree has (an id given twice, a parent not yet known, a second root,
+        more than `max_nodes` nodes) is a ValueError: a trace read back is untrusted input,
+        and a node that is its own ancestor would make `order` walk forever."""
         changed = False
         for nid in rec.get("tree_removed") or []:
             changed |= self._remove(int(nid))
@@ -121,6 +131,8 @@ class TreeState:
             self._add(TreeNode(int(raw["id"]), str(raw["name"]), str(raw.get("kind", "")),
                                None if raw.get("parent") is None else int(raw["parent"]),
                                int(raw.get("index", 0))))
+            if isinstance(raw.get("bt"), dict):
+                self.bt[int(raw["id"])] = raw["bt"]
             changed = True
         for key, status in (rec.get("changes") or {}).items():
             nid = int(key)
@@ -130,12 +142,23 @@ class TreeState:
             self.version += 1
         return changed
 
+    #: most nodes a tree may have (gridbt's trees have dozens)
+    max_nodes = 20_000
+
     def _add(self, node: TreeNode) -> None:
+        if node.id in self.nodes:
+            raise ValueError(f"tree node id {node.id} is given twice")
+        if node.parent is None and self.children[None]:
+            raise ValueError(f"tree node {node.id} is a second root")
+        if node.parent is not None and node.parent not in self.nodes:
+            raise ValueError(f"tree node {node.id}: its parent {node.parent} is not in the tree")
+        if len(self.nodes) >= self.max_nodes:
+            raise ValueError(f"more than {self.max_nodes} tree nodes")
         self.nodes[node.id] = node
         self.status.setdefault(node.id, "INVALID")
         self.children.setdefault(node.id, [])
         siblings = self.children.setdefault(node.parent, [])
-        at = sum(1 for s in siblings if self.nodes[s].index < node.index)
+        at = bisect.bisect_left(siblings, node.index, key=lambda s: self.nodes[s].index)
         siblings.insert(at, node.id)
 
     def _remove(self, nid: int) -> bool:
@@ -149,10 +172,13 @@ class TreeState:
         return True
 
     def _drop(self, nid: int) -> None:
-        self.nodes.pop(nid, None)
-        self.status.pop(nid, None)
-        for child in self.children.pop(nid, []):
-            self._drop(child)
+        stack = [nid]  # a loop, not recursion: a chain of thousands of nodes is fine
+        while stack:
+            n = stack.pop()
+            self.nodes.pop(n, None)
+            self.status.pop(n, None)
+            self.bt.pop(n, None)
+            stack.extend(self.children.pop(n, []))
 
     def order(self) -> list[tuple[TreeNode, int]]:
         """Every node with its depth, parents first, children in order."""

@@ -13,6 +13,7 @@ import math
 import shlex
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,7 @@ from gridbt.hw.emulators.ioboard import BoardModel
 from gridbt.hw.emulators.rest_server import RestEmulator
 from gridbt.hw.emulators.vapix_server import VapixEmulator
 from gridbt.hw.hardware import HardwareConfig, RestCameraConfig, VapixConfig
+from gridbt.hw.interfaces import Pose
 from gridbt.hw.sim.simulator import Simulator
 
 BASES = ("ea09", "api1", "rest")
@@ -33,8 +35,27 @@ SIZES = ("640x480", "480x360", "320x240", "240x180", "160x120")
 class SimBridge:
     """The simulator, advanced to the wall-clock time since start on every call."""
 
-    def __init__(self, sim: Simulator) -> None:
+    def __init__(self, sim: Simulator, *, hold: bool = False,
+                 odometry_start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 fresh: Callable[[], Simulator] | None = None,
+                 on_reset: Callable[[Pose], None] | None = None,
+                 new_client_gap_s: float = 1.0) -> None:
         self.sim = sim
+        #: a new simulator at the mission's start for the next client (None: the robot
+        #: stays where the last run left it); a client is new when the base heard nothing
+        #: for `new_client_gap_s` (the board and the REST API know no sessions)
+        self.fresh = fresh
+        self.on_reset = on_reset
+        self.new_client_gap_s = new_client_gap_s
+        self._heard = -math.inf
+        self.resets = 0
+        #: where a Robotino 4's odometry stood at the mission's start (m, m, rad): it counts
+        #: from where the robot was switched on, and wraps its heading to [-π, π)
+        self.odometry_start = odometry_start
+        #: the robot keeps the last set-point however long no new one comes (a board on a
+        #: direct serial link); else the simulator's own `body.watchdog_s` stops it
+        self.hold = hold
+        self._held: tuple[float, float, float] | None = None
         self._lock = threading.Lock()
         self._wall0 = time.monotonic()
         self._rng = np.random.default_rng(sim.config.seed)
@@ -46,14 +67,39 @@ class SimBridge:
         """Advance the simulation to the wall-clock time since start; returns it."""
         with self._lock:
             t = time.monotonic() - self._wall0
+            while self._held is not None and self.sim.clock.now() < t:
+                self.sim.command(*self._held)   # the board repeats it: so does the body
+                self.sim.clock.advance_to(min(t, self.sim.clock.now() + 0.05))
             self.sim.clock.advance_to(t)
             return t
 
+    def _touch(self) -> None:
+        """The base heard its client: after a silence a new client has come, and gets the
+        robot back at the mission's start (when `fresh`)."""
+        now = time.monotonic()
+        with self._lock:
+            gap, self._heard = now - self._heard, now
+            reset = (self.fresh is not None and gap > self.new_client_gap_s
+                     and math.isfinite(gap) and self.commands > 0)
+            if reset:
+                assert self.fresh is not None
+                self.sim = self.fresh()
+                self._wall0 = now
+                self._odom0 = self.sim.odometry.pose
+                self._held = None
+                self.commands = 0
+                self.resets += 1
+        if reset and self.on_reset is not None:
+            self.on_reset(self.sim.true_pose())
+
     def _command(self, vx: float, vy: float, omega: float) -> None:
+        self._touch()
         self.sync()
         with self._lock:
             self.sim.command(vx, vy, omega)
             self.commands += 1
+            if self.hold:
+                self._held = (vx, vy, omega) if (vx, vy, omega) != (0.0, 0.0, 0.0) else None
 
     def on_wheels(self, rpm0: float, rpm1: float, rpm2: float) -> None:
         """The board was asked for these motor speeds: command the simulated body."""
@@ -66,15 +112,20 @@ class SimBridge:
     def sensors(self) -> dict[str, Any]:
         """Bumper, IR voltages and distances, battery, encoder ticks and the odometry a
         Robotino 4 reports ([x, y, rot, vx, vy, omega] in m, rad, m/s, rad/s from start)."""
+        self._touch()
         self.sync()
         with self._lock:
             f = self.sim.read()
         o, o0 = f.odometry, self._odom0
         c, s = math.cos(math.radians(-o0.phi_deg)), math.sin(math.radians(-o0.phi_deg))
         dx, dy = o.x - o0.x, o.y - o0.y
+        fx, fy = (c * dx - s * dy) / 1000.0, (s * dx + c * dy) / 1000.0  # from the start
+        x0, y0, r0 = self.odometry_start
+        c0, s0 = math.cos(r0), math.sin(r0)
+        rot = r0 + math.radians(o.phi_deg - o0.phi_deg)
         v = f.velocity
-        odo = [(c * dx - s * dy) / 1000.0, (s * dx + c * dy) / 1000.0,
-               math.radians(o.phi_deg - o0.phi_deg), v.vx / 1000.0, v.vy / 1000.0,
+        odo = [x0 + c0 * fx - s0 * fy, y0 + s0 * fx + c0 * fy,
+               (rot + math.pi) % (2 * math.pi) - math.pi, v.vx / 1000.0, v.vy / 1000.0,
                math.radians(v.omega)]
         return {"bumper": f.bumper, "distances_m": f.distances_m,
                 "ir_voltage": f.extra["ir_voltage"], "battery_v": f.battery_v,
@@ -101,26 +152,37 @@ class SimBridge:
 class EmulatedRobot:
     """A base emulator (`ea09` on a pty, `api1` or `rest` on 127.0.0.1) and a camera
     emulator (VAPIX beside ea09/api1, the REST robot's own `/cam0` beside rest), coupled
-    to a simulator. The VAPIX camera asks for credentials when a password is given."""
+    to a simulator. The VAPIX camera asks for credentials when a password is given. The
+    ea09 board keeps its last set-point on silence, as published, unless `board_stop_ms`;
+    the rest robot shapes its commands as `controld3` does, at `speed_setting`, and its
+    odometry starts at `odometry_start` (m, m, rad), as if switched on elsewhere. With
+    `fresh`, every new client (after a second of silence) finds the robot back at the
+    mission's start (`on_reset` hears of it)."""
 
     def __init__(self, sim: Simulator, *, base: str = "ea09", user: str = "root",
                  password: str | None = None, auth: str = "digest",
-                 latency_s: float | None = None, ir_units: str = "volts") -> None:
+                 latency_s: float | None = None, ir_units: str = "volts",
+                 board_stop_ms: float | None = None, speed_setting: str = "normal",
+                 odometry_start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 fresh: Callable[[], Simulator] | None = None,
+                 on_reset: Callable[[Pose], None] | None = None) -> None:
         if base not in BASES:
             raise ValueError(f"base must be one of {', '.join(BASES)}, got {base!r}")
         self.kind = base
-        self.bridge = SimBridge(sim)
+        self.bridge = SimBridge(sim, hold=base == "ea09" and board_stop_ms is None,
+                                odometry_start=odometry_start, fresh=fresh, on_reset=on_reset)
         self.board: Ea09Emulator | None = None
         self.api1: Api1Emulator | None = None
         self.rest: RestEmulator | None = None
         self.camera: VapixEmulator | None = None
         b = self.bridge
         if base == "ea09":
-            self.board = Ea09Emulator(on_wheels=b.on_wheels, sensors=b.sensors)
+            self.board = Ea09Emulator(on_wheels=b.on_wheels, sensors=b.sensors,
+                                      board_stop_ms=board_stop_ms)
         elif base == "api1":
             self.api1 = Api1Emulator(BoardModel(on_wheels=b.on_wheels, sensors=b.sensors))
         else:
-            self.rest = RestEmulator(b, ir_units=ir_units)
+            self.rest = RestEmulator(b, ir_units=ir_units, speed_setting=speed_setting)
         if base != "rest":
             w, h = sim.camera_model.resolution
             try:
