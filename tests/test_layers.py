@@ -30,7 +30,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.hw.shaping",
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
          "gridbt.telemetry.dot", "gridbt.config.yamlfile", "gridbt.telemetry.groot",
-         "gridbt.telemetry.outputs")),
+         "gridbt.telemetry.outputs", "gridbt.fleet.settings")),
     (1, ("gridbt.control.line_follower", "gridbt.control.progress", "gridbt.control.turns",
          "gridbt.control.evidence",
          "gridbt.perception.detector", "gridbt.perception.imagefile",
@@ -44,7 +44,8 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (4, ("gridbt.bt.tree", "gridbt.executive", "gridbt.executive.scoring",
          "gridbt.operator.display", "gridbt.operator.keys")),
     (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.telemetry.recording",
-         "gridbt.testing", "gridbt.operator.channel", "gridbt.telemetry.groot.server")),
+         "gridbt.testing", "gridbt.operator.channel", "gridbt.telemetry.groot.server",
+         "gridbt.fleet")),
     (6, ("gridbt.cli", "gridbt.__main__", "gridbt.config.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.

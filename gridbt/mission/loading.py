@@ -18,6 +18,7 @@ from gridbt.config import schema
 from gridbt.config.yamlfile import is_file, parse_value, read_yaml
 from gridbt.control.config import ControlConfig, within
 from gridbt.errors import ConfigError, InputError
+from gridbt.fleet.settings import Vda5050Config
 from gridbt.hw.hardware import HardwareConfig, RestConfig
 from gridbt.hw.interfaces import MotionLimits
 from gridbt.hw.shaping import ROBOTINO4_LIMITS
@@ -173,6 +174,7 @@ class Mission:
     vision: VisionConfig = field(default_factory=VisionConfig)
     replan: ReplanConfig = field(default_factory=ReplanConfig)
     behaviours: Behaviours = field(default_factory=Behaviours)
+    vda5050: Vda5050Config = field(default_factory=Vda5050Config)
     obstacles: list[Obstacle] = field(default_factory=list)
     calibration: Path | None = None
     source: Path | None = None
@@ -198,6 +200,7 @@ SECTIONS: dict[str, type] = {
     "vision": VisionConfig,
     "replan": ReplanConfig,
     "behaviours": BehavioursConfig,
+    "vda5050": Vda5050Config,
 }
 
 #: The keys outside the sections: key -> (type, default, doc), for the mission reference.
