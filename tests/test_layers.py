@@ -22,7 +22,7 @@ PACKAGE = ROOT / "gridbt"
 #: Each module's layer; a module may import its own layer and those below, never above.
 LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (0, ("gridbt", "gridbt.errors", "gridbt.config.schema", "gridbt.perception.observation",
-         "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid",
+         "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid", "gridbt.world.markers",
          "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
          "gridbt.telemetry.dot", "gridbt.config.yamlfile")),
@@ -39,7 +39,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (6, ("gridbt.cli", "gridbt.__main__", "gridbt.config.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.
-HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.config.schema", "gridbt.world.grid",
+HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.config.schema", "gridbt.world.grid", "gridbt.world.markers",
                  "gridbt.control.kinematics", "gridbt.perception.camera",
                  "gridbt.hw.sim.render")
 #: The adapters: only the composition root (and the command line's `hw` commands) may

@@ -23,6 +23,7 @@ from gridbt.config.schema import describe
 from gridbt.config.yamlfile import read_yaml
 from gridbt.errors import ConfigError, InputError
 from gridbt.world.edgerules import RULE_KEYS, EdgeRule, EdgeRules, parse_classes, parse_rule
+from gridbt.world.markers import MarkerSet, parse_markers
 
 
 @dataclass(frozen=True)
@@ -184,6 +185,8 @@ class Grid:
         self._cache: dict[Any, Any] = {}
         self._views: dict[frozenset[tuple[int, int]], Grid] = {}
         self.source: str | None = None  # the grid file, for error messages
+        #: the node markers on the floor (`gridbt.world.markers`), None without
+        self.markers: MarkerSet | None = None
         self._slack: float | None = None
 
     # ----- construction -------------------------------------------------------------
@@ -231,6 +234,8 @@ class Grid:
         """Build a grid from its YAML mapping (layout form or nodes/edges form)."""
         try:
             grid = _parse_grid(data)
+            if isinstance(data, dict):
+                grid.markers = parse_markers(data.get("markers"), grid.index)
         except ConfigError as exc:
             raise exc.with_source(source) if source else exc from None
         grid.source = source
@@ -507,7 +512,7 @@ def _parse_grid(data: Any) -> Grid:
 
 
 #: Keys of a grid file besides its form's own (`layout:` or `nodes:`/`edges:`).
-COMMON_KEYS = ("name", "edge_classes", "at_nodes")
+COMMON_KEYS = ("name", "edge_classes", "at_nodes", "markers")
 
 
 def _check_keys(data: dict, form: tuple[str, ...]) -> None:

@@ -25,8 +25,10 @@ import cv2
 import numpy as np
 
 from gridbt.hw.interfaces import Pose
+from gridbt.hw.sim.optics import finish_frame
 from gridbt.hw.sim.settings import FloorSpec
 from gridbt.perception.camera import CameraModel
+from gridbt.world.markers import MARGIN_CELLS, PlacedMarker, marker_bitmap, marker_cells
 
 __all__ = ["FloorSpec", "render_view"]
 
@@ -214,17 +216,6 @@ def _segment_distance(x: np.ndarray, y: np.ndarray, segs: np.ndarray
     return np.sqrt(best), ex_best, ey_best
 
 
-def _glare_spots(glare: int | Sequence | None, w: int, h: int,
-                 rng: np.random.Generator) -> list[tuple[float, float, float, float]]:
-    if glare is None:
-        return []
-    if isinstance(glare, int | np.integer):
-        return [(float(rng.uniform(0, w)), float(rng.uniform(0, h)),
-                 float(rng.uniform(0.06, 0.2) * w), float(rng.uniform(0.3, 0.7)))
-                for _ in range(int(glare))]
-    return [tuple(float(v) for v in spot) for spot in glare]  # type: ignore[misc]
-
-
 def render_view(
     camera: CameraModel,
     pose: Pose,
@@ -247,6 +238,7 @@ def render_view(
     rolling_shutter_ms: float = 0.0,
     gains: tuple[float, float, float] | None = None,
     image_gradient: tuple[float, float] = (0.0, 0.0),
+    markers: Sequence[PlacedMarker] = (),
 ) -> np.ndarray:
     """Render the camera's view (HxWx3 uint8 BGR) with the robot at `pose` (world mm, deg).
 
@@ -262,6 +254,7 @@ def render_view(
     was exposed (the middle row at `pose`), with `exposure_ms` the image is smeared along
     the floor's motion in the image. gains: B, G, R multipliers (white balance);
     image_gradient: brightness right minus left edge and bottom minus top, fraction.
+    markers: node markers on the floor (matte paper, printed codes).
     """
     floor = floor or FloorSpec()
     rng = rng if rng is not None else np.random.default_rng(0)
@@ -272,39 +265,20 @@ def render_view(
         ss = max(1, int(supersample))
         shutter = (motion, rolling_shutter_ms / 1000.0) if motion is not None else None
         img = _render_floor(camera, pose, floor, tape_segments, gaps, obstacles, ss, t,
-                            shutter)
+                            shutter, markers)
         if motion is not None and exposure_ms > 0:
             img = _motion_blur(img, camera, floor, ss, motion, exposure_ms / 1000.0)
-        if brightness != 1.0:
-            img *= _F(brightness)
-        if gains is not None or image_gradient != (0.0, 0.0):
-            scale = _gradient(w_out, h_out, float(image_gradient[0]), float(image_gradient[1]))
-            g = np.asarray(gains if gains is not None else (1.0, 1.0, 1.0), dtype=_F)
-            img *= scale[..., None] * g[None, None, :]
-    for u0, v0, radius, strength in _glare_spots(glare, w_out, h_out, rng):
-        vv, uu = np.ogrid[0:h_out, 0:w_out]
-        r2 = ((uu - u0) ** 2 + (vv - v0) ** 2).astype(_F)
-        img += (_F(255.0 * strength) * np.exp(r2 * _F(-0.5 / max(radius, 0.5) ** 2)))[..., None]
-    if blur_px > 0:
-        img = np.asarray(cv2.GaussianBlur(img, (0, 0), float(blur_px)), dtype=_F)
-    if noise_std > 0:
-        noise = np.empty_like(img)
-        cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-        cv2.randn(noise, (0.0, 0.0, 0.0), (float(noise_std),) * 3)  # type: ignore[call-overload]
-        img += noise
-    out = np.clip(img, 0, 255).astype(np.uint8) if img.dtype != np.uint8 else img
-    if jpeg_quality is not None:
-        ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
-        out = np.asarray(cv2.imdecode(buf, cv2.IMREAD_COLOR), dtype=np.uint8)
-    return out
+    return finish_frame(img, rng, covered=covered, noise_std=noise_std, blur_px=blur_px,
+                        brightness=brightness, glare=glare, jpeg_quality=jpeg_quality,
+                        gains=gains, image_gradient=image_gradient)
 
 
 def _render_floor(camera: CameraModel, pose: Pose, floor: FloorSpec,
                   tape_segments: np.ndarray | Sequence | None,
                   gaps: Sequence | None, obstacles: Sequence | None, ss: int,
                   time_s: float = 0.0,
-                  shutter: tuple[tuple[float, float, float], float] | None = None
-                  ) -> np.ndarray:
+                  shutter: tuple[tuple[float, float, float], float] | None = None,
+                  markers: Sequence[PlacedMarker] = ()) -> np.ndarray:
     """The noise-free floor image (float32 BGR) at output resolution."""
     vc = _view_cache(camera, ss, floor)
     h, w = vc.shape
@@ -367,6 +341,8 @@ def _render_floor(camera: CameraModel, pose: Pose, floor: FloorSpec,
 
     if floor.red_clutter:
         _clutter(planes, X, Y, lum, pose, vc, floor)
+    if markers:
+        _markers(planes, X, Y, pose, vc, markers)
     for ox, oy, orad in obstacles or ():
         inside = (X - _F(ox)) ** 2 + (Y - _F(oy)) ** 2 <= _F(orad) ** 2
         for k, plane in enumerate(planes):
@@ -522,14 +498,38 @@ def _clutter(planes: list[np.ndarray], X: np.ndarray, Y: np.ndarray, lum: np.nda
             plane[hit] = sub + (_F(col[k]) * tone[hit] - sub) * a
 
 
-@functools.lru_cache(maxsize=16)
-def _gradient(w: int, h: int, across: float, down: float) -> np.ndarray:
-    """(h, w) brightness factors: `across` from the left to the right edge, `down` top→bottom."""
-    u = np.linspace(-0.5, 0.5, w, dtype=_F)[None, :]
-    v = np.linspace(-0.5, 0.5, h, dtype=_F)[:, None]
-    out = np.clip(_F(1.0) + _F(across) * u + _F(down) * v, 0.05, None).astype(_F)
-    out.setflags(write=False)
-    return out
+#: printed paper and toner, BGR
+PAPER_BGR, INK_BGR = (228.0, 230.0, 232.0), (28.0, 28.0, 30.0)
+_PX_PER_CELL = 8
+
+
+def _markers(planes: list[np.ndarray], X: np.ndarray, Y: np.ndarray, pose: Pose,
+             vc: _ViewCache, markers: Sequence[PlacedMarker]) -> None:
+    """Paint the printed markers (paper with its white margin) onto the floor planes, in
+    place: the samples' world points are turned into the code's bitmap and looked up with
+    cv2.remap (bilinear: the code's edges ramp over about a tenth of a cell)."""
+    for m in markers:
+        cells = marker_cells(m.dictionary)
+        across = cells + 2 * MARGIN_CELLS
+        pitch = m.side_mm / cells
+        if not _in_view(pose, vc, m.centre_mm[0], m.centre_mm[1], across * pitch * 0.75):
+            continue
+        a = math.radians(m.angle_deg)
+        c, s = _F(math.cos(a)), _F(math.sin(a))
+        dx, dy = X - _F(m.centre_mm[0]), Y - _F(m.centre_mm[1])
+        half = _F(across * pitch / 2)
+        xl, yl = dx * c + dy * s, dy * c - dx * s
+        hit = np.flatnonzero((np.abs(xl) < half) & (np.abs(yl) < half))
+        if not len(hit):
+            continue
+        k = _F(_PX_PER_CELL / pitch)
+        col = ((xl[hit] + half) * k - _F(0.5)).reshape(1, -1)
+        row = ((half - yl[hit]) * k - _F(0.5)).reshape(1, -1)
+        bmp = marker_bitmap(m.dictionary, m.id, _PX_PER_CELL)
+        white = cv2.remap(bmp, col, row, cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE).ravel()
+        for i, plane in enumerate(planes):
+            plane[hit] = _F(INK_BGR[i]) + (_F(PAPER_BGR[i] - INK_BGR[i])) * white
 
 
 @functools.lru_cache(maxsize=8)

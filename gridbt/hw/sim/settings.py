@@ -341,6 +341,11 @@ class SimConfig:
     """Mission section `sim:`: every simulator parameter (`--set sim.camera.latency_ms=400`)."""
 
     seed: int = doc("random seed: same seed, same run", 1, ge=0, le=2**32 - 1)
+    renderer: Literal["gridbt", "mujoco"] = doc(
+        "what renders the camera frames: gridbt's own floor renderer, or MuJoCo (an "
+        "independent renderer; `pip install 'gridbt[mujoco]'`, headless EGL or OSMesa) from "
+        "a scene built from the grid file; the body's motion is gridbt's either way",
+        "gridbt")
     body: BodyConfig = field(default_factory=BodyConfig, metadata={"doc": "the base"})
     camera: SimCameraConfig = field(default_factory=SimCameraConfig,
                                     metadata={"doc": "the camera"})

@@ -63,6 +63,7 @@ from gridbt.hw.sim.settings import (
 )
 from gridbt.perception.camera import CameraModel, load_camera_model
 from gridbt.world.grid import Grid
+from gridbt.world.markers import placed
 
 # ----- IR distance sensors: the Robotino's published voltage → distance table --------------
 IR_CURVE_V = np.array([0.30, 0.39, 0.41, 0.50, 0.75, 0.80, 0.95, 1.05, 1.30, 1.40, 1.55, 1.80,
@@ -237,6 +238,8 @@ class Simulator:
         self.start_pose = self._pose
         self.obstacles = list(cfg.obstacles) + list(extra_obstacles or [])
         self.gaps = self._gap_segments(cfg.faults.tape_gaps)
+        #: the node markers where they lie (beside the true nodes)
+        self.markers = placed(grid.markers if grid is not None else None, self.node_position)
         #: the calibration (what the robot's software believes) and the true camera the
         #: frames are rendered with: two models, never one object
         self.camera_model = camera_model if camera_model is not None else load_camera_model()
@@ -563,6 +566,13 @@ class SimCamera:
         self._cache: tuple[int, Frame] | None = None
         self.rendered = 0
         self.closed = False
+        self._renderer: Any = None   # None: gridbt's own (gridbt.hw.sim.render)
+        if sim.config.renderer == "mujoco":   # the renderer selection (gridbt.hw.sim.mjrender)
+            from gridbt.hw.sim.mjrender import MujocoFloor
+
+            self._scene = MujocoFloor(sim.config.floor, sim.tape, gaps=sim.gaps,
+                                      obstacles=self._shown_obstacles(), markers=sim.markers)
+            self._renderer = self._scene.render_view
         first = self._latency()
         delay = min(self._cfg.capture_delay_ms / 1000.0, first)
         self._shots.append(_Shot(0, -first, -first + delay, 0.0, False, sim.start_pose))
@@ -677,18 +687,27 @@ class SimCamera:
         if c.show_obstacles:
             obstacles = [(o.center_mm[0], o.center_mm[1], o.radius_mm) for o in sim.obstacles
                          if o.radius_mm is not None and o.shape == "cylinder" and o.active(t)]
-        return render_view(
+        render = self._renderer or render_view
+        return render(
             sim.true_camera, pose, sim.config.floor,
             sim.tape, rng=rng, noise_std=c.noise_std, blur_px=c.blur_px,
             brightness=max(bright, 0.01), glare=glare, covered=covered, gaps=sim.gaps or None,
             obstacles=obstacles, jpeg_quality=c.jpeg_quality, t=t, motion=motion,
             exposure_ms=c.exposure_ms, rolling_shutter_ms=c.rolling_shutter_ms,
             gains=(max(wb_b, 0.05), 1.0, max(wb_r, 0.05)), image_gradient=c.image_gradient,
+            markers=sim.markers,
         )
+
+    def _shown_obstacles(self) -> list[Obstacle]:
+        """The obstacles the camera shows (MuJoCo shows boxes and cylinders standing)."""
+        return list(self._sim.obstacles) if self._cfg.show_obstacles else []
 
     def close(self) -> None:
         """No more frames."""
         self.closed = True
+        scene = getattr(self, "_scene", None)
+        if scene is not None:
+            scene.close()
 
 
 __all__ = [
