@@ -22,25 +22,27 @@ PACKAGE = ROOT / "gridbt"
 #: Each module's layer; a module may import its own layer and those below, never above.
 LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (0, ("gridbt", "gridbt.errors", "gridbt.config.schema", "gridbt.perception.observation",
-         "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid", "gridbt.world.markers",
-         "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
+         "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid",
+         "gridbt.world.markers", "gridbt.perception.camera", "gridbt.hw.interfaces",
+         "gridbt.hw.hardware",
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
          "gridbt.telemetry.dot", "gridbt.config.yamlfile")),
     (1, ("gridbt.control.controllers", "gridbt.perception.detector", "gridbt.hw.sim.render",
          "gridbt.world.motions", "gridbt.planning.searches", "gridbt.perception.calibrate",
          "gridbt.hw.sim.checkerboard", "gridbt.telemetry.plot", "gridbt.hw",
-         "gridbt.world.nav2", "gridbt.mission.order", "gridbt.telemetry.replay")),
+         "gridbt.world.nav2", "gridbt.mission.order", "gridbt.telemetry.replay",
+         "gridbt.perception.markers")),
     (2, ("gridbt.mission.loading", "gridbt.mission.legs", "gridbt.mission.plugins")),
     (3, ("gridbt.bt", "gridbt.bt.skills")),
     (4, ("gridbt.bt.tree", "gridbt.executive.loop", "gridbt.executive.scoring",
          "gridbt.operator.display", "gridbt.operator.keys")),
-    (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.telemetry.recording",
+    (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.app.start_check", "gridbt.telemetry.recording",
          "gridbt.testing", "gridbt.operator.channel")),
     (6, ("gridbt.cli", "gridbt.__main__", "gridbt.config.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.
-HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.config.schema", "gridbt.world.grid", "gridbt.world.markers",
-                 "gridbt.control.kinematics", "gridbt.perception.camera",
+HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.config.schema", "gridbt.world.grid",
+                 "gridbt.world.markers", "gridbt.control.kinematics", "gridbt.perception.camera",
                  "gridbt.hw.sim.render")
 #: The adapters: only the composition root (and the command line's `hw` commands) may
 #: import one of them together with the mission.

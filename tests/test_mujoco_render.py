@@ -13,11 +13,10 @@ import pytest
 
 from gridbt.errors import ConfigError
 from gridbt.hw.interfaces import Pose
+from gridbt.hw.sim.mjrender import MujocoFloor, load_mujoco
 from gridbt.hw.sim.settings import FloorSpec, SimConfig
 from gridbt.perception.camera import load_default
 from gridbt.perception.detector import detect_line
-
-from gridbt.hw.sim.mjrender import MujocoFloor, load_mujoco
 
 try:
     load_mujoco()       # the headless GL is chosen before mujoco is imported

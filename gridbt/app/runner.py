@@ -17,6 +17,7 @@ from types import FrameType
 from typing import IO, Any
 
 from gridbt.app.compose import make_simulator, open_robot
+from gridbt.app.start_check import check_start
 from gridbt.bt.context import Operator
 from gridbt.bt.tree import build_tree
 from gridbt.executive.loop import (
@@ -130,6 +131,9 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
         _close_trace(trace)
 
     try:
+        # markers on the floor that contradict the start: refused before anything moves
+        check_start(mission.grid, mission.start.node, mission.start.heading,
+                    robot.context.camera, robot.context.camera_model)
         tree = build_tree(mission)
         observers = list(options.observers)
         if mission.robot == "sim" and mission.sim.operator_script:

@@ -7,7 +7,7 @@ names it. A grid file's `markers:` says which node has which code:
     markers:                                    # or the long form
       dictionary: apriltag_36h11                # any of DICTIONARIES
       side_mm: 100                              # the black square's side
-      offset_mm: [70, 300]                      # marker centre from the node, world mm
+      offset_mm: [75, 450]                      # marker centre from the node, world mm
       nodes: {A: 0, E: {id: 4, offset_mm: [-70, 300], angle_deg: 90}}
 
 Where a marker lies: its centre at the node's position plus `offset_mm` (world frame, so
@@ -41,7 +41,7 @@ DICTIONARIES: dict[str, tuple[str, int]] = {
 DEFAULT_DICTIONARY = "apriltag_36h11"
 DEFAULT_SIDE_MM = 100.0
 #: beside the tape leaving the node north, far enough ahead for the camera to see it
-DEFAULT_OFFSET_MM = (70.0, 300.0)
+DEFAULT_OFFSET_MM = (75.0, 450.0)
 #: white cells printed around the black square
 MARGIN_CELLS = 1
 

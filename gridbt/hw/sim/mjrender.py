@@ -261,7 +261,8 @@ class MujocoFloor:
             for iy in range(int(math.floor(y0 / sy)), int(math.floor(y1 / sy)) + 1):
                 if len(lamps) < MAX_LAMPS:
                     lx, ly = (ix + 0.5) * sx * m, (iy + 0.5) * sy * m
-                    lamps.append(f'<light name="lamp{len(lamps)}" pos="{lx:.3f} {ly:.3f} {floor.ceiling_mm * m:.3f}" '
+                    lamps.append(f'<light name="lamp{len(lamps)}" pos="{lx:.3f} {ly:.3f} '
+                                 f'{floor.ceiling_mm * m:.3f}" '
                                  f'dir="0 0 -1" diffuse="0.03 0.03 0.03" specular="'
                                  f'{floor.gloss:.3f} {floor.gloss:.3f} {floor.gloss:.3f}" '
                                  f'castshadow="false" attenuation="1 0 0"/>')
