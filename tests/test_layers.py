@@ -31,7 +31,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.world.motions", "gridbt.planning.searches", "gridbt.perception.calibrate",
          "gridbt.hw.sim.checkerboard", "gridbt.telemetry.plot", "gridbt.hw",
          "gridbt.world.nav2", "gridbt.mission.order", "gridbt.telemetry.replay",
-         "gridbt.perception.markers")),
+         "gridbt.perception.markers", "gridbt.control.relocalise")),
     (2, ("gridbt.mission.loading", "gridbt.mission.legs", "gridbt.mission.plugins")),
     (3, ("gridbt.bt", "gridbt.bt.skills")),
     (4, ("gridbt.bt.tree", "gridbt.executive.loop", "gridbt.executive.scoring",

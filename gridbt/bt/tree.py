@@ -45,6 +45,7 @@ from gridbt.bt.route import PlanRoute
 from gridbt.bt.skills.at_node import NodeActions
 from gridbt.bt.skills.base import RouteStep, Skill
 from gridbt.bt.skills.follow_line import FollowLine, LineRun
+from gridbt.bt.skills.markers import RunMarkers
 from gridbt.bt.skills.turn import Turn
 from gridbt.bt.stops import stop_actions
 from gridbt.mission.legs import RoutePlanner, route_planner
@@ -67,7 +68,8 @@ def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
         cruise = mission.control.speed_mm_s
         speed = mission.grid.edge_speed_mm_s(a, b, cruise)
         run = LineRun([(a, b)], [edge.length_mm], mission.control, mission.guards,
-                      mission.vision, limits_mm_s=[speed if speed < cruise else None])
+                      mission.vision, limits_mm_s=[speed if speed < cruise else None],
+                      markers=RunMarkers.for_run(mission.grid, [(a, b)], [edge.length_mm]))
         return FollowLine(index, (a, b), edge.length_mm, mission.control, mission.guards,
                           mission.vision, name=f"Follow line {a}→{b}", run=run)
     assert motion.node is not None
@@ -153,7 +155,8 @@ def build_route(motions: list[Motion], mission: Mission, stop: Stop | None = Non
             speed = mission.grid.edge_speed_mm_s(a, b, cruise)
             limits.append(speed if speed < cruise else None)
         run = LineRun(edges, lengths, mission.control, mission.guards, mission.vision,
-                      limits_mm_s=limits)
+                      limits_mm_s=limits,
+                      markers=RunMarkers.for_run(mission.grid, edges, lengths))
         for k, (a, b) in enumerate(edges):
             steps.append(FollowLine(len(steps), (a, b), lengths[k], mission.control,
                                     mission.guards, mission.vision,

@@ -13,9 +13,10 @@ import math
 
 from py_trees.common import Status
 
-from gridbt.bt.context import Arrival
+from gridbt.bt.context import FRAME, Arrival
 from gridbt.bt.guard_config import GuardsConfig
 from gridbt.bt.skills.base import LineWatcher, Skill
+from gridbt.bt.skills.markers import RunMarkers
 from gridbt.control.controllers import ControlConfig, LineFollower, OdometryHistory, RunProgress
 from gridbt.hw.interfaces import Pose
 from gridbt.perception.observation import LineObservation, VisionConfig
@@ -38,8 +39,11 @@ class LineRun:
     def __init__(self, edges: list[tuple[str, str]], lengths_mm: list[float],
                  control: ControlConfig, guards: GuardsConfig,
                  vision: VisionConfig | None = None,
-                 limits_mm_s: list[float | None] | None = None) -> None:
+                 limits_mm_s: list[float | None] | None = None,
+                 markers: RunMarkers | None = None) -> None:
         self.edges = list(edges)
+        #: the markers beside the run's nodes (they check the node count), or None
+        self.markers = markers
         #: per edge, its speed limit (an edge rule), mm/s; None: the cruise speed
         self.limits_mm_s: list[float | None] = list(limits_mm_s or [None] * len(edges))
         self.control = control
@@ -203,6 +207,10 @@ class FollowLine(Skill):
         exposed = run.follower.exposed_at(stamp) if stamp is not None else None
         early = exposed is not None and exposed < run.begun_at
         run.progress.update(odom, None if early else obs, stamp, exposed)
+        if run.markers is not None and obs is not None and stamp is not None and not early:
+            then = run.history.at(exposed if exposed is not None else stamp) or odom
+            run.markers.see(self.bb.get(FRAME).image, self.context.camera_model, run.progress,
+                            then, self.context.event)
         if obs is None or stamp is None or (exposed is not None and exposed < run.begun_at):
             if run.follower.in_end_zone:
                 run.lost_since = run.lost_at_mm = None
