@@ -36,8 +36,8 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
     (3, ("gridbt.bt", "gridbt.bt.skills")),
     (4, ("gridbt.bt.tree", "gridbt.executive.loop", "gridbt.executive.scoring",
          "gridbt.operator.display", "gridbt.operator.keys")),
-    (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.app.start_check", "gridbt.telemetry.recording",
-         "gridbt.testing", "gridbt.operator.channel")),
+    (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.app.start_check",
+         "gridbt.telemetry.recording", "gridbt.testing", "gridbt.operator.channel")),
     (6, ("gridbt.cli", "gridbt.__main__", "gridbt.config.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.
