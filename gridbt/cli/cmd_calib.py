@@ -157,12 +157,36 @@ def cmd_calib_synth(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_calib_markers(args: argparse.Namespace) -> int:
+    """Print a sheet (PNG or PDF) of a grid's node markers at true size."""
+    from gridbt.config.yamlfile import read_yaml
+    from gridbt.mission.loading import load_mission
+    from gridbt.world.grid import Grid
+    from gridbt.world.marker_sheet import write_sheet
+
+    check_output("-o", args.output, ("png", "pdf"))
+    data = read_yaml(args.grid)
+    grid = (load_mission(args.grid).grid if isinstance(data, dict) and "grid" in data
+            else Grid.from_data(data, args.grid))
+    if grid.markers is None or not len(grid.markers):
+        raise InputError(f"{args.grid}: the grid has no `markers:` (node: code) to print")
+    files = write_sheet(grid.markers, args.output)
+    if args.json:
+        emit_json({"files": [str(f) for f in files], "markers": len(grid.markers),
+                   "dictionary": grid.markers.dictionary})
+        return EXIT_OK
+    print(f"wrote {len(grid.markers)} markers ({grid.markers.dictionary}) on {len(files)} "
+          f"file(s): {', '.join(str(f) for f in files)}; print at 100 % and check a side "
+          "with a ruler")
+    return EXIT_OK
+
+
 #: Floor coordinates and board placements on the command line are within ±FLOOR_MM.
 FLOOR_MM = 100_000.0
 
 
 def add_calib(sub: Any) -> None:
-    p = sub.add_parser("calib", help="camera calibration: project, unproject, fit, synth")
+    p = sub.add_parser("calib", help="camera calibration: project, unproject, fit, synth, markers")
     cs = p.add_subparsers(dest="calib_command", required=True, parser_class=Parser)
     pr = cs.add_parser("project", help="robot-frame floor point (mm) -> pixel")
     pr.add_argument("calib")
@@ -218,3 +242,9 @@ def add_calib(sub: Any) -> None:
                     help="random poses and noise (0)")
     sy.add_argument("--json", action="store_true", help="print one JSON object")
     sy.set_defaults(func=cmd_calib_synth)
+    mk = cs.add_parser("markers", help="print a sheet of a grid's node markers (PNG/PDF)")
+    mk.add_argument("grid", help="a grid file (or a mission, for its grid)")
+    mk.add_argument("-o", "--output", required=True, metavar="SHEET",
+                    help="file to write: .png (A4 pages at 300 dpi) or .pdf")
+    mk.add_argument("--json", action="store_true", help="print one JSON object")
+    mk.set_defaults(func=cmd_calib_markers)

@@ -6,8 +6,8 @@ names it. A grid file's `markers:` says which node has which code:
     markers: {A: 0, E: 4}                       # NODE: ID, the defaults for the rest
     markers:                                    # or the long form
       dictionary: apriltag_36h11                # any of DICTIONARIES
-      side_mm: 100                              # the black square's side
-      offset_mm: [75, 450]                      # marker centre from the node, world mm
+      side_mm: 150                              # the black square's side
+      offset_mm: [105, 500]                     # marker centre from the node, world mm
       nodes: {A: 0, E: {id: 4, offset_mm: [-70, 300], angle_deg: 90}}
 
 Where a marker lies: its centre at the node's position plus `offset_mm` (world frame, so
@@ -39,9 +39,9 @@ DICTIONARIES: dict[str, tuple[str, int]] = {
     "aruco_4x4_50": ("DICT_4X4_50", 50),
 }
 DEFAULT_DICTIONARY = "apriltag_36h11"
-DEFAULT_SIDE_MM = 100.0
+DEFAULT_SIDE_MM = 150.0
 #: beside the tape leaving the node north, far enough ahead for the camera to see it
-DEFAULT_OFFSET_MM = (75.0, 450.0)
+DEFAULT_OFFSET_MM = (105.0, 500.0)
 #: white cells printed around the black square
 MARGIN_CELLS = 1
 

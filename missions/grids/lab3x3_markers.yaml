@@ -1,6 +1,6 @@
 # The lab floor (grids/lab3x3.yaml: 3x3 nodes, edges ~1000 mm, the original program's
-# weights) with a marker beside every node: AprilTag 36h11 codes 0-8, 100 mm, centred
-# 75 mm east and 450 mm north of the node, where a robot standing on the node facing
+# weights) with a marker beside every node: AprilTag 36h11 codes 0-8, 150 mm, centred
+# 105 mm east and 500 mm north of the node, where a robot standing on the node facing
 # north sees it. `gridbt calib markers` prints them to tape down.
 #   G --- H --- I
 #   |     |     |
