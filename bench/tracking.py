@@ -25,7 +25,12 @@ minimum stable pure-pursuit lookahead (Ollero & Heredia with delay) per speed.
 Scenarios and columns are tables (`MISSIONS`, `SCENARIOS`, `COLUMNS`): a new scenario is
 one entry (a mission file and `--set` overrides), a new figure one column.
 
-Run: `.venv/bin/python bench/tracking.py [--seeds N] [--mission NAME]... [--json]`,
+`--renderer mujoco`: the missions' frames rendered by MuJoCo (`sim.renderer: mujoco`),
+beside the same missions on gridbt's renderer measured in the same run (the "before"
+columns, with the ratio of the times).
+
+Run: `.venv/bin/python bench/tracking.py [--seeds N] [--mission NAME]... [--json]
+[--renderer mujoco]`,
 `... --speeds [--quick] [--scenario NAME]... [--speed MM_S]...`.
 """
 
@@ -111,11 +116,13 @@ MISSIONS: dict[str, MissionCase] = {
 }
 
 
-def mission_runs(case: MissionCase, seeds: int | None = None) -> list[dict]:
-    """Run a missions-table case over its seeds: the figures of each run."""
+def mission_runs(case: MissionCase, seeds: int | None = None,
+                 renderer: str = "gridbt") -> list[dict]:
+    """Run a missions-table case over its seeds (frames by `renderer`): each run's figures."""
     out = []
     for seed in range(1, (seeds or case.seeds) + 1):
-        mission = load_mission(ROOT / case.mission, [*case.overrides, f"sim.seed={seed}"])
+        mission = load_mission(ROOT / case.mission, [*case.overrides, f"sim.seed={seed}",
+                                                     f"sim.renderer={renderer}"])
         scorer = LegScorer()
         wall = time.perf_counter()
         summary, _ = run_mission(mission, RunOptions(observers=[scorer]))
@@ -154,9 +161,10 @@ def mission_row(runs: list[dict]) -> dict:
     }
 
 
-def missions_table(names: list[str], seeds: int | None, baseline: dict) -> dict[str, dict]:
+def missions_table(names: list[str], seeds: int | None, baseline: dict,
+                   renderer: str = "gridbt") -> dict[str, dict]:
     """Run and print the missions table beside the baseline's figures."""
-    rows = {name: mission_row(mission_runs(MISSIONS[name], seeds)) for name in names}
+    rows = {name: mission_row(mission_runs(MISSIONS[name], seeds, renderer)) for name in names}
     print("tracking bench, missions: the mission tree on the simulator (default lab day unless "
           "the mission says otherwise); beside: the code before the motion work "
           f"({baseline.get('code', 'no baseline recorded')})")
@@ -344,19 +352,25 @@ def main(argv: list[str] | None = None) -> int:
                     help="figures of the code before (a --record file)")
     ap.add_argument("--record", help="write the missions table's figures to this file")
     ap.add_argument("--json", action="store_true", help="print the rows as one JSON object")
+    ap.add_argument("--renderer", choices=("gridbt", "mujoco"), default="gridbt",
+                    help="missions: what renders the frames; mujoco is measured beside the "
+                    "gridbt renderer's runs of this run (they replace --baseline)")
     args = ap.parse_args(argv)
     if not args.speeds:
         base_path = Path(args.baseline)
         baseline = json.loads(base_path.read_text()) if base_path.is_file() else {}
         t0 = time.perf_counter()
         names = args.mission or list(MISSIONS)
+        if args.renderer != "gridbt":
+            baseline = {"code": "the gridbt renderer, this run", "rows": {
+                name: mission_row(mission_runs(MISSIONS[name], args.seeds)) for name in names}}
         if args.json:
             import contextlib
             import io
             with contextlib.redirect_stdout(io.StringIO()):
-                rows = missions_table(names, args.seeds, baseline)
+                rows = missions_table(names, args.seeds, baseline, args.renderer)
         else:
-            rows = missions_table(names, args.seeds, baseline)
+            rows = missions_table(names, args.seeds, baseline, args.renderer)
         total = time.perf_counter() - t0
         if args.record:
             Path(args.record).write_text(json.dumps({"code": str(CODE), "rows": rows},

@@ -523,11 +523,15 @@ def _markers(planes: list[np.ndarray], X: np.ndarray, Y: np.ndarray, pose: Pose,
         if not len(hit):
             continue
         k = _F(_PX_PER_CELL / pitch)
-        col = ((xl[hit] + half) * k - _F(0.5)).reshape(1, -1)
-        row = ((half - yl[hit]) * k - _F(0.5)).reshape(1, -1)
+        n = len(hit)
+        rows = -(-n // 1024)                 # remap's maps: at most 32767 wide, so 1024
+        col = np.zeros(rows * 1024, _F)
+        row = np.zeros(rows * 1024, _F)
+        col[:n] = (xl[hit] + half) * k - _F(0.5)
+        row[:n] = (half - yl[hit]) * k - _F(0.5)
         bmp = marker_bitmap(m.dictionary, m.id, _PX_PER_CELL)
-        white = cv2.remap(bmp, col, row, cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_REPLICATE).ravel()
+        white = cv2.remap(bmp, col.reshape(rows, 1024), row.reshape(rows, 1024),
+                          cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()[:n]
         for i, plane in enumerate(planes):
             plane[hit] = _F(INK_BGR[i]) + (_F(PAPER_BGR[i] - INK_BGR[i])) * white
 
