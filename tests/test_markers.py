@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from gridbt.app.start_check import check_start
-from gridbt.control.controllers import RunProgress
+from gridbt.control.progress import RunProgress
 from gridbt.control.relocalise import relocalise
 from gridbt.errors import ConfigError, InputError
 from gridbt.hw.interfaces import Pose, Velocity
@@ -23,6 +23,7 @@ from gridbt.hw.sim.settings import SimCameraConfig, SimConfig
 from gridbt.hw.sim.simulator import Simulator
 from gridbt.perception.markers import read_markers, robot_pose_from
 from gridbt.world.grid import Grid
+from gridbt.world.gridfile import grid_from_data, load_grid
 from gridbt.world.marker_sheet import DPI, write_sheet
 from tests.conftest import MISSIONS
 
@@ -32,7 +33,7 @@ LAB_MARKERS = MISSIONS / "grids" / "lab3x3_markers.yaml"
 def lab_grid(markers: object) -> Grid:
     data = yaml.safe_load((MISSIONS / "grids" / "lab3x3.yaml").read_text())
     data["markers"] = markers
-    return Grid.from_data(data, "lab.yaml")
+    return grid_from_data(data, "lab.yaml")
 
 
 # ----- the grid file --------------------------------------------------------------------
@@ -73,7 +74,7 @@ def test_bad_markers_name_the_key(markers, key, text):
 # ----- reading them ---------------------------------------------------------------------
 def _sim(renderer: str = "gridbt", **kw: object) -> Simulator:
     cfg = dataclasses.replace(SimConfig(), renderer=renderer, **kw)
-    return Simulator(cfg, Grid.load(LAB_MARKERS), Pose(0.0, 0.0, 90.0))
+    return Simulator(cfg, load_grid(LAB_MARKERS), Pose(0.0, 0.0, 90.0))
 
 
 EXACT_CAMERA = SimCameraConfig(pitch_error_deg=0.0, yaw_error_deg=0.0, roll_error_deg=0.0,
@@ -121,7 +122,7 @@ def test_no_marker_no_sighting():
 def test_start_one_node_off_is_refused_before_moving_naming_the_marker():
     # start: B (facing N) while the robot stands on A: 1000 mm to the left of B
     cfg = dataclasses.replace(SimConfig(), start_error=(0.0, 1000.0, 0.0))
-    grid = Grid.load(LAB_MARKERS)
+    grid = load_grid(LAB_MARKERS)
     sim = Simulator(cfg, grid, Pose(*grid.position("B"), 90.0))
     try:
         with pytest.raises(InputError, match=r"sees marker 0 \(node A\).*stands at A facing N, "
@@ -141,7 +142,7 @@ def test_wrong_heading_is_refused():
     data = yaml.safe_load((MISSIONS / "grids" / "lab3x3.yaml").read_text())
     data["markers"] = {"nodes": {"A": 0, "B": {"id": 1, "offset_mm": [-500, -105],
                                                "angle_deg": -90}}}
-    grid = Grid.from_data(data)
+    grid = grid_from_data(data)
     sim = Simulator(SimConfig(), grid, Pose(0.0, 0.0, 0.0))
     try:
         with pytest.raises(InputError, match=r"sees marker 1 \(node B\).*stands at A facing E, "
@@ -177,7 +178,7 @@ def test_relocalise_moves_the_count_to_the_marked_node():
 # ----- the sheet ------------------------------------------------------------------------
 @pytest.mark.parametrize("suffix", ["png", "pdf"])
 def test_sheet_prints_every_marker_at_true_size(tmp_path, suffix):
-    grid = Grid.load(LAB_MARKERS)
+    grid = load_grid(LAB_MARKERS)
     assert grid.markers is not None
     files = write_sheet(grid.markers, tmp_path / f"sheet.{suffix}")
     assert files[0].stat().st_size > 1000

@@ -161,13 +161,13 @@ def cmd_calib_markers(args: argparse.Namespace) -> int:
     """Print a sheet (PNG or PDF) of a grid's node markers at true size."""
     from gridbt.config.yamlfile import read_yaml
     from gridbt.mission.loading import load_mission
-    from gridbt.world.grid import Grid
+    from gridbt.world.gridfile import grid_from_data
     from gridbt.world.marker_sheet import write_sheet
 
     check_output("-o", args.output, ("png", "pdf"))
     data = read_yaml(args.grid)
     grid = (load_mission(args.grid).grid if isinstance(data, dict) and "grid" in data
-            else Grid.from_data(data, args.grid))
+            else grid_from_data(data, args.grid))
     if grid.markers is None or not len(grid.markers):
         raise InputError(f"{args.grid}: the grid has no `markers:` (node: code) to print")
     files = write_sheet(grid.markers, args.output)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from gridbt.control.controllers import RunProgress
+from gridbt.control.progress import RunProgress
 
 
 @dataclass(frozen=True)

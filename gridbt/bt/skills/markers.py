@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from gridbt.control.controllers import RunProgress
+from gridbt.control.progress import RunProgress
 from gridbt.control.relocalise import relocalise
 from gridbt.hw.interfaces import Pose
 from gridbt.perception.camera import CameraModel
