@@ -166,12 +166,14 @@ def test_cli_refuses_the_start_with_exit_2_and_one_line():
 def test_relocalise_moves_the_count_to_the_marked_node():
     p = RunProgress([1000.0] * 5)
     p.start(Pose(0.0, 0.0, 90.0))
-    p.sightings[1].append((2010.0, 300.0))     # a crossing taken for node 1 (really node 2)
+    p.sightings[1].append((2010.0, 300.0))     # a crossing taken for node 1
     assert relocalise(p, 2, 3000.0, 400.0) is None          # the count agrees
-    fix = relocalise(p, 1, 3005.0, 400.0)   # the marker of node 1 says it is at 3005
+    nodes_before = list(p.nodes_mm)
+    fix = relocalise(p, 1, 3080.0, 400.0)   # the marker of node 1 says it is at 3080
     assert fix is not None and (fix.marked, fix.counted) == (1, 2)
-    assert fix.shift_mm == pytest.approx(1005.0)
-    assert p.nodes_mm == pytest.approx([2005.0, 3005.0, 4005.0, 5005.0, 6005.0])
+    # by whole nodes: node 1 where the count had node 2 (its crossing), not the marker's 3080
+    assert fix.shift_mm == pytest.approx(1000.0)
+    assert p.nodes_mm[1] == pytest.approx(nodes_before[2])
     assert not any(p.sightings)
 
 

@@ -45,11 +45,13 @@ def _compass(deg: float) -> str:
     return names[d] if abs((deg - d + 180.0) % 360.0 - 180.0) < 20.0 else f"{deg % 360.0:.0f}°"
 
 
-def fix_from_markers(grid: Grid, camera: Camera, model: CameraModel) -> MarkerFix | None:
+def fix_from_markers(grid: Grid, camera: Camera, model: CameraModel | None
+                     ) -> MarkerFix | None:
     """Where the markers in the camera's current frame put the robot (the nearest marker of
-    the grid's), or None when the grid has no markers or none is in view."""
+    the grid's), or None when the grid has no markers, none is in view or there is no
+    calibration to put them on the floor."""
     markers = grid.markers
-    if markers is None or not len(markers):
+    if markers is None or not len(markers) or model is None:
         return None
     for s in read_markers(camera.grab().image, model, markers.dictionary):
         m = markers.by_id(s.id)
@@ -65,7 +67,7 @@ def fix_from_markers(grid: Grid, camera: Camera, model: CameraModel) -> MarkerFi
 
 
 def check_start(grid: Grid, node: str, heading_deg: float, camera: Camera,
-                model: CameraModel) -> MarkerFix | None:
+                model: CameraModel | None) -> MarkerFix | None:
     """Refuse (InputError) a start the markers in view contradict; the fix, if any."""
     fix = fix_from_markers(grid, camera, model)
     if fix is None:

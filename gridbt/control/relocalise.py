@@ -4,10 +4,10 @@
 odometry that drifts far enough, a crossing is taken for the wrong node and the count is
 off by one or more. A node marker names its node: `relocalise` compares where the marker
 puts node j of the run (along-run mm) with the count, and when the count puts another
-node there (or node j more than `tolerance_mm` away) moves every node estimate of the run
-by the difference and drops the crossing sightings made on the wrong count (the next
-crossings refine the marked place again). The marker only fixes the count: when the
-count agrees, the crossings (a few mm) place the node better than the marker (~15 mm).
+node k there moves every node estimate of the run by whole nodes (node j to where node k
+was placed) and drops the crossing sightings made on the wrong count. The marker only
+fixes the count: the crossings (a few mm) place a node better than the marker does
+(tens of mm from a moving robot).
 """
 
 from __future__ import annotations
@@ -33,9 +33,11 @@ def relocalise(progress: RunProgress, j: int, node_s: float,
     agrees (the node nearest `node_s` is j, within `tolerance_mm`), else re-localise."""
     nodes = progress.nodes_mm
     counted = min(range(len(nodes)), key=lambda i: abs(nodes[i] - node_s))
-    shift = node_s - nodes[j]
-    if counted == j and abs(shift) <= tolerance_mm:
+    if counted == j and abs(node_s - nodes[j]) <= tolerance_mm:
         return None
+    # whole nodes: node j takes the place the count gave node `counted` (put there by its
+    # crossings, a few mm), not the marker's own (tens of mm from a moving robot)
+    shift = nodes[counted] - nodes[j] if counted != j else node_s - nodes[j]
     progress.nominal_mm = [n + shift for n in progress.nominal_mm]
     progress.nodes_mm = [n + shift for n in nodes]
     progress.sightings = [[] for _ in nodes]
