@@ -16,7 +16,7 @@ import yaml
 
 from gridbt.app.start_check import check_start
 from gridbt.control.progress import RunProgress
-from gridbt.control.relocalise import relocalise
+from gridbt.control.relocalise import relocalise, rescale
 from gridbt.errors import ConfigError, InputError
 from gridbt.hw.interfaces import Pose, Velocity
 from gridbt.hw.sim.settings import SimCameraConfig, SimConfig
@@ -175,6 +175,18 @@ def test_relocalise_moves_the_count_to_the_marked_node():
     assert fix.shift_mm == pytest.approx(1000.0)
     assert p.nodes_mm[1] == pytest.approx(nodes_before[2])
     assert not any(p.sightings)
+
+
+def test_rescale_expects_the_nodes_ahead_at_the_odometrys_spacing():
+    p = RunProgress([1000.0] * 6)
+    p.start(Pose(0.0, 0.0, 90.0))
+    grid_mm = [1000.0 * (i + 1) for i in range(6)]
+    # odometry reads 20 % long: node 2 (3000 mm on the grid) seen at 3600 odometry mm
+    relocalise(p, 2, 3600.0, 400.0)
+    scale = rescale(p, 2, 3600.0, grid_mm)
+    assert scale == pytest.approx(1.2)
+    assert p.nodes_mm[3:] == pytest.approx([p.nodes_mm[2] + 1200.0 * k for k in (1, 2, 3)])
+    assert rescale(p, 0, 1000.0, grid_mm) is None      # the first node: too near to tell
 
 
 # ----- the sheet ------------------------------------------------------------------------

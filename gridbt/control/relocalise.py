@@ -7,7 +7,10 @@ puts node j of the run (along-run mm) with the count, and when the count puts an
 node k there moves every node estimate of the run by whole nodes (node j to where node k
 was placed) and drops the crossing sightings made on the wrong count. The marker only
 fixes the count: the crossings (a few mm) place a node better than the marker does
-(tens of mm from a moving robot).
+(tens of mm from a moving robot). `rescale` measures the odometry's scale along the run
+from the marked node's place (the run began at a node, so one marker gives it) and
+expects the nodes after it at that spacing, so that their crossings fall in the window
+where they count.
 """
 
 from __future__ import annotations
@@ -45,4 +48,24 @@ def relocalise(progress: RunProgress, j: int, node_s: float,
     return Relocalisation(j, counted, shift)
 
 
-__all__ = ["Relocalisation", "relocalise"]
+def rescale(progress: RunProgress, j: int, node_s: float, grid_mm: list[float]) -> float | None:
+    """The odometry's scale along the run from a marker: node j (`grid_mm[j]` from the run's
+    start on the grid) seen at along-run `node_s`; the nodes after j are expected that many
+    odometry mm apart from now on (those not yet seen by their crossing). The scale, or
+    None when node j is too near the start (under two edges) to measure it."""
+    if j < 1 or grid_mm[j] <= 0:
+        return None
+    scale = node_s / grid_mm[j]
+    if not 0.5 <= scale <= 2.0:
+        return None
+    base = progress.nodes_mm[j]
+    for i in range(j + 1, len(progress.nodes_mm)):
+        expected = base + (grid_mm[i] - grid_mm[j]) * scale
+        shift = progress.nodes_mm[i] - progress.nominal_mm[i]
+        progress.nominal_mm[i] = expected - shift if progress.sightings[i] else expected
+        if not progress.sightings[i]:
+            progress.nodes_mm[i] = expected
+    return scale
+
+
+__all__ = ["Relocalisation", "relocalise", "rescale"]

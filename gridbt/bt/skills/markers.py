@@ -5,8 +5,8 @@ Follow line skills hand it each new frame. A marker of one of the run's nodes, s
 frame exposed at along-run `s`, puts the robot `a` mm past that node (its pose from the
 marker, `gridbt.perception.markers.robot_pose_from`, projected on the run's direction),
 so the node lies at `s − a`; `gridbt.control.relocalise` fixes the count when it
-disagrees. The trace gets `marker seen` once per marker and `marker relocalised` for
-each fix.
+disagrees and measures the odometry's scale along the run for the nodes ahead. The trace
+gets `marker seen` once per marker and `marker relocalised` for each fix.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from gridbt.control.progress import RunProgress
-from gridbt.control.relocalise import relocalise
+from gridbt.control.relocalise import relocalise, rescale
 from gridbt.hw.interfaces import Pose
 from gridbt.perception.camera import CameraModel
 from gridbt.perception.markers import read_markers, robot_pose_from
@@ -44,6 +44,8 @@ class RunMarkers:
         a, b = np.asarray(grid.position(edges[0][0])), np.asarray(grid.position(edges[0][1]))
         self.direction = (b - a) / max(float(np.hypot(*(b - a))), 1e-9)
         self.tolerance_mm = TOLERANCE_EDGES * min(lengths_mm)
+        #: node j's distance from the run's start on the grid, mm
+        self.grid_mm = [float(v) for v in np.cumsum(lengths_mm)]
         self.seen: set[int] = set()
 
     @classmethod
@@ -71,10 +73,13 @@ class RunMarkers:
             past = float(np.dot(np.array([pose.x, pose.y]) - self.grid.position(m.node),
                                 self.direction))
             j = self.nodes.index(m.node)
-            fix = relocalise(progress, j, s_then - past, self.tolerance_mm)
+            node_s = s_then - past
+            fix = relocalise(progress, j, node_s, self.tolerance_mm)
+            scale = rescale(progress, j, node_s, self.grid_mm)
             if fix is not None:
                 event("marker relocalised", marker=m.id, node=m.node,
-                      counted=self.nodes[fix.counted], shift_mm=round(fix.shift_mm, 1))
+                      counted=self.nodes[fix.counted], shift_mm=round(fix.shift_mm, 1),
+                      odometry_scale=None if scale is None else round(scale, 4))
             elif m.id not in self.seen:
                 event("marker seen", marker=m.id, node=m.node,
                       distance_mm=round(s.distance_mm or 0.0, 1))
