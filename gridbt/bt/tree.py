@@ -3,6 +3,7 @@
 Mission (Sequence, memory)
 ├── Plan route
 ├── Guarded execution (Selector, no memory)
+│   ├── Robot guard:     Refused or stalled? → Safe stop (refused or stalled)
 │   ├── Collision guard: Collision? → Safe stop (collision)
 │   ├── Battery guard:   Battery low? → Safe stop (battery low)
 │   ├── Quit guard:      Quit requested? → Safe stop (quit)
@@ -32,14 +33,23 @@ Mission (Sequence, memory)
 
 from __future__ import annotations
 
+import math
 import uuid
 
+import numpy as np
 import py_trees
 from py_trees.composites import Selector, Sequence
 
 from gridbt.bt.actions import HoldStill, SafeStop
 from gridbt.bt.context import RobotContext
-from gridbt.bt.guards import AtNode, BatteryLow, CollisionDetected, Paused, QuitRequested
+from gridbt.bt.guards import (
+    AtNode,
+    BatteryLow,
+    CollisionDetected,
+    Paused,
+    QuitRequested,
+    robot_guard,
+)
 from gridbt.bt.obstacles import BumperContact, ObstacleAhead, avoid_obstacle
 from gridbt.bt.route import PlanRoute
 from gridbt.bt.skills.at_node import NodeActions
@@ -51,9 +61,27 @@ from gridbt.bt.stops import stop_actions
 from gridbt.mission.legs import RoutePlanner, route_planner
 from gridbt.mission.loading import Mission, Stop
 from gridbt.mission.plugins import GuardSpec
+from gridbt.world.grid import Grid
 from gridbt.world.motions import Motion
 
 TURN_WORDS = {"L": "Turn left", "R": "Turn right", "U": "U-turn"}
+
+
+def tape_crosses(grid: Grid, node: str, came_from: str) -> bool:
+    """Is there tape across the line at `node` for a robot arriving from `came_from` (an
+    edge at the node more than 10° off that line), i.e. a crossing the camera can see? The
+    end of a line of tape has none."""
+    i, j = grid.index[node], grid.index[came_from]
+    (x, y), (xa, ya) = grid.position(node), grid.position(came_from)
+    u = np.array([x - xa, y - ya]) / max(math.hypot(x - xa, y - ya), 1e-9)
+    src, dst = np.asarray(grid.src), np.asarray(grid.dst)
+    others = set(dst[src == i].tolist()) | set(src[dst == i].tolist())
+    for k in others - {i, j}:
+        xk, yk = grid.position(grid.names[k])
+        v = np.array([xk - x, yk - y]) / max(math.hypot(xk - x, yk - y), 1e-9)
+        if abs(u[0] * v[1] - u[1] * v[0]) > math.sin(math.radians(10.0)):
+            return True
+    return False
 
 
 def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
@@ -69,6 +97,7 @@ def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
         speed = mission.grid.edge_speed_mm_s(a, b, cruise)
         run = LineRun([(a, b)], [edge.length_mm], mission.control, mission.guards,
                       mission.vision, limits_mm_s=[speed if speed < cruise else None],
+                      crossings=[tape_crosses(mission.grid, b, a)],
                       markers=RunMarkers.for_run(mission.grid, [(a, b)], [edge.length_mm]))
         return FollowLine(index, (a, b), edge.length_mm, mission.control, mission.guards,
                           mission.vision, name=f"Follow line {a}→{b}", run=run)
@@ -156,6 +185,7 @@ def build_route(motions: list[Motion], mission: Mission, stop: Stop | None = Non
             limits.append(speed if speed < cruise else None)
         run = LineRun(edges, lengths, mission.control, mission.guards, mission.vision,
                       limits_mm_s=limits,
+                      crossings=[tape_crosses(mission.grid, b, a) for a, b in edges],
                       markers=RunMarkers.for_run(mission.grid, edges, lengths))
         for k, (a, b) in enumerate(edges):
             steps.append(FollowLine(len(steps), (a, b), lengths[k], mission.control,
@@ -289,9 +319,12 @@ class MissionTree:
             collision = Sequence("Collision guard", memory=False,
                                  children=[CollisionDetected(), SafeStop("collision")])
         builtin: list[tuple[str, py_trees.behaviour.Behaviour]] = [
+            # refused before anything moves (a bumper already pressed), or stalled
+            ("robot", robot_guard(guards.stall_s)),
             ("collision", collision),
             ("battery", Sequence("Battery guard", memory=False, children=[
-                BatteryLow(guards.battery_min_v, guards.battery_debounce_s),
+                BatteryLow(guards.battery_min_v, guards.battery_debounce_s,
+                           battery_type=guards.battery_type),
                 SafeStop("battery low")])),
             ("quit", Sequence("Quit guard", memory=False,
                               children=[QuitRequested(), SafeStop("quit")])),

@@ -32,6 +32,71 @@ def describe(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+#: How long the list of known keys in an unknown-key message may be, characters: a longer
+#: list is given closest first and ends with how many more (so that a cut never hides the
+#: key meant, and the line stays within the CLI's one-line bound).
+KNOWN_KEYS_BUDGET = 160
+
+
+def _plain(name: str) -> str:
+    """A key as typed carelessly: case, `-` and spaces do not matter (`Speed-MM-s`)."""
+    return name.lower().replace("-", "_").replace(" ", "_")
+
+
+def closest_key(given: str, known: typing.Sequence[str]) -> str | None:
+    """The known key `given` is most likely a misspelling of (difflib's ratio on the plain
+    forms, at least 0.7: `nodes` is not taken for `order`), or None when nothing is close."""
+    import difflib
+
+    plain = {_plain(k): k for k in known}
+    hits = difflib.get_close_matches(_plain(given), list(plain), n=1, cutoff=0.7)
+    return plain[hits[0]] if hits else None
+
+
+def unknown_key(key: str, given: Any, known: typing.Sequence[str],
+                listed_in: str = "docs/mission-reference.md") -> ConfigError:
+    """The error for a key that is not one of `known`: `control.sped_mm_s: unknown key; did
+    you mean speed_mm_s? (known: …)`. The list is whole when it is short (or no longer than
+    its cut form); a long one (control has 48 keys) is given closest first, as much as fits,
+    with how many more and where all of them are listed."""
+    import difflib
+
+    near = closest_key(str(given), known)
+    hint = f"; did you mean {near}?" if near else ""
+    whole = f"known: {', '.join(known)}"
+    target = _plain(str(given))
+    ranked = sorted(known, key=lambda k: -difflib.SequenceMatcher(None, target,
+                                                                   _plain(k)).ratio())
+    shown: list[str] = []
+    for k in ranked:
+        if len(", ".join([*shown, k])) > KNOWN_KEYS_BUDGET:
+            break
+        shown.append(k)
+    cut = (f"known, closest first: {', '.join(shown)} and {len(known) - len(shown)} more; "
+           f"{listed_in} lists them all")
+    listed = whole if len(shown) == len(known) or len(whole) <= len(cut) else cut
+    return ConfigError(key, f"unknown key{hint} ({listed})")
+
+
+def kind_of(value: Any) -> str:
+    """What a value is, without showing it: `a mapping`, `a list`, `text`, `a number`."""
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list | tuple):
+        return "a list"
+    if isinstance(value, bool):
+        return "true/false"
+    if isinstance(value, int | float):
+        return "a number"
+    return "text" if isinstance(value, str) else type(value).__name__
+
+
+def secret_message(expected: str, value: Any) -> str:
+    """The message for a field next to a secret (`doc(..., secret="...")`): what kind of
+    value was expected and what kind came, never the value (it may be the password)."""
+    return f"expected {expected}, got {kind_of(value)} (not shown: it may hold a secret)"
+
+
 def _check_bounds(value: float, meta: typing.Mapping[str, Any], key: str) -> None:
     for name, ok, word in (
         ("gt", lambda v, b: v > b, "greater than"),
@@ -156,7 +221,7 @@ def load(cls: type[T], data: Any, key: str = "") -> T:
     if unknown:
         k = unknown[0]
         sub = f"{key}.{k}" if key else str(k)
-        raise ConfigError(sub, f"unknown key (known: {', '.join(fields)})")
+        raise unknown_key(sub, k, list(fields))
     kwargs = {}
     for name, f in fields.items():
         sub = f"{key}.{name}" if key else name
@@ -164,7 +229,12 @@ def load(cls: type[T], data: Any, key: str = "") -> T:
             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
                 raise ConfigError(sub, "missing required key")
             continue
-        value = convert(hints[name], data[name], sub)
+        try:
+            value = convert(hints[name], data[name], sub)
+        except ConfigError:
+            if "secret" not in f.metadata:
+                raise
+            raise ConfigError(sub, secret_message(f.metadata["secret"], data[name])) from None
         if isinstance(value, int | float) and not isinstance(value, bool):
             _check_bounds(value, f.metadata, sub)
         kwargs[name] = value
@@ -194,7 +264,9 @@ def set_dotted(data: dict, dotted: str, value: Any) -> None:
 
 
 def doc(meta_doc: str, default: Any = dataclasses.MISSING, **bounds: Any) -> Any:
-    """A dataclass field with a default, a doc string and bounds: `doc("cruise", 200.0, gt=0)`."""
+    """A dataclass field with a default, a doc string and bounds: `doc("cruise", 200.0, gt=0)`.
+    `secret="what is expected"` marks a field where a secret may be typed by mistake (a
+    user name, the name of a password's variable): its errors never show the value."""
     meta = {"doc": meta_doc, **bounds}
     if isinstance(default, list | dict | set):
         value = default

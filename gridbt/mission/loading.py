@@ -15,11 +15,14 @@ from typing import Any
 
 from gridbt.bt.guard_config import GuardsConfig, ReplanConfig
 from gridbt.config import schema
-from gridbt.config.yamlfile import parse_value, read_yaml
-from gridbt.control.config import ControlConfig
+from gridbt.config.yamlfile import is_file, parse_value, read_yaml
+from gridbt.control.config import ControlConfig, within
 from gridbt.errors import ConfigError, InputError
-from gridbt.hw.hardware import HardwareConfig
+from gridbt.hw.hardware import HardwareConfig, RestConfig
+from gridbt.hw.interfaces import MotionLimits
+from gridbt.hw.shaping import ROBOTINO4_LIMITS
 from gridbt.hw.sim.settings import Obstacle, SimConfig
+from gridbt.mission.hints import GRID_KEYS, grid_file_hint
 from gridbt.mission.order import MAX_BEST_STOPS, Place, best_order, leg_costs
 from gridbt.mission.plugins import (
     ActionEntry,
@@ -86,7 +89,7 @@ def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
                           f"{schema.describe(data)}")
     for k in data:
         if k not in ("node", "heading"):
-            raise ConfigError(f"{key}.{k}", "unknown key (known: node, heading)")
+            raise schema.unknown_key(f"{key}.{k}", k, ("node", "heading"))
     if "node" not in data:
         raise ConfigError(f"{key}.node", "missing required key")
     node = data["node"]
@@ -244,6 +247,9 @@ def load_mission(path: str | Path, overrides: list[str] | None = None) -> Missio
         if not isinstance(data, dict):
             raise ConfigError("", f"a mission must be a mapping at the top level, got "
                               f"{schema.describe(data)}")
+        hint = grid_file_hint(data, path)
+        if hint is not None:
+            raise hint
         data = apply_overrides(data, overrides)
         return mission_from_data(data, path)
     except ConfigError as exc:
@@ -256,7 +262,10 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     known = _CORE + tuple(SECTIONS)
     for k in data:
         if k not in known:
-            raise ConfigError(str(k), f"unknown key (known: {', '.join(known)})")
+            if k in GRID_KEYS:
+                raise ConfigError(str(k), "a grid key: a mission's grid goes under `grid:` "
+                                  "(a grid file's path, or the grid's keys below it)")
+            raise schema.unknown_key(str(k), k, known)
     for k in ("grid", "start"):
         if k not in data:
             raise ConfigError(k, "missing required key")
@@ -288,11 +297,13 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
             raise ConfigError("calibration", "expected a path to a calibration file")
         written = calibration
         calibration = _resolve(base / calibration, "calibration")
-        if not calibration.is_file():
+        if not is_file(calibration, "calibration", "a calibration file"):
             raise ConfigError("calibration", f"file not found: {calibration}")
         _check_calibration(calibration, written)
     sections: dict[str, Any] = {k: schema.load(cls, data.get(k), k)
                                 for k, cls in SECTIONS.items()}
+    sections["control"] = within(sections["control"], robot_limits(
+        robot, sections["sim"], sections["hardware"]))
     sections["obstacles"] = schema.convert(list[Obstacle], data.get("obstacles") or [],
                                            "obstacles")
     sections["behaviours"] = _with_grid_actions(resolve(sections["behaviours"], base, grid),
@@ -317,6 +328,14 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     return Mission(name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
                    stops=tuple(stops), order=order, ends_at_goal=ends_at_goal,
                    calibration=calibration, source=source, **sections)
+
+
+def robot_limits(robot: str, sim: SimConfig, hardware: HardwareConfig) -> MotionLimits | None:
+    """The ramp and clamp of the robot the mission drives (a Robotino 3/4's daemon, real on
+    REST or simulated with `sim.body.robot_shaping`), or None when it obeys as commanded."""
+    if robot == "sim":
+        return ROBOTINO4_LIMITS if sim.body.robot_shaping == "robotino4" else None
+    return hardware.base.limits if isinstance(hardware.base, RestConfig) else None
 
 
 def _parse_stops(data: Any, grid: Grid, base: Path) -> list[Stop]:
