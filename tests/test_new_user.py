@@ -266,7 +266,7 @@ def test_a_misspelt_key_on_the_command_line_and_in_the_file(
         f"{', '.join(guards)})")
     # nothing close: no guess, the list alone
     assert cli.main(["plan", str(LAB), "--set", "sim.qqq=1"]) == 2
-    assert error_line(capsys).endswith("sim.qqq: unknown key (known: seed, body, camera, "
+    assert error_line(capsys).endswith("sim.qqq: unknown key (known: seed, renderer, body, camera, "
                                        "battery, sensors, faults, obstacles, node_jitter_mm, "
                                        "start_error, floor, operator_script)")
     # the top level, a pose, a grid file, an edge's options and an edge class
