@@ -25,7 +25,7 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.control.config", "gridbt.control.geometry", "gridbt.control.regulation",
          "gridbt.control.collision",
          "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid",
-         "gridbt.world.gridfile",
+         "gridbt.world.gridfile", "gridbt.world.markers",
          "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
          "gridbt.hw.shaping",
          "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
@@ -38,19 +38,21 @@ LAYERS: list[tuple[int, tuple[str, ...]]] = [
          "gridbt.world.motions", "gridbt.planning", "gridbt.perception.calibrate",
          "gridbt.hw.sim.checkerboard", "gridbt.telemetry.plot", "gridbt.hw",
          "gridbt.world.nav2", "gridbt.mission.order", "gridbt.mission.hints",
-         "gridbt.telemetry.replay", "gridbt.telemetry.groot.recorder")),
+         "gridbt.telemetry.replay", "gridbt.telemetry.groot.recorder",
+         "gridbt.perception.markers", "gridbt.control.relocalise",
+         "gridbt.world.marker_sheet")),
     (2, ("gridbt.mission.loading", "gridbt.mission.legs", "gridbt.mission.plugins")),
     (3, ("gridbt.bt", "gridbt.bt.skills")),
     (4, ("gridbt.bt.tree", "gridbt.executive", "gridbt.executive.scoring",
          "gridbt.operator.display", "gridbt.operator.keys")),
-    (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.telemetry.recording",
-         "gridbt.testing", "gridbt.operator.channel", "gridbt.telemetry.groot.server",
-         "gridbt.fleet")),
+    (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.app.start_check",
+         "gridbt.telemetry.recording", "gridbt.testing", "gridbt.operator.channel",
+         "gridbt.telemetry.groot.server", "gridbt.fleet")),
     (6, ("gridbt.cli", "gridbt.__main__", "gridbt.config.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.
 HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.config.schema", "gridbt.world.grid",
-                 "gridbt.control.kinematics", "gridbt.perception.camera",
+                 "gridbt.world.markers", "gridbt.control.kinematics", "gridbt.perception.camera",
                  "gridbt.hw.sim.render")
 #: The adapters: only the composition root (and the command line's `hw` commands) may
 #: import one of them together with the mission.

@@ -55,6 +55,7 @@ from gridbt.bt.route import PlanRoute
 from gridbt.bt.skills.at_node import NodeActions
 from gridbt.bt.skills.base import RouteStep, Skill
 from gridbt.bt.skills.follow_line import FollowLine, LineRun
+from gridbt.bt.skills.markers import RunMarkers
 from gridbt.bt.skills.turn import Turn
 from gridbt.bt.stops import stop_actions
 from gridbt.mission.legs import RoutePlanner, route_planner
@@ -96,7 +97,8 @@ def skill_for(index: int, motion: Motion, mission: Mission) -> Skill:
         speed = mission.grid.edge_speed_mm_s(a, b, cruise)
         run = LineRun([(a, b)], [edge.length_mm], mission.control, mission.guards,
                       mission.vision, limits_mm_s=[speed if speed < cruise else None],
-                      crossings=[tape_crosses(mission.grid, b, a)])
+                      crossings=[tape_crosses(mission.grid, b, a)],
+                      markers=RunMarkers.for_run(mission.grid, [(a, b)], [edge.length_mm]))
         return FollowLine(index, (a, b), edge.length_mm, mission.control, mission.guards,
                           mission.vision, name=f"Follow line {a}→{b}", run=run)
     assert motion.node is not None
@@ -183,7 +185,8 @@ def build_route(motions: list[Motion], mission: Mission, stop: Stop | None = Non
             limits.append(speed if speed < cruise else None)
         run = LineRun(edges, lengths, mission.control, mission.guards, mission.vision,
                       limits_mm_s=limits,
-                      crossings=[tape_crosses(mission.grid, b, a) for a, b in edges])
+                      crossings=[tape_crosses(mission.grid, b, a) for a, b in edges],
+                      markers=RunMarkers.for_run(mission.grid, edges, lengths))
         for k, (a, b) in enumerate(edges):
             steps.append(FollowLine(len(steps), (a, b), lengths[k], mission.control,
                                     mission.guards, mission.vision,

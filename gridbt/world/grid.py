@@ -19,6 +19,7 @@ import numpy as np
 
 from gridbt.errors import InputError
 from gridbt.world.edgerules import EdgeRule, EdgeRules
+from gridbt.world.markers import MarkerSet
 
 
 @dataclass(frozen=True)
@@ -180,6 +181,8 @@ class Grid:
         self._cache: dict[Any, Any] = {}
         self._views: dict[frozenset[tuple[int, int]], Grid] = {}
         self.source: str | None = None  # the grid file, for error messages
+        #: the node markers on the floor (`gridbt.world.markers`), None without
+        self.markers: MarkerSet | None = None
         self._slack: float | None = None
 
     # ----- construction -------------------------------------------------------------

@@ -18,12 +18,15 @@ from gridbt.config.yamlfile import read_yaml
 from gridbt.errors import ConfigError
 from gridbt.world.edgerules import RULE_KEYS, EdgeRule, EdgeRules, parse_classes, parse_rule
 from gridbt.world.grid import Grid
+from gridbt.world.markers import parse_markers
 
 
 def grid_from_data(data: Any, source: str | None = None) -> Grid:
     """Build a grid from its YAML mapping (layout form or nodes/edges form)."""
     try:
         grid = _parse_grid(data)
+        if isinstance(data, dict):
+            grid.markers = parse_markers(data.get("markers"), grid.index)
     except ConfigError as exc:
         raise exc.with_source(source) if source else exc from None
     grid.source = source
@@ -73,7 +76,7 @@ def _parse_grid(data: Any) -> Grid:
 
 
 #: Keys of a grid file besides its form's own (`layout:` or `nodes:`/`edges:`).
-COMMON_KEYS = ("name", "edge_classes", "at_nodes")
+COMMON_KEYS = ("name", "edge_classes", "at_nodes", "markers")
 
 
 def _check_keys(data: dict, form: tuple[str, ...]) -> None:
@@ -375,4 +378,9 @@ def grid_data(grid: Grid) -> dict[str, Any]:
     out: dict[str, Any] = {"name": grid.name, "nodes": nodes, "edges": rows}
     if grid.node_actions:
         out["at_nodes"] = {n: [dict(a) for a in acts] for n, acts in grid.node_actions.items()}
+    if grid.markers is not None:
+        out["markers"] = {"dictionary": grid.markers.dictionary, "nodes": {
+            m.node: {"id": m.id, "side_mm": _plain(m.side_mm), "angle_deg": _plain(m.angle_deg),
+                     "offset_mm": [_plain(m.offset_mm[0]), _plain(m.offset_mm[1])]}
+            for m in grid.markers.markers}}
     return out

@@ -63,6 +63,15 @@ class SimCamera:
         self._cache: tuple[int, Frame] | None = None
         self.rendered = 0
         self.closed = False
+        self._renderer: Any = None   # None: gridbt's own (gridbt.hw.sim.render)
+        self._scene: Any = None
+        if sim.config.renderer == "mujoco":   # the renderer selection (gridbt.hw.sim.mjrender)
+            from gridbt.hw.sim.mjrender import MujocoFloor
+
+            shown = list(sim.obstacles) if self._cfg.show_obstacles else []
+            self._scene = MujocoFloor(sim.config.floor, sim.tape, gaps=sim.gaps,
+                                      obstacles=shown, markers=sim.markers)
+            self._renderer = self._scene.render_view
         first = self._latency()
         delay = min(self._cfg.capture_delay_ms / 1000.0, first)
         self._shots.append(_Shot(0, -first, -first + delay, 0.0, False, sim.start_pose))
@@ -177,18 +186,22 @@ class SimCamera:
         if c.show_obstacles:
             obstacles = [(o.center_mm[0], o.center_mm[1], o.radius_mm) for o in sim.obstacles
                          if o.radius_mm is not None and o.shape == "cylinder" and o.active(t)]
-        return render_view(
+        render = self._renderer or render_view
+        return render(
             sim.true_camera, pose, sim.config.floor,
             sim.tape, rng=rng, noise_std=c.noise_std, blur_px=c.blur_px,
             brightness=max(bright, 0.01), glare=glare, covered=covered, gaps=sim.gaps or None,
             obstacles=obstacles, jpeg_quality=c.jpeg_quality, t=t, motion=motion,
             exposure_ms=c.exposure_ms, rolling_shutter_ms=c.rolling_shutter_ms,
             gains=(max(wb_b, 0.05), 1.0, max(wb_r, 0.05)), image_gradient=c.image_gradient,
+            markers=sim.markers,
         )
 
     def close(self) -> None:
-        """No more frames."""
+        """No more frames (and the MuJoCo scene's GL contexts freed)."""
         self.closed = True
+        if self._scene is not None:
+            self._scene.close()
 
 
 __all__ = ["SimCamera", "true_camera"]

@@ -64,6 +64,7 @@ from gridbt.hw.sim.settings import (
 )
 from gridbt.perception.camera import CameraModel, load_camera_model
 from gridbt.world.grid import Grid
+from gridbt.world.markers import placed
 
 # ----- IR distance sensors: the Robotino's published voltage → distance table --------------
 IR_CURVE_V = np.array([0.30, 0.39, 0.41, 0.50, 0.75, 0.80, 0.95, 1.05, 1.30, 1.40, 1.55, 1.80,
@@ -238,6 +239,8 @@ class Simulator:
         self.start_pose = self._pose
         self.obstacles = list(cfg.obstacles) + list(extra_obstacles or [])
         self.gaps = self._gap_segments(cfg.faults.tape_gaps)
+        #: the node markers where they lie (beside the true nodes)
+        self.markers = placed(grid.markers if grid is not None else None, self.node_position)
         #: the calibration (what the robot's software believes) and the true camera the
         #: frames are rendered with: two models, never one object
         self.camera_model = camera_model if camera_model is not None else load_camera_model()

@@ -1,0 +1,74 @@
+"""A 50x50 floor with a marker every 10 nodes and odometry that reads 20 % long (slow:
+about 100 m driven, one to three minutes a run): the node count is lost without the
+markers; with them it is fixed at each marked node, the re-localisations in the trace
+(the run's SUCCESS is not there yet: xfail below)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from gridbt.app.runner import RunOptions, run_mission
+from gridbt.mission.loading import load_mission
+
+pytestmark = pytest.mark.slow
+
+
+def floor50(tmp_path, markers: bool) -> str:
+    """North along column 0, then east along row 49; markers beside every tenth node of
+    the route, ahead and to the right of a robot driving it."""
+    nodes: dict[str, dict] = {f"r{r}c0": {"id": r // 10} for r in range(10, 50, 10)}
+    nodes.update({f"r49c{c}": {"id": 10 + c // 10, "offset_mm": [500, -105],
+                               "angle_deg": -90} for c in range(10, 50, 10)})
+    grid: dict = {"name": "floor50", "layout": {"rows": 50, "cols": 50, "spacing_mm": 1000}}
+    if markers:
+        grid["markers"] = {"nodes": nodes}
+    mission = {"name": "50x50", "grid": grid, "start": {"node": "r0c0", "heading": "N"},
+               "stops": [{"node": "r49c0"}], "goal": {"node": "r49c49"}, "robot": "sim"}
+    path = tmp_path / f"floor50_{markers}.yaml"
+    path.write_text(json.dumps(mission))
+    return str(path)
+
+
+# odometry reads 20 % long; the default lab's window light (4 %/m) would be 3x at 50 m
+DRIFT = ["sim.body.odo_scale_error=0.2", "sim.floor.light_gradient_per_m=[0, 0]"]
+
+
+@pytest.fixture(scope="module")
+def with_markers(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("floor50")
+    trace = tmp / "run.jsonl"
+    summary, ex = run_mission(load_mission(floor50(tmp, True), DRIFT),
+                              RunOptions(trace=str(trace)))
+    events = [e for line in trace.read_text().splitlines()
+              for e in json.loads(line).get("events", [])]
+    return summary, ex, events
+
+
+def test_markers_relocalise_the_count_on_a_50x50_floor(with_markers):
+    """Where the count is wrong at a marked node, the run moves to the marked node and the
+    trace says so, naming the node and the node counted."""
+    _, _, events = with_markers
+    marked = {f"r{r}c0" for r in range(10, 50, 10)} | {f"r49c{c}" for c in range(10, 50, 10)}
+    fixes = [e for e in events if e.get("event") == "marker relocalised"]
+    assert fixes, "no re-localisation in the trace"
+    assert all(f["node"] in marked and f["node"] != f["counted"] for f in fixes)
+    assert all(f["odometry_scale"] is None or 1.1 < f["odometry_scale"] < 1.3 for f in fixes)
+
+
+@pytest.mark.xfail(reason="issue #27's must-show not met yet: with the markers the count "
+                   "holds to the corner (the robot stops ~160 mm past r49c0), but the "
+                   "executive's arrival evidence finds no crossing seen there and ends the "
+                   "run 'arrival unsure'", strict=False)
+def test_a_50x50_run_with_markers_every_10_nodes_succeeds(with_markers):
+    summary, ex, _ = with_markers
+    assert summary.status == "SUCCESS", summary.reason
+    assert ex.final_truth["final_error_mm"] <= 50.0
+
+
+def test_without_markers_the_count_is_lost(tmp_path):
+    """Without markers the run ends far from its goal (in the run measured: 'SUCCESS'
+    11.3 m from r49c49 by ground truth)."""
+    summary, ex = run_mission(load_mission(floor50(tmp_path, False), DRIFT), RunOptions())
+    assert summary.status != "SUCCESS" or ex.final_truth["final_error_mm"] > 1000.0
