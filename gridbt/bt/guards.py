@@ -135,4 +135,5 @@ class AtNode(Condition):
               and abs(arrival.residual_mm) <= self.tolerance_mm)
         self.feedback_message = (f"arrived ({arrival.how}, {arrival.residual_mm:+.0f} mm)"
                                  if ok else f"stopped {arrival.residual_mm:+.0f} mm off")
-        return ok
+        result: bool = ok
+        return result

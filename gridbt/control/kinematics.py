@@ -37,7 +37,8 @@ class OmniGeometry:
         rows = []
         for a in np.radians(self.wheel_angles_deg):
             rows.append([-math.sin(a), math.cos(a), self.base_radius_mm / 1000.0])
-        return np.array(rows) * self.rpm_per_m_s
+        result: np.ndarray = np.array(rows) * self.rpm_per_m_s
+        return result
 
 
 DEFAULT_GEOMETRY = OmniGeometry()

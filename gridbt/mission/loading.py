@@ -357,7 +357,8 @@ def _class_costs(data: Any, grid: Grid) -> dict[str, float]:
                               f"class ({have})")
         if cost < 0:
             raise ConfigError(f"class_costs.{name}", f"must be at least 0 (got {cost:g})")
-    return costs
+    result: dict[str, float] = costs
+    return result
 
 
 def _closed_edges(data: Any, grid: Grid) -> list[tuple[str, str]]:

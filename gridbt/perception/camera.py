@@ -132,7 +132,8 @@ def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation by `angle` (rad, right-handed) about the unit vector `axis` (Rodrigues)."""
     x, y, z = axis
     k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+    result: np.ndarray = np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+    return result
 
 
 @dataclass(frozen=True, eq=False)
@@ -323,7 +324,8 @@ class CameraModel:
                 (w, h), K, self.dist, self.R, self.T, self.pattern_frame,
                 self.pattern_origin_mm, self.pattern_rotation_deg, self.fit, self.source,
                 self.uncalibrated)
-        return self._cache[key]
+        result: CameraModel = self._cache[key]
+        return result
 
     def moved(self, pitch_deg: float = 0.0, yaw_deg: float = 0.0, roll_deg: float = 0.0,
               shift_mm: tuple[float, float, float] = (0.0, 0.0, 0.0),
@@ -388,7 +390,8 @@ class CameraModel:
         if self._has_dist:
             x, y = _undistort(x, y, self._d8)
         d = np.column_stack([x, y, np.ones_like(x)]) @ self._R_cr.T
-        return d / np.linalg.norm(d, axis=1, keepdims=True)
+        result: np.ndarray = d / np.linalg.norm(d, axis=1, keepdims=True)
+        return result
 
     def unproject_many(self, uv: np.ndarray) -> np.ndarray:
         """Pixels (N,2) -> floor points (N,2), robot frame mm; NaN where a ray misses the floor."""
@@ -401,7 +404,8 @@ class CameraModel:
         ok = (d[:, 2] < -1e-12) & np.isfinite(lam) & (lam > 0)
         out = c[:2] + lam[:, None] * d[:, :2]
         out[~ok] = np.nan
-        return out[0] if single else out
+        result: np.ndarray = out[0] if single else out
+        return result
 
     def unproject(self, uv: Any) -> tuple[float, float] | None:
         """One pixel (u, v) -> floor point (x, y) mm, robot frame, or None (no floor point)."""
@@ -438,4 +442,5 @@ class CameraModel:
             for a in grid.values():
                 a.setflags(write=False)
             self._cache[key] = grid
-        return self._cache[key]
+        result: dict[str, np.ndarray] = self._cache[key]
+        return result

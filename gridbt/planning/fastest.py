@@ -30,7 +30,8 @@ from gridbt.world.grid import Grid
 from gridbt.world.motions import compass_index, diagonal_error, edge_compass
 
 
-def _csr_with_positions(rows: np.ndarray, cols: np.ndarray, cost: np.ndarray, n: int):
+def _csr_with_positions(rows: np.ndarray, cols: np.ndarray, cost: np.ndarray,
+                        n: int) -> tuple[Any, np.ndarray]:
     """CSR (rows sorted, columns sorted within a row) and where each input entry landed."""
     from scipy.sparse import csr_matrix
 
@@ -43,7 +44,7 @@ def _csr_with_positions(rows: np.ndarray, cols: np.ndarray, cost: np.ndarray, n:
     return m, where
 
 
-def _state_graph(grid: Grid, control: ControlConfig):
+def _state_graph(grid: Grid, control: ControlConfig) -> tuple[Any, Any, float]:
     """CSR over (node, compass heading) states: drive along an edge, or turn 90° in place.
 
     Driving an edge takes its length at `control.speed_mm_s` or the edge's speed limit,
@@ -53,7 +54,8 @@ def _state_graph(grid: Grid, control: ControlConfig):
     """
     key = ("planning.states", control.speed_mm_s, control.turn_speed_deg_s)
     if key in grid._cache:
-        return grid._cache[key]
+        cached: tuple[Any, Any, float] = grid._cache[key]
+        return cached
     static = _STATIC.setdefault(grid.base, {})
     if key not in static:
         ek = edge_compass(grid)
@@ -89,7 +91,7 @@ def _state_graph(grid: Grid, control: ControlConfig):
         fwd = csr_matrix((fdata, fwd.indices, fwd.indptr), shape=fwd.shape, copy=False)
         rev = csr_matrix((rdata, rev.indices, rev.indptr), shape=rev.shape, copy=False)
     grid._cache[key] = (fwd, rev, turn)
-    return grid._cache[key]
+    return fwd, rev, turn
 
 
 def _fewest_turns_states(

@@ -53,7 +53,8 @@ def _lists(grid: Grid) -> tuple[list[int], list[int], list[float]]:
     if key not in grid._cache:
         m = grid.csr()
         grid._cache[key] = (m.indptr.tolist(), m.indices.tolist(), m.data.tolist())
-    return grid._cache[key]
+    result: tuple[list[int], list[int], list[float]] = grid._cache[key]
+    return result
 
 
 def _tol(cost: float) -> float:
@@ -127,17 +128,20 @@ def _ratio(grid: Grid) -> float:
             ratio = np.where(span > 0, grid.weight / span, np.inf)
         r = float(ratio.min()) if len(ratio) else 0.0
         grid._cache["planning.ratio"] = min(r, grid.min_weight_per_mm()) if np.isfinite(r) else 0.0
-    return grid._cache["planning.ratio"]
+    result: float = grid._cache["planning.ratio"]
+    return result
 
 
 def _heuristic_np(grid: Grid, t: int) -> np.ndarray:
     """Straight-line distance to t × the smallest weight per mm of straight span: consistent."""
-    return np.hypot(*(grid.xy - grid.xy[t]).T) * _ratio(grid)
+    result: np.ndarray = np.hypot(*(grid.xy - grid.xy[t]).T) * _ratio(grid)
+    return result
 
 
 def _heuristic(grid: Grid, t: int) -> list[float]:
     """The A* heuristic as a Python list (for the pure-Python searches)."""
-    return _heuristic_np(grid, t).tolist()
+    result: list[float] = _heuristic_np(grid, t).tolist()
+    return result
 
 
 def _csr_rows(grid: Grid) -> np.ndarray:
@@ -145,7 +149,8 @@ def _csr_rows(grid: Grid) -> np.ndarray:
     if "planning.rows" not in grid._cache:
         m = grid.csr()
         grid._cache["planning.rows"] = np.repeat(np.arange(len(grid)), np.diff(m.indptr))
-    return grid._cache["planning.rows"]
+    result: np.ndarray = grid._cache["planning.rows"]
+    return result
 
 
 def _route_cost(grid: Grid, route: list[int]) -> float:

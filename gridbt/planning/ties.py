@@ -316,7 +316,8 @@ def _gather(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
     if total == 0:
         return np.zeros(0, dtype=np.int64)
     ends = counts.cumsum()
-    return np.repeat(starts + counts - ends, counts) + np.arange(total)
+    result: np.ndarray = np.repeat(starts + counts - ends, counts) + np.arange(total)
+    return result
 
 
 #: Column orders of a (k, 4) array of compass values (E, N, W, S) turned by ±90° and 180°.

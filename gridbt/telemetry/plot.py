@@ -93,7 +93,8 @@ def _groups(pic: RunPicture) -> list[tuple[tuple[float, float], list[str]]]:
 
 
 def _overlaps(a: Any, b: Any) -> bool:
-    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+    result: bool = a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+    return result
 
 
 class _Placer:

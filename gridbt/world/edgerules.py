@@ -174,5 +174,6 @@ class EdgeRules:
     def speed_mm_s(self, cruise_mm_s: float) -> np.ndarray:
         """Per edge: the speed it is driven at, the cruise speed capped by its limits."""
         pct = np.where(np.isnan(self.speed_limit_pct), 100.0, self.speed_limit_pct)
-        return np.minimum(np.minimum(self.speed_limit_mm_s, pct / 100.0 * cruise_mm_s),
-                          cruise_mm_s)
+        result: np.ndarray = np.minimum(
+            np.minimum(self.speed_limit_mm_s, pct / 100.0 * cruise_mm_s), cruise_mm_s)
+        return result

@@ -396,7 +396,8 @@ class Grid:
                 if i is not None:
                     mask[i] = False
             self._cache["mask"] = mask
-        return self._cache["mask"]
+        result: np.ndarray = self._cache["mask"]
+        return result
 
     def adjacency(self) -> list[list[tuple[int, float, int]]]:
         """Per node: (neighbour, weight, edge id) of unblocked out-edges, sorted by neighbour."""
@@ -413,9 +414,10 @@ class Grid:
             ):
                 adj[s].append((d, w, e))
             self._cache["adj"] = adj
-        return self._cache["adj"]
+        result: list[list[tuple[int, float, int]]] = self._cache["adj"]
+        return result
 
-    def csr(self, reverse: bool = False):
+    def csr(self, reverse: bool = False) -> Any:
         """Weights of unblocked edges as a scipy CSR matrix (row = from), or its transpose."""
         key = "csr_rev" if reverse else "csr"
         if key not in self._cache:

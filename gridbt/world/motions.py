@@ -78,7 +78,8 @@ def edge_compass(grid: Grid) -> np.ndarray:
     k = np.rint(q).astype(np.int64) % 4
     off = np.abs(q - np.rint(q)) * 90.0
     k[(off > AXIS_TOL_DEG) | ~np.any(d != 0, axis=1)] = -1
-    return k
+    result: np.ndarray = k
+    return result
 
 
 def diagonal_error(grid: Grid, e: int) -> ConfigError:

@@ -318,7 +318,8 @@ def grid_yaml(data: Mapping[str, Any], header: list[str]) -> str:
         # in a list, so that a plain scalar comes without YAML's document end marker
         text = yaml.safe_dump([value], default_flow_style=True, sort_keys=False,
                               allow_unicode=True, width=10**6).strip()
-        return text[1:-1]
+        result: str = text[1:-1]
+        return result
 
     lines = [f"# {h}" for h in header]
     lines.append(f"name: {flow(data['name'])}")

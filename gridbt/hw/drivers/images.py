@@ -140,7 +140,8 @@ def decode_image(body: bytes, kind: str, expect: tuple[int, int] | None = None) 
             raise CorruptFrame(f"corrupt JPEG ({len(body)} bytes): {exc}") from None
         if img.ndim != 3 or img.shape[:2] != (h, w):
             raise CorruptFrame(f"JPEG decoded to {img.shape}, header said {w}x{h}")
-        return img
+        result: np.ndarray = img
+        return result
     return _decode_bmp(body, w, h)
 
 

@@ -98,7 +98,8 @@ def render_board(camera: CameraModel, board: Board, R: np.ndarray, t: np.ndarray
         img = cv2.GaussianBlur(img, (0, 0), float(blur_px))
     if noise_std > 0:
         img = img + rng.normal(0.0, noise_std, img.shape).astype(np.float32)
-    return np.clip(img, 0, 255).astype(np.uint8)
+    result: np.ndarray = np.clip(img, 0, 255).astype(np.uint8)
+    return result
 
 
 def render_floor_view(camera: CameraModel, board: Board, origin_mm: tuple[float, float],

@@ -51,8 +51,9 @@ def _hash8(ix: np.ndarray, iy: np.ndarray, seed: int) -> np.ndarray:
 def _base_colour(floor: FloorSpec) -> np.ndarray:
     """The mean floor colour (tile with its chips), the colour luminance 1 maps to."""
     fd, fg = floor.speckle_dark, floor.speckle_grey
-    return (fd * np.asarray(floor.dark_bgr) + fg * np.asarray(floor.grey_bgr)
-            + (1 - fd - fg) * np.asarray(floor.tile_bgr)).astype(_F)
+    result: np.ndarray = (fd * np.asarray(floor.dark_bgr) + fg * np.asarray(floor.grey_bgr)
+                          + (1 - fd - fg) * np.asarray(floor.tile_bgr)).astype(_F)
+    return result
 
 
 @functools.lru_cache(maxsize=32)
@@ -74,7 +75,8 @@ def _chip_table(floor: FloorSpec) -> np.ndarray:
 
 def _fade(area: np.ndarray, speckle_mm: float) -> np.ndarray:
     """Chip contrast left after a pixel averages over its footprint."""
-    return np.clip(_F(speckle_mm) / np.maximum(area, _F(1e-3)), 0.0, 1.0).astype(_F)
+    result: np.ndarray = np.clip(_F(speckle_mm) / np.maximum(area, _F(1e-3)), 0.0, 1.0).astype(_F)
+    return result
 
 
 def _gloss(pose: Pose, vc: _ViewCache, floor: FloorSpec) -> np.ndarray | None:
@@ -86,7 +88,8 @@ def _gloss(pose: Pose, vc: _ViewCache, floor: FloorSpec) -> np.ndarray | None:
                           floor.lamp_blur_mm)
             * _periodic_box(QY, floor.lamp_spacing_mm[1], floor.lamp_size_mm[1],
                             floor.lamp_blur_mm))
-    return lamp * vc.fresnel * _F(255.0 * floor.gloss)
+    result: np.ndarray | None = lamp * vc.fresnel * _F(255.0 * floor.gloss)
+    return result
 
 
 @dataclass
@@ -117,7 +120,8 @@ def _view_cache(camera: CameraModel, supersample: int, floor: FloorSpec) -> _Vie
     key = ("render", supersample, floor.ceiling_mm, floor.max_range_mm)
     cache = camera._cache
     if key in cache:
-        return cache[key]
+        result: _ViewCache = cache[key]
+        return result
     grid = camera.pixel_grid(supersample)
     pts = np.asarray(grid["floor"], dtype=float)
     h, w = pts.shape[:2]
@@ -166,7 +170,8 @@ def _soft_inside(d: np.ndarray, half: float,
                  soft: np.ndarray | float | np.floating) -> np.ndarray:
     """Coverage of a band |d| <= half, with a linear ramp `soft` wide at the edge (a hard
     edge when `soft` is 0)."""
-    return np.clip((half - d) / np.maximum(soft, _F(1e-6)) + _F(0.5), 0.0, 1.0)
+    result: np.ndarray = np.clip((half - d) / np.maximum(soft, _F(1e-6)) + _F(0.5), 0.0, 1.0)
+    return result
 
 
 def _periodic_box(q: np.ndarray, period: float, size: float, blur: float) -> np.ndarray:
@@ -389,7 +394,8 @@ def _render_floor(camera: CameraModel, pose: Pose, floor: FloorSpec,
         img = cv2.merge([p.reshape(h, w) for p in full])
     if ss > 1:
         img = cv2.resize(img, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
-    return img
+    result: np.ndarray = img
+    return result
 
 
 def _visible_segments(tape_segments: np.ndarray | Sequence | None, pose: Pose,
@@ -407,7 +413,8 @@ def _visible_segments(tape_segments: np.ndarray | Sequence | None, pose: Pose,
     l2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
     t = np.clip(np.einsum("ij,ij->i", c - a, d) / l2, 0.0, 1.0)
     dist = np.hypot(*(a + t[:, None] * d - c).T)
-    return segs[dist <= vc.radius + width]
+    result: np.ndarray = segs[dist <= vc.radius + width]
+    return result
 
 
 def _tape_alpha(pose: Pose, vc: _ViewCache, idx: np.ndarray, dist: np.ndarray,
@@ -529,7 +536,8 @@ def _gradient(w: int, h: int, across: float, down: float) -> np.ndarray:
     v = np.linspace(-0.5, 0.5, h, dtype=_F)[:, None]
     out = np.clip(_F(1.0) + _F(across) * u + _F(down) * v, 0.05, None).astype(_F)
     out.setflags(write=False)
-    return out
+    result: np.ndarray = out
+    return result
 
 
 @functools.lru_cache(maxsize=8)
@@ -578,4 +586,5 @@ def _motion_blur(img: np.ndarray, camera: CameraModel, floor: FloorSpec, ss: int
     for f in ((np.arange(taps, dtype=_F) + _F(0.5)) / _F(taps) - _F(0.5)):  # sub-interval centres
         acc += cv2.remap(img, xs + f * fx, ys + f * fy, cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_REPLICATE)
-    return acc * _F(1.0 / taps)
+    result: np.ndarray = acc * _F(1.0 / taps)
+    return result

@@ -38,7 +38,8 @@ def event_text(event: dict[str, Any]) -> str:
         elif isinstance(value, list) and all(isinstance(v, list) for v in value):
             value = ", ".join("→".join(str(n) for n in v) for v in value)
         parts.append(f"{key} {value}")
-    return event["event"] + (": " + ", ".join(parts) if parts else "")
+    result: str = event["event"] + (": " + ", ".join(parts) if parts else "")
+    return result
 
 
 @dataclass
