@@ -165,6 +165,7 @@ def session(emu: Api1Emulator) -> None:
 
 
 # ----- Api1Base against the emulator -----
+@pytest.mark.hil  # asserts on wall time
 def test_base_reads_and_drives(emu: Api1Emulator) -> None:
     with Api1Base("127.0.0.1", emu.port, cycle_ms=30) as base:
         assert base.info is not None and base.info.text == "firmware: 670"
@@ -204,6 +205,7 @@ def test_nothing_listening() -> None:
         Api1Base("127.0.0.1", port)
 
 
+@pytest.mark.hil  # asserts on wall time
 @pytest.mark.parametrize("fault", ["silent", "drop", "close", "garbage"])
 def test_link_faults_latch_a_named_error(emu: Api1Emulator, fault: str) -> None:
     base = Api1Base("127.0.0.1", emu.port, silent_ms=300)

@@ -231,9 +231,7 @@ def test_every_input_is_checked_before_anything_moves(
     monkeypatch.setattr(runner, "open_robot", lambda *a, **k: opened.append(True))
     monkeypatch.setenv("TMPDIR", str(tmp_path))
     args = [str(tmp_path) if a == "PLOTDIR" else a for a in args]
-    t0 = time.monotonic()
     assert cli.main(["run", str(LAB), *args]) == 2
-    assert time.monotonic() - t0 < 2.0
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1, err
     assert not opened

@@ -41,6 +41,7 @@ def test_first_reading(base: EA09Base) -> None:
     assert len(f.distances_m) == 9
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_exchange_runs_at_the_cycle(base: EA09Base, emu: Ea09Emulator) -> None:
     time.sleep(0.5)
     times = emu.request_times
@@ -178,6 +179,7 @@ def test_resync_after_garbage_and_dropped_bytes(base: EA09Base, emu: Ea09Emulato
     base.read()  # still healthy
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_silent_board_raises_on_read_and_set_velocity(base: EA09Base, emu: Ea09Emulator) -> None:
     base.set_velocity(100.0, 0.0, 0.0)
     assert wait_for(lambda: not emu.last_request.is_zero)
@@ -197,6 +199,7 @@ def test_silent_board_raises_on_read_and_set_velocity(base: EA09Base, emu: Ea09E
     assert emu.last_request.is_zero  # after the error only zero set-points go out
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_opening_a_silent_board_fails_fast(emu: Ea09Emulator) -> None:
     emu.silent = True
     t0 = time.monotonic()

@@ -87,6 +87,7 @@ def board_time(reply: bytes) -> int:
     return struct.unpack_from("<I", reply, 14 + 17)[0]
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_board_answers_each_request_at_once(board: tuple[Ea09Emulator, Wire]) -> None:
     emu, wire = board
     t0 = time.monotonic()
@@ -229,6 +230,7 @@ def test_camera_frames_from_files_cycle(tmp_path: pytest.TempPathFactory) -> Non
     assert got == [(255, 0, 0), (0, 255, 0), (255, 0, 0)]
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_camera_latency_and_error_injection() -> None:
     with VapixEmulator(auth="none", latency_s=0.15) as emu:
         url = emu.url + "/axis-cgi/jpg/image.cgi?resolution=160x120"

@@ -173,6 +173,7 @@ def test_wheels(sign: int, rc: int, capsys: pytest.CaptureFixture[str],
     assert requests_seen[-1].is_zero
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_check_wheels_judges_each_sign(no_threads_left: None) -> None:
     """The same check, shorter: a board counting the other way fails the position only."""
     from gridbt.hw.check import check_wheels

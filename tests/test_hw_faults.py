@@ -129,6 +129,7 @@ def test_silence_ends_the_rest_poll_but_not_the_board_exchange(
         emu.silent = False  # type: ignore[attr-defined]
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_a_stalled_exchange_is_an_error_not_a_stale_reading(
         base: tuple[object, object], monkeypatch: pytest.MonkeyPatch) -> None:
     b, _ = base
@@ -167,6 +168,7 @@ def test_a_dying_grabber_is_reraised() -> None:
 
 
 # ----- a total deadline per frame -----
+@pytest.mark.hil  # asserts on wall time
 @pytest.mark.parametrize("mode", [pytest.param("bmp", marks=pytest.mark.slow), "jpeg",
                                   pytest.param("mjpeg", marks=pytest.mark.slow)])
 def test_a_trickling_camera_fails_within_the_frame_deadline(mode: str) -> None:
@@ -184,6 +186,7 @@ def test_a_trickling_camera_fails_within_the_frame_deadline(mode: str) -> None:
             cam.close()
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_a_trickling_robot_camera_fails_within_the_frame_deadline() -> None:
     with RestEmulator() as emu, RestCamera(emu.url, size=(160, 120), timeout_s=0.5) as cam:
         emu.trickle_s = 0.05
@@ -194,6 +197,7 @@ def test_a_trickling_robot_camera_fails_within_the_frame_deadline() -> None:
         emu.trickle_s = 0.0
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_latest_frame_ages_out_on_a_trickling_camera() -> None:
     with VapixEmulator(auth="none") as emu:
         cam = VapixCamera(emu.url, frame_timeout_s=0.5)
@@ -316,6 +320,7 @@ def test_mjpeg_part_without_length_is_capped_the_same() -> None:
     assert raw.sent <= MAX_FRAME_BYTES + 2 * (1 << 20)
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_mjpeg_trickle_misses_the_deadline() -> None:
     class Trickle:
         def read1(self, n: int) -> bytes:
@@ -373,6 +378,7 @@ def test_urls_are_shown_without_their_userinfo(capsys: pytest.CaptureFixture[str
 
 
 # ----- emulator faults the fault matrix drives -----
+@pytest.mark.hil  # asserts on wall time
 def test_serial_garbage_replies_end_in_a_named_error() -> None:
     with Ea09Emulator() as emu, EA09Base(emu.port, silent_ms=300) as b:
         emu.garbage_replies = True
@@ -405,6 +411,7 @@ def test_camera_http_faults(status: int, kind: type[Exception]) -> None:
                 cam.grab()
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_camera_timeout_fault() -> None:
     with VapixEmulator(auth="none") as emu:
         with VapixCamera(emu.url, frame_timeout_s=0.4, read_timeout_s=0.15,

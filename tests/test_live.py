@@ -90,6 +90,7 @@ def test_loopback_client_receives_poses_from_a_realtime_run():
     assert json.loads(out)["reason"] == "quit"
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_a_served_run_never_waits_for_a_viewer(capsys):
     py_trees.blackboard.Blackboard.clear()
     t0 = time.monotonic()

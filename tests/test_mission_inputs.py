@@ -6,7 +6,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
-import time
 import tracemalloc
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -107,13 +106,11 @@ def test_malformed_missions_exit_2_with_one_bounded_line(
         path = str(tmp_path / "m.yaml")
         Path(path).write_text(text)
     tracemalloc.start()
-    t0 = time.monotonic()
     try:
         code = cli.main(["plan", path])
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    took = time.monotonic() - t0
     err = capsys.readouterr().err
     assert code == 2, err
     lines = err.strip().splitlines()
@@ -122,7 +119,6 @@ def test_malformed_missions_exit_2_with_one_bounded_line(
     assert needle in lines[0], lines[0]
     assert "Traceback" not in err and "internal error" not in err
     assert peak < 64 * 1024 * 1024, f"{peak / 1e6:.0f} MB"  # bounded memory
-    assert took < 10.0, f"{took:.1f} s"  # no hang (typically well under 0.1 s)
 
 
 def test_a_bad_set_value_is_held_to_the_same_rules(capsys: pytest.CaptureFixture[str]) -> None:

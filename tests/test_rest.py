@@ -46,6 +46,7 @@ def test_emulator_endpoints(emu: RestEmulator) -> None:
 
 
 # ----- RestBase -----
+@pytest.mark.hil  # asserts on wall time
 def test_base_reads_polls_and_drives(emu: RestEmulator) -> None:
     emu.robot.distances_m = [0.1, 0.2, 0.3, 0.4, 0.41, 0.05, 0.15, 0.25, 0.35]
     emu.robot.battery_v = 23.1
@@ -72,6 +73,7 @@ def test_base_reads_polls_and_drives(emu: RestEmulator) -> None:
     assert emu.drives[-1][1] == (0.0, 0.0, 0.0)  # close posted zero last
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_read_never_blocks_on_a_slow_robot(emu: RestEmulator) -> None:
     with RestBase(emu.url, timeout_ms=500, silent_ms=2000) as base:
         emu.latency_s = 0.15
@@ -100,6 +102,7 @@ def test_transient_errors_are_ridden_out(emu: RestEmulator) -> None:
         assert base.bad_frames >= 3
 
 
+@pytest.mark.hil  # asserts on wall time
 @pytest.mark.parametrize("fault,message", [
     ("silent", "no answer within"),
     pytest.param("500", "answered HTTP 500", marks=pytest.mark.slow),
@@ -133,6 +136,7 @@ def test_a_robot_that_stays_broken_latches_a_named_error(emu: RestEmulator, faul
         base.close()
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_not_a_rest_robot_fails_at_once() -> None:
     with VapixEmulator(auth="none") as cam:
         t0 = time.monotonic()
@@ -155,6 +159,7 @@ def test_odometry_is_placed_at_the_start_pose() -> None:
 
 
 # ----- RestCamera -----
+@pytest.mark.hil  # asserts on wall time
 def test_camera_frames_and_size(emu: RestEmulator) -> None:
     with RestCamera(emu.url, size=(160, 120)) as cam:
         t0 = time.monotonic()

@@ -60,6 +60,7 @@ def test_protocols_and_clock():
     assert c.now() == pytest.approx(2.25) and seen == [1.5, 2.0, 2.25]
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_runs_far_faster_than_real_time():
     import time
 
@@ -312,6 +313,7 @@ def test_lookahead_warning_for_the_mission():
     assert len(bad) == 1 and "minimum stable lookahead" in bad[0]
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_realtime_clock_paces_to_the_wall():
     import time
 

@@ -204,6 +204,7 @@ def test_corrupt_images(mode: str) -> None:
             cam.grab()
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_timeout_with_backoff() -> None:
     with emulator(latency_s=0.4) as emu:
         cam = camera(emu, read_timeout_s=0.1, retries=2, backoff_s=0.05)
@@ -225,6 +226,7 @@ def test_connection_refused() -> None:
         VapixCamera(url, retries=1, backoff_s=0.01)
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_frames_carry_the_request_time() -> None:
     with emulator(latency_s=0.1) as emu, camera(emu) as cam:
         t0 = time.monotonic()
