@@ -77,7 +77,7 @@ def check_base(cfg: BaseConfig, start_pose: Pose | None = None, sample_s: float 
     """Open the base (no motion), let it exchange for `sample_s`, report its readings."""
     out: dict[str, Any] = {"driver": cfg.driver, "link": cfg.link}
     try:
-        base = open_base(cfg, start_pose)
+        base: Any = open_base(cfg, start_pose)  # the check reads driver counters too
     except HardwareError as exc:
         out["error"] = str(exc)
         return out
@@ -119,7 +119,7 @@ def check_camera(cfg: CameraConfig, base: BaseConfig | None, size: tuple[int, in
                            "mode": getattr(cfg, "mode", "jpeg"),
                            "asked": f"{size[0]}x{size[1]}"}
     try:
-        cam = open_camera(cfg, base=base, size=size, calibration_name=calibration_name)
+        cam: Any = open_camera(cfg, base=base, size=size, calibration_name=calibration_name)
     except HardwareError as exc:
         out["error"] = str(exc)
         return out
@@ -204,7 +204,7 @@ def check_wheels(cfg: BaseConfig, start_pose: Pose | None = None, *, rpm: float 
                  should_stop: Callable[[], bool] = lambda: False) -> list[WheelResult]:
     """Turn each wheel alone at `rpm` for `seconds` (the bumper or `should_stop()` ends it),
     then report per wheel the sign of the speed and of the encoder change. Always stops."""
-    base = open_base(cfg, start_pose)
+    base: Any = open_base(cfg, start_pose)  # set_motor_rpm: the EA09 driver's own
     results: list[WheelResult] = []
     try:
         for i in range(3):

@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
 
 from gridbt.control.kinematics import OmniGeometry
 from gridbt.errors import ConfigError
@@ -46,7 +45,7 @@ class Hardware:
         finally:
             self.camera.close()
 
-    def __iter__(self) -> Iterator[Any]:
+    def __iter__(self) -> Iterator[Base | Camera]:
         """`base, camera = open_hardware(...)` also works."""
         return iter((self.base, self.camera))
 
@@ -67,7 +66,7 @@ def check_config(cfg: HardwareConfig, camera_resolution: tuple[int, int],
 
 
 def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
-              clock: Clock | None = None) -> Any:
+              clock: Clock | None = None) -> Base:
     """The base for `cfg.driver`, exchanging in its background thread once this returns."""
     if isinstance(cfg, Ea09Config):
         from gridbt.hw.drivers.ea09_serial import EA09Base
@@ -94,7 +93,8 @@ def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
 
 
 def open_camera(cfg: CameraConfig, *, base: BaseConfig | None, size: tuple[int, int],
-                calibration_name: str = "the calibration", clock: Clock | None = None) -> Any:
+                calibration_name: str = "the calibration",
+                clock: Clock | None = None) -> Camera:
     """The camera for `cfg.driver` (blocking `grab()`); a VAPIX password comes from the
     environment variable `cfg.password_env`."""
     if isinstance(cfg, VapixConfig):
