@@ -1,5 +1,5 @@
-"""The layers point one way: no import cycle, adapters know nothing above hw/, one
-composition root, and `gridbt plan` loads neither OpenCV nor py_trees.
+"""The layers point one way: a rule per package (LAYERS), no import cycle, adapters know
+nothing above hw/, one composition root, and `gridbt plan` loads neither OpenCV nor py_trees.
 
 The imports are read from the source (every `import` statement, also those inside
 functions and under `if TYPE_CHECKING:`), so a lazy or type-only import counts too.
@@ -19,25 +19,22 @@ from tests.conftest import LAB, ROOT
 
 PACKAGE = ROOT / "gridbt"
 
-#: Each module's layer; a module may import its own layer and those below, never above.
+#: The layers, bottom up, one rule per package: a module may import its own layer and those
+#: below, never above (docs/architecture.md draws them). A subpackage or module named here
+#: is placed by its own entry (the longest name wins):
+#: - `gridbt.bt.guard_config` is the mission's `guards:` section, read by the loader;
+#: - `gridbt.config.reference` writes the mission-key reference from every section, so it
+#:   sits at the top with the command line.
 LAYERS: list[tuple[int, tuple[str, ...]]] = [
-    (0, ("gridbt", "gridbt.errors", "gridbt.config.schema", "gridbt.perception.observation",
-         "gridbt.control.kinematics", "gridbt.world.edgerules", "gridbt.world.grid",
-         "gridbt.world.gridfile",
-         "gridbt.perception.camera", "gridbt.hw.interfaces", "gridbt.hw.hardware",
-         "gridbt.hw.sim.settings", "gridbt.bt.guard_config", "gridbt.telemetry.trace",
-         "gridbt.telemetry.dot", "gridbt.config.yamlfile")),
-    (1, ("gridbt.control.controllers", "gridbt.perception.detector", "gridbt.hw.sim.render",
-         "gridbt.world.motions", "gridbt.planning", "gridbt.perception.calibrate",
-         "gridbt.hw.sim.checkerboard", "gridbt.telemetry.plot", "gridbt.hw",
-         "gridbt.world.nav2", "gridbt.mission.order", "gridbt.telemetry.replay")),
-    (2, ("gridbt.mission.loading", "gridbt.mission.legs", "gridbt.mission.plugins")),
-    (3, ("gridbt.bt", "gridbt.bt.skills")),
-    (4, ("gridbt.bt.tree", "gridbt.executive", "gridbt.executive.scoring",
-         "gridbt.operator.display", "gridbt.operator.keys")),
-    (5, ("gridbt.app.compose", "gridbt.app.runner", "gridbt.telemetry.recording",
-         "gridbt.testing", "gridbt.operator.channel")),
-    (6, ("gridbt.cli", "gridbt.__main__", "gridbt.config.reference")),
+    (0, ("gridbt", "gridbt.errors", "gridbt.config", "gridbt.bt.guard_config")),
+    (1, ("gridbt.world", "gridbt.perception", "gridbt.control", "gridbt.hw",
+         "gridbt.hw.drivers")),
+    (2, ("gridbt.planning", "gridbt.hw.sim", "gridbt.hw.emulators")),
+    (3, ("gridbt.mission",)),
+    (4, ("gridbt.bt",)),
+    (5, ("gridbt.executive", "gridbt.telemetry", "gridbt.operator")),
+    (6, ("gridbt.app", "gridbt.testing")),
+    (7, ("gridbt.cli", "gridbt.__main__", "gridbt.config.reference")),
 ]
 #: What a module in gridbt/hw/ may import from gridbt.
 HW_MAY_IMPORT = ("gridbt.hw", "gridbt.errors", "gridbt.config.schema", "gridbt.world.grid",
@@ -127,10 +124,24 @@ def test_no_import_cycle(graph):
             visit(m)
 
 
+def upward(graph: dict[str, set[str]]) -> list[str]:
+    """Every import of a module from a layer above its own."""
+    return [f"{m} (layer {layer(m)}) imports {n} (layer {layer(n)})"
+            for m, deps in sorted(graph.items()) for n in sorted(deps) if layer(n) > layer(m)]
+
+
 def test_layers_point_one_way(graph):
-    wrong = [f"{m} (layer {layer(m)}) imports {n} (layer {layer(n)})"
-             for m, deps in sorted(graph.items()) for n in sorted(deps) if layer(n) > layer(m)]
-    assert wrong == []
+    assert upward(graph) == []
+
+
+def test_the_rules_catch_an_import_upwards():
+    """The rule is not vacuous: the grid importing the tree, or a driver the executive, is
+    reported; a subpackage's own entry overrides its parent's."""
+    fake = {"gridbt.world.grid": {"gridbt.bt.tree"}, "gridbt.hw.drivers.rest":
+            {"gridbt.executive.loop"}, "gridbt.mission.loading": {"gridbt.bt.guard_config"}}
+    assert upward(fake) == [
+        "gridbt.hw.drivers.rest (layer 1) imports gridbt.executive.loop (layer 5)",
+        "gridbt.world.grid (layer 1) imports gridbt.bt.tree (layer 4)"]
 
 
 def test_adapters_know_nothing_above_hw_interfaces(graph):
