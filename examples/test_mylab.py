@@ -8,9 +8,8 @@ import json
 from mylab.actions import MarkVisit
 from mylab.conditions import FrontCloser
 from mylab.guards import BatteryBelow
-from py_trees.common import Status
 
-from gridbt.bt.context import NAV
+from gridbt.bt import NAV, Status
 from gridbt.testing import tick, tick_until
 
 
@@ -35,7 +34,7 @@ def test_mark_visit_appends_where_the_robot_stands(robot, blackboard, tmp_path):
     path = tmp_path / "visits.jsonl"
     action = MarkVisit(name="Mark visit", path=str(path))
     action.setup(context=robot)
-    blackboard.get(NAV).node = "H"
+    NAV.read(blackboard).node = "H"
     assert tick(action) == Status.SUCCESS
     assert json.loads(path.read_text())["node"] == "H"
     assert [e["event"] for e in robot.events] == ["visit marked"]

@@ -107,3 +107,24 @@ def test_the_guide_shows_the_example_code_as_it_is():
                           "mylab.yaml", "test_mylab.py"}
     for path, body in named.items():
         assert (EXAMPLES / path).read_text(encoding="utf-8") == body, path
+
+
+def test_the_examples_and_the_guide_import_only_the_public_face():
+    """A plugin needs nothing but `gridbt.bt` (and `gridbt.testing` for its tests): no
+    deeper gridbt module and no py_trees import in the examples or in the guide's code."""
+    import ast
+
+    sources = {str(p.relative_to(EXAMPLES)): p.read_text(encoding="utf-8")
+               for p in EXAMPLES.rglob("*.py")}
+    blocks = GUIDE.read_text(encoding="utf-8").split("```")[1::2]
+    sources.update({f"guide block {i}": b.partition("\n")[2] for i, b in enumerate(blocks)
+                    if b.startswith("python")})
+    wrong = []
+    for name, text in sources.items():
+        for node in ast.walk(ast.parse(text)):
+            mods = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            wrong += [f"{name}: {m}" for m in mods
+                      if m.split(".")[0] in ("gridbt", "py_trees")
+                      and m not in ("gridbt.bt", "gridbt.testing")]
+    assert wrong == []

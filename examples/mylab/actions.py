@@ -6,12 +6,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from py_trees.common import Access, Status
-
-from gridbt.bt.context import NAV, SENSORS, NavState, RobotBehaviour
-from gridbt.config.schema import doc
-from gridbt.errors import ConfigError
-from gridbt.hw.interfaces import SensorFrame
+from gridbt.bt import NAV, SENSORS, Access, ConfigError, RobotBehaviour, Status, doc
 
 
 class MarkVisit(RobotBehaviour):
@@ -33,8 +28,8 @@ class MarkVisit(RobotBehaviour):
         self.bb.register_key(SENSORS, access=Access.READ)
 
     def update(self) -> Status:
-        nav: NavState = self.bb.get(NAV)
-        sensors: SensorFrame | None = self.bb.get(SENSORS)
+        nav = NAV.read(self.bb)
+        sensors = SENSORS.read(self.bb)
         odom = sensors.odometry if sensors is not None else None
         record = {"node": nav.node, "t": round(self.context.clock.now(), 3),
                   "odometry_mm": None if odom is None else [round(odom.x, 1), round(odom.y, 1)]}

@@ -4,13 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from py_trees.common import Access, Status
-
-from gridbt.bt.context import SENSORS, RobotBehaviour
-from gridbt.config.schema import doc
-from gridbt.hw.interfaces import SensorFrame
-
-FORWARD = (8, 0, 1)  # the IR sensors at -40°, 0° and +40° from forward
+from gridbt.bt import FORWARD_SENSORS, SENSORS, Access, RobotBehaviour, Status, doc
 
 
 class FrontCloser(RobotBehaviour):
@@ -30,7 +24,7 @@ class FrontCloser(RobotBehaviour):
         self.bb.register_key(SENSORS, access=Access.READ)
 
     def update(self) -> Status:
-        sensors: SensorFrame = self.bb.get(SENSORS)
-        nearest = min(sensors.distances_m[i] for i in FORWARD)
+        sensors = SENSORS.read(self.bb)
+        nearest = min(sensors.distances_m[i] for i in FORWARD_SENSORS)
         self.feedback_message = f"{nearest:.2f} m"
         return Status.SUCCESS if nearest < self.distance_m else Status.FAILURE

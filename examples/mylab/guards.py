@@ -4,11 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from py_trees.common import Access, Status
-
-from gridbt.bt.context import SENSORS, RobotBehaviour
-from gridbt.config.schema import doc
-from gridbt.hw.interfaces import SensorFrame
+from gridbt.bt import SENSORS, Access, RobotBehaviour, Status, doc
 
 
 class BatteryBelow(RobotBehaviour):
@@ -31,7 +27,7 @@ class BatteryBelow(RobotBehaviour):
         self.bb.register_key(SENSORS, access=Access.READ)
 
     def update(self) -> Status:
-        sensors: SensorFrame = self.bb.get(SENSORS)
+        sensors = SENSORS.read(self.bb)
         self.feedback_message = f"{sensors.battery_v:.2f} V"
         if sensors.battery_v >= self.min_v:
             self._low_since = None

@@ -18,7 +18,7 @@ class SafeStop(RobotBehaviour):
 
     def update(self) -> Status:
         self.context.stop()
-        outcome = self.bb.get(OUTCOME)
+        outcome = OUTCOME.read(self.bb)
         if outcome.reason is None:
             self.context.event("guard", reason=self.reason)
         outcome.set(self.reason)

@@ -10,26 +10,17 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import py_trees
 
-from gridbt.hw.interfaces import Base, Camera, Clock, Velocity
+from gridbt.hw.interfaces import Base, Camera, Clock, Frame, SensorFrame, Velocity
 from gridbt.perception.camera import CameraModel
 
-#: Blackboard keys (all at the root namespace); `KEY_TYPES` says what each one holds.
-SENSORS = "sensors"      # latest SensorFrame, written before every tick
-FRAME = "frame"          # latest camera Frame or None
-LINE = "line"            # the LineObservation a skill last acted on, or None
-PLAN = "plan"            # PlanResult of the current route, or None before the first plan
-MOTIONS = "motions"      # list[Motion] of the current route
-NAV = "nav"              # NavState: where the robot is on the grid and how far along
-OUTCOME = "outcome"      # Outcome: why the mission ended
-OBSTACLE = "obstacle"    # ObstacleState while an obstacle is being handled, else None
-BLOCKED = "blocked"      # frozenset of directed edges (from, to) blocked in this run
-REPLANS = "replans"      # int: re-plans done in this run
-PROGRESS = "progress"    # Progress: the stops, which one is being visited, how many are done
-
+if TYPE_CHECKING:
+    from gridbt.perception.observation import LineObservation
+    from gridbt.planning.graph import PlanResult
+    from gridbt.world.motions import Motion
 
 @dataclass(frozen=True)
 class Arrival:
@@ -88,6 +79,20 @@ class Outcome:
     def set(self, reason: str, detail: str | None = None) -> None:
         if self.reason is None:
             self.reason, self.detail = reason, detail
+
+
+@dataclass
+class ObstacleState:
+    """An obstacle being handled: which edge it blocks, how it was found, since when, and
+    which phases of the recovery are done."""
+
+    edge: tuple[str, str]
+    source: str            # "ir" or "bumper"
+    since: float
+    distance_mm: float | None = None
+    waited: bool = False
+    blocked: bool = False
+    backed_off: bool = False
 
 
 class Operator:
@@ -183,6 +188,40 @@ class RobotBehaviour(py_trees.behaviour.Behaviour):
         return self._context is not None
 
 
+T = TypeVar("T")
+
+
+class Key(str, Generic[T]):
+    """A blackboard key that knows what it holds: `KEY.read(bb)` is typed, `KEY.write(bb,
+    value)` is checked by mypy. It is the key's name too (a str), so
+    `bb.register_key(KEY, access=...)` takes it as py_trees expects."""
+
+    __slots__ = ()
+
+    def read(self, bb: py_trees.blackboard.Client) -> T:
+        """The key's value on `bb` (the client must have registered it for reading)."""
+        value: T = bb.get(self)
+        return value
+
+    def write(self, bb: py_trees.blackboard.Client, value: T) -> None:
+        """Set the key's value on `bb` (the client must have registered it for writing)."""
+        bb.set(self, value)
+
+
+#: The blackboard keys (all at the root namespace), each with the type it holds.
+SENSORS: Key[SensorFrame] = Key("sensors")        # latest SensorFrame, written before every tick
+FRAME: Key[Frame | None] = Key("frame")           # latest camera Frame or None
+LINE: Key[LineObservation | None] = Key("line")   # the observation a skill last acted on
+PLAN: Key[PlanResult | None] = Key("plan")        # the current route's plan, None before the first
+MOTIONS: Key[list[Motion]] = Key("motions")       # the current route's motions
+NAV: Key[NavState] = Key("nav")                   # where the robot is on the grid, how far along
+OUTCOME: Key[Outcome] = Key("outcome")            # why the mission ended
+OBSTACLE: Key[ObstacleState | None] = Key("obstacle")  # the obstacle being handled, else None
+BLOCKED: Key[frozenset[tuple[str, str]]] = Key("blocked")  # directed edges blocked in this run
+REPLANS: Key[int] = Key("replans")                # re-plans done in this run
+PROGRESS: Key[Progress] = Key("progress")         # the stops, the one being visited, how many done
+
+
 #: The blackboard keys a run owns, in the order the executive writes them before the first tick.
 RUN_KEYS = (SENSORS, FRAME, LINE, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE, BLOCKED, REPLANS,
             PROGRESS)
@@ -194,12 +233,3 @@ def first_values(nav: NavState, outcome: Outcome | None = None,
     return {SENSORS: None, FRAME: None, LINE: None, NAV: nav, OUTCOME: outcome or Outcome(),
             PLAN: None, MOTIONS: [], OBSTACLE: None, BLOCKED: frozenset(), REPLANS: 0,
             PROGRESS: progress or Progress()}
-
-
-#: What each blackboard key holds (for readers of the trace and of plugins).
-KEY_TYPES: dict[str, str] = {
-    SENSORS: "SensorFrame", FRAME: "Frame | None", LINE: "LineObservation | None",
-    PLAN: "PlanResult | None", MOTIONS: "list[Motion]", NAV: "NavState",
-    OUTCOME: "Outcome", OBSTACLE: "ObstacleState | None",
-    BLOCKED: "frozenset[tuple[str, str]]", REPLANS: "int", PROGRESS: "Progress",
-}

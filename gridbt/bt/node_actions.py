@@ -109,7 +109,7 @@ class Snapshot(RobotBehaviour):
         import cv2
 
         assert self._since is not None
-        frame: Frame | None = self.bb.get(FRAME)
+        frame: Frame | None = FRAME.read(self.bb)
         now = self.context.clock.now()
         fresh = frame is not None and frame.stamp >= self._since
         if not fresh and now - self._since < self.max_wait_s:
@@ -132,7 +132,7 @@ class Snapshot(RobotBehaviour):
 
     def _fail(self, why: str) -> Status:
         self.context.stop()
-        self.bb.get(OUTCOME).set(f"{self.name} failed", why)
+        OUTCOME.read(self.bb).set(f"{self.name} failed", why)
         self.feedback_message = why
         self._since = None
         return Status.FAILURE

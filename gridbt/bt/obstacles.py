@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
 
 from py_trees.behaviour import Behaviour
 from py_trees.common import Access, Status
@@ -44,6 +43,7 @@ from gridbt.bt.context import (
     REPLANS,
     SENSORS,
     NavState,
+    ObstacleState,
     RobotBehaviour,
 )
 from gridbt.bt.guard_config import GuardsConfig, ReplanConfig
@@ -60,18 +60,6 @@ FORWARD_ANGLES_DEG = (-40.0, 0.0, 40.0)
 PATH_CLEARANCE_MM = 30.0
 
 
-@dataclass
-class ObstacleState:
-    """An obstacle being handled: which edge it blocks, how it was found, since when, and
-    which phases of the recovery are done."""
-
-    edge: tuple[str, str]
-    source: str            # "ir" or "bumper"
-    since: float
-    distance_mm: float | None = None
-    waited: bool = False
-    blocked: bool = False
-    backed_off: bool = False
 
 
 def forward_min_m(sensors: SensorFrame) -> float:

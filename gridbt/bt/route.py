@@ -47,19 +47,19 @@ class PlanRoute(RobotBehaviour):
         self.bb.register_key(REPLANS, access=Access.READ)
 
     def update(self) -> Status:
-        nav: NavState = self.bb.get(NAV)
+        nav: NavState = NAV.read(self.bb)
         if self.leg is not None:
-            progress: Progress = self.bb.get(PROGRESS)
+            progress: Progress = PROGRESS.read(self.bb)
             progress.current = self.leg
-            progress.replans_then = int(self.bb.get(REPLANS))
-        result, motions = self.planner(nav.node, nav.heading, self.bb.get(BLOCKED))
+            progress.replans_then = int(REPLANS.read(self.bb))
+        result, motions = self.planner(nav.node, nav.heading, BLOCKED.read(self.bb))
         if not result.ok:
-            self.bb.get(OUTCOME).set("no route", result.reason)
+            OUTCOME.read(self.bb).set("no route", result.reason)
             self.context.event("no route", reason=result.reason)
             self.feedback_message = result.reason or "no route"
             return Status.FAILURE
-        self.bb.set(PLAN, result)
-        self.bb.set(MOTIONS, motions)
+        PLAN.write(self.bb, result)
+        MOTIONS.write(self.bb, motions)
         nav.done.clear()   # a new route: none of its motions is done
         self.install(motions, list(result.route))
         self.context.event("planned", route=list(result.route), cost=result.cost)

@@ -27,7 +27,7 @@ class ReachStop(RobotBehaviour):
         self.bb.register_key(PROGRESS, access=Access.WRITE)
 
     def update(self) -> Status:
-        progress: Progress = self.bb.get(PROGRESS)
+        progress: Progress = PROGRESS.read(self.bb)
         progress.done = max(progress.done, self.number)
         self.context.event("stop reached", stop=self.number, node=self.node)
         self.feedback_message = f"stop {self.number} of {len(progress.stops) or '?'}"

@@ -224,8 +224,8 @@ class Executive(TickRecords, RunSummaries):
         if sensors.bumper and not self._bumper:
             self.contacts += 1
         self._bumper = sensors.bumper
-        self.bb.set(SENSORS, sensors)
-        self.bb.set(FRAME, self.context.camera.grab())
+        SENSORS.write(self.bb, sensors)
+        FRAME.write(self.bb, self.context.camera.grab())
 
     def _fail(self, reason: str, detail: str | None = None) -> None:
         """The mission fails with `reason` (unless an earlier reason stands)."""

@@ -21,8 +21,8 @@ class TickRecords(RunState):
         """Where the mission stands: last node passed, next node, edge, stops done and left,
         and whether the leg being driven was re-planned (the trace's `progress`)."""
         nav = self.nav
-        prog: Progress = self.bb.get(PROGRESS)
-        plan = self.bb.get(PLAN)
+        prog: Progress = PROGRESS.read(self.bb)
+        plan = PLAN.read(self.bb)
         route = list(plan.route) if plan is not None else []
         nxt: str | None
         if nav.edge is not None:
@@ -36,7 +36,7 @@ class TickRecords(RunState):
                 "edge": list(nav.edge) if nav.edge else None,
                 "stop": prog.stops[min(prog.current, total - 1)] if total else None,
                 "stops_done": done, "stops_left": total - done,
-                "replanned": int(self.bb.get(REPLANS)) > prog.replans_then}
+                "replanned": int(REPLANS.read(self.bb)) > prog.replans_then}
 
     def active_name(self) -> str | None:
         """Name of the behaviour that is running now (the tree's tip)."""
@@ -46,7 +46,7 @@ class TickRecords(RunState):
     @property
     def line(self) -> LineObservation | None:
         """The line observation a behaviour last acted on (blackboard `line`)."""
-        obs: LineObservation | None = self.bb.get(LINE)
+        obs: LineObservation | None = LINE.read(self.bb)
         return obs
 
 

@@ -114,11 +114,11 @@ class LegScorer:
                 self._close(ex, leg, now, ok=False, reason=ex.outcome.reason or "failed")
 
     def _count_frames(self, ex: Executive, leg: ScoredMotion) -> None:
-        frame = ex.bb.get(FRAME)
+        frame = FRAME.read(ex.bb)
         if frame is not None and frame.seq != self._frame_seq:
             self._frame_seq = frame.seq
             leg.frames += 1
-        line = ex.bb.get(LINE)
+        line = LINE.read(ex.bb)
         if line is not None and line is not self._line:
             self._line = line
             leg.observations += 1

@@ -106,4 +106,4 @@ class RunState:
     @property
     def blocked_edges(self) -> list[tuple[str, str]]:
         """Edges blocked in this run that exist on the grid, sorted."""
-        return self.mission.grid.with_blocked(self.bb.get(BLOCKED)).blocked
+        return self.mission.grid.with_blocked(BLOCKED.read(self.bb)).blocked

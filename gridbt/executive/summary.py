@@ -42,8 +42,8 @@ class RunSummaries(RunState):
 
     def summary(self) -> Summary:
         ok = self.status == Status.SUCCESS
-        plan = self.bb.get(PLAN)
-        motions = self.bb.get(MOTIONS) or []
+        plan = PLAN.read(self.bb)
+        motions = MOTIONS.read(self.bb) or []
         path = self.path if self.truth is not None else self.odom_path
         distance = sum(math.dist(a, b) for a, b in zip(path, path[1:]))
         ct = self.cross_track
@@ -73,7 +73,7 @@ class RunSummaries(RunState):
             distance_mm=_round(distance, 1),
             cross_track_rms_mm=None if rms is None else _round(rms, 2),
             cross_track_max_mm=None if not ct else _round(max(ct), 2),
-            replans=int(self.bb.get(REPLANS)),
+            replans=int(REPLANS.read(self.bb)),
             ticks=self.ticks,
             final_node=self.nav.node if self.nav.edge is None else None,
             final_heading_deg=None if heading is None else _round(heading, 2),

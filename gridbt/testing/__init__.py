@@ -319,13 +319,13 @@ def sense(ctx: RobotContext) -> None:
     """What the executive does before each tick: sensors and the camera frame to the
     blackboard (and a FakeCamera's scripted line observation, if any)."""
     bb = blackboard_client("sense")
-    bb.set(SENSORS, ctx.base.read())
-    bb.set(FRAME, ctx.camera.grab())
+    SENSORS.write(bb, ctx.base.read())
+    FRAME.write(bb, ctx.camera.grab())
     observation = getattr(ctx.camera, "observation", None)
     if callable(observation):
         obs = observation()
         if obs is not None:
-            bb.set(LINE, obs)
+            LINE.write(bb, obs)
 
 
 def step(ctx: RobotContext, dt: float) -> None:

@@ -64,7 +64,7 @@ def robot(fake_base: FakeBase, fake_camera: FakeCamera,
 
 @pytest.fixture
 def blackboard(robot: RobotContext) -> py_trees.blackboard.Client:
-    """Read and write the run's blackboard keys (`gridbt.bt.context`)."""
+    """Read and write the run's blackboard keys (`gridbt.bt`: `NAV.read(blackboard)`)."""
     from gridbt.testing import blackboard_client
 
     return blackboard_client("test")
