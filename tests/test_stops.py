@@ -16,7 +16,7 @@ from gridbt.app.runner import RunOptions, run_mission
 from gridbt.bt.tree import build_tree
 from gridbt.cli.main import main
 from gridbt.executive.loop import Executive
-from gridbt.mission.legs import plan_legs
+from gridbt.mission.legs import in_visit_order, plan_legs
 from gridbt.mission.loading import Mission, load_mission
 from gridbt.operator.display import screen_text
 from gridbt.planning.registry import plan_from
@@ -152,7 +152,7 @@ def sequential_total(mission: Mission, order, planner: str) -> float:
 def test_best_order_of_five_stops_is_the_least_of_every_order(tmp_path, planner, goal):
     body = ("stops: [{node: C}, {node: G, heading: E}, {node: E}, {node: B}, {node: H}]\n"
             f"order: best\nplanner: {planner}\n" + (f"goal: {{node: {goal}}}\n" if goal else ""))
-    best = load_mission(write(tmp_path, body))
+    best = in_visit_order(load_mission(write(tmp_path, body)))
     stops = sorted(best.stops, key=lambda s: s.given)
     free, last = (stops[:-1], stops[-1:]) if goal else (stops, [])
     totals = {tuple(s.node for s in p): sequential_total(best, list(p) + last, planner)
@@ -172,9 +172,59 @@ def test_plan_with_another_planner_orders_the_stops_for_it(tmp_path, capsys):
     for planner in ("dijkstra", "fastest"):
         assert main(["plan", path, "--planner", planner, "--json"]) == 0
         obj = json.loads(capsys.readouterr().out)
-        mission = load_mission(path, [f"planner={planner}"])
+        mission = in_visit_order(load_mission(path, [f"planner={planner}"]))
         assert [leg["to"] for leg in obj["legs"]] == [s.node for s in mission.stops]
         assert obj["cost"] == pytest.approx(sum(leg.result.cost for leg in plan_legs(mission)))
+
+
+def test_loading_plans_nothing_and_the_run_orders_the_stops_once(tmp_path, monkeypatch):
+    """`order: best` is resolved when the legs are planned, not when the file is read; the
+    loaded mission keeps its stops as given, the ordered one is a new mission."""
+    import gridbt.mission.order as order
+    import gridbt.planning.registry as registry
+
+    path = write(tmp_path, "stops: [{node: C}, {node: G}, {node: I}]\norder: best\n")
+    calls: list[str] = []
+    real = registry.plan_from
+
+    def counting(*a, **k):
+        calls.append(a[2] if len(a) > 2 else "?")
+        return real(*a, **k)
+
+    monkeypatch.setattr(registry, "plan_from", counting)
+    monkeypatch.setattr(order, "plan_from", counting)
+    mission = load_mission(path)
+    assert calls == [] and not mission.visit_ordered
+    assert [s.node for s in mission.stops] == ["C", "G", "I"]
+    ordered = in_visit_order(mission)
+    assert ordered.visit_ordered and ordered is not mission and calls
+    assert [s.node for s in mission.stops] == ["C", "G", "I"]       # the loaded one unchanged
+    assert ordered.goal == ordered.stops[-1].pose
+    with pytest.raises(ValueError, match="visit order"):
+        build_tree(mission)
+
+
+@pytest.mark.parametrize("path", ["LAB", "THREE"])
+def test_a_run_plans_each_leg_once_before_the_robot_moves(path, tmp_path, monkeypatch):
+    """`gridbt run` plans every leg once (to check it) and the tree starts each leg on
+    that plan: nothing is planned again unless something is blocked or the robot arrived
+    otherwise than planned."""
+    import gridbt.mission.legs as legs
+    from tests.conftest import LAB
+
+    calls: list[tuple[str, str]] = []
+    real = legs.plan_from
+
+    def counting(grid, planner, start, heading, goal, *a, **k):
+        calls.append((start, goal))
+        return real(grid, planner, start, heading, goal, *a, **k)
+
+    monkeypatch.setattr(legs, "plan_from", counting)
+    mission = load_mission(LAB if path == "LAB" else THREE)
+    summary, _ = run_mission(mission, RunOptions())
+    assert summary.status == "SUCCESS" and summary.replans == 0
+    assert len(calls) == len(mission.destinations)
+    assert len(set(calls)) == len(calls)
 
 
 # ----- runs -----------------------------------------------------------------------------------

@@ -27,7 +27,7 @@ from gridbt.executive.loop import (
     Summary,
     open_trace,
 )
-from gridbt.mission.legs import plan_legs
+from gridbt.mission.legs import Leg, plan_mission
 from gridbt.mission.loading import Mission
 
 __all__ = ["RunOptions", "check_route", "make_simulator", "open_robot", "run_mission",
@@ -92,19 +92,34 @@ class RunOptions:
     first_record: dict[str, Any] = field(default_factory=dict)
     #: lines printed (stderr, after the robot's warnings) once the robot is open
     notes: list[str] = field(default_factory=list)
+    #: the route as `check_route` planned it already (else the run plans it, once)
+    planned: Planned | None = None
 
 
-def check_route(mission: Mission) -> None:
-    """Bad input in the route (a diagonal edge, a heading off the compass) on any leg is an
-    InputError (exit 2) before anything moves; an unreachable goal is the tree's to report."""
-    plan_legs(mission, ties=False)
+@dataclass(frozen=True)
+class Planned:
+    """What a run plans before the robot moves, once: the mission with its stops in visit
+    order (`order: best` resolved) and each leg as planned from where the previous one
+    arrives (the tree takes each leg's first plan from here)."""
+
+    mission: Mission
+    legs: list[Leg]
+
+
+def check_route(mission: Mission) -> Planned:
+    """Plan every leg once: bad input in the route (a diagonal edge, a heading off the
+    compass, stops that cannot be ordered) on any leg is an InputError (exit 2) before
+    anything moves; an unreachable goal is the tree's to report."""
+    ordered, legs = plan_mission(mission, ties=False)
+    return Planned(ordered, legs)
 
 
 def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Summary, Executive]:
     """Run a mission to its end; the robot is closed (and stopped) whatever happens."""
     options = options or RunOptions()
     operator = options.operator or Operator()
-    check_route(mission)
+    planned = options.planned or check_route(mission)
+    mission = planned.mission
     trace = open_trace(options.trace)
     try:
         robot = open_robot(mission, operator, realtime=options.realtime)
@@ -130,7 +145,7 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
         _close_trace(trace)
 
     try:
-        tree = build_tree(mission)
+        tree = build_tree(mission, planned=planned.legs)
         observers = list(options.observers)
         if mission.robot == "sim" and mission.sim.operator_script:
             observers.insert(0, OperatorScript(list(mission.sim.operator_script)))

@@ -47,7 +47,7 @@ from gridbt.bt.skills.base import RouteStep, Skill
 from gridbt.bt.skills.follow_line import FollowLine, LineRun
 from gridbt.bt.skills.turn import Turn
 from gridbt.bt.stops import stop_actions
-from gridbt.mission.legs import RoutePlanner, route_planner
+from gridbt.mission.legs import Leg, RoutePlanner, route_planner
 from gridbt.mission.loading import Mission, Stop
 from gridbt.mission.plugins import GuardSpec
 from gridbt.world.motions import Motion
@@ -207,8 +207,15 @@ class MissionTree:
 
     def __init__(self, mission: Mission, motions: list[Motion] | None = None,
                  planner: RoutePlanner | None = None,
-                 leg_motions: list[list[Motion]] | None = None) -> None:
-        """`motions` expand the (first) route; `leg_motions`, with stops, each leg's."""
+                 leg_motions: list[list[Motion]] | None = None,
+                 planned: list[Leg] | None = None) -> None:
+        """`motions` expand the (first) route; `leg_motions`, with stops, each leg's;
+        `planned` are the legs planned before the run (each leg's first plan is taken from
+        there when the robot starts the leg where it was planned from, nothing blocked)."""
+        if not mission.visit_ordered:
+            raise ValueError("the mission's stops are not in visit order yet (order: best): "
+                             "build the tree from the mission mission.legs.plan_mission gives")
+        planned = planned or []
         self.mission = mission
         self.context: RobotContext | None = None
         self.installs = 0
@@ -220,7 +227,8 @@ class MissionTree:
         tolerance = 2.0 * mission.control.arrive_tolerance_mm
         if not mission.stops:
             first = motions or (leg_motions[0] if leg_motions else [])
-            leg = LegBranch(self, 0, None, planner or route_planner(mission), first)
+            leg = LegBranch(self, 0, None, planner or route_planner(
+                mission, planned=planned[0] if planned else None), first)
             self.legs = [leg]
             at_goal = AtNode(mission.goal.node, mission.goal.heading, tolerance_mm=tolerance)
             self.root: py_trees.behaviour.Behaviour = Sequence(
@@ -231,7 +239,8 @@ class MissionTree:
         visits = []
         expanded = list(leg_motions or [motions or []])
         for i, stop in enumerate(mission.stops):
-            leg = LegBranch(self, i + 1, stop, route_planner(mission, stop.pose),
+            leg = LegBranch(self, i + 1, stop, route_planner(
+                mission, stop.pose, planned[i] if i < len(planned) else None),
                       expanded[i] if i < len(expanded) else [])
             self.legs.append(leg)
             visits.append(Sequence(f"Visit {stop.node}", memory=True, children=[
@@ -302,7 +311,8 @@ class MissionTree:
 
 
 def build_tree(mission: Mission, motions: list[Motion] | None = None,
-               leg_motions: list[list[Motion]] | None = None) -> MissionTree:
+               leg_motions: list[list[Motion]] | None = None,
+               planned: list[Leg] | None = None) -> MissionTree:
     """The mission tree; with `motions` (or, with stops, `leg_motions`) the route subtrees
-    are expanded already (for `dot`)."""
-    return MissionTree(mission, motions, leg_motions=leg_motions)
+    are expanded already (for `dot`); `planned`: the legs planned before the run."""
+    return MissionTree(mission, motions, leg_motions=leg_motions, planned=planned)

@@ -13,7 +13,7 @@ from gridbt.errors import InputError
 def cmd_dot(args: argparse.Namespace) -> int:
     """Render the mission's tree, with the planned route expanded, as Graphviz dot."""
     from gridbt.bt.tree import build_tree
-    from gridbt.mission.legs import plan_legs
+    from gridbt.mission.legs import plan_mission
     from gridbt.mission.loading import load_mission
 
     if args.output:
@@ -21,7 +21,7 @@ def cmd_dot(args: argparse.Namespace) -> int:
         check_graphviz("-o", args.output)
     mission = load_mission(args.mission, args.set)
     with about_mission(mission):
-        legs = plan_legs(mission, ties=False)
+        mission, legs = plan_mission(mission, ties=False)
     root = build_tree(mission, leg_motions=[leg.motions for leg in legs]).root
     if not args.output:
         sys.stdout.write(tree_dot(root).to_string())

@@ -32,10 +32,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         check_path(args.control)
     mission = load_mission(args.mission, args.set)
     with about_mission(mission):
-        check_route(mission)
+        planned = check_route(mission)
     operator = Operator()
     options = RunOptions(trace=args.trace, plot=args.plot, realtime=args.realtime,
-                         operator=operator)
+                         operator=operator, planned=planned)
     control = ControlServer(operator, args.control)
     recorder = None
     keys = KeyReader(operator)

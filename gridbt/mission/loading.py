@@ -17,10 +17,10 @@ from gridbt.bt.guard_config import GuardsConfig, ReplanConfig
 from gridbt.config import schema
 from gridbt.config.yamlfile import parse_value, read_yaml
 from gridbt.control.controllers import ControlConfig
-from gridbt.errors import ConfigError, InputError
+from gridbt.errors import ConfigError
 from gridbt.hw.hardware import HardwareConfig
 from gridbt.hw.sim.settings import Obstacle, SimConfig
-from gridbt.mission.order import MAX_BEST_STOPS, Place, best_order, leg_costs
+from gridbt.mission.order import MAX_BEST_STOPS
 from gridbt.mission.plugins import (
     ActionEntry,
     Behaviours,
@@ -156,11 +156,14 @@ class Mission:
     start: StartPose
     goal: Pose2
     planner: str = "dijkstra"
-    #: the stops in the order they are visited (`order: best` resolved with `planner`);
-    #: empty for a mission with only a goal. With stops `goal` is the last of them.
+    #: the stops, empty for a mission with only a goal. With stops `goal` is the last of
+    #: them. In the order they are visited once `visit_ordered`: loading does not plan, so
+    #: `order: best` is resolved when the legs are planned (`mission.legs.plan_mission`,
+    #: which gives the run a mission with its stops in visit order).
     stops: tuple[Stop, ...] = ()
     order: str = "as_given"
     ends_at_goal: bool = False          # `goal:` given with `stops:`: the last stop, fixed
+    visit_ordered: bool = True          # the stops are in visit order (as given, or resolved)
     robot: str = "sim"
     control: ControlConfig = field(default_factory=ControlConfig)
     guards: GuardsConfig = field(default_factory=GuardsConfig)
@@ -306,16 +309,15 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     if stops:
         if goal is not None:
             stops.append(Stop(goal.node, goal.heading, given=len(stops)))
-        if order == "best":
-            try:
-                stops = visit_order(grid, planner, sections["control"], start, stops,
-                                    fixed_last=ends_at_goal)
-            except InputError as exc:
-                raise ConfigError("order", str(exc)) from None
+        free = len(stops) - ends_at_goal
+        if order == "best" and free > MAX_BEST_STOPS:  # ordered when the legs are planned
+            raise ConfigError("order", f"best is exact up to {MAX_BEST_STOPS} stops, not "
+                              f"{free}: give them in the order to visit them (order: as_given)")
         goal = stops[-1].pose
     assert goal is not None
     return Mission(name=name, grid=grid, start=start, goal=goal, planner=planner, robot=robot,
                    stops=tuple(stops), order=order, ends_at_goal=ends_at_goal,
+                   visit_ordered=order == "as_given" or len(stops) - ends_at_goal < 2,
                    calibration=calibration, source=source, **sections)
 
 
@@ -333,17 +335,6 @@ def _parse_stops(data: Any, grid: Grid, base: Path) -> list[Stop]:
         out.append(Stop(e.node, heading, e.wait_s, actions, given=i))
     return out
 
-
-def visit_order(grid: Grid, planner: str, control: ControlConfig, start: StartPose,
-                stops: list[Stop], fixed_last: bool = False) -> list[Stop]:
-    """The stops in the order of least total cost with `planner` (the last one stays last
-    when `fixed_last`: a mission's goal given with its stops)."""
-    free = stops[:-1] if fixed_last else stops
-    leg = leg_costs(grid, PLANNERS[planner], control)
-    order, _ = best_order(leg, Place(start.node), start.heading,
-                          [Place(s.node, s.heading) for s in free],
-                          Place(stops[-1].node, stops[-1].heading) if fixed_last else None)
-    return [free[i] for i in order] + (stops[-1:] if fixed_last else [])
 
 
 def _class_costs(data: Any, grid: Grid) -> dict[str, float]:
