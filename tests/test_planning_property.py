@@ -12,7 +12,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gridbt.control.controllers import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.planning import graph, searches, ties
 from gridbt.planning.graph import MAX_TIES
 from gridbt.planning.registry import PLANNERS, plan_from

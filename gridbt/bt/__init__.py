@@ -47,10 +47,10 @@ if TYPE_CHECKING:
         RobotBehaviour,
         RobotContext,
     )
-    from gridbt.bt.obstacles import FORWARD_SENSORS
     from gridbt.bt.skills.at_node import NodeActions
     from gridbt.bt.skills.base import RouteStep
     from gridbt.config.schema import doc
+    from gridbt.control.collision import FORWARD_SENSORS
     from gridbt.errors import ConfigError, GridbtError, InputError
     from gridbt.hw.interfaces import Frame, Pose, SensorFrame, Velocity
     from gridbt.perception.observation import LineObservation
@@ -68,7 +68,7 @@ _HOME = {
     "Frame": "gridbt.hw.interfaces", "Pose": "gridbt.hw.interfaces",
     "SensorFrame": "gridbt.hw.interfaces", "Velocity": "gridbt.hw.interfaces",
     "LineObservation": "gridbt.perception.observation",
-    "FORWARD_SENSORS": "gridbt.bt.obstacles",
+    "FORWARD_SENSORS": "gridbt.control.collision",
 }
 
 __all__ = [

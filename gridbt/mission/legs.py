@@ -11,7 +11,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
-from gridbt.control.controllers import ControlConfig
+from gridbt.control.config import ControlConfig
 from gridbt.errors import InputError
 from gridbt.mission.loading import Mission, Pose2, StartPose, Stop
 from gridbt.mission.order import Place, arrival_heading, best_order, leg_costs

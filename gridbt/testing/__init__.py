@@ -50,6 +50,7 @@ from gridbt.bt.context import (
     RobotContext,
     first_values,
 )
+from gridbt.control.collision import FORWARD_SENSORS
 from gridbt.control.kinematics import integrate_pose
 from gridbt.hw.interfaces import Frame, Pose, SensorFrame, Velocity
 from gridbt.perception.camera import CameraModel
@@ -132,7 +133,7 @@ class FakeBase:
             for key, value in changes.items():
                 if key == "front_m":
                     d = list(self.distances_m)
-                    for i in (8, 0, 1):
+                    for i in FORWARD_SENSORS:
                         d[i] = float(value)
                     self.distances_m = tuple(d)
                 elif key == "distances_m":

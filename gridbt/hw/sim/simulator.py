@@ -74,7 +74,8 @@ IR_COUNT = 9
 
 def ir_distance_m(voltage: float | np.ndarray) -> float | np.ndarray:
     """Sensor voltage → distance (m) by the table above, linear between, clamped at its ends."""
-    return np.interp(voltage, IR_CURVE_V, IR_CURVE_M)
+    result: float | np.ndarray = np.interp(voltage, IR_CURVE_V, IR_CURVE_M)
+    return result
 
 
 def ir_voltage(distance_m: float | np.ndarray) -> float | np.ndarray:
@@ -82,7 +83,9 @@ def ir_voltage(distance_m: float | np.ndarray) -> float | np.ndarray:
     d = np.asarray(distance_m, dtype=float)
     v = np.interp(d, IR_CURVE_M[::-1], IR_CURVE_V[::-1])
     far = d > IR_CURVE_M[0]
-    return np.where(far, IR_CURVE_V[0] * IR_CURVE_M[0] / np.maximum(d, 1e-9), v)
+    result: float | np.ndarray = np.where(far, IR_CURVE_V[0] * IR_CURVE_M[0] / np.maximum(d, 1e-9),
+                                          v)
+    return result
 
 
 # ----- clock -----------------------------------------------------------------------------------
