@@ -8,7 +8,7 @@ from pathlib import Path
 from gridbt.cli.main import main
 from gridbt.perception.camera import CameraModel
 
-CALIB = str(Path(__file__).resolve().parents[1] / "calib" / "axis207w_160x120.yaml")
+CALIB = str(Path(__file__).resolve().parents[2] / "calib" / "axis207w_160x120.yaml")
 
 
 def run(capsys, *argv: str) -> tuple[int, str, str]:

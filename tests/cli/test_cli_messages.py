@@ -15,7 +15,7 @@ import pytest
 from gridbt.cli.main import build_parser, main
 from tests.conftest import mission_path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAB = mission_path("lab_a_to_i")
 
 

@@ -11,7 +11,7 @@ import pytest
 from gridbt.cli.main import main
 from tests.conftest import mission_path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAB = ROOT / "missions" / "lab_a_to_i.yaml"
 
 GOOD_GRID = """name: g

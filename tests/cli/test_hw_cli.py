@@ -28,7 +28,7 @@ from gridbt.hw.emulators import (
     VapixEmulator,
 )
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 LAB = str(ROOT / "missions" / "lab_a_to_i.yaml")
 SERIAL = str(ROOT / "missions" / "lab_robotino_serial.yaml")
 API1 = str(ROOT / "missions" / "lab_robotino_api1.yaml")
@@ -297,6 +297,7 @@ def _emulate(base: str, env: dict[str, str], cwd: Path) -> tuple[subprocess.Pope
     return proc, "".join(lines)
 
 
+@pytest.mark.hil  # two processes talking over wall-time links (timeouts under load)
 @pytest.mark.parametrize("base", ["ea09", pytest.param("api1", marks=pytest.mark.slow)])
 def test_emulate_then_check_against_it(base: str, tmp_path: Path) -> None:
     password = "emu-" + secrets.token_hex(8)

@@ -14,7 +14,7 @@ from gridbt.hw.interfaces import Pose
 from gridbt.hw.sim.render import FloorSpec, render_view
 from gridbt.perception.camera import load_default
 
-CALIB = str(Path(__file__).resolve().parents[1] / "calib" / "axis207w_160x120.yaml")
+CALIB = str(Path(__file__).resolve().parents[2] / "calib" / "axis207w_160x120.yaml")
 KEYS = {"lost", "reason", "points_px", "points_mm", "heading_deg", "offset_mm", "crossing",
         "quality"}
 

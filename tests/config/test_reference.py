@@ -85,7 +85,7 @@ def test_docs_and_docstrings_stand_alone():
     """Nothing in the repository points at documents its users do not have."""
     needles = ("SPEC §", "SPEC.md", "DESIGN.md", "STYLE.md", "/work/shared", "(SPEC", "DESIGN \"")
     files = [ROOT / "README.md", *ROOT.glob("docs/**/*.md"), *ROOT.glob("gridbt/**/*.py"),
-             *ROOT.glob("gridbt/**/*.yaml"), *ROOT.glob("tests/*.py"), *ROOT.glob("bench/*.py"),
+             *ROOT.glob("gridbt/**/*.yaml"), *ROOT.glob("tests/**/*.py"), *ROOT.glob("bench/*.py"),
              *ROOT.glob("missions/**/*.yaml"), *ROOT.glob("calib/*.yaml")]
     here = Path(__file__).resolve()
     hits = [f"{p.relative_to(ROOT)}: {n}" for p in files if p.resolve() != here

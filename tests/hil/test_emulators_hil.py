@@ -21,7 +21,7 @@ from gridbt.cli import main as cli
 from gridbt.hw.emulators import EmulatedRobot
 from gridbt.mission.loading import load_mission
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 LAB = str(ROOT / "missions" / "lab_a_to_i.yaml")
 ENV = "GRIDBT_TEST_HIL_PASSWORD"
 #: the adapters' figures in these runs (the mission sets them; defaults of the config)

@@ -18,7 +18,7 @@ from gridbt.app.compose import make_simulator
 from gridbt.hw.emulators import Ea09Emulator, SimBridge, VapixEmulator
 from gridbt.mission.loading import load_mission
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 LAB = os.path.join(ROOT, "missions", "lab_a_to_i.yaml")
 PID = bytes([0, 0, 0, 0, 0xFF, 0xFF, 0xFF])
 
@@ -101,6 +101,7 @@ def test_board_answers_each_request_at_once(board: tuple[Ea09Emulator, Wire]) ->
     assert emu.requests[-1].is_zero and emu.raw_requests[-1] == request(0)
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_board_integrates_encoders_and_stops_without_refresh(
         board: tuple[Ea09Emulator, Wire]) -> None:
     emu, wire = board

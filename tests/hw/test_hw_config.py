@@ -24,7 +24,7 @@ from gridbt.hw.hardware import (
 from gridbt.hw.interfaces import Pose
 from gridbt.mission.loading import load_mission
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_each_driver_loads_its_own_section() -> None:

@@ -7,7 +7,7 @@ import pytest
 from gridbt.errors import ConfigError
 from gridbt.mission.loading import heading_name, load_mission, mission_from_data, parse_heading
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAB = ROOT / "missions" / "lab_a_to_i.yaml"
 INLINE = {"layout": {"rows": 2, "cols": 2}}
 

@@ -1,7 +1,8 @@
 """The live display: screens that fit the terminal, golden screens of the lab mission.
 
-Golden screens live in tests/golden/; after a deliberate change of the screen, rewrite
-them with `GRIDBT_UPDATE_GOLDEN=1 python -m pytest tests/test_display.py` and read the diff.
+Golden screens live in tests/operator/golden/; after a deliberate change of the screen,
+rewrite them with `GRIDBT_UPDATE_GOLDEN=1 python -m pytest tests/operator/test_display.py`
+and read the diff.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ import yaml
 from gridbt.errors import ConfigError
 from gridbt.perception.camera import CameraModel, default_calibration_path, load_default
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 K160 = [[176.1769, 0.0, 79.5], [0.0, 173.4693, 59.5], [0.0, 0.0, 1.0]]
 
 

@@ -38,7 +38,7 @@ def in_view(offset: float, heading: float, margin: float = 8.0) -> bool:
 
 def frame(pose: Pose, rng: np.random.Generator, segs=NORTH, **kw) -> np.ndarray:
     # new tape in even light: the detector's own accuracy (the simulator's lab day wears
-    # the tape and lights the room unevenly; tests/test_sim_honest.py)
+    # the tape and lights the room unevenly; tests/hw/test_sim_honest.py)
     floor = FloorSpec(seed=int(rng.integers(0, 1000)), tape_fade=0.0,
                       light_gradient_per_m=(0.0, 0.0))
     return render_view(CAM, pose, floor, segs, rng=rng, **kw)

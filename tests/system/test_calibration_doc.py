@@ -17,7 +17,7 @@ import pytest
 from gridbt.cli.main import main
 from gridbt.perception.camera import CameraModel
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 GUIDE = (ROOT / "docs" / "calibration.md").read_text(encoding="utf-8")
 TRUE = ROOT / "calib" / "axis207w_160x120.yaml"
 

@@ -1,7 +1,7 @@
 """The fault matrix: every way a mission can end, run through `gridbt run --json --trace`.
 
 Each row asserts the reason and the exit code, a zero set-point as the last thing the
-simulator was told (the hardware rows in tests/test_fault_matrix_hil.py look at the
+simulator was told (the hardware rows in tests/hil/test_fault_matrix_hil.py look at the
 wire), a summary that says what the trace's end record says, and a complete trace: one
 record per tick, numbered 1…n, RUNNING until the last, which is the end. The README's
 "What ends a mission" table lists the same rows.

@@ -9,7 +9,7 @@ from gridbt.errors import ConfigError, InputError
 from gridbt.world.grid import Grid, layout_names
 from gridbt.world.gridfile import grid_from_data, load_grid
 
-LAB_GRID = Path(__file__).resolve().parents[1] / "missions" / "grids" / "lab3x3.yaml"
+LAB_GRID = Path(__file__).resolve().parents[2] / "missions" / "grids" / "lab3x3.yaml"
 LAB_MATRIX = [
     [0, 2, 0, 3, 0, 0, 0, 0, 0],
     [9, 0, 5, 0, 4, 0, 0, 0, 0],
