@@ -16,13 +16,14 @@ def cmd_grid_import(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from gridbt.world.gridfile import grid_data, grid_from_data
-    from gridbt.world.nav2 import grid_yaml, import_graph, read_geojson
+    from gridbt.world.nav2 import import_graph, loadable_yaml, read_geojson
 
     check_output("-o", args.output, ("yaml", "yml"))
     obj = read_geojson(args.geojson)
+    # the collection's name (Nav2's sample graphs say "graph", `grid export` the grid's) so
+    # that export then import keeps it; the output file's stem only when it has none
     named = obj.get("name") if isinstance(obj, dict) else None
-    name = named if isinstance(named, str) and named and named != "graph" \
-        else Path(args.output).stem
+    name = named if isinstance(named, str) and named.strip() else Path(args.output).stem
     try:
         data, dropped = import_graph(obj, name)
         grid = grid_from_data(data)
@@ -31,7 +32,7 @@ def cmd_grid_import(args: argparse.Namespace) -> int:
     out = grid_data(grid)
     header = [f"Imported from {Path(args.geojson).name} (a Nav2 route graph) by gridbt grid "
               "import.", *(["Left out:"] + [f"  {d}" for d in dropped] if dropped else [])]
-    _write_text("-o", args.output, grid_yaml(out, header))
+    _write_text("-o", args.output, loadable_yaml(out, header, args.geojson))
     edges = len(grid.src)
     if args.json:
         emit_json({"output": args.output, "nodes": len(grid), "edges": edges,

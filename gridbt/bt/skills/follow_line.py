@@ -17,6 +17,7 @@ from gridbt.bt.context import Arrival
 from gridbt.bt.guard_config import GuardsConfig
 from gridbt.bt.skills.base import LineWatcher, Skill
 from gridbt.control.config import ControlConfig
+from gridbt.control.evidence import node_evidence
 from gridbt.control.geometry import OdometryHistory
 from gridbt.control.line_follower import LineFollower
 from gridbt.control.progress import RunProgress
@@ -38,8 +39,12 @@ class LineRun:
     def __init__(self, edges: list[tuple[str, str]], lengths_mm: list[float],
                  control: ControlConfig, guards: GuardsConfig,
                  vision: VisionConfig | None = None,
-                 limits_mm_s: list[float | None] | None = None) -> None:
+                 limits_mm_s: list[float | None] | None = None,
+                 crossings: list[bool] | None = None) -> None:
         self.edges = list(edges)
+        #: per edge, is there tape across the line at its end node (the camera can see a
+        #: crossing there)? The end of a line of tape has none.
+        self.crossings: list[bool] = list(crossings or [True] * len(edges))
         #: per edge, its speed limit (an edge rule), mm/s; None: the cruise speed
         self.limits_mm_s: list[float | None] = list(limits_mm_s or [None] * len(edges))
         self.control = control
@@ -279,11 +284,15 @@ class FollowLine(Skill):
             run.moving = False
             line = run.follower.current_line(self.sensors.odometry)
             line_deg = None if line is None else self.sensors.odometry.phi_deg + line[0]
+            evidence = node_evidence(run.progress, self.k, self.edge[1], self.control,
+                                     crossing=run.crossings[self.k])
             nav.arrival = Arrival(self.edge[1], how, round(run.progress.remaining_mm(), 1),
-                                  True, run.progress.crossing_heading_deg(self.k), line_deg)
+                                  True, run.progress.crossing_heading_deg(self.k), line_deg,
+                                  evidence)
             self.context.event("edge done", edge=list(self.edge), arrival=how,
                                residual_mm=nav.arrival.residual_mm,
-                               relocalised=len(run.progress.sightings[self.k]))
+                               relocalised=len(run.progress.sightings[self.k]),
+                               evidence=evidence.to_json())
         else:
             run.moving = True
             self.context.event("edge done", edge=list(self.edge), through=True,
