@@ -6,7 +6,7 @@ Each target takes one input (bytes) and runs it all the way through what a user 
 (the replay page's data, the grid file written and read back, the sensor frame, the
 status line); only gridbt's own errors may come out. `bench/fuzz_parsers.py` runs them
 (`python bench/fuzz_parsers.py trace geojson rest ctl --seconds 60`), and the slow test
-run does too (tests/test_fuzz_parsers.py).
+run does too (tests/config/test_fuzz_parsers.py).
 """
 
 from __future__ import annotations

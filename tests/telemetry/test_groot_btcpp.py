@@ -32,7 +32,7 @@ from gridbt.telemetry.trace import TreeState
 
 bt = pytest.importorskip("behaviortreepy")
 
-MISSIONS = sorted(glob.glob(str(Path(__file__).resolve().parent.parent / "missions" / "*.yaml")))
+MISSIONS = sorted(glob.glob(str(Path(__file__).resolve().parents[2] / "missions" / "*.yaml")))
 CODES = {"IDLE": 0, "RUNNING": 1, "SUCCESS": 2, "FAILURE": 3}
 
 

@@ -36,7 +36,7 @@ from gridbt.mission.loading import load_mission  # noqa: E402
 from gridbt.telemetry.groot.model import STATUS_CODE  # noqa: E402
 from gridbt.telemetry.groot.server import GrootServer, open_groot  # noqa: E402
 
-LAB = str(Path(__file__).resolve().parent.parent / "missions" / "lab_a_to_i.yaml")
+LAB = str(Path(__file__).resolve().parents[2] / "missions" / "lab_a_to_i.yaml")
 
 
 class RawClient:

@@ -103,7 +103,7 @@ def test_ticker_makes_btcpps_transitions(seed: int, tmp_path: Path) -> None:
 def test_btlog_bad_paths_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from gridbt.cli.main import main
 
-    lab = str(Path(__file__).resolve().parent.parent / "missions" / "lab_a_to_i.yaml")
+    lab = str(Path(__file__).resolve().parents[2] / "missions" / "lab_a_to_i.yaml")
     assert main(["run", lab, "--btlog", str(tmp_path / "run.txt")]) == 2
     assert "--btlog" in capsys.readouterr().err
     assert main(["run", lab, "--btlog", str(tmp_path / "nope" / "run.btlog")]) == 2
