@@ -157,7 +157,7 @@ def _bench_fuzz() -> Any:
     import importlib
     import sys
 
-    bench = str(Path(__file__).resolve().parents[1] / "bench")
+    bench = str(Path(__file__).resolve().parents[2] / "bench")
     if bench not in sys.path:
         sys.path.insert(0, bench)
     return importlib.import_module("fuzz_parsers")
