@@ -35,7 +35,7 @@ import paho.mqtt.client as mqtt  # noqa: E402
 from gridbt.fleet.settings import Vda5050Config  # noqa: E402
 from gridbt.fleet.vehicle import Vehicle, VehicleOptions  # noqa: E402
 from gridbt.mission.loading import load_mission  # noqa: E402
-from tests.fleet_kit import amqtt_broker, mosquitto_broker, order  # noqa: E402
+from tests.fleet.fleet_kit import amqtt_broker, mosquitto_broker, order  # noqa: E402
 
 LAB = ROOT / "missions" / "lab_a_to_i.yaml"
 

@@ -220,7 +220,8 @@ class AtNode(Condition):
             return False
         self.feedback_message = (f"arrived ({arrival.how}, {arrival.residual_mm:+.0f} mm)"
                                  if ok else f"stopped {arrival.residual_mm:+.0f} mm off")
-        return ok
+        result: bool = ok
+        return result
 
 
 def robot_guard(stall_s: float) -> Sequence:

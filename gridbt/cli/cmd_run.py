@@ -55,10 +55,10 @@ def _run(args: argparse.Namespace) -> int:
         parse_listen(args.foxglove)  # an address of this machine, before anything opens
     mission = load_mission(args.mission, args.set)
     with about_mission(mission):
-        check_route(mission)
+        planned = check_route(mission)
     operator = Operator()
     options = RunOptions(trace=args.trace, plot=args.plot, realtime=args.realtime,
-                         operator=operator)
+                         operator=operator, planned=planned)
     control = ControlServer(operator, args.control)
     recorder = None
     keys = KeyReader(operator)

@@ -50,7 +50,8 @@ def _mikhailov_stable(V: float, L: float, T: float, tau: float) -> bool:
     if np.min(np.abs(f)) < 1e-12 * max(1.0, k0):
         return False
     arg = np.unwrap(np.angle(f))
-    return abs((arg[-1] - arg[0]) - n * math.pi / 2.0) < math.pi / 4.0
+    result: bool = abs((arg[-1] - arg[0]) - n * math.pi / 2.0) < math.pi / 4.0
+    return result
 
 
 @functools.lru_cache(maxsize=256)
@@ -310,7 +311,8 @@ class LineFollower:
             a = math.radians(then.phi_deg)
             d = np.array([math.cos(a) * dw[0] + math.sin(a) * dw[1],
                           -math.sin(a) * dw[0] + math.cos(a) * dw[1]])
-        return d / max(float(np.linalg.norm(d)), 1e-12)
+        result: np.ndarray = d / max(float(np.linalg.norm(d)), 1e-12)
+        return result
 
     def current_line(self, odom_pose: Pose) -> tuple[float, float] | None:
         """(heading_deg, offset_mm) of the tracked line in the robot frame now, or None."""

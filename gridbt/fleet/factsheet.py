@@ -84,7 +84,8 @@ def factsheet_body(mission: Mission, ident: Identity, order_actions: list[str]) 
         mission.vda5050.visualization_interval_s
     body["protocolFeatures"]["optionalParameters"][0]["parameter"] = "order.edges.maximumSpeed"
     body["typeSpecification"].update(agvKinematic="OMNIDIRECTIONAL")
-    return _renamed(body)
+    renamed: dict[str, Any] = _renamed(body)
+    return renamed
 
 
 #: 2.x factsheet keys and their 3.0 names (§7.10 of 3.0)

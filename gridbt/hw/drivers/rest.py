@@ -284,7 +284,8 @@ class RestBase(BackgroundLink):
         if not isinstance(bumper, dict) or not isinstance(bumper.get("value"), bool):
             raise Transient(f"GET {BUMPER} answered {snippet(json.dumps(bumper))}, expected "
                             '{"value": true|false}')
-        return bumper["value"]
+        pressed: bool = bumper["value"]
+        return pressed
 
     def _read_distances(self, session: requests.Session) -> list[float]:
         return finite_numbers(self._get_json(DISTANCES, session), 9, DISTANCES)

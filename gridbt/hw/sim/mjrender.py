@@ -449,7 +449,8 @@ def _blend_rows(bands: list[np.ndarray]) -> np.ndarray:
     r = np.linspace(0.0, 2.0, h, dtype=_F)[:, None, None]
     lo = np.clip(r, 0.0, 1.0)
     hi = np.clip(r - 1.0, 0.0, 1.0)
-    return (bands[0] * (1 - lo) + bands[1] * (lo - hi) + bands[2] * hi).astype(_F)
+    out: np.ndarray = (bands[0] * (1 - lo) + bands[1] * (lo - hi) + bands[2] * hi).astype(_F)
+    return out
 
 
 __all__ = ["INSTALL_HINT", "MujocoFloor", "gl_backend", "load_mujoco"]

@@ -71,7 +71,8 @@ def _gradient(w: int, h: int, across: float, down: float) -> np.ndarray:
     v = np.linspace(-0.5, 0.5, h, dtype=_F)[:, None]
     out = np.clip(_F(1.0) + _F(across) * u + _F(down) * v, 0.05, None).astype(_F)
     out.setflags(write=False)
-    return out
+    result: np.ndarray = out
+    return result
 
 
 __all__ = ["finish_frame"]
