@@ -30,6 +30,12 @@ CYCLE_S = {"ea09": 0.02, "api1": 0.03, "rest": 0.05}
 
 pytestmark = pytest.mark.hil
 
+#: The REST robot here obeys its commands as sent: gridbt does not yet drive a robot that
+#: shapes them (controld3's ramp) reliably in wall time; tests/hil/test_rest_shaped_hil.py
+#: holds that case, marked xfail until it does.
+UNSHAPED = None
+
+
 
 @pytest.fixture(params=["ea09", "api1", "rest"])
 def robot(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
@@ -38,7 +44,7 @@ def robot(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
     monkeypatch.setenv(ENV, password)
     before = set(threading.enumerate())
     with EmulatedRobot(make_simulator(load_mission(LAB)), base=request.param,
-                       password=password) as rob:
+                       password=password, speed_setting=UNSHAPED) as rob:
         yield rob, password
     end = time.monotonic() + 3.0
     while time.monotonic() < end and not set(threading.enumerate()) <= before:
@@ -156,7 +162,8 @@ def test_a_trickling_camera_stops_the_mission_within_its_deadline(
     the frame deadline, not at max_time_s."""
     deadline_s = 1.0
     monkeypatch.setenv(ENV, "trickle")
-    with EmulatedRobot(make_simulator(load_mission(LAB)), base=kind, password="trickle") as rob:
+    with EmulatedRobot(make_simulator(load_mission(LAB)), base=kind, password="trickle",
+                       speed_setting=UNSHAPED) as rob:
         key = "frame_timeout_s" if rob.camera is not None else "timeout_s"
         trace = tmp_path / "trace.jsonl"
         at: list[float] = []

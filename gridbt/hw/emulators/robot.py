@@ -154,7 +154,8 @@ class EmulatedRobot:
     emulator (VAPIX beside ea09/api1, the REST robot's own `/cam0` beside rest), coupled
     to a simulator. The VAPIX camera asks for credentials when a password is given. The
     ea09 board keeps its last set-point on silence, as published, unless `board_stop_ms`;
-    the rest robot shapes its commands as `controld3` does, at `speed_setting`, and its
+    the rest robot shapes its commands as `controld3` does, at `speed_setting` (None: it
+    obeys them as sent), and its
     odometry starts at `odometry_start` (m, m, rad), as if switched on elsewhere. With
     `fresh`, every new client (after a second of silence) finds the robot back at the
     mission's start (`on_reset` hears of it)."""
@@ -162,7 +163,7 @@ class EmulatedRobot:
     def __init__(self, sim: Simulator, *, base: str = "ea09", user: str = "root",
                  password: str | None = None, auth: str = "digest",
                  latency_s: float | None = None, ir_units: str = "volts",
-                 board_stop_ms: float | None = None, speed_setting: str = "normal",
+                 board_stop_ms: float | None = None, speed_setting: str | None = "normal",
                  odometry_start: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  fresh: Callable[[], Simulator] | None = None,
                  on_reset: Callable[[Pose], None] | None = None) -> None:
