@@ -17,6 +17,7 @@ costs at most 20 % of a tick's time (totals over the run).
 
 from __future__ import annotations
 
+import contextlib
 import statistics
 import sys
 import tempfile
@@ -28,6 +29,7 @@ import py_trees
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gridbt.app.runner import RunOptions, run_mission  # noqa: E402
+from gridbt.executive.loop import Executive  # noqa: E402
 from gridbt.mission.loading import load_mission  # noqa: E402
 from gridbt.perception.detector import detect_line  # noqa: E402
 
@@ -62,6 +64,23 @@ def bare_tree_tick_ms(shape: py_trees.behaviour.Behaviour, n: int = 2000) -> flo
     return statistics.median(times) * 1000.0
 
 
+@contextlib.contextmanager
+def instrumented(hook):
+    """Call `hook(executive)` once each run's executive is set up (observers get only the
+    tick records; the bench times the executive's own methods)."""
+    setup = Executive.setup
+
+    def hooked(self) -> None:
+        setup(self)
+        hook(self)
+
+    Executive.setup = hooked
+    try:
+        yield
+    finally:
+        Executive.setup = setup
+
+
 def main() -> int:
     py_trees.blackboard.Blackboard.clear()
     mission = load_mission(LAB)
@@ -71,8 +90,6 @@ def main() -> int:
     state = {"obs": None}
 
     def instrument(ex) -> None:
-        if getattr(ex.tree, "_timed", False):
-            return
         tick = ex.tree.tick
 
         def timed_tick(*a, **k):
@@ -90,9 +107,9 @@ def main() -> int:
             state["obs"] = obs
 
         ex.tree.tick = timed_tick
-        ex.tree._timed = True
 
-    summary, ex = run_mission(mission, RunOptions(observers=[instrument]))
+    with instrumented(instrument):
+        summary, ex = run_mission(mission, RunOptions())
     if summary.status != "SUCCESS":
         print(f"mission failed: {summary.reason}")
         return 1
@@ -143,14 +160,12 @@ def recording_cost() -> tuple[int, float, float, float]:
     with tempfile.TemporaryDirectory() as tmp:
         recorder = RunRecorder(Sinks(Path(tmp) / "bench.mcap"))
 
-        def timed_recorder(ex) -> None:
+        def timed_recorder(rec) -> None:
             t0 = time.perf_counter()
-            recorder(ex)
+            recorder(rec)
             recorder_times.append(time.perf_counter() - t0)
 
         def instrument(ex) -> None:
-            if getattr(ex, "_timed", False):
-                return
             step, record = ex.step, ex._record
 
             def timed_step():
@@ -163,13 +178,15 @@ def recording_cost() -> tuple[int, float, float, float]:
 
             def timed_record():
                 t0 = time.perf_counter()
-                record()
+                out = record()
                 records.append(time.perf_counter() - t0)
+                return out
 
-            ex.step, ex._record, ex._timed = timed_step, timed_record, True
+            ex.step, ex._record = timed_step, timed_record
 
         try:
-            summary, _ = run_mission(mission, RunOptions(observers=[instrument, timed_recorder]))
+            with instrumented(instrument):
+                summary, _ = run_mission(mission, RunOptions(observers=[timed_recorder]))
         finally:
             recorder.close()
     n = len(steps)

@@ -23,11 +23,12 @@ from gridbt.bt.tree import build_tree
 from gridbt.executive.loop import (
     Executive,
     Interrupted,
-    Observer,
     OperatorScript,
     Summary,
     open_trace,
 )
+from gridbt.executive.record import Observer
+from gridbt.executive.scoring import GroundTruth
 from gridbt.mission.legs import Leg, plan_mission
 from gridbt.mission.loading import Mission
 from gridbt.telemetry.outputs import warn_output
@@ -215,11 +216,15 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
                     robot.context.camera, robot.context.camera_model)
         tree = build_tree(mission, planned=planned.legs)
         observers = list(options.observers)
+        for script in observers:       # a script written without an operator: the run's
+            if isinstance(script, OperatorScript) and script.operator is None:
+                script.operator = operator
         if mission.robot == "sim" and mission.sim.operator_script:
-            observers.insert(0, OperatorScript(list(mission.sim.operator_script)))
-        ex = Executive(mission, tree, robot.context, trace=trace, truth=robot.truth,
-                       tape_node=robot.tape_node, observers=observers,
-                       settle=robot.settle)
+            observers.insert(0, OperatorScript(list(mission.sim.operator_script), operator))
+        truth = None if robot.truth is None else GroundTruth(
+            mission.grid, robot.truth, robot.tape_node, robot.settle, robot.context.clock.now)
+        ex = Executive(mission, tree, robot.context, trace=trace, observers=observers,
+                       ground_truth=truth)
         ex.first_info.update(options.first_record)
         with signals_end(operator, ex):
             summary = ex.run()
@@ -260,12 +265,13 @@ def run_picture(mission: Mission, ex: Executive, truth: bool) -> Any:
     t0 = ex.start_time
     xy = [ex.position_at(e["t"] + t0) for e in ex.event_log]  # events carry mission time
     routes = [list(r) for r in ex.mtree.routes] or [ex.summary().route]
-    name, source = ("cross-track", "ground truth") if truth else ("line offset", "camera")
+    gt = ex.ground_truth if truth else None
+    name, source = ("cross-track", "ground truth") if gt else ("line offset", "camera")
     timeline = Timeline([t - t0 for t in ex.times], ex.speed_mm_s, ex.setpoint_mm_s,
-                        ex.cross_track_at if truth else ex.line_offset_mm, name, source)
+                        gt.cross_track_at if gt else ex.line_offset_mm, name, source)
     return RunPicture(
         mission.grid.with_blocked(ex.blocked_edges), routes,
-        ex.path if truth else ex.odom_path, ex.event_log, xy,
+        gt.path if gt else ex.odom_path, ex.event_log, xy,
         title=f"{mission.name}: {ex.status.name}"
         + (f" ({ex.outcome.reason})" if ex.outcome.reason else ""),
         driven_label="driven (ground truth)" if truth else "driven (odometry)",

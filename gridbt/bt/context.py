@@ -104,13 +104,26 @@ class ObstacleState:
 
 
 class Operator:
-    """Pause / resume / quit commands from keys, signals or a script (thread-safe)."""
+    """Pause / resume / quit commands from keys, signals or a script (thread-safe), and
+    the events the operator's side posts for the trace (the control channel's requests)."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._paused = False
         self._quit = False
+        self._notes: list[tuple[str, dict[str, Any]]] = []
         self.history: list[str] = []
+
+    def note(self, kind: str, **data: Any) -> None:
+        """Post an event (from any thread): the next tick takes it into its record."""
+        with self._lock:
+            self._notes.append((kind, data))
+
+    def take_notes(self) -> list[tuple[str, dict[str, Any]]]:
+        """The events posted since the last call, oldest first (the executive's tick)."""
+        with self._lock:
+            notes, self._notes = self._notes, []
+        return notes
 
     def pause(self) -> None:
         with self._lock:

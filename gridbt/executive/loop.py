@@ -1,4 +1,8 @@
-"""The tick loop: sense, tick the tree, enforce the safe stop, trace, display, summarise.
+"""The tick loop: sense, tick the tree, enforce the safe stop, record, tell the observers.
+
+After each tick the observers get its `TickRecord` (record.py), read-only; the simulator's
+ground truth is scored by one of them (`GroundTruth`, scoring.py), which sees the record
+first and adds its keys to the trace record. The loop itself measures nothing true.
 
 The one end path lives here. Whatever ends a mission — the tree leaving RUNNING, a guard
 (even during the final turn at the goal), the time limit, a signal, an exception anywhere
@@ -17,10 +21,10 @@ the live display) — ends it the same way, in this order:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import traceback
-from collections.abc import Callable
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
@@ -30,25 +34,23 @@ from gridbt.bt.context import (
     FRAME,
     RUN_KEYS,
     SENSORS,
+    Operator,
     Progress,
     RobotContext,
     first_values,
 )
 from gridbt.bt.guards import arrival_unsure
 from gridbt.errors import GridbtError
-from gridbt.executive.record import TickRecords
+from gridbt.executive.record import Observer, TickRecord
+from gridbt.executive.scoring import GroundTruth
 from gridbt.executive.state import _round
 from gridbt.executive.summary import RunSummaries, Summary
-from gridbt.hw.interfaces import Pose
+from gridbt.executive.ticks import RecordMaker
 from gridbt.mission.loading import Mission
 from gridbt.telemetry.trace import walk
 
 if TYPE_CHECKING:
     from gridbt.bt.tree import MissionTree
-
-
-#: A tick observer: called after every tick with the executive (live display, tests).
-Observer = Callable[["Executive"], None]
 
 
 class Interrupted(KeyboardInterrupt):
@@ -60,18 +62,7 @@ class Interrupted(KeyboardInterrupt):
         self.reason = reason
 
 
-def point_line_distance(p: tuple[float, float], a: tuple[float, float],
-                        b: tuple[float, float]) -> float:
-    """Distance from p to the infinite line through a and b (mm)."""
-    (ax, ay), (bx, by), (px, py) = a, b, p
-    dx, dy = bx - ax, by - ay
-    norm = math.hypot(dx, dy)
-    if norm == 0:
-        return math.hypot(px - ax, py - ay)
-    return abs(dx * (py - ay) - dy * (px - ax)) / norm
-
-
-class Executive(TickRecords, RunSummaries):
+class Executive(RecordMaker, RunSummaries):
     """Runs a mission tree against a RobotContext until it leaves RUNNING."""
 
     def __init__(
@@ -80,13 +71,13 @@ class Executive(TickRecords, RunSummaries):
         tree: MissionTree,
         context: RobotContext,
         trace: IO[str] | None = None,
-        truth: Callable[[], Pose] | None = None,
         observers: list[Observer] | None = None,
-        tape_node: Callable[[str], tuple[float, float]] | None = None,
-        settle: Callable[[], Pose] | None = None,
+        ground_truth: GroundTruth | None = None,
     ) -> None:
-        super().__init__(mission, tree, context, trace, truth, tape_node, settle)
+        super().__init__(mission, tree, context, trace, ground_truth)
         self.observers = list(observers or [])
+        #: this tick's record (built whether or not a trace is written; what observers get)
+        self.record: TickRecord | None = None
 
     # ----- set-up ----------------------------------------------------------------------
     def setup(self) -> None:
@@ -126,57 +117,9 @@ class Executive(TickRecords, RunSummaries):
         return self.summary()
 
     def _finish(self) -> None:
-        """The tree has left RUNNING (the base is already stopped): note the time and, on
-        the simulator, measure at rest. Once per run."""
-        if self.end_time is not None:
-            return
-        self.end_time = self.context.clock.now()
-        try:
-            self._at_rest()
-        except Exception as exc:  # noqa: BLE001 - a probe that fails: no figures, same end
-            self.context.event("ground truth failed", error=f"{type(exc).__name__}: {exc}")
-
-    def _at_rest(self) -> None:
-        """Simulator only: once the robot has stopped moving, measure how far from the true
-        goal node it stands and how far off the heading it meant to have (the last trace
-        record carries it)."""
-        if self.settle is None:
-            return
-        pose = self.settle()
-        goal = self.mission.goal
-        gx, gy = self.tape_node(goal.node)
-        want = self._tape_heading(goal.node, float(goal.heading) if goal.heading is not None
-                                  else self.nav.heading)
-        d = (pose.phi_deg - want + 180.0) % 360.0 - 180.0
-        self.final_truth = {"final_error_mm": _round(math.hypot(pose.x - gx, pose.y - gy), 1),
-                            "final_heading_error_deg": _round(d, 2)}
-        self.rest = {"t": _round(self.context.clock.now() - self.start_time, 3),
-                     "truth": [_round(pose.x), _round(pose.y)],
-                     "truth_phi_deg": _round(pose.phi_deg)}
-
-    def _tape_heading(self, node: str, want: float) -> float:
-        """The direction of the tape really laid at `node` nearest the compass heading
-        `want` (the grid's nodes are not exactly where the file says); `want` without one."""
-        grid = self.mission.grid
-        x0, y0 = grid.position(node)
-        tx, ty = self.tape_node(node)
-        best, best_d = want, 45.0
-        for e in grid.out_edges(node):
-            x1, y1 = grid.position(e.dst)
-            ux, uy = self.tape_node(e.dst)
-            nominal = math.degrees(math.atan2(y1 - y0, x1 - x0))
-            true = math.degrees(math.atan2(uy - ty, ux - tx))
-            for flip in (0.0, 180.0):
-                d = abs((nominal + flip - want + 180.0) % 360.0 - 180.0)
-                if d < best_d:
-                    best, best_d = true + flip, d
-        return best
-
-    def post_event(self, kind: str, **data: Any) -> None:
-        """Record an event from another thread (the control channel): it goes into the
-        next tick's record, stamped with the mission time it was posted at."""
-        t = round(self.context.clock.now() - self.start_time, 4)
-        self.inbox.append({"event": kind, "t": t, **data})
+        """The tree has left RUNNING (the base is already stopped): note the time. Once."""
+        if self.end_time is None:
+            self.end_time = self.context.clock.now()
 
     def request_end(self, reason: str, detail: str | None = None) -> None:
         """End the mission at the next tick with `reason` (what a signal handler calls)."""
@@ -188,8 +131,9 @@ class Executive(TickRecords, RunSummaries):
         if self.finished:
             return self.status
         self.context.events = []
-        while self.inbox:
-            self.context.events.append(self.inbox.popleft())
+        now = round(self.context.clock.now() - self.start_time, 4)
+        for kind, data in self.context.operator.take_notes():  # the control channel's
+            self.context.events.append({"event": kind, "t": now, **data})
         try:
             self._sense()
             self.tree.tick()
@@ -308,14 +252,14 @@ class Executive(TickRecords, RunSummaries):
             self.nodes_reached.append(self.nav.node)
         if self.status != Status.RUNNING:
             self._finish()
-        self._record()
+        record = self._record()
         ended = self.status != Status.RUNNING
         if ended:
             self.finished = True
         failure: tuple[str, str] | None = None
         for observer in self.observers:
             try:
-                observer(self)
+                observer(self.record if self.record is not None else record)
             except Exception as exc:  # noqa: BLE001 - a display must not keep the robot going
                 name = getattr(observer, "__name__", type(observer).__name__)
                 self.event_log.append({"event": "observer failed", "observer": name,
@@ -338,23 +282,25 @@ class Executive(TickRecords, RunSummaries):
         n = len(self.context.events)
         self._end_here("trace write failed", detail)
         self.event_log.extend(self.context.events[n:])
-        old = self.record
-        if old is not None:  # the end record, for the observers, with what the lost one had
+        if self.record is not None:  # the end record, for the observers, with what the lost
+            old = self.record.trace  # one had
             try:
                 new = self._build_record()
             except Exception:  # noqa: BLE001 - the plain keys will do
                 new = self._plain_record()
-            for key in ("tree", "tree_added", "tree_removed", "map"):
+            for key in ("tree", "tree_added", "tree_removed", "map", "truth", "truth_phi_deg"):
                 if key in old and key not in new:
                     new[key] = old[key]
             if "changes" in old:
                 new["changes"] = {**old["changes"], **new.get("changes", {})}
-            self.record = new
+            self.record = dataclasses.replace(self._tick_record(new), truth=self.record.truth,
+                                              tape=self.record.tape)
 
     # ----- measurements and trace ------------------------------------------------------
     def position_at(self, t: float) -> tuple[float, float] | None:
         """Where the robot was (truth in sim, else odometry) at clock time t."""
-        path = self.path if self.truth is not None else self.odom_path
+        gt = self.ground_truth
+        path = gt.path if gt is not None else self.odom_path
         if not path:
             return None
         import bisect
@@ -363,23 +309,10 @@ class Executive(TickRecords, RunSummaries):
         return path[i]
 
     def _measure(self) -> None:
-        """This tick's figures, appended together so that the series stay aligned. The
-        ground-truth probe goes first: when it fails, the set-point sampled is the zero
-        of the stop that follows."""
+        """This tick's figures, appended together so that the series stay aligned."""
         ctx = self.context
-        pose = None
-        if self.truth is not None:
-            try:
-                pose = self.truth()
-            except Exception as exc:  # noqa: BLE001 - the probe failing ends the mission
-                self._end_here(*self._error(exc, "ground truth"))
         v = self.sensors.velocity if self.sensors is not None else None
         obs = self.line
-        d = math.nan
-        edge = self.nav.edge
-        if pose is not None and edge is not None and self.status == Status.RUNNING:
-            d = point_line_distance((pose.x, pose.y), self.tape_node(edge[0]),
-                                    self.tape_node(edge[1]))
         self.times.append(ctx.clock.now())
         self.speed_mm_s.append(math.hypot(v.vx, v.vy) if v is not None else math.nan)
         self.setpoint_mm_s.append(math.hypot(ctx.setpoint.vx, ctx.setpoint.vy))
@@ -388,53 +321,82 @@ class Executive(TickRecords, RunSummaries):
         if self.sensors is not None:
             o = self.sensors.odometry
             self.odom_path.append((o.x, o.y))
-        self.cross_track_at.append(d)
-        if pose is not None:
-            self.path.append((pose.x, pose.y))
-            self.truth_phi_deg = pose.phi_deg
-            if not math.isnan(d):
-                self.cross_track.append(d)
 
     def _note_arrivals(self) -> None:
-        """Measure the robot at each stop reached this tick ("stop reached" events)."""
+        """Note each stop reached this tick ("stop reached" events): when, and (without
+        ground truth) how far from the node odometry says the robot stood."""
         for ev in self.context.events:
             if ev.get("event") != "stop reached":
                 continue
             number = int(ev["stop"])
             stop = self.mission.destinations[number - 1]
-            pose = self.truth() if self.truth is not None else (
-                self.sensors.odometry if self.sensors is not None else None)
             arrival: dict[str, Any] = {"stop": number, "node": stop.node,
                                        "arrived_s": _round(ev["t"] - self.start_time, 3)}
-            if pose is not None:
-                nx, ny = self.tape_node(stop.node)
+            pose = self.sensors.odometry if self.sensors is not None else None
+            if pose is not None and self.ground_truth is None:
+                nx, ny = self.mission.grid.position(stop.node)
                 arrival["error_mm"] = _round(math.hypot(pose.x - nx, pose.y - ny), 1)
                 if stop.heading is not None:
                     err = (pose.phi_deg - stop.heading + 180.0) % 360.0 - 180.0
                     arrival["heading_error_deg"] = _round(err, 2)
-                arrival["measured_by"] = "truth" if self.truth is not None else "odometry"
+                arrival["measured_by"] = "odometry"
             self.arrivals.append(arrival)
 
-    def _record(self) -> None:
-        """This tick's record: built (recorders read `self.record`) and written to the trace.
-        A record that cannot be built ends the mission with a plain end record instead; one
-        that cannot be written ends it with `trace write failed`."""
+    def _record(self) -> TickRecord:
+        """This tick's records: built (the observers get `self.record`), scored against
+        ground truth and written to the trace. A record that cannot be built ends the
+        mission with a plain end record instead; a ground-truth probe that fails ends it
+        (the end record then has no truth); a trace that cannot be written ends it with
+        `trace write failed`."""
         self.ticks += 1
         self.event_log.extend(self.context.events)
         self._recorded_events = self.context.events
         self._note_arrivals()
         try:
-            self.record = self._build_record()
+            trace = self._build_record()
+            record = self._tick_record(trace)
         except Exception as exc:  # noqa: BLE001 - a record that cannot be built is a bug
             self._end_here(*self._error(exc, "trace record"))
-            self.record = self._plain_record()
+            trace = self._plain_record()
+            record = self._tick_record(trace)
+        self.record = record = self._scored(record, trace)
         if self.trace is None or self._trace_failed:
-            return
+            return record
         try:
-            self.trace.write(json.dumps(self.record, default=str) + "\n")
+            self.trace.write(json.dumps(dict(record.trace), default=str) + "\n")
             self.trace.flush()
         except Exception as exc:  # noqa: BLE001 - disk full, a closed file, ...
             self._trace_broke(exc)
+        return self.record if self.record is not None else record
+
+    def _scored(self, record: TickRecord, trace: dict[str, Any]) -> TickRecord:
+        """The record as the ground-truth scorer saw it (its keys added to the trace
+        record); without a scorer, the record. A probe that fails while the mission runs
+        ends it (the end record, unscored, instead); at the end it is an event."""
+        if self.status != Status.RUNNING:
+            self._finish()         # the mission's time ends before the robot settles
+        gt = self.ground_truth
+        if gt is None or self._truth_failed:
+            return record
+        try:
+            pose, keys = gt.score(record)
+        except Exception as exc:  # noqa: BLE001 - the probe failing ends the mission
+            self._truth_failed = True
+            n = len(self.context.events)
+            if self.ending:
+                self.context.event("ground truth failed", error=f"{type(exc).__name__}: {exc}")
+                self.event_log.extend(self.context.events[n:])
+                trace.setdefault("events", self.context.events)
+                return self._tick_record(trace)
+            self._end_here(*self._error(exc, "ground truth"))
+            self.event_log.extend(self.context.events[n:])
+            try:
+                trace = self._build_record()
+            except Exception:  # noqa: BLE001 - the plain keys will do
+                trace = self._plain_record()
+            return self._tick_record(trace)
+        trace.update(keys)
+        return dataclasses.replace(record, truth=pose, tape=gt.tape)
 
 
 class OperatorScript:
@@ -444,17 +406,20 @@ class OperatorScript:
     demos). Commands: pause, resume, toggle, quit.
     """
 
-    def __init__(self, steps: list[tuple[float, str]]) -> None:
+    def __init__(self, steps: list[tuple[float, str]], operator: Operator | None = None) -> None:
         for _, cmd in steps:
             if cmd not in ("pause", "resume", "toggle", "quit"):
                 raise ValueError(f"unknown operator command {cmd!r}")
         self.steps = sorted(steps)
+        #: whom the commands go to (`run_mission` gives a script without one the run's)
+        self.operator = operator
 
-    def __call__(self, ex: Executive) -> None:
-        t = ex.context.clock.now() - ex.start_time
-        while self.steps and self.steps[0][0] <= t:
+    def __call__(self, rec: TickRecord) -> None:
+        if self.operator is None:
+            raise ValueError("OperatorScript has no operator (give it the run's)")
+        while self.steps and self.steps[0][0] <= rec.t:
             _, cmd = self.steps.pop(0)
-            getattr(ex.context.operator, cmd)()
+            getattr(self.operator, cmd)()
 
 
 def open_trace(path: str | Path | None) -> IO[str] | None:

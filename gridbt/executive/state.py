@@ -1,27 +1,26 @@
 """The state one run of the executive owns: the mission it runs, the clock's start and end,
 the series measured tick by tick, the outcome and the end-path flags.
 
-`RunState` holds it; `TickRecords` (record.py) turns it into a tick's trace record,
+`RunState` holds it; `RecordMaker` (ticks.py) turns it into a tick's records,
 `RunSummaries` (summary.py) into the run's summary, and `Executive` (loop.py) runs the
 ticks that change it. A run's state is never shared with another run.
 """
 
 from __future__ import annotations
 
-import collections
-from collections.abc import Callable
 from typing import IO, TYPE_CHECKING, Any
 
 import py_trees
 from py_trees.common import Status
 
 from gridbt.bt.context import BLOCKED, RUN_KEYS, NavState, Outcome, RobotContext
-from gridbt.hw.interfaces import Pose, SensorFrame
+from gridbt.hw.interfaces import SensorFrame
 from gridbt.mission.loading import Mission
 from gridbt.telemetry.trace import TreeTrace
 
 if TYPE_CHECKING:
     from gridbt.bt.tree import MissionTree
+    from gridbt.executive.scoring import GroundTruth
 
 
 def _round(v: float, nd: int = 2) -> float:
@@ -37,38 +36,27 @@ class RunState:
         tree: MissionTree,
         context: RobotContext,
         trace: IO[str] | None = None,
-        truth: Callable[[], Pose] | None = None,
-        tape_node: Callable[[str], tuple[float, float]] | None = None,
-        settle: Callable[[], Pose] | None = None,
+        ground_truth: GroundTruth | None = None,
     ) -> None:
         self.mission = mission
         self.mtree = tree
         self.context = context
         self.trace = trace
-        self.truth = truth
-        self.tape_node = tape_node or mission.grid.position  # where the tape really is
-        #: the simulator's "let the robot come to rest, give its true pose" (None on
-        #: hardware): ground truth at the end of a run
-        self.settle = settle
-        #: `final_error_mm` and `final_heading_error_deg`, once measured at rest, and when
-        #: and where the robot came to rest
-        self.final_truth: dict[str, float] = {}
-        self.rest: dict[str, Any] = {}
+        #: the simulator's ground-truth scorer (None on hardware): it sees each tick's
+        #: record first and adds its keys to the trace record
+        self.ground_truth = ground_truth
         self.tree = py_trees.trees.BehaviourTree(tree.root)
         self.ticks = 0
         self.status = Status.INVALID
         self.outcome = Outcome()
         self.nav = NavState(node=mission.start.node, heading=float(mission.start.heading))
         self.error: str | None = None
-        self.cross_track: list[float] = []
-        self.path: list[tuple[float, float]] = []
         self.times: list[float] = []
         # per tick, aligned with `times` (the plot's time panel): measured and commanded
-        # speed (mm/s), cross-track to the tape (truth, mm; NaN off an edge) and the
-        # camera's line offset (mm; NaN when there is none)
+        # speed (mm/s) and the camera's line offset (mm; NaN when there is none); the
+        # cross-track to the true tape is the ground-truth scorer's
         self.speed_mm_s: list[float] = []
         self.setpoint_mm_s: list[float] = []
-        self.cross_track_at: list[float] = []
         self.line_offset_mm: list[float] = []
         self.odom_path: list[tuple[float, float]] = []
         self.event_log: list[dict[str, Any]] = []
@@ -77,14 +65,10 @@ class RunState:
         self.sensors: SensorFrame | None = None
         self.contacts = 0
         self._bumper = False
-        self.truth_phi_deg: float | None = None
         self.tree_trace = TreeTrace()
         #: per stop reached: its number, node, mission time and how far from the node the
-        #: robot stood (ground truth in the simulator, else odometry)
+        #: robot stood by odometry (the ground-truth scorer has the true error)
         self.arrivals: list[dict[str, Any]] = []
-        #: this tick's trace record (built whether or not a trace is written; recorders
-        #: such as the MCAP writer read it from a tick observer)
-        self.record: dict[str, Any] | None = None
         #: an end asked for from outside the tree (a signal): (reason, detail)
         self.end_request: tuple[str, str | None] | None = None
         #: the end path has begun (the tree is being or has been stopped)
@@ -92,11 +76,10 @@ class RunState:
         #: the end record has been built (and written, unless the trace failed)
         self.finished = False
         self._trace_failed = False
+        self._truth_failed = False
         self._recorded_events: list[dict[str, Any]] | None = None
         #: every node reached, in order (the start first)
         self.nodes_reached: list[str] = [mission.start.node]
-        #: events from other threads (the control channel), taken into the next tick
-        self.inbox: collections.deque[dict[str, Any]] = collections.deque()
         #: keys added to the trace's first record (the control socket's path)
         self.first_info: dict[str, Any] = {}
         self.bb = py_trees.blackboard.Client(name="Executive")

@@ -44,13 +44,14 @@ class RunSummaries(RunState):
         ok = self.status == Status.SUCCESS
         plan = PLAN.read(self.bb)
         motions = MOTIONS.read(self.bb) or []
-        path = self.path if self.truth is not None else self.odom_path
+        gt = self.ground_truth
+        path = gt.path if gt is not None else self.odom_path
         distance = sum(math.dist(a, b) for a, b in zip(path, path[1:]))
-        ct = self.cross_track
+        ct = gt.cross_track if gt is not None else []
         rms = math.sqrt(sum(d * d for d in ct) / len(ct)) if ct else None
         heading = None
-        if self.truth is not None:
-            heading = None if self.truth_phi_deg is None else self.truth_phi_deg % 360.0
+        if gt is not None:
+            heading = None if gt.truth_phi_deg is None else gt.truth_phi_deg % 360.0
         elif self.sensors is not None:
             heading = self.sensors.odometry.phi_deg % 360.0
         extra: dict[str, Any] = {"detail": None if ok else self.outcome.detail,
@@ -79,15 +80,18 @@ class RunSummaries(RunState):
             final_heading_deg=None if heading is None else _round(heading, 2),
             extra={**extra,
                    "arrival": self.nav.arrival.how if self.nav.arrival is not None else None,
-                   **self.final_truth},
+                   **(gt.final_truth if gt is not None else {})},
         )
 
     def stop_summary(self) -> list[dict[str, Any]]:
         """Per stop, in visit order: its node, whether and when it was reached, the error."""
         reached = {a["stop"]: a for a in self.arrivals}
+        truth = self.ground_truth.arrivals if self.ground_truth is not None else {}
         out = []
         for i, stop in enumerate(self.mission.destinations, start=1):
             got = reached.get(i)
+            if got is not None and i in truth:
+                got = {**got, **truth[i]}
             out.append({"stop": i, "node": stop.node, "reached": got is not None,
                         **({k: v for k, v in got.items() if k not in ("stop", "node")}
                            if got else {})})

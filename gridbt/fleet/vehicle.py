@@ -21,6 +21,8 @@ from gridbt.app.compose import Robot, open_robot
 from gridbt.bt.context import Operator
 from gridbt.bt.tree import build_tree
 from gridbt.executive.loop import Executive
+from gridbt.executive.record import TickRecord
+from gridbt.executive.scoring import GroundTruth
 from gridbt.fleet.factsheet import factsheet_body
 from gridbt.fleet.instant import InstantActions
 from gridbt.fleet.intake import take_order
@@ -273,8 +275,10 @@ class Vehicle:
         robot = self.robot
         tree = build_tree(seg.mission)
         tracker = _Tracker(self, seg)
-        ex = Executive(seg.mission, tree, robot.context, truth=robot.truth,
-                       tape_node=robot.tape_node, observers=[tracker], settle=None)
+        truth = None if robot.truth is None else GroundTruth(
+            seg.mission.grid, robot.truth, robot.tape_node)
+        ex = Executive(seg.mission, tree, robot.context, observers=[tracker],
+                       ground_truth=truth)
         self.ex = ex
         self.cancel_requested = None
         try:
@@ -344,13 +348,13 @@ class _Tracker:
         self.running = []
         self.v.changed()
 
-    def __call__(self, ex: Executive) -> None:
+    def __call__(self, tick: TickRecord) -> None:
         v, rec = self.v, self.v.rec
-        if v._stop.is_set():
-            ex.request_end("terminated", "the vehicle was stopped")
-        if ex.sensors is not None:
-            v._sense(ex.sensors)
-        for ev in ex.context.events:
+        if v._stop.is_set() and v.ex is not None:
+            v.ex.request_end("terminated", "the vehicle was stopped")
+        if tick.sensors is not None:
+            v._sense(tick.sensors)
+        for ev in tick.events:
             kind = ev.get("event")
             if kind == "stop reached":
                 self._reached(int(ev["stop"]))
@@ -381,7 +385,7 @@ class _Tracker:
             elif kind == "line found":
                 rec.drop_errors("lineLost")
                 v.changed()
-        sp = ex.context.setpoint
+        sp = tick.setpoint
         driving = bool(sp.vx or sp.vy or sp.omega)
         if driving != rec.driving:
             rec.driving = driving

@@ -44,7 +44,7 @@ from gridbt.errors import InputError
 
 if TYPE_CHECKING:  # (`gridbt ctl` and `gridbt plan` load no py_trees)
     from gridbt.bt.context import Operator
-    from gridbt.executive.loop import Executive
+    from gridbt.executive.record import TickRecord
 
 #: Longest request line, bytes.
 MAX_REQUEST = 1024
@@ -62,32 +62,21 @@ STATUS_KEYS = ("state", "active", "last_node", "next_node", "edge", "time_s", "b
 MAX_PATH_BYTES = 107
 
 
-def status_of(ex: Executive) -> dict[str, Any]:
-    """The run's state for `status`: running, paused or finished; the active behaviour;
-    the last node reached, the next one and the edge being driven; mission time, battery
-    and re-plans. Read on the executive's thread, after a tick."""
-    from gridbt.bt.context import REPLANS
-    from gridbt.bt.skills.follow_line import FollowLine
-
-    nav = ex.nav
-    next_node = nav.edge[1] if nav.edge is not None else None
-    if next_node is None:
-        for step in ex.mtree.route.children:
-            if isinstance(step, FollowLine) and step.index not in nav.done:
-                next_node = step.edge[1]
-                break
-    state = "finished" if ex.finished else (
-        "paused" if ex.context.operator.paused else "running")
-    sensors = ex.sensors
+def status_of(rec: TickRecord) -> dict[str, Any]:
+    """The run's state for `status`, from a tick's record: running, paused or finished;
+    the active behaviour; the last node reached, the next one and the edge being driven;
+    mission time, battery and re-plans."""
+    state = "finished" if rec.ended else ("paused" if rec.paused else "running")
+    sensors = rec.sensors
     return {
         "state": state,
-        "active": None if ex.finished else ex.active_name(),
-        "last_node": nav.node,
-        "next_node": next_node,
-        "edge": list(nav.edge) if nav.edge is not None else None,
-        "time_s": round(ex.context.clock.now() - ex.start_time, 2),
+        "active": None if rec.ended else rec.active,
+        "last_node": rec.node,
+        "next_node": rec.progress.next_node,
+        "edge": list(rec.edge) if rec.edge is not None else None,
+        "time_s": round(rec.t, 2),
         "battery_v": None if sensors is None else round(float(sensors.battery_v), 2),
-        "replans": int(ex.bb.get(REPLANS)),
+        "replans": rec.replans,
     }
 
 
@@ -191,8 +180,6 @@ class ControlServer:
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._status: dict[str, Any] = {k: None for k in STATUS_KEYS} | {"state": "starting"}
-        self._ex: Executive | None = None
-        self._pending: list[tuple[str, dict[str, Any]]] = []
 
     # ----- life cycle -------------------------------------------------------------------
     def open(self) -> str:
@@ -255,15 +242,10 @@ class ControlServer:
         self.close()
 
     # ----- the tick observer --------------------------------------------------------------
-    def __call__(self, ex: Executive) -> None:
-        status = status_of(ex)
+    def __call__(self, rec: TickRecord) -> None:
+        status = status_of(rec)
         with self._lock:
             self._status = status
-            first, self._ex = self._ex is None, ex
-            pending, self._pending = self._pending, []
-        if first:
-            for kind, data in pending:
-                ex.post_event(kind, **data)
 
     def status(self) -> dict[str, Any]:
         """The status after the last tick."""
@@ -271,12 +253,8 @@ class ControlServer:
             return dict(self._status)
 
     def _event(self, kind: str, **data: Any) -> None:
-        with self._lock:
-            ex = self._ex
-            if ex is None:
-                self._pending.append((kind, data))
-        if ex is not None:
-            ex.post_event(kind, **data)
+        """An event for the trace: the run's next tick takes it in (via the operator)."""
+        self.operator.note(kind, **data)
 
     # ----- serving ----------------------------------------------------------------------
     def _serve(self) -> None:

@@ -29,7 +29,7 @@ from gridbt.operator.keys import KeyReader
 from gridbt.world.grid import Grid
 
 if TYPE_CHECKING:
-    from gridbt.executive.loop import Executive
+    from gridbt.executive.record import TickRecord
 
 __all__ = ["KeyReader", "LiveDisplay", "render_screen", "screen_text", "tree_lines"]
 
@@ -358,36 +358,35 @@ def tree_lines(root: py_trees.behaviour.Behaviour, memory: StatusMemory, width: 
 
 
 # ----- the header ---------------------------------------------------------------------------
-def _fields(ex: Executive) -> list[Text]:
+def _fields(rec: TickRecord) -> list[Text]:
     """Header fields, most important first: they are packed into lines by width."""
-    ctx, s = ex.context, ex.sensors
-    paused = ctx.operator.paused
-    state = "PAUSED" if paused and ex.status == Status.RUNNING else ex.status.name
+    s, mission = rec.sensors, rec.mission
+    state = "PAUSED" if rec.paused and rec.status == Status.RUNNING else rec.status.name
     colour = {"SUCCESS": "bold green", "FAILURE": "bold red", "PAUSED": "bold magenta"}.get(
         state, "bold yellow")
-    head = Text(ex.mission.name, style="bold")
+    head = Text(mission.name, style="bold")
     head.append("  ")
     head.append(state, style=colour)
-    if ex.outcome.reason:
-        head.append(f" ({ex.outcome.reason})", style="red")
-    fields = [head, Text(f"t {ctx.clock.now() - ex.start_time:.1f} s")]
-    prog = ex.progress()
-    where = Text(f"last node {prog['last_node']}  next {prog['next_node'] or '-'}")
-    if prog["edge"]:
-        where.append(f"  edge {prog['edge'][0]}→{prog['edge'][1]}")
+    if rec.reason:
+        head.append(f" ({rec.reason})", style="red")
+    fields = [head, Text(f"t {rec.t:.1f} s")]
+    prog = rec.progress
+    where = Text(f"last node {prog.last_node}  next {prog.next_node or '-'}")
+    if prog.edge:
+        where.append(f"  edge {prog.edge[0]}→{prog.edge[1]}")
     fields.append(where)
-    if ex.mission.stops:
-        fields.append(Text(f"stops {prog['stops_done']} done, {prog['stops_left']} left"
-                           + (f" (to {prog['stop']})" if prog["stops_left"] else "")))
-    if prog["replanned"]:
+    if mission.stops:
+        fields.append(Text(f"stops {prog.stops_done} done, {prog.stops_left} left"
+                           + (f" (to {prog.stop})" if prog.stops_left else "")))
+    if prog.replanned:
         fields.append(Text("re-planned", style="bold yellow"))
     if s is not None:
-        low = s.battery_v < battery_limit_v(ex.mission.guards, s.extra.get("battery_type"))
+        low = s.battery_v < battery_limit_v(mission.guards, s.extra.get("battery_type"))
         fields.append(Text(f"battery {s.battery_v:.2f} V " + ("LOW" if low else "OK"),
                            style="bold red" if low else "green"))
-    sp = ctx.setpoint
+    sp = rec.setpoint
     fields.append(Text(f"set-point vx {sp.vx:.0f} vy {sp.vy:.0f} mm/s ω {sp.omega:.1f}°/s"))
-    obs = ex.line
+    obs = rec.line
     if obs is not None:
         if obs.lost:
             fields.append(Text("line LOST" + (f" {obs.reason}" if obs.reason else ""),
@@ -403,7 +402,7 @@ def _fields(ex: Executive) -> list[Text]:
         fields.append(Text(f"odometry {o.x:.0f}, {o.y:.0f} mm {o.phi_deg:.1f}°"))
         if s.bumper:
             fields.append(Text("BUMPER", style="bold red"))
-    fields.append(Text(f"tick {ex.ticks}", style="dim"))
+    fields.append(Text(f"tick {rec.tick}", style="dim"))
     fields.append(Text("space/p pause  q quit", style="dim"))
     return fields
 
@@ -436,39 +435,28 @@ def pack(fields: list[Text], width: int, max_lines: int) -> list[Text]:
 
 
 # ----- the screen -------------------------------------------------------------------------
-def current_route(ex: Executive) -> list[str]:
-    """The route being driven: the last one installed in the tree (after re-plans)."""
-    routes = getattr(ex.mtree, "routes", None)
-    if routes:
-        return list(routes[-1])
-    plan = ex.bb.get("plan") if ex.bb.is_registered("plan") else None
-    return list(plan.route) if plan is not None else []
-
-
-def render_screen(ex: Executive, width: int, height: int,
+def render_screen(rec: TickRecord, width: int, height: int,
                   memory: StatusMemory | None = None) -> Text:
-    """The whole screen for the executive's state, at most width×height cells."""
+    """The whole screen for a tick's record, at most width×height cells."""
     width, height = max(20, width), max(6, height)
     if memory is None:
         memory = StatusMemory()
-        memory.update(ex.tree.root)
-    header = pack(_fields(ex), width, 3 if height < 30 else 5)
-    route = current_route(ex)
-    node = ex.nav.node
+        memory.update(rec.tree)
+    header = pack(_fields(rec), width, 3 if height < 30 else 5)
+    route = list(rec.route)
+    node = rec.node
     done = set(route[: route.index(node) + 1]) if node in route else set()
-    robot = ex.path[-1] if ex.path else ((ex.sensors.odometry.x, ex.sensors.odometry.y)
-                                         if ex.sensors is not None else None)
-    routes = list(getattr(ex.mtree, "routes", []) or [])
-    legs = list(getattr(ex.mtree, "route_legs", []) or [0] * len(routes))
+    robot = rec.position
+    routes, legs = rec.routes, rec.route_legs
     notes = {}
-    plans = [b for b in ex.tree.root.iterate() if b.name.startswith("Plan route")]
+    plans = [b for b in rec.tree.iterate() if b.name.startswith("Plan route")]
     for i, b in enumerate(plans):   # one per leg, in leg order
         mine = [r for r, leg in zip(routes, legs, strict=False) if leg == i]
         if mine or (i == 0 and route):
             last = mine[-1] if mine else route
             replans = max(0, len(mine) - 1)
             notes[b.id] = (f"re-planned {replans}×: " if replans else "") + " ".join(last)
-    grid = ex.mission.grid.with_blocked(ex.blocked_edges)
+    grid = rec.mission.grid.with_blocked(list(rec.blocked))
     rule = Text("─" * width, style="dim")
     body_h = height - len(header) - 1
     side_cell = None
@@ -481,7 +469,7 @@ def render_screen(ex: Executive, width: int, height: int,
     if side_cell is not None:
         sw, _ = sketch_size(grid, side_cell)
         tree_w = width - sw - 3
-        left = tree_lines(ex.tree.root, memory, tree_w, body_h, notes)
+        left = tree_lines(rec.tree, memory, tree_w, body_h, notes)
         right = grid_sketch(grid, route, done, robot, side_cell).split("\n")
         col = max((t.cell_len for t in left), default=0)
         for i in range(max(len(left), len(right))):
@@ -492,7 +480,7 @@ def render_screen(ex: Executive, width: int, height: int,
                 t.append_text(right[i])
             lines.append(t)
         return Text("\n").join(lines[:height])
-    tree = tree_lines(ex.tree.root, memory, width, body_h, notes)
+    tree = tree_lines(rec.tree, memory, width, body_h, notes)
     lines.extend(tree)
     spare = height - len(lines) - 1
     below = fit_cell(grid, width, spare) if spare > 2 else None
@@ -502,10 +490,10 @@ def render_screen(ex: Executive, width: int, height: int,
     return Text("\n").join(lines[:height])
 
 
-def screen_text(ex: Executive, width: int, height: int,
+def screen_text(rec: TickRecord, width: int, height: int,
                 memory: StatusMemory | None = None) -> str:
     """The screen as plain text, lines right-stripped (tests and golden files)."""
-    plain = render_screen(ex, width, height, memory).plain
+    plain = render_screen(rec, width, height, memory).plain
     return "\n".join(line.rstrip() for line in plain.split("\n"))
 
 
@@ -538,16 +526,16 @@ class LiveDisplay:
             return int(w), int(h)
         return DEFAULT_SIZE
 
-    def __call__(self, ex: Executive) -> None:
-        self.memory.update(ex.tree.root)
+    def __call__(self, rec: TickRecord) -> None:
+        self.memory.update(rec.tree)
         now = time.monotonic()
-        if now - self._last < 1.0 / self.fps and ex.status == Status.RUNNING:
+        if now - self._last < 1.0 / self.fps and rec.status == Status.RUNNING:
             return
         self._last = now
         if self._live is not None:
-            self._live.update(self.render(ex), refresh=True)
+            self._live.update(self.render(rec), refresh=True)
 
-    def render(self, ex: Executive) -> Text:
-        """The whole screen for the executive's current state, sized to the terminal."""
+    def render(self, rec: TickRecord) -> Text:
+        """The whole screen for a tick's record, sized to the terminal."""
         w, h = self.terminal_size()
-        return render_screen(ex, w, h - 1, self.memory)  # the last row keeps the cursor
+        return render_screen(rec, w, h - 1, self.memory)  # the last row keeps the cursor

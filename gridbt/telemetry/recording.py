@@ -76,7 +76,7 @@ from gridbt.telemetry.replay.run import event_level, event_text, route_states
 from gridbt.telemetry.trace import TreeState
 
 if TYPE_CHECKING:
-    from gridbt.executive.loop import Executive
+    from gridbt.executive.record import TickRecord
 
 #: topic -> schema name, as a reader of the MCAP file sees them.
 TOPICS = {
@@ -459,18 +459,17 @@ class RunRecorder:
         self.recorder = Recorder(sinks.context)
         self._obs: Any = None
 
-    def __call__(self, ex: Executive) -> None:
-        rec = ex.record
-        if rec is None or (self.sinks.failed and self.sinks.server is None):
+    def __call__(self, rec: TickRecord) -> None:
+        if self.sinks.failed and self.sinks.server is None:
             return
         image = None
-        obs = ex.line
+        obs = rec.line
         if obs is not None and obs is not self._obs:
             self._obs = obs
-            frame = ex.bb.get("frame")
+            frame = rec.frame
             if frame is not None and obs.stamp == frame.stamp:
                 image = frame.image
-        self.recorder.record(rec, image)
+        self.recorder.record(dict(rec.trace), image)
 
     def close(self) -> None:
         """Finish the file and stop the server (a run that never ticked leaves no file)."""

@@ -29,7 +29,8 @@ def run(path, tmp_path, overrides=()):
 def min_clearance_mm(ex, mission) -> float:
     """Closest the robot body came to any obstacle (ground truth path)."""
     body = mission.sim.body.radius_mm
-    return min(o.distance_mm(x, y) - body for o in mission.obstacles for x, y in ex.path)
+    return min(o.distance_mm(x, y) - body for o in mission.obstacles
+               for x, y in ex.ground_truth.path)
 
 
 def test_box_on_dg_stop_return_to_d_replan_reach_i(tmp_path):

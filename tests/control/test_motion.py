@@ -76,9 +76,9 @@ def test_lab_route_is_one_run_with_a_follow_line_per_edge():
 def test_lab_mission_flies_through_d_and_h_and_lands_on_i():
     speeds: list[tuple[float, float, float]] = []
 
-    def watch(ex):
-        v = ex.sensors.velocity
-        speeds.append((ex.context.clock.now(), ex.path[-1][1], math.hypot(v.vx, v.vy)))
+    def watch(rec):
+        v = rec.sensors.velocity
+        speeds.append((rec.t, rec.truth.y, math.hypot(v.vx, v.vy)))
 
     summary, ex = run(LAB, observers=[watch])
     j = summary.to_json()
@@ -90,7 +90,7 @@ def test_lab_mission_flies_through_d_and_h_and_lands_on_i():
     assert done[("A", "D")].get("through") and done[("G", "H")].get("through")
     assert done[("D", "G")]["arrival"] == "crossing" and done[("H", "I")]["arrival"] == "crossing"
     # the summary's time is the robot at rest: the last tick found it still
-    rest = ex.rest
+    rest = ex.ground_truth.rest
     assert rest["t"] - summary.time_s < 0.5
 
 

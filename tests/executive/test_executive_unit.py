@@ -11,7 +11,8 @@ from py_trees.common import Status
 
 from gridbt.bt.context import Operator, RobotContext
 from gridbt.errors import BaseError
-from gridbt.executive.loop import Executive, point_line_distance
+from gridbt.executive.loop import Executive
+from gridbt.executive.scoring import point_line_distance
 from gridbt.mission.loading import load_mission
 from gridbt.testing import FakeBase, FakeCamera, VirtualClock
 from tests.conftest import LAB

@@ -69,7 +69,7 @@ def pause_sweep(mission: str, sets: tuple[str, ...], step_s: float = 0.25,
     while k * step_s < base.time_s:
         at, hold = k * step_s, 1.0 + k % 3
         s, ex = run(mission, sets, [(at, "pause"), (at + hold, "resume")])
-        dev = deviation_mm(ex.path, bex.path)
+        dev = deviation_mm(ex.ground_truth.path, bex.ground_truth.path)
         if s.status != "SUCCESS" or s.driven_route != base.driven_route or dev > 10.0:
             bad.append((at, hold, s.reason or "off the path", round(dev, 1)))
         assert "paused" in events(ex) and "resumed" in events(ex)
@@ -147,7 +147,7 @@ def test_an_obstacle_that_clears_before_each_node_resumes_without_a_re_plan() ->
     2.5 s after the robot has stopped for it (the wait is 5 s): every run ends at I on
     the planned route, without a re-plan and without touching it."""
     base, bex = run(LAB)
-    path = np.asarray(bex.path)
+    path = np.asarray(bex.ground_truth.path)
     times = np.asarray(bex.times) - bex.start_time
     for a, b, d in clearing_cases():
         pa, pb = np.asarray(NODES[a]), np.asarray(NODES[b])
@@ -178,8 +178,8 @@ def test_a_pause_near_g_on_d_g_resumes() -> None:
     survives the pause, so the line is not taken for lost. Scheduled by the mission itself
     (`sim.operator_script`), at the time the unpaused run is there."""
     _, bex = run(LAB)
-    at = next(round(t - bex.start_time, 2) for t, (_, y) in zip(bex.times, bex.path, strict=True)
-              if y >= 1600.0)
+    at = next(round(t - bex.start_time, 2)
+              for t, (_, y) in zip(bex.times, bex.ground_truth.path, strict=True) if y >= 1600.0)
     s, ex = run(LAB, (f"sim.operator_script=[[{at}, pause], [{at + 2.0}, resume]]",))
     assert s.status == "SUCCESS", s.reason
     assert s.driven_route == ["A", "D", "G", "H", "I"]
@@ -202,7 +202,7 @@ def test_a_pause_mid_turn_resumes() -> None:
         assert "turn resumed" in events(ex), at
         done = next(e for e in ex.event_log if e["event"] == "turn done")
         assert done["heading_deg"] == 0.0 and done["aligned"], at
-        assert deviation_mm(ex.path, bex.path) <= 10.0, at
+        assert deviation_mm(ex.ground_truth.path, bex.ground_truth.path) <= 10.0, at
 
 
 def test_the_cylinder_that_leaves_mid_edge_lets_the_robot_go_on() -> None:
@@ -225,7 +225,7 @@ def test_a_cylinder_beside_the_tape_is_not_in_the_way() -> None:
     s, ex = run(LAB, ("obstacles=[{shape: cylinder, center_mm: [360, 500], radius_mm: 100}]",))
     assert s.status == "SUCCESS" and s.replans == 0 and s.extra["contacts"] == 0
     assert "obstacle" not in events(ex)
-    assert math.dist(ex.path[-1], NODES["I"]) < 40.0
+    assert math.dist(ex.ground_truth.path[-1], NODES["I"]) < 40.0
 
 
 def test_the_summary_says_which_nodes_were_driven() -> None:

@@ -110,7 +110,7 @@ def end_record_wall_time(monkeypatch: pytest.MonkeyPatch) -> list[float]:
 
     def with_clock(self: Executive) -> None:
         setup(self)
-        self.observers.append(lambda ex: out.append(time.monotonic()) if ex.finished else None)
+        self.observers.append(lambda rec: out.append(time.monotonic()) if rec.ended else None)
 
     monkeypatch.setattr(Executive, "setup", with_clock)
     return out

@@ -437,7 +437,7 @@ def test_final_error_is_taken_at_rest_from_the_true_goal():
     mission = load_mission(LAB, ["goal.node=D", "sim.seed=3"])
     summary, ex = run_mission(mission, RunOptions())
     assert summary.status == "SUCCESS"
-    rest = ex.rest
+    rest = ex.ground_truth.rest
     assert rest["t"] > summary.time_s                          # after the tree ended, at rest
     out = summary.to_json()
     # recompute from the true node (jittered) and the pose at rest

@@ -319,10 +319,10 @@ def test_the_live_display_shows_a_plugin_while_it_runs(tmp_path):
     path = mission_file(tmp_path, "at_nodes: {H: [{use: wait, args: {seconds: 2}}]}")
     display, shots = LiveDisplay(fps=1000.0), []
 
-    def grab(ex):
-        if ex.active_name() == "Wait 2 s" and not shots:
+    def grab(rec):
+        if rec.active == "Wait 2 s" and not shots:
             console = Console(file=io.StringIO(), width=120, force_terminal=False)
-            console.print(display.render(ex))
+            console.print(display.render(rec))
             shots.append(console.file.getvalue())
 
     run_mission(load_mission(path), RunOptions(observers=[grab]))

@@ -13,9 +13,10 @@ import py_trees
 import pytest
 
 from gridbt.app.runner import RunOptions, run_mission
+from gridbt.bt.context import Operator
 from gridbt.bt.tree import build_tree
 from gridbt.cli.main import main
-from gridbt.executive.loop import Executive
+from gridbt.executive.record import TickRecord
 from gridbt.mission.legs import in_visit_order, plan_legs
 from gridbt.mission.loading import Mission, load_mission
 from gridbt.operator.display import screen_text
@@ -33,11 +34,12 @@ def write(tmp_path, body: str, grid: str = str(LAB_GRID)) -> str:
     return str(path)
 
 
-def run(path: str, tmp_path, sets=(), observers=()):
+def run(path: str, tmp_path, sets=(), observers=(), operator=None):
     py_trees.blackboard.Blackboard.clear()
     trace = tmp_path / "t.jsonl"
     summary, ex = run_mission(load_mission(path, list(sets)),
-                              RunOptions(trace=str(trace), observers=list(observers)))
+                              RunOptions(trace=str(trace), observers=list(observers),
+                                         operator=operator))
     records = [json.loads(line) for line in trace.read_text().splitlines()]
     return summary, ex, records, [e for r in records for e in r.get("events", [])]
 
@@ -232,9 +234,9 @@ def test_a_run_plans_each_leg_once_before_the_robot_moves(path, tmp_path, monkey
 def test_three_stop_lab_mission_succeeds_in_the_simulator(tmp_path):
     screens: list[str] = []
 
-    def screen_on_the_way_to_g(ex: Executive) -> None:
-        if not screens and ex.nav.edge == ("F", "I"):
-            screens.append(screen_text(ex, 120, 40))
+    def screen_on_the_way_to_g(rec: TickRecord) -> None:
+        if not screens and rec.edge == ("F", "I"):
+            screens.append(screen_text(rec, 120, 40))
 
     summary, ex, records, events = run(THREE, tmp_path, observers=[screen_on_the_way_to_g])
     assert summary.status == "SUCCESS", summary.reason
@@ -277,17 +279,20 @@ def test_three_stop_lab_mission_succeeds_in_the_simulator(tmp_path):
 def test_a_pause_during_a_stop_wait_resumes_the_wait(tmp_path):
     paused: list[float] = []
 
-    def pause_in_wait(ex: Executive) -> None:
-        now = ex.context.clock.now()
-        if not paused and any(e["event"] == "wait started" for e in ex.context.events):
-            ex.context.operator.pause()
+    operator = Operator()
+
+    def pause_in_wait(rec: TickRecord) -> None:
+        now = rec.t
+        if not paused and any(e["event"] == "wait started" for e in rec.events):
+            operator.pause()
             paused.append(now)
         elif len(paused) == 1 and now >= paused[0] + 2.0:
-            ex.context.operator.resume()
+            operator.resume()
             paused.append(now)
 
     path = write(tmp_path, "stops: [{node: D, wait_s: 2}, {node: G}]\n")
-    summary, ex, records, events = run(path, tmp_path, observers=[pause_in_wait])
+    summary, ex, records, events = run(path, tmp_path, observers=[pause_in_wait],
+                                       operator=operator)
     assert summary.status == "SUCCESS" and len(paused) == 2
     kinds = [e["event"] for e in events]
     assert kinds.count("wait started") == 1 and kinds.count("wait resumed") == 1

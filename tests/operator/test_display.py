@@ -43,13 +43,13 @@ def shots(mission_path: str, times: list[float], script=None, sets=None):
     todo = sorted(times)
     out = []
 
-    def grab(ex):
-        memory.update(ex.tree.root)
-        if todo and ex.context.clock.now() - ex.start_time >= todo[0] - 1e-9:
+    def grab(rec):
+        memory.update(rec.tree)
+        if todo and rec.t >= todo[0] - 1e-9:
             todo.pop(0)
-            screens = {size: render_screen(ex, *size, memory) for size in SIZES}
-            names = [b.name for b in ex.tree.root.iterate()]
-            out.append((ex.active_name(), ex.sensors.battery_v, screens, names))
+            screens = {size: render_screen(rec, *size, memory) for size in SIZES}
+            names = [b.name for b in rec.tree.iterate()]
+            out.append((rec.active, rec.sensors.battery_v, screens, names))
 
     steps = list(script or []) + [(max(times) + 0.1, "quit")]   # stop once the shots are in
     observers = [OperatorScript(steps), grab]
@@ -157,11 +157,11 @@ def test_live_display_draws_on_a_console():
     display = LiveDisplay(fps=1000.0, size=(80, 24))
     drawn = []
 
-    def grab(ex):
-        display(ex)
-        if ex.ticks % 100 == 1:
+    def grab(rec):
+        display(rec)
+        if rec.tick % 100 == 1:
             console = Console(file=io.StringIO(), width=80, force_terminal=False)
-            console.print(display.render(ex))
+            console.print(display.render(rec))
             drawn.append(console.file.getvalue())
 
     summary, _ = run_mission(mission, RunOptions(observers=[OperatorScript([(6.0, "quit")]),
@@ -177,7 +177,7 @@ def test_screen_text_is_plain():
     seen = []
     run_mission(mission, RunOptions(observers=[
         OperatorScript([(3.0, "quit")]),
-        lambda ex: seen.append(screen_text(ex, 80, 24)) if ex.ticks == 50 else None]))
+        lambda rec: seen.append(screen_text(rec, 80, 24)) if rec.tick == 50 else None]))
     assert seen and "\x1b" not in seen[0] and "Follow line A→D" in seen[0]
 
 

@@ -49,7 +49,7 @@ def test_lab_mission_reaches_i_with_every_planner(tmp_path, planner, route):
     if route:
         assert summary.route == route
     assert summary.cross_track_rms_mm is not None and summary.cross_track_rms_mm <= 10
-    truth = ex.path[-1]
+    truth = ex.ground_truth.path[-1]
     assert math.dist(truth, (2000.0, 2000.0)) <= 40.0
 
 

@@ -30,6 +30,7 @@ from gridbt.bt.skills.follow_line import FollowLine
 from gridbt.cli import main as cli
 from gridbt.errors import BaseError
 from gridbt.executive.loop import Executive, OperatorScript
+from gridbt.executive.record import TickRecord
 from gridbt.hw.interfaces import Velocity
 from gridbt.hw.sim.simulator import SimBase, SimClock, Simulator
 from gridbt.operator import display
@@ -42,22 +43,22 @@ AT_GOAL = ("goal={node: I, heading: S}",)
 Inject = Callable[[pytest.MonkeyPatch], list[Any]]  # patches; returns observers to add
 
 
-def after(t_s: float, action: Callable[[Executive], None]) -> Callable[[Executive], None]:
+def after(t_s: float, action: Callable[[TickRecord], None]) -> Callable[[TickRecord], None]:
     """An observer that acts once, at the first tick at or after mission time t_s."""
     done: list[bool] = []
 
-    def observer(ex: Executive) -> None:
-        if not done and ex.context.clock.now() - ex.start_time >= t_s:
+    def observer(rec: TickRecord) -> None:
+        if not done and rec.t >= t_s:
             done.append(True)
-            action(ex)
+            action(rec)
 
     return observer
 
 
-def send(*signums: int) -> Callable[[Executive], None]:
+def send(*signums: int) -> Callable[[TickRecord], None]:
     """Signal this process (the run's handlers catch it, in this thread)."""
 
-    def action(ex: Executive) -> None:
+    def action(rec: TickRecord) -> None:
         for signum in signums:
             handler = signal.getsignal(signum)
             assert callable(handler) and getattr(handler, "__module__", "") \
@@ -113,9 +114,9 @@ def display_raises(mp: pytest.MonkeyPatch) -> list[Any]:
     """The live display (a real LiveDisplay drawing to a string) fails while drawing."""
     original = display.render_screen
 
-    def broken(ex: Executive, *a: Any, **kw: Any) -> Any:
-        raise_after(2.0, ValueError("terminal went away"))(ex.context.clock.now())
-        return original(ex, *a, **kw)
+    def broken(rec: TickRecord, *a: Any, **kw: Any) -> Any:
+        raise_after(2.0, ValueError("terminal went away"))(rec.t)
+        return original(rec, *a, **kw)
 
     mp.setattr(display, "render_screen", broken)
     live = display.LiveDisplay(fps=1000, size=(100, 30))
@@ -126,15 +127,15 @@ def display_raises(mp: pytest.MonkeyPatch) -> list[Any]:
 
 def record_raises(mp: pytest.MonkeyPatch) -> list[Any]:
     original = TreeTrace.keys
-    clock: list[Any] = []
+    seen: list[float] = []   # the mission time of each tick so far
 
     def broken(self: TreeTrace, root: Any) -> Any:
-        if clock and clock[0]() > 2.0:
+        if seen and seen[-1] > 2.0:
             raise KeyError("tree walk")
         return original(self, root)
 
     mp.setattr(TreeTrace, "keys", broken)
-    return [lambda ex: clock.append(ex.context.clock.now) if not clock else None]
+    return [lambda rec: seen.append(rec.t)]
 
 
 def clock_raises(mp: pytest.MonkeyPatch) -> list[Any]:
@@ -242,6 +243,9 @@ def add_observers(mp: pytest.MonkeyPatch, extra: list[Any]) -> None:
 
     def with_extra(self: Executive) -> None:
         setup(self)
+        for obs in extra:       # a script commands this run's operator
+            if isinstance(obs, OperatorScript) and obs.operator is None:
+                obs.operator = self.context.operator
         self.observers.extend(extra)
 
     mp.setattr(Executive, "setup", with_extra)
@@ -253,9 +257,8 @@ def run_fault(fault: Fault, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     extra = fault.inject(monkeypatch) if fault.inject is not None else []
     seen: list[tuple[int, str, str | None]] = []  # what a recorder (MCAP) is shown
 
-    def recorder(ex: Executive) -> None:
-        assert ex.record is not None
-        seen.append((ex.record["tick"], ex.record["status"], ex.record.get("reason")))
+    def recorder(rec: TickRecord) -> None:
+        seen.append((rec.trace["tick"], rec.trace["status"], rec.trace.get("reason")))
 
     add_observers(monkeypatch, [recorder, *extra])
     trace = fault.trace or str(tmp_path / "trace.jsonl")

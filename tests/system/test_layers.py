@@ -100,7 +100,7 @@ def layer(module: str) -> int:
 
 
 def test_the_walk_sees_lazy_and_type_only_imports(graph):
-    assert "gridbt.executive.loop" in graph["gridbt.operator.display"]      # under TYPE_CHECKING
+    assert "gridbt.executive.record" in graph["gridbt.operator.display"]    # under TYPE_CHECKING
     assert "gridbt.hw.factory" in graph["gridbt.app.compose"]     # inside a function
     assert "gridbt.hw.drivers.ea09" in graph["gridbt.hw.check"]       # `from gridbt.hw import ea09`
 

@@ -64,11 +64,11 @@ def test_markers_relocalise_the_count_on_a_50x50_floor(with_markers):
 def test_a_50x50_run_with_markers_every_10_nodes_succeeds(with_markers):
     summary, ex, _ = with_markers
     assert summary.status == "SUCCESS", summary.reason
-    assert ex.final_truth["final_error_mm"] <= 50.0
+    assert ex.ground_truth.final_truth["final_error_mm"] <= 50.0
 
 
 def test_without_markers_the_count_is_lost(tmp_path):
     """Without markers the run ends far from its goal (in the run measured: 'SUCCESS'
     11.3 m from r49c49 by ground truth)."""
     summary, ex = run_mission(load_mission(floor50(tmp_path, False), DRIFT), RunOptions())
-    assert summary.status != "SUCCESS" or ex.final_truth["final_error_mm"] > 1000.0
+    assert summary.status != "SUCCESS" or ex.ground_truth.final_truth["final_error_mm"] > 1000.0

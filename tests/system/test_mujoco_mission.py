@@ -15,7 +15,7 @@ pytestmark = pytest.mark.slow
 def _run(renderer: str, seed: int) -> tuple[str, float, float]:
     mission = load_mission(LAB, [f"sim.renderer={renderer}", f"sim.seed={seed}"])
     summary, ex = run_mission(mission, RunOptions())
-    return summary.status, summary.time_s, float(ex.final_truth["final_error_mm"])
+    return summary.status, summary.time_s, float(ex.ground_truth.final_truth["final_error_mm"])
 
 
 def test_lab_mission_on_mujoco_frames_ten_seeds():

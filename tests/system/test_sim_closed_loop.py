@@ -99,8 +99,8 @@ def test_lab_route_a_to_i():
     edges = [leg for leg in legs if leg.kind == "edge"]
     assert max(leg.max_mm for leg in edges) <= 25.0
     assert all(abs(leg.stop_error_mm) <= 20.0 for leg in edges)
-    end = ex.truth()
-    ix, iy = ex.tape_node("I")
+    end = ex.ground_truth.truth()
+    ix, iy = ex.ground_truth.tape["I"]
     assert abs(end.x - ix) < 20.0 and abs(end.y - iy) < 20.0
 
 

@@ -32,6 +32,7 @@ msgpack = pytest.importorskip("msgpack")
 
 from gridbt.app.runner import RunOptions, run_mission  # noqa: E402
 from gridbt.errors import InputError  # noqa: E402
+from gridbt.executive.record import TickRecord  # noqa: E402
 from gridbt.mission.loading import load_mission  # noqa: E402
 from gridbt.telemetry.groot.model import STATUS_CODE  # noqa: E402
 from gridbt.telemetry.groot.server import GrootServer, open_groot  # noqa: E402
@@ -79,13 +80,13 @@ def uid_names(xml: bytes) -> dict[int, tuple[str, str]]:
 
 def run_paused_at(tick: int, server: GrootServer, check: object) -> str:
     """Run the lab mission with `server` observing; at `tick`, hold the run (in its tick
-    observer) while `check(executive)` talks to the server from this thread."""
+    observer) while `check(record)` talks to the server from this thread."""
     reached, release = threading.Event(), threading.Event()
     seen: dict[str, object] = {}
 
-    def hold(ex: object) -> None:
-        if ex.ticks == tick:  # type: ignore[attr-defined]
-            seen["ex"] = ex
+    def hold(rec: TickRecord) -> None:
+        if rec.tick == tick:
+            seen["rec"] = rec
             reached.set()
             release.wait(10)
 
@@ -97,25 +98,25 @@ def run_paused_at(tick: int, server: GrootServer, check: object) -> str:
     worker.start()
     try:
         assert reached.wait(60)
-        check(seen["ex"])  # type: ignore[operator]
+        check(seen["rec"])  # type: ignore[operator]
     finally:
         release.set()
         worker.join(60)
-    return out["s"].status  # type: ignore[attr-defined]
+    return out["s"].status
 
 
 def test_raw_client_gets_the_tree_and_live_statuses() -> None:
     server = open_groot("127.0.0.1:0")
     client = RawClient(server.port)
     try:
-        def check(ex: object) -> None:
+        def check(rec: TickRecord) -> None:
             tree = client.ask("T")
             names = uid_names(tree[1])
-            nodes = list(ex.tree.root.iterate())  # type: ignore[attr-defined]
+            nodes = list(rec.tree.iterate())
             assert len(names) == len(nodes)
             # pre-order from 1, as BT.CPP numbers them: uid -> the live node's name
             order = []
-            stack = [ex.tree.root]  # type: ignore[attr-defined]
+            stack = [rec.tree]
             while stack:
                 node = stack.pop()
                 order.append(node)
@@ -227,8 +228,8 @@ def test_btcpp_groot2_publisher_replies_have_the_same_shape(tmp_path: Path) -> N
     client = RawClient(server.port)
     ours: dict[str, tuple[object, ...]] = {}
     try:
-        def check(ex: object) -> None:
-            (tmp_path / "tree.xml").write_text(tree_xml(from_behaviour(ex.tree.root)))  # type: ignore[attr-defined]
+        def check(rec: TickRecord) -> None:
+            (tmp_path / "tree.xml").write_text(tree_xml(from_behaviour(rec.tree)))
             for kind, more in (("T", []), ("S", []), ("B", [b"MainTree"]), ("D", [])):
                 ours[kind] = shape(kind, client.ask(kind, *more))
 
@@ -259,7 +260,7 @@ def test_btview_shows_the_running_tree() -> None:
     server = open_groot("127.0.0.1:0")
     shown: dict[str, str] = {}
     try:
-        def check(ex: object) -> None:
+        def check(rec: TickRecord) -> None:
             done = subprocess.run([btview, "snapshot", "--host", "127.0.0.1", "-p",
                                    str(server.port), "--uid", "--ascii", "--no-legend"],
                                   capture_output=True, text=True, timeout=60,
@@ -337,10 +338,10 @@ def test_a_replan_gives_the_tree_a_new_id() -> None:
     snap = Snapshotter()
     seen: list[tuple[bytes, str, int]] = []
 
-    def keep(ex: object) -> None:
+    def keep(rec: TickRecord) -> None:
         s = snap.snapshot
         assert s is not None and len(s.status) == 3 * s.nodes
-        seen.append((s.tree_id, s.xml, ex.ticks))  # type: ignore[attr-defined]
+        seen.append((s.tree_id, s.xml, rec.tick))
 
     options = RunOptions()
     options.observers += [snap, keep]

@@ -40,10 +40,11 @@ def test_executive_series_are_aligned_with_time(replanned):
     ex, pic, _ = replanned
     n = len(ex.times)
     assert n == ex.ticks
-    assert len(ex.speed_mm_s) == len(ex.setpoint_mm_s) == len(ex.cross_track_at) == n
+    gt = ex.ground_truth
+    assert len(ex.speed_mm_s) == len(ex.setpoint_mm_s) == len(gt.cross_track_at) == n
     assert len(ex.line_offset_mm) == n
-    on_edge = [d for d in ex.cross_track_at if not math.isnan(d)]
-    assert on_edge == ex.cross_track                 # the same samples the summary uses
+    on_edge = [d for d in gt.cross_track_at if not math.isnan(d)]
+    assert on_edge == gt.cross_track                 # the same samples the summary uses
     assert max(ex.speed_mm_s) > 150 and min(ex.speed_mm_s) < 5
 
 

@@ -64,7 +64,7 @@ def test_trace_rebuilds_the_live_tree_at_every_tick_through_a_replan(tmp_path):
     trace = tmp_path / "trace.jsonl"
     seen: list[list[tuple[str, int, str]]] = []
     summary, ex = run_mission(mission, RunOptions(
-        trace=str(trace), observers=[lambda e: seen.append(live_view(e.tree.root))]))
+        trace=str(trace), observers=[lambda rec: seen.append(live_view(rec.tree))]))
     assert summary.status == "SUCCESS" and summary.replans == 1
     records = [json.loads(line) for line in trace.read_text().splitlines()]
     assert len(records) == len(seen) == summary.ticks  # still one record per tick

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gridbt.errors import InputError
 from gridbt.telemetry.groot.btlog import BtlogFile
@@ -27,6 +27,9 @@ from gridbt.telemetry.groot.model import BtTree, from_state
 from gridbt.telemetry.groot.ticking import LEAVES, BtTicker, replay_code
 from gridbt.telemetry.groot.xml import tree_xml
 from gridbt.telemetry.trace import TreeState
+
+if TYPE_CHECKING:
+    from gridbt.executive.record import TickRecord
 
 
 def segment_path(path: str, n: int) -> str:
@@ -50,10 +53,9 @@ class BtlogRecorder:
         self.paths: list[str] = []
         self._root_done = False
 
-    def __call__(self, ex: Any) -> None:
+    def __call__(self, record: TickRecord) -> None:
         """Tick observer: this tick's record, as the trace has it."""
-        if ex.record is not None:
-            self.feed(ex.record)
+        self.feed(dict(record.trace))
 
     def feed(self, rec: dict[str, Any]) -> None:
         """Take one trace record in; write what BT.CPP would log for it."""

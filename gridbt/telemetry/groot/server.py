@@ -37,13 +37,16 @@ import threading
 import time
 import uuid
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import py_trees
 
 from gridbt.errors import InputError
 from gridbt.telemetry.groot.model import STATUS_CODE, from_behaviour
 from gridbt.telemetry.groot.xml import tree_xml
+
+if TYPE_CHECKING:
+    from gridbt.executive.record import TickRecord
 
 PROTOCOL = 2
 REQUEST_HEADER = 6
@@ -89,9 +92,9 @@ class Snapshotter:
         self._bb_at = 0.0
         self._lock = threading.Lock()           # guards `recording` only
 
-    def __call__(self, ex: Any) -> None:
-        rec = ex.record or {}
-        root = ex.tree.root
+    def __call__(self, record: TickRecord) -> None:
+        rec = record.trace
+        root = record.tree
         if not self._nodes or "tree_added" in rec or "tree_removed" in rec or "tree" in rec:
             self._reshape(root)
         codes = []
