@@ -74,20 +74,15 @@ def write_sheet(markers: MarkerSet, path: str | Path) -> list[Path]:
     path = Path(path)
     pages = sheet_pages(markers)
     if path.suffix.lower() == ".pdf":
-        import matplotlib
+        # one page image per PDF page at DPI: the page is A4 and a marker its true size
+        from PIL import Image
 
-        matplotlib.use("Agg")
-        from matplotlib.backends.backend_pdf import PdfPages
-        from matplotlib.figure import Figure
-
-        with PdfPages(path) as pdf:
-            for page in pages:
-                fig = Figure(figsize=(PAGE_MM[0] / 25.4, PAGE_MM[1] / 25.4))
-                ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
-                ax.imshow(page, cmap="gray", vmin=0, vmax=255, interpolation="nearest",
-                          extent=(0, PAGE_MM[0], PAGE_MM[1], 0))
-                ax.set_axis_off()
-                pdf.savefig(fig, dpi=DPI)
+        images = [Image.fromarray(page) for page in pages]
+        try:
+            images[0].save(path, "PDF", resolution=float(DPI), save_all=True,
+                           append_images=images[1:])
+        except OSError as exc:
+            raise InputError(f"-o {path}: could not be written: {exc}") from None
         return [path]
     out = []
     for k, page in enumerate(pages):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import subprocess
 import sys
 
@@ -24,7 +25,7 @@ from gridbt.hw.sim.simulator import Simulator
 from gridbt.perception.markers import read_markers, robot_pose_from
 from gridbt.world.grid import Grid
 from gridbt.world.gridfile import grid_from_data, load_grid
-from gridbt.world.marker_sheet import DPI, write_sheet
+from gridbt.world.marker_sheet import DPI, sheet_pages, write_sheet
 from tests.conftest import MISSIONS
 
 LAB_MARKERS = MISSIONS / "grids" / "lab3x3_markers.yaml"
@@ -197,7 +198,13 @@ def test_sheet_prints_every_marker_at_true_size(tmp_path, suffix):
     files = write_sheet(grid.markers, tmp_path / f"sheet.{suffix}")
     assert files[0].stat().st_size > 1000
     if suffix == "pdf":
-        assert files[0].read_bytes().startswith(b"%PDF") and len(files) == 1
+        data = files[0].read_bytes()
+        assert data.startswith(b"%PDF") and len(files) == 1
+        # every page A4 (210 x 297 mm in points), so the markers print at true size
+        boxes = re.findall(rb"/MediaBox \[ *0 0 ([\d.]+) ([\d.]+) *\]", data)
+        assert boxes and len(boxes) == len(sheet_pages(grid.markers))
+        assert all(abs(float(w) - 210 / 25.4 * 72) < 0.5 and abs(float(h) - 297 / 25.4 * 72)
+                   < 0.5 for w, h in boxes)
         return
     ids, sides = [], []
     for f in files:
