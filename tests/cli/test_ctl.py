@@ -381,6 +381,7 @@ def _trickler(path: str, every_s: float) -> Iterator[list[int]]:
         thread.join()
 
 
+@pytest.mark.hil  # asserts on wall time
 @pytest.mark.parametrize("idle", [20, 40], ids=["20 idle", "40 idle (over the limit)"])
 def test_quit_gets_through_idle_and_trickling_clients(server: ControlServer,
                                                       idle: int) -> None:

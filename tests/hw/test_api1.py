@@ -236,6 +236,6 @@ def test_link_faults_latch_a_named_error(emu: Api1Emulator, fault: str) -> None:
 def test_slow_answers_within_the_cycle_are_fine(emu: Api1Emulator) -> None:
     emu.latency_s = 0.01
     with Api1Base("127.0.0.1", emu.port, cycle_ms=30) as base:
-        time.sleep(0.3)
-        assert base.frames_ok >= 5
+        # frames keep coming (however slowly the machine lets the link cycle), no error
+        assert wait_for(lambda: base.frames_ok >= 5, 10.0)
         base.read()

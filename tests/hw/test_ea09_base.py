@@ -137,6 +137,7 @@ def test_a_board_counting_the_other_way_turns_odometry_backwards() -> None:
         assert b.read().odometry.y < -20
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_watchdog_zeroes_an_unrefreshed_set_point(base: EA09Base, emu: Ea09Emulator) -> None:
     base.set_velocity(100.0, 0.0, 0.0)
     t_set = time.monotonic()
@@ -238,6 +239,7 @@ def moving_request() -> bytes:
     return bytes(frame)
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_the_keeper_repeats_then_zeroes_after_hold_and_exits(emu: Ea09Emulator) -> None:
     from gridbt.hw.drivers.ea09_serial import _start_keeper
 
@@ -262,6 +264,7 @@ def test_the_keeper_repeats_then_zeroes_after_hold_and_exits(emu: Ea09Emulator) 
                 stream.close()
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_the_keeper_zeroes_at_once_when_its_pipe_closes(emu: Ea09Emulator) -> None:
     from gridbt.hw.drivers.ea09_serial import _start_keeper
 

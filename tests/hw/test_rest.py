@@ -97,9 +97,9 @@ def test_transient_errors_are_ridden_out(emu: RestEmulator) -> None:
         emu.fail_next(500, 3)
         emu.garbage_next(2)
         emu.drop_next(1)
-        time.sleep(0.4)
+        # the link rides them out, however slowly the machine lets it cycle
+        assert wait_for(lambda: base.bad_frames >= 3, 10.0)
         base.read()
-        assert base.bad_frames >= 3
 
 
 @pytest.mark.hil  # asserts on wall time

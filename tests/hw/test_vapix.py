@@ -257,6 +257,7 @@ def test_password_never_appears(caplog: pytest.LogCaptureFixture,
     assert "password=***" in texts[0]
 
 
+@pytest.mark.hil  # asserts on wall time
 def test_latest_frame_does_not_block() -> None:
     with emulator(latency_s=0.15) as emu:
         latest = LatestFrameCamera(camera(emu), first_timeout_s=2.0)
