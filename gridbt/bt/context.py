@@ -230,6 +230,23 @@ REPLANS: Key[int] = Key("replans")                # re-plans done in this run
 PROGRESS: Key[Progress] = Key("progress")         # the stops, the one being visited, how many done
 
 
+
+class ReadsNav:
+    """Mixin for a behaviour whose blackboard client `bb` registered `nav` and `sensors` for
+    reading (or writing): the two typed views every motion and obstacle leaf needs."""
+
+    bb: py_trees.blackboard.Client
+
+    @property
+    def nav(self) -> NavState:
+        """Where the robot stands (blackboard `nav`)."""
+        return NAV.read(self.bb)
+
+    @property
+    def sensors(self) -> SensorFrame:
+        """This tick's sensor reading (blackboard `sensors`)."""
+        return SENSORS.read(self.bb)
+
 #: The blackboard keys a run owns, in the order the executive writes them before the first tick.
 RUN_KEYS = (SENSORS, FRAME, LINE, NAV, OUTCOME, PLAN, MOTIONS, OBSTACLE, BLOCKED, REPLANS,
             PROGRESS)

@@ -44,6 +44,7 @@ from gridbt.bt.context import (
     SENSORS,
     NavState,
     ObstacleState,
+    ReadsNav,
     RobotBehaviour,
 )
 from gridbt.bt.guard_config import GuardsConfig, ReplanConfig
@@ -149,7 +150,7 @@ class BumperContact(RobotBehaviour):
         return Status.SUCCESS if self.bb.get(SENSORS).bumper else Status.FAILURE
 
 
-class _ObstacleLeaf(RobotBehaviour):
+class _ObstacleLeaf(ReadsNav, RobotBehaviour):
     """A leaf of the recovery: reads and updates the latched ObstacleState."""
 
     def __init__(self, name: str) -> None:
@@ -163,16 +164,6 @@ class _ObstacleLeaf(RobotBehaviour):
     def state(self) -> ObstacleState | None:
         state: ObstacleState | None = self.bb.get(OBSTACLE)
         return state
-
-    @property
-    def nav(self) -> NavState:
-        nav: NavState = self.bb.get(NAV)
-        return nav
-
-    @property
-    def sensors(self) -> SensorFrame:
-        sensors: SensorFrame = self.bb.get(SENSORS)
-        return sensors
 
     def terminate(self, new_status: Status) -> None:
         if self.status == Status.RUNNING and self.has_context:

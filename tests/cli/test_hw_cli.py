@@ -10,8 +10,6 @@ import secrets
 import signal
 import subprocess
 import sys
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -38,17 +36,7 @@ DIST = [0.1, 0.2, 0.3, 0.4, 0.41, 0.05, 0.15, 0.25, 0.35]
 
 
 @pytest.fixture
-def no_threads_left() -> Iterator[None]:
-    before = set(threading.enumerate())
-    yield
-    end = time.monotonic() + 3.0
-    while time.monotonic() < end and not set(threading.enumerate()) <= before:
-        time.sleep(0.02)
-    assert set(threading.enumerate()) <= before, "threads leaked"
-
-
-@pytest.fixture
-def camera(monkeypatch: pytest.MonkeyPatch, no_threads_left: None
+def camera(monkeypatch: pytest.MonkeyPatch, no_leaked_threads: None
            ) -> Iterator[tuple[VapixEmulator, str]]:
     password = "cli-" + secrets.token_hex(8)
     monkeypatch.setenv(ENV, password)
@@ -105,7 +93,7 @@ def test_check_api1(camera: tuple[VapixEmulator, str], tmp_path: Path,
 
 
 def test_check_rest(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                    no_threads_left: None) -> None:
+                    no_leaked_threads: None) -> None:
     with RestEmulator() as robot:
         robot.robot.distances_m = DIST
         rc = cli.main(["hw", "check", REST, "--url", robot.url, "--frames", "5", "--save",
@@ -140,7 +128,7 @@ def test_check_raw_lists_fields_beside_offsets(camera: tuple[VapixEmulator, str]
 
 
 def test_check_raw_rest_prints_the_bodies(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                          no_threads_left: None) -> None:
+                                          no_leaked_threads: None) -> None:
     with RestEmulator() as robot:
         rc = cli.main(["hw", "check", REST, "--url", robot.url, "--frames", "1", "--save",
                        str(tmp_path / "f.png"), "--raw"])
@@ -154,7 +142,7 @@ def test_check_raw_rest_prints_the_bodies(tmp_path: Path, capsys: pytest.Capture
 @pytest.mark.slow
 @pytest.mark.parametrize("sign,rc", [(-1, 0), (+1, 1)])
 def test_wheels(sign: int, rc: int, capsys: pytest.CaptureFixture[str],
-                no_threads_left: None) -> None:
+                no_leaked_threads: None) -> None:
     with Ea09Emulator(encoder_sign=sign) as board:
         got = cli.main(["hw", "check", SERIAL, "--port", board.port, "--camera-url",
                         "http://127.0.0.1:9", "--wheels", "--yes"])
@@ -174,7 +162,7 @@ def test_wheels(sign: int, rc: int, capsys: pytest.CaptureFixture[str],
 
 
 @pytest.mark.hil  # asserts on wall time
-def test_check_wheels_judges_each_sign(no_threads_left: None) -> None:
+def test_check_wheels_judges_each_sign(no_leaked_threads: None) -> None:
     """The same check, shorter: a board counting the other way fails the position only."""
     from gridbt.hw.check import check_wheels
     from gridbt.hw.hardware import Ea09Config
@@ -191,7 +179,7 @@ def test_check_wheels_judges_each_sign(no_threads_left: None) -> None:
 
 
 def test_wheels_stops_on_the_bumper(capsys: pytest.CaptureFixture[str],
-                                    no_threads_left: None) -> None:
+                                    no_leaked_threads: None) -> None:
     with Ea09Emulator(bumper=True) as board:
         assert cli.main(["hw", "check", SERIAL, "--port", board.port, "--camera-url",
                          "http://127.0.0.1:9", "--wheels", "--yes"]) == 1
@@ -343,7 +331,7 @@ def test_check_while_another_client_drives_names_passive_mode(
 
 def test_check_saves_a_frame_only_when_asked(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                             capsys: pytest.CaptureFixture[str],
-                                            no_threads_left: None) -> None:
+                                            no_leaked_threads: None) -> None:
     """#28.3: nothing is written into the current folder unless --save names a file."""
     monkeypatch.chdir(tmp_path)
     with RestEmulator() as robot:
@@ -376,7 +364,7 @@ def test_check_errors_name_the_file(mission: str, extra: list[str], key: str,
     ("normal", 0, "agrees"), ("slow", 1, "speed setting looks like slow (0.5)")])
 def test_wheels_on_rest_drives_body_motions_and_names_the_speed_setting(
         setting: str, rc: int, verdict: str, capsys: pytest.CaptureFixture[str],
-        no_threads_left: None) -> None:
+        no_leaked_threads: None) -> None:
     """#23.3: on REST, forward / sideways / rotate against the robot's own odometry; a
     robot whose speed setting is not normal (controld3 scales every command) fails."""
     with RestEmulator(speed_setting=setting) as robot:
@@ -388,7 +376,7 @@ def test_wheels_on_rest_drives_body_motions_and_names_the_speed_setting(
 
 
 def test_wheels_on_rest_finds_a_sign_error(capsys: pytest.CaptureFixture[str],
-                                           no_threads_left: None) -> None:
+                                           no_leaked_threads: None) -> None:
     """A robot whose y axis runs the other way (what a wrong sign looks like)."""
     from gridbt.hw.emulators import StandaloneRobot
 

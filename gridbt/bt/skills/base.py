@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from py_trees.common import Access, Status
 
-from gridbt.bt.context import FRAME, LINE, NAV, OUTCOME, SENSORS, NavState, RobotBehaviour
-from gridbt.hw.interfaces import Frame, SensorFrame
+from gridbt.bt.context import FRAME, LINE, NAV, OUTCOME, SENSORS, ReadsNav, RobotBehaviour
+from gridbt.hw.interfaces import Frame
 from gridbt.perception.camera import CameraModel
 from gridbt.perception.detector import detect_line
 from gridbt.perception.observation import LineObservation, VisionConfig
@@ -60,7 +60,7 @@ class RouteStep:
     index: int
 
 
-class Skill(RouteStep, RobotBehaviour):
+class Skill(RouteStep, ReadsNav, RobotBehaviour):
     """A long-running motion of the route with index `index` in its motion list."""
 
     def __init__(self, name: str, index: int, vision: VisionConfig | None = None,
@@ -75,18 +75,6 @@ class Skill(RouteStep, RobotBehaviour):
         self.bb.register_key(NAV, access=Access.WRITE)
         self.bb.register_key(OUTCOME, access=Access.WRITE)
         self._skip = False
-
-    @property
-    def nav(self) -> NavState:
-        """Where the robot stands (blackboard `nav`)."""
-        nav: NavState = self.bb.get(NAV)
-        return nav
-
-    @property
-    def sensors(self) -> SensorFrame:
-        """This tick's sensor reading (blackboard `sensors`)."""
-        sensors: SensorFrame = self.bb.get(SENSORS)
-        return sensors
 
     def observe_line(self) -> LineObservation | None:
         """Run the detector on this tick's frame if it is new; the observation goes to the
