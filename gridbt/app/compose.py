@@ -24,7 +24,7 @@ from gridbt.perception.camera import CameraModel, load_camera_model
 def start_pose(mission: Mission) -> Pose:
     """The mission's start node and heading as a world pose (odometry starts there)."""
     x, y = mission.grid.position(mission.start.node)
-    return Pose(x, y, mission.start.heading)
+    return Pose(x, y, mission.start_heading)
 
 
 def camera_model(mission: Mission) -> CameraModel:

@@ -212,7 +212,7 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
         for note in options.notes:
             print(f"gridbt: {note}", file=sys.stderr, flush=True)
         # markers on the floor that contradict the start: refused before anything moves
-        check_start(mission.grid, mission.start.node, mission.start.heading,
+        check_start(mission.grid, mission.start.node, mission.start_heading,
                     robot.context.camera, robot.context.camera_model)
         tree = build_tree(mission, planned=planned.legs)
         observers = list(options.observers)

@@ -46,7 +46,7 @@ def cmd_agv(args: argparse.Namespace) -> int:
         if mission.robot != "sim":
             raise InputError("--robot puts several robots on one simulated floor: it needs "
                              "`robot: sim`")
-        seats = [Seat(serial, mission.start.node, float(mission.start.heading))]
+        seats = [Seat(serial, mission.start.node, mission.start_heading)]
         seats += [parse_seat(text, mission) for text in args.robot]
         check_seats(seats)
         return serve_floor(args.mission, args.set, cfg, seats)

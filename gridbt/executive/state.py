@@ -49,7 +49,7 @@ class RunState:
         self.ticks = 0
         self.status = Status.INVALID
         self.outcome = Outcome()
-        self.nav = NavState(node=mission.start.node, heading=float(mission.start.heading))
+        self.nav = NavState(node=mission.start.node, heading=mission.start_heading)
         self.error: str | None = None
         self.times: list[float] = []
         # per tick, aligned with `times` (the plot's time panel): measured and commanded

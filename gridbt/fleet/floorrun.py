@@ -20,11 +20,11 @@ from gridbt.errors import ConfigError, GridbtError, InputError
 from gridbt.fleet.settings import Vda5050Config
 from gridbt.mission.loading import (
     Mission,
-    StartPose,
     apply_overrides,
     mission_from_data,
     parse_heading,
 )
+from gridbt.world.pose import NodePose
 
 
 def load_vehicle_mission(path: str, overrides: list[str] | None) -> Mission:
@@ -87,7 +87,7 @@ def serve_one(path: str, overrides: list[str] | None, cfg: Vda5050Config, seat: 
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent turns Ctrl-C into SIGTERM
     try:
         mission = replace(load_vehicle_mission(path, overrides),
-                          start=StartPose(seat.node, seat.heading))
+                          start=NodePose(seat.node, seat.heading))
         vehicle = Vehicle(mission, VehicleOptions(seat.serial, cfg, realtime=True,
                                                   floor=(table, slot, count)))
         try:

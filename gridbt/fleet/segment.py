@@ -12,8 +12,9 @@ from pathlib import Path
 from gridbt.errors import ConfigError
 from gridbt.fleet.messages import VehicleRecord
 from gridbt.fleet.orders import HeldOrder, OrderAction, OrderNode, OrderRefusal
-from gridbt.mission.loading import Mission, Pose2, StartPose, Stop
+from gridbt.mission.loading import Mission, Stop
 from gridbt.mission.plugins import ActionEntry, PluginSpec, resolve_actions
+from gridbt.world.pose import NodePose
 
 #: gridbt's own node actions, by the action type a master names
 BUILTIN_ACTIONS = ("wait", "snapshot", "signal")
@@ -100,8 +101,8 @@ def build_segment(mission: Mission, held: HeldOrder, rec: VehicleRecord, heading
     if caps:
         control = replace(control, speed_mm_s=max(min(control.speed_mm_s, *caps),
                                                   control.min_speed_mm_s))
-    seg = replace(mission, grid=grid, start=StartPose(base[0].node_id, heading),
-                  goal=Pose2(stops[-1].node), stops=tuple(stops), order="as_given",
+    seg = replace(mission, grid=grid, start=NodePose(base[0].node_id, heading),
+                  goal=NodePose(stops[-1].node), stops=tuple(stops), order="as_given",
                   ends_at_goal=False, control=control,
                   executive=replace(mission.executive, max_time_s=86400.0),
                   replan=replace(mission.replan, max=0))

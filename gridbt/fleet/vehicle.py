@@ -78,7 +78,7 @@ class Vehicle:
         self.robot = robot
         self.instant = InstantActions(self)
         self.at_node: str | None = mission.start.node
-        self.heading = float(mission.start.heading)
+        self.heading = mission.start_heading
         self.rec.last_node_id = mission.start.node
         self._types = action_types(dict(self.cfg.actions))
         self._dirty = True

@@ -13,12 +13,13 @@ from typing import NamedTuple
 
 from gridbt.control.config import ControlConfig
 from gridbt.errors import InputError
-from gridbt.mission.loading import Mission, Pose2, StartPose, Stop
-from gridbt.mission.order import Place, arrival_heading, best_order, leg_costs
+from gridbt.mission.loading import Mission, Stop
+from gridbt.mission.order import arrival_heading, best_order, leg_costs
 from gridbt.planning.graph import PlanResult
 from gridbt.planning.registry import PLANNERS, plan_from
 from gridbt.world.grid import Grid
 from gridbt.world.motions import Motion, route_motions
+from gridbt.world.pose import NodePose
 
 
 class RoutePlan(NamedTuple):
@@ -34,7 +35,7 @@ RoutePlanner = Callable[[str, float, Iterable[tuple[str, str]]], RoutePlan]
 
 def plan_route(mission: Mission, node: str, heading: float,
                blocked: Iterable[tuple[str, str]] = (), *, planner: str | None = None,
-               ties: bool = True, goal: Pose2 | None = None) -> RoutePlan:
+               ties: bool = True, goal: NodePose | None = None) -> RoutePlan:
     """Plan from `node` facing `heading` to `goal` (default: the mission's goal) with the
     mission's planner (or `planner`), leaving out `blocked` (directed edges as name pairs)."""
     goal = goal or mission.goal
@@ -47,7 +48,7 @@ def plan_route(mission: Mission, node: str, heading: float,
     return RoutePlan(result, steps.items)
 
 
-def route_planner(mission: Mission, goal: Pose2 | None = None,
+def route_planner(mission: Mission, goal: NodePose | None = None,
                   planned: Leg | None = None) -> RoutePlanner:
     """The mission's planner to `goal` (default: its goal) as the tree calls it:
     plan(node, heading, blocked). With `planned`, the leg as planned before the run
@@ -82,15 +83,15 @@ class Leg:
     undrivable: InputError | None = None
 
 
-def visit_order(grid: Grid, planner: str, control: ControlConfig, start: StartPose,
-                stops: list[Stop], fixed_last: bool = False) -> list[Stop]:
+def visit_order(grid: Grid, planner: str, control: ControlConfig, start: NodePose,
+                heading: float, stops: list[Stop], fixed_last: bool = False) -> list[Stop]:
     """The stops in the order of least total cost with `planner` (the last one stays last
     when `fixed_last`: a mission's goal given with its stops)."""
     free = stops[:-1] if fixed_last else stops
     leg = leg_costs(grid, PLANNERS[planner], control)
-    order, _ = best_order(leg, Place(start.node), start.heading,
-                          [Place(s.node, s.heading) for s in free],
-                          Place(stops[-1].node, stops[-1].heading) if fixed_last else None)
+    order, _ = best_order(leg, NodePose(start.node), heading,
+                          [NodePose(s.node, s.heading) for s in free],
+                          NodePose(stops[-1].node, stops[-1].heading) if fixed_last else None)
     return [free[i] for i in order] + (stops[-1:] if fixed_last else [])
 
 
@@ -105,7 +106,8 @@ def in_visit_order(mission: Mission, planner: str | None = None) -> Mission:
         return mission
     given = sorted(mission.stops, key=lambda s: s.given)
     try:
-        stops = visit_order(mission.grid, planner, mission.control, mission.start, given,
+        stops = visit_order(mission.grid, planner, mission.control, mission.start,
+                            mission.start_heading, given,
                             fixed_last=mission.ends_at_goal)
     except InputError as exc:
         raise InputError(f"order: {exc}") from None
@@ -129,7 +131,7 @@ def plan_mission(mission: Mission, planner: str | None = None, ties: bool = True
     planner = planner or mission.planner
     mission = in_visit_order(mission, planner)
     legs: list[Leg] = []
-    node, heading = mission.start.node, mission.start.heading
+    node, heading = mission.start.node, mission.start_heading
     for stop in mission.destinations:
         fn = PLANNERS[planner]
         result = plan_from(mission.grid, fn, node, heading, stop.node, stop.heading,

@@ -37,6 +37,7 @@ from gridbt.perception.observation import VisionConfig, rows_outside
 from gridbt.planning.registry import PLANNERS, planner_named
 from gridbt.world.grid import Grid
 from gridbt.world.gridfile import grid_from_data
+from gridbt.world.pose import NodePose
 
 HEADINGS = {"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}
 ROBOTS = ("sim", "robotino")
@@ -60,29 +61,12 @@ def parse_heading(value: Any, key: str) -> float:
     raise ConfigError(key, f"{schema.describe(value)} is not a heading (N, E, S, W or degrees)")
 
 
-@dataclass(frozen=True)
-class Pose2:
-    """A node and an optional heading in degrees (world frame): the goal."""
-
-    node: str
-    heading: float | None = None
+def _parse_start(data: Any, key: str) -> NodePose:
+    """`start:`: a node and a heading (required: the robot stands some way)."""
+    return _parse_pose(data, key, need_heading=True)
 
 
-@dataclass(frozen=True)
-class StartPose:
-    """Where the robot stands at the start: a node and a heading in degrees (world frame)."""
-
-    node: str
-    heading: float
-
-
-def _parse_start(data: Any, key: str) -> StartPose:
-    pose = _parse_pose(data, key, need_heading=True)
-    assert pose.heading is not None
-    return StartPose(pose.node, pose.heading)
-
-
-def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
+def _parse_pose(data: Any, key: str, need_heading: bool) -> NodePose:
     if isinstance(data, str):
         data = {"node": data}
     if not isinstance(data, dict):
@@ -104,7 +88,7 @@ def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
         raise ConfigError(f"{key}.heading", "missing required key (N, E, S, W or degrees)")
     else:
         heading = None
-    return Pose2(node, heading)
+    return NodePose(node, heading)
 
 
 @dataclass(frozen=True)
@@ -131,8 +115,8 @@ class Stop:
     given: int = 0                      # its place in the file's `stops:` list
 
     @property
-    def pose(self) -> Pose2:
-        return Pose2(self.node, self.heading)
+    def pose(self) -> NodePose:
+        return NodePose(self.node, self.heading)
 
 
 ORDERS = ("as_given", "best")
@@ -157,8 +141,8 @@ class Mission:
 
     name: str
     grid: Grid
-    start: StartPose
-    goal: Pose2
+    start: NodePose
+    goal: NodePose
     planner: str = "dijkstra"
     #: the stops, empty for a mission with only a goal. With stops `goal` is the last of
     #: them. In the order they are visited once `visit_ordered`: loading does not plan, so
@@ -181,6 +165,14 @@ class Mission:
     obstacles: list[Obstacle] = field(default_factory=list)
     calibration: Path | None = None
     source: Path | None = None
+
+    @property
+    def start_heading(self) -> float:
+        """The heading the robot starts with (a start always has one: the loader says so)."""
+        heading = self.start.heading
+        if heading is None:
+            raise ConfigError("start.heading", "missing required key (N, E, S, W or degrees)")
+        return heading
 
     @property
     def destinations(self) -> tuple[Stop, ...]:

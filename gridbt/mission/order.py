@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 from gridbt.control.config import ControlConfig
 from gridbt.errors import InputError
@@ -20,17 +19,10 @@ from gridbt.planning.graph import REL_EPS, PlanResult
 from gridbt.planning.registry import Planner, plan_from
 from gridbt.world.grid import Grid
 from gridbt.world.motions import route_motions
+from gridbt.world.pose import NodePose
 
 #: `order: best` is computed exactly up to this many stops.
 MAX_BEST_STOPS = 10
-
-
-@dataclass(frozen=True)
-class Place:
-    """Where a leg ends: a node and, optionally, the heading to face there."""
-
-    node: str
-    heading: float | None = None
 
 
 def arrival_heading(grid: Grid, result: PlanResult, heading: float,
@@ -54,14 +46,14 @@ def arrival_heading(grid: Grid, result: PlanResult, heading: float,
 
 
 #: leg(from node, heading, to place) -> (cost, heading on arrival); math.inf when unreachable.
-LegCost = Callable[[str, float, Place], tuple[float, float]]
+LegCost = Callable[[str, float, NodePose], tuple[float, float]]
 
 
 def leg_costs(grid: Grid, planner: Planner, control: ControlConfig | None) -> LegCost:
     """Leg costs by planning each leg with `planner` (remembered: a leg is planned once)."""
-    memo: dict[tuple[str, float, Place], tuple[float, float]] = {}
+    memo: dict[tuple[str, float, NodePose], tuple[float, float]] = {}
 
-    def leg(node: str, heading: float, to: Place) -> tuple[float, float]:
+    def leg(node: str, heading: float, to: NodePose) -> tuple[float, float]:
         key = (node, heading, to)
         if key not in memo:
             r = plan_from(grid, planner, node, heading, to.node, to.heading, control, ties=False)
@@ -72,7 +64,7 @@ def leg_costs(grid: Grid, planner: Planner, control: ControlConfig | None) -> Le
     return leg
 
 
-def tour_cost(leg: LegCost, start: Place, heading: float, order: Sequence[Place]) -> float:
+def tour_cost(leg: LegCost, start: NodePose, heading: float, order: Sequence[NodePose]) -> float:
     """Total cost of visiting `order` from `start` facing `heading`, leg after leg."""
     total, node = 0.0, start.node
     for place in order:
@@ -82,8 +74,8 @@ def tour_cost(leg: LegCost, start: Place, heading: float, order: Sequence[Place]
     return total
 
 
-def best_order(leg: LegCost, start: Place, heading: float, stops: Sequence[Place],
-               final: Place | None = None) -> tuple[list[int], float]:
+def best_order(leg: LegCost, start: NodePose, heading: float, stops: Sequence[NodePose],
+               final: NodePose | None = None) -> tuple[list[int], float]:
     """The order of `stops` (indices) with the least total cost from `start` facing
     `heading`, ending at `final` when given (it is not reordered), and that cost.
 

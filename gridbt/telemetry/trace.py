@@ -217,7 +217,7 @@ def map_info(mission: Any, pose: str) -> dict[str, Any]:
         "edges": [list(p) for p in sorted(pairs)],
         "blocked": [list(e) for e in grid.blocked],
         "obstacles": [_jsonable(dataclasses.asdict(o)) for o in mission.obstacles],
-        "start": {"node": mission.start.node, "heading_deg": float(mission.start.heading)},
+        "start": {"node": mission.start.node, "heading_deg": mission.start_heading},
         "goal": {"node": mission.goal.node,
                  "heading_deg": None if mission.goal.heading is None
                  else float(mission.goal.heading)},

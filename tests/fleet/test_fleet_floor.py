@@ -20,13 +20,14 @@ from gridbt.app.compose import open_robot  # noqa: E402
 from gridbt.fleet.settings import Vda5050Config  # noqa: E402
 from gridbt.fleet.vehicle import Vehicle, VehicleOptions  # noqa: E402
 from gridbt.hw.sim.floor import new_table  # noqa: E402
-from gridbt.mission.loading import StartPose, load_mission  # noqa: E402
+from gridbt.mission.loading import load_mission  # noqa: E402
+from gridbt.world.pose import NodePose  # noqa: E402
 
 
 def test_robot_stops_short_of_the_robot_standing_on_its_route() -> None:
     mission = load_mission(LAB)
     table = new_table(2)
-    other = open_robot(replace(mission, start=StartPose("B", 90.0)), floor=(table, 1, 2))
+    other = open_robot(replace(mission, start=NodePose("B", 90.0)), floor=(table, 1, 2))
     assert other.truth is not None
     with amqtt_broker() as port:
         peer = Peer(port)
