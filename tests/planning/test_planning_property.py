@@ -6,6 +6,7 @@ planner is checked against networkx on an independently built (node, heading) gr
 """
 
 import math
+import os
 
 import networkx as nx
 import numpy as np
@@ -18,6 +19,14 @@ from gridbt.planning.graph import MAX_TIES
 from gridbt.planning.registry import PLANNERS, plan_from
 from gridbt.world.grid import Grid
 from gridbt.world.motions import route_motions
+
+#: Examples per property: the default suite draws a fifth of them, the deep pass
+#: (`GRIDBT_DEEP=1`, run by .ci/run after the slow tests) all of them.
+DEEP = os.environ.get("GRIDBT_DEEP") == "1"
+
+
+def examples(n: int) -> int:
+    return n if DEEP else n // 5
 
 OPTIMAL = ("dijkstra", "bfs", "dfs", "astar")
 HEADINGS = (0.0, 90.0, 180.0, 270.0)
@@ -57,7 +66,7 @@ def path_cost(g: nx.DiGraph, path: list[str], key: str = "weight") -> float:
     return sum(g[a][b][key] for a, b in zip(path[:-1], path[1:], strict=True))
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(300), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grids())
 def test_optimal_planners_match_networkx_with_exact_ties(case):
     grid, s, t = case
@@ -92,7 +101,7 @@ def quarter_turns(a: float, b: float) -> int:
     return round(abs((b - a + 180.0) % 360.0 - 180.0) / 90.0)
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(200), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grids(), st.sampled_from(HEADINGS))
 def test_greedy_matches_a_reference_walk(case, h0):
     grid, s, t = case
@@ -116,7 +125,7 @@ def test_greedy_matches_a_reference_walk(case, h0):
         assert f"dead end at {route[-1]}" in r.reason
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(200), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grids(), st.booleans())
 def test_astar_heap_and_reduced_cost_searches_agree(case, heap):
     grid, s, t = case
@@ -151,7 +160,7 @@ def state_graph(g: nx.DiGraph, grid: Grid, speed: float, turn_speed: float) -> n
     return sg
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(200), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grids(), st.sampled_from(HEADINGS), st.sampled_from((None,) + HEADINGS),
        st.sampled_from([100.0, 200.0, 500.0]), st.sampled_from([45.0, 90.0, 180.0]))
 def test_fastest_matches_networkx_state_graph(case, h0, hg, speed, turn):
@@ -194,7 +203,7 @@ def turns_along(grid: Grid, route: tuple[str, ...], h0: float, hg: float | None)
     return total + (0 if hg is None else quarter_turns(heading, hg))
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(300), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grids(), st.sampled_from(HEADINGS), st.sampled_from((None,) + HEADINGS))
 def test_ties_break_by_fewest_turns_then_listing_order(case, h0, hg):
     grid, s, t = case
@@ -225,7 +234,7 @@ def _three_tie_breaks(grid: Grid, s: int, t: int, h0, hg, budget: int = 20_000):
             ties._fewest_turns_levels(grid, s, t, dist, h0, hg))
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(300), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grids(), st.sampled_from((None,) + HEADINGS), st.sampled_from((None, 45.0) + HEADINGS))
 def test_the_three_tie_breaks_agree(case, h0, hg):
     grid, s, t = case
