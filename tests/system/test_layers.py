@@ -146,6 +146,19 @@ def test_the_rules_catch_an_import_upwards():
         "gridbt.world.grid (layer 1) imports gridbt.bt.tree (layer 4)"]
 
 
+def test_observers_know_only_the_tick_record(graph):
+    """The display, the control channel and the recorders are tick observers: of the
+    executive they import only its read-only `TickRecord`, never the loop or its state."""
+    observers = ("gridbt.telemetry", "gridbt.operator")
+    wrong = [f"{m} imports {n}" for m, deps in sorted(graph.items())
+             if m.startswith(observers) for n in sorted(deps)
+             if n.startswith("gridbt.executive") and n != "gridbt.executive.record"]
+    assert wrong == []
+    assert "gridbt.executive.record" in graph["gridbt.operator.channel"]
+    record = graph["gridbt.executive.record"]          # the record itself depends on no
+    assert not any(n.startswith("gridbt.executive") for n in record)  # part of the loop
+
+
 def test_adapters_know_nothing_above_hw_interfaces(graph):
     wrong = [f"{m} imports {n}" for m, deps in sorted(graph.items())
              if m.startswith("gridbt.hw.") for n in sorted(deps)
