@@ -4,6 +4,7 @@ the repository's paths (absolute: the tests run from any directory)."""
 from __future__ import annotations
 
 import ipaddress
+import os
 import socket
 import threading
 import time
@@ -31,6 +32,16 @@ ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = ROOT / "missions"
 LAB = MISSIONS / "lab_a_to_i.yaml"
 CALIB = ROOT / "calib" / "axis207w_160x120.yaml"
+
+
+#: The property and fuzz tests draw a fifth of their examples in the default suite and all
+#: of them in the deep pass (`GRIDBT_DEEP=1`, which .ci/run runs after the slow tests).
+DEEP = os.environ.get("GRIDBT_DEEP") == "1"
+
+
+def examples(n: int) -> int:
+    """How many examples a property test with `n` of them draws in this pass."""
+    return n if DEEP else max(10, n // 5)
 
 
 def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:

@@ -19,8 +19,9 @@ from gridbt.hw.drivers import api1, ea09
 from gridbt.hw.drivers.images import decode_image
 from gridbt.hw.drivers.mjpeg import MjpegReader
 from gridbt.hw.emulators import encode_bmp, synthetic_floor
+from tests.conftest import examples
 
-FUZZ = settings(max_examples=500, deadline=None, derandomize=True,
+FUZZ = settings(max_examples=examples(500), deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 _frame_like = st.builds(lambda body: b"REC" + body + b"rec", st.binary(min_size=95, max_size=95))

@@ -21,7 +21,7 @@ from gridbt.cli.common import MAX_MESSAGE
 from gridbt.config.yamlfile import MAX_DEPTH, MAX_FILE_BYTES, read_yaml
 from gridbt.errors import InputError
 from gridbt.mission.loading import SECTIONS, load_mission, mission_from_data
-from tests.conftest import mission_path
+from tests.conftest import examples, mission_path
 
 GRIDS = Path(mission_path("lab_a_to_i")).parent / "grids"
 HEAD = (f"grid: {GRIDS / 'lab3x3.yaml'}\nstart: {{node: A, heading: N}}\ngoal: {{node: I}}\n")
@@ -186,7 +186,7 @@ _value = st.recursive(_scalar, lambda inner: st.one_of(
     st.dictionaries(st.one_of(st.sampled_from(["node", "heading", "driver", "shape", "use",
                                                "rows", "cols", "A", "B"]), st.text(max_size=4)),
                     inner, max_size=4)), max_leaves=12)
-FUZZ = settings(max_examples=300, deadline=None, derandomize=True,
+FUZZ = settings(max_examples=examples(300), deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 

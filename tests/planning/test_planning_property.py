@@ -6,7 +6,6 @@ planner is checked against networkx on an independently built (node, heading) gr
 """
 
 import math
-import os
 
 import networkx as nx
 import numpy as np
@@ -19,14 +18,7 @@ from gridbt.planning.graph import MAX_TIES
 from gridbt.planning.registry import PLANNERS, plan_from
 from gridbt.world.grid import Grid
 from gridbt.world.motions import route_motions
-
-#: Examples per property: the default suite draws a fifth of them, the deep pass
-#: (`GRIDBT_DEEP=1`, run by .ci/run after the slow tests) all of them.
-DEEP = os.environ.get("GRIDBT_DEEP") == "1"
-
-
-def examples(n: int) -> int:
-    return n if DEEP else n // 5
+from tests.conftest import examples
 
 OPTIMAL = ("dijkstra", "bfs", "dfs", "astar")
 HEADINGS = (0.0, 90.0, 180.0, 270.0)
