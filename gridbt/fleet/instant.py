@@ -41,6 +41,8 @@ class Vehicle(Protocol):
 
     def anchor(self, node: str) -> None: ...
 
+    def abort_actions(self) -> None: ...
+
 
 class InstantActions:
     """Carries out the instant actions of one vehicle (in its own thread)."""
@@ -123,9 +125,7 @@ class InstantActions:
         """The robot stands: every order action not done FAILED, the order's nodes and
         edges cleared (orderId and orderUpdateId kept), the cancel FINISHED."""
         rec = self.v.rec
-        for a in rec.actions:
-            if not a.instant and a.status not in ("FINISHED", "FAILED"):
-                a.status = "FAILED"
+        self.v.abort_actions()
         rec.held = None
         rec.driving = False
         cancel = rec.action(action_id)

@@ -30,8 +30,10 @@ class ActionRecord:
     instant: bool = False
 
     def to_json(self, major: int = 2) -> dict[str, Any]:
+        # 2.x's JSON schemas have no PAUSED (its text has): a paused action is RUNNING there
+        status = "RUNNING" if self.status == "PAUSED" and major < 3 else self.status
         out: dict[str, Any] = {"actionId": self.action_id, "actionType": self.action_type,
-                               "actionStatus": self.status}
+                               "actionStatus": status}
         if self.description:
             out["actionDescriptor" if major >= 3 else "actionDescription"] = self.description
         if self.result:
@@ -87,6 +89,7 @@ class VehicleRecord:
     errors: list[ErrorRecord] = field(default_factory=list)
     driving: bool = False
     paused: bool = False
+    new_base_request: bool = False
     distance_since_last_node_m: float = 0.0
     #: pose in the map frame: x, y (m), theta (rad)
     pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -153,7 +156,7 @@ def state_body(rec: VehicleRecord, major: int) -> dict[str, Any]:
         "orderId": rec.order_id, "orderUpdateId": rec.update_id,
         "lastNodeId": rec.last_node_id, "lastNodeSequenceId": rec.last_node_seq,
         "nodeStates": _node_states(rec), "edgeStates": _edge_states(rec),
-        "driving": rec.driving, "paused": rec.paused, "newBaseRequest": False,
+        "driving": rec.driving, "paused": rec.paused, "newBaseRequest": rec.new_base_request,
         "distanceSinceLastNode": round(rec.distance_since_last_node_m, 3),
         "operatingMode": "AUTOMATIC",
         "errors": [e.to_json(major) for e in rec.errors],

@@ -79,6 +79,15 @@ def _need(msg: dict[str, Any], key: str, kind: type | tuple[type, ...], where: s
     return value
 
 
+def _element(raw: Any, where: str, id_key: str) -> tuple[str, str, int, bool]:
+    """A node or an edge of the order: (where in the message, its id, sequenceId, released)."""
+    if not isinstance(raw, dict):
+        raise OrderRefusal("validationError", f"{where}: expected an object")
+    here = where + "."
+    return (here, _need(raw, id_key, str, here), _need(raw, "sequenceId", int, here),
+            _need(raw, "released", bool, here))
+
+
 def _actions(raw: Any, where: str, known: set[str]) -> list[OrderAction]:
     if raw is None:
         return []
@@ -127,12 +136,7 @@ def check_order(msg: dict[str, Any], grid: Grid, map_id: str,
                            [("orderId", order_id)])
     nodes: list[OrderNode] = []
     for i, n in enumerate(raw_nodes):
-        where = f"nodes[{i}]."
-        if not isinstance(n, dict):
-            raise OrderRefusal("validationError", f"nodes[{i}]: expected an object")
-        nid = _need(n, "nodeId", str, where)
-        seq = _need(n, "sequenceId", int, where)
-        released = _need(n, "released", bool, where)
+        where, nid, seq, released = _element(n, f"nodes[{i}]", "nodeId")
         if nid not in grid:
             raise OrderRefusal("validationError", f"node {nid!r} is not a node of the map "
                                f"{map_id} (nodes: {grid.describe_nodes()})", [("nodeId", nid)])
@@ -143,12 +147,7 @@ def check_order(msg: dict[str, Any], grid: Grid, map_id: str,
                                                             action_types)))
     edges: list[OrderEdge] = []
     for i, e in enumerate(raw_edges):
-        where = f"edges[{i}]."
-        if not isinstance(e, dict):
-            raise OrderRefusal("validationError", f"edges[{i}]: expected an object")
-        eid = _need(e, "edgeId", str, where)
-        seq = _need(e, "sequenceId", int, where)
-        released = _need(e, "released", bool, where)
+        where, eid, seq, released = _element(e, f"edges[{i}]", "edgeId")
         a = _need(e, "startNodeId", str, where)
         b = _need(e, "endNodeId", str, where)
         speed = e.get("maxSpeed", e.get("maximumSpeed"))   # 2.x, 3.0
@@ -156,12 +155,9 @@ def check_order(msg: dict[str, Any], grid: Grid, map_id: str,
                                   or speed <= 0):
             raise OrderRefusal("validationError", f"{where}maxSpeed must be a positive number",
                                [("edgeId", eid)])
-        if e.get("actions"):
-            raise OrderRefusal("orderError", f"edge {eid}: this vehicle runs actions at nodes "
-                               "only (none on edges)", [("edgeId", eid)],
-                               v3_type="INVALID_ORDER_ACTION")
         edges.append(OrderEdge(eid, seq, released, a, b,
-                               None if speed is None else float(speed)))
+                               None if speed is None else float(speed),
+                               _actions(e.get("actions"), where, action_types)))
     _check_sequence(nodes, edges, order_id)
     closed = set(grid.closed)
     for edge in edges:

@@ -1,42 +1,18 @@
-"""One released base as a gridbt mission: the robot's node and heading as its start, every
-base node a stop (with its node actions), only the order's edges open in the grid (so the
-tree drives exactly the edges ordered), `maxSpeed` as the cruise cap, no re-plans (the
-master does traffic). `SegmentTracker` turns the tree's events back into order progress."""
+"""One drive along the released base as a gridbt mission: the robot's node and heading as
+its start, every node a stop (the vehicle runs the order's actions, `gridbt.fleet.actions`;
+a drive ends where one of them needs the robot standing), only the order's edges open in
+the grid (so the tree drives exactly the edges ordered), `maxSpeed` as the cruise cap, no
+re-plans (the master does traffic). The vehicle's tracker turns the tree's events back
+into order progress."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import dataclass, replace
 
-from gridbt.errors import ConfigError
-from gridbt.fleet.messages import VehicleRecord
-from gridbt.fleet.orders import HeldOrder, OrderAction, OrderNode, OrderRefusal
+from gridbt.fleet.actions import blocks_driving
+from gridbt.fleet.orders import HeldOrder, OrderNode
 from gridbt.mission.loading import Mission, Pose2, StartPose, Stop
-from gridbt.mission.plugins import ActionEntry, PluginSpec, resolve_actions
-
-#: gridbt's own node actions, by the action type a master names
-BUILTIN_ACTIONS = ("wait", "snapshot", "signal")
-
-
-def action_types(user: dict[str, str]) -> set[str]:
-    return set(BUILTIN_ACTIONS) | set(user)
-
-
-def action_specs(actions: list[OrderAction], user: dict[str, str],
-                 base_dir: Path) -> tuple[PluginSpec, ...]:
-    """The order's actions as gridbt node actions (`actionParameters` as their args); bad
-    parameters are an orderError naming the action."""
-    out: list[PluginSpec] = []
-    for act in actions:
-        entry = ActionEntry(use=user.get(act.action_type, act.action_type),
-                            name=f"{act.action_type} {act.action_id}", args=dict(act.params))
-        try:
-            out += resolve_actions([entry], base_dir, f"action {act.action_id}")
-        except ConfigError as exc:
-            raise OrderRefusal("orderError", f"action {act.action_id} ({act.action_type}): "
-                               f"{exc}", [("actionId", act.action_id)]) from None
-    return out and tuple(out) or ()
 
 
 @dataclass
@@ -45,8 +21,6 @@ class Segment:
 
     mission: Mission
     stop_nodes: list[OrderNode]
-    #: the actions run at each stop (by stop number - 1)
-    stop_actions: list[list[str]] = field(default_factory=list)
 
 
 def base_nodes(held: HeldOrder) -> list[OrderNode]:
@@ -59,38 +33,42 @@ def base_nodes(held: HeldOrder) -> list[OrderNode]:
     return out
 
 
-def pending(held: HeldOrder | None, rec: VehicleRecord) -> bool:
-    """Is there something to do: a released node to drive to, or actions WAITING at the
-    node the robot stands on?"""
+def segment_nodes(held: HeldOrder) -> list[OrderNode]:
+    """The nodes one drive goes through: from where the robot stands along the base up to
+    the first node where it has to stand for an action (a SOFT or HARD action of the node
+    or of the edge leaving it), else to the base's end."""
+    base = base_nodes(held)
+    for i in range(1, len(base)):
+        leaving = held.edges[i].actions if i < len(base) - 1 else []
+        if blocks_driving(base[i].actions) or blocks_driving(leaving):
+            return base[:i + 1]
+    return base
+
+
+def remaining_base_m(held: HeldOrder | None, mission: Mission, along_m: float) -> float:
+    """How far the robot is from its base's end, m: the base edges left, less `along_m`
+    driven on the first of them."""
     if held is None:
-        return False
+        return 0.0
     base = base_nodes(held)
-    if len(base) > 1:
-        return True
-    return bool(base) and any(_waiting(rec, a.action_id) for a in base[0].actions)
+    total = 0.0
+    for edge in held.edges[:max(0, len(base) - 1)]:
+        e = mission.grid.edge(edge.start, edge.end)
+        total += (e.length_mm if e is not None else 0.0) / 1000.0
+    return max(0.0, total - along_m) if len(base) > 1 else 0.0
 
 
-def _waiting(rec: VehicleRecord, action_id: str) -> bool:
-    a = rec.action(action_id)
-    return a is not None and a.status == "WAITING"
+def has_horizon(held: HeldOrder | None) -> bool:
+    return held is not None and any(not n.released for n in held.nodes)
 
 
-def build_segment(mission: Mission, held: HeldOrder, rec: VehicleRecord, heading: float,
-                  user_actions: dict[str, str]) -> Segment:
-    """The gridbt mission driving the released base of `held` from where the robot stands."""
-    base = base_nodes(held)
+def build_segment(mission: Mission, held: HeldOrder, heading: float) -> Segment:
+    """The gridbt mission driving `segment_nodes(held)` from where the robot stands; every
+    node a stop with no actions of its own (the vehicle runs the order's actions)."""
+    base = segment_nodes(held)
     edges = held.edges[:len(base) - 1]
-    stops: list[Stop] = []
-    stop_nodes: list[OrderNode] = []
-    stop_actions: list[list[str]] = []
-    for i, node in enumerate(base):
-        acts = [a for a in node.actions if _waiting(rec, a.action_id)]
-        if i == 0 and not acts:
-            continue
-        specs = action_specs(acts, user_actions, mission.base_dir)
-        stops.append(Stop(node.node_id, None, 0.0, specs, given=len(stops)))
-        stop_nodes.append(node)
-        stop_actions.append([a.action_id for a in acts])
+    stops = [Stop(n.node_id, None, 0.0, (), given=i) for i, n in enumerate(base[1:])]
+    stop_nodes = list(base[1:])
     grid = mission.grid
     ordered = {(e.start, e.end) for e in edges}
     others = [(e.src, e.dst) for e in grid.edges() if (e.src, e.dst) not in ordered]
@@ -105,7 +83,7 @@ def build_segment(mission: Mission, held: HeldOrder, rec: VehicleRecord, heading
                   ends_at_goal=False, control=control,
                   executive=replace(mission.executive, max_time_s=86400.0),
                   replan=replace(mission.replan, max=0))
-    return Segment(seg, stop_nodes, stop_actions)
+    return Segment(seg, stop_nodes)
 
 
 def heading_towards(a: tuple[float, float], b: tuple[float, float]) -> float:

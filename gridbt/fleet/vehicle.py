@@ -18,16 +18,23 @@ from dataclasses import dataclass
 from typing import Any
 
 from gridbt.app.compose import Robot, open_robot
-from gridbt.bt.context import Operator
+from gridbt.bt.context import Operator, RobotContext
 from gridbt.bt.tree import build_tree
 from gridbt.executive.loop import Executive
+from gridbt.fleet.actions import ActionQueue, action_types
 from gridbt.fleet.factsheet import factsheet_body
 from gridbt.fleet.instant import InstantActions
 from gridbt.fleet.intake import take_order
 from gridbt.fleet.link import Link
 from gridbt.fleet.messages import ErrorRecord, VehicleRecord, state_body, visualization_body
 from gridbt.fleet.orders import OrderRefusal, check_order
-from gridbt.fleet.segment import Segment, action_types, build_segment, pending
+from gridbt.fleet.segment import (
+    Segment,
+    base_nodes,
+    build_segment,
+    has_horizon,
+    remaining_base_m,
+)
 from gridbt.fleet.settings import Vda5050Config
 from gridbt.fleet.topics import Identity, parse_broker
 from gridbt.hw.interfaces import SensorFrame
@@ -37,6 +44,8 @@ from gridbt.mission.loading import Mission
 IDLE_PERIOD_S = 0.05
 #: an IR distance below this is a field violation (the tree's obstacle guard), m
 FIELD_M = 0.25
+#: nearer than this to the end of its base, with a horizon, the robot asks for more, m
+NEW_BASE_WITHIN_M = 0.5
 #: how the executive's end reasons become state errors: reason word -> error type
 ERROR_TYPES = {"collision": "collision", "bumper": "collision", "battery": "batteryLow",
                "line lost": "lineLost", "no route": "noRouteError", "blocked": "blocked"}
@@ -79,6 +88,8 @@ class Vehicle:
         self.heading = float(mission.start.heading)
         self.rec.last_node_id = mission.start.node
         self._types = action_types(dict(self.cfg.actions))
+        self.actions = ActionQueue(self.rec, self._context, dict(self.cfg.actions),
+                                   mission.base_dir, self.changed, self.publish_state)
         self._dirty = True
         self._last_state = -math.inf
         self._state_header = 0
@@ -111,8 +122,7 @@ class Vehicle:
         try:
             while not stop.is_set():
                 self.take_inbox()
-                held = self.rec.held
-                if pending(held, self.rec) and not self.operator.paused:
+                if self._ready_to_drive():
                     self._drive()
                 else:
                     self._periodic()      # an event just taken goes out before the wait
@@ -120,6 +130,25 @@ class Vehicle:
                 self._periodic()
         finally:
             self.robot.context.stop()
+
+    def _context(self) -> RobotContext:
+        assert self.robot is not None
+        return self.robot.context
+
+    def _ready_to_drive(self) -> bool:
+        """Trigger what the robot's node and the edge it is to enter hold (§6.10.2: the
+        node's actions first; the edge is entered once no action keeps the robot
+        standing); True when there is a base to drive and nothing keeps it standing."""
+        held = self.rec.held
+        self.actions.set_paused(self.operator.paused)
+        if held is None or self.operator.paused:
+            return False
+        self.actions.trigger(held.nodes[0].actions)
+        if self.actions.blocks_driving() or len(base_nodes(held)) < 2:
+            return False
+        first = held.edges[0]
+        self.actions.trigger(first.actions, first.edge_id)
+        return not self.actions.blocks_driving()
 
     def close(self, clean: bool = True) -> None:
         """Stop and close the robot; OFFLINE and disconnect."""
@@ -136,6 +165,7 @@ class Vehicle:
 
     def publish_state(self) -> None:
         self.rec.paused = self.operator.paused
+        self._base_request()
         sent = self.link.publish("state", state_body(self.rec, self.ident.major))
         self._state_header = int(sent["headerId"])
         self._last_state = self.now()
@@ -173,6 +203,7 @@ class Vehicle:
                 self.take_order(data)
             elif name == "instantActions":
                 self.instant.take(data)
+                self.actions.set_paused(self.operator.paused)   # in the same state
             if self._dirty:      # one state per event, not one for a burst of them
                 self.publish_state()
 
@@ -190,6 +221,8 @@ class Vehicle:
         except OrderRefusal as exc:
             self.error(exc.error_type, "WARNING", exc.description, exc.references, exc.v3_type)
             return
+        if taken == "new":
+            self.actions.forget()
         if taken != "ignored":
             self.changed()
 
@@ -213,6 +246,18 @@ class Vehicle:
         if self.rec.last_node_id in self.mission.grid:
             nx, ny = self.mission.grid.position(self.rec.last_node_id)
             self.rec.distance_since_last_node_m = math.hypot(x - nx / 1000.0, y - ny / 1000.0)
+        self._base_request()
+
+    def _base_request(self) -> None:
+        """`newBaseRequest` (§6.10.3): the robot is within NEW_BASE_WITHIN_M of the end of
+        its released base (or stands there) and the order has a horizon to release."""
+        held = self.rec.held
+        along = self.rec.distance_since_last_node_m if self._edge is not None else 0.0
+        want = has_horizon(held) and \
+            remaining_base_m(held, self.mission, along) <= NEW_BASE_WITHIN_M
+        if want != self.rec.new_base_request:
+            self.rec.new_base_request = want
+            self.changed()
 
     def _position_mm(self, ox: float, oy: float) -> tuple[float, float]:
         """Where the robot is (mm): on an edge, the distance driven since the node it left
@@ -252,6 +297,7 @@ class Vehicle:
             self.rec.driving = False
             self.changed()
         self._sense(ctx.base.read())
+        self.actions.tick(driving=False, sensed=False)
         # wait for a message or a period, whichever comes first, then bring the simulated
         # world up to the time that passed (a wall clock has passed it already)
         t0 = time.monotonic()
@@ -264,12 +310,7 @@ class Vehicle:
     def _drive(self) -> None:
         """Run the released base as one gridbt mission, taking messages between ticks."""
         assert self.robot is not None and self.rec.held is not None
-        try:
-            seg = build_segment(self.mission, self.rec.held, self.rec, self.heading,
-                                dict(self.cfg.actions))
-        except OrderRefusal as exc:
-            self._fail_order(exc.error_type, exc.description)
-            return
+        seg = build_segment(self.mission, self.rec.held, self.heading)
         robot = self.robot
         tree = build_tree(seg.mission)
         tracker = _Tracker(self, seg)
@@ -288,15 +329,10 @@ class Vehicle:
         self.rec.driving = False
         self._sense(robot.context.base.read())
         if summary.status == "SUCCESS":
-            tracker.finish_running("FINISHED")
-            held = self.rec.held
-            if held is not None and len(held.nodes) <= 1:
-                pass  # the base is done and nothing more: wait for the next order or update
+            pass     # at the drive's end: its actions run, then the next drive or order
         elif self.cancel_requested is not None:
             self.instant.cancelled(self.cancel_requested)
-        elif self._stop.is_set():
-            tracker.finish_running("FAILED")
-        else:
+        elif not self._stop.is_set():
             reason = summary.reason or "failed"
             detail = summary.extra.get("detail")
             kind = next((t for w, t in ERROR_TYPES.items() if w in reason), "orderFailed")
@@ -306,13 +342,15 @@ class Vehicle:
     def _fail_order(self, kind: str, text: str) -> None:
         """A guard or a failure ended the base: the order is dropped with its error, the
         robot stays stopped and takes the next order."""
-        for a in self.rec.actions:
-            if not a.instant and a.status not in ("FINISHED", "FAILED"):
-                a.status = "FAILED"
+        self.actions.abort()
         self.rec.held = None
         self.rec.drop_errors("obstacleAhead")
         self.error(kind, "FATAL" if kind in ("collision", "batteryLow") else "WARNING", text,
                    [("orderId", self.rec.order_id)])
+
+    def abort_actions(self) -> None:
+        """Every order action not done is stopped and FAILED (a cancel)."""
+        self.actions.abort()
 
     def request_cancel(self, action_id: str) -> bool:
         """cancelOrder: end the running base at the next tick (the executive stops the
@@ -334,15 +372,6 @@ class _Tracker:
     def __init__(self, vehicle: Vehicle, seg: Segment) -> None:
         self.v = vehicle
         self.seg = seg
-        self.running: list[str] = []
-
-    def finish_running(self, status: str) -> None:
-        for aid in self.running:
-            a = self.v.rec.action(aid)
-            if a is not None and a.status == "RUNNING":
-                a.status = status
-        self.running = []
-        self.v.changed()
 
     def __call__(self, ex: Executive) -> None:
         v, rec = self.v, self.v.rec
@@ -358,7 +387,6 @@ class _Tracker:
                 edge = ev.get("edge") or []
                 if len(edge) == 2:
                     v.on_edge((str(edge[0]), str(edge[1])))
-                self.finish_running("FINISHED")
                 rec.driving = True
                 v.at_node = None
                 v.changed()
@@ -386,6 +414,8 @@ class _Tracker:
         if driving != rec.driving:
             rec.driving = driving
             v.changed()
+        v.actions.set_paused(v.operator.paused)
+        v.actions.tick(driving=driving, sensed=True)
         v.take_inbox()
         v._periodic()
 
@@ -396,15 +426,14 @@ class _Tracker:
         if held is not None:
             idx = next((i for i, n in enumerate(held.nodes) if n is node), None)
             if idx is not None:
+                v.actions.left_edge({e.edge_id for e in held.edges[:idx]})
                 held.nodes = held.nodes[idx:]
                 held.edges = held.edges[idx:]
         rec.last_node_id, rec.last_node_seq = node.node_id, node.sequence_id
         v.at_node = node.node_id
         v.anchor(node.node_id)
-        self.finish_running("FINISHED")
-        for aid in self.seg.stop_actions[number - 1]:
-            a = rec.action(aid)
-            if a is not None:
-                a.status = "RUNNING"
-                self.running.append(aid)
+        # traversed: the node's actions, and (driving on) the next edge's (§6.10.2)
+        v.actions.trigger(node.actions)
+        if held is not None and number < len(self.seg.stop_nodes) and held.edges:
+            v.actions.trigger(held.edges[0].actions, held.edges[0].edge_id)
         v.changed()

@@ -101,10 +101,10 @@ def test_bad_position_and_unknown_action_are_validation_errors(run: Run) -> None
     bad = run.state(lambda m: any("pick" in e.get("errorDescription", "") for e in m["errors"]))
     assert bad["orderId"] == "" and not bad["driving"]
     edge_action = order("o6", ["A", "D"])
-    edge_action["edges"][0]["actions"] = [{"actionId": "e1", "actionType": "wait",
+    edge_action["edges"][0]["actions"] = [{"actionId": "e1", "actionType": "lift",
                                            "blockingType": "NONE"}]
     run.send_order(edge_action)
-    bad = run.state(lambda m: any(e["errorType"] == "orderError" for e in m["errors"]))
+    bad = run.state(lambda m: any("lift" in e.get("errorDescription", "") for e in m["errors"]))
     assert bad["orderId"] == "" and bad["actionStates"] == []
 
 
