@@ -63,3 +63,30 @@ def test_v3_order_wait_refusals_and_instant_states(run: Run) -> None:
     run.send_instant(v3(instant([("f1", "factsheetRequest")])))
     fs = run.peer.wait_for("factsheet", lambda m: True)
     assert fs["typeSpecification"]["mobileRobotKinematics"] == "OMNIDIRECTIONAL"
+
+
+def test_v3_edge_action_and_paused_action(run: Run) -> None:
+    def status(m: dict, aid: str) -> str | None:
+        return next((a["actionStatus"] for a in m["actionStates"] if a["actionId"] == aid),
+                    None)
+
+    hard = {"actionId": "w1", "actionType": "wait", "blockingType": "HARD",
+            "actionParameters": [{"key": "seconds", "value": 0.8}]}
+    single = {"actionId": "e1", "actionType": "wait", "blockingType": "SINGLE",
+              "actionParameters": [{"key": "seconds", "value": 600.0}]}
+    body = v3(order("o1", ["A", "D"], actions={"D": [hard]}))
+    body["edges"][0]["actions"] = [single]
+    run.send_order(body)
+    # SINGLE on the edge: runs while the robot drives it, ended at D (FINISHED)
+    on_edge = run.state(lambda m: status(m, "e1") == "RUNNING" and m["driving"])
+    assert on_edge["lastNodeId"] == "A"
+    run.state(lambda m: status(m, "w1") == "RUNNING")
+    run.send_instant(v3(instant([("p1", "startPause")])))
+    paused = run.state(lambda m: status(m, "w1") == "PAUSED")
+    assert paused["paused"] and not paused["driving"] and paused["lastNodeId"] == "D"
+    assert status(paused, "e1") == "FINISHED"
+    run.send_instant(v3(instant([("p2", "stopPause")])))
+    done = run.state(lambda m: status(m, "w1") == "FINISHED")
+    assert not done["paused"]
+    assert any(a["actionId"] == "p1" and a["actionStatus"] == "FINISHED"
+               for a in done["instantActionStates"])
