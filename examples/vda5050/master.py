@@ -2,7 +2,8 @@
 the lab grid (missions/lab_a_to_i.yaml):
 
 1. order `demo`: A→D released with a 1 s HARD `wait` at D, G on the horizon;
-2. once the wait is FINISHED, update 1 releases D→G; a pause on the way, then resume;
+2. once the wait is FINISHED, update 1 releases D→G with a NONE `signal` on the edge (a
+   half-second pulse on output 1 while the robot drives on); a pause on the way, resume;
 3. update 2 releases G→H and the order is cancelled half way along that edge.
 
     mosquitto -c conf  # or any broker on 127.0.0.1 (README "Fleets (VDA 5050)")
@@ -71,9 +72,15 @@ async def run(broker: str, serial: str) -> int:
         await wait_state(mc, target, lambda s: status(s, "wait-d") == "FINISHED",
                          "wait at D finished")
         b = node(builder(serial, 1, 2), "D")
-        b.add_edge("D", "G")
+        beacon = Action(action_id="beacon-dg", action_type="signal",
+                        blocking_type=BlockingType.NONE,
+                        action_parameters=[{"key": "output", "value": 1},
+                                           {"key": "pulse_s", "value": 0.5}])
+        b.add_edge("D", "G", actions=[beacon])
         node(b, "G")
         await mc.dispatch(b.build(), target)
+        await wait_state(mc, target, lambda s: status(s, "beacon-dg") == "FINISHED"
+                         and s.driving, "the edge's signal done while driving")
         await wait_state(mc, target, lambda s: s.last_node_id == "D" and s.driving
                          and (s.distance_since_last_node or 0) > 0.3, "driving D→G")
         await mc.pause(target)

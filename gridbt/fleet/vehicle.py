@@ -21,7 +21,7 @@ from gridbt.app.compose import Robot, open_robot
 from gridbt.bt.context import Operator, RobotContext
 from gridbt.bt.tree import build_tree
 from gridbt.executive.loop import Executive
-from gridbt.fleet.actions import ActionQueue, action_types
+from gridbt.fleet.actions import ActionQueue, action_specs, action_types
 from gridbt.fleet.factsheet import factsheet_body
 from gridbt.fleet.instant import InstantActions
 from gridbt.fleet.intake import take_order
@@ -217,6 +217,9 @@ class Vehicle:
     def take_order(self, data: dict[str, Any]) -> None:
         try:
             order = check_order(data, self.mission.grid, self.rec.map_id, self._types)
+            # an action it cannot carry out (bad parameters) refuses the order (Figure 16)
+            for actions in [n.actions for n in order.nodes] + [e.actions for e in order.edges]:
+                action_specs(actions, dict(self.cfg.actions), self.mission.base_dir)
             taken = take_order(self.rec, order, self.at_node)
         except OrderRefusal as exc:
             self.error(exc.error_type, "WARNING", exc.description, exc.references, exc.v3_type)

@@ -135,6 +135,24 @@ def schema_errors(name: str, message: dict[str, Any]) -> list[str]:
     return list(validation.default_validator().errors(name, message))
 
 
+#: the topics a vehicle publishes (each message on them is judged)
+PUBLISHED = ("state", "connection", "visualization", "factsheet")
+
+
+def all_valid(peer: Peer, judge: Callable[[str, dict[str, Any]], list[str]] | None = None,
+              prefix: str = "") -> int:
+    """Every message a vehicle published (on topics under `prefix`) passes `judge` (default:
+    the vda5050-sdk's 2.x schemas); returns how many were judged."""
+    judge = judge or schema_errors
+    judged = 0
+    for topic, message, _ in list(peer.messages):
+        name = topic.rsplit("/", 1)[-1]
+        if topic.startswith(prefix) and name in PUBLISHED:
+            assert judge(name, message) == [], (name, message)
+            judged += 1
+    return judged
+
+
 def header(seq: int, serial: str = "r1") -> dict[str, Any]:
     return {"headerId": seq, "timestamp": "2026-12-21T18:00:00.00Z", "version": "2.1.0",
             "manufacturer": "gridbt", "serialNumber": serial}
@@ -217,9 +235,5 @@ def running_vehicle(version: str, judge: Callable[[str, dict[str, Any]], list[st
             thread.join(30)
             vehicle.close()
             peer.wait_for("connection", lambda m: m["connectionState"] == "OFFLINE", 5)
-            for topic, message, _ in peer.messages:
-                name = topic.rsplit("/", 1)[-1]
-                if topic.startswith(prefix) and name in ("state", "connection",
-                                                         "visualization", "factsheet"):
-                    assert judge(name, message) == [], (name, message)
+            assert all_valid(peer, judge, prefix) > 0
             peer.close()

@@ -85,6 +85,10 @@ def test_blocking_types_at_a_node_and_on_edges(run: Run) -> None:
 
 
 def test_new_base_request_pause_of_an_action_and_cancel(run: Run) -> None:
+    # an action it cannot carry out refuses the order; the action is never reported
+    run.send_order(order("o0", ["A", "D"], actions={"D": [wait("bad", "HARD", -1.0)]}))
+    bad = run.state(lambda m: any(e["errorType"] == "orderError" for e in m["errors"]))
+    assert bad["orderId"] == "" and bad["actionStates"] == []
     # base A–D with a HARD wait at D, G on the horizon
     run.send_order(order("o2", ["A", "D", "G"], released=2,
                          actions={"D": [wait("w", "HARD", 0.8)]}))

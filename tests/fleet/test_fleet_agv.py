@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 
 from tests.conftest import LAB, ROOT
-from tests.fleet.fleet_kit import Peer, instant, mosquitto_broker, order, schema_errors
+from tests.fleet.fleet_kit import Peer, all_valid, instant, mosquitto_broker, order
 
 pytestmark = pytest.mark.slow
 PREFIX = "uagv/v2/gridbt/r1/"
@@ -35,13 +35,6 @@ def start_agv(port: int, *extra: str) -> subprocess.Popen[str]:
 def broker() -> Iterator[int]:
     with mosquitto_broker() as port:
         yield port
-
-
-def all_valid(peer: Peer) -> None:
-    for topic, message, _ in peer.messages:
-        name = topic.rsplit("/", 1)[-1]
-        if name in ("state", "connection", "visualization", "factsheet"):
-            assert schema_errors(name, message) == [], (name, message)
 
 
 def driving_on(m: dict[str, Any], last: str) -> bool:
@@ -127,10 +120,7 @@ def test_agv_sigkill_last_will(broker: int, version: str, prefix: str, word: str
         else:
             from tests.fleet.vda5050_v3 import v3_errors
 
-            for topic, message, _ in peer.messages:
-                name = topic.rsplit("/", 1)[-1]
-                if name in ("state", "connection", "visualization"):
-                    assert v3_errors(name, message) == [], (name, message)
+            all_valid(peer, v3_errors)
     finally:
         if proc.poll() is None:
             proc.kill()

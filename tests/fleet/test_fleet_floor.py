@@ -12,7 +12,7 @@ from dataclasses import replace
 import pytest
 
 from tests.conftest import LAB
-from tests.fleet.fleet_kit import Peer, amqtt_broker, order, schema_errors
+from tests.fleet.fleet_kit import Peer, all_valid, amqtt_broker, order
 
 pytest.importorskip("vda5050")
 
@@ -61,8 +61,5 @@ def test_robot_stops_short_of_the_robot_standing_on_its_route() -> None:
             thread.join(30)
             vehicle.close()
             other.close()
-        for topic, message, _ in peer.messages:
-            name = topic.rsplit("/", 1)[-1]
-            if name in ("state", "connection", "visualization"):
-                assert schema_errors(name, message) == [], (name, message)
+        all_valid(peer)
         peer.close()

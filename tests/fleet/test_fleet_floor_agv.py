@@ -14,7 +14,7 @@ from collections.abc import Iterator
 import pytest
 
 from tests.conftest import LAB, ROOT
-from tests.fleet.fleet_kit import Peer, mosquitto_broker, order, schema_errors
+from tests.fleet.fleet_kit import Peer, all_valid, mosquitto_broker, order
 
 pytestmark = pytest.mark.slow
 
@@ -66,10 +66,7 @@ def test_three_robots_one_floor(broker: int) -> None:
         for serial in ("r1", "r2", "r3"):
             peer.wait_for("connection", lambda m, s=serial: m["serialNumber"] == s
                           and m["connectionState"] == "OFFLINE", 5)
-        for topic, message, _ in peer.messages:
-            name = topic.rsplit("/", 1)[-1]
-            if name in ("state", "connection", "visualization"):
-                assert schema_errors(name, message) == [], (name, message)
+        all_valid(peer)
     finally:
         if proc.poll() is None:
             proc.kill()

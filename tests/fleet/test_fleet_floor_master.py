@@ -23,7 +23,7 @@ from typing import Any
 import pytest
 
 from tests.conftest import LAB, ROOT
-from tests.fleet.fleet_kit import POS, Peer, mosquitto_broker, schema_errors
+from tests.fleet.fleet_kit import POS, Peer, all_valid, mosquitto_broker
 
 vda5050 = pytest.importorskip("vda5050")
 pytest.importorskip("aiomqtt")
@@ -136,10 +136,7 @@ def test_master_crossing_following_and_blocked(broker: int) -> None:
         assert abs(r2_last["agvPosition"]["x"]) < 0.05 and r2_last["lastNodeId"] == "G"
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(30) == 0, proc.stderr.read() if proc.stderr else ""
-        for topic, message, _ in peer.messages:
-            name = topic.rsplit("/", 1)[-1]
-            if name in ("state", "connection", "visualization", "factsheet"):
-                assert schema_errors(name, message) == [], (name, message)
+        all_valid(peer)
     finally:
         if proc.poll() is None:
             proc.kill()

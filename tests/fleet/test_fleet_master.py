@@ -1,5 +1,6 @@
 """A third-party master drives gridbt: the example master (vda5050-sdk's MasterClient) sends
-an order with a HARD node action, an update, a pause and a cancel in the middle of an edge
+an order with a HARD node action, an update with a NONE edge action (run while the robot
+drives), a pause and a cancel in the middle of an edge
 to a gridbt vehicle in wall time, and sees each step; the robot's ground truth agrees."""
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import threading
 import pytest
 
 from tests.conftest import LAB, ROOT
-from tests.fleet.fleet_kit import Peer, amqtt_broker, schema_errors
+from tests.fleet.fleet_kit import Peer, all_valid, amqtt_broker
 
 pytest.importorskip("vda5050")
 pytest.importorskip("aiomqtt")
@@ -49,6 +50,9 @@ def test_sdk_master_dispatches_updates_pauses_cancels() -> None:
             assert robot is not None and robot.truth is not None
             pose = robot.truth()
             assert 300 < pose.x < 950 and abs(pose.y - 2000) < 40   # on the tape G–H
+            # the edge D→G's NONE signal: output 1 on, then off after its pulse
+            log = [(n, on) for _, n, on in robot.context.base._sim.output_log]  # type: ignore[attr-defined]
+            assert log == [(1, True), (1, False)]
             states = peer.of("state")
             assert any(s["paused"] for s in states)
             last = states[-1]
@@ -60,8 +64,5 @@ def test_sdk_master_dispatches_updates_pauses_cancels() -> None:
             stop.set()
             thread.join(30)
             vehicle.close()
-        for topic, message, _ in peer.messages:
-            name = topic.rsplit("/", 1)[-1]
-            if name in ("state", "connection", "visualization", "factsheet"):
-                assert schema_errors(name, message) == [], (name, message)
+        all_valid(peer)
         peer.close()
