@@ -38,9 +38,9 @@ def _action(kind: str, scopes: list[str], description: str, major: int) -> dict[
         for p in out.get("actionParameters", []):
             if p["valueDataType"] == "FLOAT":   # 3.0 has NUMBER, not FLOAT
                 p["valueDataType"] = "NUMBER"
-        if "NODE" in scopes:
-            out["blockingTypes"] = ["HARD"]
-        out["pauseAllowed"] = kind == "wait"
+        if "NODE" in scopes:     # gridbt.fleet.actions runs each of them
+            out["blockingTypes"] = ["NONE", "SINGLE", "SOFT", "HARD"]
+        out["pauseAllowed"] = kind in ("wait", "signal")    # both carry on where they were
         out["cancelAllowed"] = "NODE" in scopes
     return out
 
@@ -50,8 +50,8 @@ def factsheet_body(mission: Mission, ident: Identity, order_actions: list[str]) 
     c = mission.control
     diameter = 2 * mission.sim.body.radius_mm / 1000.0
     major = ident.major
-    actions = [_action(k, ["NODE"], "gridbt node action, run while the robot stands", major)
-               for k in order_actions]
+    actions = [_action(k, ["NODE", "EDGE"], "gridbt node action, at a node or on an edge, "
+                       "run as its blockingType says", major) for k in order_actions]
     actions += [_action(k, ["INSTANT"], "instant action", major) for k in SUPPORTED]
     body: dict[str, Any] = {
         "typeSpecification": {

@@ -3,10 +3,13 @@ driven by a VDA 5050 master over MQTT.
 
 One thread owns everything that changes (the record, the held order, the robot): inbound
 messages wait in the link's inbox and are taken in that thread, between ticks while
-driving (an executive observer) and at the idle rate otherwise. Each released base is one
+driving (an executive observer) and at the idle rate otherwise. Each drive along the
+released base (to its end, or to a node where an action needs the robot standing) is one
 gridbt mission (`gridbt.fleet.segment`) run by the executive on the same robot; the tree's
-events become order progress, action states and errors; a state message goes out on every
-event and at least every `state_interval_s`.
+events become order progress and errors; the order's actions run beside it by their
+blocking type (`gridbt.fleet.actions`, ticked here between the tree's ticks and while the
+robot stands); a state message goes out on every event and at least every
+`state_interval_s`.
 """
 
 from __future__ import annotations
@@ -129,6 +132,7 @@ class Vehicle:
                     self._idle()
                 self._periodic()
         finally:
+            self.actions.abort()      # a signal's output goes off, a wait ends
             self.robot.context.stop()
 
     def _context(self) -> RobotContext:
@@ -331,9 +335,11 @@ class Vehicle:
         self.at_node = nav.node if nav.edge is None else None
         self.rec.driving = False
         self._sense(robot.context.base.read())
+        # SUCCESS: at the drive's end; its actions run, then the next drive or order
         if summary.status == "SUCCESS":
-            pass     # at the drive's end: its actions run, then the next drive or order
-        elif self.cancel_requested is not None:
+            self.changed()
+            return
+        if self.cancel_requested is not None:
             self.instant.cancelled(self.cancel_requested)
         elif not self._stop.is_set():
             reason = summary.reason or "failed"

@@ -137,3 +137,5 @@ def test_cancel_without_order_and_requests(run: Run) -> None:
     assert fs["typeSpecification"]["agvKinematic"] == "OMNI"
     kinds = {a["actionType"] for a in fs["protocolFeatures"]["agvActions"]}
     assert {"wait", "cancelOrder", "startPause"} <= kinds
+    wait = next(a for a in fs["protocolFeatures"]["agvActions"] if a["actionType"] == "wait")
+    assert wait["actionScopes"] == ["NODE", "EDGE"]
