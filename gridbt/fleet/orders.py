@@ -15,6 +15,9 @@ from gridbt.world.grid import Grid
 
 #: a given nodePosition may be this far from the grid's node, m
 POSITION_TOLERANCE_M = 0.1
+#: the blocking types of 3.0 and of 2.x (no SINGLE)
+BLOCKING_TYPES = ("NONE", "SINGLE", "SOFT", "HARD")
+BLOCKING_TYPES_2 = ("NONE", "SOFT", "HARD")
 
 
 class OrderRefusal(Exception):
@@ -88,7 +91,8 @@ def _element(raw: Any, where: str, id_key: str) -> tuple[str, str, int, bool]:
             _need(raw, "released", bool, here))
 
 
-def _actions(raw: Any, where: str, known: set[str]) -> list[OrderAction]:
+def _actions(raw: Any, where: str, known: set[str],
+             blocking_types: tuple[str, ...]) -> list[OrderAction]:
     if raw is None:
         return []
     if not isinstance(raw, list):
@@ -101,9 +105,9 @@ def _actions(raw: Any, where: str, known: set[str]) -> list[OrderAction]:
         aid = _need(a, "actionId", str, here)
         atype = _need(a, "actionType", str, here)
         blocking = a.get("blockingType", "HARD")
-        if blocking not in ("NONE", "SINGLE", "SOFT", "HARD"):
+        if blocking not in blocking_types:
             raise OrderRefusal("validationError", f"{here}blockingType {blocking!r} is not "
-                               "NONE, SINGLE (3.0), SOFT or HARD", [("actionId", aid)])
+                               f"one of {', '.join(blocking_types)}", [("actionId", aid)])
         if atype not in known:
             raise OrderRefusal("validationError", f"{here}actionType {atype!r} is not an action "
                                f"of this vehicle (it has: {', '.join(sorted(known))})",
@@ -118,11 +122,12 @@ def _actions(raw: Any, where: str, known: set[str]) -> list[OrderAction]:
     return out
 
 
-def check_order(msg: dict[str, Any], grid: Grid, map_id: str,
-                action_types: set[str]) -> CheckedOrder:
+def check_order(msg: dict[str, Any], grid: Grid, map_id: str, action_types: set[str],
+                blocking_types: tuple[str, ...] = BLOCKING_TYPES) -> CheckedOrder:
     """Check an order message against the grid: types, sequence ids, node ids and positions,
     that each edge joins its neighbours and exists in the grid (closed and one-way edges
-    honoured), the base a prefix, every action known. Raises OrderRefusal."""
+    honoured), the base a prefix, every action known with a blocking type of the protocol
+    version spoken. Raises OrderRefusal."""
     order_id = _need(msg, "orderId", str, "")
     update_id = _need(msg, "orderUpdateId", int, "")
     raw_nodes = _need(msg, "nodes", list, "")
@@ -144,7 +149,7 @@ def check_order(msg: dict[str, Any], grid: Grid, map_id: str,
         if pos is not None:
             _check_position(pos, nid, grid, map_id)
         nodes.append(OrderNode(nid, seq, released, _actions(n.get("actions"), where,
-                                                            action_types)))
+                                                            action_types, blocking_types)))
     edges: list[OrderEdge] = []
     for i, e in enumerate(raw_edges):
         where, eid, seq, released = _element(e, f"edges[{i}]", "edgeId")
@@ -157,7 +162,8 @@ def check_order(msg: dict[str, Any], grid: Grid, map_id: str,
                                [("edgeId", eid)])
         edges.append(OrderEdge(eid, seq, released, a, b,
                                None if speed is None else float(speed),
-                               _actions(e.get("actions"), where, action_types)))
+                               _actions(e.get("actions"), where, action_types,
+                                        blocking_types)))
     _check_sequence(nodes, edges, order_id)
     closed = set(grid.closed)
     for edge in edges:

@@ -30,7 +30,7 @@ from gridbt.fleet.instant import InstantActions
 from gridbt.fleet.intake import take_order
 from gridbt.fleet.link import Link
 from gridbt.fleet.messages import ErrorRecord, VehicleRecord, state_body, visualization_body
-from gridbt.fleet.orders import OrderRefusal, check_order
+from gridbt.fleet.orders import BLOCKING_TYPES, BLOCKING_TYPES_2, OrderRefusal, check_order
 from gridbt.fleet.segment import (
     Segment,
     base_nodes,
@@ -220,7 +220,8 @@ class Vehicle:
 
     def take_order(self, data: dict[str, Any]) -> None:
         try:
-            order = check_order(data, self.mission.grid, self.rec.map_id, self._types)
+            order = check_order(data, self.mission.grid, self.rec.map_id, self._types,
+                                BLOCKING_TYPES if self.ident.major >= 3 else BLOCKING_TYPES_2)
             # an action it cannot carry out (bad parameters) refuses the order (Figure 16)
             for actions in [n.actions for n in order.nodes] + [e.actions for e in order.edges]:
                 action_specs(actions, dict(self.cfg.actions), self.mission.base_dir)

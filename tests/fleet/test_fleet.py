@@ -106,6 +106,12 @@ def test_bad_position_and_unknown_action_are_validation_errors(run: Run) -> None
     run.send_order(edge_action)
     bad = run.state(lambda m: any("lift" in e.get("errorDescription", "") for e in m["errors"]))
     assert bad["orderId"] == "" and bad["actionStates"] == []
+    single = order("o7", ["A", "D"], actions={"D": [{"actionId": "s1", "actionType": "wait",
+                                                     "blockingType": "SINGLE"}]})
+    run.send_order(single)       # SINGLE is 3.0's; this vehicle speaks 2.1
+    bad = run.state(lambda m: any("'SINGLE'" in e.get("errorDescription", "")
+                                  for e in m["errors"]))
+    assert bad["orderId"] == "" and bad["actionStates"] == []
 
 
 def test_hard_wait_at_node_finished_while_standing(run: Run) -> None:
