@@ -7,9 +7,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import os
 import shutil
+import signal
 import socket
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -78,6 +81,32 @@ def mosquitto_broker() -> Iterator[int]:
         finally:
             proc.terminate()
             proc.wait(5)
+
+
+def start_agv(port: int, *extra: str) -> subprocess.Popen[str]:
+    """`gridbt agv` on the lab mission as vehicle r1 (a state at least every 2 s)."""
+    from tests.conftest import LAB, ROOT
+
+    return subprocess.Popen(
+        [sys.executable, "-m", "gridbt", "agv", str(LAB), "--serial-number", "r1",
+         "--broker", f"mqtt://127.0.0.1:{port}", "--set", "vda5050.state_interval_s=2",
+         *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"})
+
+
+def terminate_agv(proc: subprocess.Popen[str], timeout: float = 30.0) -> None:
+    """SIGTERM: the vehicle process ends cleanly (exit 0)."""
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout) == 0, proc.stderr.read() if proc.stderr else ""
+
+
+def end_agv(proc: subprocess.Popen[str], peer: Peer | None = None) -> None:
+    """After a test: kill the vehicle process if it still runs, close the peer."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(5)
+    if peer is not None:
+        peer.close()
 
 
 class Peer:

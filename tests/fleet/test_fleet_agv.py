@@ -6,29 +6,26 @@ SIGKILL (the broker sends the last will). Every message is checked against vda50
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from typing import Any
 
 import pytest
 
-from tests.conftest import LAB, ROOT
-from tests.fleet.fleet_kit import Peer, all_valid, instant, mosquitto_broker, order
+from tests.fleet.fleet_kit import (
+    Peer,
+    all_valid,
+    end_agv,
+    instant,
+    mosquitto_broker,
+    order,
+    start_agv,
+    terminate_agv,
+)
 
 pytestmark = pytest.mark.slow
 PREFIX = "uagv/v2/gridbt/r1/"
-
-
-def start_agv(port: int, *extra: str) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        [sys.executable, "-m", "gridbt", "agv", str(LAB), "--serial-number", "r1",
-         "--broker", f"mqtt://127.0.0.1:{port}", "--set", "vda5050.state_interval_s=2",
-         *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
 
 @pytest.fixture
@@ -89,15 +86,11 @@ def test_agv_pause_cancel_sigterm(broker: int) -> None:
         later = peer.of("state")[-1]
         assert abs(later["agvPosition"]["x"] - pos["x"]) < 0.03 and not later["driving"]
         # SIGTERM: OFFLINE, exit 0
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(15) == 0, proc.stderr.read() if proc.stderr else ""
+        terminate_agv(proc, 15)
         peer.wait_for("connection", lambda m: m["connectionState"] == "OFFLINE", 5)
         all_valid(peer)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(5)
-        peer.close()
+        end_agv(proc, peer)
 
 
 @pytest.mark.parametrize("version, prefix, word", [
@@ -122,6 +115,4 @@ def test_agv_sigkill_last_will(broker: int, version: str, prefix: str, word: str
 
             all_valid(peer, v3_errors)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-        peer.close()
+        end_agv(proc, peer)

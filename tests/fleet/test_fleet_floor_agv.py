@@ -5,16 +5,19 @@ another (no bumper in any state). Every message valid against vda5050-sdk's 2.x 
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
 from collections.abc import Iterator
 
 import pytest
 
-from tests.conftest import LAB, ROOT
-from tests.fleet.fleet_kit import Peer, all_valid, mosquitto_broker, order
+from tests.fleet.fleet_kit import (
+    Peer,
+    all_valid,
+    end_agv,
+    mosquitto_broker,
+    order,
+    start_agv,
+    terminate_agv,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -27,11 +30,7 @@ def broker() -> Iterator[int]:
 
 def test_three_robots_one_floor(broker: int) -> None:
     peer = Peer(broker)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gridbt", "agv", str(LAB), "--serial-number", "r1",
-         "--broker", f"mqtt://127.0.0.1:{broker}", "--robot", "r2@B:N", "--robot", "r3@C:N",
-         "--set", "vda5050.state_interval_s=2"], cwd=ROOT, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = start_agv(broker, "--robot", "r2@B:N", "--robot", "r3@C:N")
 
     def state_of(serial: str, pred, timeout: float = 40.0) -> dict:
         return peer.wait_for("state", lambda m: m["serialNumber"] == serial and pred(m),
@@ -61,14 +60,10 @@ def test_three_robots_one_floor(broker: int) -> None:
         assert abs(r2_last["agvPosition"]["x"] - 1.0) < 0.05   # r2 was not pushed
         r3 = [m for m in states if m["serialNumber"] == "r3"]
         assert r3 and not any(m["driving"] for m in r3)
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(30) == 0, proc.stderr.read() if proc.stderr else ""
+        terminate_agv(proc)
         for serial in ("r1", "r2", "r3"):
             peer.wait_for("connection", lambda m, s=serial: m["serialNumber"] == s
                           and m["connectionState"] == "OFFLINE", 5)
         all_valid(peer)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(5)
-        peer.close()
+        end_agv(proc, peer)

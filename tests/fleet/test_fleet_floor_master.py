@@ -13,17 +13,20 @@ any state); every message is valid against the sdk's 2.x JSON schemas (slow)."""
 from __future__ import annotations
 
 import asyncio
-import os
-import signal
-import subprocess
-import sys
 from collections.abc import Iterator
 from typing import Any
 
 import pytest
 
-from tests.conftest import LAB, ROOT
-from tests.fleet.fleet_kit import POS, Peer, all_valid, mosquitto_broker
+from tests.fleet.fleet_kit import (
+    POS,
+    Peer,
+    all_valid,
+    end_agv,
+    mosquitto_broker,
+    start_agv,
+    terminate_agv,
+)
 
 vda5050 = pytest.importorskip("vda5050")
 pytest.importorskip("aiomqtt")
@@ -107,11 +110,7 @@ async def master(url: str) -> dict[str, Any]:
 
 def test_master_crossing_following_and_blocked(broker: int) -> None:
     peer = Peer(broker)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gridbt", "agv", str(LAB), "--serial-number", "r1",
-         "--broker", f"mqtt://127.0.0.1:{broker}", "--robot", "r2@C:N",
-         "--set", "vda5050.state_interval_s=2"], cwd=ROOT, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = start_agv(broker, "--robot", "r2@C:N")
     try:
         seen = asyncio.run(asyncio.wait_for(master(f"mqtt://127.0.0.1:{broker}"), 400))
         # crossing: r2 asked at (or just before) B, and stood at B until r1 had left E
@@ -134,11 +133,7 @@ def test_master_crossing_following_and_blocked(broker: int) -> None:
         assert not any(e["errorType"] == "collision" for m in states for e in m["errors"])
         r2_last = [m for m in states if m["serialNumber"] == "r2"][-1]
         assert abs(r2_last["agvPosition"]["x"]) < 0.05 and r2_last["lastNodeId"] == "G"
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(30) == 0, proc.stderr.read() if proc.stderr else ""
+        terminate_agv(proc)
         all_valid(peer)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(5)
-        peer.close()
+        end_agv(proc, peer)
