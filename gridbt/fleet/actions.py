@@ -126,9 +126,6 @@ class ActionQueue:
         """Is a SOFT or HARD action left (the robot shall not drive)?"""
         return any(r.action.blocking_type in STOPS_DRIVING for r in self.queue)
 
-    def busy(self) -> bool:
-        return bool(self.queue)
-
     def trigger(self, actions: list[OrderAction], edge_id: str | None = None) -> None:
         """The robot has traversed the node or entered the edge these actions belong to:
         each not yet triggered joins the queue, INITIALIZING (a bad parameter: FAILED); a
