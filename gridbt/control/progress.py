@@ -49,6 +49,9 @@ class RunProgress:
         self.sightings: list[list[tuple[float, float]]] = [[] for _ in lengths_mm]
         self.crossing_headings: list[list[float]] = [[] for _ in lengths_mm]
         self.fixes: dict[int, float] = {}          # nodes placed by relocalise()
+        #: odometry mm per true mm along the run, once measured (a floor marker:
+        #: gridbt.control.relocalise.rescale); a crossing d mm ahead is d × this on odometry
+        self.odometry_scale = 1.0
         self._anchor: Pose | None = None
         self._last_pose: Pose | None = None
         self.travelled_mm = 0.0
@@ -151,7 +154,7 @@ class RunProgress:
         if cfg.latency_compensation and t is not None and self.history is not None:
             then = self.history.at(t) or odom_pose
         s_then = self.along(then)
-        node_s = s_then + crossing
+        node_s = s_then + crossing * self.odometry_scale
         # the nodes ahead that the camera can see (not passed, not under it, not too far);
         # the crossing is the one nearest to where it was seen
         if crossing > cfg.relocalise_from_mm:

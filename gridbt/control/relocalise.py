@@ -5,12 +5,15 @@ odometry that drifts far enough, a crossing is taken for the wrong node and the 
 off by one or more. A node marker names its node: `relocalise` compares where the marker
 puts node j of the run (along-run mm) with the count, and when the count puts another
 node k there moves every node estimate of the run by whole nodes (node j to where node k
-was placed) and drops the crossing sightings made on the wrong count. The marker only
-fixes the count: the crossings (a few mm) place a node better than the marker does
-(tens of mm from a moving robot). `rescale` measures the odometry's scale along the run
+was placed, when that is within the crossing window of the marker's place, else to the
+marker's place) and drops the crossing sightings made on the wrong count. The marker
+mostly fixes only the count: the crossings (a few mm) place a node better than the marker
+does (tens of mm from a moving robot), but dead reckoning far from the last crossing
+places it worse. `rescale` measures the odometry's scale along the run
 from the marked node's place (the run began at a node, so one marker gives it) and
 expects the nodes after it at that spacing, so that their crossings fall in the window
-where they count.
+where they count, and the crossings seen ahead at that scale (what is left to drive after
+the last sighting is driven on odometry: 20 % long stops 50 mm short from 250 mm).
 """
 
 from __future__ import annotations
@@ -38,9 +41,15 @@ def relocalise(progress: RunProgress, j: int, node_s: float,
     counted = min(range(len(nodes)), key=lambda i: abs(nodes[i] - node_s))
     if counted == j and abs(node_s - nodes[j]) <= tolerance_mm:
         return None
-    # whole nodes: node j takes the place the count gave node `counted` (put there by its
-    # crossings, a few mm), not the marker's own (tens of mm from a moving robot)
-    shift = nodes[counted] - nodes[j] if counted != j else node_s - nodes[j]
+    # whole nodes: node j takes the place the count gave node `counted` (a crossing's, a
+    # few mm, or reckoned a little way from one; the marker's own is tens of mm from a
+    # moving robot) when that agrees with the marker within the crossing window; further
+    # off, the count's place carries the odometry's drift since its last crossing (20 %
+    # long over five edges: a metre, less the whole nodes, 270 mm: past the window, so no
+    # crossing ahead would count), and the marker's place is the better one
+    window = progress.config.relocalise_window_mm
+    whole = counted != j and abs(nodes[counted] - node_s) <= window
+    shift = nodes[counted] - nodes[j] if whole else node_s - nodes[j]
     progress.nominal_mm = [n + shift for n in progress.nominal_mm]
     progress.nodes_mm = [n + shift for n in nodes]
     progress.sightings = [[] for _ in nodes]
@@ -58,6 +67,7 @@ def rescale(progress: RunProgress, j: int, node_s: float, grid_mm: list[float]) 
     scale = node_s / grid_mm[j]
     if not 0.5 <= scale <= 2.0:
         return None
+    progress.odometry_scale = scale
     base = progress.nodes_mm[j]
     for i in range(j + 1, len(progress.nodes_mm)):
         expected = base + (grid_mm[i] - grid_mm[j]) * scale

@@ -177,6 +177,20 @@ def test_relocalise_moves_the_count_to_the_marked_node():
     assert not any(p.sightings)
 
 
+def test_relocalise_trusts_the_marker_over_a_count_reckoned_far_off():
+    """The count's place for the marked node, reckoned five edges past its last crossing
+    on odometry 20 % long, lies 270 mm from the marker's (more than the crossing window):
+    the node goes where the marker says, so the crossings ahead fall where they count."""
+    p = RunProgress([1000.0] * 14)
+    p.start(Pose(0.0, 0.0, 90.0))
+    p.sightings[6].append((7317.0, 300.0))  # node 5's crossing (at 6020 mm) taken for node 6
+    p.nodes_mm = [n + 317.0 for n in p.nominal_mm]
+    fix = relocalise(p, 9, 12047.0, 400.0)  # node 9's marker: 12047, the count's node 11
+    assert fix is not None and (fix.marked, fix.counted) == (9, 11)
+    assert p.nodes_mm[9] == pytest.approx(12047.0)
+    assert p.nodes_mm[10] == pytest.approx(13047.0)     # until rescale() sets the spacing
+
+
 def test_rescale_expects_the_nodes_ahead_at_the_odometrys_spacing():
     p = RunProgress([1000.0] * 6)
     p.start(Pose(0.0, 0.0, 90.0))

@@ -1,7 +1,7 @@
 """A 50x50 floor with a marker every 10 nodes and odometry that reads 20 % long (slow:
 about 100 m driven, one to three minutes a run): the node count is lost without the
-markers; with them it is fixed at each marked node, the re-localisations in the trace
-(the run's SUCCESS is not there yet: xfail below)."""
+markers; with them it is fixed at each marked node, the re-localisations in the trace,
+and the run ends at its goal by ground truth."""
 
 from __future__ import annotations
 
@@ -57,14 +57,19 @@ def test_markers_relocalise_the_count_on_a_50x50_floor(with_markers):
     assert all(f["odometry_scale"] is None or 1.1 < f["odometry_scale"] < 1.3 for f in fixes)
 
 
-@pytest.mark.xfail(reason="issue #27's must-show not met yet: with the markers the count "
-                   "holds to the corner (the robot stops ~160 mm past r49c0), but the "
-                   "executive's arrival evidence finds no crossing seen there and ends the "
-                   "run 'arrival unsure'", strict=False)
 def test_a_50x50_run_with_markers_every_10_nodes_succeeds(with_markers):
-    summary, ex, _ = with_markers
+    """SUCCESS at r49c49 by ground truth (measured: 3.8 mm). The marker at r10c0 finds the
+    count two nodes ahead; it puts the node where the marker says (the count's place for it
+    was only reckoned, 20 % long since r7c0), measures the odometry's scale, and from there
+    every crossing counts, the corner's and the goal's too (before: none did, and the run
+    ended 'arrival unsure' at r49c0)."""
+    summary, ex, events = with_markers
     assert summary.status == "SUCCESS", summary.reason
-    assert ex.final_truth["final_error_mm"] <= 50.0
+    assert ex.final_truth["final_error_mm"] <= 20.0
+    corner = [e for e in events if e.get("event") == "edge done" and not e.get("through")]
+    assert [e["edge"][1] for e in corner] == ["r49c0", "r49c49"]
+    assert all(e["arrival"] == "crossing" and e["evidence"]["unsure"] is None
+               and e["evidence"]["sightings"] >= 2 for e in corner)
 
 
 def test_without_markers_the_count_is_lost(tmp_path):
