@@ -8,6 +8,7 @@ Operator script, a scorer).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import signal
 import sys
 import threading
@@ -17,7 +18,7 @@ from types import FrameType
 from typing import IO, Any
 
 from gridbt.app.compose import make_simulator, open_robot
-from gridbt.app.start_check import check_start
+from gridbt.app.start_check import check_start, start_from_marker
 from gridbt.bt.context import Operator
 from gridbt.bt.tree import build_tree
 from gridbt.executive.loop import (
@@ -29,7 +30,7 @@ from gridbt.executive.loop import (
     open_trace,
 )
 from gridbt.mission.legs import Leg, plan_mission
-from gridbt.mission.loading import Mission
+from gridbt.mission.loading import Mission, StartPose, heading_name
 from gridbt.telemetry.outputs import warn_output
 
 __all__ = ["RunOptions", "check_route", "make_simulator", "open_robot", "run_mission",
@@ -210,9 +211,14 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
             print(f"gridbt: warning: {warning}", file=sys.stderr)
         for note in options.notes:
             print(f"gridbt: {note}", file=sys.stderr, flush=True)
-        # markers on the floor that contradict the start: refused before anything moves
-        check_start(mission.grid, mission.start.node, mission.start.heading,
-                    robot.context.camera, robot.context.camera_model)
+        first: dict[str, Any] = {}
+        if mission.start.from_marker:
+            # the marker under the camera says where the run starts (refused without one)
+            mission, planned, first = _start_from_marker(mission, planned, robot)
+        else:
+            # markers on the floor that contradict the start: refused before anything moves
+            check_start(mission.grid, mission.start.node, mission.start.heading,
+                        robot.context.camera, robot.context.camera_model)
         tree = build_tree(mission, planned=planned.legs)
         observers = list(options.observers)
         if mission.robot == "sim" and mission.sim.operator_script:
@@ -221,6 +227,7 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
                        tape_node=robot.tape_node, observers=observers,
                        settle=robot.settle)
         ex.first_info.update(options.first_record)
+        ex.first_info.update(first)
         with signals_end(operator, ex):
             summary = ex.run()
             close()
@@ -232,6 +239,28 @@ def run_mission(mission: Mission, options: RunOptions | None = None) -> tuple[Su
         except Exception as exc:  # noqa: BLE001 - an output never loses the mission
             warn_output("--plot", options.plot, exc)
     return summary, ex
+
+
+def _start_from_marker(mission: Mission, planned: Planned, robot: Any
+                       ) -> tuple[Mission, Planned, dict[str, Any]]:
+    """`start: {from_marker: true}`: the mission starting where the marker in view says
+    (a new Mission: the loaded one is not changed), its route planned from there, and what
+    the trace's first record says of it; an InputError when no marker says."""
+    node, heading, fix = start_from_marker(mission.grid, robot.context.camera,
+                                           robot.context.camera_model)
+    given = mission.start
+    record = {"start_from_marker": {
+        "marker": fix.marker.id, "node": node, "heading_deg": heading,
+        "pose": [round(fix.pose.x, 1), round(fix.pose.y, 1), round(fix.pose.phi_deg, 2)],
+        "given": {"node": given.node, "heading_deg": given.heading}}}
+    if (node, heading) == (given.node, given.heading % 360.0):
+        return mission, planned, record
+    print(f"gridbt: start: marker {fix.marker.id} (node {fix.marker.node}) puts the robot at "
+          f"{node} facing {heading_name(heading)}, not {given.node} facing "
+          f"{heading_name(given.heading)} as the "
+          "mission's start says: starting from the marker's", file=sys.stderr, flush=True)
+    mission = dataclasses.replace(mission, start=StartPose(node, heading, from_marker=True))
+    return mission, check_route(mission), record
 
 
 def _close_trace(trace: IO[str] | None) -> None:

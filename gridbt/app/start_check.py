@@ -5,6 +5,8 @@ the wrong place. When the grid has markers (`gridbt.world.markers`) and the came
 one at the start, the pose it gives (`gridbt.perception.markers.robot_pose_from`) must be
 the mission's start node and heading; otherwise the run is refused (an InputError, exit
 2) with what the camera sees. No marker in view: the start stands as given.
+With `start: {from_marker: true}` the marker decides instead (`start_from_marker`): the
+run starts from the node and heading it gives, and without one in view it is refused.
 """
 
 from __future__ import annotations
@@ -86,4 +88,34 @@ def check_start(grid: Grid, node: str, heading_deg: float, camera: Camera,
         "mission's start says; put it there, or correct `start:`")
 
 
-__all__ = ["MarkerFix", "check_start", "fix_from_markers"]
+def start_from_marker(grid: Grid, camera: Camera, model: CameraModel | None
+                      ) -> tuple[str, float, MarkerFix]:
+    """`start: {from_marker: true}`: the node and heading (the nearest of the grid's four
+    directions) the marker in view puts the robot at, with the fix. Refused (InputError)
+    when the grid has no markers, none is in view, or the pose it gives is not on a node
+    facing along the grid (within START_TOLERANCE_MM and START_TOLERANCE_DEG)."""
+    if grid.markers is None or not len(grid.markers):
+        raise InputError(f"start: from_marker: true, but grid {grid.name} has no markers "
+                         "(`markers:` in the grid file)")
+    if model is None:
+        raise InputError("start: from_marker: true needs a camera calibration to put the "
+                         "marker on the floor")
+    fix = fix_from_markers(grid, camera, model)
+    if fix is None:
+        raise InputError(f"start: from_marker: true, but the camera sees none of grid "
+                         f"{grid.name}'s {len(grid.markers)} markers; put the robot on a "
+                         "marked node with its marker in view, or give `start:` without "
+                         "from_marker")
+    heading = round(fix.pose.phi_deg / 90.0) * 90.0 % 360.0
+    dh = (fix.pose.phi_deg - heading + 180.0) % 360.0 - 180.0
+    if fix.node_distance_mm > START_TOLERANCE_MM or abs(dh) > START_TOLERANCE_DEG:
+        raise InputError(
+            f"start: from_marker: the camera sees marker {fix.marker.id} (node "
+            f"{fix.marker.node}): the robot stands {fix.node_distance_mm:.0f} mm from "
+            f"{fix.node}, the nearest node, facing {fix.pose.phi_deg % 360.0:.0f}°; put it on "
+            f"the node (within {START_TOLERANCE_MM:g} mm) facing along the grid (within "
+            f"{START_TOLERANCE_DEG:g}°)")
+    return fix.node, heading, fix
+
+
+__all__ = ["MarkerFix", "check_start", "fix_from_markers", "start_from_marker"]

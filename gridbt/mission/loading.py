@@ -70,19 +70,32 @@ class Pose2:
 
 @dataclass(frozen=True)
 class StartPose:
-    """Where the robot stands at the start: a node and a heading in degrees (world frame)."""
+    """Where the robot stands at the start: a node and a heading in degrees (world frame).
+
+    `from_marker`: the run starts from where the node marker under the camera says
+    (`gridbt.app.start_check.start_from_marker`); node and heading are then where the robot
+    is expected (what `gridbt plan` plans from, where the simulator puts it)."""
 
     node: str
     heading: float
+    from_marker: bool = False
 
 
 def _parse_start(data: Any, key: str) -> StartPose:
-    pose = _parse_pose(data, key, need_heading=True)
+    from_marker = False
+    if isinstance(data, dict) and "from_marker" in data:
+        data = dict(data)
+        from_marker = data.pop("from_marker")
+        if not isinstance(from_marker, bool):
+            raise ConfigError(f"{key}.from_marker",
+                              f"expected true or false, got {schema.describe(from_marker)}")
+    pose = _parse_pose(data, key, need_heading=True, keys=("node", "heading", "from_marker"))
     assert pose.heading is not None
-    return StartPose(pose.node, pose.heading)
+    return StartPose(pose.node, pose.heading, from_marker)
 
 
-def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
+def _parse_pose(data: Any, key: str, need_heading: bool,
+                keys: tuple[str, ...] = ("node", "heading")) -> Pose2:
     if isinstance(data, str):
         data = {"node": data}
     if not isinstance(data, dict):
@@ -90,7 +103,7 @@ def _parse_pose(data: Any, key: str, need_heading: bool) -> Pose2:
                           f"{schema.describe(data)}")
     for k in data:
         if k not in ("node", "heading"):
-            raise schema.unknown_key(f"{key}.{k}", k, ("node", "heading"))
+            raise schema.unknown_key(f"{key}.{k}", k, keys)
     if "node" not in data:
         raise ConfigError(f"{key}.node", "missing required key")
     node = data["node"]
@@ -211,8 +224,11 @@ CORE_KEYS: dict[str, tuple[str, str, str]] = {
     "name": ("text", "the file's name", "the mission's name in messages and plots"),
     "grid": ("path or mapping", "required",
              "a grid file (relative to the mission file) or an inline grid mapping"),
-    "start": ("{node, heading}", "required",
-              "start node and heading: N, E, S, W or degrees counter-clockwise from east"),
+    "start": ("{node, heading, from_marker}", "required",
+              "start node and heading: N, E, S, W or degrees counter-clockwise from east; "
+              "`from_marker: true`: the run starts from the node and heading the node marker "
+              "under the camera gives (refused when none is in view), node and heading are "
+              "where the robot is expected"),
     "goal": ("{node, heading}", "required unless `stops`",
              "goal node; with a heading (optional) the route ends with a turn to face it; "
              "with `stops` it is visited after them"),
@@ -284,6 +300,9 @@ def mission_from_data(data: dict, source: Path | None = None) -> Mission:
     grid = grid.with_rules(_class_costs(data.get("class_costs"), grid),
                            _closed_edges(data.get("closed_edges"), grid))
     start = _parse_start(data["start"], "start")
+    if start.from_marker and (grid.markers is None or not len(grid.markers)):
+        raise ConfigError("start.from_marker", f"grid {grid.name} has no markers to start "
+                          "from (`markers:` in the grid file)")
     goal = (_parse_pose(data["goal"], "goal", need_heading=False) if "goal" in data
             else None)
     for key, pose in (("start", start), ("goal", goal)):
