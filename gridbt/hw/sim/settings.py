@@ -355,8 +355,13 @@ class SimConfig:
     renderer: Literal["gridbt", "mujoco"] = doc(
         "what renders the camera frames: gridbt's own floor renderer, or MuJoCo (an "
         "independent renderer; `pip install 'gridbt[mujoco]'`, headless EGL or OSMesa) from "
-        "a scene built from the grid file; the body's motion is gridbt's either way",
-        "gridbt")
+        "a scene built from the grid file", "gridbt")
+    physics: Literal["gridbt", "mujoco"] = doc(
+        "what moves the body: gridbt's kinematic model (the wheels' motion, the traction "
+        "limit, slowly varying curving and side slip), or MuJoCo's physics (`pip install "
+        "'gridbt[mujoco]'`: an 11 kg disc pushed by three omni wheels, velocity actuators "
+        "at their contact points clipped to the traction; the floor's curving and side "
+        "slip are not added)", "gridbt")
     body: BodyConfig = field(default_factory=BodyConfig, metadata={"doc": "the base"})
     camera: SimCameraConfig = field(default_factory=SimCameraConfig,
                                     metadata={"doc": "the camera"})

@@ -24,7 +24,9 @@ wheels over the floor only within the traction limit (beyond it they slip, and o
 which counts wheel turns, does not see it). The body's real motion adds slowly varying
 curving and slip that the wheels do not see, and odometry integrates the wheel speeds
 with a scale error, per-wheel errors, slip noise and heading drift. The tape is laid
-slightly wavy between the nodes (`floor.tape_wave_mm`).
+slightly wavy between the nodes (`floor.tape_wave_mm`). With `physics: mujoco` the body's
+motion over the floor is MuJoCo's instead (`gridbt.hw.sim.mjphysics`: the wheels push the
+body through velocity actuators clipped to the traction), the wheels and odometry as here.
 
 The simulator takes its own config section (`SimConfig`) and plain values (grid, start
 pose, camera model); the composition root (`gridbt.app.compose.make_simulator`) builds one
@@ -52,6 +54,7 @@ from gridbt.hw.drivers.setpoints import checked_velocity
 from gridbt.hw.interfaces import Pose, SensorFrame, Velocity
 from gridbt.hw.shaping import Controld3Shaper
 from gridbt.hw.sim.camera import SimCamera, true_camera
+from gridbt.hw.sim.mjphysics import MujocoBody
 from gridbt.hw.sim.settings import (
     BatteryConfig,
     BodyConfig,
@@ -240,6 +243,9 @@ class Simulator:
         p = integrate_pose(Pose(true_xy[0], true_xy[1], nominal.phi_deg), fx, fy, 0.0)
         self._pose = Pose(p.x, p.y, nominal.phi_deg + fphi)
         self.start_pose = self._pose
+        self._physics: MujocoBody | None = None
+        if cfg.physics == "mujoco":
+            self._physics = MujocoBody(self._pose, cfg.body.traction_mm_s2)
         self.obstacles = list(cfg.obstacles) + list(extra_obstacles or [])
         self.gaps = self._gap_segments(cfg.faults.tape_gaps)
         #: the node markers where they lie (beside the true nodes)
@@ -348,19 +354,12 @@ class Simulator:
             dv[:2] *= b.max_accel_mm_s2 * dt / lin
         dv[2] = max(-b.max_alpha_deg_s2 * dt, min(b.max_alpha_deg_s2 * dt, dv[2]))
         vel = self._vel + dv
-        # the body follows the wheels within the traction limit; beyond it they slip
-        db = vel - self._body
-        lin = math.hypot(db[0], db[1])
-        cap = b.traction_mm_s2 * dt
-        if lin > cap:
-            db[:2] *= cap / lin
-        cap_w = math.degrees(b.traction_mm_s2 / DEFAULT_GEOMETRY.base_radius_mm) * dt
-        db[2] = max(-cap_w, min(cap_w, db[2]))
-        body = self._body + db
         mean = 0.5 * (self._vel + vel)        # the wheels' motion (what odometry sees)
-        real = self._disturbed(0.5 * (self._body + body), dt)   # the body's over the floor
-        cand = integrate_pose(self._pose, float(real[0] * dt), float(real[1] * dt),
-                              float(real[2] * dt))
+        if self._physics is not None:         # the body's motion from MuJoCo's physics
+            cand, real = self._physics.step(mean, dt)
+            body = real
+        else:
+            body, real, cand = self._kinematic_body(vel, dt)
         gap = self._contact(cand, self._t + dt)
         # the body stops against an obstacle; moving away from one it touches is allowed
         if gap < 0 and gap < self._contact(self._pose, self._t + dt):
@@ -371,6 +370,8 @@ class Simulator:
             real = mean
             cand = self._pose
             gap = self._contact(cand, self._t + dt)
+            if self._physics is not None:
+                self._physics.halt(cand)
         self.bumper = gap <= self.config.sensors.contact_mm
         self._vel = vel
         self._body = body
@@ -381,6 +382,26 @@ class Simulator:
         bat = self.config.battery
         self._drained_v += bat.idle_drain_v_per_h * dt / 3600.0
         self._drained_v += bat.motion_drain_v_per_km * speed * dt / 1e6
+
+    def _kinematic_body(self, vel: np.ndarray, dt: float
+                        ) -> tuple[np.ndarray, np.ndarray, Pose]:
+        """gridbt's body model: the body follows the wheels (now at `vel`) within the
+        traction limit, disturbed; its velocity at the step's end, its mean over the step
+        (robot frame) and the pose it reaches."""
+        b = self.config.body
+        # the body follows the wheels within the traction limit; beyond it they slip
+        db = vel - self._body
+        lin = math.hypot(db[0], db[1])
+        cap = b.traction_mm_s2 * dt
+        if lin > cap:
+            db[:2] *= cap / lin
+        cap_w = math.degrees(b.traction_mm_s2 / DEFAULT_GEOMETRY.base_radius_mm) * dt
+        db[2] = max(-cap_w, min(cap_w, db[2]))
+        body = self._body + db
+        real = self._disturbed(0.5 * (self._body + body), dt)   # the body's over the floor
+        cand = integrate_pose(self._pose, float(real[0] * dt), float(real[1] * dt),
+                              float(real[2] * dt))
+        return body, real, cand
 
     def _disturbed(self, mean: np.ndarray, dt: float) -> np.ndarray:
         """The body's real motion: the wheels' motion plus slowly varying curving and slip."""
