@@ -27,7 +27,7 @@ from gridbt.control.kinematics import DEFAULT_GEOMETRY, OmniGeometry
 from gridbt.errors import ConfigError
 from gridbt.hw.interfaces import Pose
 
-#: the Robotino: about 11 kg, Ø370 mm (Festo's data sheet)
+#: the lab's Robotino (1/2): about 11 kg, Ø370 mm
 MASS_KG = 11.0
 RADIUS_M = 0.185
 #: the tyre's stiffness against slip, N per m/s at one wheel (a slip of 1 mm/s: 3 N)
