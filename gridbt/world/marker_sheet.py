@@ -4,7 +4,8 @@ Pages are A4 at 300 dpi: each marker with its white margin (`MARGIN_CELLS`) insi
 grey cut line, and under it the node, the code, the side and which way its top must face
 on the floor (world +y is north: `angle_deg` 0 puts the top to the north). The codes are
 OpenCV's (`marker_bitmap`), scaled cell by cell (no resampling blur). A PDF holds every
-page; a PNG is the first page, the next ones written beside it as NAME-2.png, NAME-3.png.
+page (bilevel: black on white, the cut line black too); a PNG is the first page, the next
+ones written beside it as NAME-2.png, NAME-3.png.
 Print at 100 % (no "fit to page") and check one side with a ruler.
 """
 
@@ -24,6 +25,8 @@ MARGIN_MM = 10.0
 GAP_MM = 6.0
 LABEL_MM = 8.0
 _PX_MM = DPI / 25.4
+#: a PDF page is black where the grey page is darker than this (the cut line, 170, too)
+PDF_THRESHOLD = 200
 
 
 def _facing(angle_deg: float) -> str:
@@ -74,20 +77,17 @@ def write_sheet(markers: MarkerSet, path: str | Path) -> list[Path]:
     path = Path(path)
     pages = sheet_pages(markers)
     if path.suffix.lower() == ".pdf":
-        import matplotlib
+        # bilevel pages, CCITT G4 (lossless for black on white, a few kB a page; a grey
+        # page through matplotlib took ~2 s a page): the grey cut line prints black
+        from PIL import Image
 
-        matplotlib.use("Agg")
-        from matplotlib.backends.backend_pdf import PdfPages
-        from matplotlib.figure import Figure
-
-        with PdfPages(path) as pdf:
-            for page in pages:
-                fig = Figure(figsize=(PAGE_MM[0] / 25.4, PAGE_MM[1] / 25.4))
-                ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
-                ax.imshow(page, cmap="gray", vmin=0, vmax=255, interpolation="nearest",
-                          extent=(0, PAGE_MM[0], PAGE_MM[1], 0))
-                ax.set_axis_off()
-                pdf.savefig(fig, dpi=DPI)
+        ims = [Image.fromarray(np.where(page < PDF_THRESHOLD, 0, 255).astype(np.uint8))
+               .convert("1", dither=Image.Dither.NONE) for page in pages]
+        try:
+            ims[0].save(path, "PDF", resolution=DPI, save_all=True, append_images=ims[1:])
+        except OSError as exc:
+            raise InputError(f"-o {path}: could not be written ({exc.strerror or exc})"
+                             ) from None
         return [path]
     out = []
     for k, page in enumerate(pages):

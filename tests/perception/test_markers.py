@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import subprocess
 import sys
 
@@ -211,7 +212,16 @@ def test_sheet_prints_every_marker_at_true_size(tmp_path, suffix):
     files = write_sheet(grid.markers, tmp_path / f"sheet.{suffix}")
     assert files[0].stat().st_size > 1000
     if suffix == "pdf":
-        assert files[0].read_bytes().startswith(b"%PDF") and len(files) == 1
+        # one page a marker (a 150 mm code with its margin: 187.5 mm), A4 in points
+        # (210 × 297 mm / 25.4 × 72 = 595.3 × 841.9), each an image of 2480 × 3508 px (300
+        # dpi) that fills it
+        pdf = files[0].read_bytes()
+        assert pdf.startswith(b"%PDF") and len(files) == 1
+        assert re.search(rb"/Type /Pages\s*/Count 9\b", pdf)
+        boxes = re.findall(rb"/MediaBox \[ 0 0 ([\d.]+) ([\d.]+) \]", pdf)
+        assert len(boxes) == 9 and all(abs(float(w) - 595.3) < 0.5 and
+                                       abs(float(h) - 841.9) < 0.5 for w, h in boxes)
+        assert len(re.findall(rb"/Width 2480\s*/Height 3508", pdf)) == 9
         return
     ids, sides = [], []
     for f in files:
