@@ -53,3 +53,11 @@ def test_tracking_bench_scores_a_lab_run_beside_the_baseline() -> None:
     row = next(line for line in out.splitlines() if line.startswith("lab "))
     assert row.split()[1] == "1/1", row       # the lab run succeeded
     assert "|" in row and "10/10" in row.split("|")[1], row   # the baseline's figures beside it
+
+
+def test_physics_bench_runs_the_lab_on_both_body_models() -> None:
+    pytest.importorskip("mujoco")
+    out = _bench("physics.py", "--mission", "lab", "--seeds", "1")
+    rows = [line.split() for line in out.splitlines() if line.startswith("lab ")]
+    assert [r[1] for r in rows] == ["gridbt", "mujoco"], out
+    assert all(r[2] == "1/1" for r in rows), out     # both runs succeeded
