@@ -77,3 +77,15 @@ def test_without_markers_the_count_is_lost(tmp_path):
     11.3 m from r49c49 by ground truth)."""
     summary, ex = run_mission(load_mission(floor50(tmp_path, False), DRIFT), RunOptions())
     assert summary.status != "SUCCESS" or ex.final_truth["final_error_mm"] > 1000.0
+
+
+def test_odometry_reading_short_is_rescaled_too(tmp_path):
+    """Odometry 15 % short (seed 2): the markers' scale keeps the crossings in their
+    window, SUCCESS at r49c49 by ground truth (measured: seeds 1, 2, 4 at 6.8, 7.6 and
+    10.1 mm; seed 3 loses the line after the corner: the turn, on odometry that reads the
+    rotation 15 % short too, overshoots by 15°, which no marker is there to see)."""
+    sets = ["sim.body.odo_scale_error=-0.15", "sim.floor.light_gradient_per_m=[0, 0]",
+            "sim.seed=2"]
+    summary, ex = run_mission(load_mission(floor50(tmp_path, True), sets), RunOptions())
+    assert summary.status == "SUCCESS", summary.reason
+    assert ex.final_truth["final_error_mm"] <= 20.0
