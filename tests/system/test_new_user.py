@@ -266,17 +266,18 @@ def test_a_misspelt_key_on_the_command_line_and_in_the_file(
         f"{', '.join(guards)})")
     # nothing close: no guess, the list alone
     assert cli.main(["plan", str(LAB), "--set", "sim.qqq=1"]) == 2
-    assert error_line(capsys).endswith("sim.qqq: unknown key (known: seed, renderer, body, camera, "
-                                       "battery, sensors, faults, obstacles, node_jitter_mm, "
-                                       "start_error, floor, operator_script)")
+    assert error_line(capsys).endswith(
+        "sim.qqq: unknown key (known: seed, renderer, physics, body, camera, battery, "
+        "sensors, faults, obstacles, node_jitter_mm, start_error, floor, operator_script)")
     # the top level, a pose, a grid file, an edge's options and an edge class
     text = LAB.read_text()
     (tmp_path / "grids").mkdir()
     shutil.copy(LAB_GRID, tmp_path / "grids")
     for wrong, needle in (
             (text.replace("planner:", "planer:"), "planer: unknown key; did you mean planner?"),
-            (text.replace("heading:", "heding:", 1), "start.heding: unknown key; did you "
-                                                     "mean heading? (known: node, heading)")):
+            (text.replace("heading:", "heding:", 1),
+             "start.heding: unknown key; did you mean heading? (known: node, heading, "
+             "from_marker)")):
         (tmp_path / "m.yaml").write_text(wrong)
         assert cli.main(["plan", str(tmp_path / "m.yaml")]) == 2
         assert needle in error_line(capsys)
