@@ -101,10 +101,16 @@ def test_bad_position_and_unknown_action_are_validation_errors(run: Run) -> None
     bad = run.state(lambda m: any("pick" in e.get("errorDescription", "") for e in m["errors"]))
     assert bad["orderId"] == "" and not bad["driving"]
     edge_action = order("o6", ["A", "D"])
-    edge_action["edges"][0]["actions"] = [{"actionId": "e1", "actionType": "wait",
+    edge_action["edges"][0]["actions"] = [{"actionId": "e1", "actionType": "lift",
                                            "blockingType": "NONE"}]
     run.send_order(edge_action)
-    bad = run.state(lambda m: any(e["errorType"] == "orderError" for e in m["errors"]))
+    bad = run.state(lambda m: any("lift" in e.get("errorDescription", "") for e in m["errors"]))
+    assert bad["orderId"] == "" and bad["actionStates"] == []
+    single = order("o7", ["A", "D"], actions={"D": [{"actionId": "s1", "actionType": "wait",
+                                                     "blockingType": "SINGLE"}]})
+    run.send_order(single)       # SINGLE is 3.0's; this vehicle speaks 2.1
+    bad = run.state(lambda m: any("'SINGLE'" in e.get("errorDescription", "")
+                                  for e in m["errors"]))
     assert bad["orderId"] == "" and bad["actionStates"] == []
 
 
@@ -137,3 +143,5 @@ def test_cancel_without_order_and_requests(run: Run) -> None:
     assert fs["typeSpecification"]["agvKinematic"] == "OMNI"
     kinds = {a["actionType"] for a in fs["protocolFeatures"]["agvActions"]}
     assert {"wait", "cancelOrder", "startPause"} <= kinds
+    wait = next(a for a in fs["protocolFeatures"]["agvActions"] if a["actionType"] == "wait")
+    assert wait["actionScopes"] == ["NODE", "EDGE"]
