@@ -5,8 +5,6 @@ anything moves when no marker says."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 import yaml
@@ -53,14 +51,15 @@ def test_no_marker_in_view_is_refused_before_moving():
         run_mission(mission)
 
 
-def test_a_grid_without_markers_is_refused_with_one_line_exit_2():
-    out = subprocess.run([sys.executable, "-m", "gridbt", "run",
-                          str(MISSIONS / "lab_a_to_i.yaml"), "--set", "start.from_marker=true"],
-                         capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2
-    lines = out.stderr.strip().splitlines()
-    assert lines[-1].startswith("gridbt: error: ") and "Traceback" not in out.stderr
-    assert "start.from_marker: grid lab3x3 has no markers to start from" in lines[-1]
+def test_a_grid_without_markers_is_refused_with_one_line_exit_2(capsys):
+    from gridbt.cli.main import main
+
+    assert main(["run", str(MISSIONS / "lab_a_to_i.yaml"), "--set",
+                 "start.from_marker=true"]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gridbt: error: "), err
+    assert "start.from_marker: grid lab3x3 has no markers to start from" in lines[0]
 
 
 def test_from_marker_must_be_true_or_false():
