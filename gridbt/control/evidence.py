@@ -17,8 +17,9 @@ ahead it was seen). That placement is trusted only when
   (mm of node per mm of distance: a camera that sits lower or looks further down than
   calibrated, or frames stamped late, sees the node further off the further it is);
 - the placement agrees with dead reckoning since the run's previous node (that node's
-  placement plus the grid's edge length) within `evidence_odometry_mm` plus
-  `evidence_odometry_frac` of the edge (odometry's scale and slip, nodes laid off the grid);
+  placement plus the grid's edge length, at the odometry's scale where a floor marker
+  measured it) within `evidence_odometry_mm` plus `evidence_odometry_frac` of the edge
+  (odometry's scale and slip, nodes laid off the grid);
 - the body went where it pointed, within `evidence_crab_deg` over the run, by odometry
   (`RunProgress.crab_deg`: a camera turned on its mount makes the robot follow the tape
   turned by that angle, sliding sideways, and stop beside the node).
@@ -92,8 +93,10 @@ def node_evidence(progress: RunProgress, j: int, node: str,
     reckoning's, held against nothing, and is not refused for that (the crossing tests
     do not apply; the crab angle does)."""
     cfg = config or progress.config
-    edge = progress.nominal_mm[j] - (progress.nominal_mm[j - 1] if j > 0 else 0.0)
-    reckoned = progress.start_of(j) + edge
+    edge = progress.lengths_mm[j]
+    # on odometry mm: at the scale a floor marker measured along the run, if one did
+    # (gridbt.control.relocalise.rescale; odometry 10 % long reads a 1000 mm edge 1100)
+    reckoned = progress.start_of(j) + edge * progress.odometry_scale
     seen = sorted((d, s) for s, d in progress.sightings[j] if d <= cfg.relocalise_from_mm)
     spread = abs(seen[0][1] - seen[1][1]) if len(seen) >= 2 else None
     nearest = seen[0][0] if seen else None

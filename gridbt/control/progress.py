@@ -44,6 +44,8 @@ class RunProgress:
             raise ValueError(f"edge lengths must be positive, got {list(lengths_mm)}")
         self.config = config or ControlConfig()
         self.history = history
+        #: the grid's edge lengths (edge j ends at node j), mm
+        self.lengths_mm = [float(v) for v in lengths_mm]
         self.nominal_mm = [float(v) for v in np.cumsum(lengths_mm)]
         self.nodes_mm = list(self.nominal_mm)
         self.sightings: list[list[tuple[float, float]]] = [[] for _ in lengths_mm]

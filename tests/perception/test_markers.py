@@ -204,6 +204,32 @@ def test_rescale_expects_the_nodes_ahead_at_the_odometrys_spacing():
     assert rescale(p, 0, 1000.0, grid_mm) is None      # the first node: too near to tell
 
 
+def test_the_arrival_evidence_reckons_at_the_scale_a_marker_measured():
+    """Odometry 12 % long: node 0 (1000 mm on the grid) seen by its crossing at 1120, node
+    1's marker at 2240 (the scale: 2240 / 2000 = 1.12), its crossing there too. Dead
+    reckoning on the grid's 1000 mm puts node 1 at 2120, 120 mm off (more than the 90
+    allowed): refused; at the scale the marker measured, 1120 odometry mm, it agrees."""
+    from types import SimpleNamespace
+
+    from gridbt.control.evidence import node_evidence
+
+    p = RunProgress([1000.0, 1000.0])
+    p.start(Pose(0.0, 0.0, 0.0))
+    for x, d in ((620.0, 500.0), (770.0, 350.0)):           # node 0 at 1120
+        p.update(Pose(x, 0.0, 0.0), SimpleNamespace(crossing_distance_mm=d))
+    assert p.nodes_mm == pytest.approx([1120.0, 2120.0])
+    assert rescale(p, 1, 2240.0, [1000.0, 2000.0]) == pytest.approx(1.12)
+    for x, d in ((1740.0, 500.0), (1890.0, 350.0)):         # node 1 at 2240
+        p.update(Pose(x, 0.0, 0.0), SimpleNamespace(crossing_distance_mm=d / 1.12))
+    ev = node_evidence(p, 1, "G")
+    assert ev.placed_mm == pytest.approx(2240.0, abs=1.0)
+    assert ev.reckoned_mm == pytest.approx(2240.0, abs=1.0) and ev.unsure is None
+    p.odometry_scale = 1.0                                  # no marker: the grid's 1000 mm
+    ev = node_evidence(p, 1, "G")
+    assert ev.reckoned_mm == pytest.approx(2120.0, abs=1.0)
+    assert ev.unsure is not None and "dead reckoning disagree" in ev.unsure
+
+
 # ----- the sheet ------------------------------------------------------------------------
 @pytest.mark.parametrize("suffix", ["png", "pdf"])
 def test_sheet_prints_every_marker_at_true_size(tmp_path, suffix):
