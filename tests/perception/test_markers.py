@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from gridbt.app.start_check import check_start
+from gridbt.app.start_check import check_start, start_from_marker
 from gridbt.control.progress import RunProgress
 from gridbt.control.relocalise import relocalise, rescale
 from gridbt.errors import ConfigError, InputError
@@ -137,13 +137,14 @@ def test_start_one_node_off_is_refused_before_moving_naming_the_marker():
         sim.close()
 
 
+#: B's marker laid 500 mm east of A, turned to face east: seen from A facing east
+EAST_OF_A = {"nodes": {"A": 0, "B": {"id": 1, "offset_mm": [-500, -105], "angle_deg": -90}}}
+
+
 def test_wrong_heading_is_refused():
     """Standing on A facing east (start says north): B's marker, laid 500 mm east of A
     (turned to face east), shows the robot where it stands."""
-    data = yaml.safe_load((MISSIONS / "grids" / "lab3x3.yaml").read_text())
-    data["markers"] = {"nodes": {"A": 0, "B": {"id": 1, "offset_mm": [-500, -105],
-                                               "angle_deg": -90}}}
-    grid = grid_from_data(data)
+    grid = lab_grid(EAST_OF_A)
     sim = Simulator(SimConfig(), grid, Pose(0.0, 0.0, 0.0))
     try:
         with pytest.raises(InputError, match=r"sees marker 1 \(node B\).*stands at A facing E, "
@@ -151,6 +152,19 @@ def test_wrong_heading_is_refused():
             check_start(grid, "A", 90.0, sim.camera, sim.camera_model)
     finally:
         sim.close()
+
+
+def test_from_marker_takes_the_heading_too():
+    """`start: {from_marker: true}` standing on A facing east: B's marker gives A facing E
+    (0°), snapped from the pose it reads."""
+    grid = lab_grid(EAST_OF_A)
+    sim = Simulator(SimConfig(), grid, Pose(0.0, 0.0, 0.0))
+    try:
+        node, heading, fix = start_from_marker(grid, sim.camera, sim.camera_model)
+    finally:
+        sim.close()
+    assert (node, heading, fix.marker.id) == ("A", 0.0, 1)
+    assert abs(fix.pose.phi_deg) < 3.0 and fix.node_distance_mm < 50.0
 
 
 def test_cli_refuses_the_start_with_exit_2_and_one_line():

@@ -1,22 +1,16 @@
 """`start: {from_marker: true}`: the run starts from the node and heading the marker under
 the camera gives (ground truth: where the simulator put the robot), and is refused before
-anything moves when no marker says."""
+anything moves when no marker says (the heading from a marker: test_markers.py)."""
 
 from __future__ import annotations
 
 import json
 
 import pytest
-import yaml
 
 from gridbt.app.runner import RunOptions, run_mission
-from gridbt.app.start_check import start_from_marker
 from gridbt.errors import ConfigError, InputError
-from gridbt.hw.interfaces import Pose
-from gridbt.hw.sim.settings import SimConfig
-from gridbt.hw.sim.simulator import Simulator
 from gridbt.mission.loading import load_mission
-from gridbt.world.gridfile import grid_from_data
 from tests.conftest import MISSIONS
 
 LAB_MARKERS = MISSIONS / "lab_markers.yaml"
@@ -66,18 +60,3 @@ def test_from_marker_must_be_true_or_false():
     with pytest.raises(ConfigError, match=r"start\.from_marker.*expected true or false"):
         load_mission(LAB_MARKERS, ["start.from_marker=yes please"])
 
-
-def test_the_marker_gives_the_heading_too():
-    """Standing on A facing east: B's marker, laid 500 mm east of A and turned to face
-    east, gives A facing E (0°), snapped from the pose it reads."""
-    data = yaml.safe_load((MISSIONS / "grids" / "lab3x3.yaml").read_text())
-    data["markers"] = {"nodes": {"A": 0, "B": {"id": 1, "offset_mm": [-500, -105],
-                                               "angle_deg": -90}}}
-    grid = grid_from_data(data)
-    sim = Simulator(SimConfig(), grid, Pose(0.0, 0.0, 0.0))
-    try:
-        node, heading, fix = start_from_marker(grid, sim.camera, sim.camera_model)
-    finally:
-        sim.close()
-    assert (node, heading, fix.marker.id) == ("A", 0.0, 1)
-    assert abs(fix.pose.phi_deg) < 3.0 and fix.node_distance_mm < 50.0
