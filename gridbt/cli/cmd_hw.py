@@ -233,7 +233,7 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     latency = None if args.latency_ms is None else args.latency_ms / 1000.0
     with EmulatedRobot(make_simulator(mission), base=args.base, user=args.user, password=password,
                        auth=args.auth, latency_s=latency, ir_units=args.ir_units,
-                       board_stop_ms=args.board_stop_ms,
+                       board_stop_ms=args.board_stop_ms, board_firmware=args.board_firmware,
                        speed_setting=args.speed_setting,
                        fresh=None if args.keep_pose else (lambda: make_simulator(mission)),
                        on_reset=_say_reset) as robot:
@@ -270,6 +270,17 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
         print(f"served {served} drive requests and {frames} camera frames; robot at "
               f"({pose.x:.0f}, {pose.y:.0f}) mm heading {pose.phi_deg % 360:.1f}°", flush=True)
     return EXIT_OK
+
+
+def _firmware_arg(text: str) -> str:
+    """411, 670, 1000 or an EA09 version like 1.4.0 (an argparse type)."""
+    from gridbt.hw.emulators.robot import board_version
+
+    try:
+        board_version(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def _slow_arg(text: str) -> dict[str, float]:
@@ -342,5 +353,8 @@ def add_hw(sub: Any) -> None:
     e.add_argument("--board-stop-ms", type=number_arg(1, 10000, "ms"), metavar="MS",
                    help="ea09: stop the motors after MS ms without a request (a board with a "
                    "silence stop; the published firmware has none, the default)")
+    e.add_argument("--board-firmware", type=_firmware_arg, default="670", metavar="VERSION",
+                   help="ea09, api1: the board's firmware: 411 or 670 (an EA05), 1000 or an "
+                   "EA09 version like 1.4.0 written at reply bytes 7-9 (670)")
     e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     e.set_defaults(func=cmd_hw_emulate)

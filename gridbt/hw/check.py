@@ -59,6 +59,11 @@ def raw_lines(base: Any) -> list[str]:
         lines.append("  +2    (the 101-byte reply frame below)")
         lines.append(f"  +121  {payload[121:122].hex(' '):<12} passive mode         "
                      f"{payload[121]}")
+        for off, name, unit in ((122, "robot odometry x", "mm"), (126, "robot odometry y", "mm"),
+                                (130, "robot odometry phi", "°")):
+            value = struct.unpack_from("<f", payload, off)[0]
+            lines.append(f"  +{off:<4d} {payload[off:off + 4].hex(' '):<12} {name:<20} "
+                         f"{value:.1f} {unit}")
     frame = getattr(base, "last_reply_bytes", None)
     if frame is not None:
         lines.append("reply frame (101 bytes):")

@@ -86,6 +86,22 @@ def test_check_ea09(camera: tuple[VapixEmulator, str], tmp_path: Path,
     assert password not in out.out + out.err + caplog.text
 
 
+def test_check_ea09_board_prints_its_version(camera: tuple[VapixEmulator, str],
+                                              tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """A board replying 1.4.0 at bytes 7-9 (and code 2 in slave 0's misc in): `hw check`
+    prints `firmware 1000 (EA09) 1.4.0`; --raw shows the three bytes at offset 7."""
+    cam, _ = camera
+    with Ea09Emulator(firmware=1000, version=(1, 4, 0)) as board:
+        rc = cli.main(["hw", "check", SERIAL, "--port", board.port, "--camera-url", cam.url,
+                       "--password-env", ENV, "--frames", "1", "--raw",
+                       "--save", str(tmp_path / "f.png")])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert f"base       ea09 {board.port}  firmware 1000 (EA09) 1.4.0  battery" in out
+    assert re.search(r"\n +7  01 04 00 +EA09 firmware version +1\.4\.0", out), out
+
+
 def test_check_api1(camera: tuple[VapixEmulator, str], tmp_path: Path,
                     capsys: pytest.CaptureFixture[str]) -> None:
     cam, _ = camera
@@ -97,8 +113,9 @@ def test_check_api1(camera: tuple[VapixEmulator, str], tmp_path: Path,
                        "--save", str(tmp_path / "f.png")])
     out = capsys.readouterr().out
     assert rc == 0, out
-    assert (f"base       api1 127.0.0.1:{robot.port}  firmware 1000 (Info: 'firmware: 1000')  "
-            "battery 23.99 V") in out
+    # an EA09 (code 2) writes its version at reply bytes 7-9; BoardState's default is 1.4.0
+    assert (f"base       api1 127.0.0.1:{robot.port}  firmware 1000 (EA09) 1.4.0 "
+            "(Info: 'firmware: 1000')  battery 23.99 V") in out
     assert "bumper PRESSED" in out
     assert distances_printed(out) == pytest.approx([0.1] * 9, abs=0.003)
     assert re.search(CAMERA_LINE, out)
@@ -137,6 +154,9 @@ def test_check_raw_lists_fields_beside_offsets(camera: tuple[VapixEmulator, str]
                      r"= 670", out)
     assert re.search(r"\n +30  0f +slave 0 digital in +0x0f  DI0-3 = 1111, bumper open", out)
     assert re.search(r"\n +98  72 65 63 +tail", out)
+    # the robot's own odometry (x mm, y mm, phi °) at IOStatus +122/+126/+130
+    assert re.search(r"\+122  00 00 00 00 +robot odometry x +0\.0 mm", out), out
+    assert re.search(r"\+130  [0-9a-f ]{11} +robot odometry phi +-?\d+\.\d °", out), out
 
 
 def test_check_raw_rest_prints_the_bodies(tmp_path: Path, capsys: pytest.CaptureFixture[str],

@@ -239,3 +239,44 @@ def test_slow_answers_within_the_cycle_are_fine(emu: Api1Emulator) -> None:
         time.sleep(0.3)
         assert base.frames_ok >= 5
         base.read()
+
+
+# ----- the robot's own odometry in IOStatus +122/+126/+130 -----
+def test_iostatus_carries_the_robots_odometry() -> None:
+    """REC's IOStatus.cpp writes odometryX/Y/Phi as f32 at message bytes 125/129/133, i.e.
+    payload +122/+126/+130 (after the 3-byte header), passive mode at +121 before them."""
+    p = bytearray(status_payload(REPLY))
+    p[122:126] = struct.pack("<f", 1234.5)    # x mm
+    p[126:130] = struct.pack("<f", -50.25)    # y mm
+    p[130:134] = struct.pack("<f", 90.0)      # phi degrees
+    s = api1.decode_iostatus(bytes(p))
+    assert s.odometry == (1234.5, -50.25, 90.0) and not s.passive
+
+
+def set_odometry(request: bytes, x_mm: float, y_mm: float, phi_deg: float) -> bytes:
+    """IOControl with the set-odometry flag at +56 and f32 x, y, phi at +57/+61/+65."""
+    payload = (bytes([0, 0]) + struct.pack("<H", 8080) + bytes(5) + request + bytes([1])
+               + struct.pack("<fff", x_mm, y_mm, phi_deg) + struct.pack("<f", 1.0) + bytes(3))
+    return bytes([0]) + struct.pack("<H", 76) + payload
+
+
+def test_emulator_sets_and_integrates_its_odometry(emu: Api1Emulator) -> None:
+    c = Client(emu.port)
+    try:
+        c.sock.sendall(set_odometry(STOP, 500.0, -20.0, 30.0))
+        c.message()                                    # Info
+        status = c.message()
+        assert status is not None
+        x, y, phi = struct.unpack_from("<3f", status[1], 122)
+        assert (x, y, phi) == pytest.approx((500.0, -20.0, 30.0), abs=1e-3)
+        # all three motors positive: the robot turns counter-clockwise in place
+        for _ in range(10):
+            c.sock.sendall(iocontrol(turn(10)))
+            status = c.message()
+            time.sleep(0.02)
+        assert status is not None
+        x2, y2, phi2 = struct.unpack_from("<3f", status[1], 122)
+        assert phi2 > phi + 1.0 and (x2, y2) == pytest.approx((500.0, -20.0), abs=1.0)
+    finally:
+        c.sock.sendall(iocontrol(STOP))
+        c.close()

@@ -69,11 +69,11 @@ def test_turn_request_bytes_on_the_wire(base: EA09Base, emu: Ea09Emulator) -> No
     # 90 deg/s in place: m = rb·ω·k = 0.132·(π/2)·3819.7 ≈ 792 rpm -> 29 units of 27 rpm
     base.set_velocity(0.0, 0.0, 90.0)
     turn = b"REC\x08" + (bytes([0x01, 0x02, 29]) + ZERO_PID) * 3 \
-        + bytes([0, 0, 0]) + ZERO_PID + b"rec"
+        + bytes([0, 0x02, 0]) + ZERO_PID + b"rec"
     assert wait_for(lambda: emu.raw_requests[-1] == turn)
     base.stop()
     stop = b"REC\x08" + (bytes([0x00, 0x02, 0]) + ZERO_PID) * 3 \
-        + bytes([0, 0, 0]) + ZERO_PID + b"rec"
+        + bytes([0, 0x02, 0]) + ZERO_PID + b"rec"
     assert wait_for(lambda: emu.raw_requests[-1] == stop, 0.1)
 
 
@@ -82,7 +82,7 @@ def test_digital_outputs_on_the_wire(base: EA09Base, emu: Ea09Emulator) -> None:
     # DO4-7 in motor 1's (byte 14); output 5 is bit 2 of byte 14
     base.set_output(5, True)
     on = b"REC\x08" + bytes([0x00, 0x02, 0]) + ZERO_PID + bytes([0x04, 0x02, 0]) + ZERO_PID \
-        + bytes([0x00, 0x02, 0]) + ZERO_PID + bytes([0, 0, 0]) + ZERO_PID + b"rec"
+        + bytes([0x00, 0x02, 0]) + ZERO_PID + bytes([0, 0x02, 0]) + ZERO_PID + b"rec"
     assert wait_for(lambda: emu.raw_requests[-1] == on)
     base.set_output(5, False)
     assert wait_for(lambda: emu.raw_requests[-1][14] == 0x00)
@@ -298,3 +298,14 @@ def test_an_encoder_jump_no_motor_can_turn_is_an_error_naming_the_board(
     finally:
         base.close()
     assert emu.requests[-1].is_zero
+
+
+def test_spi_error_bits_are_an_error_naming_the_board(base: EA09Base, emu: Ea09Emulator) -> None:
+    """Misc-in bit 3 of slave 1 (reply byte 45) set, as the EA05 master does when slave 1's
+    stop sequence came back wrong: the link latches an error naming the board and slave."""
+    emu.state.spi_error = {1: 0b1000}
+    assert wait_for(lambda: emu.model.last_reply is not None
+                    and emu.model.last_reply[35 + 10] & 0x08)
+    with pytest.raises(BaseError, match=r"EA05 \(firmware 670\) I/O board reports an SPI "
+                                        r"error on slave 1 \(motor 1\)"):
+        assert wait_for(lambda: base.read() is None, 1.0)

@@ -17,7 +17,9 @@ def block(flags: int, dirbits: int, speed: int) -> bytes:
     return bytes([flags, dirbits, speed]) + ZERO_PID
 
 
-POWER_OFF = block(0x00, 0x00, 0x00)
+# block 3 (request bytes 34-43) is motor 3 to the EA09 firmware (decodeMotor(data, 3)):
+# +0 bit 0 releases it, +1 bit 1 its direction (1 positive), +2 its magnitude
+POWER_OFF = block(0x00, 0x02, 0x00)
 
 # (description, kwargs for encode_request, expected 47 bytes)
 REQUEST_CASES = [
@@ -44,9 +46,12 @@ REQUEST_CASES = [
     ("shutdown sets master bit1 beside bit3; reset position is bit3 of +1",
      dict(rpm=(0.0, 0.0, 0.0), shutdown=True, reset_position=True),
      b"REC\x0a" + block(0x00, 0x0A, 0) * 3 + POWER_OFF + b"rec"),
-    ("power output PWM in block 3 +2",
+    ("power output +128: block 3 (byte 34) bit 0 released, byte 35 bit 1 positive, 36 = 128",
      dict(rpm=(0.0, 0.0, 0.0), power_output=128),
-     b"REC\x08" + block(0x00, 0x02, 0) * 3 + block(0x00, 0x00, 0x80) + b"rec"),
+     b"REC\x08" + block(0x00, 0x02, 0) * 3 + block(0x01, 0x02, 0x80) + b"rec"),
+    ("power output -300 clamps to 255, direction bit clear",
+     dict(rpm=(0.0, 0.0, 0.0), power_output=-300),
+     b"REC\x08" + block(0x00, 0x02, 0) * 3 + block(0x01, 0x00, 0xFF) + b"rec"),
 ]
 
 
@@ -111,7 +116,7 @@ def every_field() -> bytes:
     buf[4] = 869 >> 2           # ch1 battery-1 voltage 869 -> /71.02
     buf[5] = 866 >> 2           # ch2 battery voltage 866 -> /36.10
     buf[11] = (65 & 3) | (869 & 3) << 2 | (866 & 3) << 4
-    buf[7] = 0x33               # ch4 (not a firmware version)
+    buf[7] = 0x33               # ch4 (an EA05: no version there, see ea09_reply)
     buf[12] = 0b10              # ch4 low bits -> (0x33 << 2) | 2
     # slave 0 at 14 (motor 0)
     buf[14] = 312 >> 2          # ch0 motor current 312 -> 312/156 = 2.0 A
@@ -122,7 +127,7 @@ def every_field() -> bytes:
     buf[21] = 700 >> 2          # ch7 = distance sensor 7
     buf[22] = (312 & 3) | (400 & 3) << 2 | (512 & 3) << 4 | (1023 & 3) << 6  # ch0-3 low
     buf[23] = (100 & 3) | (700 & 3) << 6                                  # ch4, ch7 low
-    buf[24] = 0x40 | 0x01       # misc in: bit 6 = code bit 1 -> code 2 (EA09); bit 0 positive
+    buf[24] = 0x80 | 0x01       # misc in: bit 7 = code bit 0 -> code 1 (670); bit 0 positive
     buf[25] = 10                # |velocity| 10 -> 270 rpm
     buf[26:30] = struct.pack("<i", -2000)  # turning positive, so it counted down
     buf[30] = 0x10 | 0b0101     # bumper pressed, DI0 and DI2
@@ -160,13 +165,14 @@ def test_every_field_of_a_hand_built_reply() -> None:
     assert r.master_adc[1] == 869 and r.battery1_v == pytest.approx(869 / 71.02)
     assert r.battery_raw == 866 and r.battery_v == pytest.approx(866 / 36.10)
     assert r.master_adc[4] == (0x33 << 2) | 2
-    assert r.firmware_code == 2 and r.firmware == 1000 and r.firmware_text == "1000"
+    assert r.firmware_code == 1 and r.firmware == 670 and r.firmware_text == "670"
     assert r.speed == (10, -5, 255)            # bit 0 set = positive
     assert r.rpm == (270.0, -135.0, 255 * 27.0)
     assert r.position == (-2000, 1350, -7)
     assert r.motor_ticks == (2000, -1350, 7)   # same sign as each velocity
-    assert r.motor_current_a == pytest.approx((2.0, 1.0, 0.0))
+    assert r.motor_current_a == pytest.approx((2.0, 1.0, 0.0))   # an EA05: no correction
     assert r.power_output_current_a == pytest.approx(0.5)
+    assert r.spi_errors == ()
     assert r.bumper is True
     assert r.digital_inputs == 0b1010_0101     # DI0, DI2 (slave 0), DI5, DI7 (slave 1)
     assert r.time == 0x12345678
@@ -181,12 +187,14 @@ def test_every_field_of_a_hand_built_reply() -> None:
 
 
 @pytest.mark.parametrize("misc,code,firmware", [
-    (0x00, 0, "411"), (0x80, 1, "670"), (0x40, 2, "1000"), (0xC0, 3, "unknown (code 3)"),
+    (0x00, 0, "411"), (0x80, 1, "670"), (0x40, 2, "1000 (EA09) 1.2.5"),
+    (0xC0, 3, "unknown (code 3)"),
     (0x10, 8, "unknown (code 8)"), (0xF0 | 0x01, 15, "unknown (code 15)"),
 ])
 def test_firmware_code_is_bit_reversed(misc: int, code: int, firmware: str) -> None:
     buf = bytearray(idle_capture())
     buf[24] = misc
+    buf[7:10] = bytes([1, 2, 5])  # bytes 7-9 are a version only on an EA09 (code 2)
     r = ea09.decode_reply(bytes(buf))
     assert r.firmware_code == code and r.firmware_text == firmware
 
@@ -201,7 +209,7 @@ def test_bumper_is_bit4_of_slave0_only() -> None:
 def test_describe_reply_lists_every_field_at_its_offset() -> None:
     rows = {(off, name): value for off, _, name, value in ea09.describe_reply(every_field())}
     assert "battery voltage 23.99 V" in rows[(5, "master ADC ch2")]
-    assert "firmware code 2 = 1000" in rows[(24, "slave 0 misc in")]
+    assert "firmware code 1 = 670" in rows[(24, "slave 0 misc in")]
     assert "velocity positive" in rows[(24, "slave 0 misc in")]
     assert rows[(26, "slave 0 position")] == "-2000 (velocity sense 2000)"
     assert "bumper pressed" in rows[(30, "slave 0 digital in")]
@@ -274,3 +282,60 @@ def test_dropped_bytes_inside_a_frame() -> None:
     short = FRAME[:40] + FRAME[50:]
     assert p.feed(short + FRAME + FRAME) == [FRAME, FRAME]
     assert p.bad_frames == 1
+
+
+def ea09_reply(version: tuple[int, int, int] = (1, 4, 0)) -> bytes:
+    """An idle reply as the EA09 firmware 1.4.0 writes it (robotinoserial.c,
+    makeMasterMessage / encodeMotor): master block at 3 = current, 0, battery, 0, MAJOR,
+    MINOR, PATCH, 0, low bits, 0, 0; slave 0 misc in (byte 24) bit 6 = code bit 1."""
+    buf = blank_reply()
+    buf[5] = 866 >> 2                 # battery high bits (byte 3 + 2)
+    buf[11] = (866 & 3) << 2          # its low bits: byte 11 bits 2-3, as the EA09 writes
+    buf[7:10] = bytes(version)        # bytes 7, 8, 9: major, minor, patch
+    buf[24] = 0x40                    # code 2 = firmware 1000 (EA09)
+    buf[14] = 100 >> 2                # slave 0 ch0: motor 0 current raw 100
+    buf[22] = 100 & 3
+    return bytes(buf)
+
+
+def test_ea09_version_at_bytes_7_to_9() -> None:
+    r = ea09.decode_reply(ea09_reply())
+    assert r.is_ea09 and r.version == (1, 4, 0)
+    assert r.firmware_text == "1000 (EA09) 1.4.0"
+    assert r.battery_raw == 866 and r.battery_v == pytest.approx(866 / 36.10)
+    # REC's controld2 multiplies an EA09's motor currents by 0.15 (motorcurrent_correction)
+    assert r.motor_current_a[0] == pytest.approx(100 / 156 * 0.15)
+    rows = {(off, name): (hexed, value) for off, hexed, name, value
+            in ea09.describe_reply(ea09_reply())}
+    assert rows[(7, "EA09 firmware version")] == ("01 04 00", "1.4.0")
+    assert "motor 0 current 0.096 A" in rows[(14, "slave 0 ADC ch0")][1]
+    # an EA05 (code 1) has no version there: bytes 7-9 stay master ADC channels
+    buf = bytearray(ea09_reply())
+    buf[24] = 0x80
+    r5 = ea09.decode_reply(bytes(buf))
+    assert r5.firmware_text == "670" and r5.motor_current_a[0] == pytest.approx(100 / 156)
+    assert (7, "master ADC ch4") in {(o, n) for o, _, n, _ in ea09.describe_reply(bytes(buf))}
+
+
+@pytest.mark.parametrize("slave,misc,flags", [(0, 0x80 | 0x04, "(start)"),
+                                               (2, 0x08, "(stop)"), (3, 0x0C, "(start) (stop)")])
+def test_spi_error_bits_are_misc_in_bits_2_and_3(slave: int, misc: int, flags: str) -> None:
+    """The EA05 master (qDSA master/main.c) ORs SPIERROR0 (bit 2) into a slave's misc in
+    (block +10: bytes 24, 45, 66, 87) when its start sequence, SPIERROR1 (bit 3) when its
+    stop sequence, came back wrong."""
+    buf = bytearray(idle_capture())
+    at = (14, 35, 56, 77)[slave] + 10
+    buf[at] |= misc
+    r = ea09.decode_reply(bytes(buf))
+    assert r.spi_errors == (slave,)
+    rows = {(o, n): v for o, _, n, v in ea09.describe_reply(bytes(buf))}
+    assert f"SPI ERROR {flags}" in rows[(at, f"slave {slave} misc in")]
+    assert ea09.decode_reply(idle_capture()).spi_errors == ()
+
+
+def test_request_power_output_decodes_as_motor_3() -> None:
+    # block 3 = request bytes 34-43: +0 bit 0 released, +1 bit 1 direction, +2 magnitude
+    frame = bytearray(b"REC\x08" + block(0x00, 0x02, 0) * 3 + block(0x01, 0x00, 77) + b"rec")
+    assert ea09.decode_request(bytes(frame)).power_output == -77
+    frame[34] = 0x00                  # brake-off bit clear: the firmware forces 0
+    assert ea09.decode_request(bytes(frame)).power_output == 0

@@ -16,6 +16,7 @@ from requests.auth import HTTPBasicAuth, HTTPDigestAuth
 
 from gridbt.app.compose import make_simulator
 from gridbt.hw.emulators import Ea09Emulator, SimBridge, VapixEmulator
+from gridbt.hw.emulators.ioboard import BoardModel, BoardState
 from gridbt.mission.loading import load_mission
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -96,7 +97,9 @@ def test_board_answers_each_request_at_once(board: tuple[Ea09Emulator, Wire]) ->
     assert time.monotonic() - t0 < 0.1
     assert len(reply) == 101 and reply[:3] == b"REC" and reply[98:] == b"rec"
     assert reply[14 + 10] & 0xF0 == 0x40        # firmware 1000 = code 2, bit-reversed
-    assert adc(reply, 3, 2) == round(23.5 * 36.10)  # master ch2 = battery
+    # the EA09 firmware: battery high bits at byte 5, its low bits in byte 11 bits 2-3
+    assert (reply[5] << 2) | ((reply[11] >> 2) & 3) == round(23.5 * 36.10)
+    assert reply[7:10] == bytes([1, 4, 0])          # its version, major minor patch
     assert reply[30] & 0x0F == 0x0F and reply[51] & 0x0F == 0x0F  # open inputs read 1
     assert emu.requests[-1].is_zero and emu.raw_requests[-1] == request(0)
 
@@ -285,3 +288,16 @@ def test_sim_bridge_moves_the_simulated_robot() -> None:
     img = bridge.frame()
     assert img.shape == (120, 160, 3) and img.dtype == np.uint8
     assert 0.0 <= bridge.latency_s() < 1.0
+
+
+def test_ea09_model_replies_as_the_ea09_firmware_writes() -> None:
+    """BoardModel with firmware 1000 answers as robotinoserial.c: byte 4 = 0, bytes 7-9 =
+    MAJOR MINOR PATCH, motor currents raw = A·156/0.15; block 3 of the request is motor 3."""
+    model = BoardModel(BoardState(firmware=1000, version=(1, 2, 3)))
+    blk3 = bytes([0x01, 0x00, 40]) + PID       # released, direction negative, 40
+    reply = model.handle(b"REC\x08" + (bytes([0, 0x02, 0]) + PID) * 3 + blk3 + b"rec")
+    assert reply[4] == 0 and reply[7:10] == bytes([1, 2, 3])
+    assert reply[24] & 0xF0 == 0x40
+    assert model.last_request is not None and model.last_request.power_output == -40
+    # idle current 0.1 A -> raw 0.1·156/0.15 = 104 (ch0 of slave 0: high bits 26, low 0)
+    assert adc(reply, 14, 0) == 104

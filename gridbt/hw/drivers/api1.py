@@ -15,7 +15,9 @@ IOControl payload: +0 image request u8, +1 shutdown u8, +2 UDP image port u16 (8
 +4..+8 NorthStar fields, +9 the 47-byte request frame, +56 set-odometry flag u8,
 +57/+61/+65 f32 odometry x, y, phi, +69 f32 ceiling calibration (1.0), +73 3 zeros.
 IOStatus payload: +0 u16 board link rate (Hz), +2 the 101-byte reply frame, +103..+120
-NorthStar fields, +121 passive mode u8, +122 19 zeros.
+NorthStar fields, +121 passive mode u8, +122/+126/+130 f32 the robot's own odometry x, y,
+phi (REC's server, IOStatus.cpp, copies them from its sensor state; OpenRobotinoAPI 1's
+Odometry class reports them in mm, mm and degrees), +134 7 zeros.
 
 Session: connect and send IOControl; the robot sends Info once, then answers every
 IOControl with one IOStatus within a few ms. Without IOControl the motors stop after
@@ -50,6 +52,7 @@ INFO_TEXT_LEN = 2000
 IOSTATUS_FRAME = 2          # offset of the reply frame in IOStatus
 IOSTATUS_PASSIVE = 121      # offset of the passive-mode byte in IOStatus
 IOCONTROL_FRAME = 9         # offset of the request frame in IOControl
+IOSTATUS_ODOMETRY = 122     # offsets 122, 126, 130: f32 x (mm), y (mm), phi (degrees)
 
 
 def encode_message(msg_id: int, payload: bytes = b"") -> bytes:
@@ -80,6 +83,7 @@ class IOStatus:
     link_rate_hz: int
     frame: bytes            # the 101-byte reply frame as carried
     passive: bool
+    odometry: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the robot's: mm, mm, degrees
 
     @property
     def frame_ok(self) -> bool:
@@ -93,7 +97,8 @@ def decode_iostatus(payload: bytes) -> IOStatus:
         raise ProtocolError(f"IOStatus of {len(payload)} bytes, expected {LENGTHS[IOSTATUS]}")
     return IOStatus(link_rate_hz=struct.unpack_from("<H", payload, 0)[0],
                     frame=bytes(payload[IOSTATUS_FRAME:IOSTATUS_FRAME + REPLY_LEN]),
-                    passive=bool(payload[IOSTATUS_PASSIVE]))
+                    passive=bool(payload[IOSTATUS_PASSIVE]),
+                    odometry=struct.unpack_from("<3f", payload, IOSTATUS_ODOMETRY))
 
 
 @dataclass(frozen=True)
@@ -181,6 +186,8 @@ class Api1Base(BoardBase):
         self.info: Info | None = None
         self.link_rate_hz: int | None = None
         self.last_status_payload: bytes | None = None
+        #: the robot's own odometry from the newest IOStatus (x mm, y mm, phi degrees)
+        self.robot_odometry: tuple[float, float, float] | None = None
         self._reader = MessageReader()
         self._bad = 0
         self._timeout_s = connect_timeout_ms / 1000.0
@@ -302,10 +309,18 @@ class Api1Base(BoardBase):
                     continue
                 self.link_rate_hz = status.link_rate_hz
                 self.last_status_payload = payload
+                self.robot_odometry = status.odometry
                 frame = status.frame
             if frame is not None:
                 return frame
         return None
+
+    def _accept(self, frame: bytes) -> None:
+        """The board reply as any board link's, plus the robot's own odometry beside it."""
+        super()._accept(frame)
+        with self._lock:
+            if self._frame is not None:
+                self._frame.extra["robot_odometry"] = self.robot_odometry
 
     def _send_final(self, request: bytes) -> None:
         try:

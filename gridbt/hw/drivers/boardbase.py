@@ -170,8 +170,24 @@ class BoardBase(BackgroundLink):
                                 f"{dt * 1000:.0f} ms (farther than a motor turns: at most "
                                 f"{reach:.0f})")
 
+    def _check_spi(self, reply: Reply, frame: bytes) -> None:
+        """Misc-in bits 2-3 of a slave are the board's SPI error flags (the EA05 master sets
+        them when a slave's start or stop sequence came back wrong): that slave's block is
+        not what the slave measured, so the link is in error, naming the board."""
+        if not reply.spi_errors:
+            return
+        with self._lock:
+            self.last_reply, self.last_reply_bytes = reply, frame
+        board = "EA09" if reply.is_ea09 else f"EA05 (firmware {reply.firmware_text})"
+        slaves = ", ".join(f"slave {i} ({f'motor {i}' if i < 3 else 'power output'})"
+                           for i in reply.spi_errors)
+        raise BaseError(f"{self.link}: the {board} I/O board reports an SPI error on "
+                        f"{slaves} (misc-in bits 2-3): its readings are not the slave's; "
+                        "power the robot off and on, then run `gridbt hw check --raw`")
+
     def _accept(self, frame: bytes) -> None:
         reply = decode_reply(frame)
+        self._check_spi(reply, frame)
         now = self.clock.now()
         self._check_encoders(reply.motor_ticks, now)
         vx, vy, w = robot_velocity(*reply.rpm, geom=self.geometry)
@@ -185,6 +201,7 @@ class BoardBase(BackgroundLink):
                 distances_m=reply.distances_m, battery_v=reply.battery_v,
                 extra={
                     "firmware": reply.firmware_text, "current_a": reply.current_a,
+                    "firmware_version": reply.version if reply.is_ea09 else None,
                     "motor_current_a": reply.motor_current_a, "motor_rpm": reply.rpm,
                     "motor_ticks": reply.motor_ticks, "encoders": reply.position,
                     "digital_inputs": reply.digital_inputs, "analog_v": reply.analog_v,

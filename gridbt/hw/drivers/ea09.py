@@ -20,13 +20,20 @@ Reply, 101 bytes::
 
     0-2      'R' 'E' 'C'
     3-13     master block (11 bytes): ADC ch0-7 (ch0 battery current A = v/61.44, ch1
-             battery-1 voltage v/71.02, ch2 battery voltage V = v/36.10, ch3-7 spare)
+             battery-1 voltage v/71.02, ch2 battery voltage V = v/36.10, ch3-7 spare);
+             on an EA09 (its firmware's makeMasterMessage) byte 4 is 0, byte 6 the power
+             button, bytes 7-9 the firmware version (major, minor, patch; REC's decoder
+             reads {0,0,0} as an EA05) and the battery's low bits sit in byte 11 bits 2-3
     14, 35, 56, 77   slave blocks 0-3, 21 bytes each (slaves 0-2 = motors 0-2, slave 3 =
              power output and encoder input):
-        +0..+9   ADC ch0-7 (ch0 = motor or power-output current, A = v/156; slaves 0 and 1
-                 ch3-6 = analogue inputs AIN0-3 / AIN4-7, V = v·10/1024)
-        +10      misc in: bit0 set = velocity positive; slave 0 bits 4-7 = firmware code,
-                 bit-reversed (bit 4 = code bit 3 … bit 7 = code bit 0)
+        +0..+9   ADC ch0-7 (ch0 = motor or power-output current, A = v/156, and on an
+                 EA09 times REC's 0.15 correction (controld2.conf motorcurrent_correction);
+                 slaves 0 and 1 ch3-6 = analogue inputs AIN0-3 / AIN4-7, V = v·10/1024)
+        +10      misc in: bit0 set = velocity positive; bits 2-3 SPI error flags (the
+                 EA05 master sets bit 2 when a slave's start sequence, bit 3 when its
+                 stop sequence, came back wrong: that block is not the slave's); slave 0
+                 bits 4-7 = firmware code, bit-reversed (bit 4 = code bit 3 … bit 7 = code
+                 bit 0)
         +11      |velocity| uint8, ticks per 1/900 s (rpm = 27·value)
         +12..+15 int32 encoder position, opposite sign to the velocity (a wheel turning
                  positive counts down)
@@ -41,10 +48,14 @@ in +8 (channels 0-3: bits 0-1 = ch0, 2-3 = ch1, …) or +9 (channels 4-7): value
 Distance sensors 0-8 (V = v·2.55/1024) sit on slave 2 ch2, slave 2 ch1, slave 1 ch7,
 slave 1 ch2, slave 1 ch1, slave 0 ch1, slave 0 ch2, slave 0 ch7, slave 2 ch7.
 
+The power output is motor 3 to the EA09 firmware (decodeMotor(data, 3)): block 3 +0 bit 0
+releases it (0 forces it to 0), +1 bit 1 is its direction, +2 its magnitude; so a signed
+power output -255..255 is written that way.
+
 Choices where the layout is silent: digital output n (0-7) is bit 1+n%4 of block n//4;
 relay r (0-1) is bit5 of block r; the brake is released on all three motors while any of
 them has a non-zero speed (a held wheel would fight the others) and applied otherwise; a
-zero speed carries direction 1; the power-output block carries its PWM value in +2.
+zero speed carries direction 1.
 """
 
 from __future__ import annotations
@@ -72,6 +83,12 @@ MOTOR_CURRENT_SCALE = 156.0
 AIN_VOLT_PER_RAW = 10.0 / 1024.0
 VOLT_PER_RAW = 2.55 / 1024.0
 FIRMWARE = {0: 411, 1: 670, 2: 1000}
+EA09_CODE = 2
+#: REC's controld2.conf: `motorcurrent_correction = 0.15` for the EA09's motor currents
+EA09_CURRENT_CORRECTION = 0.15
+VERSION_AT = 7             # reply bytes 7, 8, 9: the EA09 firmware's major, minor, patch
+POWER_BUTTON_AT = 6
+SPI_ERROR_BITS = 0x0C      # misc-in bits 2 (start sequence) and 3 (stop sequence)
 
 #: (slave, ADC channel) of each distance sensor 0..8.
 DISTANCE_CHANNELS = ((2, 2), (2, 1), (1, 7), (1, 2), (1, 1), (0, 1), (0, 2), (0, 7), (2, 7))
@@ -125,7 +142,7 @@ class Request:
     reset_position: tuple[bool, bool, bool]
     digital_outputs: int
     relays: int
-    power_output: int
+    power_output: int  # signed, as motor 3 (0 while block 3's brake-off bit is clear)
     shutdown: bool
     pid: tuple[tuple[int, int, int], ...]
 
@@ -143,7 +160,8 @@ def encode_request(
     shutdown: bool = False,
     reset_position: bool = False,
 ) -> bytes:
-    """Motor set-points (rpm) and outputs → the 47-byte request frame."""
+    """Motor set-points (rpm) and outputs → the 47-byte request frame; `power_output`
+    (-255..255, clamped) goes out as motor 3, the way the EA09 firmware reads it."""
     buf = bytearray(REQUEST_LEN)
     buf[0:3] = HEAD
     buf[3] = MASTER_PID | (MASTER_SHUTDOWN if shutdown else 0)
@@ -163,7 +181,10 @@ def encode_request(
             buf[o + 1] = (0x02 if positive else 0) | (0x08 if reset_position else 0)
             buf[o + 2] = speed
         else:
-            buf[o + 2] = max(0, min(255, int(power_output)))
+            level = max(-255, min(255, int(power_output)))
+            flags |= 0x01 if level else 0
+            buf[o + 1] = 0x02 if level >= 0 else 0
+            buf[o + 2] = abs(level)
         buf[o] = flags
         buf[o + 7:o + 10] = b"\xff\xff\xff"
     buf[44:47] = TAIL
@@ -195,7 +216,9 @@ def decode_request(frame: bytes) -> Request:
         rpm=(rpm[0], rpm[1], rpm[2]), speed=(speed[0], speed[1], speed[2]),
         positive=(positive[0], positive[1], positive[2]),
         brake_off=(brake[0], brake[1], brake[2]), reset_position=(reset[0], reset[1], reset[2]),
-        digital_outputs=dout & 0xFF, relays=relays, power_output=frame[34 + 2],
+        digital_outputs=dout & 0xFF, relays=relays,
+        power_output=(0 if not frame[34] & 0x01
+                      else frame[36] if frame[35] & 0x02 else -frame[36]),
         shutdown=bool(frame[3] & MASTER_SHUTDOWN), pid=pid,
     )
 
@@ -225,6 +248,18 @@ class Reply:
     digital_inputs: int                     # DI0-7
     bumper: bool
     time: int                               # slave 0 board time
+    version: tuple[int, int, int] = (0, 0, 0)  # bytes 7-9 (an EA09's firmware version)
+    power_button: bool = False              # byte 6 (EA09)
+
+    @property
+    def is_ea09(self) -> bool:
+        """The board says it is an EA09 (firmware code 2 = 1000)."""
+        return self.firmware_code == EA09_CODE
+
+    @property
+    def spi_errors(self) -> tuple[int, ...]:
+        """The slaves (0-3) whose misc-in carries an SPI error flag (bits 2-3)."""
+        return tuple(i for i, m in enumerate(self.misc_in) if m & SPI_ERROR_BITS)
 
     @property
     def firmware(self) -> int | None:
@@ -233,8 +268,17 @@ class Reply:
 
     @property
     def firmware_text(self) -> str:
-        """'1000' or 'unknown (code N)'."""
-        return firmware_name(self.firmware_code)
+        """'670', '1000 (EA09) 1.4.0' (the version from bytes 7-9) or 'unknown (code N)'."""
+        name = firmware_name(self.firmware_code)
+        if not self.is_ea09:
+            return name
+        return f"{name} (EA09)" + (" {}.{}.{}".format(*self.version) if any(self.version)
+                                   else "")
+
+    @property
+    def current_correction(self) -> float:
+        """REC's factor on the motor currents: 0.15 on an EA09, 1 on an EA05."""
+        return EA09_CURRENT_CORRECTION if self.is_ea09 else 1.0
 
     @property
     def current_raw(self) -> int:
@@ -243,7 +287,11 @@ class Reply:
 
     @property
     def battery_raw(self) -> int:
-        """Master ADC ch2."""
+        """Master ADC ch2; on an EA09 its low 2 bits are where the EA09 firmware writes
+        them, bits 2-3 of byte 11 (ch1's slot; REC's decoder looks in bits 4-5 and so
+        loses up to 3 counts, 0.08 V)."""
+        if self.is_ea09:
+            return (self.master_adc[2] & ~0b11) | (self.master_adc[1] & 0b11)
         return self.master_adc[2]
 
     @property
@@ -273,14 +321,14 @@ class Reply:
 
     @property
     def motor_current_a(self) -> tuple[float, float, float]:
-        """Motor currents (A = slave ch0 /156)."""
-        return tuple(self.slave_adc[i][0] / MOTOR_CURRENT_SCALE
-                     for i in range(3))  # type: ignore[return-value]
+        """Motor currents (A = slave ch0 /156, times 0.15 on an EA09 as REC's daemon)."""
+        k = self.current_correction / MOTOR_CURRENT_SCALE
+        return tuple(self.slave_adc[i][0] * k for i in range(3))  # type: ignore[return-value]
 
     @property
     def power_output_current_a(self) -> float:
-        """Power-output current (A = slave 3 ch0 /156)."""
-        return self.slave_adc[3][0] / MOTOR_CURRENT_SCALE
+        """Power-output current (A = slave 3 ch0 /156, times 0.15 on an EA09)."""
+        return self.slave_adc[3][0] * self.current_correction / MOTOR_CURRENT_SCALE
 
     @property
     def analog_raw(self) -> tuple[int, ...]:
@@ -334,6 +382,8 @@ def decode_reply(frame: bytes) -> Reply:
         digital_inputs=(frame[s0 + 16] & 0x0F) | ((frame[s1 + 16] & 0x0F) << 4),
         bumper=bool(frame[s0 + 16] & 0x10),
         time=struct.unpack_from("<I", frame, s0 + 17)[0],
+        version=(frame[VERSION_AT], frame[VERSION_AT + 1], frame[VERSION_AT + 2]),
+        power_button=bool(frame[POWER_BUTTON_AT]),
     )
 
 
@@ -353,6 +403,14 @@ def describe_reply(frame: bytes) -> list[tuple[int, str, str, str]]:
                     1: f"battery-1 voltage {r.battery1_v:.2f} V (unused)",
                     2: f"battery voltage {r.battery_v:.2f} V"}
     for ch in range(8):
+        if r.is_ea09 and MASTER_BLOCK + ch == POWER_BUTTON_AT:
+            row(POWER_BUTTON_AT, 1, "EA09 power button",
+                "pressed" if r.power_button else "released")
+            continue
+        if r.is_ea09 and MASTER_BLOCK + ch == VERSION_AT:
+            row(VERSION_AT, 3, "EA09 firmware version", "{}.{}.{}".format(*r.version))
+        if r.is_ea09 and VERSION_AT <= MASTER_BLOCK + ch < VERSION_AT + 3:
+            continue
         row(MASTER_BLOCK + ch, 1, f"master ADC ch{ch}",
             f"{r.master_adc[ch]}" + (f"  {master_names[ch]}" if ch in master_names else ""))
     row(MASTER_BLOCK + 8, 2, "master ADC low bits", "ch0-3 | ch4-7")
@@ -363,7 +421,8 @@ def describe_reply(frame: bytes) -> list[tuple[int, str, str, str]]:
         for ch in range(8):
             raw = r.slave_adc[i][ch]
             if ch == 0:
-                what = f"  {who} current {raw / MOTOR_CURRENT_SCALE:.3f} A"
+                amps = raw * r.current_correction / MOTOR_CURRENT_SCALE
+                what = f"  {who} current {amps:.3f} A"
             elif (i, ch) in sensors:
                 n = sensors[(i, ch)]
                 what = (f"  distance {n}: {r.distances_v[n]:.3f} V "
@@ -376,6 +435,9 @@ def describe_reply(frame: bytes) -> list[tuple[int, str, str, str]]:
         row(s + 8, 2, f"slave {i} ADC low bits", "ch0-3 | ch4-7")
         misc = frame[s + 10]
         text = f"0x{misc:02x}  velocity {'positive' if misc & 1 else 'negative'}"
+        if misc & SPI_ERROR_BITS:
+            text += ", SPI ERROR" + (" (start)" if misc & 0x04 else "") + (
+                " (stop)" if misc & 0x08 else "")
         if i == 0:
             text += f", firmware code {r.firmware_code} = {r.firmware_text}"
         row(s + 10, 1, f"slave {i} misc in", text)

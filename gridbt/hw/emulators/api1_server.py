@@ -7,13 +7,18 @@ then answers every IOControl with one IOStatus (id 1, 141 bytes: u16 link rate, 
 101-byte reply frame at +2, the passive-mode byte at +121). Motors stop ~0.2 s after the
 last IOControl; ~2 s after it the robot closes the connection. The first client is in
 control; others are served in passive mode (their IOControl ignored, their IOStatus a
-copy). Faults: `silent`, `latency_s`, `busy` (ConnectionBusy, id 5, for new clients),
+copy). The IOStatus carries the robot's own odometry at +122/+126/+130 (f32 x mm, y mm,
+phi degrees, as OpenRobotinoAPI 1's Odometry class reports them), integrated from the
+motor speeds with the Robotino 2 drive layout (wheel radius 40 mm, centre to wheel 132
+mm, gear 16: REC's controld2) and set by an IOControl whose +56 flag is set (+57/+61/+65
+the new x, y, phi). Faults: `silent`, `latency_s`, `busy` (ConnectionBusy, id 5, for new clients),
 `garbage_frames` (random bytes where the reply frame should be), `inject_garbage(bytes)`
 (bytes in the stream), `drop_connections()`, and `close()` (the robot gone).
 """
 
 from __future__ import annotations
 
+import math
 import random
 import select
 import socket
@@ -21,9 +26,23 @@ import struct
 import threading
 import time
 
+import numpy as np
+
 from gridbt.hw.emulators.ioboard import BoardModel
 
 _HEAD = struct.Struct("<BH")
+
+#: Robotino 2 drive layout (controld2): wheel radius m, centre to wheel m, gear
+RW, RB, GEAR = 0.040, 0.132, 16.0
+_DIRS = np.array([[-math.sqrt(3) / 2, 0.5, RB], [0.0, -1.0, RB], [math.sqrt(3) / 2, 0.5, RB]])
+_RPM_PER = 60.0 * GEAR / (2 * math.pi * RW)   # motor rpm per m/s at the wheel
+
+
+def body_velocity(rpm: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Motor rpm → (vx m/s, vy m/s, omega rad/s): the inverse of m_i = (d_i·v + rb·ω)·k
+    with wheels at 60°, 180°, 300°."""
+    vx, vy, w = np.linalg.solve(_DIRS, np.array(rpm, dtype=float) / _RPM_PER)
+    return float(vx), float(vy), float(w)
 
 
 def _message(msg_id: int, payload: bytes) -> bytes:
@@ -62,6 +81,8 @@ class Api1Emulator:
         self.passive_clients = 0
         self.iostatus_sent = 0
         self.closed_idle = 0
+        self._odo = [0.0, 0.0, 0.0]     # x m, y m, phi rad (the robot's own odometry)
+        self._odo_t: float | None = None
 
     # -- life cycle --
     def start(self) -> Api1Emulator:
@@ -105,6 +126,31 @@ class Api1Emulator:
                 s.shutdown(socket.SHUT_RDWR)
             except OSError:
                 pass
+
+    @property
+    def odometry(self) -> tuple[float, float, float]:
+        """The robot's own odometry as IOStatus carries it: x mm, y mm, phi degrees."""
+        with self._lock:
+            x, y, phi = self._odo
+        return x * 1000.0, y * 1000.0, math.degrees(phi)
+
+    def _update_odometry(self, control: bytes | None) -> None:
+        """Integrate the motor speeds since the last call; an IOControl with +56 set puts
+        the odometry at its +57/+61/+65 (mm, mm, degrees)."""
+        now = time.monotonic()
+        vx, vy, w = body_velocity(self.model.rpm)
+        with self._lock:
+            if self._odo_t is not None:
+                dt = min(now - self._odo_t, 1.0)
+                x, y, phi = self._odo
+                phi += w * dt
+                x += (math.cos(phi) * vx - math.sin(phi) * vy) * dt
+                y += (math.sin(phi) * vx + math.cos(phi) * vy) * dt
+                self._odo = [x, y, math.remainder(phi, 2 * math.pi)]
+            self._odo_t = now
+            if control is not None and control[56]:
+                x_mm, y_mm, phi_deg = struct.unpack_from("<3f", control, 57)
+                self._odo = [x_mm / 1000.0, y_mm / 1000.0, math.radians(phi_deg)]
 
     # -- serving --
     def _accept(self) -> None:
@@ -172,7 +218,9 @@ class Api1Emulator:
                         passive = self._active != n
                     if passive:
                         reply = self.model.reply()
+                        self._update_odometry(None)
                     else:
+                        self._update_odometry(payload)   # the speeds until now, then set
                         reply = self.model.handle(payload[9:56])
                     if self.silent:
                         continue
@@ -185,7 +233,8 @@ class Api1Emulator:
                     if self.latency_s:
                         self._stop.wait(self.latency_s)
                     status = (struct.pack("<H", self.link_rate_hz) + reply + bytes(18)
-                              + bytes([1 if passive else 0]) + bytes(19))
+                              + bytes([1 if passive else 0])
+                              + struct.pack("<3f", *self.odometry) + bytes(7))
                     with self._lock:
                         garbage, self._garbage = (self._garbage, b"") if not passive \
                             else (b"", self._garbage)

@@ -66,6 +66,7 @@ class Ea09Emulator:
         self,
         *,
         firmware: int = 670,
+        version: tuple[int, int, int] = (1, 4, 0),
         battery_v: float = 24.0,
         current_a: float = 0.8,
         bumper: bool = False,
@@ -77,7 +78,7 @@ class Ea09Emulator:
         board_stop_ms: float | None = None,
     ) -> None:
         self.model = BoardModel(
-            BoardState(firmware=firmware, battery_v=battery_v, current_a=current_a,
+            BoardState(firmware=firmware, version=version, battery_v=battery_v, current_a=current_a,
                        bumper=bumper, digital_inputs=digital_inputs,
                        encoder_sign=encoder_sign),
             on_wheels=on_wheels, sensors=sensors, motor_timeout_ms=board_stop_ms)

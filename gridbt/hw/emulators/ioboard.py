@@ -18,6 +18,15 @@ in (bit 0 = velocity positive; slave 0 bits 4-7 = firmware code bit-reversed), +
 (DI bits 0-3 in slaves 0 and 1, bumper bit 4 of slave 0), +17 uint32 time. Slave ch0 =
 motor current ·156; slaves 0/1 ch3-6 = AIN0-7 ·1024/10; distance sensors 0-8 on
 (slave, ch) = (2,2) (2,1) (1,7) (1,2) (1,1) (0,1) (0,2) (0,7) (2,7), ·1024/2.55.
+
+An EA09 (firmware 1000) answers as its published firmware's makeMasterMessage does:
+byte 4 is 0 (no battery-1 channel), bytes 7-9 its version (major, minor, patch; 1.4.0
+unless told), the battery voltage's low bits in bits 2-3 of byte 11 (where REC's own
+decoder does not look: at most 3 raw counts, 0.08 V); its motor currents are raw values
+REC's daemon scales by 0.15 (so the raw value is the current ·156/0.15). The power output
+is motor 3 to the EA09 (block 3: +0 bit 0 releases it, +1 bit 1 direction, +2 magnitude).
+An EA05 master sets misc-in bit 2 (start) or 3 (stop) of a slave whose SPI transfer
+failed: `BoardState.spi_error` sets them.
 """
 
 from __future__ import annotations
@@ -28,7 +37,7 @@ import struct
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -63,6 +72,7 @@ class BoardRequest:
     brake_off: tuple[bool, bool, bool]
     reset: tuple[bool, bool, bool]
     shutdown: bool
+    power_output: int = 0   # motor 3 as the EA09 reads it: signed, 0 unless released
 
     @property
     def is_zero(self) -> bool:
@@ -89,10 +99,13 @@ def read_request(frame: bytes) -> BoardRequest | None:
         speed.append(magnitude)
         reset.append(bool(frame[block + 1] & 0b1000))
         rpm.append(0.0 if not released else (27.0 if forward else -27.0) * magnitude)
+    block3 = 4 + 10 * 3
+    power = 0 if not frame[block3] & 0b1 else (
+        frame[block3 + 2] if frame[block3 + 1] & 0b10 else -frame[block3 + 2])
     return BoardRequest((rpm[0], rpm[1], rpm[2]), (speed[0], speed[1], speed[2]),
                         (positive[0], positive[1], positive[2]),
                         (brake_off[0], brake_off[1], brake_off[2]), (reset[0], reset[1], reset[2]),
-                        bool(frame[3] & 0b10))
+                        bool(frame[3] & 0b10), power)
 
 
 def _adc(buf: bytearray, block: int, channel: int, value: float) -> None:
@@ -115,6 +128,8 @@ class BoardState:
     digital_inputs: int = 0xFF           # unconnected inputs read 1
     analog_v: tuple[float, ...] = (0.0,) * 8
     encoder_sign: int = -1               # -1: a wheel turning positive counts down
+    version: tuple[int, int, int] = (1, 4, 0)  # what an EA09 writes at bytes 7-9
+    spi_error: Mapping[int, int] = field(default_factory=dict)  # slave → misc bits 2-3
 
 
 def write_reply(state: BoardState, speed: Sequence[int], ticks: Sequence[float],
@@ -124,9 +139,17 @@ def write_reply(state: BoardState, speed: Sequence[int], ticks: Sequence[float],
     buf[0:3] = b"REC"
     buf[98:101] = b"rec"
     master = 3
+    ea09 = state.firmware == 1000
     _adc(buf, master, 0, state.current_a * 61.44)
-    _adc(buf, master, 1, state.battery_v / 2 * 71.02)
-    _adc(buf, master, 2, state.battery_v * 36.10)
+    if ea09:
+        raw = max(0, min(1023, int(round(state.battery_v * 36.10))))
+        buf[master + 2] = raw >> 2
+        buf[master + 8] |= (raw & 0b11) << 2
+        buf[7:10] = bytes(state.version)
+    else:
+        _adc(buf, master, 1, state.battery_v / 2 * 71.02)
+        _adc(buf, master, 2, state.battery_v * 36.10)
+    amps_raw = 156.0 / 0.15 if ea09 else 156.0
     code = FIRMWARE_CODE.get(state.firmware, state.firmware if 0 <= state.firmware < 16 else 15)
     reversed_code = sum(1 << (7 - bit) for bit in range(4) if code & (1 << bit))
     for i, block in enumerate(SLAVES):
@@ -135,9 +158,10 @@ def write_reply(state: BoardState, speed: Sequence[int], ticks: Sequence[float],
             misc |= 0b1 if speed[i] > 0 else 0
             buf[block + 11] = min(255, abs(int(speed[i])))
             struct.pack_into("<i", buf, block + 12, int(round(state.encoder_sign * ticks[i])))
-            _adc(buf, block, 0, motor_current_a[i] * 156.0)
+            _adc(buf, block, 0, motor_current_a[i] * amps_raw)
         if i == 0:
             misc |= reversed_code
+        misc |= state.spi_error.get(i, 0) & 0b1100
         buf[block + 10] = misc
         struct.pack_into("<I", buf, block + 17, time_ms & 0xFFFFFFFF)
     buf[SLAVES[0] + 16] = (state.digital_inputs & 0x0F) | (0x10 if state.bumper else 0)
@@ -268,11 +292,9 @@ class BoardModel:
             distances = tuple(float(v) for v in extra["ir_voltage"])
         elif "distances_m" in extra:
             distances = tuple(ir_volts(m) for m in extra["distances_m"])
-        live = BoardState(
-            firmware=state.firmware, battery_v=float(extra.get("battery_v", state.battery_v)),
-            current_a=state.current_a, bumper=bool(extra.get("bumper", state.bumper)),
-            distances_v=distances, digital_inputs=state.digital_inputs,
-            analog_v=state.analog_v, encoder_sign=state.encoder_sign)
+        live = replace(
+            state, battery_v=float(extra.get("battery_v", state.battery_v)),
+            bumper=bool(extra.get("bumper", state.bumper)), distances_v=distances)
         with self._lock:
             if "positions" in extra:
                 self._ticks = np.array(extra["positions"], dtype=float)

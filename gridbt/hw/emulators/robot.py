@@ -21,7 +21,7 @@ import numpy as np
 from gridbt.control.kinematics import robot_velocity
 from gridbt.hw.emulators.api1_server import Api1Emulator
 from gridbt.hw.emulators.ea09_pty import Ea09Emulator
-from gridbt.hw.emulators.ioboard import BoardModel
+from gridbt.hw.emulators.ioboard import BoardModel, BoardState
 from gridbt.hw.emulators.rest_server import RestEmulator
 from gridbt.hw.emulators.vapix_server import VapixEmulator
 from gridbt.hw.hardware import HardwareConfig, RestCameraConfig, VapixConfig
@@ -149,11 +149,28 @@ class SimBridge:
         return max(0.0, (c.spike_ms if spike else c.latency_ms) + jitter) / 1000.0
 
 
+def board_version(text: str) -> tuple[int, tuple[int, int, int]]:
+    """'411' or '670' (an EA05 board), '1000' (an EA09 writing 1.4.0) or 'MAJOR.MINOR.PATCH'
+    (an EA09 writing that version at reply bytes 7-9) → (firmware, version); ValueError
+    for anything else."""
+    if text in ("411", "670"):
+        return int(text), (0, 0, 0)
+    if text == "1000":
+        return 1000, (1, 4, 0)
+    parts = text.split(".")
+    if len(parts) == 3 and all(p.isdigit() and int(p) <= 255 for p in parts):
+        return 1000, (int(parts[0]), int(parts[1]), int(parts[2]))
+    raise ValueError(f"board firmware must be 411, 670, 1000 or an EA09 version like 1.4.0, "
+                     f"got {text!r}")
+
+
 class EmulatedRobot:
     """A base emulator (`ea09` on a pty, `api1` or `rest` on 127.0.0.1) and a camera
     emulator (VAPIX beside ea09/api1, the REST robot's own `/cam0` beside rest), coupled
     to a simulator. The VAPIX camera asks for credentials when a password is given. The
     ea09 board keeps its last set-point on silence, as published, unless `board_stop_ms`;
+    the board (ea09, api1) is `board_firmware` (see `board_version`; an EA05 670 unless
+    told);
     the rest robot shapes its commands as `controld3` does, at `speed_setting` (None: it
     obeys them as sent), and its
     odometry starts at `odometry_start` (m, m, rad), as if switched on elsewhere. With
@@ -163,7 +180,8 @@ class EmulatedRobot:
     def __init__(self, sim: Simulator, *, base: str = "ea09", user: str = "root",
                  password: str | None = None, auth: str = "digest",
                  latency_s: float | None = None, ir_units: str = "volts",
-                 board_stop_ms: float | None = None, speed_setting: str | None = "normal",
+                 board_stop_ms: float | None = None, board_firmware: str = "670",
+                 speed_setting: str | None = "normal",
                  odometry_start: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  fresh: Callable[[], Simulator] | None = None,
                  on_reset: Callable[[Pose], None] | None = None) -> None:
@@ -177,11 +195,16 @@ class EmulatedRobot:
         self.rest: RestEmulator | None = None
         self.camera: VapixEmulator | None = None
         b = self.bridge
+        firmware, version = board_version(board_firmware)
         if base == "ea09":
             self.board = Ea09Emulator(on_wheels=b.on_wheels, sensors=b.sensors,
-                                      board_stop_ms=board_stop_ms)
+                                      board_stop_ms=board_stop_ms, firmware=firmware,
+                                      version=version)
         elif base == "api1":
-            self.api1 = Api1Emulator(BoardModel(on_wheels=b.on_wheels, sensors=b.sensors))
+            self.api1 = Api1Emulator(
+                BoardModel(BoardState(firmware=firmware, version=version),
+                           on_wheels=b.on_wheels, sensors=b.sensors),
+                info_text=f"firmware: {firmware}")
         else:
             self.rest = RestEmulator(b, ir_units=ir_units, speed_setting=speed_setting)
         if base != "rest":
