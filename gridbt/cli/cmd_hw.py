@@ -92,6 +92,8 @@ def _print_base(b: dict[str, Any]) -> None:
     print(f"{head}  battery {b['battery_v']:.2f} V{current}"
           f"  bumper {'PRESSED' if b['bumper'] else 'open'}"
           f"  ({b['frames_ok']} replies, {b['frames_bad']} bad)")
+    if "geometry" in b:
+        print(f"geometry   {b['geometry']}")
     print("distances  " + " ".join(f"{d:.3f}" for d in b["distances_m"]) + " m"
           "  (sensors 0-8, 40° apart from forward)")
     if "distances_raw" in b:

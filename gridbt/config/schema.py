@@ -121,6 +121,7 @@ def convert(tp: Any, value: Any, key: str) -> Any:
         if tagged:
             return _convert_tagged(tagged, value, key)
         errors = []
+        mapped = []   # errors of the dataclass choices, for a mapping value
         for arg in args:
             if arg is _NONE:
                 continue
@@ -128,6 +129,10 @@ def convert(tp: Any, value: Any, key: str) -> Any:
                 return convert(arg, value, key)
             except ConfigError as exc:
                 errors.append(exc)
+                if dataclasses.is_dataclass(arg):
+                    mapped.append(exc)
+        if isinstance(value, dict) and len(mapped) == 1:
+            raise mapped[0]  # a mapping meant the one mapping choice: name its own key
         raise errors[0] if len(errors) == 1 else ConfigError(
             key, f"{describe(value)} is not valid here ({'; '.join(e.message for e in errors)})"
         )

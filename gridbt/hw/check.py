@@ -18,7 +18,7 @@ import cv2
 from gridbt.errors import HardwareError
 from gridbt.hw.drivers import ea09
 from gridbt.hw.factory import check_config, open_base, open_camera
-from gridbt.hw.hardware import BaseConfig, CameraConfig, HardwareConfig
+from gridbt.hw.hardware import BaseConfig, CameraConfig, HardwareConfig, describe_geometry
 from gridbt.hw.interfaces import Pose
 
 
@@ -80,7 +80,8 @@ def raw_lines(base: Any) -> list[str]:
 def check_base(cfg: BaseConfig, start_pose: Pose | None = None, sample_s: float = 0.3,
                raw: bool = False) -> dict[str, Any]:
     """Open the base (no motion), let it exchange for `sample_s`, report its readings."""
-    out: dict[str, Any] = {"driver": cfg.driver, "link": cfg.link}
+    out: dict[str, Any] = {"driver": cfg.driver, "link": cfg.link,
+                           "geometry": describe_geometry(cfg.geometry)}
     try:
         base: Any = open_base(cfg, start_pose)  # the check reads driver counters too
     except HardwareError as exc:

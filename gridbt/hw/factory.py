@@ -19,12 +19,14 @@ from gridbt.hw.hardware import (
     BaseConfig,
     CameraConfig,
     Ea09Config,
+    Geometry,
     HardwareConfig,
     RestCameraConfig,
     RestConfig,
     VapixConfig,
     camera_url,
     check_placeholders,
+    geometry_numbers,
     require,
 )
 from gridbt.hw.interfaces import Base, Camera, Clock, Pose, WallClock
@@ -65,6 +67,12 @@ def check_config(cfg: HardwareConfig, camera_resolution: tuple[int, int],
     return base, camera
 
 
+def omni_geometry(geometry: Geometry) -> OmniGeometry:
+    """The kinematics' constants for a `base.geometry` choice (encoder ticks: 2000)."""
+    r, rb, gear = geometry_numbers(geometry)
+    return OmniGeometry(wheel_radius_mm=r, base_radius_mm=rb, gear=gear)
+
+
 def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
               clock: Clock | None = None) -> Base:
     """The base for `cfg.driver`, exchanging in its background thread once this returns."""
@@ -74,14 +82,14 @@ def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
         return EA09Base(cfg.port, cfg.cycle_ms, clock, baudrate=cfg.baudrate,
                         watchdog_ms=cfg.watchdog_ms, silent_ms=cfg.silent_ms,
                         hold_ms=cfg.hold_ms,
-                        geometry=OmniGeometry(base_radius_mm=cfg.base_radius_mm),
+                        geometry=omni_geometry(cfg.geometry),
                         start_pose=start_pose, digital_outputs=cfg.digital_outputs)
     if isinstance(cfg, Api1Config):
         from gridbt.hw.drivers.api1 import Api1Base
 
         return Api1Base(cfg.host, cfg.port, cfg.cycle_ms, clock, watchdog_ms=cfg.watchdog_ms,
                         silent_ms=cfg.silent_ms, connect_timeout_ms=cfg.connect_timeout_ms,
-                        geometry=OmniGeometry(base_radius_mm=cfg.base_radius_mm),
+                        geometry=omni_geometry(cfg.geometry),
                         start_pose=start_pose, digital_outputs=cfg.digital_outputs)
     if isinstance(cfg, RestConfig):
         from gridbt.hw.drivers.rest import RestBase
@@ -89,7 +97,8 @@ def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
         return RestBase(cfg.url, cycle_ms=cfg.cycle_ms, power_period_ms=cfg.power_period_ms,
                         timeout_ms=cfg.timeout_ms, watchdog_ms=cfg.watchdog_ms,
                         silent_ms=cfg.silent_ms, ir_units=cfg.ir_units, sid=cfg.sid,
-                        clock=clock, start_pose=start_pose)
+                        clock=clock, start_pose=start_pose,
+                        geometry=omni_geometry(cfg.geometry))
     raise ConfigError("hardware.base.driver", f"unknown driver {cfg!r}")
 
 

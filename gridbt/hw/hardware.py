@@ -70,6 +70,45 @@ def _nonempty(value: str, key: str, what: str) -> None:
         raise ConfigError(key, f"empty {what}")
 
 
+# ----- drive geometry --------------------------------------------------------------------
+#: REC's drive layouts: (wheel radius mm, centre to wheel mm, gear); controld2.conf
+#: (Robotino 1/2) and controld3.conf (Robotino 3, and 4 with the same base)
+GEOMETRIES: dict[str, tuple[float, float, float]] = {
+    "robotino2": (40.0, 132.0, 16.0),
+    "robotino3": (60.0, 175.0, 32.0),
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class GeometryConfig:
+    """`hardware.base.geometry` as numbers, for a base that is neither REC layout."""
+
+    wheel_radius_mm: float = doc("wheel radius, mm", gt=0, le=500)
+    centre_to_wheel_mm: float = doc("robot centre to wheel centre, mm (older Robotino 1 "
+                                    "firmware: 125)", gt=0, le=2000)
+    gear: float = doc("motor revolutions per wheel revolution", gt=0, le=1000)
+
+
+Geometry = Literal["robotino2", "robotino3"] | GeometryConfig
+_GEOMETRY_DOC = ("the drive layout the wheel kinematics use: robotino2 (wheel radius 40 mm, "
+                 "centre to wheel 132 mm, gear 16), robotino3 (60 / 175 / 32, also the "
+                 "Robotino 4) or {wheel_radius_mm, centre_to_wheel_mm, gear}")
+
+
+def geometry_numbers(geometry: Geometry) -> tuple[float, float, float]:
+    """(wheel radius mm, centre to wheel mm, gear) of a geometry choice."""
+    if isinstance(geometry, GeometryConfig):
+        return geometry.wheel_radius_mm, geometry.centre_to_wheel_mm, geometry.gear
+    return GEOMETRIES[geometry]
+
+
+def describe_geometry(geometry: Geometry) -> str:
+    """'robotino2 (wheel radius 40 mm, centre to wheel 132 mm, gear 16)'."""
+    name = "custom" if isinstance(geometry, GeometryConfig) else geometry
+    r, rb, gear = geometry_numbers(geometry)
+    return f"{name} (wheel radius {r:g} mm, centre to wheel {rb:g} mm, gear {gear:g})"
+
+
 # ----- bases -----------------------------------------------------------------------------
 @dataclass(frozen=True, kw_only=True)
 class Ea09Config:
@@ -86,7 +125,7 @@ class Ea09Config:
     hold_ms: float = doc("the link keeper sends zero and lets go of the port when no fresh "
                          "set-point came for this long, or gridbt is gone (the board has no "
                          "stop of its own; REC's daemon: 500), ms", 500.0, gt=0, le=2000)
-    base_radius_mm: float = doc("robot centre to wheel, mm (older firmware: 125)", 132.0, gt=0)
+    geometry: Geometry = doc(_GEOMETRY_DOC, "robotino2")
     digital_outputs: int = doc("digital outputs 0-7 as a bit mask", 0, ge=0, le=255)
 
     def __post_init__(self) -> None:
@@ -119,7 +158,7 @@ class Api1Config:
                            le=10000)
     connect_timeout_ms: float = doc("TCP connect and first-answer timeout, ms", 2000.0, gt=0,
                                     le=60000)
-    base_radius_mm: float = doc("robot centre to wheel, mm (older firmware: 125)", 132.0, gt=0)
+    geometry: Geometry = doc(_GEOMETRY_DOC, "robotino2")
     digital_outputs: int = doc("digital outputs 0-7 as a bit mask", 0, ge=0, le=255)
 
     def __post_init__(self) -> None:
@@ -153,6 +192,7 @@ class RestConfig:
         "what /data/distancesensorarray returns (not documented: `hw check` shows the raw "
         "numbers); volts go through the IR sensor curve", "volts")
     sid: str = doc("client name sent as ?sid=", "gridbt")
+    geometry: Geometry = doc(_GEOMETRY_DOC, "robotino3")
     shaping: Literal["robotino4", "none"] = doc(
         "what the robot's daemon does to a command: robotino4 (controld3's defaults: ramp "
         "0.4 m/s² and 180 deg/s², clamp 0.8 m/s and 180 deg/s; gridbt's motion stays "

@@ -78,6 +78,8 @@ def test_check_ea09(camera: tuple[VapixEmulator, str], tmp_path: Path,
     assert rc == 0, out.err
     assert f"base       ea09 {board.port}  firmware 670  battery 28.25 V" in out.out
     assert "bumper open" in out.out
+    assert ("geometry   robotino2 (wheel radius 40 mm, centre to wheel 132 mm, gear 16)"
+            in out.out)
     assert distances_printed(out.out) == pytest.approx(DIST, abs=0.005)
     m = re.search(CAMERA_LINE, out.out)
     assert m and m.group(1) == cam.url, out.out
@@ -131,6 +133,7 @@ def test_check_rest(tmp_path: Path, capsys: pytest.CaptureFixture[str],
     assert rc == 0 and data["ok"], data
     b, c = data["base"], data["camera"]
     assert b["driver"] == "rest" and b["battery_v"] == 24.0 and b["bumper"] is False
+    assert b["geometry"] == "robotino3 (wheel radius 60 mm, centre to wheel 175 mm, gear 32)"
     assert b["controller"]["controllerinfo"] == '{"version": "gridbt emulator 1.0"}'
     assert b["distances_m"] == pytest.approx(DIST, abs=0.005)
     assert len(b["distances_raw"]) == 9 and b["ir_units"] == "volts"

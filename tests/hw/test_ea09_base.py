@@ -309,3 +309,21 @@ def test_spi_error_bits_are_an_error_naming_the_board(base: EA09Base, emu: Ea09E
     with pytest.raises(BaseError, match=r"EA05 \(firmware 670\) I/O board reports an SPI "
                                         r"error on slave 1 \(motor 1\)"):
         assert wait_for(lambda: base.read() is None, 1.0)
+
+
+def test_robotino3_geometry_changes_the_wheel_speeds(emu: Ea09Emulator) -> None:
+    """`geometry: robotino3` (controld3.conf: rw 0.060 m, rb 0.175 m, gear 32): 90 deg/s in
+    place is m = rb·ω·60·gear/(2π·rw) = 0.175·(π/2)·5092.96 = 1400 rpm = 52 units of 27 rpm
+    (robotino2 gives 29, see test_turn_request_bytes_on_the_wire)."""
+    from gridbt.config import schema
+    from gridbt.hw.factory import open_base
+    from gridbt.hw.hardware import Ea09Config
+
+    cfg = schema.load(Ea09Config, {"driver": "ea09", "port": emu.port, "cycle_ms": 20,
+                                   "geometry": "robotino3"}, "base")
+    base = open_base(cfg)
+    try:
+        base.set_velocity(0.0, 0.0, 90.0)
+        assert wait_for(lambda: emu.requests[-1].speed == (52, 52, 52))
+    finally:
+        base.close()

@@ -107,3 +107,38 @@ def test_the_tests_cannot_reach_beyond_the_loopback() -> None:
             s.connect(("192.0.2.1", 80))  # refused before any packet leaves
     finally:
         s.close()
+
+
+# ----- base.geometry (REC's controld2.conf and controld3.conf drive layouts) -----
+def test_geometry_defaults_per_driver_and_custom_numbers() -> None:
+    from gridbt.hw.factory import omni_geometry
+    from gridbt.hw.hardware import GeometryConfig, describe_geometry
+
+    ea09 = schema.load(Ea09Config, {"driver": "ea09", "port": "/dev/ttyUSB0"}, "base")
+    api1 = schema.load(Api1Config, {"driver": "api1", "host": "127.0.0.1", "port": 80}, "base")
+    rest = schema.load(RestConfig, {"driver": "rest", "url": "http://127.0.0.1"}, "base")
+    assert ea09.geometry == "robotino2" and api1.geometry == "robotino2"
+    assert rest.geometry == "robotino3"
+    g2, g3 = omni_geometry("robotino2"), omni_geometry("robotino3")
+    # controld2.conf: rb=0.132 rw=0.040 gear=16; controld3.conf: rb=0.175 rw=0.060 gear=32
+    assert (g2.wheel_radius_mm, g2.base_radius_mm, g2.gear) == (40.0, 132.0, 16.0)
+    assert (g3.wheel_radius_mm, g3.base_radius_mm, g3.gear) == (60.0, 175.0, 32.0)
+    assert describe_geometry("robotino3") == ("robotino3 (wheel radius 60 mm, centre to wheel "
+                                              "175 mm, gear 32)")
+    custom = schema.load(Ea09Config, {"driver": "ea09", "port": "/dev/ttyUSB0", "geometry": {
+        "wheel_radius_mm": 40, "centre_to_wheel_mm": 125, "gear": 16}}, "base")
+    assert isinstance(custom.geometry, GeometryConfig)
+    assert omni_geometry(custom.geometry).base_radius_mm == 125.0
+    assert describe_geometry(custom.geometry).startswith("custom (wheel radius 40 mm")
+
+
+@pytest.mark.parametrize("value,words", [
+    ("robotino9", "robotino2, robotino3"),
+    ({"wheel_radius_mm": 0, "centre_to_wheel_mm": 132, "gear": 16}, "greater than 0"),
+    ({"wheel_radius_mm": 40, "gear": 16}, "centre_to_wheel_mm"),
+])
+def test_bad_geometry_is_named(value: object, words: str) -> None:
+    with pytest.raises(ConfigError, match="geometry") as exc:
+        schema.load(RestConfig, {"driver": "rest", "url": "http://127.0.0.1",
+                                 "geometry": value}, "base")
+    assert words in str(exc.value)
