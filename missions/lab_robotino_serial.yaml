@@ -18,4 +18,4 @@ hardware:
     user: root
     password_env: GRIDBT_CAMERA_PASSWORD
     resolution: 160x120
-    mode: bmp                 # bmp | jpeg | mjpeg
+    mode: mjpeg               # the stream at the control rate; jpeg | bmp: snapshots

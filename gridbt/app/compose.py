@@ -88,7 +88,8 @@ def open_robot(mission: Mission, operator: Operator | None = None,
         if mission.calibration else {}
     try:
         hw = open_hardware(mission.hardware, start_pose=start_pose(mission),
-                           camera_resolution=model.resolution, **names)
+                           camera_resolution=model.resolution,
+                           control_hz=mission.executive.tick_hz, **names)
     except ConfigError as exc:  # the resolution does not match the calibration
         raise (exc.with_source(str(mission.source)) if mission.source else exc) from None
     ctx = RobotContext(base=hw.base, camera=hw.camera, clock=hw.clock, operator=operator,

@@ -64,7 +64,8 @@ def cmd_hw_check(args: argparse.Namespace) -> int:
             return _hw_wheels(args, mission)
         result = check_hardware(mission.hardware, start_pose=_start_pose(mission),
                                 camera_resolution=size, calibration_name=calib,
-                                frames=args.frames, save=args.save, raw=args.raw)
+                                frames=args.frames, save=args.save, raw=args.raw,
+                                control_hz=mission.executive.tick_hz)
     if args.json:
         emit_json(result.to_json())
         return EXIT_OK if result.ok else EXIT_FAILED
@@ -107,7 +108,8 @@ def _print_base(b: dict[str, Any]) -> None:
 
 def _print_camera(c: dict[str, Any]) -> None:
     if "frames" in c:
-        print(f"camera     {c['driver']} {c['url']}  {c['resolution']} {c['mode']} "
+        stream = f" {c['fps']} fps, VAPIX {c['vapix']}" if "fps" in c else ""
+        print(f"camera     {c['driver']} {c['url']}  {c['resolution']} {c['mode']}{stream} "
               f"({c['auth']} auth)  {c['frames']} frames: latency median "
               f"{c['latency_median_ms']:.0f} ms, max {c['latency_max_ms']:.0f} ms")
     if "saved" in c:

@@ -118,14 +118,16 @@ def check_base(cfg: BaseConfig, start_pose: Pose | None = None, sample_s: float 
 
 def check_camera(cfg: CameraConfig, base: BaseConfig | None, size: tuple[int, int],
                  calibration_name: str = "the calibration", frames: int = 10,
-                 save: str | Path | None = None) -> dict[str, Any]:
+                 save: str | Path | None = None,
+                 control_hz: float | None = None) -> dict[str, Any]:
     """Open the camera, grab `frames` frames, report size and capture latency, save one."""
     out: dict[str, Any] = {"driver": cfg.driver,
                            "url": cfg.url or getattr(base, "url", None),
                            "mode": getattr(cfg, "mode", "jpeg"),
                            "asked": f"{size[0]}x{size[1]}"}
     try:
-        cam: Any = open_camera(cfg, base=base, size=size, calibration_name=calibration_name)
+        cam: Any = open_camera(cfg, base=base, size=size, calibration_name=calibration_name,
+                               control_hz=control_hz)
     except HardwareError as exc:
         out["error"] = str(exc)
         return out
@@ -140,6 +142,8 @@ def check_camera(cfg: CameraConfig, base: BaseConfig | None, size: tuple[int, in
             latencies.append(time.monotonic() - t0)
         assert frame is not None
         h, w = frame.image.shape[:2]
+        if getattr(cam, "mode", None) == "mjpeg":
+            out.update(fps=cam.fps, vapix=cam.vapix_version)
         out.update(resolution=f"{w}x{h}", frames=len(latencies),
                    latency_median_ms=round(statistics.median(latencies) * 1000.0, 1),
                    latency_max_ms=round(max(latencies) * 1000.0, 1))
@@ -158,7 +162,7 @@ def check_camera(cfg: CameraConfig, base: BaseConfig | None, size: tuple[int, in
 def check_hardware(cfg: HardwareConfig, *, start_pose: Pose | None = None,
                    camera_resolution: tuple[int, int], calibration_name: str = "the calibration",
                    frames: int = 10, save: str | Path | None = None,
-                   raw: bool = False) -> CheckResult:
+                   raw: bool = False, control_hz: float | None = None) -> CheckResult:
     """Check the base, then the camera (both, even when the first fails)."""
     base_cfg, cam_cfg = check_config(cfg, camera_resolution, calibration_name)  # exit 2 first
     result = CheckResult()
@@ -166,7 +170,7 @@ def check_hardware(cfg: HardwareConfig, *, start_pose: Pose | None = None,
     if "error" in result.base:
         result.failed.append("robot base")
     result.camera = check_camera(cam_cfg, base_cfg, tuple(camera_resolution),  # type: ignore[arg-type]
-                                 calibration_name, frames, save)
+                                 calibration_name, frames, save, control_hz)
     if "error" in result.camera:
         result.failed.append("camera")
     return result

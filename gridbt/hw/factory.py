@@ -102,18 +102,27 @@ def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
     raise ConfigError("hardware.base.driver", f"unknown driver {cfg!r}")
 
 
+def stream_fps(cfg: VapixConfig, control_hz: float | None) -> int:
+    """The MJPEG rate to ask for: `fps` when set, else the control rate (1-30 frames/s)."""
+    if cfg.fps is not None:
+        return cfg.fps
+    return max(1, min(30, round(control_hz or 10.0)))
+
+
 def open_camera(cfg: CameraConfig, *, base: BaseConfig | None, size: tuple[int, int],
                 calibration_name: str = "the calibration",
-                clock: Clock | None = None) -> Camera:
+                clock: Clock | None = None, control_hz: float | None = None) -> Camera:
     """The camera for `cfg.driver` (blocking `grab()`); a VAPIX password comes from the
-    environment variable `cfg.password_env`."""
+    environment variable `cfg.password_env`; an MJPEG stream runs at `cfg.fps` or else
+    at the control rate `control_hz`."""
     if isinstance(cfg, VapixConfig):
         from gridbt.hw.drivers.vapix import VapixCamera
 
         return VapixCamera(
             cfg.url, user=cfg.user, password=os.environ.get(cfg.password_env),
             password_env=cfg.password_env, resolution=cfg.resolution, mode=cfg.mode,
-            compression=cfg.compression, fps=cfg.fps, connect_timeout_s=cfg.connect_timeout_s,
+            compression=cfg.compression, fps=stream_fps(cfg, control_hz),
+            connect_timeout_s=cfg.connect_timeout_s,
             read_timeout_s=cfg.read_timeout_s, frame_timeout_s=cfg.frame_timeout_s,
             retries=cfg.retries, backoff_s=cfg.backoff_s, allow_basic=cfg.allow_basic,
             clock=clock,
@@ -136,9 +145,11 @@ def open_hardware(
     calibration_name: str = "the calibration",
     clock: Clock | None = None,
     latest: bool = True,
+    control_hz: float | None = None,
 ) -> Hardware:
     """Open base and camera; the camera grabs in the background (`latest`) so `grab()`
-    returns the newest frame without blocking the tick."""
+    returns the newest frame without blocking the tick; a VAPIX stream runs at the control
+    rate `control_hz` unless its `fps` is set."""
     from gridbt.hw.drivers.latest import LatestFrameCamera
 
     base_cfg, cam_cfg = check_config(cfg, camera_resolution, calibration_name)
@@ -147,7 +158,8 @@ def open_hardware(
     try:
         size = (int(camera_resolution[0]), int(camera_resolution[1]))
         camera: Camera = open_camera(cam_cfg, base=base_cfg, size=size,
-                                     calibration_name=calibration_name, clock=clock)
+                                     calibration_name=calibration_name, clock=clock,
+                                     control_hz=control_hz)
         if latest:
             max_age = cam_cfg.frame_timeout_s if isinstance(cam_cfg, VapixConfig) \
                 else cam_cfg.timeout_s

@@ -232,10 +232,15 @@ class VapixConfig:
     password_env: str = doc("environment variable holding the camera password",
                             "GRIDBT_CAMERA_PASSWORD", secret=_ENV_EXPECTED)
     resolution: str = doc("image size asked for; must match the calibration", "160x120")
-    mode: Literal["bmp", "jpeg", "mjpeg"] = doc("snapshot format or stream", "bmp")
+    mode: Literal["mjpeg", "jpeg", "bmp"] = doc(
+        "mjpeg: the mjpg/video.cgi stream at the calibrated resolution and the control rate "
+        "(Axis advises snapshots only below 1 frame/s); jpeg or bmp: one snapshot per frame "
+        "(bitmaps depend on the camera model)", "mjpeg")
     compression: int | None = doc("JPEG/MJPEG compression 0-100 (camera default if unset)",
                                   None, ge=0, le=100)
-    fps: int = doc("MJPEG frame rate asked for", 10, gt=0, le=30)
+    fps: int | None = doc("MJPEG frame rate asked for (fps, or req_fps on a VAPIX 2 camera; "
+                          "default: the control rate, executive.tick_hz, at most 30)", None,
+                          gt=0, le=30)
     connect_timeout_s: float = doc("TCP connect timeout, s", 2.0, gt=0, le=60)
     read_timeout_s: float = doc("timeout of one socket read, s", 2.0, gt=0, le=60)
     frame_timeout_s: float = doc("total deadline of one frame, retries included; the mission "

@@ -62,7 +62,9 @@ def distances_printed(out: str) -> list[float]:
     return [float(v) for v in m.group(1).split()]
 
 
-CAMERA_LINE = (r"camera     vapix (\S+)  160x120 bmp \(digest auth\)  5 frames: latency median "
+# the example missions read the mjpg stream at the control rate (executive.tick_hz 20)
+CAMERA_LINE = (r"camera     vapix (\S+)  160x120 mjpeg 20 fps, VAPIX 3 \(digest auth\)  5 frames: "
+               r"latency median "
                r"(\d+) ms, max (\d+) ms")
 
 

@@ -65,7 +65,7 @@ def test_grab_each_mode_and_auth(auth: str, mode: str) -> None:
 
 @pytest.mark.parametrize("top_down", [False, True])
 def test_bmp_rows_in_either_order(top_down: bool) -> None:
-    with emulator(auth="none", bmp_top_down=top_down) as emu, camera(emu) as cam:
+    with emulator(auth="none", bmp_top_down=top_down) as emu, camera(emu, mode="bmp") as cam:
         assert np.array_equal(cam.grab().image, pattern())
 
 
@@ -168,7 +168,7 @@ def test_missing_password_names_the_variable() -> None:
 
 
 def test_server_error_is_retried_then_reported() -> None:
-    with emulator() as emu, camera(emu, retries=2) as cam:
+    with emulator() as emu, camera(emu, mode="bmp", retries=2) as cam:
         emu.fail_next(500, 2)
         assert cam.grab().image.shape == (120, 160, 3)
         emu.fail_next(500, 3)
@@ -177,7 +177,7 @@ def test_server_error_is_retried_then_reported() -> None:
 
 
 def test_not_found_is_not_retried() -> None:
-    with emulator() as emu, camera(emu) as cam:
+    with emulator() as emu, camera(emu, mode="bmp") as cam:
         emu.fail_next(404, 1)
         with pytest.raises(CameraError, match="answered /axis-cgi/bitmap/image.bmp with HTTP 404"):
             cam.grab()
@@ -259,7 +259,7 @@ def test_password_never_appears(caplog: pytest.LogCaptureFixture,
 
 def test_latest_frame_does_not_block() -> None:
     with emulator(latency_s=0.15) as emu:
-        latest = LatestFrameCamera(camera(emu), first_timeout_s=2.0)
+        latest = LatestFrameCamera(camera(emu, mode="bmp"), first_timeout_s=2.0)
         try:
             first = latest.grab()  # waits for frame one
             assert isinstance(first, Frame)
@@ -277,7 +277,8 @@ def test_latest_frame_does_not_block() -> None:
 
 def test_latest_frame_reraises_the_background_error() -> None:
     with emulator() as emu:
-        latest = LatestFrameCamera(camera(emu, retries=0), first_timeout_s=2.0, max_age_s=0.5)
+        latest = LatestFrameCamera(camera(emu, mode="bmp", retries=0), first_timeout_s=2.0,
+                                   max_age_s=0.5)
         try:
             latest.grab()
             emu.fail_next(500, 1000)
@@ -299,3 +300,47 @@ def test_latest_frame_first_timeout() -> None:
                 latest.grab()
         finally:
             latest.close()
+
+
+# ----- the stream by default; the rate argument by VAPIX version -----
+def test_a_camera_with_no_mode_is_read_from_the_mjpg_stream() -> None:
+    """A `hardware.camera` section without `mode` reads /axis-cgi/mjpg/video.cgi at the
+    calibrated resolution and the control rate (executive.tick_hz), not snapshots."""
+    from gridbt.config import schema
+    from gridbt.hw.factory import open_camera
+    from gridbt.hw.hardware import VapixConfig
+
+    with emulator() as emu:
+        cfg = schema.load(VapixConfig, {"driver": "vapix", "url": emu.url,
+                                        "allow_basic": True}, "camera")
+        assert cfg.mode == "mjpeg" and cfg.fps is None
+        import os
+        os.environ["GRIDBT_TEST_VAPIX_PW"] = PASSWORD
+        cfg = schema.load(VapixConfig, {"driver": "vapix", "url": emu.url, "allow_basic": True,
+                                        "password_env": "GRIDBT_TEST_VAPIX_PW"}, "camera")
+        cam = open_camera(cfg, base=None, size=(160, 120), control_hz=20.0)
+        try:
+            assert cam.grab().image.shape == (120, 160, 3)
+        finally:
+            cam.close()
+            del os.environ["GRIDBT_TEST_VAPIX_PW"]
+    paths = [p for p, _, status in emu.log if status == "200"]
+    streams = [p for p in paths if p.startswith("/axis-cgi/mjpg/video.cgi?")]
+    assert streams and "resolution=160x120" in streams[0] and "fps=20" in streams[0]
+    assert not any(p.startswith(("/axis-cgi/jpg/", "/axis-cgi/bitmap/")) for p in paths)
+    assert emu.stream_rates == [20.0]
+
+
+@pytest.mark.parametrize("kw,version,arg", [
+    ({}, 3, "fps=12"),                                              # lists Version=3
+    ({"vapix_version": 2}, 2, "req_fps=12"),                        # lists Version=2
+    ({"vapix_version": 2, "version_param": False, "imagesize": False}, 2, "req_fps=12"),
+    ({"version_param": False}, 3, "fps=12"),                        # imagesize.cgi: newer
+])
+def test_the_rate_argument_follows_the_vapix_version(kw: dict, version: int, arg: str) -> None:
+    with emulator(**kw) as emu, camera(emu, mode="mjpeg", fps=12) as cam:
+        cam.grab()
+        assert cam.vapix_version == version
+    stream = next(p for p, _, s in emu.log if s == "200" and "mjpg/video.cgi" in p)
+    assert arg in stream.split("?", 1)[1].split("&")
+    assert emu.stream_rates == [12.0]   # the camera understood the rate it was asked

@@ -1,4 +1,10 @@
-"""The AXIS camera over VAPIX HTTP: snapshots (BMP, JPEG) or an MJPEG stream.
+"""The AXIS camera over VAPIX HTTP: an MJPEG stream (the default) or snapshots (BMP, JPEG).
+
+Axis advises single snapshots only below one frame per second, and bitmap support depends
+on the model, so `mode` defaults to `mjpeg`: `/axis-cgi/mjpg/video.cgi` at the calibrated
+resolution and the control rate (`fps`; VAPIX 2 cameras, such as the AXIS 207W on 4.x
+firmware, take it as `req_fps`: the driver asks `Properties.API.HTTP.Version` and, when
+that group is missing, takes a camera without imagesize.cgi for VAPIX 2).
 
 Endpoints: `/axis-cgi/jpg/image.cgi` and `/axis-cgi/bitmap/image.bmp` (snapshots),
 `/axis-cgi/mjpg/video.cgi` (multipart/x-mixed-replace; the boundary from the header),
@@ -69,7 +75,7 @@ class VapixCamera:
         password: str | None = None,
         password_env: str | None = None,
         resolution: str = "160x120",
-        mode: str = "bmp",
+        mode: str = "mjpeg",
         compression: int | None = None,
         fps: int = 10,
         connect_timeout_s: float = 2.0,
@@ -116,6 +122,9 @@ class VapixCamera:
         self.camera = camera
         self.auth_scheme = "none"
         self.reported_size: tuple[int, int] | None = None
+        #: the VAPIX version the camera speaks (2 or 3), asked before the stream opens
+        self.vapix_version: int | None = None
+        self._no_imagesize = False
         self.last_latency_s: float | None = None
         self.corrupt_frames = 0
         self._auth: AuthBase | None = None
@@ -225,6 +234,7 @@ class VapixCamera:
         except CameraError as exc:
             if "HTTP 404" not in str(exc):
                 raise
+            self._no_imagesize = True   # older firmware (VAPIX 2)
             self._check_param()
             return
         err = self._error_body(body)
@@ -344,8 +354,22 @@ class VapixCamera:
                               f"{attempts} attempts: {reason}") from None
                 time.sleep(pause)
 
+    def _api_version(self) -> int:
+        """2 or 3: `Properties.API.HTTP.Version` when the camera lists it; without that
+        group, 2 for a camera that has no imagesize.cgi either (older firmware), else 3."""
+        if self.vapix_version is None:
+            group = "Properties.API.HTTP.Version"
+            _, body = self._text(PARAM_PATH, {"action": "list", "group": group})
+            m = re.search(rb"Version\s*=\s*(\d+)", body)
+            if m and not self._error_body(body):
+                self.vapix_version = 2 if int(m.group(1)) <= 2 else 3
+            else:
+                self.vapix_version = 2 if self._no_imagesize else 3
+        return self.vapix_version
+
     def _open_stream(self, deadline: float) -> None:
-        resp = self.get(MJPEG_PATH, self._params({"fps": self.fps}), stream=True,
+        rate = "req_fps" if self._api_version() == 2 else "fps"
+        resp = self.get(MJPEG_PATH, self._params({rate: self.fps}), stream=True,
                         deadline=deadline)
         ctype = resp.headers.get("Content-Type", "")
         m = re.search(r'boundary\s*=\s*"?([^";,\s]{1,70})"?', ctype, re.IGNORECASE)

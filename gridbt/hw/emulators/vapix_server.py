@@ -8,10 +8,12 @@ types and corrupt images.
 from __future__ import annotations
 
 import base64
+import collections
 import hashlib
 import re
 import secrets
 import struct
+import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -60,6 +62,11 @@ class VapixEmulator(HttpEmulator):
     Auth: "digest" (default), "basic" or "none". Faults: `latency_s`, `fail_next(status)`,
     `error_body_next()` (200 with a `# Error` body), `corrupt_next()` (truncated images),
     `force_size` (serve and report a size regardless of the request).
+
+    `vapix_version` 3 (default) lists `root.Properties.API.HTTP.Version=3` and paces the
+    mjpg stream by its `fps` argument; 2 (older firmware such as the AXIS 207W's 4.x)
+    paces it by `req_fps` and ignores `fps`; `version_param=False` leaves the version group
+    out (a `# Error` body, as cameras answer a group they lack).
     """
 
     _thread_name = "vapix-emulator"
@@ -81,6 +88,8 @@ class VapixEmulator(HttpEmulator):
         force_size: tuple[int, int] | None = None,
         forbid: bool = False,
         realm: str = "AXIS_00408C000000",
+        vapix_version: int = 3,
+        version_param: bool = True,
     ) -> None:
         if auth not in AUTH_MODES:
             raise ValueError(f"auth must be one of {', '.join(AUTH_MODES)}, got {auth!r}")
@@ -95,6 +104,10 @@ class VapixEmulator(HttpEmulator):
         self.imagesize = imagesize
         self.force_size = force_size
         self.forbid = forbid
+        self.vapix_version = vapix_version
+        self.version_param = version_param
+        #: the frame rate each mjpg stream was asked for (None: no rate argument it knows)
+        self.stream_rates: list[float | None] = []
         #: seconds between the bytes of an image body (0: sent at once); a trickling camera
         self.trickle_s = 0.0
         self._nonces: set[str] = set()
@@ -114,7 +127,7 @@ class VapixEmulator(HttpEmulator):
 
     # -- fault injection --
     def fail_next(self, status: int = 500, count: int = 1) -> None:
-        """Answer the next `count` image requests with this HTTP status."""
+        """Answer the next `count` image (or stream) requests with this HTTP status."""
         self._add_faults("status", status, count)
 
     def error_body_next(self, count: int = 1) -> None:
@@ -159,8 +172,12 @@ class VapixEmulator(HttpEmulator):
             img = cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
         return img
 
+    def _latency(self) -> float:
+        """One capture latency, s (a fixed figure or the callback's)."""
+        return self.latency_s() if callable(self.latency_s) else self.latency_s
+
     def _delay(self) -> None:
-        lat = self.latency_s() if callable(self.latency_s) else self.latency_s
+        lat = self._latency()
         if lat > 0:
             self._stopping.wait(lat)
 
@@ -276,21 +293,27 @@ class VapixEmulator(HttpEmulator):
                 group = query.get("group", "")
                 if query.get("action") == "list" and group == "Properties.Image.Resolution":
                     body = f"root.Properties.Image.Resolution={','.join(emu.resolutions)}\n"
+                elif (query.get("action") == "list" and group == "Properties.API.HTTP.Version"
+                      and emu.version_param):
+                    body = f"root.Properties.API.HTTP.Version={emu.vapix_version}\n"
                 else:
                     body = f"# Error: Error -1 getting param in group '{group}'\n"
                 self._send(200, "text/plain", body.encode())
 
+            def _answer_fault(self, fault: tuple[str, int]) -> None:
+                emu._delay()
+                status, ctype, body = {
+                    "status": (fault[1], "text/html",
+                               f"<html>{fault[1]} Error</html>\n".encode()),
+                    "error": (200, "text/plain", b"# Error: image not available\r\n"),
+                    "html": (200, "text/html", b"<html><body>Welcome</body></html>\n"),
+                }[fault[0]]
+                self._send(status, ctype, body)
+
             def _image(self, path: str, query: Mapping[str, str]) -> None:
                 fault = emu._take_fault()
                 if fault and fault[0] in ("status", "error", "html"):
-                    emu._delay()
-                    status, ctype, body = {
-                        "status": (fault[1], "text/html",
-                                   f"<html>{fault[1]} Error</html>\n".encode()),
-                        "error": (200, "text/plain", b"# Error: image not available\r\n"),
-                        "html": (200, "text/html", b"<html><body>Welcome</body></html>\n"),
-                    }[fault[0]]
-                    self._send(status, ctype, body)
+                    self._answer_fault(fault)
                     return
                 size = self._size(query)
                 if size is None:
@@ -305,30 +328,53 @@ class VapixEmulator(HttpEmulator):
                 self._send(200, ctype, body)
 
             def _mjpeg(self, path: str, query: Mapping[str, str]) -> None:
+                with emu._lock:   # a queued HTTP fault answers the stream request itself
+                    head = emu._faults[0] if emu._faults else None
+                if head is not None and head[0] in ("status", "error", "html"):
+                    fault = emu._take_fault()
+                    if fault is not None:
+                        self._answer_fault(fault)
+                        return
                 size = self._size(query)
                 if size is None:
                     return
-                fps = max(1.0, float(query.get("fps", "10") or 10))
+                arg = "req_fps" if emu.vapix_version == 2 else "fps"
+                try:
+                    asked: float | None = float(query[arg]) if arg in query else None
+                except ValueError:
+                    asked = None
+                emu.stream_rates.append(asked)
+                fps = max(1.0, min(30.0, asked or 10.0))   # the camera's default pace
                 self.send_response(200)
                 self.send_header("Content-Type",
                                  f"multipart/x-mixed-replace;boundary={emu.boundary}")
                 self.send_header("Connection", "close")
                 self.end_headers()
                 self.close_connection = True
+                # a streaming camera exposes on its own period and delivers each frame a
+                # latency later, pipelined: the rate is the period whatever the latency
+                period = 1.0 / fps
+                next_capture = time.monotonic()
+                pending: collections.deque[tuple[float, np.ndarray]] = collections.deque()
                 while not emu._stopping.is_set():
-                    img = emu.frame(*size)
-                    emu._delay()
-                    fault = emu._take_fault()
-                    data = _jpeg(img, query.get("compression"))
-                    data = _corrupt(data, fault)
-                    head = f"--{emu.boundary}\r\nContent-Type: image/jpeg\r\n"
-                    if emu.mjpeg_content_length:
-                        head += f"Content-Length: {len(data)}\r\n"
-                    self.wfile.write(head.encode() + b"\r\n")
-                    emu._write_body(self.wfile, data)
-                    self.wfile.write(b"\r\n")
-                    self.wfile.flush()
-                    emu._stopping.wait(1.0 / fps)
+                    now = time.monotonic()
+                    if now >= next_capture:
+                        pending.append((now + emu._latency(), emu.frame(*size)))
+                        next_capture = max(next_capture + period, now)
+                    if pending and now >= pending[0][0]:
+                        _, img = pending.popleft()
+                        fault = emu._take_fault()
+                        data = _corrupt(_jpeg(img, query.get("compression")), fault)
+                        head = f"--{emu.boundary}\r\nContent-Type: image/jpeg\r\n"
+                        if emu.mjpeg_content_length:
+                            head += f"Content-Length: {len(data)}\r\n"
+                        self.wfile.write(head.encode() + b"\r\n")
+                        emu._write_body(self.wfile, data)
+                        self.wfile.write(b"\r\n")
+                        self.wfile.flush()
+                        continue
+                    due = min(next_capture, pending[0][0]) if pending else next_capture
+                    emu._stopping.wait(max(0.0, due - time.monotonic()))
 
         return Handler
 
