@@ -95,6 +95,8 @@ def _print_base(b: dict[str, Any]) -> None:
           f"  ({b['frames_ok']} replies, {b['frames_bad']} bad)")
     if "geometry" in b:
         print(f"geometry   {b['geometry']}")
+    if "power" in b:
+        print("power      " + power_text(b["power"]))
     print("distances  " + " ".join(f"{d:.3f}" for d in b["distances_m"]) + " m"
           "  (sensors 0-8, 40° apart from forward)")
     if "distances_raw" in b:
@@ -104,6 +106,21 @@ def _print_base(b: dict[str, Any]) -> None:
         print(line)
     if "error" in b:
         print(f"base       FAILED: {b['error']}")
+
+
+def power_text(p: dict[str, Any]) -> str:
+    """'external power no  chargers 2  charger0 idle (state 0) 24.00 V 0.00 A'."""
+    ext = {True: "yes", False: "no", None: "not reported"}[p.get("ext_power")]
+    n = p.get("num_chargers")
+    text = f"external power {ext}  chargers {'not reported' if n is None else n}"
+    c = p.get("charger0")
+    if c:
+        text += f"  charger0 {c.get('state') or '?'} (state {c.get('state_number')})"
+        if c.get("battery_v") is not None:
+            text += f" {c['battery_v']:.2f} V"
+        if c.get("current_a") is not None:
+            text += f" {c['current_a']:.2f} A"
+    return text
 
 
 def _print_camera(c: dict[str, Any]) -> None:

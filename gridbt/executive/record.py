@@ -9,7 +9,7 @@ from typing import Any
 from py_trees.common import Status
 
 from gridbt.bt.context import LINE, PLAN, PROGRESS, REPLANS, Progress
-from gridbt.executive.state import RunState, _round
+from gridbt.executive.state import RunState, _round, power_state
 from gridbt.perception.observation import LineObservation
 from gridbt.telemetry.trace import map_info
 
@@ -81,6 +81,8 @@ class TickRecords(RunState):
                 "battery_v": _round(s.battery_v, 3),
                 "min_distance_m": _round(min(s.distances_m), 3) if s.distances_m else None,
             }
+            if "ext_power" in s.extra:   # a Robotino 4 (REST): external power and chargers
+                rec["sensors"]["power"] = power_state(s.extra)
         if self.truth is not None and self.path:
             rec["truth"] = [_round(self.path[-1][0]), _round(self.path[-1][1])]
             if self.truth_phi_deg is not None:

@@ -28,6 +28,14 @@ def _round(v: float, nd: int = 2) -> float:
     return round(float(v), nd)
 
 
+def power_state(extra: dict[str, Any]) -> dict[str, Any]:
+    """A Robotino 4's power as its REST base reports it (sensor extras): on external power,
+    how many chargers, and charger 0's state word; for the trace and the summary."""
+    charger = extra.get("charger0") or {}
+    return {"ext_power": extra.get("ext_power"), "num_chargers": extra.get("num_chargers"),
+            "charger0": charger.get("state")}
+
+
 class RunState:
     """Everything one run measures and decides, given its first values."""
 

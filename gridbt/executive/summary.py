@@ -9,7 +9,7 @@ from typing import Any
 from py_trees.common import Status
 
 from gridbt.bt.context import MOTIONS, PLAN, REPLANS
-from gridbt.executive.state import RunState, _round
+from gridbt.executive.state import RunState, _round, power_state
 
 
 @dataclass
@@ -56,6 +56,8 @@ class RunSummaries(RunState):
         extra: dict[str, Any] = {"detail": None if ok else self.outcome.detail,
                                  "blocked_edges": [list(e) for e in self.blocked_edges],
                                  "contacts": self.contacts}
+        if self.sensors is not None and "ext_power" in self.sensors.extra:
+            extra["power"] = power_state(self.sensors.extra)  # a Robotino 4's, at the end
         route = list(plan.route) if plan is not None else []
         kinds = [m.kind for m in motions]
         if self.mission.stops:

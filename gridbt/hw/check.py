@@ -105,6 +105,9 @@ def check_base(cfg: BaseConfig, start_pose: Pose | None = None, sample_s: float 
         if "distances_raw" in x:
             out["distances_raw"] = list(x["distances_raw"])
             out["ir_units"] = x["ir_units"]
+        if "ext_power" in x:   # a Robotino 4's power management and its first charger
+            out["power"] = {"ext_power": x["ext_power"], "num_chargers": x["num_chargers"],
+                            "charger0": x["charger0"]}
         if "distances_v" in x:
             out["distances_v"] = _round(x["distances_v"])
         if raw:

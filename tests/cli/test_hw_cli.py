@@ -136,6 +136,9 @@ def test_check_rest(tmp_path: Path, capsys: pytest.CaptureFixture[str],
     b, c = data["base"], data["camera"]
     assert b["driver"] == "rest" and b["battery_v"] == 24.0 and b["bumper"] is False
     assert b["geometry"] == "robotino3 (wheel radius 60 mm, centre to wheel 175 mm, gear 32)"
+    # a Robotino 4's power: /data/powermanagement ext_power, num_chargers; /data/charger0
+    assert b["power"]["ext_power"] is False and b["power"]["num_chargers"] == 2
+    assert b["power"]["charger0"]["state"] == "idle"
     assert b["controller"]["controllerinfo"] == '{"version": "gridbt emulator 1.0"}'
     assert b["distances_m"] == pytest.approx(DIST, abs=0.005)
     assert len(b["distances_raw"]) == 9 and b["ir_units"] == "volts"

@@ -6,6 +6,7 @@ the whole run, and the mission still succeeds."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -20,7 +21,8 @@ SENSORS = ("/data/bumper", "/data/distancesensorarray", "/data/odometry",
            "/data/powermanagement")
 
 
-def run_slowed(paths: tuple[str, ...], capsys: pytest.CaptureFixture[str], silent_ms: int = 1000
+def run_slowed(paths: tuple[str, ...], capsys: pytest.CaptureFixture[str], silent_ms: int = 1000,
+               trace: str | None = None
                ) -> tuple[int, dict[str, object], list[float], int, str]:
     """`gridbt run` with these endpoints 350 ms late: (exit code, summary, drive post
     times, slow reads answered, stderr)."""
@@ -30,7 +32,8 @@ def run_slowed(paths: tuple[str, ...], capsys: pytest.CaptureFixture[str], silen
         sets = [a for s in rob.overrides() for a in ("--set", s)]
         rc = cli.main(["run", str(LAB), "--no-display", "--json", *sets,
                        "--set", "hardware.base.timeout_ms=1000",
-                       "--set", f"hardware.base.silent_ms={silent_ms}"])
+                       "--set", f"hardware.base.silent_ms={silent_ms}",
+                       *(["--trace", trace] if trace else [])])
         out = capsys.readouterr()
         drives = [t for t, _ in rob.rest.drives]
         slow_reads = sum(1 for _, p, status in rob.rest.log if p in paths and status == 200)
@@ -46,11 +49,20 @@ def largest_gap(drives: list[float]) -> float:
     return max(gaps)
 
 
-def test_slow_sensors_never_delay_a_drive_post(capsys: pytest.CaptureFixture[str]) -> None:
-    """Bumper, distances and power 350 ms late: the mission succeeds, posts every cycle."""
-    rc, summary, drives, slow_reads, err = run_slowed(SENSORS[:2] + SENSORS[3:], capsys)
+def test_slow_sensors_never_delay_a_drive_post(capsys: pytest.CaptureFixture[str],
+                                              tmp_path: Path) -> None:
+    """Bumper, distances and power 350 ms late: the mission succeeds, posts every cycle.
+    The Robotino 4's power (external power, chargers, charger 0's state) is in the trace
+    and the summary."""
+    trace = tmp_path / "t.jsonl"
+    rc, summary, drives, slow_reads, err = run_slowed(SENSORS[:2] + SENSORS[3:], capsys,
+                                                      trace=str(trace))
     assert rc == 0, err + str(summary)
     assert summary["status"] == "SUCCESS" and summary["final_node"] == "I"
+    power = {"ext_power": False, "num_chargers": 2, "charger0": "idle"}
+    assert summary["power"] == power
+    records = [json.loads(line) for line in trace.read_text().splitlines()]
+    assert records[-1]["sensors"]["power"] == power
     assert slow_reads > 20   # the sensors really were read, slowly, all along
     assert largest_gap(drives) < 0.19
 

@@ -231,3 +231,65 @@ def test_a_heading_wrapping_at_pi_is_unwrapped() -> None:
     steps = [b - a for a, b in zip(seen, seen[1:])]
     assert max(abs(s) for s in steps) < 5.0
     assert seen[-1] > 4.0   # turned on past π (2.9° away at the start), no 360° jump back
+
+
+# ----- Robotino 4: power, chargers, digital outputs -----
+def test_emulator_charger_and_digital_output_endpoints(emu: RestEmulator) -> None:
+    """The fields third-party clients read: powermanagement `ext_power`, `num_chargers`;
+    /data/charger0 `state`, `state_number`, `batteryVoltage`, `chargingCurrent`, …; POST
+    /data/digitaloutput {"num", "val"}; GET /data/digitaloutputstatus (8 bools)."""
+    with requests.Session() as s:
+        p = s.get(emu.url + "/data/powermanagement", timeout=2).json()
+        assert p["ext_power"] is False and p["num_chargers"] == 2
+        c = s.get(emu.url + "/data/charger1", timeout=2).json()
+        assert c["chargerNumber"] == 1 and {"bat1temp", "bat2temp", "batteryVoltage",
+                                            "chargingCurrent", "state", "state_number",
+                                            "time", "version"} <= set(c)
+        assert s.get(emu.url + "/data/charger2", timeout=2).status_code == 404
+        assert s.post(emu.url + "/data/digitaloutput", json={"num": 5, "val": True},
+                      timeout=2).ok
+        assert s.get(emu.url + "/data/digitaloutputstatus", timeout=2).json()[5] is True
+        assert s.post(emu.url + "/data/digitaloutput", json={"num": 9, "val": True},
+                      timeout=2).status_code == 400
+    assert emu.output_posts == [(5, True)]
+
+
+def test_base_reports_external_power_and_the_charger(emu: RestEmulator) -> None:
+    with RestBase(emu.url, cycle_ms=40, power_period_ms=500) as base:
+        f = base.read()
+        assert f.extra["ext_power"] is False and f.extra["num_chargers"] == 2
+        assert f.extra["charger0"]["state"] == "idle"
+        assert f.extra["charger0"]["battery_v"] == pytest.approx(24.0)
+        emu.ext_power = True   # docked: on the charging station
+        assert wait_for(lambda: base.read().extra["ext_power"] is True, 2.0)
+        assert wait_for(lambda: base.read().extra["charger0"]["state"] == "charging", 2.0)
+        assert base.read().extra["charger0"]["current_a"] == pytest.approx(1.5)
+
+
+def test_a_robot_without_chargers_shows_none(emu: RestEmulator) -> None:
+    emu.num_chargers = 0
+    with RestBase(emu.url, cycle_ms=40) as base:
+        assert base.read().extra["charger0"] is None
+    assert not any(path.startswith("/data/charger") for _, path, _ in emu.log)
+
+
+def test_the_signal_action_switches_a_rest_output(emu: RestEmulator) -> None:
+    """The `signal` node action on a REST base: /data/digitaloutput on, then off once the
+    pulse is over; the emulator records both posts."""
+    from gridbt.bt.node_actions import Signal
+    from gridbt.testing import robot_context, tick, tick_until
+
+    with RestBase(emu.url, cycle_ms=40) as base:
+        ctx = robot_context()
+        ctx.base = base
+        signal = Signal(name="Signal output 3", output=3, pulse_s=0.3)
+        signal.setup(context=ctx)
+        tick(signal, ctx)
+        assert wait_for(lambda: emu.output_posts == [(3, True)], 2.0)
+        assert emu.outputs[3] is True
+        ctx.clock.advance(0.35)
+        tick_until(signal, lambda b: b.status.name == "SUCCESS", max_ticks=5)
+        assert wait_for(lambda: emu.output_posts == [(3, True), (3, False)], 2.0)
+        assert base.read().extra["digital_outputs"] == 0
+        with pytest.raises(ValueError):
+            base.set_output(8, True)

@@ -6,8 +6,13 @@ Endpoints (`?sid=NAME` names the client):
   re-sent at least every 200 ms or the robot stops;
 - `GET /data/bumper` → `{"value": bool}`; `/data/distancesensorarray` → 9 numbers (units
   not documented: `ir_units` says which, `hw check` shows them raw);
-  `/data/powermanagement` → `{"voltage": V, "current": A, "batteryLow": bool, …}`;
+  `/data/powermanagement` → `{"voltage": V, "current": A, "batteryLow": bool,
+  "ext_power": bool, "num_chargers": n, …}`; `/data/charger0` → the first charger's
+  `{"state", "state_number", "batteryVoltage", "chargingCurrent", …}` (read with power
+  when the robot has chargers; a robot without that endpoint just has no charger shown);
   `/data/odometry` → `[x, y, rot, vx, vy, omega, seq]` (m, m, rad, m/s, m/s, rad/s);
+- `POST /data/digitaloutput` body `{"num": n, "val": bool}` (output n, 0-7, as
+  third-party clients send it): what `set_output` posts, from a thread of its own;
 - `GET /cam0` → one `image/jpeg` frame; `/data/controllerinfo`, `/data/imageversion` for
   versions.
 
@@ -30,7 +35,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import requests
@@ -63,6 +68,8 @@ BUMPER = "/data/bumper"
 DISTANCES = "/data/distancesensorarray"
 POWER = "/data/powermanagement"
 ODOMETRY = "/data/odometry"
+CHARGER = "/data/charger0"
+DIGITAL_OUTPUT = "/data/digitaloutput"
 CAMERA = "/cam0"
 VERSIONS = ("/data/controllerinfo", "/data/imageversion")
 
@@ -74,6 +81,24 @@ MAX_ODOMETRY_M = 1.0e4
 MAX_SPEED_M_S = 3.0
 MAX_OMEGA_RAD_S = 12.0
 JUMP_SLACK_M = 0.05
+
+
+class Power(NamedTuple):
+    """One /data/powermanagement reading (and /data/charger0's, when there is one)."""
+
+    volts: float
+    current: float
+    low: bool
+    kind: str | None                  # batteryType as the robot names it
+    ext_power: bool | None            # on external power (charging station, 24 V supply)
+    num_chargers: int | None
+    charger: dict[str, Any] | None    # charger 0: state, state_number, battery_v, current_a
+
+
+def _number(value: Any) -> float | None:
+    """A finite JSON number as float, else None."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    return float(value) if ok else None
 
 
 def wrap_pi(angle: float) -> float:
@@ -135,7 +160,9 @@ class RestBase(BackgroundLink):
         self._rot: float | None = None  # the heading unwrapped (the robot wraps it at ±π)
         self._rot_raw = 0.0
         self._wheel_ticks = [0.0, 0.0, 0.0]
-        self._battery: tuple[float, float, bool, str | None] | None = None
+        self._battery: Power | None = None
+        self.digital_outputs = 0          # what set_output asked for, bit n = output n
+        self._outputs_sent = 0
         self._last_problem = "no answer yet"
         self.polls_ok = 0
         self.polls_failed = 0
@@ -149,7 +176,10 @@ class RestBase(BackgroundLink):
                              (DISTANCES, cycle_s, self._read_distances),
                              (ODOMETRY, cycle_s, self._read_odometry),
                              (POWER, self.power_period_s, self._read_power))}
-        for reader in self._readers.values():
+        #: digital outputs are posted by a thread of their own (never the drive's)
+        self._output_poster = Reader(DIGITAL_OUTPUT, cycle_s, self._post_outputs, self.clock,
+                                     self._latch, self.link)
+        for reader in (*self._readers.values(), self._output_poster):
             reader.start()
         self._start(f"rest {self.url}")
 
@@ -213,20 +243,44 @@ class RestBase(BackgroundLink):
         rpm = checked_rpm(self.link, rpm0, rpm1, rpm2)
         self.set_velocity(*robot_velocity(*rpm, geom=self.geometry))
 
+    def set_output(self, n: int, on: bool) -> None:
+        """Switch digital output n (0-7): posted to /data/digitaloutput within a cycle by
+        the output thread (a failed post is tried again)."""
+        if not 0 <= n <= 7:
+            raise ValueError(f"digital output {n} is not 0-7")
+        with self._lock:
+            if self._error is not None:
+                raise self._error
+            mask = self.digital_outputs | (1 << n) if on else self.digital_outputs & ~(1 << n)
+            self.digital_outputs = mask & 0xFF
+
+    def _post_outputs(self, session: requests.Session) -> int:
+        """Post each output whose wanted state differs from the last one posted."""
+        with self._lock:
+            wanted = self.digital_outputs
+        for n in range(8):
+            bit = 1 << n
+            if (wanted ^ self._outputs_sent) & bit:
+                self._request("POST", DIGITAL_OUTPUT, {"num": n, "val": bool(wanted & bit)},
+                              session=session)
+                self._outputs_sent = (self._outputs_sent & ~bit) | (wanted & bit)
+        return self._outputs_sent
+
     def _zero_setpoint(self) -> None:
         """No velocity, and no watchdog time left."""
         self._set, self._set_at = (0.0, 0.0, 0.0), -1e9
 
     def _finish(self) -> None:
         """Stop the readers, post a zero set-point (best effort), close the sessions."""
-        for reader in self._readers.values():
+        readers = (*self._readers.values(), self._output_poster)
+        for reader in readers:
             reader.stop()
         try:
             self._post_velocity((0.0, 0.0, 0.0))
         except (Transient, BaseError):
             pass
         self._session.close()
-        for reader in self._readers.values():
+        for reader in readers:
             reader.join(self.timeout_s + 1.0)
 
     # -- the poll thread --
@@ -293,20 +347,37 @@ class RestBase(BackgroundLink):
     def _read_odometry(self, session: requests.Session) -> list[float]:
         return finite_numbers(self._get_json(ODOMETRY, session), 6, ODOMETRY)
 
-    def _read_power(self, session: requests.Session
-                    ) -> tuple[float, float, bool, str | None]:
+    def _read_power(self, session: requests.Session) -> Power:
         p = self._get_json(POWER, session)
-        volts = p.get("voltage") if isinstance(p, dict) else None
-        if not isinstance(volts, int | float) or isinstance(volts, bool) \
-                or not math.isfinite(volts):
+        volts = _number(p.get("voltage")) if isinstance(p, dict) else None
+        if volts is None:
             raise Transient(f"GET {POWER} answered {snippet(json.dumps(p))}, expected an "
                             "object with a numeric voltage")
-        current = p.get("current")
-        current = float(current) if isinstance(current, int | float) \
-            and not isinstance(current, bool) and math.isfinite(current) else float("nan")
-        kind = p.get("batteryType")
-        return (float(volts), current, bool(p.get("batteryLow", False)),
-                kind[:40] if isinstance(kind, str) else None)
+        current = _number(p.get("current"))
+        kind, ext = p.get("batteryType"), p.get("ext_power")
+        chargers = p.get("num_chargers")
+        chargers = chargers if isinstance(chargers, int) and not isinstance(chargers, bool) \
+            and 0 <= chargers <= 8 else None
+        return Power(volts, float("nan") if current is None else current,
+                     bool(p.get("batteryLow", False)), kind[:40] if isinstance(kind, str)
+                     else None, ext if isinstance(ext, bool) else None, chargers,
+                     self._read_charger(session) if chargers else None)
+
+    def _read_charger(self, session: requests.Session) -> dict[str, Any] | None:
+        """Charger 0's state as the robot names it, best effort: a robot without the
+        endpoint, or an answer not like one, shows no charger (power is read all the same)."""
+        try:
+            c = self._get_json(CHARGER, session)
+        except (Transient, BaseError):
+            return None
+        if not isinstance(c, dict):
+            return None
+        state = c.get("state")
+        return {"state": state[:40] if isinstance(state, str) else None,
+                "state_number": c.get("state_number") if isinstance(c.get("state_number"), int)
+                else None,
+                "battery_v": _number(c.get("batteryVoltage")),
+                "current_a": _number(c.get("chargingCurrent"))}
 
     def _take_odometry(self, odo: list[float], at: float) -> None:
         """A new odometry reading: refuse what no robot reports (an error naming the
@@ -360,7 +431,8 @@ class RestBase(BackgroundLink):
                 odo: list[float], fresh: float) -> None:
         assert self._battery is not None and self._rot is not None
         now = self.clock.now()
-        volts, current, low, kind = self._battery
+        power = self._battery
+        volts, current, low, kind = power.volts, power.current, power.low, power.kind
         pose = self._pose(odo[0], odo[1], self._rot)
         vel = Velocity(odo[3] * 1000.0, odo[4] * 1000.0, math.degrees(odo[5]))
         # the REST API reports no wheels: the motor speeds the measured velocity means
@@ -372,6 +444,8 @@ class RestBase(BackgroundLink):
                 stamp=now, odometry=pose, velocity=vel, bumper=bumper,
                 distances_m=distances, battery_v=volts,
                 extra={"current_a": current, "battery_low": low, "battery_type": kind,
+                       "ext_power": power.ext_power, "num_chargers": power.num_chargers,
+                       "charger0": power.charger, "digital_outputs": self._outputs_sent,
                        "distances_raw": tuple(raw),
                        "ir_units": self.ir_units, "motor_rpm": rpm,
                        "motor_ticks": tuple(self._wheel_ticks),

@@ -6,7 +6,13 @@ Written from the API's description: `POST|PUT /data/omnidrive` with `[vx, vy, om
 `/data/powermanagement` → `{"voltage", "current", "batteryLow", …}`, `/data/odometry` →
 `[x, y, rot, vx, vy, omega, seq]` (m, rad, m/s, rad/s; from where the robot was switched
 on), `/cam0` → `image/jpeg`, `/data/controllerinfo`, `/data/imageversion`,
-`/data/servicestatus/NAME`. `?sid=` is accepted and ignored.
+`/data/servicestatus/NAME`. `?sid=` is accepted and ignored. As a Robotino 4:
+`powermanagement` also says `ext_power` and `num_chargers` (and `batteryType`),
+`/data/charger0` … `/data/charger{num_chargers-1}` answer `{"bat1temp", "bat2temp",
+"batteryVoltage", "chargerNumber", "chargingCurrent", "state", "state_number", "time",
+"version"}` (the fields third-party clients read; the state words are this emulator's),
+`POST /data/digitaloutput` `{"num": n, "val": bool}` and `POST /data/digitaloutputarray`
+(8 values) switch the outputs, `GET /data/digitaloutputstatus` lists them (8 bools).
 
 With a `speed_setting` the command goes through `controld3`'s shaping first (scaled by
 the setting, clamped, ramped at 50 Hz: gridbt/hw/shaping.py), as on the robot.
@@ -121,6 +127,13 @@ class RestEmulator(HttpEmulator):
         self.log: list[tuple[str, str, int]] = []
         self.frames_served = 0
         self.watchdog_stops = 0
+        #: on external power (the charging station or a 24 V supply), and how many chargers
+        self.ext_power = False
+        self.num_chargers = 2
+        #: digital outputs 0-7 as switched, and every /data/digitaloutput post (num, val)
+        self.outputs = [False] * 8
+        self.output_posts: list[tuple[int, bool]] = []
+        self._t0 = time.monotonic()
         super().__init__()  # the socket opens last: nothing above may leave it open
 
     def _workers(self) -> list[tuple[Callable[[], None], str]]:
@@ -191,6 +204,26 @@ class RestEmulator(HttpEmulator):
         self._to_robot(*cmd)
         return 200
 
+    def _outputs(self, path: str, body: bytes) -> int:
+        """POST /data/digitaloutput {"num", "val"} or /data/digitaloutputarray [8 values]."""
+        try:
+            v = json.loads(body)
+        except ValueError:
+            return 400
+        with self._lock:
+            if path == "/data/digitaloutput":
+                if (not isinstance(v, dict) or not isinstance(v.get("num"), int)
+                        or isinstance(v.get("num"), bool) or not 0 <= v["num"] <= 7
+                        or not isinstance(v.get("val"), bool | int)):
+                    return 400
+                self.outputs[v["num"]] = bool(v["val"])
+                self.output_posts.append((v["num"], bool(v["val"])))
+                return 200
+            if not isinstance(v, list) or len(v) != 8:
+                return 400
+            self.outputs = [bool(x) for x in v]
+            return 200
+
     def _data(self, path: str) -> Any:
         s = self.robot.sensors()
         if path == "/data/bumper":
@@ -206,7 +239,20 @@ class RestEmulator(HttpEmulator):
         if path == "/data/powermanagement":
             volts = float(s["battery_v"])
             return {"voltage": round(volts, 3), "current": 1.2, "batteryLow": volts < 22.5,
-                    "batteryLowShutdownCounter": 0, "ext_power": False}
+                    "batteryLowShutdownCounter": 0, "ext_power": self.ext_power,
+                    "num_chargers": self.num_chargers}
+        if path.startswith("/data/charger") and path[13:].isdigit() \
+                and int(path[13:]) < self.num_chargers:
+            charging = self.ext_power
+            return {"bat1temp": 24.5, "bat2temp": 25.0,
+                    "batteryVoltage": round(float(s["battery_v"]), 3),
+                    "chargerNumber": int(path[13:]), "chargingCurrent": 1.5 if charging else 0.0,
+                    "state": "charging" if charging else "idle",
+                    "state_number": 2 if charging else 0,
+                    "time": int(time.monotonic() - self._t0), "version": "emulated 1.0"}
+        if path == "/data/digitaloutputstatus":
+            with self._lock:
+                return list(self.outputs)
         if path == "/data/controllerinfo":
             return {"version": self.controller_version}
         if path == "/data/imageversion":
@@ -262,6 +308,11 @@ class RestEmulator(HttpEmulator):
                 n = int(self.headers.get("Content-Length") or 0)
                 body = self.rfile.read(n) if n else b""
                 if fault is None:
+                    return
+                if path in ("/data/digitaloutput", "/data/digitaloutputarray"):
+                    status = emu._outputs(path, body)
+                    emu.log.append((self.command, path, status))
+                    self._send(status, "application/json", b"{}" if status == 200 else b"")
                     return
                 if path != "/data/omnidrive":
                     emu.log.append((self.command, path, 404))

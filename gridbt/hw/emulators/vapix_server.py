@@ -329,8 +329,8 @@ class VapixEmulator(HttpEmulator):
 
             def _mjpeg(self, path: str, query: Mapping[str, str]) -> None:
                 with emu._lock:   # a queued HTTP fault answers the stream request itself
-                    head = emu._faults[0] if emu._faults else None
-                if head is not None and head[0] in ("status", "error", "html"):
+                    queued = emu._faults[0] if emu._faults else None
+                if queued is not None and queued[0] in ("status", "error", "html"):
                     fault = emu._take_fault()
                     if fault is not None:
                         self._answer_fault(fault)
