@@ -43,6 +43,10 @@ class GuardsConfig:
         "a motion is stalled when it is commanded (over 20 mm/s or 5 deg/s) this long "
         "while the robot's odometry (its encoders) moved under 5 mm and 1.5 deg, s; 0: "
         "never", 2.0, ge=0, le=60)
+    bump_hold_s: float = doc(
+        "after a bump the robot itself ignores motion this long (REC's daemon: 1 s): the "
+        "stall guard does not count that time and a back-off waits it out, s", 1.0, ge=0,
+        le=10)
     on_collision: Literal["stop", "replan"] = doc(
         "on a bumper contact: stop the mission, or back off, block the edge and re-plan",
         "stop")

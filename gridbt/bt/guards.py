@@ -53,14 +53,20 @@ class RobotFault(SensorCondition):
     is refused before anything moves), or a commanded motion shows no measured motion:
     the set-point asked for more than 20 mm/s or 5 deg/s for `stall_s` on end while the
     odometry (the encoders on the I/O board, the robot's own on REST) moved under 5 mm
-    and 1.5 deg. `reason` says which, naming what stopped counting."""
+    and 1.5 deg. `reason` says which, naming what stopped counting. For `bump_hold_s`
+    after a bump (the bumper closing: the robot's daemon ignores motion then) a motion that
+    does not come is no stall: the count starts once the hold is over."""
 
     MOVING_MM_S, MOVING_DEG_S = 20.0, 5.0
     STILL_MM, STILL_DEG = 5.0, 1.5
 
-    def __init__(self, stall_s: float, name: str = "Refused or stalled?") -> None:
+    def __init__(self, stall_s: float, name: str = "Refused or stalled?",
+                 bump_hold_s: float = 1.0) -> None:
         super().__init__(name)
         self.stall_s = stall_s
+        self.bump_hold_s = bump_hold_s
+        self._bumped_at: float | None = None
+        self._pressed = False
         self.reason = "robot fault"
         self._first_tick = True
         self._since: tuple[float, float, float, float] | None = None  # t, x, y, phi
@@ -76,6 +82,12 @@ class RobotFault(SensorCondition):
     def _stalled(self, frame: SensorFrame) -> bool:
         sp = self.context.setpoint
         o, t = frame.odometry, float(frame.stamp)
+        if frame.bumper and not self._pressed:
+            self._bumped_at = t     # a bump: the bumper closing
+        self._pressed = frame.bumper
+        if self._bumped_at is not None and t - self._bumped_at < self.bump_hold_s:
+            self._since = None      # the robot's own bump hold, not a stall
+            return False
         if math.hypot(sp.vx, sp.vy) < self.MOVING_MM_S and abs(sp.omega) < self.MOVING_DEG_S:
             self._since = None
             return False
@@ -224,10 +236,10 @@ class AtNode(Condition):
         return result
 
 
-def robot_guard(stall_s: float) -> Sequence:
+def robot_guard(stall_s: float, bump_hold_s: float = 1.0) -> Sequence:
     """`Robot guard: Refused or stalled? → Safe stop (…)`: a bumper pressed at the start,
     or a stalled motion, ends the mission with the reason the condition found."""
-    fault = RobotFault(stall_s)
+    fault = RobotFault(stall_s, bump_hold_s=bump_hold_s)
     return Sequence("Robot guard", memory=False, children=[fault, StopForFault(fault)])
 
 

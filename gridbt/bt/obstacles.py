@@ -254,11 +254,15 @@ class BlockEdge(_ObstacleLeaf):
 
 class BackOff(_ObstacleLeaf):
     """Back off to the node — drive backwards along the tape to the node just left (camera
-    still watching the tape ahead for the lateral offset); SUCCESS once there."""
+    still watching the tape ahead for the lateral offset); SUCCESS once there. After a
+    bumper contact it first waits out the robot's own bump hold (`bump_hold_s` from the
+    contact: the robot's daemon ignores motion then)."""
 
     def __init__(self, replan: ReplanConfig, stop_margin_mm: float,
-                 vision: VisionConfig | None = None, name: str = "Back off to the node") -> None:
+                 vision: VisionConfig | None = None, name: str = "Back off to the node",
+                 bump_hold_s: float = 0.0) -> None:
         super().__init__(name)
+        self.bump_hold_s = bump_hold_s
         self.replan = replan
         self.stop_margin_mm = stop_margin_mm
         self.watcher = LineWatcher(vision)
@@ -280,6 +284,10 @@ class BackOff(_ObstacleLeaf):
             state.backed_off = True
             return Status.SUCCESS
         odom = self.sensors.odometry
+        if self._start is None and state.source == "bumper" and self._holding(state):
+            self.context.stop()
+            self.feedback_message = "the robot ignores motion just after a bump: waiting"
+            return Status.RUNNING
         if self._start is None:
             self._start = odom
             self._travel = max(0.0, nav.edge_travelled_mm)
@@ -311,6 +319,11 @@ class BackOff(_ObstacleLeaf):
         self.context.command(-speed, vy, -cfg.back_heading_gain_per_s * heading_err)
         self.feedback_message = f"{left:.0f} mm to go"
         return Status.RUNNING
+
+
+    def _holding(self, state: ObstacleState) -> bool:
+        """Within `bump_hold_s` of the contact (the robot counts its hold from the bump)."""
+        return float(self.sensors.stamp) - float(state.since) < self.bump_hold_s
 
 
 class Replan(_ObstacleLeaf):
@@ -375,7 +388,7 @@ def avoid_obstacle(grid: Grid, planner: RoutePlanner, install: Installer,
                                    replan.clear_hold_s))
     leaves += [
         BlockEdge(grid),
-        BackOff(replan, stop_margin_mm, vision),
+        BackOff(replan, stop_margin_mm, vision, bump_hold_s=guards.bump_hold_s),
         Selector("Re-plan or stop", memory=False, children=[
             Replan(planner, install, replan.max), SafeStop("no route")]),
     ]

@@ -329,7 +329,7 @@ class MissionTree:
                                  children=[CollisionDetected(), SafeStop("collision")])
         builtin: list[tuple[str, py_trees.behaviour.Behaviour]] = [
             # refused before anything moves (a bumper already pressed), or stalled
-            ("robot", robot_guard(guards.stall_s)),
+            ("robot", robot_guard(guards.stall_s, guards.bump_hold_s)),
             ("collision", collision),
             ("battery", Sequence("Battery guard", memory=False, children=[
                 BatteryLow(guards.battery_min_v, guards.battery_debounce_s,

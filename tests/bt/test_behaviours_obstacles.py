@@ -196,3 +196,56 @@ def test_the_replan_limit_ends_the_mission(obstacle_rig):
         rig.base.advance(0.05)
     assert status == Status.SUCCESS
     assert "re-plan limit of 2" in rig.bb.get(OUTCOME).detail and installed == []
+
+
+# ----- the robot's own bump hold (#23.8: REC's daemon ignores motion 1 s after a bump) ---
+def test_a_bumper_back_off_waits_out_the_robots_bump_hold(rig_factory):
+    """After a contact the back-off commands nothing for `bump_hold_s` (the robot would
+    ignore it), then backs off; the robot here is one that does ignore it."""
+    mission = load_mission(LAB)
+    nav = NavState("D", 90.0, edge=("D", "G"), edge_travelled_mm=400.0, last_node="D")
+    rig = rig_factory(base=FakeBase(VirtualClock(), pose=Pose(0.0, 1400.0, 90.0),
+                                    kinematic=True, bumper=True), nav=nav)
+    installed: list[list[str]] = []
+    avoid = avoid_obstacle(mission.grid, route_planner(mission),
+                           lambda m, r: installed.append(r), GuardsConfig(bump_hold_s=1.0),
+                           ReplanConfig(max=2), 12.0, source="bumper")
+    rig.setup(avoid)
+    first_move = None
+    while rig.clock.t < 20.0 and not installed:
+        rig.base.bumper = rig.clock.t < 0.3          # pressed at first, released soon
+        rig.sense()
+        tick(avoid)
+        if first_move is None and rig.base.last is not None and rig.base.last[0] < 0:
+            first_move = rig.clock.t
+        rig.base.advance(0.05)
+    assert installed, "backed off and re-planned"
+    assert first_move is not None and 1.0 <= first_move <= 1.1
+    assert rig.base.pose.y == pytest.approx(1000.0, abs=20.0)
+
+
+def test_the_stall_guard_does_not_count_the_bump_hold(rig_factory):
+    """Commanded to move, the odometry still: a stall after `stall_s` (0.5 s here), but
+    not while the robot's own bump hold (1 s from the bump) lasts."""
+    from gridbt.bt.guards import RobotFault
+
+    rig = rig_factory(base=FakeBase(VirtualClock()))
+    fault = RobotFault(0.5, bump_hold_s=1.0)
+    rig.setup(fault)
+    rig.sense()
+    assert tick(fault) == Status.FAILURE          # first tick: no bumper, no stall
+    rig.ctx.command(-120.0, 0.0, 0.0)             # backing off, the robot stands still
+    rig.clock.advance(0.1)
+    rig.base.bumper = True                        # the bump
+    times = []
+    while rig.clock.t < 3.0:
+        rig.sense()
+        rig.ctx.command(-120.0, 0.0, 0.0)
+        if tick(fault) == Status.SUCCESS:
+            times.append(rig.clock.t)
+            break
+        rig.base.bumper = rig.clock.t < 0.4
+        rig.clock.advance(0.05)
+    # the hold ends 1.1 s in; the stall counts from there: 0.5 s on, at 1.6 s and later
+    assert times and 1.6 <= times[0] <= 1.75, times
+    assert fault.reason.startswith("stalled: the odometry stopped counting")

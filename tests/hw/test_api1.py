@@ -280,3 +280,26 @@ def test_emulator_sets_and_integrates_its_odometry(emu: Api1Emulator) -> None:
     finally:
         c.sock.sendall(iocontrol(STOP))
         c.close()
+
+
+def test_emulator_ignores_motion_just_after_a_bump(emu: Api1Emulator) -> None:
+    """The robot-side server passes zero speed to the board for `bump_hold_s` after the
+    bumper closes (REC's daemon: 1 s; 0.3 s here), then the client's set-points again."""
+    emu.bump_hold_s = 0.3
+    c = Client(emu.port)
+    try:
+        c.sock.sendall(iocontrol(turn(10)))
+        c.message()
+        c.message()
+        assert emu.model.last_request.rpm == (270.0, 270.0, 270.0)
+        emu.model.state.bumper = True
+        c.sock.sendall(iocontrol(turn(10)))
+        c.message()
+        assert emu.model.last_request.rpm == (0.0, 0.0, 0.0) and emu.bump_holds == 1
+        time.sleep(0.35)
+        c.sock.sendall(iocontrol(turn(10)))
+        c.message()
+        assert emu.model.last_request.rpm == (270.0, 270.0, 270.0)
+    finally:
+        c.sock.sendall(iocontrol(STOP))
+        c.close()

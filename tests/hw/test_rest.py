@@ -293,3 +293,21 @@ def test_the_signal_action_switches_a_rest_output(emu: RestEmulator) -> None:
         assert base.read().extra["digital_outputs"] == 0
         with pytest.raises(ValueError):
             base.set_output(8, True)
+
+
+def test_emulator_ignores_motion_just_after_a_bump(emu: RestEmulator) -> None:
+    """REC's daemon: after the bumper closes, motion is ignored for a while (1 s; 0.3 s
+    here to keep the test short); then commands are obeyed again."""
+    emu.bump_hold_s = 0.3
+    with requests.Session() as s:
+        assert s.post(emu.url + "/data/omnidrive", json=[0.2, 0.0, 0.0], timeout=2).ok
+        assert emu.robot.sensors()["odometry"][3] == pytest.approx(0.2)
+        emu.robot.bumper = True                               # the bump
+        assert wait_for(lambda: emu.bump_holds == 1, 1.0)
+        assert emu.robot.sensors()["odometry"][3] == 0.0      # stopped at once
+        assert s.post(emu.url + "/data/omnidrive", json=[-0.1, 0.0, 0.0], timeout=2).ok
+        assert emu.holding() and emu.robot.sensors()["odometry"][3] == 0.0
+        assert wait_for(lambda: not emu.holding(), 1.0)
+        assert s.post(emu.url + "/data/omnidrive", json=[-0.1, 0.0, 0.0], timeout=2).ok
+        assert emu.robot.sensors()["odometry"][3] == pytest.approx(-0.1)  # backing off
+        assert emu.bump_holds == 1          # still pressed: one bump, one hold

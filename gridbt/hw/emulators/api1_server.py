@@ -7,7 +7,9 @@ then answers every IOControl with one IOStatus (id 1, 141 bytes: u16 link rate, 
 101-byte reply frame at +2, the passive-mode byte at +121). Motors stop ~0.2 s after the
 last IOControl; ~2 s after it the robot closes the connection. The first client is in
 control; others are served in passive mode (their IOControl ignored, their IOStatus a
-copy). The IOStatus carries the robot's own odometry at +122/+126/+130 (f32 x mm, y mm,
+copy). After a bump (the bumper closing) the robot-side server ignores motion for
+`bump_hold_s` (1 s, as REC's daemon): the frames it passes to the board ask for zero
+until then. The IOStatus carries the robot's own odometry at +122/+126/+130 (f32 x mm, y mm,
 phi degrees, as OpenRobotinoAPI 1's Odometry class reports them), integrated from the
 motor speeds with the Robotino 2 drive layout (wheel radius 40 mm, centre to wheel 132
 mm, gear 16: REC's controld2) and set by an IOControl whose +56 flag is set (+57/+61/+65
@@ -81,6 +83,11 @@ class Api1Emulator:
         self.passive_clients = 0
         self.iostatus_sent = 0
         self.closed_idle = 0
+        #: motion ignored this long after the bumper closes (REC's daemon: 1 s)
+        self.bump_hold_s = 1.0
+        self.bump_holds = 0
+        self._bumped = False
+        self._hold_until = -1e9
         self._odo = [0.0, 0.0, 0.0]     # x m, y m, phi rad (the robot's own odometry)
         self._odo_t: float | None = None
 
@@ -152,6 +159,25 @@ class Api1Emulator:
                 x_mm, y_mm, phi_deg = struct.unpack_from("<3f", control, 57)
                 self._odo = [x_mm / 1000.0, y_mm / 1000.0, math.radians(phi_deg)]
 
+    def _held(self, frame: bytes) -> bytes:
+        """The request as the robot-side server passes it on: zero speed on motors 0-2
+        (brake-off bit and |speed| cleared) while the bump hold lasts."""
+        pressed = self.model.bumper_now()
+        now = time.monotonic()
+        with self._lock:
+            if pressed and not self._bumped:
+                self._hold_until = now + self.bump_hold_s
+                self.bump_holds += 1
+            self._bumped = pressed
+            holding = now < self._hold_until
+        if not holding:
+            return frame
+        out = bytearray(frame)
+        for motor in range(3):
+            out[4 + 10 * motor] &= 0xFE
+            out[4 + 10 * motor + 2] = 0
+        return bytes(out)
+
     # -- serving --
     def _accept(self) -> None:
         n = 0
@@ -221,7 +247,7 @@ class Api1Emulator:
                         self._update_odometry(None)
                     else:
                         self._update_odometry(payload)   # the speeds until now, then set
-                        reply = self.model.handle(payload[9:56])
+                        reply = self.model.handle(self._held(payload[9:56]))
                     if self.silent:
                         continue
                     if self.garbage_frames:

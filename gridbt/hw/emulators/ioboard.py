@@ -282,6 +282,11 @@ class BoardModel:
             self.on_wheels(*req.rpm)
         return self.reply(now)
 
+    def bumper_now(self) -> bool:
+        """The bumper as the next reply will report it."""
+        extra = self.sensors() if self.sensors else {}
+        return bool(extra.get("bumper", self.state.bumper))
+
     def reply(self, now: float | None = None) -> bytes:
         """The reply frame for the board's state now."""
         now = time.monotonic() if now is None else now

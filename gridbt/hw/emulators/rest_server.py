@@ -14,6 +14,8 @@ on), `/cam0` → `image/jpeg`, `/data/controllerinfo`, `/data/imageversion`,
 `POST /data/digitaloutput` `{"num": n, "val": bool}` and `POST /data/digitaloutputarray`
 (8 values) switch the outputs, `GET /data/digitaloutputstatus` lists them (8 bools).
 
+After a bump (the bumper closing) the robot ignores motion for `bump_hold_s` (1 s, as
+REC's daemon): the motors stop at once and commands go to the robot as zero until then.
 With a `speed_setting` the command goes through `controld3`'s shaping first (scaled by
 the setting, clamped, ramped at 50 Hz: gridbt/hw/shaping.py), as on the robot.
 The robot is `StandaloneRobot` (integrates the commanded velocity) unless a `RestRobot`
@@ -134,6 +136,11 @@ class RestEmulator(HttpEmulator):
         self.outputs = [False] * 8
         self.output_posts: list[tuple[int, bool]] = []
         self._t0 = time.monotonic()
+        #: motion ignored this long after the bumper closes (REC's daemon: 1 s)
+        self.bump_hold_s = 1.0
+        self.bump_holds = 0
+        self._bumped = False
+        self._hold_until = -1e9
         super().__init__()  # the socket opens last: nothing above may leave it open
 
     def _workers(self) -> list[tuple[Callable[[], None], str]]:
@@ -151,7 +158,29 @@ class RestEmulator(HttpEmulator):
                 v = self.shaper.advance_to(time.monotonic())
             self.robot.command(*v)
 
+    def _check_bumper(self) -> None:
+        """A bump (the bumper closing) stops the motors at once and starts the hold."""
+        pressed = bool(self.robot.sensors()["bumper"])
+        with self._lock:
+            bump = pressed and not self._bumped
+            self._bumped = pressed
+            if bump:
+                self._hold_until = time.monotonic() + self.bump_hold_s
+                self.bump_holds += 1
+                if self.shaper is not None:   # no ramp: the motors are switched off
+                    self.shaper.command(0.0, 0.0, 0.0)
+                    self.shaper.velocity = (0.0, 0.0, 0.0)
+        if bump:
+            self.robot.command(0.0, 0.0, 0.0)
+
+    def holding(self) -> bool:
+        """True while motion is ignored after a bump."""
+        with self._lock:
+            return time.monotonic() < self._hold_until
+
     def _to_robot(self, vx: float, vy: float, omega: float) -> None:
+        if self.holding():
+            vx = vy = omega = 0.0
         if self.shaper is None:
             self.robot.command(vx, vy, omega)
         else:
@@ -178,7 +207,11 @@ class RestEmulator(HttpEmulator):
 
     # -- the robot's side --
     def _watchdog(self) -> None:
+        n = 0
         while not self._stopping.wait(0.01):
+            n += 1
+            if n % 2 == 0:          # the bumper at 50 Hz
+                self._check_bumper()
             with self._lock:
                 stale = self._moving and time.monotonic() - self._last_drive > WATCHDOG_S
                 if stale:
