@@ -160,7 +160,8 @@ class RestEmulator(HttpEmulator):
 
     def _check_bumper(self) -> None:
         """A bump (the bumper closing) stops the motors at once and starts the hold."""
-        pressed = bool(self.robot.sensors()["bumper"])
+        peek = getattr(self.robot, "peek_bumper", None)   # without counting as a client
+        pressed = bool(peek() if peek is not None else self.robot.sensors()["bumper"])
         with self._lock:
             bump = pressed and not self._bumped
             self._bumped = pressed

@@ -131,6 +131,13 @@ class SimBridge:
                 "ir_voltage": f.extra["ir_voltage"], "battery_v": f.battery_v,
                 "positions": f.extra["ticks"], "odometry": odo}
 
+    def peek_bumper(self) -> bool:
+        """The bumper now, as the robot's own firmware sees it: no client was heard (a
+        new client still finds the robot back at the start after a silence)."""
+        self.sync()
+        with self._lock:
+            return bool(self.sim.bumper)
+
     def frame(self) -> np.ndarray:
         """The simulated camera's view from the robot's true pose now (with the sim's faults)."""
         self.sync()

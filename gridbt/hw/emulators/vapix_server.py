@@ -127,7 +127,8 @@ class VapixEmulator(HttpEmulator):
 
     # -- fault injection --
     def fail_next(self, status: int = 500, count: int = 1) -> None:
-        """Answer the next `count` image (or stream) requests with this HTTP status."""
+        """Answer the next `count` image (or stream) requests with this HTTP status; an
+        open mjpg stream is dropped first, as a camera that restarts does."""
         self._add_faults("status", status, count)
 
     def error_body_next(self, count: int = 1) -> None:
@@ -357,6 +358,10 @@ class VapixEmulator(HttpEmulator):
                 next_capture = time.monotonic()
                 pending: collections.deque[tuple[float, np.ndarray]] = collections.deque()
                 while not emu._stopping.is_set():
+                    with emu._lock:   # an HTTP fault queued: the camera drops the stream, and
+                        queued = emu._faults[0] if emu._faults else None   # answers it next
+                    if queued is not None and queued[0] in ("status", "error", "html"):
+                        return
                     now = time.monotonic()
                     if now >= next_capture:
                         pending.append((now + emu._latency(), emu.frame(*size)))
