@@ -3,10 +3,13 @@ driven by a VDA 5050 master over MQTT.
 
 One thread owns everything that changes (the record, the held order, the robot): inbound
 messages wait in the link's inbox and are taken in that thread, between ticks while
-driving (an executive observer) and at the idle rate otherwise. Each released base is one
+driving (an executive observer) and at the idle rate otherwise. Each drive along the
+released base (to its end, or to a node where an action needs the robot standing) is one
 gridbt mission (`gridbt.fleet.segment`) run by the executive on the same robot; the tree's
-events become order progress, action states and errors; a state message goes out on every
-event and at least every `state_interval_s`.
+events become order progress and errors; the order's actions run beside it by their
+blocking type (`gridbt.fleet.actions`, ticked here between the tree's ticks and while the
+robot stands); a state message goes out on every event and at least every
+`state_interval_s`.
 """
 
 from __future__ import annotations
@@ -18,16 +21,23 @@ from dataclasses import dataclass
 from typing import Any
 
 from gridbt.app.compose import Robot, open_robot
-from gridbt.bt.context import Operator
+from gridbt.bt.context import Operator, RobotContext
 from gridbt.bt.tree import build_tree
 from gridbt.executive.loop import Executive
+from gridbt.fleet.actions import ActionQueue, action_specs, action_types
 from gridbt.fleet.factsheet import factsheet_body
 from gridbt.fleet.instant import InstantActions
 from gridbt.fleet.intake import take_order
 from gridbt.fleet.link import Link
 from gridbt.fleet.messages import ErrorRecord, VehicleRecord, state_body, visualization_body
-from gridbt.fleet.orders import OrderRefusal, check_order
-from gridbt.fleet.segment import Segment, action_types, build_segment, pending
+from gridbt.fleet.orders import BLOCKING_TYPES, BLOCKING_TYPES_2, OrderRefusal, check_order
+from gridbt.fleet.segment import (
+    Segment,
+    base_nodes,
+    build_segment,
+    has_horizon,
+    remaining_base_m,
+)
 from gridbt.fleet.settings import Vda5050Config
 from gridbt.fleet.topics import Identity, parse_broker
 from gridbt.hw.interfaces import SensorFrame
@@ -37,6 +47,8 @@ from gridbt.mission.loading import Mission
 IDLE_PERIOD_S = 0.05
 #: an IR distance below this is a field violation (the tree's obstacle guard), m
 FIELD_M = 0.25
+#: nearer than this to the end of its base, with a horizon, the robot asks for more, m
+NEW_BASE_WITHIN_M = 0.5
 #: how the executive's end reasons become state errors: reason word -> error type
 ERROR_TYPES = {"collision": "collision", "bumper": "collision", "battery": "batteryLow",
                "line lost": "lineLost", "no route": "noRouteError", "blocked": "blocked"}
@@ -79,6 +91,8 @@ class Vehicle:
         self.heading = float(mission.start.heading)
         self.rec.last_node_id = mission.start.node
         self._types = action_types(dict(self.cfg.actions))
+        self.actions = ActionQueue(self.rec, self._context, dict(self.cfg.actions),
+                                   mission.base_dir, self.changed, self.publish_state)
         self._dirty = True
         self._last_state = -math.inf
         self._state_header = 0
@@ -111,15 +125,34 @@ class Vehicle:
         try:
             while not stop.is_set():
                 self.take_inbox()
-                held = self.rec.held
-                if pending(held, self.rec) and not self.operator.paused:
+                if self._ready_to_drive():
                     self._drive()
                 else:
                     self._periodic()      # an event just taken goes out before the wait
                     self._idle()
                 self._periodic()
         finally:
+            self.actions.abort()      # a signal's output goes off, a wait ends
             self.robot.context.stop()
+
+    def _context(self) -> RobotContext:
+        assert self.robot is not None
+        return self.robot.context
+
+    def _ready_to_drive(self) -> bool:
+        """Trigger what the robot's node and the edge it is to enter hold (§6.10.2: the
+        node's actions first; the edge is entered once no action keeps the robot
+        standing); True when there is a base to drive and nothing keeps it standing."""
+        held = self.rec.held
+        self.actions.set_paused(self.operator.paused)
+        if held is None or self.operator.paused:
+            return False
+        self.actions.trigger(held.nodes[0].actions)
+        if self.actions.blocks_driving() or len(base_nodes(held)) < 2:
+            return False
+        first = held.edges[0]
+        self.actions.trigger(first.actions, first.edge_id)
+        return not self.actions.blocks_driving()
 
     def close(self, clean: bool = True) -> None:
         """Stop and close the robot; OFFLINE and disconnect."""
@@ -136,6 +169,7 @@ class Vehicle:
 
     def publish_state(self) -> None:
         self.rec.paused = self.operator.paused
+        self._base_request()
         sent = self.link.publish("state", state_body(self.rec, self.ident.major))
         self._state_header = int(sent["headerId"])
         self._last_state = self.now()
@@ -173,6 +207,7 @@ class Vehicle:
                 self.take_order(data)
             elif name == "instantActions":
                 self.instant.take(data)
+                self.actions.set_paused(self.operator.paused)   # in the same state
             if self._dirty:      # one state per event, not one for a burst of them
                 self.publish_state()
 
@@ -185,11 +220,17 @@ class Vehicle:
 
     def take_order(self, data: dict[str, Any]) -> None:
         try:
-            order = check_order(data, self.mission.grid, self.rec.map_id, self._types)
+            order = check_order(data, self.mission.grid, self.rec.map_id, self._types,
+                                BLOCKING_TYPES if self.ident.major >= 3 else BLOCKING_TYPES_2)
+            # an action it cannot carry out (bad parameters) refuses the order (Figure 16)
+            for actions in [n.actions for n in order.nodes] + [e.actions for e in order.edges]:
+                action_specs(actions, dict(self.cfg.actions), self.mission.base_dir)
             taken = take_order(self.rec, order, self.at_node)
         except OrderRefusal as exc:
             self.error(exc.error_type, "WARNING", exc.description, exc.references, exc.v3_type)
             return
+        if taken == "new":
+            self.actions.forget()
         if taken != "ignored":
             self.changed()
 
@@ -213,6 +254,18 @@ class Vehicle:
         if self.rec.last_node_id in self.mission.grid:
             nx, ny = self.mission.grid.position(self.rec.last_node_id)
             self.rec.distance_since_last_node_m = math.hypot(x - nx / 1000.0, y - ny / 1000.0)
+        self._base_request()
+
+    def _base_request(self) -> None:
+        """`newBaseRequest` (§6.10.3): the robot is within NEW_BASE_WITHIN_M of the end of
+        its released base (or stands there) and the order has a horizon to release."""
+        held = self.rec.held
+        along = self.rec.distance_since_last_node_m if self._edge is not None else 0.0
+        want = has_horizon(held) and \
+            remaining_base_m(held, self.mission, along) <= NEW_BASE_WITHIN_M
+        if want != self.rec.new_base_request:
+            self.rec.new_base_request = want
+            self.changed()
 
     def _position_mm(self, ox: float, oy: float) -> tuple[float, float]:
         """Where the robot is (mm): on an edge, the distance driven since the node it left
@@ -252,6 +305,7 @@ class Vehicle:
             self.rec.driving = False
             self.changed()
         self._sense(ctx.base.read())
+        self.actions.tick(driving=False, sensed=False)
         # wait for a message or a period, whichever comes first, then bring the simulated
         # world up to the time that passed (a wall clock has passed it already)
         t0 = time.monotonic()
@@ -264,12 +318,7 @@ class Vehicle:
     def _drive(self) -> None:
         """Run the released base as one gridbt mission, taking messages between ticks."""
         assert self.robot is not None and self.rec.held is not None
-        try:
-            seg = build_segment(self.mission, self.rec.held, self.rec, self.heading,
-                                dict(self.cfg.actions))
-        except OrderRefusal as exc:
-            self._fail_order(exc.error_type, exc.description)
-            return
+        seg = build_segment(self.mission, self.rec.held, self.heading)
         robot = self.robot
         tree = build_tree(seg.mission)
         tracker = _Tracker(self, seg)
@@ -287,16 +336,13 @@ class Vehicle:
         self.at_node = nav.node if nav.edge is None else None
         self.rec.driving = False
         self._sense(robot.context.base.read())
+        # SUCCESS: at the drive's end; its actions run, then the next drive or order
         if summary.status == "SUCCESS":
-            tracker.finish_running("FINISHED")
-            held = self.rec.held
-            if held is not None and len(held.nodes) <= 1:
-                pass  # the base is done and nothing more: wait for the next order or update
-        elif self.cancel_requested is not None:
+            self.changed()
+            return
+        if self.cancel_requested is not None:
             self.instant.cancelled(self.cancel_requested)
-        elif self._stop.is_set():
-            tracker.finish_running("FAILED")
-        else:
+        elif not self._stop.is_set():
             reason = summary.reason or "failed"
             detail = summary.extra.get("detail")
             kind = next((t for w, t in ERROR_TYPES.items() if w in reason), "orderFailed")
@@ -306,13 +352,15 @@ class Vehicle:
     def _fail_order(self, kind: str, text: str) -> None:
         """A guard or a failure ended the base: the order is dropped with its error, the
         robot stays stopped and takes the next order."""
-        for a in self.rec.actions:
-            if not a.instant and a.status not in ("FINISHED", "FAILED"):
-                a.status = "FAILED"
+        self.actions.abort()
         self.rec.held = None
         self.rec.drop_errors("obstacleAhead")
         self.error(kind, "FATAL" if kind in ("collision", "batteryLow") else "WARNING", text,
                    [("orderId", self.rec.order_id)])
+
+    def abort_actions(self) -> None:
+        """Every order action not done is stopped and FAILED (a cancel)."""
+        self.actions.abort()
 
     def request_cancel(self, action_id: str) -> bool:
         """cancelOrder: end the running base at the next tick (the executive stops the
@@ -334,15 +382,6 @@ class _Tracker:
     def __init__(self, vehicle: Vehicle, seg: Segment) -> None:
         self.v = vehicle
         self.seg = seg
-        self.running: list[str] = []
-
-    def finish_running(self, status: str) -> None:
-        for aid in self.running:
-            a = self.v.rec.action(aid)
-            if a is not None and a.status == "RUNNING":
-                a.status = status
-        self.running = []
-        self.v.changed()
 
     def __call__(self, ex: Executive) -> None:
         v, rec = self.v, self.v.rec
@@ -358,7 +397,6 @@ class _Tracker:
                 edge = ev.get("edge") or []
                 if len(edge) == 2:
                     v.on_edge((str(edge[0]), str(edge[1])))
-                self.finish_running("FINISHED")
                 rec.driving = True
                 v.at_node = None
                 v.changed()
@@ -386,6 +424,8 @@ class _Tracker:
         if driving != rec.driving:
             rec.driving = driving
             v.changed()
+        v.actions.set_paused(v.operator.paused)
+        v.actions.tick(driving=driving, sensed=True)
         v.take_inbox()
         v._periodic()
 
@@ -396,15 +436,14 @@ class _Tracker:
         if held is not None:
             idx = next((i for i, n in enumerate(held.nodes) if n is node), None)
             if idx is not None:
+                v.actions.left_edge({e.edge_id for e in held.edges[:idx]})
                 held.nodes = held.nodes[idx:]
                 held.edges = held.edges[idx:]
         rec.last_node_id, rec.last_node_seq = node.node_id, node.sequence_id
         v.at_node = node.node_id
         v.anchor(node.node_id)
-        self.finish_running("FINISHED")
-        for aid in self.seg.stop_actions[number - 1]:
-            a = rec.action(aid)
-            if a is not None:
-                a.status = "RUNNING"
-                self.running.append(aid)
+        # traversed: the node's actions, and (driving on) the next edge's (§6.10.2)
+        v.actions.trigger(node.actions)
+        if held is not None and number < len(self.seg.stop_nodes) and held.edges:
+            v.actions.trigger(held.edges[0].actions, held.edges[0].edge_id)
         v.changed()

@@ -7,9 +7,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import os
 import shutil
+import signal
 import socket
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -80,6 +83,32 @@ def mosquitto_broker() -> Iterator[int]:
             proc.wait(5)
 
 
+def start_agv(port: int, *extra: str) -> subprocess.Popen[str]:
+    """`gridbt agv` on the lab mission as vehicle r1 (a state at least every 2 s)."""
+    from tests.conftest import LAB, ROOT
+
+    return subprocess.Popen(
+        [sys.executable, "-m", "gridbt", "agv", str(LAB), "--serial-number", "r1",
+         "--broker", f"mqtt://127.0.0.1:{port}", "--set", "vda5050.state_interval_s=2",
+         *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"})
+
+
+def terminate_agv(proc: subprocess.Popen[str], timeout: float = 30.0) -> None:
+    """SIGTERM: the vehicle process ends cleanly (exit 0)."""
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout) == 0, proc.stderr.read() if proc.stderr else ""
+
+
+def end_agv(proc: subprocess.Popen[str], peer: Peer | None = None) -> None:
+    """After a test: kill the vehicle process if it still runs, close the peer."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(5)
+    if peer is not None:
+        peer.close()
+
+
 class Peer:
     """A client subscribed to everything; `messages` holds (topic, payload dict, retained)."""
 
@@ -133,6 +162,24 @@ def schema_errors(name: str, message: dict[str, Any]) -> list[str]:
     """The vda5050-sdk's 2.x JSON schema's complaints about `message` (empty: valid)."""
     validation = pytest.importorskip("vda5050.validation")
     return list(validation.default_validator().errors(name, message))
+
+
+#: the topics a vehicle publishes (each message on them is judged)
+PUBLISHED = ("state", "connection", "visualization", "factsheet")
+
+
+def all_valid(peer: Peer, judge: Callable[[str, dict[str, Any]], list[str]] | None = None,
+              prefix: str = "") -> int:
+    """Every message a vehicle published (on topics under `prefix`) passes `judge` (default:
+    the vda5050-sdk's 2.x schemas); returns how many were judged."""
+    judge = judge or schema_errors
+    judged = 0
+    for topic, message, _ in list(peer.messages):
+        name = topic.rsplit("/", 1)[-1]
+        if topic.startswith(prefix) and name in PUBLISHED:
+            assert judge(name, message) == [], (name, message)
+            judged += 1
+    return judged
 
 
 def header(seq: int, serial: str = "r1") -> dict[str, Any]:
@@ -217,9 +264,5 @@ def running_vehicle(version: str, judge: Callable[[str, dict[str, Any]], list[st
             thread.join(30)
             vehicle.close()
             peer.wait_for("connection", lambda m: m["connectionState"] == "OFFLINE", 5)
-            for topic, message, _ in peer.messages:
-                name = topic.rsplit("/", 1)[-1]
-                if topic.startswith(prefix) and name in ("state", "connection",
-                                                         "visualization", "factsheet"):
-                    assert judge(name, message) == [], (name, message)
+            assert all_valid(peer, judge, prefix) > 0
             peer.close()
