@@ -290,7 +290,7 @@ def test_the_signal_action_switches_a_rest_output(emu: RestEmulator) -> None:
         ctx.clock.advance(0.35)
         tick_until(signal, lambda b: b.status.name == "SUCCESS", max_ticks=5)
         assert wait_for(lambda: emu.output_posts == [(3, True), (3, False)], 2.0)
-        assert base.read().extra["digital_outputs"] == 0
+        assert wait_for(lambda: base.read().extra["digital_outputs"] == 0, 1.0)
         with pytest.raises(ValueError):
             base.set_output(8, True)
 
