@@ -18,7 +18,7 @@ import cv2
 from gridbt.errors import HardwareError
 from gridbt.hw.drivers import ea09
 from gridbt.hw.factory import check_config, open_base, open_camera
-from gridbt.hw.hardware import BaseConfig, CameraConfig, HardwareConfig
+from gridbt.hw.hardware import BaseConfig, CameraConfig, HardwareConfig, describe_geometry
 from gridbt.hw.interfaces import Pose
 
 
@@ -59,6 +59,11 @@ def raw_lines(base: Any) -> list[str]:
         lines.append("  +2    (the 101-byte reply frame below)")
         lines.append(f"  +121  {payload[121:122].hex(' '):<12} passive mode         "
                      f"{payload[121]}")
+        for off, name, unit in ((122, "robot odometry x", "mm"), (126, "robot odometry y", "mm"),
+                                (130, "robot odometry phi", "°")):
+            value = struct.unpack_from("<f", payload, off)[0]
+            lines.append(f"  +{off:<4d} {payload[off:off + 4].hex(' '):<12} {name:<20} "
+                         f"{value:.1f} {unit}")
     frame = getattr(base, "last_reply_bytes", None)
     if frame is not None:
         lines.append("reply frame (101 bytes):")
@@ -75,7 +80,8 @@ def raw_lines(base: Any) -> list[str]:
 def check_base(cfg: BaseConfig, start_pose: Pose | None = None, sample_s: float = 0.3,
                raw: bool = False) -> dict[str, Any]:
     """Open the base (no motion), let it exchange for `sample_s`, report its readings."""
-    out: dict[str, Any] = {"driver": cfg.driver, "link": cfg.link}
+    out: dict[str, Any] = {"driver": cfg.driver, "link": cfg.link,
+                           "geometry": describe_geometry(cfg.geometry)}
     try:
         base: Any = open_base(cfg, start_pose)  # the check reads driver counters too
     except HardwareError as exc:
@@ -99,6 +105,9 @@ def check_base(cfg: BaseConfig, start_pose: Pose | None = None, sample_s: float 
         if "distances_raw" in x:
             out["distances_raw"] = list(x["distances_raw"])
             out["ir_units"] = x["ir_units"]
+        if "ext_power" in x:   # a Robotino 4's power management and its first charger
+            out["power"] = {"ext_power": x["ext_power"], "num_chargers": x["num_chargers"],
+                            "charger0": x["charger0"]}
         if "distances_v" in x:
             out["distances_v"] = _round(x["distances_v"])
         if raw:
@@ -112,14 +121,16 @@ def check_base(cfg: BaseConfig, start_pose: Pose | None = None, sample_s: float 
 
 def check_camera(cfg: CameraConfig, base: BaseConfig | None, size: tuple[int, int],
                  calibration_name: str = "the calibration", frames: int = 10,
-                 save: str | Path | None = None) -> dict[str, Any]:
+                 save: str | Path | None = None,
+                 control_hz: float | None = None) -> dict[str, Any]:
     """Open the camera, grab `frames` frames, report size and capture latency, save one."""
     out: dict[str, Any] = {"driver": cfg.driver,
                            "url": cfg.url or getattr(base, "url", None),
                            "mode": getattr(cfg, "mode", "jpeg"),
                            "asked": f"{size[0]}x{size[1]}"}
     try:
-        cam: Any = open_camera(cfg, base=base, size=size, calibration_name=calibration_name)
+        cam: Any = open_camera(cfg, base=base, size=size, calibration_name=calibration_name,
+                               control_hz=control_hz)
     except HardwareError as exc:
         out["error"] = str(exc)
         return out
@@ -134,6 +145,8 @@ def check_camera(cfg: CameraConfig, base: BaseConfig | None, size: tuple[int, in
             latencies.append(time.monotonic() - t0)
         assert frame is not None
         h, w = frame.image.shape[:2]
+        if getattr(cam, "mode", None) == "mjpeg":
+            out.update(fps=cam.fps, vapix=cam.vapix_version)
         out.update(resolution=f"{w}x{h}", frames=len(latencies),
                    latency_median_ms=round(statistics.median(latencies) * 1000.0, 1),
                    latency_max_ms=round(max(latencies) * 1000.0, 1))
@@ -152,7 +165,7 @@ def check_camera(cfg: CameraConfig, base: BaseConfig | None, size: tuple[int, in
 def check_hardware(cfg: HardwareConfig, *, start_pose: Pose | None = None,
                    camera_resolution: tuple[int, int], calibration_name: str = "the calibration",
                    frames: int = 10, save: str | Path | None = None,
-                   raw: bool = False) -> CheckResult:
+                   raw: bool = False, control_hz: float | None = None) -> CheckResult:
     """Check the base, then the camera (both, even when the first fails)."""
     base_cfg, cam_cfg = check_config(cfg, camera_resolution, calibration_name)  # exit 2 first
     result = CheckResult()
@@ -160,7 +173,7 @@ def check_hardware(cfg: HardwareConfig, *, start_pose: Pose | None = None,
     if "error" in result.base:
         result.failed.append("robot base")
     result.camera = check_camera(cam_cfg, base_cfg, tuple(camera_resolution),  # type: ignore[arg-type]
-                                 calibration_name, frames, save)
+                                 calibration_name, frames, save, control_hz)
     if "error" in result.camera:
         result.failed.append("camera")
     return result
