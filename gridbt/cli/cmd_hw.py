@@ -64,7 +64,8 @@ def cmd_hw_check(args: argparse.Namespace) -> int:
             return _hw_wheels(args, mission)
         result = check_hardware(mission.hardware, start_pose=_start_pose(mission),
                                 camera_resolution=size, calibration_name=calib,
-                                frames=args.frames, save=args.save, raw=args.raw)
+                                frames=args.frames, save=args.save, raw=args.raw,
+                                control_hz=mission.executive.tick_hz)
     if args.json:
         emit_json(result.to_json())
         return EXIT_OK if result.ok else EXIT_FAILED
@@ -92,6 +93,10 @@ def _print_base(b: dict[str, Any]) -> None:
     print(f"{head}  battery {b['battery_v']:.2f} V{current}"
           f"  bumper {'PRESSED' if b['bumper'] else 'open'}"
           f"  ({b['frames_ok']} replies, {b['frames_bad']} bad)")
+    if "geometry" in b:
+        print(f"geometry   {b['geometry']}")
+    if "power" in b:
+        print("power      " + power_text(b["power"]))
     print("distances  " + " ".join(f"{d:.3f}" for d in b["distances_m"]) + " m"
           "  (sensors 0-8, 40° apart from forward)")
     if "distances_raw" in b:
@@ -103,9 +108,25 @@ def _print_base(b: dict[str, Any]) -> None:
         print(f"base       FAILED: {b['error']}")
 
 
+def power_text(p: dict[str, Any]) -> str:
+    """'external power no  chargers 2  charger0 idle (state 0) 24.00 V 0.00 A'."""
+    ext = {True: "yes", False: "no", None: "not reported"}[p.get("ext_power")]
+    n = p.get("num_chargers")
+    text = f"external power {ext}  chargers {'not reported' if n is None else n}"
+    c = p.get("charger0")
+    if c:
+        text += f"  charger0 {c.get('state') or '?'} (state {c.get('state_number')})"
+        if c.get("battery_v") is not None:
+            text += f" {c['battery_v']:.2f} V"
+        if c.get("current_a") is not None:
+            text += f" {c['current_a']:.2f} A"
+    return text
+
+
 def _print_camera(c: dict[str, Any]) -> None:
     if "frames" in c:
-        print(f"camera     {c['driver']} {c['url']}  {c['resolution']} {c['mode']} "
+        stream = f" {c['fps']} fps, VAPIX {c['vapix']}" if "fps" in c else ""
+        print(f"camera     {c['driver']} {c['url']}  {c['resolution']} {c['mode']}{stream} "
               f"({c['auth']} auth)  {c['frames']} frames: latency median "
               f"{c['latency_median_ms']:.0f} ms, max {c['latency_max_ms']:.0f} ms")
     if "saved" in c:
@@ -233,7 +254,7 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
     latency = None if args.latency_ms is None else args.latency_ms / 1000.0
     with EmulatedRobot(make_simulator(mission), base=args.base, user=args.user, password=password,
                        auth=args.auth, latency_s=latency, ir_units=args.ir_units,
-                       board_stop_ms=args.board_stop_ms,
+                       board_stop_ms=args.board_stop_ms, board_firmware=args.board_firmware,
                        speed_setting=args.speed_setting,
                        fresh=None if args.keep_pose else (lambda: make_simulator(mission)),
                        on_reset=_say_reset) as robot:
@@ -270,6 +291,17 @@ def cmd_hw_emulate(args: argparse.Namespace) -> int:
         print(f"served {served} drive requests and {frames} camera frames; robot at "
               f"({pose.x:.0f}, {pose.y:.0f}) mm heading {pose.phi_deg % 360:.1f}°", flush=True)
     return EXIT_OK
+
+
+def _firmware_arg(text: str) -> str:
+    """411, 670, 1000 or an EA09 version like 1.4.0 (an argparse type)."""
+    from gridbt.hw.emulators.robot import board_version
+
+    try:
+        board_version(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def _slow_arg(text: str) -> dict[str, float]:
@@ -342,5 +374,8 @@ def add_hw(sub: Any) -> None:
     e.add_argument("--board-stop-ms", type=number_arg(1, 10000, "ms"), metavar="MS",
                    help="ea09: stop the motors after MS ms without a request (a board with a "
                    "silence stop; the published firmware has none, the default)")
+    e.add_argument("--board-firmware", type=_firmware_arg, default="670", metavar="VERSION",
+                   help="ea09, api1: the board's firmware: 411 or 670 (an EA05), 1000 or an "
+                   "EA09 version like 1.4.0 written at reply bytes 7-9 (670)")
     e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a mission key")
     e.set_defaults(func=cmd_hw_emulate)

@@ -11,7 +11,7 @@ from py_trees.common import Status
 
 from gridbt.bt.context import FRAME, LINE, PLAN, PROGRESS, REPLANS, Progress
 from gridbt.executive.record import TickRecord, Where
-from gridbt.executive.state import RunState, _round
+from gridbt.executive.state import RunState, _round, power_state
 from gridbt.perception.observation import LineObservation
 from gridbt.telemetry.trace import map_info
 
@@ -108,6 +108,8 @@ class RecordMaker(RunState):
                 "battery_v": _round(s.battery_v, 3),
                 "min_distance_m": _round(min(s.distances_m), 3) if s.distances_m else None,
             }
+            if "ext_power" in s.extra:   # a Robotino 4 (REST): external power and chargers
+                rec["sensors"]["power"] = power_state(s.extra)
         obs = self.line
         if obs is not None:
             rec["line"] = {

@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 
 from gridbt.fleet.actions import blocks_driving
 from gridbt.fleet.orders import HeldOrder, OrderNode
-from gridbt.mission.loading import Mission, Stop
+from gridbt.mission.loading import Mission, StartPose, Stop
 from gridbt.world.pose import NodePose
 
 
@@ -79,7 +79,7 @@ def build_segment(mission: Mission, held: HeldOrder, heading: float) -> Segment:
     if caps:
         control = replace(control, speed_mm_s=max(min(control.speed_mm_s, *caps),
                                                   control.min_speed_mm_s))
-    seg = replace(mission, grid=grid, start=NodePose(base[0].node_id, heading),
+    seg = replace(mission, grid=grid, start=StartPose(base[0].node_id, heading),
                   goal=NodePose(stops[-1].node), stops=tuple(stops), order="as_given",
                   ends_at_goal=False, control=control,
                   executive=replace(mission.executive, max_time_s=86400.0),

@@ -106,7 +106,7 @@ def in_visit_order(mission: Mission, planner: str | None = None) -> Mission:
         return mission
     given = sorted(mission.stops, key=lambda s: s.given)
     try:
-        stops = visit_order(mission.grid, planner, mission.control, mission.start,
+        stops = visit_order(mission.grid, planner, mission.control, NodePose(mission.start.node),
                             mission.start_heading, given,
                             fixed_last=mission.ends_at_goal)
     except InputError as exc:

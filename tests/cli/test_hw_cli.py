@@ -50,7 +50,9 @@ def distances_printed(out: str) -> list[float]:
     return [float(v) for v in m.group(1).split()]
 
 
-CAMERA_LINE = (r"camera     vapix (\S+)  160x120 bmp \(digest auth\)  5 frames: latency median "
+# the example missions read the mjpg stream at the control rate (executive.tick_hz 20)
+CAMERA_LINE = (r"camera     vapix (\S+)  160x120 mjpeg 20 fps, VAPIX 3 \(digest auth\)  5 frames: "
+               r"latency median "
                r"(\d+) ms, max (\d+) ms")
 
 
@@ -66,12 +68,30 @@ def test_check_ea09(camera: tuple[VapixEmulator, str], tmp_path: Path,
     assert rc == 0, out.err
     assert f"base       ea09 {board.port}  firmware 670  battery 28.25 V" in out.out
     assert "bumper open" in out.out
+    assert ("geometry   robotino2 (wheel radius 40 mm, centre to wheel 132 mm, gear 16)"
+            in out.out)
     assert distances_printed(out.out) == pytest.approx(DIST, abs=0.005)
     m = re.search(CAMERA_LINE, out.out)
     assert m and m.group(1) == cam.url, out.out
     assert int(m.group(2)) <= int(m.group(3))
     assert cv2.imread(str(save)).shape == (120, 160, 3)
     assert password not in out.out + out.err + caplog.text
+
+
+def test_check_ea09_board_prints_its_version(camera: tuple[VapixEmulator, str],
+                                              tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """A board replying 1.4.0 at bytes 7-9 (and code 2 in slave 0's misc in): `hw check`
+    prints `firmware 1000 (EA09) 1.4.0`; --raw shows the three bytes at offset 7."""
+    cam, _ = camera
+    with Ea09Emulator(firmware=1000, version=(1, 4, 0)) as board:
+        rc = cli.main(["hw", "check", SERIAL, "--port", board.port, "--camera-url", cam.url,
+                       "--password-env", ENV, "--frames", "1", "--raw",
+                       "--save", str(tmp_path / "f.png")])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert f"base       ea09 {board.port}  firmware 1000 (EA09) 1.4.0  battery" in out
+    assert re.search(r"\n +7  01 04 00 +EA09 firmware version +1\.4\.0", out), out
 
 
 def test_check_api1(camera: tuple[VapixEmulator, str], tmp_path: Path,
@@ -85,8 +105,9 @@ def test_check_api1(camera: tuple[VapixEmulator, str], tmp_path: Path,
                        "--save", str(tmp_path / "f.png")])
     out = capsys.readouterr().out
     assert rc == 0, out
-    assert (f"base       api1 127.0.0.1:{robot.port}  firmware 1000 (Info: 'firmware: 1000')  "
-            "battery 23.99 V") in out
+    # an EA09 (code 2) writes its version at reply bytes 7-9; BoardState's default is 1.4.0
+    assert (f"base       api1 127.0.0.1:{robot.port}  firmware 1000 (EA09) 1.4.0 "
+            "(Info: 'firmware: 1000')  battery 23.99 V") in out
     assert "bumper PRESSED" in out
     assert distances_printed(out) == pytest.approx([0.1] * 9, abs=0.003)
     assert re.search(CAMERA_LINE, out)
@@ -102,6 +123,10 @@ def test_check_rest(tmp_path: Path, capsys: pytest.CaptureFixture[str],
     assert rc == 0 and data["ok"], data
     b, c = data["base"], data["camera"]
     assert b["driver"] == "rest" and b["battery_v"] == 24.0 and b["bumper"] is False
+    assert b["geometry"] == "robotino3 (wheel radius 60 mm, centre to wheel 175 mm, gear 32)"
+    # a Robotino 4's power: /data/powermanagement ext_power, num_chargers; /data/charger0
+    assert b["power"]["ext_power"] is False and b["power"]["num_chargers"] == 2
+    assert b["power"]["charger0"]["state"] == "idle"
     assert b["controller"]["controllerinfo"] == '{"version": "gridbt emulator 1.0"}'
     assert b["distances_m"] == pytest.approx(DIST, abs=0.005)
     assert len(b["distances_raw"]) == 9 and b["ir_units"] == "volts"
@@ -125,6 +150,9 @@ def test_check_raw_lists_fields_beside_offsets(camera: tuple[VapixEmulator, str]
                      r"= 670", out)
     assert re.search(r"\n +30  0f +slave 0 digital in +0x0f  DI0-3 = 1111, bumper open", out)
     assert re.search(r"\n +98  72 65 63 +tail", out)
+    # the robot's own odometry (x mm, y mm, phi °) at IOStatus +122/+126/+130
+    assert re.search(r"\+122  00 00 00 00 +robot odometry x +0\.0 mm", out), out
+    assert re.search(r"\+130  [0-9a-f ]{11} +robot odometry phi +-?\d+\.\d °", out), out
 
 
 def test_check_raw_rest_prints_the_bodies(tmp_path: Path, capsys: pytest.CaptureFixture[str],

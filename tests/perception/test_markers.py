@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from gridbt.app.start_check import check_start
+from gridbt.app.start_check import check_start, start_from_marker
 from gridbt.control.progress import RunProgress
 from gridbt.control.relocalise import relocalise, rescale
 from gridbt.errors import ConfigError, InputError
@@ -25,7 +25,7 @@ from gridbt.hw.sim.simulator import Simulator
 from gridbt.perception.markers import read_markers, robot_pose_from
 from gridbt.world.grid import Grid
 from gridbt.world.gridfile import grid_from_data, load_grid
-from gridbt.world.marker_sheet import DPI, sheet_pages, write_sheet
+from gridbt.world.marker_sheet import DPI, write_sheet
 from tests.conftest import MISSIONS
 
 LAB_MARKERS = MISSIONS / "grids" / "lab3x3_markers.yaml"
@@ -137,13 +137,14 @@ def test_start_one_node_off_is_refused_before_moving_naming_the_marker():
         sim.close()
 
 
+#: B's marker laid 500 mm east of A, turned to face east: seen from A facing east
+EAST_OF_A = {"nodes": {"A": 0, "B": {"id": 1, "offset_mm": [-500, -105], "angle_deg": -90}}}
+
+
 def test_wrong_heading_is_refused():
     """Standing on A facing east (start says north): B's marker, laid 500 mm east of A
     (turned to face east), shows the robot where it stands."""
-    data = yaml.safe_load((MISSIONS / "grids" / "lab3x3.yaml").read_text())
-    data["markers"] = {"nodes": {"A": 0, "B": {"id": 1, "offset_mm": [-500, -105],
-                                               "angle_deg": -90}}}
-    grid = grid_from_data(data)
+    grid = lab_grid(EAST_OF_A)
     sim = Simulator(SimConfig(), grid, Pose(0.0, 0.0, 0.0))
     try:
         with pytest.raises(InputError, match=r"sees marker 1 \(node B\).*stands at A facing E, "
@@ -151,6 +152,19 @@ def test_wrong_heading_is_refused():
             check_start(grid, "A", 90.0, sim.camera, sim.camera_model)
     finally:
         sim.close()
+
+
+def test_from_marker_takes_the_heading_too():
+    """`start: {from_marker: true}` standing on A facing east: B's marker gives A facing E
+    (0°), snapped from the pose it reads."""
+    grid = lab_grid(EAST_OF_A)
+    sim = Simulator(SimConfig(), grid, Pose(0.0, 0.0, 0.0))
+    try:
+        node, heading, fix = start_from_marker(grid, sim.camera, sim.camera_model)
+    finally:
+        sim.close()
+    assert (node, heading, fix.marker.id) == ("A", 0.0, 1)
+    assert abs(fix.pose.phi_deg) < 3.0 and fix.node_distance_mm < 50.0
 
 
 def test_cli_refuses_the_start_with_exit_2_and_one_line():
@@ -178,6 +192,20 @@ def test_relocalise_moves_the_count_to_the_marked_node():
     assert not any(p.sightings)
 
 
+def test_relocalise_trusts_the_marker_over_a_count_reckoned_far_off():
+    """The count's place for the marked node, reckoned five edges past its last crossing
+    on odometry 20 % long, lies 270 mm from the marker's (more than the crossing window):
+    the node goes where the marker says, so the crossings ahead fall where they count."""
+    p = RunProgress([1000.0] * 14)
+    p.start(Pose(0.0, 0.0, 90.0))
+    p.sightings[6].append((7317.0, 300.0))  # node 5's crossing (at 6020 mm) taken for node 6
+    p.nodes_mm = [n + 317.0 for n in p.nominal_mm]
+    fix = relocalise(p, 9, 12047.0, 400.0)  # node 9's marker: 12047, the count's node 11
+    assert fix is not None and (fix.marked, fix.counted) == (9, 11)
+    assert p.nodes_mm[9] == pytest.approx(12047.0)
+    assert p.nodes_mm[10] == pytest.approx(13047.0)     # until rescale() sets the spacing
+
+
 def test_rescale_expects_the_nodes_ahead_at_the_odometrys_spacing():
     p = RunProgress([1000.0] * 6)
     p.start(Pose(0.0, 0.0, 90.0))
@@ -190,6 +218,32 @@ def test_rescale_expects_the_nodes_ahead_at_the_odometrys_spacing():
     assert rescale(p, 0, 1000.0, grid_mm) is None      # the first node: too near to tell
 
 
+def test_the_arrival_evidence_reckons_at_the_scale_a_marker_measured():
+    """Odometry 12 % long: node 0 (1000 mm on the grid) seen by its crossing at 1120, node
+    1's marker at 2240 (the scale: 2240 / 2000 = 1.12), its crossing there too. Dead
+    reckoning on the grid's 1000 mm puts node 1 at 2120, 120 mm off (more than the 90
+    allowed): refused; at the scale the marker measured, 1120 odometry mm, it agrees."""
+    from types import SimpleNamespace
+
+    from gridbt.control.evidence import node_evidence
+
+    p = RunProgress([1000.0, 1000.0])
+    p.start(Pose(0.0, 0.0, 0.0))
+    for x, d in ((620.0, 500.0), (770.0, 350.0)):           # node 0 at 1120
+        p.update(Pose(x, 0.0, 0.0), SimpleNamespace(crossing_distance_mm=d))
+    assert p.nodes_mm == pytest.approx([1120.0, 2120.0])
+    assert rescale(p, 1, 2240.0, [1000.0, 2000.0]) == pytest.approx(1.12)
+    for x, d in ((1740.0, 500.0), (1890.0, 350.0)):         # node 1 at 2240
+        p.update(Pose(x, 0.0, 0.0), SimpleNamespace(crossing_distance_mm=d / 1.12))
+    ev = node_evidence(p, 1, "G")
+    assert ev.placed_mm == pytest.approx(2240.0, abs=1.0)
+    assert ev.reckoned_mm == pytest.approx(2240.0, abs=1.0) and ev.unsure is None
+    p.odometry_scale = 1.0                                  # no marker: the grid's 1000 mm
+    ev = node_evidence(p, 1, "G")
+    assert ev.reckoned_mm == pytest.approx(2120.0, abs=1.0)
+    assert ev.unsure is not None and "dead reckoning disagree" in ev.unsure
+
+
 # ----- the sheet ------------------------------------------------------------------------
 @pytest.mark.parametrize("suffix", ["png", "pdf"])
 def test_sheet_prints_every_marker_at_true_size(tmp_path, suffix):
@@ -198,13 +252,16 @@ def test_sheet_prints_every_marker_at_true_size(tmp_path, suffix):
     files = write_sheet(grid.markers, tmp_path / f"sheet.{suffix}")
     assert files[0].stat().st_size > 1000
     if suffix == "pdf":
-        data = files[0].read_bytes()
-        assert data.startswith(b"%PDF") and len(files) == 1
-        # every page A4 (210 x 297 mm in points), so the markers print at true size
-        boxes = re.findall(rb"/MediaBox \[ *0 0 ([\d.]+) ([\d.]+) *\]", data)
-        assert boxes and len(boxes) == len(sheet_pages(grid.markers))
-        assert all(abs(float(w) - 210 / 25.4 * 72) < 0.5 and abs(float(h) - 297 / 25.4 * 72)
-                   < 0.5 for w, h in boxes)
+        # one page a marker (a 150 mm code with its margin: 187.5 mm), A4 in points
+        # (210 × 297 mm / 25.4 × 72 = 595.3 × 841.9), each an image of 2480 × 3508 px (300
+        # dpi) that fills it
+        pdf = files[0].read_bytes()
+        assert pdf.startswith(b"%PDF") and len(files) == 1
+        assert re.search(rb"/Type /Pages\s*/Count 9\b", pdf)
+        boxes = re.findall(rb"/MediaBox \[ 0 0 ([\d.]+) ([\d.]+) \]", pdf)
+        assert len(boxes) == 9 and all(abs(float(w) - 595.3) < 0.5 and
+                                       abs(float(h) - 841.9) < 0.5 for w, h in boxes)
+        assert len(re.findall(rb"/Width 2480\s*/Height 3508", pdf)) == 9
         return
     ids, sides = [], []
     for f in files:
