@@ -39,7 +39,7 @@ def runs(path: Path, physics: str, renderer: str, seeds: int) -> dict:
                                       f"sim.renderer={renderer}"])
         summary, ex = run_mission(mission, RunOptions())
         rows.append((summary.status == "SUCCESS", summary.time_s,
-                     float(ex.final_truth["final_error_mm"])))
+                     float(ex.ground_truth.final_truth["final_error_mm"])))
     ok, t, err = (np.array(c, dtype=float) for c in zip(*rows, strict=True))
     return {"ok": int(ok.sum()), "runs": seeds, "time_s_mean": float(t.mean()),
             "time_s_max": float(t.max()), "final_mm_mean": float(err.mean()),

@@ -26,7 +26,7 @@ def test_the_run_starts_where_the_marker_says(tmp_path, capsys):
     summary, ex = run_mission(mission, RunOptions(trace=str(trace)))
     assert summary.status == "SUCCESS", summary.reason
     assert list(summary.route or []) == ["D", "G"]
-    assert ex.final_truth["final_error_mm"] <= 20.0
+    assert ex.ground_truth.final_truth["final_error_mm"] <= 20.0
     assert mission.start.node == "A"
     first = json.loads(trace.read_text().splitlines()[0])
     assert first["start_from_marker"]["marker"] == 3
