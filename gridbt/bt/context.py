@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, Generic, TypeVar
 import py_trees
 
 from gridbt.control.evidence import NodeEvidence
+from gridbt.control.frame_delay import FrameDelay
 from gridbt.hw.interfaces import Base, Camera, Clock, Frame, SensorFrame, Velocity
 from gridbt.perception.camera import CameraModel
 
@@ -153,6 +154,18 @@ class RobotContext:
     events: list[dict[str, Any]] = field(default_factory=list)
     camera_model: CameraModel | None = None  # the camera's calibration: pixel -> floor point
     t0: float = 0.0  # clock time of mission time 0 (the executive sets it at the start)
+    #: what the run measures of its own camera on the way (the first line run makes it;
+    #: one per run of a mission, shared by its legs and re-plans)
+    frame_delay: FrameDelay | None = None
+
+    def self_check(self) -> dict[str, Any]:
+        """The run's measurements of its own sensors, for the summary (`--json`)."""
+        out: dict[str, Any] = {}
+        if self.frame_delay is not None:
+            est = self.frame_delay.estimate()
+            out["frame_delay_ms"] = round(est.delay_ms, 1)
+            out["frame_delay"] = est.to_json()
+        return out
 
     def command(self, vx: float, vy: float, omega: float) -> None:
         """Send a velocity set-point (mm/s, deg/s) and remember it for the trace."""

@@ -7,6 +7,7 @@ planner, the reference generator) does not import the controllers.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Literal
 
 from gridbt.config.schema import doc
 from gridbt.hw.interfaces import MotionLimits
@@ -45,10 +46,12 @@ class ControlConfig:
         "the base's velocity response time, s: the stop profile aims where the body will "
         "be this much later, and turns lead their rate by it (the Robotino's motor "
         "controllers: ~0.1 s)", 0.1, ge=0, le=2)
-    frame_delay_ms: float = doc(
-        "the exposure happens this long after a frame's stamp, ms: a snapshot driver stamps "
-        "its request and the camera exposes at its next sensor frame (the lab's AXIS 207W: "
-        "~40 ms); an MJPEG driver stamps the arrival (minus the latency)", 40.0,
+    frame_delay_ms: float | Literal["auto"] = doc(
+        "the exposure happens this long after a frame's stamp, ms; `auto` (default): "
+        "measured on the move from the tape's image against odometry (gridbt.control."
+        "frame_delay; 40 ms until the body has moved enough to tell). A snapshot driver "
+        "stamps its request and the camera exposes at its next sensor frame (the lab's AXIS "
+        "207W: ~40 ms); an MJPEG driver stamps the arrival (minus the latency)", "auto",
         ge=-10000, le=2000)
     approach_speed_mm_s: float = doc(
         "at most this fast within approach_mm of a stop, mm/s: the last sightings of the "

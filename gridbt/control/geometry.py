@@ -146,6 +146,11 @@ class OdometryHistory:
         return len(self._t)
 
     @property
+    def oldest_t(self) -> float | None:
+        """The time of the oldest sample, or None."""
+        return self._t[0] if self._t else None
+
+    @property
     def latest(self) -> tuple[float, Pose] | None:
         """The newest sample, or None."""
         return (self._t[-1], self._p[-1]) if self._t else None

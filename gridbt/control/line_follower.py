@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gridbt.control.config import ControlConfig
+from gridbt.control.frame_delay import PRIOR_S, FrameDelay
 from gridbt.control.geometry import (
     OdometryHistory,
     fit_line,
@@ -135,7 +136,8 @@ class LineFollower:
     and at the start of a run before any tape is in view (`hold_heading`: the line is the
     robot's own heading), the robot steers along the held line. A frame with tape in only
     one look-ahead row still gives the line's position (its direction is held). The
-    exposure is taken `frame_delay_ms` after a frame's stamp.
+    exposure is taken `frame_delay_ms` after a frame's stamp, or where the mission's
+    `FrameDelay` (`timing`, set by the skills) puts it when measured.
     """
 
     def __init__(self, config: ControlConfig | None = None,
@@ -152,6 +154,11 @@ class LineFollower:
         self._last_now: float | None = None
         self._remaining: float | None = None
         self._v = self._vy = self._w = 0.0
+        #: the mission's measured frame delay (None: control.frame_delay_ms, 40 ms if auto)
+        self.timing: FrameDelay | None = None
+        #: the line fitted to the last frame's tape points (robot frame: point, direction),
+        #: None when the last frame gave no fit of its own (held direction, no tape)
+        self.last_fit: tuple[np.ndarray, np.ndarray] | None = None
 
     def reset(self, odom_pose: Pose | None = None, now: float | None = None,
               keep_line: bool = False) -> None:
@@ -195,7 +202,15 @@ class LineFollower:
 
     def exposed_at(self, stamp: float) -> float:
         """The time a frame with this stamp was exposed."""
-        return stamp + self.config.frame_delay_ms / 1000.0
+        if self.timing is not None:
+            return self.timing.exposed_at(stamp)
+        delay = self.config.frame_delay_ms
+        return stamp + (PRIOR_S if delay == "auto" else float(delay) / 1000.0)
+
+    @property
+    def last_exposed(self) -> float | None:
+        """When the newest frame was exposed (None: no frame yet)."""
+        return None if self._frame_stamp is None else self.exposed_at(self._frame_stamp)
 
     def note_frame(self, stamp: float) -> None:
         """A new frame arrived (with or without tape): its age sets the speed limit."""
@@ -211,6 +226,7 @@ class LineFollower:
         is held (on odometry).
         """
         self.note_frame(stamp)
+        self.last_fit = None
         pts: np.ndarray | None
         if _single_row_lost(obs):
             assert obs.points_mm is not None
@@ -244,14 +260,18 @@ class LineFollower:
             return True
         if len(pts) >= 2:
             c, d = fit_line(pts)
+            fitted = True
         elif self._line_raw is not None:
             c, d = pts[0], self._held_direction(then)
+            fitted = False
         else:
             return True
         if not self._plausible(c, d, then):
             self._obs_lost = True
             return False
         self._line_raw = (c, d)
+        if fitted:
+            self.last_fit = (c, d)
         self._gated = True
         if then is not None:
             world = pose_to_world(then, np.vstack([c, c + d]))

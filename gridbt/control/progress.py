@@ -48,6 +48,8 @@ class RunProgress:
         self.nodes_mm = list(self.nominal_mm)
         self.sightings: list[list[tuple[float, float]]] = [[] for _ in lengths_mm]
         self.crossing_headings: list[list[float]] = [[] for _ in lengths_mm]
+        #: per node, the exposure time of each sighting (None: not known), for `redelay`
+        self.sighting_t: list[list[float | None]] = [[] for _ in lengths_mm]
         self.fixes: dict[int, float] = {}          # nodes placed by relocalise()
         self._anchor: Pose | None = None
         self._last_pose: Pose | None = None
@@ -66,6 +68,7 @@ class RunProgress:
         self.nodes_mm = list(self.nominal_mm)
         self.sightings = [[] for _ in self.nominal_mm]
         self.crossing_headings = [[] for _ in self.nominal_mm]
+        self.sighting_t = [[] for _ in self.nominal_mm]
         self.fixes = {}
         self._last_pose = odom_pose
 
@@ -163,10 +166,33 @@ class RunProgress:
         j = min(ahead, key=lambda i: abs(node_s - self.nodes_mm[i]))
         if abs(node_s - self.nodes_mm[j]) <= cfg.relocalise_window_mm:
             self.sightings[j].append((node_s, crossing))
+            self.sighting_t[j].append(t if cfg.latency_compensation
+                                      and self.history is not None else None)
             self._place()
             heading = getattr(obs, "crossing_heading_deg", None)
             if heading is not None:
                 self.crossing_headings[j].append(then.phi_deg + heading)
+
+    def redelay(self, shift_s: float) -> None:
+        """The frames' exposure turned out `shift_s` later than taken (the measured frame
+        delay moved): every sighting whose exposure is still in the odometry history is
+        placed again from the pose at its new exposure time, and the nodes with them."""
+        if self.history is None or not self.config.latency_compensation or shift_s == 0.0:
+            return
+        oldest = self.history.oldest_t
+        moved = False
+        for j, times in enumerate(self.sighting_t):
+            for i, t in enumerate(times):
+                if t is None or oldest is None or t + shift_s < oldest:
+                    continue
+                pose = self.history.at(t + shift_s)
+                assert pose is not None
+                d = self.sightings[j][i][1]
+                self.sightings[j][i] = (self.along(pose) + d, d)
+                times[i] = t + shift_s
+                moved = True
+        if moved:
+            self._place()
 
     def relocalise(self, j: int, along_mm: float) -> None:
         """Node j is at `along_mm` along the run (another sensor says so: a floor marker

@@ -79,6 +79,7 @@ class RunSummaries(RunState):
             final_heading_deg=None if heading is None else _round(heading, 2),
             extra={**extra,
                    "arrival": self.nav.arrival.how if self.nav.arrival is not None else None,
+                   **self.context.self_check(),
                    **self.final_truth},
         )
 

@@ -31,7 +31,7 @@ CLASSES = [
     pytest.param(LAB, ("sim.camera.pitch_error_deg=8",), id="pitch8"),
     pytest.param(LAB, ("sim.camera.pitch_error_deg=-8",), id="pitch-8"),
     pytest.param(LAB, ("sim.camera.yaw_error_deg=8",), id="yaw8"),
-    pytest.param(LAB, ("sim.camera.stamp=arrival",), id="arrive230", marks=KNOWN),
+    pytest.param(LAB, ("sim.camera.stamp=arrival",), id="arrive230"),
     pytest.param(LAB, ("sim.camera.stamp=arrival", "sim.camera.latency_ms=1000"),
                  id="arrive1s"),
     pytest.param(LAB, ("sim.body.traction_mm_s2=400",), id="slip400"),

@@ -19,12 +19,17 @@ from gridbt.bt.skills.base import LineWatcher, Skill
 from gridbt.bt.skills.markers import RunMarkers
 from gridbt.control.config import ControlConfig
 from gridbt.control.evidence import node_evidence
+from gridbt.control.frame_delay import FrameDelay
 from gridbt.control.geometry import OdometryHistory
 from gridbt.control.line_follower import LineFollower
 from gridbt.control.progress import RunProgress
 from gridbt.control.regulation import speed_cap
 from gridbt.hw.interfaces import Pose
 from gridbt.perception.observation import LineObservation, VisionConfig
+
+#: a crossing nearer than this ahead is under the camera's near edge (`RunProgress.update`
+#: takes none nearer), mm
+NEAREST_SIGHTING_MM = 150.0
 
 
 class LineRun:
@@ -68,6 +73,10 @@ class LineRun:
         self.begun_at = -math.inf              # frames exposed before it show something else
         self.crawls = 0
         self.interrupted_at: float | None = None  # clock time a pause or a guard stopped it
+        #: clock time the stop node went out of the camera's view (under its near edge):
+        #: frames exposed before it may still show the node's crossing
+        self.out_of_view_at: float | None = None
+        self.delay_reported_ms: float | None = None  # the frame delay last in the trace
 
     @property
     def last(self) -> int:
@@ -82,6 +91,10 @@ class LineRun:
         self.lost_since = self.lost_at_mm = self.sweep_start = None
         self.phase = None
         self.crawls = 0
+        self.out_of_view_at = None
+        if self.follower.timing is not None:
+            # another line of tape from here (a turn's last frames already show it)
+            self.follower.timing.new_segment(keep_s=1.0)
 
     def resume(self, odom: Pose, now: float) -> None:
         """Continue from rest after a pause or a guard, from where the robot stands: the
@@ -150,6 +163,10 @@ class FollowLine(Skill):
         odom = self.sensors.odometry
         now = self.context.clock.now()
         run = self.run
+        ctx = self.context
+        if ctx.frame_delay is None:               # the run's first line: measure from here
+            ctx.frame_delay = FrameDelay(self.control.frame_delay_ms)
+        run.follower.timing = ctx.frame_delay
         if not run.progress.started:
             run.begin(odom, now)
             self.context.event("edge started", edge=list(self.edge))
@@ -169,9 +186,14 @@ class FollowLine(Skill):
         odom = self.sensors.odometry
         now = self.context.clock.now()
         run = self.run
+        if run.follower.timing is not None:
+            run.follower.timing.note_odometry(now, odom)
         obs = self.observe_line()
         self._sense(obs, odom, now)
         progress = run.progress
+        if self.is_last and run.out_of_view_at is None \
+                and progress.remaining_mm() < NEAREST_SIGHTING_MM:
+            run.out_of_view_at = now
         self.nav.edge_travelled_mm = progress.travelled_mm - progress.start_of(self.k)
         if not self.is_last:
             if progress.travelled_mm >= progress.nodes_mm[self.k]:
@@ -222,6 +244,7 @@ class FollowLine(Skill):
                 run.lost_since = run.lost_at_mm = None
             return                  # no new frame, or one taken before the run (in a turn)
         if run.follower.observe(obs, stamp):      # tape in view (both rows, or one)
+            self._measure_delay(stamp, now)
             if run.lost_since is not None:
                 self.context.event("line found", after_s=round(now - run.lost_since, 2))
                 if run.sweep_start is not None:
@@ -232,6 +255,21 @@ class FollowLine(Skill):
         elif run.lost_since is None:
             run.lost_since, run.lost_at_mm = now, run.progress.travelled_mm
             self.context.event("line lost", reason=obs.reason)
+
+    def _measure_delay(self, stamp: float, now: float) -> None:
+        """The frame's tape line to the frame-delay measurement; when the delay moved, the
+        run's crossings are placed again (and the trace told, every 5 ms)."""
+        run = self.run
+        timing, fit = run.follower.timing, run.follower.last_fit
+        if timing is None or fit is None or not timing.auto:
+            return
+        before = timing.delay_s
+        timing.note_line(stamp, now, fit[0], fit[1])
+        run.progress.redelay(timing.delay_s - before)
+        ms = timing.delay_s * 1000.0
+        if run.delay_reported_ms is None or abs(ms - run.delay_reported_ms) >= 5.0:
+            run.delay_reported_ms = ms
+            self.context.event("frame delay", **timing.estimate().to_json())
 
     def _stop(self, odom: Pose, now: float) -> Status:
         """The run's end: zero, wait for the body to come to rest, creep the rest of the way
@@ -256,6 +294,10 @@ class FollowLine(Skill):
         resting = math.hypot(v.vx, v.vy) <= cfg.rest_speed_mm_s and abs(v.omega) <= 2.0
         if not resting and now - run.phase_since < cfg.rest_timeout_s:
             return Status.RUNNING
+        seen = run.follower.last_exposed
+        if run.out_of_view_at is not None and (seen is None or seen < run.out_of_view_at) \
+                and now - run.phase_since < cfg.max_obs_age_s:
+            return Status.RUNNING     # a late camera may still show the node's crossing
         residual = run.progress.remaining_mm()
         if abs(residual) > cfg.arrive_tolerance_mm and run.crawls < 2:
             run.crawls += 1
