@@ -17,8 +17,10 @@ rate × the error. The sharpest measure is the end of a turn (180°/s: 230 ms wr
 a gently steered straight run hardly tells (and in a closed loop the steering answers the
 slip the camera saw, which biases it). So the delay is the least robust scatter over a
 grid of candidates, summed over the stretches of tape so far, with a weak pull toward the
-snapshot camera's 40 ms, and it is taken only once sharp (`SHARP_S`) and once the body
-turned in the frames it rests on (`EXCITE_MIN`): until then the 40 ms stand. A frame cannot
+snapshot camera's 40 ms, and it is taken only once sharp (`SHARP_S`), once the body
+turned in the frames it rests on (`EXCITE_MIN`) and once it rejects the 40 ms (`REJECT_S`):
+until then the 40 ms stand (a delay within ~50 ms of them is not told from the measure's
+own error, 12 mm at the approach's 300 mm/s). A frame cannot
 have been exposed after it came in: delays beyond that are not candidates. Along the tape
 a wrong delay shows nothing at a steady speed, which is why the direction, not the
 crossings, measures it; when the delay moves, the run's crossings are placed again
@@ -45,6 +47,8 @@ PRIOR_S, PRIOR_SPAN_S, PRIOR_WEIGHT = 0.040, 0.3, 1.0
 #: the measured delay is taken once the scatter's curvature puts it within this, s (the
 #: straight runs alone: ±40-160 ms after a few metres; the end of a turn: ±5-15 ms)
 SHARP_S = 0.025
+#: …and once it is this many spans and at least REJECT_S off the snapshot's delay
+REJECT_SPANS, REJECT_S = 4.0, 0.05
 #: …and once the body turned enough in the frames it rests on: the squared wander of its
 #: odometry heading about the windows' trends, in SIGMA_DEG (the end of a 90° turn: 200-300;
 #: a straight run steered gently: ~10; a delay that puts the frames where the body stood: ~70)
@@ -112,6 +116,9 @@ class FrameDelay:
         self._best_s: float | None = None    # the least scatter's delay, sharp or not
         self._measured = False
         self._excite = 0.0
+        self._last_stamp: float | None = None
+        #: the camera's frame interval, s (None: fewer than two frames yet)
+        self.frame_interval_s: float | None = None
 
     @property
     def delay_s(self) -> float:
@@ -129,6 +136,17 @@ class FrameDelay:
                              None if self._span_s is None else self._span_s * 1000.0,
                              None if self._best_s is None else self._best_s * 1000.0,
                              self._excite)
+
+    def note_frame(self, stamp: float) -> None:
+        """A new frame with this stamp: the camera's frame interval follows (a running mean
+        of the stamps' steps; the approach before a stop is sized from it)."""
+        last = self._last_stamp
+        self._last_stamp = stamp
+        if last is None or stamp <= last:
+            return
+        dt = stamp - last
+        self.frame_interval_s = dt if self.frame_interval_s is None \
+            else 0.8 * self.frame_interval_s + 0.2 * dt
 
     def note_odometry(self, t: float, pose: Pose) -> None:
         """The odometry pose at time t (kept ~4 s beyond the longest candidate delay)."""
@@ -211,7 +229,9 @@ class FrameDelay:
             ts = stamps[i:i + WINDOW]
             a = np.column_stack([np.ones(WINDOW), ts - ts.mean()])
             resid = np.eye(WINDOW) - a @ np.linalg.pinv(a)            # less the trend
-            out[0] += np.sum(_huber((theta[:, i:i + WINDOW] @ resid.T) / SIGMA_DEG), axis=1)
+            win = theta[:, i:i + WINDOW]
+            win = (win - win[:, :1] + 90.0) % 180.0 - 90.0      # a line's direction is axial
+            out[0] += np.sum(_huber((win @ resid.T) / SIGMA_DEG), axis=1)
             out[1] += np.sum(((phi[:, i:i + WINDOW] @ resid.T) / SIGMA_DEG) ** 2, axis=1)
         return out
 
@@ -238,7 +258,9 @@ class FrameDelay:
         self._excite = float(excite[i])
         # sharp, and the body turned in those frames by odometry (a delay that puts every
         # frame where the body stood still explains a gently steered run as well)
-        # (else the image has not told yet: keep the prior)
-        if span <= SHARP_S and self._excite >= EXCITE_MIN:
+        # (else the image has not told yet: keep the prior), and once it rejects the
+        # snapshot's 40 ms (a few ms off them are the measure's own error, ±10-25 ms)
+        if span <= SHARP_S and self._excite >= EXCITE_MIN \
+                and abs(best - PRIOR_S) >= max(REJECT_SPANS * span, REJECT_S):
             self._delay_s = best
             self._measured = True

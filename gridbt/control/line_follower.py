@@ -159,6 +159,7 @@ class LineFollower:
         #: the line fitted to the last frame's tape points (robot frame: point, direction),
         #: None when the last frame gave no fit of its own (held direction, no tape)
         self.last_fit: tuple[np.ndarray, np.ndarray] | None = None
+        self._interval_s: float | None = None   # without `timing`: the frame interval
 
     def reset(self, odom_pose: Pose | None = None, now: float | None = None,
               keep_line: bool = False) -> None:
@@ -213,8 +214,20 @@ class LineFollower:
         return None if self._frame_stamp is None else self.exposed_at(self._frame_stamp)
 
     def note_frame(self, stamp: float) -> None:
-        """A new frame arrived (with or without tape): its age sets the speed limit."""
+        """A new frame arrived (with or without tape): its age sets the speed limit, and the
+        time since the last one the camera's frame interval (a running mean)."""
+        if self.timing is not None:
+            self.timing.note_frame(stamp)
+        elif self._frame_stamp is not None and stamp > self._frame_stamp:
+            dt = stamp - self._frame_stamp
+            self._interval_s = dt if self._interval_s is None \
+                else 0.8 * self._interval_s + 0.2 * dt
         self._frame_stamp = stamp
+
+    @property
+    def frame_interval_s(self) -> float | None:
+        """The camera's frame interval (the mission's, once measured), s."""
+        return self.timing.frame_interval_s if self.timing is not None else self._interval_s
 
     def observe(self, obs: LineObservation, stamp: float) -> bool:
         """Take a new line observation with this stamp; False when it has no line.
@@ -382,7 +395,8 @@ class LineFollower:
             body = self._v if measured_mm_s is None else max(self._v, measured_mm_s)
             v_t = target_speed(cfg, heading_deg=heading, offset_mm=offset,
                                frame_age_s=frame_age, limit_mm_s=speed_limit_mm_s,
-                               remaining_mm=remaining_mm, body_mm_s=body, tick_s=dt)
+                               remaining_mm=remaining_mm, body_mm_s=body, tick_s=dt,
+                               frame_interval_s=self.frame_interval_s)
             gamma = pure_pursuit_curvature(offset, heading, cfg.lookahead_mm)
             w_t = math.degrees(v_t * gamma)
             w_t = max(-cfg.max_omega_deg_s, min(cfg.max_omega_deg_s, w_t))

@@ -40,15 +40,38 @@ def stop_speed(remaining_mm: float, decel_mm_s2: float, creep_mm_s: float) -> fl
     return max(creep_mm_s, math.sqrt(2.0 * decel_mm_s2 * remaining_mm))
 
 
+def camera_approach(config: ControlConfig, frame_interval_s: float | None
+                    ) -> tuple[float, float]:
+    """The approach zone's (speed mm/s, length mm) for a camera that delivers a frame every
+    `frame_interval_s` (None: not known yet): at most `approach_speed_mm_s`, and slow
+    enough that `evidence_sightings` frames fall while the stop node crosses the part of
+    the view where its crossing counts (from `relocalise_from_mm` ahead down to the view's
+    near edge, `APPROACH_NEAR_MM`: one frame interval each, and one for the phase); when
+    that slows it, the zone starts where that part of the view begins."""
+    cfg = config
+    if frame_interval_s is None or frame_interval_s <= 0:
+        return cfg.approach_speed_mm_s, cfg.approach_mm
+    window = max(cfg.relocalise_from_mm - APPROACH_NEAR_MM, 50.0)
+    need = window / ((cfg.evidence_sightings + 1) * frame_interval_s)
+    if need >= cfg.approach_speed_mm_s:
+        return cfg.approach_speed_mm_s, cfg.approach_mm
+    return max(need, cfg.min_speed_mm_s), max(cfg.approach_mm, cfg.relocalise_from_mm)
+
+
+#: the camera's near edge: no crossing is seen nearer than this ahead, mm (the lab camera:
+#: ~200-250)
+APPROACH_NEAR_MM = 250.0
+
+
 def landing_speed(config: ControlConfig, remaining_mm: float, speed_mm_s: float,
-                  tick_s: float = 0.0) -> float:
+                  tick_s: float = 0.0, frame_interval_s: float | None = None) -> float:
     """The set-point that lands the body on a stop `remaining_mm` ahead (mm/s).
 
     The body follows its set-point about `body_lag_s` late (and a set-point holds for a
     tick), so the profile brakes for where the body will be then (remaining − v·(lag +
     tick/2), v the body's speed); within `approach_mm` of the stop it is at most
-    `approach_speed_mm_s` (the crossing at the stop is seen slowly), reached on the same
-    braking. Zero once the stop (less `stop_margin_mm`) is reached.
+    `approach_speed_mm_s` (the crossing at the stop is seen slowly; slower for a slow
+    camera: `camera_approach`), reached on the same braking. Zero once the stop (less `stop_margin_mm`) is reached.
     """
     cfg = config
     rem = remaining_mm - cfg.stop_margin_mm
@@ -56,8 +79,8 @@ def landing_speed(config: ControlConfig, remaining_mm: float, speed_mm_s: float,
         return 0.0
     lead = rem - max(speed_mm_s, 0.0) * (cfg.body_lag_s + tick_s / 2.0)
     v = math.sqrt(2.0 * cfg.decel_mm_s2 * max(lead, 0.0))
-    v_app = math.sqrt(cfg.approach_speed_mm_s ** 2
-                      + 2.0 * cfg.decel_mm_s2 * max(0.0, rem - cfg.approach_mm))
+    app_v, app_mm = camera_approach(cfg, frame_interval_s)
+    v_app = math.sqrt(app_v ** 2 + 2.0 * cfg.decel_mm_s2 * max(0.0, rem - app_mm))
     return max(cfg.min_speed_mm_s, min(v, v_app))
 
 
@@ -139,7 +162,8 @@ def speed_cap(config: ControlConfig, *, limits_mm_s: Sequence[float | None],
 
 def target_speed(config: ControlConfig, *, heading_deg: float, offset_mm: float,
                  frame_age_s: float | None, limit_mm_s: float | None,
-                 remaining_mm: float | None, body_mm_s: float, tick_s: float) -> float:
+                 remaining_mm: float | None, body_mm_s: float, tick_s: float,
+                 frame_interval_s: float | None = None) -> float:
     """The follower's forward speed target: the least of cruise (reduced off the line),
     the limit for the newest frame's age, `limit_mm_s` (a `SpeedCap.forward_mm_s`) and the
     landing profile for a stop `remaining_mm` ahead (None: no stop planned)."""
@@ -148,5 +172,5 @@ def target_speed(config: ControlConfig, *, heading_deg: float, offset_mm: float,
     if limit_mm_s is not None:
         v = min(v, limit_mm_s)
     if remaining_mm is not None:
-        v = min(v, landing_speed(config, remaining_mm, body_mm_s, tick_s))
+        v = min(v, landing_speed(config, remaining_mm, body_mm_s, tick_s, frame_interval_s))
     return v

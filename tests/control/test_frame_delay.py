@@ -33,7 +33,8 @@ def _turn_then_drive(true_delay_s: float, *, turn: bool = True, seed: int = 0,
     for i in range(-20, 200):          # at rest from -1 s, turning from 0.25 s
         t = i * 0.05
         fd.note_odometry(t, Pose(600.0 * t, 0.0, heading(t)))
-        for exposed in [f for f in frames if t - 0.05 < f + 0.2 <= t]:   # arrives 0.2 s on
+        for exposed in [f for f in frames if t - 0.05 < f + 0.2 <= t   # arrives 0.2 s on
+                        and abs(heading(f)) < 40.0]:      # the tape ahead is in view
             h = math.radians(-heading(exposed) + rng.normal(0.0, noise_deg))
             fd.note_line(exposed - true_delay_s, t, np.array([400.0, 0.0]),
                          np.array([math.cos(h), math.sin(h)]))
@@ -41,12 +42,11 @@ def _turn_then_drive(true_delay_s: float, *, turn: bool = True, seed: int = 0,
 
 
 @pytest.mark.parametrize("true_ms", [40.0, -190.0, 150.0])
-@pytest.mark.xfail(reason="open: on this synthetic turn with 0.1-0.3° of noise a second "
-                   "minimum ~260 ms early wins (noise-free it finds the delay within 1 ms; "
-                   "the simulator's runs find it, see the slow test below)", strict=False)
 def test_the_end_of_a_turn_measures_the_delay(true_ms):
     est = _turn_then_drive(true_ms / 1000.0).estimate()
-    assert est.measured
+    assert est.best_ms == pytest.approx(true_ms, abs=15.0)
+    # taken where it rejects the snapshot's 40 ms; at 40 ms they stand
+    assert est.measured == (true_ms != 40.0)
     assert est.delay_ms == pytest.approx(true_ms, abs=15.0)
 
 
@@ -83,3 +83,19 @@ def test_the_measured_delay_matches_the_simulators_within_a_third(stamp):
         assert j["frame_delay"]["measured"], j["frame_delay"]
     assert abs(j["frame_delay_ms"] - true_ms) <= abs(true_ms) / 3.0, (j["frame_delay"], true_ms)
     assert summary.status == "SUCCESS" and j["final_error_mm"] <= 20.0, j
+
+
+def test_a_slow_camera_slows_the_approach_until_two_frames_see_the_stop():
+    """A frame every 2 s: the stop's crossing counts from 600 mm ahead down to the view's
+    near edge (250 mm): 350 mm in three frame intervals, 58 mm/s, from 600 mm before the
+    stop; a frame every 0.23 s leaves the configured 300 mm/s over 380 mm."""
+    from gridbt.control.config import ControlConfig
+    from gridbt.control.regulation import camera_approach, landing_speed
+
+    cfg = ControlConfig()
+    assert camera_approach(cfg, 0.23) == (300.0, 380.0)
+    assert camera_approach(cfg, None) == (300.0, 380.0)
+    v, zone = camera_approach(cfg, 2.0)
+    assert v == pytest.approx(350.0 / 6.0) and zone == 600.0
+    assert landing_speed(cfg, 590.0, 0.0, frame_interval_s=2.0) <= 350.0 / 6.0 + 1e-9
+    assert landing_speed(cfg, 590.0, 0.0, frame_interval_s=0.23) > 300.0

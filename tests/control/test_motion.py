@@ -261,11 +261,10 @@ def test_lab_lands_at_any_braking_up_to_2000(decel):
 @pytest.mark.slow
 @pytest.mark.parametrize("case", [
     "gaps400", "dim", "faded", "small",
-    # open (#24.1): with 2 s of camera latency the goal's crossing is not yet seen when the
-    # stop is judged, so a run 32 mm from I ends 'arrival unsure' (seed 2); the judge should
-    # wait for a frame exposed after the stop
-    pytest.param("latency", marks=pytest.mark.xfail(
-        reason="arrival evidence judged before a 2 s late camera shows the goal", strict=False)),
+    # 2 s of camera latency: the approach is slowed until two frames fall while the goal's
+    # crossing is in view, and the stop is judged once a frame exposed after it left the
+    # view is in (measured: 5/5 within 9 mm, 31-32 s)
+    "latency",
 ])
 def test_hard_conditions_succeed_on_5_seeds(case):
     gaps = "sim.faults.tape_gaps=[" + ", ".join(
