@@ -71,7 +71,8 @@ def landing_speed(config: ControlConfig, remaining_mm: float, speed_mm_s: float,
     tick), so the profile brakes for where the body will be then (remaining − v·(lag +
     tick/2), v the body's speed); within `approach_mm` of the stop it is at most
     `approach_speed_mm_s` (the crossing at the stop is seen slowly; slower for a slow
-    camera: `camera_approach`), reached on the same braking. Zero once the stop (less `stop_margin_mm`) is reached.
+    camera: `camera_approach`), reached on the same braking. Zero once the stop (less
+    `stop_margin_mm`) is reached.
     """
     cfg = config
     rem = remaining_mm - cfg.stop_margin_mm
