@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import py_trees
 
+from gridbt.control.calib_check import CalibrationCheck
 from gridbt.control.evidence import NodeEvidence
 from gridbt.control.frame_delay import FrameDelay
 from gridbt.hw.interfaces import Base, Camera, Clock, Frame, SensorFrame, Velocity
@@ -157,6 +158,7 @@ class RobotContext:
     #: what the run measures of its own camera on the way (the first line run makes it;
     #: one per run of a mission, shared by its legs and re-plans)
     frame_delay: FrameDelay | None = None
+    calibration: CalibrationCheck | None = None
 
     def self_check(self) -> dict[str, Any]:
         """The run's measurements of its own sensors, for the summary (`--json`)."""
@@ -165,6 +167,8 @@ class RobotContext:
             est = self.frame_delay.estimate()
             out["frame_delay_ms"] = round(est.delay_ms, 1)
             out["frame_delay"] = est.to_json()
+        if self.calibration is not None:
+            out["calibration_check"] = self.calibration.estimate().to_json()
         return out
 
     def command(self, vx: float, vy: float, omega: float) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -50,6 +51,10 @@ class RunProgress:
         self.crossing_headings: list[list[float]] = [[] for _ in lengths_mm]
         #: per node, the exposure time of each sighting (None: not known), for `redelay`
         self.sighting_t: list[list[float | None]] = [[] for _ in lengths_mm]
+        #: per node, where the run stood (along it) at each sighting's exposure, mm
+        self.sighting_s: list[list[float]] = [[] for _ in lengths_mm]
+        #: the distances seen corrected by the calibration's self-check (None: as seen)
+        self.correct: Callable[[float], float] | None = None
         self.fixes: dict[int, float] = {}          # nodes placed by relocalise()
         self._anchor: Pose | None = None
         self._last_pose: Pose | None = None
@@ -69,6 +74,7 @@ class RunProgress:
         self.sightings = [[] for _ in self.nominal_mm]
         self.crossing_headings = [[] for _ in self.nominal_mm]
         self.sighting_t = [[] for _ in self.nominal_mm]
+        self.sighting_s = [[] for _ in self.nominal_mm]
         self.fixes = {}
         self._last_pose = odom_pose
 
@@ -154,7 +160,7 @@ class RunProgress:
         if cfg.latency_compensation and t is not None and self.history is not None:
             then = self.history.at(t) or odom_pose
         s_then = self.along(then)
-        node_s = s_then + crossing
+        node_s = s_then + (crossing if self.correct is None else self.correct(crossing))
         # the nodes ahead that the camera can see (not passed, not under it, not too far);
         # the crossing is the one nearest to where it was seen
         if crossing > cfg.relocalise_from_mm:
@@ -168,6 +174,7 @@ class RunProgress:
             self.sightings[j].append((node_s, crossing))
             self.sighting_t[j].append(t if cfg.latency_compensation
                                       and self.history is not None else None)
+            self.sighting_s[j].append(s_then)
             self._place()
             heading = getattr(obs, "crossing_heading_deg", None)
             if heading is not None:
@@ -188,11 +195,22 @@ class RunProgress:
                 pose = self.history.at(t + shift_s)
                 assert pose is not None
                 d = self.sightings[j][i][1]
-                self.sightings[j][i] = (self.along(pose) + d, d)
+                self.sighting_s[j][i] = self.along(pose)
+                self.sightings[j][i] = (self.sighting_s[j][i] + self._seen(d), d)
                 times[i] = t + shift_s
                 moved = True
         if moved:
             self._place()
+
+    def _seen(self, d: float) -> float:
+        return d if self.correct is None else self.correct(d)
+
+    def recorrect(self) -> None:
+        """The calibration's correction moved: every sighting is placed again."""
+        for j, seen in enumerate(self.sightings):
+            self.sightings[j] = [(s + self._seen(d), d)
+                                 for s, (_, d) in zip(self.sighting_s[j], seen, strict=True)]
+        self._place()
 
     def relocalise(self, j: int, along_mm: float) -> None:
         """Node j is at `along_mm` along the run (another sensor says so: a floor marker

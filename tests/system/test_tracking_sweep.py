@@ -26,7 +26,7 @@ KNOWN = pytest.mark.xfail(reason="needs the calibration self-check / measured fr
                           "(#24.2, #24.3)", strict=False)
 
 CLASSES = [
-    pytest.param(LAB, ("sim.camera.height_error_mm=40",), id="high40", marks=KNOWN),
+    pytest.param(LAB, ("sim.camera.height_error_mm=40",), id="high40"),
     pytest.param(LAB, ("sim.camera.height_error_mm=-40",), id="low40"),
     pytest.param(LAB, ("sim.camera.pitch_error_deg=8",), id="pitch8"),
     pytest.param(LAB, ("sim.camera.pitch_error_deg=-8",), id="pitch-8"),

@@ -17,6 +17,7 @@ from gridbt.bt.context import FRAME, Arrival
 from gridbt.bt.guard_config import GuardsConfig
 from gridbt.bt.skills.base import LineWatcher, Skill
 from gridbt.bt.skills.markers import RunMarkers
+from gridbt.control.calib_check import CalibrationCheck
 from gridbt.control.config import ControlConfig
 from gridbt.control.evidence import node_evidence
 from gridbt.control.frame_delay import FrameDelay
@@ -167,6 +168,10 @@ class FollowLine(Skill):
         if ctx.frame_delay is None:               # the run's first line: measure from here
             ctx.frame_delay = FrameDelay(self.control.frame_delay_ms)
         run.follower.timing = ctx.frame_delay
+        if ctx.calibration is None and ctx.camera_model is not None:
+            ctx.calibration = CalibrationCheck(ctx.camera_model)
+        if ctx.calibration is not None:
+            run.progress.correct = ctx.calibration.correct
         if not run.progress.started:
             run.begin(odom, now)
             self.context.event("edge started", edge=list(self.edge))
@@ -191,6 +196,11 @@ class FollowLine(Skill):
         obs = self.observe_line()
         self._sense(obs, odom, now)
         progress = run.progress
+        calib = self.context.calibration
+        off = calib.estimate().off() if calib is not None else None
+        if off is not None:
+            return self.fail("calibration off", f"re-measure {off}: the crossings seen on the "
+                             "way disagree with the calibration beyond its bounds")
         if self.is_last and run.out_of_view_at is None \
                 and progress.remaining_mm() < NEAREST_SIGHTING_MM:
             run.out_of_view_at = now
@@ -263,8 +273,11 @@ class FollowLine(Skill):
         timing, fit = run.follower.timing, run.follower.last_fit
         if timing is None or fit is None or not timing.auto:
             return
-        before = timing.delay_s
+        before, was = timing.delay_s, timing.estimate().measured
         timing.note_line(stamp, now, fit[0], fit[1])
+        calib = self.context.calibration
+        if calib is not None and timing.estimate().measured and not was:
+            calib.forget()        # what it gathered was placed with the wrong delay
         run.progress.redelay(timing.delay_s - before)
         ms = timing.delay_s * 1000.0
         if run.delay_reported_ms is None or abs(ms - run.delay_reported_ms) >= 5.0:
@@ -330,6 +343,19 @@ class FollowLine(Skill):
         nav.edge_travelled_mm = 0.0
         confirmed = run.progress.confirmed(self.k)
         how = "crossing" if confirmed else "odometry"
+        calib = self.context.calibration
+        if calib is not None:             # the node's sightings to the self-check
+            before = calib.estimate()
+            calib.add_node(list(zip(run.progress.sighting_s[self.k],
+                                    [d for _, d in run.progress.sightings[self.k]],
+                                    strict=True)))
+            if self.is_last:
+                calib.add_run(run.progress.crab_deg, run.progress.travelled_mm)
+            after = calib.estimate()
+            if after != before:
+                self.context.event("calibration check", **after.to_json())
+                if after.correcting or before.correcting:
+                    run.progress.recorrect()
         if self.is_last:
             run.moving = False
             line = run.follower.current_line(self.sensors.odometry)
