@@ -185,8 +185,40 @@ def cmd_calib_markers(args: argparse.Namespace) -> int:
 FLOOR_MM = 100_000.0
 
 
+def cmd_calib_check(args: argparse.Namespace) -> int:
+    """Drive the straight line ahead of the mission's start and back; print the estimate."""
+    from gridbt.app.calib_check import check_mission, report
+    from gridbt.app.runner import RunOptions, check_route, run_mission
+    from gridbt.cli.common import about_mission
+
+    mission, line = check_mission(args.mission, args.set)
+    with about_mission(mission):
+        planned = check_route(mission)
+    summary, _ = run_mission(mission, RunOptions(planned=planned))
+    out = report(summary)
+    if args.json:
+        emit_json(out)
+    else:
+        print(f"calib check: {' → '.join(line)} and back: {out['status']}"
+              + (f" ({out['reason']}: {out['detail']})" if out["reason"] else ""))
+        c = out["calibration_check"] or {}
+        def f(key: str, unit: str) -> str:
+            v = c.get(key)
+            return "-" if v is None else f"{v:+g} {unit}"
+        print(f"  camera height error {f('height_error_mm', 'mm')}, pitch error "
+              f"{f('pitch_error_deg', '°')}, yaw error {f('yaw_error_deg', '°')} "
+              f"({c.get('nodes', 0)} nodes, {c.get('sightings', 0)} sightings, scatter "
+              f"{c.get('raw_scatter_mm')} → {c.get('scatter_mm')} mm, "
+              f"{'sound' if c.get('sound') else 'not sound'})")
+        print(f"  frame delay {out['frame_delay_ms']} ms "
+              f"({'measured' if (out['frame_delay'] or {}).get('measured') else 'not measured'})")
+    return EXIT_OK if summary.status == "SUCCESS" or summary.reason == "calibration off" \
+        else EXIT_FAILED
+
+
 def add_calib(sub: Any) -> None:
-    p = sub.add_parser("calib", help="camera calibration: project, unproject, fit, synth, markers")
+    p = sub.add_parser("calib", help="camera calibration: project, unproject, fit, synth, "
+                       "markers, check")
     cs = p.add_subparsers(dest="calib_command", required=True, parser_class=Parser)
     pr = cs.add_parser("project", help="robot-frame floor point (mm) -> pixel")
     pr.add_argument("calib")
@@ -248,3 +280,10 @@ def add_calib(sub: Any) -> None:
                     help="file to write: .png (A4 pages at 300 dpi) or .pdf")
     mk.add_argument("--json", action="store_true", help="print one JSON object")
     mk.set_defaults(func=cmd_calib_markers)
+    ck = cs.add_parser("check", help="drive the straight line ahead of a mission's start and "
+                       "back; print the camera's height, pitch and yaw error and frame delay")
+    ck.add_argument("mission")
+    ck.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a mission key")
+    ck.add_argument("--json", action="store_true", help="print one JSON object")
+    ck.set_defaults(func=cmd_calib_check)
