@@ -40,6 +40,13 @@ TABLE_MM = np.arange(150.0, 900.01, 5.0)
 #: the estimate corrects the floor points once it rests on this many nodes with at least
 #: three sightings each
 MIN_NODES = 2
+#: …and when the sightings agree within this rms at the estimate, mm (a height or pitch
+#: error explained: 1.5-3; the bad day's sightings, disturbed otherwise too: ~10)
+SOUND_SCATTER_MM = 6.0
+#: …and corrects only when the sightings as seen disagree by more than this rms, mm (a
+#: sound camera: 8-10; the bad day's tilted mount and nodes laid off: ~13, where height and
+#: pitch trade along a valley and a correction does more harm than good; 40 mm high: 18-19)
+CORRECT_FROM_MM = 15.0
 #: …and stops a run `calibration off` only on this many
 OFF_NODES = 4
 #: within these it corrects; beyond them the run ends `calibration off`
@@ -165,15 +172,17 @@ class CalibrationCheck:
     @property
     def sound(self) -> bool:
         """Does the estimate rest on enough (MIN_NODES nodes), explain the sightings (at
-        most half their scatter left) and lie inside the candidates?"""
+        most half their scatter and SOUND_SCATTER_MM left) and lie inside the candidates?"""
         sc, raw = self._scatter
         return (self._est is not None and len(self._nodes) >= MIN_NODES and not self._edge
-                and sc is not None and raw is not None and sc <= 0.5 * raw)
+                and sc is not None and raw is not None and sc <= 0.5 * raw
+                and sc <= SOUND_SCATTER_MM)
 
     @property
     def correcting(self) -> bool:
         """Does the estimate correct the floor distances (sound, within bounds)?"""
-        if not self.sound or self._est is None:
+        raw = self._scatter[1]
+        if not self.sound or self._est is None or raw is None or raw < CORRECT_FROM_MM:
             return False
         h, p = self._est
         return abs(h) <= BOUND_HEIGHT_MM and abs(p) <= BOUND_PITCH_DEG

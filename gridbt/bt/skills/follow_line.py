@@ -354,8 +354,8 @@ class FollowLine(Skill):
             after = calib.estimate()
             if after != before:
                 self.context.event("calibration check", **after.to_json())
-                if after.correcting or before.correcting:
-                    run.progress.recorrect()
+                if (after.correcting or before.correcting) and not self.is_last:
+                    run.progress.recorrect()    # (a run at its stop keeps where it stopped)
         if self.is_last:
             run.moving = False
             line = run.follower.current_line(self.sensors.odometry)
