@@ -12,6 +12,7 @@ and lateral offset. numpy/OpenCV only; no per-pixel Python loops.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import weakref
 from dataclasses import dataclass
@@ -123,6 +124,11 @@ def detect_line(image: np.ndarray, camera: CameraModel | None = None,
     cfg = config or _DEFAULT
     img = check_image(image)
     h, w = img.shape[:2]
+    img, level = _normalise_exposure(img, cfg)
+    if level < cfg.min_level:
+        return LineObservation((), None, None, None, False, None, 0.0, True,
+                               f"too dark (floor level {level:.0f} of 255, at least "
+                               f"{cfg.min_level:g})", stamp=stamp, level=level)
     plan = _plan(w, h, cfg)
     ycc, cr, mask, opened, thr = _binarise(img, cfg, plan)
     cam = camera.scaled_to((w, h)) if camera is not None else None
@@ -136,7 +142,26 @@ def detect_line(image: np.ndarray, camera: CameraModel | None = None,
     blocks = crossing[3] if crossing is not None else [None] * len(plan.bands)
     found = [_scan_band(opened, block, cr, thr, plan, band, p)
              for band, p, block in zip(plan.bands, prev, blocks, strict=False)]
-    return _observe(found, crossing, cam, cfg, plan, thr, stamp, ycc)
+    obs = _observe(found, crossing, cam, cfg, plan, thr, stamp, ycc)
+    return dataclasses.replace(obs, level=level)
+
+
+def floor_level(img: np.ndarray) -> float:
+    """The floor's level: the median luma (0-255) of a frame (every 4th pixel; the floor
+    fills most of a frame, the tape a few %)."""
+    y = cv2.cvtColor(np.ascontiguousarray(img[::4, ::4]), cv2.COLOR_BGR2GRAY)
+    return float(np.median(y))
+
+
+def _normalise_exposure(img: np.ndarray, cfg: VisionConfig) -> tuple[np.ndarray, float]:
+    """The frame brightened so that its floor is at `exposure_level` (never darkened), and
+    the floor's level as seen: in a dim room the tape's Cr falls toward the floor's (128 +
+    0.71·(R − Y) shrinks with the light), below the threshold's floor at ~0.4×; scaled, the
+    colour comes back (the noise with it, which the opening and the edges bear)."""
+    level = floor_level(img)
+    if cfg.exposure_level <= 0 or level >= cfg.exposure_level or level < cfg.min_level:
+        return img, level
+    return cv2.convertScaleAbs(img, alpha=cfg.exposure_level / max(level, 1.0)), level
 
 
 def _binarise(img: np.ndarray, cfg: VisionConfig, plan: _Plan

@@ -41,6 +41,14 @@ class VisionConfig:
         gt=0, le=1)
     start_u: float = doc("where to look first without a previous estimate (fraction of width)",
                          0.5, ge=0, le=1)
+    exposure_level: float = doc(
+        "a frame whose floor (its median luma, 0-255) is darker than this is brightened to it "
+        "before the tape is looked for: the tape's redness (Cr − 128) falls with the light, "
+        "the threshold's floor does not (0: off). Default: ~0.55 of the lab's light; "
+        "brighter frames are left as they are (gain brings noise too)", 110.0, ge=0, le=255)
+    min_level: float = doc("below this floor level the frame is too dark to see the tape "
+                           "in (the line is lost, reason `too dark`), 0-255", 30.0, ge=0,
+                           le=255)
     tape_width_mm: float = doc("tape width, for the quality figure", 19.0, gt=0)
     min_quality: float = doc("below this quality the line counts as lost", 0.3, ge=0, le=1)
 
@@ -89,6 +97,7 @@ principal axis of its floor points, −90..90°). `quality` in [0, 1]: the worse
     runs_px: tuple[tuple[float, float, float], ...] = ()   # (v, u_left, u_right) per row
     stamp: float | None = None
     crossing_heading_deg: float | None = None   # the crossing tape's direction, robot frame
+    level: float | None = None   # the floor's level (median luma, 0-255) as the camera saw it
 
     def to_json(self) -> dict[str, Any]:
         """The `gridbt vision --json` object."""

@@ -180,7 +180,8 @@ def test_tape_leaving_one_row_is_lost_with_the_row_named():
 def test_auto_threshold_copes_with_a_dark_scene():
     rng = np.random.default_rng(9)
     img = frame(place(30.0, 5.0), rng, noise_std=2, brightness=0.45)
-    assert detect_line(img, CAM, VisionConfig(threshold=174.0)).lost  # tuned for one light
+    # tuned for one light (and the frame not brightened to the floor level first)
+    assert detect_line(img, CAM, VisionConfig(threshold=174.0, exposure_level=0)).lost
     obs = detect_line(img, CAM)                                  # `auto`, the default
     assert not obs.lost and abs(obs.offset_mm - 30.0) <= 5.0
     assert 150.0 <= obs.threshold < 174.0

@@ -78,6 +78,7 @@ class LineRun:
         #: frames exposed before it may still show the node's crossing
         self.out_of_view_at: float | None = None
         self.delay_reported_ms: float | None = None  # the frame delay last in the trace
+        self.lost_reason: str | None = None   # why the detector last lost the tape
 
     @property
     def last(self) -> int:
@@ -123,7 +124,8 @@ class FollowLine(Skill):
     A lost line (a gap, glare, an edge that starts where no tape is in view) is coasted on
     odometry and the last line for `guards.line_coast_mm`; then the robot stops and sweeps
     slowly left and right to re-acquire the tape; still lost after `guards.recovery_s` →
-    FAILURE "line lost". The run's last edge ends at rest on its node (confirmed by the
+    FAILURE "line lost" ("too dark" when the frames were too dark to look in). The run's
+    last edge ends at rest on its node (confirmed by the
     node's crossing when one was seen: `arrival`), creeping the rest of the way when it
     stopped more than `control.arrive_tolerance_mm` off. After a pause the edge continues
     with what remains. On an edge with a
@@ -220,6 +222,9 @@ class FollowLine(Skill):
                     self.context.event("recovery sweep", coasted_mm=round(coasted, 1))
                 run.follower.ungate()            # the sweep takes whatever tape it finds
                 if now - run.sweep_start >= self.guards.recovery_s:
+                    if (run.lost_reason or "").startswith("too dark"):
+                        return self.fail("too dark", f"{run.lost_reason} on "
+                                         f"{self.edge[0]}→{self.edge[1]} for {lost_for:.1f} s")
                     return self.fail("line lost", f"no tape on {self.edge[0]}→{self.edge[1]} "
                                      f"for {lost_for:.1f} s ({coasted:.0f} mm) after a "
                                      "recovery sweep")
@@ -253,6 +258,8 @@ class FollowLine(Skill):
             if run.follower.in_end_zone:
                 run.lost_since = run.lost_at_mm = None
             return                  # no new frame, or one taken before the run (in a turn)
+        if obs.lost:
+            run.lost_reason = obs.reason
         if run.follower.observe(obs, stamp):      # tape in view (both rows, or one)
             self._measure_delay(stamp, now)
             if run.lost_since is not None:
