@@ -101,17 +101,14 @@ class CalibrationCheck:
         self._edge = False
 
     def _tabulate(self) -> np.ndarray:
-        """For every candidate, the distance ahead a seen distance really was at."""
+        """For every candidate, the distance ahead a seen distance really was at (made once
+        per calibration in a process: ~0.2 s)."""
         if self._table is None:
-            cam = self.camera
-            pts = np.column_stack([TABLE_MM, np.zeros_like(TABLE_MM)])
-            uv = cam.project_many(pts)
-            table = np.full((len(HEIGHT_MM), len(PITCH_DEG), len(TABLE_MM)), np.nan)
-            for i, h in enumerate(HEIGHT_MM):
-                for j, p in enumerate(PITCH_DEG):
-                    moved = cam.moved(pitch_deg=float(p), shift_mm=(0.0, 0.0, float(h)))
-                    table[i, j] = moved.unproject_many(uv)[:, 0]
-            self._table = table
+            key = repr(self.camera.to_data())
+            if key not in _TABLES:
+                _TABLES.clear()
+                _TABLES[key] = _table(self.camera)
+            self._table = _TABLES[key]
         return self._table
 
     def add_node(self, sightings: list[tuple[float, float]]) -> None:
@@ -197,6 +194,22 @@ class CalibrationCheck:
         uv = self.camera.project_many(np.array([[d_mm, 0.0]]))
         out = float(cam.unproject_many(uv)[0, 0])
         return out if math.isfinite(out) else d_mm
+
+
+#: the tables made so far (one calibration's: a process runs one robot's missions)
+_TABLES: dict[str, np.ndarray] = {}
+
+
+def _table(cam: CameraModel) -> np.ndarray:
+    pts = np.column_stack([TABLE_MM, np.zeros_like(TABLE_MM)])
+    uv = cam.project_many(pts)
+    table = np.full((len(HEIGHT_MM), len(PITCH_DEG), len(TABLE_MM)), np.nan)
+    for i, h in enumerate(HEIGHT_MM):
+        for j, p in enumerate(PITCH_DEG):
+            moved = cam.moved(pitch_deg=float(p), shift_mm=(0.0, 0.0, float(h)))
+            table[i, j] = moved.unproject_many(uv)[:, 0]
+    table.setflags(write=False)
+    return table
 
 
 def _vertex(c: np.ndarray, i: int) -> float:
