@@ -125,7 +125,7 @@ def detect_line(image: np.ndarray, camera: CameraModel | None = None,
     img = check_image(image)
     h, w = img.shape[:2]
     img, level = _normalise_exposure(img, cfg)
-    if level < cfg.min_level:
+    if BLACK_LEVEL <= level < cfg.min_level:
         return LineObservation((), None, None, None, False, None, 0.0, True,
                                f"too dark (floor level {level:.0f} of 255, at least "
                                f"{cfg.min_level:g})", stamp=stamp, level=level)
@@ -144,6 +144,11 @@ def detect_line(image: np.ndarray, camera: CameraModel | None = None,
              for band, p, block in zip(plan.bands, prev, blocks, strict=False)]
     obs = _observe(found, crossing, cam, cfg, plan, thr, stamp, ycc)
     return dataclasses.replace(obs, level=level)
+
+
+#: a frame darker than this is black, not dim (a covered lens, a camera with no image):
+#: no floor to see at all, the tape is simply not found (`too dark` is for a dim floor)
+BLACK_LEVEL = 14.0
 
 
 def floor_level(img: np.ndarray) -> float:
