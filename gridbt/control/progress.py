@@ -45,6 +45,8 @@ class RunProgress:
             raise ValueError(f"edge lengths must be positive, got {list(lengths_mm)}")
         self.config = config or ControlConfig()
         self.history = history
+        #: the grid's edge lengths (edge j ends at node j), mm
+        self.lengths_mm = [float(v) for v in lengths_mm]
         self.nominal_mm = [float(v) for v in np.cumsum(lengths_mm)]
         self.nodes_mm = list(self.nominal_mm)
         self.sightings: list[list[tuple[float, float]]] = [[] for _ in lengths_mm]
@@ -56,6 +58,9 @@ class RunProgress:
         #: the distances seen corrected by the calibration's self-check (None: as seen)
         self.correct: Callable[[float], float] | None = None
         self.fixes: dict[int, float] = {}          # nodes placed by relocalise()
+        #: odometry mm per true mm along the run, once measured (a floor marker:
+        #: gridbt.control.relocalise.rescale); a crossing d mm ahead is d × this on odometry
+        self.odometry_scale = 1.0
         self._anchor: Pose | None = None
         self._last_pose: Pose | None = None
         self.travelled_mm = 0.0
@@ -160,7 +165,7 @@ class RunProgress:
         if cfg.latency_compensation and t is not None and self.history is not None:
             then = self.history.at(t) or odom_pose
         s_then = self.along(then)
-        node_s = s_then + (crossing if self.correct is None else self.correct(crossing))
+        node_s = s_then + self._seen(crossing)
         # the nodes ahead that the camera can see (not passed, not under it, not too far);
         # the crossing is the one nearest to where it was seen
         if crossing > cfg.relocalise_from_mm:
@@ -203,7 +208,9 @@ class RunProgress:
             self._place()
 
     def _seen(self, d: float) -> float:
-        return d if self.correct is None else self.correct(d)
+        """A distance seen ahead as the run counts it: corrected by the calibration's
+        self-check, at the odometry's scale."""
+        return (d if self.correct is None else self.correct(d)) * self.odometry_scale
 
     def recorrect(self) -> None:
         """The calibration's correction moved: every sighting is placed again."""

@@ -19,12 +19,14 @@ from gridbt.hw.hardware import (
     BaseConfig,
     CameraConfig,
     Ea09Config,
+    Geometry,
     HardwareConfig,
     RestCameraConfig,
     RestConfig,
     VapixConfig,
     camera_url,
     check_placeholders,
+    geometry_numbers,
     require,
 )
 from gridbt.hw.interfaces import Base, Camera, Clock, Pose, WallClock
@@ -65,6 +67,12 @@ def check_config(cfg: HardwareConfig, camera_resolution: tuple[int, int],
     return base, camera
 
 
+def omni_geometry(geometry: Geometry) -> OmniGeometry:
+    """The kinematics' constants for a `base.geometry` choice (encoder ticks: 2000)."""
+    r, rb, gear = geometry_numbers(geometry)
+    return OmniGeometry(wheel_radius_mm=r, base_radius_mm=rb, gear=gear)
+
+
 def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
               clock: Clock | None = None) -> Base:
     """The base for `cfg.driver`, exchanging in its background thread once this returns."""
@@ -74,14 +82,14 @@ def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
         return EA09Base(cfg.port, cfg.cycle_ms, clock, baudrate=cfg.baudrate,
                         watchdog_ms=cfg.watchdog_ms, silent_ms=cfg.silent_ms,
                         hold_ms=cfg.hold_ms,
-                        geometry=OmniGeometry(base_radius_mm=cfg.base_radius_mm),
+                        geometry=omni_geometry(cfg.geometry),
                         start_pose=start_pose, digital_outputs=cfg.digital_outputs)
     if isinstance(cfg, Api1Config):
         from gridbt.hw.drivers.api1 import Api1Base
 
         return Api1Base(cfg.host, cfg.port, cfg.cycle_ms, clock, watchdog_ms=cfg.watchdog_ms,
                         silent_ms=cfg.silent_ms, connect_timeout_ms=cfg.connect_timeout_ms,
-                        geometry=OmniGeometry(base_radius_mm=cfg.base_radius_mm),
+                        geometry=omni_geometry(cfg.geometry),
                         start_pose=start_pose, digital_outputs=cfg.digital_outputs)
     if isinstance(cfg, RestConfig):
         from gridbt.hw.drivers.rest import RestBase
@@ -89,22 +97,32 @@ def open_base(cfg: BaseConfig, start_pose: Pose | None = None,
         return RestBase(cfg.url, cycle_ms=cfg.cycle_ms, power_period_ms=cfg.power_period_ms,
                         timeout_ms=cfg.timeout_ms, watchdog_ms=cfg.watchdog_ms,
                         silent_ms=cfg.silent_ms, ir_units=cfg.ir_units, sid=cfg.sid,
-                        clock=clock, start_pose=start_pose)
+                        clock=clock, start_pose=start_pose,
+                        geometry=omni_geometry(cfg.geometry))
     raise ConfigError("hardware.base.driver", f"unknown driver {cfg!r}")
+
+
+def stream_fps(cfg: VapixConfig, control_hz: float | None) -> int:
+    """The MJPEG rate to ask for: `fps` when set, else the control rate (1-30 frames/s)."""
+    if cfg.fps is not None:
+        return cfg.fps
+    return max(1, min(30, round(control_hz or 10.0)))
 
 
 def open_camera(cfg: CameraConfig, *, base: BaseConfig | None, size: tuple[int, int],
                 calibration_name: str = "the calibration",
-                clock: Clock | None = None) -> Camera:
+                clock: Clock | None = None, control_hz: float | None = None) -> Camera:
     """The camera for `cfg.driver` (blocking `grab()`); a VAPIX password comes from the
-    environment variable `cfg.password_env`."""
+    environment variable `cfg.password_env`; an MJPEG stream runs at `cfg.fps` or else
+    at the control rate `control_hz`."""
     if isinstance(cfg, VapixConfig):
         from gridbt.hw.drivers.vapix import VapixCamera
 
         return VapixCamera(
             cfg.url, user=cfg.user, password=os.environ.get(cfg.password_env),
             password_env=cfg.password_env, resolution=cfg.resolution, mode=cfg.mode,
-            compression=cfg.compression, fps=cfg.fps, connect_timeout_s=cfg.connect_timeout_s,
+            compression=cfg.compression, fps=stream_fps(cfg, control_hz),
+            connect_timeout_s=cfg.connect_timeout_s,
             read_timeout_s=cfg.read_timeout_s, frame_timeout_s=cfg.frame_timeout_s,
             retries=cfg.retries, backoff_s=cfg.backoff_s, allow_basic=cfg.allow_basic,
             clock=clock,
@@ -127,9 +145,11 @@ def open_hardware(
     calibration_name: str = "the calibration",
     clock: Clock | None = None,
     latest: bool = True,
+    control_hz: float | None = None,
 ) -> Hardware:
     """Open base and camera; the camera grabs in the background (`latest`) so `grab()`
-    returns the newest frame without blocking the tick."""
+    returns the newest frame without blocking the tick; a VAPIX stream runs at the control
+    rate `control_hz` unless its `fps` is set."""
     from gridbt.hw.drivers.latest import LatestFrameCamera
 
     base_cfg, cam_cfg = check_config(cfg, camera_resolution, calibration_name)
@@ -138,7 +158,8 @@ def open_hardware(
     try:
         size = (int(camera_resolution[0]), int(camera_resolution[1]))
         camera: Camera = open_camera(cam_cfg, base=base_cfg, size=size,
-                                     calibration_name=calibration_name, clock=clock)
+                                     calibration_name=calibration_name, clock=clock,
+                                     control_hz=control_hz)
         if latest:
             max_age = cam_cfg.frame_timeout_s if isinstance(cam_cfg, VapixConfig) \
                 else cam_cfg.timeout_s

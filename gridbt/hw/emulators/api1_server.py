@@ -7,13 +7,20 @@ then answers every IOControl with one IOStatus (id 1, 141 bytes: u16 link rate, 
 101-byte reply frame at +2, the passive-mode byte at +121). Motors stop ~0.2 s after the
 last IOControl; ~2 s after it the robot closes the connection. The first client is in
 control; others are served in passive mode (their IOControl ignored, their IOStatus a
-copy). Faults: `silent`, `latency_s`, `busy` (ConnectionBusy, id 5, for new clients),
+copy). After a bump (the bumper closing) the robot-side server ignores motion for
+`bump_hold_s` (1 s, as REC's daemon): the frames it passes to the board ask for zero
+until then. The IOStatus carries the robot's own odometry at +122/+126/+130 (f32 x mm, y mm,
+phi degrees, as OpenRobotinoAPI 1's Odometry class reports them), integrated from the
+motor speeds with the Robotino 2 drive layout (wheel radius 40 mm, centre to wheel 132
+mm, gear 16: REC's controld2) and set by an IOControl whose +56 flag is set (+57/+61/+65
+the new x, y, phi). Faults: `silent`, `latency_s`, `busy` (ConnectionBusy, id 5, for new clients),
 `garbage_frames` (random bytes where the reply frame should be), `inject_garbage(bytes)`
 (bytes in the stream), `drop_connections()`, and `close()` (the robot gone).
 """
 
 from __future__ import annotations
 
+import math
 import random
 import select
 import socket
@@ -21,9 +28,23 @@ import struct
 import threading
 import time
 
+import numpy as np
+
 from gridbt.hw.emulators.ioboard import BoardModel
 
 _HEAD = struct.Struct("<BH")
+
+#: Robotino 2 drive layout (controld2): wheel radius m, centre to wheel m, gear
+RW, RB, GEAR = 0.040, 0.132, 16.0
+_DIRS = np.array([[-math.sqrt(3) / 2, 0.5, RB], [0.0, -1.0, RB], [math.sqrt(3) / 2, 0.5, RB]])
+_RPM_PER = 60.0 * GEAR / (2 * math.pi * RW)   # motor rpm per m/s at the wheel
+
+
+def body_velocity(rpm: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Motor rpm → (vx m/s, vy m/s, omega rad/s): the inverse of m_i = (d_i·v + rb·ω)·k
+    with wheels at 60°, 180°, 300°."""
+    vx, vy, w = np.linalg.solve(_DIRS, np.array(rpm, dtype=float) / _RPM_PER)
+    return float(vx), float(vy), float(w)
 
 
 def _message(msg_id: int, payload: bytes) -> bytes:
@@ -62,6 +83,13 @@ class Api1Emulator:
         self.passive_clients = 0
         self.iostatus_sent = 0
         self.closed_idle = 0
+        #: motion ignored this long after the bumper closes (REC's daemon: 1 s)
+        self.bump_hold_s = 1.0
+        self.bump_holds = 0
+        self._bumped = False
+        self._hold_until = -1e9
+        self._odo = [0.0, 0.0, 0.0]     # x m, y m, phi rad (the robot's own odometry)
+        self._odo_t: float | None = None
 
     # -- life cycle --
     def start(self) -> Api1Emulator:
@@ -105,6 +133,50 @@ class Api1Emulator:
                 s.shutdown(socket.SHUT_RDWR)
             except OSError:
                 pass
+
+    @property
+    def odometry(self) -> tuple[float, float, float]:
+        """The robot's own odometry as IOStatus carries it: x mm, y mm, phi degrees."""
+        with self._lock:
+            x, y, phi = self._odo
+        return x * 1000.0, y * 1000.0, math.degrees(phi)
+
+    def _update_odometry(self, control: bytes | None) -> None:
+        """Integrate the motor speeds since the last call; an IOControl with +56 set puts
+        the odometry at its +57/+61/+65 (mm, mm, degrees)."""
+        now = time.monotonic()
+        vx, vy, w = body_velocity(self.model.rpm)
+        with self._lock:
+            if self._odo_t is not None:
+                dt = min(now - self._odo_t, 1.0)
+                x, y, phi = self._odo
+                phi += w * dt
+                x += (math.cos(phi) * vx - math.sin(phi) * vy) * dt
+                y += (math.sin(phi) * vx + math.cos(phi) * vy) * dt
+                self._odo = [x, y, math.remainder(phi, 2 * math.pi)]
+            self._odo_t = now
+            if control is not None and control[56]:
+                x_mm, y_mm, phi_deg = struct.unpack_from("<3f", control, 57)
+                self._odo = [x_mm / 1000.0, y_mm / 1000.0, math.radians(phi_deg)]
+
+    def _held(self, frame: bytes) -> bytes:
+        """The request as the robot-side server passes it on: zero speed on motors 0-2
+        (brake-off bit and |speed| cleared) while the bump hold lasts."""
+        pressed = self.model.bumper_now()
+        now = time.monotonic()
+        with self._lock:
+            if pressed and not self._bumped:
+                self._hold_until = now + self.bump_hold_s
+                self.bump_holds += 1
+            self._bumped = pressed
+            holding = now < self._hold_until
+        if not holding:
+            return frame
+        out = bytearray(frame)
+        for motor in range(3):
+            out[4 + 10 * motor] &= 0xFE
+            out[4 + 10 * motor + 2] = 0
+        return bytes(out)
 
     # -- serving --
     def _accept(self) -> None:
@@ -172,8 +244,10 @@ class Api1Emulator:
                         passive = self._active != n
                     if passive:
                         reply = self.model.reply()
+                        self._update_odometry(None)
                     else:
-                        reply = self.model.handle(payload[9:56])
+                        self._update_odometry(payload)   # the speeds until now, then set
+                        reply = self.model.handle(self._held(payload[9:56]))
                     if self.silent:
                         continue
                     if self.garbage_frames:
@@ -185,7 +259,8 @@ class Api1Emulator:
                     if self.latency_s:
                         self._stop.wait(self.latency_s)
                     status = (struct.pack("<H", self.link_rate_hz) + reply + bytes(18)
-                              + bytes([1 if passive else 0]) + bytes(19))
+                              + bytes([1 if passive else 0])
+                              + struct.pack("<3f", *self.odometry) + bytes(7))
                     with self._lock:
                         garbage, self._garbage = (self._garbage, b"") if not passive \
                             else (b"", self._garbage)
