@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gridbt.control.config import ControlConfig
+from gridbt.control.frame_delay import PRIOR_S, FrameDelay
 from gridbt.control.geometry import (
     OdometryHistory,
     fit_line,
@@ -135,7 +136,8 @@ class LineFollower:
     and at the start of a run before any tape is in view (`hold_heading`: the line is the
     robot's own heading), the robot steers along the held line. A frame with tape in only
     one look-ahead row still gives the line's position (its direction is held). The
-    exposure is taken `frame_delay_ms` after a frame's stamp.
+    exposure is taken `frame_delay_ms` after a frame's stamp, or where the mission's
+    `FrameDelay` (`timing`, set by the skills) puts it when measured.
     """
 
     def __init__(self, config: ControlConfig | None = None,
@@ -152,6 +154,12 @@ class LineFollower:
         self._last_now: float | None = None
         self._remaining: float | None = None
         self._v = self._vy = self._w = 0.0
+        #: the mission's measured frame delay (None: control.frame_delay_ms, 40 ms if auto)
+        self.timing: FrameDelay | None = None
+        #: the line fitted to the last frame's tape points (robot frame: point, direction),
+        #: None when the last frame gave no fit of its own (held direction, no tape)
+        self.last_fit: tuple[np.ndarray, np.ndarray] | None = None
+        self._interval_s: float | None = None   # without `timing`: the frame interval
 
     def reset(self, odom_pose: Pose | None = None, now: float | None = None,
               keep_line: bool = False) -> None:
@@ -195,11 +203,31 @@ class LineFollower:
 
     def exposed_at(self, stamp: float) -> float:
         """The time a frame with this stamp was exposed."""
-        return stamp + self.config.frame_delay_ms / 1000.0
+        if self.timing is not None:
+            return self.timing.exposed_at(stamp)
+        delay = self.config.frame_delay_ms
+        return stamp + (PRIOR_S if delay == "auto" else float(delay) / 1000.0)
+
+    @property
+    def last_exposed(self) -> float | None:
+        """When the newest frame was exposed (None: no frame yet)."""
+        return None if self._frame_stamp is None else self.exposed_at(self._frame_stamp)
 
     def note_frame(self, stamp: float) -> None:
-        """A new frame arrived (with or without tape): its age sets the speed limit."""
+        """A new frame arrived (with or without tape): its age sets the speed limit, and the
+        time since the last one the camera's frame interval (a running mean)."""
+        if self.timing is not None:
+            self.timing.note_frame(stamp)
+        elif self._frame_stamp is not None and stamp > self._frame_stamp:
+            dt = stamp - self._frame_stamp
+            self._interval_s = dt if self._interval_s is None \
+                else 0.8 * self._interval_s + 0.2 * dt
         self._frame_stamp = stamp
+
+    @property
+    def frame_interval_s(self) -> float | None:
+        """The camera's frame interval (the mission's, once measured), s."""
+        return self.timing.frame_interval_s if self.timing is not None else self._interval_s
 
     def observe(self, obs: LineObservation, stamp: float) -> bool:
         """Take a new line observation with this stamp; False when it has no line.
@@ -211,6 +239,7 @@ class LineFollower:
         is held (on odometry).
         """
         self.note_frame(stamp)
+        self.last_fit = None
         pts: np.ndarray | None
         if _single_row_lost(obs):
             assert obs.points_mm is not None
@@ -244,14 +273,18 @@ class LineFollower:
             return True
         if len(pts) >= 2:
             c, d = fit_line(pts)
+            fitted = True
         elif self._line_raw is not None:
             c, d = pts[0], self._held_direction(then)
+            fitted = False
         else:
             return True
         if not self._plausible(c, d, then):
             self._obs_lost = True
             return False
         self._line_raw = (c, d)
+        if fitted:
+            self.last_fit = (c, d)
         self._gated = True
         if then is not None:
             world = pose_to_world(then, np.vstack([c, c + d]))
@@ -362,7 +395,8 @@ class LineFollower:
             body = self._v if measured_mm_s is None else max(self._v, measured_mm_s)
             v_t = target_speed(cfg, heading_deg=heading, offset_mm=offset,
                                frame_age_s=frame_age, limit_mm_s=speed_limit_mm_s,
-                               remaining_mm=remaining_mm, body_mm_s=body, tick_s=dt)
+                               remaining_mm=remaining_mm, body_mm_s=body, tick_s=dt,
+                               frame_interval_s=self.frame_interval_s)
             gamma = pure_pursuit_curvature(offset, heading, cfg.lookahead_mm)
             w_t = math.degrees(v_t * gamma)
             w_t = max(-cfg.max_omega_deg_s, min(cfg.max_omega_deg_s, w_t))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -50,6 +51,12 @@ class RunProgress:
         self.nodes_mm = list(self.nominal_mm)
         self.sightings: list[list[tuple[float, float]]] = [[] for _ in lengths_mm]
         self.crossing_headings: list[list[float]] = [[] for _ in lengths_mm]
+        #: per node, the exposure time of each sighting (None: not known), for `redelay`
+        self.sighting_t: list[list[float | None]] = [[] for _ in lengths_mm]
+        #: per node, where the run stood (along it) at each sighting's exposure, mm
+        self.sighting_s: list[list[float]] = [[] for _ in lengths_mm]
+        #: the distances seen corrected by the calibration's self-check (None: as seen)
+        self.correct: Callable[[float], float] | None = None
         self.fixes: dict[int, float] = {}          # nodes placed by relocalise()
         #: odometry mm per true mm along the run, once measured (a floor marker:
         #: gridbt.control.relocalise.rescale); a crossing d mm ahead is d × this on odometry
@@ -71,6 +78,8 @@ class RunProgress:
         self.nodes_mm = list(self.nominal_mm)
         self.sightings = [[] for _ in self.nominal_mm]
         self.crossing_headings = [[] for _ in self.nominal_mm]
+        self.sighting_t = [[] for _ in self.nominal_mm]
+        self.sighting_s = [[] for _ in self.nominal_mm]
         self.fixes = {}
         self._last_pose = odom_pose
 
@@ -156,7 +165,7 @@ class RunProgress:
         if cfg.latency_compensation and t is not None and self.history is not None:
             then = self.history.at(t) or odom_pose
         s_then = self.along(then)
-        node_s = s_then + crossing * self.odometry_scale
+        node_s = s_then + self._seen(crossing)
         # the nodes ahead that the camera can see (not passed, not under it, not too far);
         # the crossing is the one nearest to where it was seen
         if crossing > cfg.relocalise_from_mm:
@@ -168,10 +177,47 @@ class RunProgress:
         j = min(ahead, key=lambda i: abs(node_s - self.nodes_mm[i]))
         if abs(node_s - self.nodes_mm[j]) <= cfg.relocalise_window_mm:
             self.sightings[j].append((node_s, crossing))
+            self.sighting_t[j].append(t if cfg.latency_compensation
+                                      and self.history is not None else None)
+            self.sighting_s[j].append(s_then)
             self._place()
             heading = getattr(obs, "crossing_heading_deg", None)
             if heading is not None:
                 self.crossing_headings[j].append(then.phi_deg + heading)
+
+    def redelay(self, shift_s: float) -> None:
+        """The frames' exposure turned out `shift_s` later than taken (the measured frame
+        delay moved): every sighting whose exposure is still in the odometry history is
+        placed again from the pose at its new exposure time, and the nodes with them."""
+        if self.history is None or not self.config.latency_compensation or shift_s == 0.0:
+            return
+        oldest = self.history.oldest_t
+        moved = False
+        for j, times in enumerate(self.sighting_t):
+            for i, t in enumerate(times):
+                if t is None or oldest is None or t + shift_s < oldest:
+                    continue
+                pose = self.history.at(t + shift_s)
+                assert pose is not None
+                d = self.sightings[j][i][1]
+                self.sighting_s[j][i] = self.along(pose)
+                self.sightings[j][i] = (self.sighting_s[j][i] + self._seen(d), d)
+                times[i] = t + shift_s
+                moved = True
+        if moved:
+            self._place()
+
+    def _seen(self, d: float) -> float:
+        """A distance seen ahead as the run counts it: corrected by the calibration's
+        self-check, at the odometry's scale."""
+        return (d if self.correct is None else self.correct(d)) * self.odometry_scale
+
+    def recorrect(self) -> None:
+        """The calibration's correction moved: every sighting is placed again."""
+        for j, seen in enumerate(self.sightings):
+            self.sightings[j] = [(s + self._seen(d), d)
+                                 for s, (_, d) in zip(self.sighting_s[j], seen, strict=True)]
+        self._place()
 
     def relocalise(self, j: int, along_mm: float) -> None:
         """Node j is at `along_mm` along the run (another sensor says so: a floor marker

@@ -26,12 +26,12 @@ KNOWN = pytest.mark.xfail(reason="needs the calibration self-check / measured fr
                           "(#24.2, #24.3)", strict=False)
 
 CLASSES = [
-    pytest.param(LAB, ("sim.camera.height_error_mm=40",), id="high40", marks=KNOWN),
+    pytest.param(LAB, ("sim.camera.height_error_mm=40",), id="high40"),
     pytest.param(LAB, ("sim.camera.height_error_mm=-40",), id="low40"),
     pytest.param(LAB, ("sim.camera.pitch_error_deg=8",), id="pitch8"),
     pytest.param(LAB, ("sim.camera.pitch_error_deg=-8",), id="pitch-8"),
     pytest.param(LAB, ("sim.camera.yaw_error_deg=8",), id="yaw8"),
-    pytest.param(LAB, ("sim.camera.stamp=arrival",), id="arrive230", marks=KNOWN),
+    pytest.param(LAB, ("sim.camera.stamp=arrival",), id="arrive230"),
     pytest.param(LAB, ("sim.camera.stamp=arrival", "sim.camera.latency_ms=1000"),
                  id="arrive1s"),
     pytest.param(LAB, ("sim.body.traction_mm_s2=400",), id="slip400"),

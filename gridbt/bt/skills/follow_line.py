@@ -17,14 +17,20 @@ from gridbt.bt.context import FRAME, Arrival
 from gridbt.bt.guard_config import GuardsConfig
 from gridbt.bt.skills.base import LineWatcher, Skill
 from gridbt.bt.skills.markers import RunMarkers
+from gridbt.control.calib_check import CalibrationCheck
 from gridbt.control.config import ControlConfig
 from gridbt.control.evidence import node_evidence
+from gridbt.control.frame_delay import FrameDelay
 from gridbt.control.geometry import OdometryHistory
 from gridbt.control.line_follower import LineFollower
 from gridbt.control.progress import RunProgress
 from gridbt.control.regulation import speed_cap
 from gridbt.hw.interfaces import Pose
 from gridbt.perception.observation import LineObservation, VisionConfig
+
+#: a crossing nearer than this ahead is under the camera's near edge (`RunProgress.update`
+#: takes none nearer), mm
+NEAREST_SIGHTING_MM = 150.0
 
 
 class LineRun:
@@ -68,6 +74,11 @@ class LineRun:
         self.begun_at = -math.inf              # frames exposed before it show something else
         self.crawls = 0
         self.interrupted_at: float | None = None  # clock time a pause or a guard stopped it
+        #: clock time the stop node went out of the camera's view (under its near edge):
+        #: frames exposed before it may still show the node's crossing
+        self.out_of_view_at: float | None = None
+        self.delay_reported_ms: float | None = None  # the frame delay last in the trace
+        self.lost_reason: str | None = None   # why the detector last lost the tape
 
     @property
     def last(self) -> int:
@@ -82,6 +93,10 @@ class LineRun:
         self.lost_since = self.lost_at_mm = self.sweep_start = None
         self.phase = None
         self.crawls = 0
+        self.out_of_view_at = None
+        if self.follower.timing is not None:
+            # another line of tape from here (a turn's last frames already show it)
+            self.follower.timing.new_segment(keep_s=1.0)
 
     def resume(self, odom: Pose, now: float) -> None:
         """Continue from rest after a pause or a guard, from where the robot stands: the
@@ -109,7 +124,8 @@ class FollowLine(Skill):
     A lost line (a gap, glare, an edge that starts where no tape is in view) is coasted on
     odometry and the last line for `guards.line_coast_mm`; then the robot stops and sweeps
     slowly left and right to re-acquire the tape; still lost after `guards.recovery_s` →
-    FAILURE "line lost". The run's last edge ends at rest on its node (confirmed by the
+    FAILURE "line lost" ("too dark" when the frames were too dark to look in). The run's
+    last edge ends at rest on its node (confirmed by the
     node's crossing when one was seen: `arrival`), creeping the rest of the way when it
     stopped more than `control.arrive_tolerance_mm` off. After a pause the edge continues
     with what remains. On an edge with a
@@ -150,6 +166,14 @@ class FollowLine(Skill):
         odom = self.sensors.odometry
         now = self.context.clock.now()
         run = self.run
+        ctx = self.context
+        if ctx.frame_delay is None:               # the run's first line: measure from here
+            ctx.frame_delay = FrameDelay(self.control.frame_delay_ms)
+        run.follower.timing = ctx.frame_delay
+        if ctx.calibration is None and ctx.camera_model is not None:
+            ctx.calibration = CalibrationCheck(ctx.camera_model)
+        if ctx.calibration is not None:
+            run.progress.correct = ctx.calibration.correct
         if not run.progress.started:
             run.begin(odom, now)
             self.context.event("edge started", edge=list(self.edge))
@@ -169,9 +193,19 @@ class FollowLine(Skill):
         odom = self.sensors.odometry
         now = self.context.clock.now()
         run = self.run
+        if run.follower.timing is not None:
+            run.follower.timing.note_odometry(now, odom)
         obs = self.observe_line()
         self._sense(obs, odom, now)
         progress = run.progress
+        calib = self.context.calibration
+        off = calib.estimate().off() if calib is not None else None
+        if off is not None:
+            return self.fail("calibration off", f"re-measure {off}: the crossings seen on the "
+                             "way disagree with the calibration beyond its bounds")
+        if self.is_last and run.out_of_view_at is None \
+                and progress.remaining_mm() < NEAREST_SIGHTING_MM:
+            run.out_of_view_at = now
         self.nav.edge_travelled_mm = progress.travelled_mm - progress.start_of(self.k)
         if not self.is_last:
             if progress.travelled_mm >= progress.nodes_mm[self.k]:
@@ -188,6 +222,9 @@ class FollowLine(Skill):
                     self.context.event("recovery sweep", coasted_mm=round(coasted, 1))
                 run.follower.ungate()            # the sweep takes whatever tape it finds
                 if now - run.sweep_start >= self.guards.recovery_s:
+                    if (run.lost_reason or "").startswith("too dark"):
+                        return self.fail("too dark", f"{run.lost_reason} on "
+                                         f"{self.edge[0]}→{self.edge[1]} for {lost_for:.1f} s")
                     return self.fail("line lost", f"no tape on {self.edge[0]}→{self.edge[1]} "
                                      f"for {lost_for:.1f} s ({coasted:.0f} mm) after a "
                                      "recovery sweep")
@@ -221,7 +258,10 @@ class FollowLine(Skill):
             if run.follower.in_end_zone:
                 run.lost_since = run.lost_at_mm = None
             return                  # no new frame, or one taken before the run (in a turn)
+        if obs.lost:
+            run.lost_reason = obs.reason
         if run.follower.observe(obs, stamp):      # tape in view (both rows, or one)
+            self._measure_delay(stamp, now)
             if run.lost_since is not None:
                 self.context.event("line found", after_s=round(now - run.lost_since, 2))
                 if run.sweep_start is not None:
@@ -232,6 +272,24 @@ class FollowLine(Skill):
         elif run.lost_since is None:
             run.lost_since, run.lost_at_mm = now, run.progress.travelled_mm
             self.context.event("line lost", reason=obs.reason)
+
+    def _measure_delay(self, stamp: float, now: float) -> None:
+        """The frame's tape line to the frame-delay measurement; when the delay moved, the
+        run's crossings are placed again (and the trace told, every 5 ms)."""
+        run = self.run
+        timing, fit = run.follower.timing, run.follower.last_fit
+        if timing is None or fit is None or not timing.auto:
+            return
+        before, was = timing.delay_s, timing.estimate().measured
+        timing.note_line(stamp, now, fit[0], fit[1])
+        calib = self.context.calibration
+        if calib is not None and timing.estimate().measured and not was:
+            calib.forget()        # what it gathered was placed with the wrong delay
+        run.progress.redelay(timing.delay_s - before)
+        ms = timing.delay_s * 1000.0
+        if run.delay_reported_ms is None or abs(ms - run.delay_reported_ms) >= 5.0:
+            run.delay_reported_ms = ms
+            self.context.event("frame delay", **timing.estimate().to_json())
 
     def _stop(self, odom: Pose, now: float) -> Status:
         """The run's end: zero, wait for the body to come to rest, creep the rest of the way
@@ -256,6 +314,10 @@ class FollowLine(Skill):
         resting = math.hypot(v.vx, v.vy) <= cfg.rest_speed_mm_s and abs(v.omega) <= 2.0
         if not resting and now - run.phase_since < cfg.rest_timeout_s:
             return Status.RUNNING
+        seen = run.follower.last_exposed
+        if run.out_of_view_at is not None and (seen is None or seen < run.out_of_view_at) \
+                and now - run.phase_since < cfg.max_obs_age_s:
+            return Status.RUNNING     # a late camera may still show the node's crossing
         residual = run.progress.remaining_mm()
         if abs(residual) > cfg.arrive_tolerance_mm and run.crawls < 2:
             run.crawls += 1
@@ -288,6 +350,19 @@ class FollowLine(Skill):
         nav.edge_travelled_mm = 0.0
         confirmed = run.progress.confirmed(self.k)
         how = "crossing" if confirmed else "odometry"
+        calib = self.context.calibration
+        if calib is not None:             # the node's sightings to the self-check
+            before = calib.estimate()
+            calib.add_node(list(zip(run.progress.sighting_s[self.k],
+                                    [d for _, d in run.progress.sightings[self.k]],
+                                    strict=True)))
+            if self.is_last:
+                calib.add_run(run.progress.crab_deg, run.progress.travelled_mm)
+            after = calib.estimate()
+            if after != before:
+                self.context.event("calibration check", **after.to_json())
+                if (after.correcting or before.correcting) and not self.is_last:
+                    run.progress.recorrect()    # (a run at its stop keeps where it stopped)
         if self.is_last:
             run.moving = False
             line = run.follower.current_line(self.sensors.odometry)
