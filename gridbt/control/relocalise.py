@@ -52,8 +52,12 @@ def relocalise(progress: RunProgress, j: int, node_s: float,
     shift = nodes[counted] - nodes[j] if whole else node_s - nodes[j]
     progress.nominal_mm = [n + shift for n in progress.nominal_mm]
     progress.nodes_mm = [n + shift for n in nodes]
+    # the sightings start afresh, with everything kept beside them (their exposure times
+    # and where the run stood), so a later re-correction or re-delay finds them in step
     progress.sightings = [[] for _ in nodes]
     progress.crossing_headings = [[] for _ in nodes]
+    progress.sighting_t = [[] for _ in nodes]
+    progress.sighting_s = [[] for _ in nodes]
     return Relocalisation(j, counted, shift)
 
 

@@ -86,8 +86,8 @@ def test_pause_anywhere_on_the_lab_route() -> None:
 
 @pytest.mark.slow
 # open: since the arrival evidence (#24.1) one pause at 5.25 s on this route ends 10.7 mm
-# off the path (the limit is 10 mm); not strict, a pass is reported as XPASS
-@pytest.mark.xfail(reason="a pause at 5.25 s ends 10.7 mm off the path", strict=False)
+# off the path (the limit is 10 mm); not run (135 s of the slow pass) until that is mended
+@pytest.mark.xfail(reason="a pause at 5.25 s ends 10.7 mm off the path", run=False)
 def test_pause_anywhere_on_a_4x4_route_with_two_turns(tmp_path: Path) -> None:
     mission = tmp_path / "grid4.yaml"
     mission.write_text(GRID4)

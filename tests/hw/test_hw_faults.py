@@ -414,7 +414,8 @@ def test_camera_http_faults(status: int, kind: type[Exception]) -> None:
 @pytest.mark.hil  # asserts on wall time
 def test_camera_timeout_fault() -> None:
     with VapixEmulator(auth="none") as emu:
-        with VapixCamera(emu.url, frame_timeout_s=0.4, read_timeout_s=0.15,
+        # snapshots: a request not answered in time (the stream's timeouts: test_vapix)
+        with VapixCamera(emu.url, mode="jpeg", frame_timeout_s=0.4, read_timeout_s=0.15,
                          backoff_s=0.01) as cam:
             emu.latency_s = 1.0
             t0 = time.monotonic()

@@ -207,7 +207,8 @@ def test_corrupt_images(mode: str) -> None:
 @pytest.mark.hil  # asserts on wall time
 def test_timeout_with_backoff() -> None:
     with emulator(latency_s=0.4) as emu:
-        cam = camera(emu, read_timeout_s=0.1, retries=2, backoff_s=0.05)
+        # a snapshot camera: each attempt is one request (a stream's timeouts are its own)
+        cam = camera(emu, mode="jpeg", read_timeout_s=0.1, retries=2, backoff_s=0.05)
         try:
             t0 = time.monotonic()
             with pytest.raises(CameraError, match=r"failed after 3 attempts: no answer within"):
@@ -228,7 +229,8 @@ def test_connection_refused() -> None:
 
 @pytest.mark.hil  # asserts on wall time
 def test_frames_carry_the_request_time() -> None:
-    with emulator(latency_s=0.1) as emu, camera(emu) as cam:
+    # a snapshot is stamped with its request (a stream's frames with their arrival)
+    with emulator(latency_s=0.1) as emu, camera(emu, mode="jpeg") as cam:
         t0 = time.monotonic()
         f = cam.grab()
         assert t0 <= f.stamp < t0 + 0.05
