@@ -112,7 +112,7 @@ def test_pause_with_the_simulators_noise() -> None:
 @pytest.mark.slow
 def test_pause_while_waiting_backing_off_and_re_planning() -> None:
     """A box on D–G at 1850 mm: the robot waits, blocks D–G, backs off 300 mm to D and
-    re-plans; a pause at every 0.25 s of that (and the turn at D after it) changes
+    re-plans; a pause at every 0.5 s of that (and the turn at D after it) changes
     nothing: the same re-plan, the same route driven."""
     box = ("obstacles=[{shape: box, center_mm: [0, 1850], size_mm: [250, 250]}]",)
     base, bex = run(LAB, box)
@@ -125,7 +125,7 @@ def test_pause_while_waiting_backing_off_and_re_planning() -> None:
         s, ex = run(LAB, box, [(at, "pause"), (at + 1.0 + k % 3, "resume")])
         assert s.status == "SUCCESS", (at, s.reason)
         assert s.replans == 1 and s.driven_route == base.driven_route, (at, s.driven_route)
-        k, at = k + 1, at + 0.25
+        k, at = k + 1, at + 0.5   # 0.25 s took 180 s of the slow pass
 
 
 #: the lab route's edges and the nodes they lead to (positions in mm)

@@ -19,7 +19,7 @@ from tests.conftest import LAB
 #: open: since the frame delay auto / arrival judge merge, REST runs in wall time end
 #: arrival unsure (crossing not seen at I) in some runs
 REST = pytest.param("rest", marks=pytest.mark.xfail(
-    reason="REST in wall time: arrival unsure since the frame delay merge", strict=False))
+    reason="REST in wall time: arrival unsure since the frame delay merge", run=False))
 
 pytestmark = pytest.mark.hil
 

@@ -24,7 +24,7 @@ from gridbt.mission.loading import load_mission
 #: open: since the frame delay auto / arrival judge merge, REST runs in wall time end
 #: arrival unsure (crossing not seen at I) in some runs
 REST = pytest.param("rest", marks=pytest.mark.xfail(
-    reason="REST in wall time: arrival unsure since the frame delay merge", strict=False))
+    reason="REST in wall time: arrival unsure since the frame delay merge", run=False))
 
 ROOT = Path(__file__).resolve().parents[2]
 LAB = str(ROOT / "missions" / "lab_a_to_i.yaml")

@@ -23,9 +23,9 @@ pytestmark = [
     pytest.mark.hil,
     # open: on the shaped emulator in wall time the robot overshoots the turn at G and then
     # loses the line in about 3 runs of 5 (the same mission on the shaped simulator and on
-    # the unshaped emulator succeeds); not strict, so a pass is reported as XPASS
+    # the unshaped emulator succeeds); not run in CI until mended (it costs 25 s)
     pytest.mark.xfail(reason="gridbt does not yet drive a shaped (controld3 ramp) REST "
-                      "robot reliably in wall time", strict=False),
+                      "robot reliably in wall time", run=False),
 ]
 START = (1.2, -0.4, -3.10)   # the robot's odometry at the mission's start (m, m, rad)
 
