@@ -170,15 +170,21 @@ def test_a_pause_during_the_back_off_resumes_it(obstacle_rig):
     assert rig.bb.get(REPLANS) == 1
 
 
-def test_no_route_left_ends_the_mission(obstacle_rig):
-    mission, rig, guard, avoid, installed = obstacle_rig
-    rig.bb.set(BLOCKED, frozenset({("D", "E"), ("E", "D"), ("D", "A"), ("A", "D")}))
-    trip(mission, rig, guard, avoid)
+def tick_until_done(rig, avoid):
+    """Tick the avoidance branch with the path clear ahead (0.12 V) until it ends or 20 s."""
     status = Status.RUNNING
     while rig.clock.t < 20.0 and status == Status.RUNNING:
         sense(rig, 0.12)
         status = tick(avoid)
         rig.base.advance(0.05)
+    return status
+
+
+def test_no_route_left_ends_the_mission(obstacle_rig):
+    mission, rig, guard, avoid, installed = obstacle_rig
+    rig.bb.set(BLOCKED, frozenset({("D", "E"), ("E", "D"), ("D", "A"), ("A", "D")}))
+    trip(mission, rig, guard, avoid)
+    status = tick_until_done(rig, avoid)
     assert status == Status.SUCCESS  # handled by "Safe stop (no route)": the mission ends
     outcome = rig.bb.get(OUTCOME)
     assert outcome.reason == "no route" and "D→G" in outcome.detail
@@ -189,11 +195,7 @@ def test_the_replan_limit_ends_the_mission(obstacle_rig):
     mission, rig, guard, avoid, installed = obstacle_rig
     rig.bb.set(REPLANS, 2)
     trip(mission, rig, guard, avoid)
-    status = Status.RUNNING
-    while rig.clock.t < 20.0 and status == Status.RUNNING:
-        sense(rig, 0.12)
-        status = tick(avoid)
-        rig.base.advance(0.05)
+    status = tick_until_done(rig, avoid)
     assert status == Status.SUCCESS
     assert "re-plan limit of 2" in rig.bb.get(OUTCOME).detail and installed == []
 
